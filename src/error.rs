@@ -1,0 +1,83 @@
+//! One error type for the whole library. Vulkan failures carry the operation that failed, so a
+//! message reads "vkCreateImage (volume 3D image): ERROR_OUT_OF_DEVICE_MEMORY".
+
+use std::path::PathBuf;
+
+use ash::vk;
+
+/// Everything the library can fail with.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The Vulkan loader (libvulkan.so.1) could not be opened.
+    #[error("cannot load the Vulkan loader: {0}")]
+    Loader(String),
+    /// A Vulkan call returned an error code.
+    #[error("{operation}: {result}")]
+    Vulkan {
+        operation: &'static str,
+        result: vk::Result,
+    },
+    /// No physical device satisfies the requirements (Vulkan 1.3 and the features the renderer uses).
+    #[error("no suitable Vulkan device: {0}")]
+    NoSuitableDevice(String),
+    /// A required instance layer or extension is missing.
+    #[error("missing Vulkan {kind} {name}")]
+    Missing { kind: &'static str, name: String },
+    /// gpu-allocator failed to allocate or free memory.
+    #[error("memory allocation ({what}): {source}")]
+    Allocation {
+        what: &'static str,
+        #[source]
+        source: gpu_allocator::AllocationError,
+    },
+    /// The device cannot hold a resource (dimension limits, format support or memory budget).
+    #[error("the device cannot hold {what}: {reason}")]
+    DeviceLimit { what: String, reason: String },
+    /// A format lacks a capability the renderer needs.
+    #[error("format {format:?} does not support {feature}")]
+    FormatUnsupported {
+        format: vk::Format,
+        feature: &'static str,
+    },
+    /// An embedded SPIR-V module is missing or malformed (a build problem).
+    #[error("shader {0}: not embedded or malformed")]
+    Shader(String),
+    /// Input data (volume, transfer function, scene, camera) is invalid.
+    #[error("{0}")]
+    Invalid(String),
+    /// A file could not be read or parsed; the message names the file.
+    #[error("{}: {message}", path.display())]
+    File { path: PathBuf, message: String },
+    /// An image could not be encoded or written.
+    #[error("{}: {message}", path.display())]
+    Output { path: PathBuf, message: String },
+}
+
+/// The library's result type.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+impl Error {
+    /// An [`Error::Invalid`] from anything printable.
+    pub fn invalid(message: impl Into<String>) -> Self {
+        Self::Invalid(message.into())
+    }
+
+    /// An [`Error::File`] naming `path`.
+    pub fn file(path: impl Into<PathBuf>, message: impl std::fmt::Display) -> Self {
+        Self::File {
+            path: path.into(),
+            message: message.to_string(),
+        }
+    }
+}
+
+/// Attaches the name of the Vulkan operation to a `VkResult`.
+pub(crate) trait VkContext<T> {
+    fn vk(self, operation: &'static str) -> Result<T>;
+}
+
+impl<T> VkContext<T> for std::result::Result<T, vk::Result> {
+    fn vk(self, operation: &'static str) -> Result<T> {
+        self.map_err(|result| Error::Vulkan { operation, result })
+    }
+}

@@ -1,0 +1,25 @@
+//! # dvr: a Vulkan-native direct volume renderer
+//!
+//! The classic direct-volume-rendering techniques on the GPU, each approximating the optical
+//! model of `SPEC.md`, with an exact CPU reference ([`reference`]) to measure them against.
+//!
+//! Layout:
+//! - [`vulkan`]: thin Vulkan plumbing (context, memory, images, barriers, pipelines). The
+//!   context is either created by the library or borrowed from a host engine.
+//! - [`volume`], [`transfer`]: data on the CPU and its GPU textures.
+//! - [`render`]: one renderer method per module, recording into any command buffer.
+//! - [`camera`], [`scene`], [`output`]: the contract's camera, scene file and image encodings.
+
+pub mod camera;
+pub mod error;
+pub mod output;
+pub mod probe;
+pub mod reference;
+pub mod render;
+pub mod scene;
+pub mod target;
+pub mod transfer;
+pub mod volume;
+pub mod vulkan;
+
+pub use error::{Error, Result};

@@ -1,0 +1,567 @@
+//! The CPU reference renderer: SPEC §3's integral evaluated in f64, ray by ray, with exact
+//! per-segment opacity. Every GPU method is measured against it, so it favours being obviously
+//! right over being fast: no lookup tables, no early termination short of `T = 0`, and the
+//! ray's span in the box is covered exactly (the last segment is clipped, not rounded).
+//!
+//! Within a segment the scalar is taken as constant (its value at the midpoint); the only
+//! error is that midpoint rule, which vanishes as `step` shrinks.
+
+use std::fmt;
+use std::str::FromStr;
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::camera::{intersect_box, Camera, Ray};
+use crate::error::{Error, Result};
+use crate::output::FloatImage;
+use crate::transfer::{opacity_of_depth, optical_depth_per_unit, TransferFunction};
+use crate::volume::Volume;
+
+/// The largest image side the reference renders (matches the scene file's limit).
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+
+/// The most segments a ray through the whole box may need; a smaller `step` is refused rather
+/// than left to run for hours.
+pub const MAX_SEGMENTS_PER_RAY: f64 = (1u64 << 24) as f64;
+
+/// How samples along a ray combine into a pixel (SPEC §3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Compositing {
+    /// Emission-absorption, front to back.
+    #[default]
+    Under,
+    /// Emission-absorption, back to front: the same integral, so the same image.
+    Over,
+    /// Maximum intensity projection.
+    Mip,
+    /// Minimum intensity projection.
+    MinIp,
+    /// Attenuation only, as a radiograph.
+    XRay,
+}
+
+impl Compositing {
+    /// Every mode, in the order messages list them.
+    pub const ALL: [Compositing; 5] = [Self::Under, Self::Over, Self::Mip, Self::MinIp, Self::XRay];
+
+    /// The name a scene file and the command line use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Under => "under",
+            Self::Over => "over",
+            Self::Mip => "mip",
+            Self::MinIp => "minip",
+            Self::XRay => "xray",
+        }
+    }
+
+    /// Whether this mode evaluates the emission-absorption integral (under or over).
+    pub fn is_emission_absorption(self) -> bool {
+        matches!(self, Self::Under | Self::Over)
+    }
+}
+
+impl fmt::Display for Compositing {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Compositing {
+    type Err = Error;
+
+    fn from_str(name: &str) -> Result<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|mode| mode.name() == name)
+            .ok_or_else(|| {
+                let valid: Vec<&str> = Self::ALL.iter().map(|m| m.name()).collect();
+                Error::invalid(format!(
+                    "unknown compositing `{name}` (expected one of: {})",
+                    valid.join(", ")
+                ))
+            })
+    }
+}
+
+/// Parameters of a reference render.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReferenceOptions {
+    /// Segment length along the ray, in box units.
+    pub step: f64,
+    /// Colour behind the volume.
+    pub background: [f64; 3],
+}
+
+impl Default for ReferenceOptions {
+    /// SPEC §8's default sampling distance (1/256) on black.
+    fn default() -> Self {
+        Self {
+            step: 1.0 / 256.0,
+            background: [0.0; 3],
+        }
+    }
+}
+
+impl ReferenceOptions {
+    /// Checks that `step` is positive and finite and `background` finite.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.step > 0.0 && self.step.is_finite()) {
+            return Err(Error::invalid(format!(
+                "reference step {} must be positive and finite",
+                self.step
+            )));
+        }
+        if !self.background.iter().all(|c| c.is_finite()) {
+            return Err(Error::invalid(format!(
+                "background {:?} must be finite",
+                self.background
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Renders the whole image, one rayon task per row. Returns RGBA with alpha `1 - T`.
+pub fn render_reference(
+    volume: &Volume,
+    tf: &TransferFunction,
+    camera: &Camera,
+    compositing: Compositing,
+    options: &ReferenceOptions,
+) -> Result<FloatImage> {
+    options.validate()?;
+    camera.validate()?;
+    if camera.width > MAX_IMAGE_SIDE || camera.height > MAX_IMAGE_SIDE {
+        return Err(Error::invalid(format!(
+            "image size {}x{} exceeds {MAX_IMAGE_SIDE} on a side",
+            camera.width, camera.height
+        )));
+    }
+    let diagonal = 2.0 * volume.half_extent().length();
+    if diagonal / options.step > MAX_SEGMENTS_PER_RAY {
+        return Err(Error::invalid(format!(
+            "reference step {} is too small: a ray could need more than {MAX_SEGMENTS_PER_RAY} segments",
+            options.step
+        )));
+    }
+    let mut image = FloatImage::filled(camera.width, camera.height, [0.0; 4]);
+    image
+        .pixels
+        .par_chunks_mut(camera.width as usize)
+        .enumerate()
+        .for_each(|(py, row)| {
+            for (px, pixel) in row.iter_mut().enumerate() {
+                // Both fit in u32: the row count and length come from the camera's u32 size.
+                let ray = camera.ray(px as u32, py as u32);
+                *pixel = trace_ray(volume, tf, &ray, compositing, options).map(|v| v as f32);
+            }
+        });
+    Ok(image)
+}
+
+/// One pixel: RGBA of `ray` through the volume's box, alpha `1 - T` (for MIP/MinIP, `a(s)`).
+///
+/// `options` should have passed [`ReferenceOptions::validate`] ([`render_reference`] sees to
+/// it); with a step that is not positive and finite the result is NaN.
+pub fn trace_ray(
+    volume: &Volume,
+    tf: &TransferFunction,
+    ray: &Ray,
+    compositing: Compositing,
+    options: &ReferenceOptions,
+) -> [f64; 4] {
+    let background = DVec3::from_array(options.background);
+    if !(options.step > 0.0 && options.step.is_finite()) {
+        return [f64::NAN; 4];
+    }
+    let half = volume.half_extent();
+    let Some((t0, t1)) = intersect_box(ray, half) else {
+        return [background.x, background.y, background.z, 0.0];
+    };
+    let march = March {
+        volume,
+        ray,
+        half,
+        t0,
+        t1,
+        step: options.step,
+    };
+    match compositing {
+        Compositing::Under | Compositing::Over => {
+            let (colour, transmittance) = march.emission_absorption(tf);
+            let rgb = colour + transmittance * background;
+            [rgb.x, rgb.y, rgb.z, 1.0 - transmittance]
+        }
+        Compositing::XRay => {
+            let depth = march.optical_depth(tf);
+            let rgb = (-depth).exp() * background;
+            [rgb.x, rgb.y, rgb.z, opacity_of_depth(depth)]
+        }
+        Compositing::Mip | Compositing::MinIp => {
+            let s = march.extreme(compositing == Compositing::Mip);
+            let [r, g, b, a] = tf.evaluate(s);
+            let rgb = a * DVec3::new(r, g, b) + (1.0 - a) * background;
+            [rgb.x, rgb.y, rgb.z, a]
+        }
+    }
+}
+
+/// A ray's span `[t0, t1]` inside the box, cut into segments of length `step`.
+struct March<'a> {
+    volume: &'a Volume,
+    ray: &'a Ray,
+    half: DVec3,
+    t0: f64,
+    t1: f64,
+    step: f64,
+}
+
+impl March<'_> {
+    /// Scalar at distance `t` along the ray.
+    #[inline]
+    fn sample(&self, t: f64) -> f64 {
+        let p = self.ray.origin + t * self.ray.direction;
+        self.volume.sample((p + self.half) / (2.0 * self.half))
+    }
+
+    /// Number of segments; the last one ends exactly at `t1`.
+    fn segments(&self) -> u64 {
+        // A finite, positive step over a span below the box diagonal: the cast cannot saturate
+        // in any way that matters (render_reference bounds the count).
+        ((self.t1 - self.t0) / self.step).ceil().max(1.0) as u64
+    }
+
+    /// Segment `i` as `(start, end)`, clipped to `t1`. Positions are computed from `t0` by
+    /// multiplication so that rounding does not accumulate over thousands of steps.
+    #[inline]
+    fn segment(&self, i: u64, count: u64) -> (f64, f64) {
+        let start = self.t0 + i as f64 * self.step;
+        let end = if i + 1 == count {
+            self.t1
+        } else {
+            (self.t0 + (i + 1) as f64 * self.step).min(self.t1)
+        };
+        (start.min(self.t1), end)
+    }
+
+    /// `(C, T)` of the emission-absorption integral, front to back.
+    fn emission_absorption(&self, tf: &TransferFunction) -> (DVec3, f64) {
+        let unit = tf.opacity_unit();
+        let mut colour = DVec3::ZERO;
+        let mut transmittance = 1.0f64;
+        let count = self.segments();
+        for i in 0..count {
+            let (start, end) = self.segment(i, count);
+            let length = end - start;
+            if length <= 0.0 {
+                continue;
+            }
+            let [r, g, b, a] = tf.evaluate(self.sample(0.5 * (start + end)));
+            if a <= 0.0 {
+                continue;
+            }
+            // a = 1 gives depth = inf: opacity 1 and exp(-inf) = 0, no NaN.
+            let depth = optical_depth_per_unit(a) / unit * length;
+            let opacity = opacity_of_depth(depth);
+            colour += transmittance * opacity * DVec3::new(r, g, b);
+            transmittance *= (-depth).exp();
+            if transmittance == 0.0 {
+                break;
+            }
+        }
+        (colour, transmittance)
+    }
+
+    /// `integral kappa` over the span.
+    fn optical_depth(&self, tf: &TransferFunction) -> f64 {
+        let count = self.segments();
+        let mut depth = 0.0f64;
+        for i in 0..count {
+            let (start, end) = self.segment(i, count);
+            let length = end - start;
+            if length <= 0.0 {
+                continue;
+            }
+            depth += tf.extinction(self.sample(0.5 * (start + end))) * length;
+            if depth == f64::INFINITY {
+                break;
+            }
+        }
+        depth
+    }
+
+    /// The largest (`max`) or smallest scalar along the span, sampled at every segment's ends
+    /// and midpoint so that extremes at the box faces count.
+    fn extreme(&self, max: bool) -> f64 {
+        let pick = |a: f64, b: f64| if max { a.max(b) } else { a.min(b) };
+        let count = self.segments();
+        let mut best = self.sample(self.t0);
+        for i in 0..count {
+            let (start, end) = self.segment(i, count);
+            best = pick(best, self.sample(0.5 * (start + end)));
+            best = pick(best, self.sample(end));
+        }
+        best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Projection;
+    use crate::volume::synthetic::{generate, Synthetic};
+
+    const BG: [f64; 3] = [0.2, 0.4, 0.9];
+
+    fn constant_tf(rgba: [f64; 4], unit: f64) -> Result<TransferFunction> {
+        let [r, g, b, a] = rgba;
+        TransferFunction::from_rows(&[[0.0, r, g, b, a], [1.0, r, g, b, a]], unit)
+    }
+
+    fn ortho_camera(eye: DVec3, target: DVec3, size: u32) -> Camera {
+        Camera {
+            eye,
+            target,
+            up: DVec3::Y,
+            projection: Projection::Orthographic { height: 1.2 },
+            width: size,
+            height: size,
+        }
+    }
+
+    fn options(step: f64) -> ReferenceOptions {
+        ReferenceOptions {
+            step,
+            background: BG,
+        }
+    }
+
+    /// `c (1 - e^{-kappa L}) + e^{-kappa L} bg` and alpha `1 - e^{-kappa L}`.
+    fn closed_form(rgba: [f64; 4], unit: f64, length: f64) -> [f64; 4] {
+        let kappa = -(1.0 - rgba[3]).ln() / unit;
+        let t = (-kappa * length).exp();
+        [
+            rgba[0] * (1.0 - t) + t * BG[0],
+            rgba[1] * (1.0 - t) + t * BG[1],
+            rgba[2] * (1.0 - t) + t * BG[2],
+            1.0 - t,
+        ]
+    }
+
+    fn assert_close(actual: [f64; 4], expected: [f64; 4], tolerance: f64) {
+        for c in 0..4 {
+            assert!(
+                (actual[c] - expected[c]).abs() < tolerance,
+                "channel {c}: {actual:?} vs {expected:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn compositing_names_round_trip() {
+        for mode in Compositing::ALL {
+            assert_eq!(mode.name().parse::<Compositing>().ok(), Some(mode));
+        }
+        assert!(matches!(
+            "add".parse::<Compositing>(),
+            Err(Error::Invalid(m)) if m.contains("xray")
+        ));
+    }
+
+    #[test]
+    fn uniform_axis_aligned_matches_closed_form() -> Result<()> {
+        let volume = generate(Synthetic::Uniform, [8, 8, 8])?;
+        let rgba = [0.9, 0.5, 0.1, 0.02];
+        let unit = 1.0 / 256.0;
+        let tf = constant_tf(rgba, unit)?;
+        let ray = Ray {
+            origin: DVec3::new(0.1, -0.2, 3.0),
+            direction: DVec3::NEG_Z,
+        };
+        // A step that does not divide the length: the clipped last segment must be exact.
+        for compositing in [Compositing::Under, Compositing::Over] {
+            let pixel = trace_ray(&volume, &tf, &ray, compositing, &options(0.013));
+            assert_close(pixel, closed_form(rgba, unit, 1.0), 1e-9);
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn uniform_oblique_matches_closed_form() -> Result<()> {
+        // Non-cubic box: h = (0.5, 0.25, 0.375).
+        let volume = generate(Synthetic::Uniform, [8, 4, 6])?;
+        let rgba = [0.3, 0.7, 0.6, 0.05];
+        let unit = 0.01;
+        let tf = constant_tf(rgba, unit)?;
+        let origin = DVec3::new(-2.0, -1.1, -1.7);
+        let ray = Ray {
+            origin,
+            direction: (DVec3::new(0.05, 0.02, 0.03) - origin).normalize(),
+        };
+        let half = volume.half_extent();
+        let (t0, t1) = intersect_box(&ray, half).ok_or_else(|| Error::invalid("miss"))?;
+        let pixel = trace_ray(&volume, &tf, &ray, Compositing::Under, &options(0.0071));
+        assert_close(pixel, closed_form(rgba, unit, t1 - t0), 1e-9);
+        // The whole image agrees too (f32 storage): a pixel through the middle.
+        let camera = ortho_camera(origin, DVec3::new(0.05, 0.02, 0.03), 9);
+        let image = render_reference(&volume, &tf, &camera, Compositing::Under, &options(0.0071))?;
+        let centre = image.get(4, 4);
+        let expected = closed_form(rgba, unit, t1 - t0);
+        for c in 0..4 {
+            assert!((f64::from(centre[c]) - expected[c]).abs() < 1e-6);
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn opaque_tf_gives_colour_without_nan() -> Result<()> {
+        let volume = generate(Synthetic::Uniform, [4, 4, 4])?;
+        let tf = constant_tf([0.25, 0.5, 0.75, 1.0], 1.0 / 256.0)?;
+        let ray = Ray {
+            origin: DVec3::new(0.0, 0.0, 2.0),
+            direction: DVec3::NEG_Z,
+        };
+        for compositing in [Compositing::Under, Compositing::XRay] {
+            let pixel = trace_ray(&volume, &tf, &ray, compositing, &options(0.01));
+            assert!(pixel.iter().all(|v| v.is_finite()), "{pixel:?}");
+            assert_eq!(pixel[3], 1.0);
+        }
+        let pixel = trace_ray(&volume, &tf, &ray, Compositing::Under, &options(0.01));
+        assert_close(pixel, [0.25, 0.5, 0.75, 1.0], 1e-12);
+        Ok(())
+    }
+
+    #[test]
+    fn xray_matches_closed_form() -> Result<()> {
+        let volume = generate(Synthetic::Uniform, [8, 8, 8])?;
+        let rgba = [1.0, 0.0, 0.0, 0.01];
+        let unit = 1.0 / 256.0;
+        let tf = constant_tf(rgba, unit)?;
+        let ray = Ray {
+            origin: DVec3::new(3.0, 0.2, 0.1),
+            direction: DVec3::NEG_X,
+        };
+        let pixel = trace_ray(&volume, &tf, &ray, Compositing::XRay, &options(0.017));
+        let t = (-(-(1.0 - rgba[3]).ln() / unit)).exp();
+        assert_close(pixel, [BG[0] * t, BG[1] * t, BG[2] * t, 1.0 - t], 1e-9);
+        Ok(())
+    }
+
+    #[test]
+    fn mip_of_sphere_at_centre_pixel() -> Result<()> {
+        // Odd size: the centre voxel holds the peak 1 exactly at the origin.
+        let volume = generate(Synthetic::Sphere, [33, 33, 33])?;
+        let tf = TransferFunction::from_rows(
+            &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.25, 0.8]],
+            1.0 / 256.0,
+        )?;
+        let camera = ortho_camera(DVec3::new(0.0, 0.0, 2.0), DVec3::ZERO, 5);
+        let image = render_reference(&volume, &tf, &camera, Compositing::Mip, &options(1e-3))?;
+        let pixel = image.get(2, 2).map(f64::from);
+        let expected = [
+            0.8 + 0.2 * BG[0],
+            0.8 * 0.5 + 0.2 * BG[1],
+            0.8 * 0.25 + 0.2 * BG[2],
+            0.8,
+        ];
+        assert_close(pixel, expected, 1e-5);
+        // MinIP along the same ray: the smallest value is at the faces, where clamp-to-edge
+        // holds the outermost voxel's s = 1 - (0.5 - 0.5/33)/0.5 = 1/33.
+        let min = render_reference(&volume, &tf, &camera, Compositing::MinIp, &options(1e-3))?;
+        let s = 1.0 / 33.0;
+        let a = 0.8 * s;
+        let expected = [
+            a * s + (1.0 - a) * BG[0],
+            a * s * 0.5 + (1.0 - a) * BG[1],
+            a * s * 0.25 + (1.0 - a) * BG[2],
+            a,
+        ];
+        assert_close(min.get(2, 2).map(f64::from), expected, 1e-6);
+        Ok(())
+    }
+
+    #[test]
+    fn missing_rays_show_background() -> Result<()> {
+        let volume = generate(Synthetic::Uniform, [4, 4, 4])?;
+        let tf = constant_tf([1.0, 1.0, 1.0, 0.5], 1.0 / 256.0)?;
+        let ray = Ray {
+            origin: DVec3::new(2.0, 0.0, 2.0),
+            direction: DVec3::NEG_Z,
+        };
+        for mode in Compositing::ALL {
+            let pixel = trace_ray(&volume, &tf, &ray, mode, &options(0.01));
+            assert_eq!(pixel, [BG[0], BG[1], BG[2], 0.0], "{mode}");
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn camera_inside_box_integrates_from_eye() -> Result<()> {
+        let volume = generate(Synthetic::Uniform, [8, 8, 8])?;
+        let rgba = [0.5, 0.5, 0.5, 0.03];
+        let unit = 1.0 / 256.0;
+        let tf = constant_tf(rgba, unit)?;
+        let camera = Camera {
+            eye: DVec3::new(0.0, 0.0, 0.2),
+            target: DVec3::new(0.0, 0.0, -1.0),
+            up: DVec3::Y,
+            projection: Projection::Perspective { fov_y: 30.0 },
+            width: 4,
+            height: 4,
+        };
+        let ray = camera.ray(1, 2);
+        let (t0, t1) = intersect_box(&ray, volume.half_extent()).ok_or_else(|| Error::invalid("miss"))?;
+        assert_eq!(t0, 0.0);
+        let pixel = trace_ray(&volume, &tf, &ray, Compositing::Under, &options(0.003));
+        assert_close(pixel, closed_form(rgba, unit, t1), 1e-9);
+        Ok(())
+    }
+
+    #[test]
+    fn opacity_correction_makes_step_nearly_irrelevant() -> Result<()> {
+        // Opacity correction: halving the step on a smooth volume barely changes the image.
+        let volume = generate(Synthetic::Sphere, [16, 16, 16])?;
+        let tf = TransferFunction::from_rows(
+            &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 1.0, 1.0, 0.1]],
+            1.0 / 256.0,
+        )?;
+        let ray = Ray {
+            origin: DVec3::new(0.05, 0.03, 2.0),
+            direction: DVec3::NEG_Z,
+        };
+        let coarse = trace_ray(&volume, &tf, &ray, Compositing::Under, &options(1.0 / 128.0));
+        let fine = trace_ray(&volume, &tf, &ray, Compositing::Under, &options(1.0 / 1024.0));
+        assert_close(coarse, fine, 2e-3);
+        Ok(())
+    }
+
+    #[test]
+    fn rejects_invalid_options_and_camera() -> Result<()> {
+        let volume = generate(Synthetic::Uniform, [4, 4, 4])?;
+        let tf = constant_tf([1.0, 1.0, 1.0, 0.5], 1.0 / 256.0)?;
+        let camera = ortho_camera(DVec3::new(0.0, 0.0, 2.0), DVec3::ZERO, 4);
+        for step in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e-12] {
+            let result = render_reference(&volume, &tf, &camera, Compositing::Under, &options(step));
+            assert!(matches!(result, Err(Error::Invalid(_))), "step {step}");
+        }
+        let bad_bg = ReferenceOptions {
+            step: 0.01,
+            background: [0.0, f64::NAN, 0.0],
+        };
+        assert!(render_reference(&volume, &tf, &camera, Compositing::Under, &bad_bg).is_err());
+        let bad_camera = Camera {
+            target: camera.eye,
+            ..camera
+        };
+        assert!(matches!(
+            render_reference(&volume, &tf, &bad_camera, Compositing::Under, &options(0.01)),
+            Err(Error::Invalid(_))
+        ));
+        // trace_ray itself does not loop forever on a bad step.
+        let ray = camera.ray(2, 2);
+        assert!(trace_ray(&volume, &tf, &ray, Compositing::Under, &options(0.0))[0].is_nan());
+        Ok(())
+    }
+}

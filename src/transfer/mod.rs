@@ -1,0 +1,129 @@
+//! The 1D transfer function of SPEC §2: piecewise-linear RGBA over control points, where `a` is
+//! the opacity of a slab `opacity_unit` thick. The GPU lookup table lives in [`texture`].
+
+pub mod texture;
+
+use crate::error::{Error, Result};
+
+/// SPEC §2's default opacity unit, in box units.
+pub const DEFAULT_OPACITY_UNIT: f64 = 1.0 / 256.0;
+
+/// One control point `(x, r, g, b, a)`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ControlPoint {
+    pub x: f64,
+    pub rgba: [f64; 4],
+}
+
+/// A validated transfer function.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TransferFunction {
+    points: Vec<ControlPoint>,
+    opacity_unit: f64,
+}
+
+impl TransferFunction {
+    /// Checks SPEC §2's constraints: at least one point, `x` sorted in `[0,1]`, every value finite
+    /// and in `[0,1]`, `opacity_unit` positive and finite.
+    pub fn new(points: Vec<ControlPoint>, opacity_unit: f64) -> Result<Self> {
+        if points.is_empty() {
+            return Err(Error::invalid("transfer function has no control points"));
+        }
+        for (index, point) in points.iter().enumerate() {
+            let values = std::iter::once(point.x).chain(point.rgba);
+            if values.clone().any(|v| !v.is_finite()) {
+                return Err(Error::invalid(format!(
+                    "transfer point {index} has a non-finite value"
+                )));
+            }
+            if values.clone().any(|v| !(0.0..=1.0).contains(&v)) {
+                return Err(Error::invalid(format!(
+                    "transfer point {index} has a value outside [0, 1]"
+                )));
+            }
+        }
+        if let Some(index) = points.windows(2).position(|w| w[1].x < w[0].x) {
+            return Err(Error::invalid(format!(
+                "transfer points are not sorted by x (point {} < point {index})",
+                index + 1
+            )));
+        }
+        if !opacity_unit.is_finite() || opacity_unit <= 0.0 {
+            return Err(Error::invalid(format!(
+                "opacity_unit {opacity_unit} must be positive and finite"
+            )));
+        }
+        Ok(Self {
+            points,
+            opacity_unit,
+        })
+    }
+
+    /// From `[x, r, g, b, a]` rows, as a scene file writes them.
+    pub fn from_rows(rows: &[[f64; 5]], opacity_unit: f64) -> Result<Self> {
+        let points = rows
+            .iter()
+            .map(|r| ControlPoint {
+                x: r[0],
+                rgba: [r[1], r[2], r[3], r[4]],
+            })
+            .collect();
+        Self::new(points, opacity_unit)
+    }
+
+    pub fn points(&self) -> &[ControlPoint] {
+        &self.points
+    }
+
+    pub fn opacity_unit(&self) -> f64 {
+        self.opacity_unit
+    }
+
+    /// RGBA at scalar `s`: linear between points, clamped to the end points outside them.
+    pub fn evaluate(&self, s: f64) -> [f64; 4] {
+        let points = &self.points;
+        let first = points[0];
+        let last = points[points.len() - 1];
+        if s <= first.x {
+            return first.rgba;
+        }
+        if s >= last.x {
+            return last.rgba;
+        }
+        let upper = points.partition_point(|p| p.x <= s).min(points.len() - 1);
+        let (p0, p1) = (points[upper - 1], points[upper]);
+        let width = p1.x - p0.x;
+        if width <= 0.0 {
+            return p1.rgba;
+        }
+        let w = (s - p0.x) / width;
+        std::array::from_fn(|c| p0.rgba[c] + (p1.rgba[c] - p0.rgba[c]) * w)
+    }
+
+    /// Extinction `kappa(s) = -ln(1 - a(s)) / opacity_unit` (infinite where `a = 1`).
+    pub fn extinction(&self, s: f64) -> f64 {
+        optical_depth_per_unit(self.evaluate(s)[3]) / self.opacity_unit
+    }
+
+    /// Maximum opacity over `[s0, s1]` (for empty-space decisions): the PL maximum is at an
+    /// end or a control point.
+    pub fn max_opacity(&self, s0: f64, s1: f64) -> f64 {
+        let (lo, hi) = (s0.min(s1), s0.max(s1));
+        self.points
+            .iter()
+            .filter(|p| p.x > lo && p.x < hi)
+            .map(|p| p.rgba[3])
+            .chain([self.evaluate(lo)[3], self.evaluate(hi)[3]])
+            .fold(0.0, f64::max)
+    }
+}
+
+/// `-ln(1 - a)`, the optical depth of one opacity unit, computed without cancellation for tiny `a`.
+pub fn optical_depth_per_unit(alpha: f64) -> f64 {
+    -(-alpha).ln_1p()
+}
+
+/// `1 - exp(-tau)`, the opacity of optical depth `tau`, without cancellation for tiny `tau`.
+pub fn opacity_of_depth(tau: f64) -> f64 {
+    -(-tau).exp_m1()
+}

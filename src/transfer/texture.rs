@@ -1,0 +1,143 @@
+//! The transfer function as a 1D lookup texture, rebuilt without touching the volume.
+//!
+//! Entry `i` holds the function at `s = i / (N - 1)`: colour in RGB and, in A, the optical
+//! depth of one opacity unit `-ln(1 - a)` computed in f64. Storing the optical depth rather
+//! than `a` keeps tiny opacities exact through opacity correction on the GPU, where
+//! `1 - (1 - a)^k` in fp32 would cancel; `a = 1` is stored as a huge finite depth so filtering
+//! never mixes an infinity. Shaders look up `u = (s (N - 1) + 0.5) / N` so that entries sit
+//! at texel centres.
+
+use ash::vk;
+
+use super::{optical_depth_per_unit, TransferFunction};
+use crate::error::{Error, Result};
+use crate::vulkan::staging::{upload_rows, RowLayout};
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
+
+/// Default number of table entries.
+pub const DEFAULT_TABLE_SIZE: u32 = 4096;
+
+/// The optical depth stored for `a = 1`: opaque after any distance a renderer steps.
+const OPAQUE_DEPTH_F32: f32 = 1.0e30;
+/// The same for half-float tables (their largest finite value is 65504).
+const OPAQUE_DEPTH_F16: f32 = 6.0e4;
+
+/// The transfer-function lookup texture.
+pub struct TransferTexture {
+    image: Image,
+    sampler: Sampler,
+    size: u32,
+    opacity_unit: f64,
+}
+
+impl TransferTexture {
+    /// A table of `size` entries (at least 2) holding `tf`. RGBA32F where it can be linearly
+    /// filtered, else RGBA16F.
+    pub fn new(ctx: &Context, tf: &TransferFunction, size: u32) -> Result<Self> {
+        if size < 2 || size > ctx.limits().max_image_dimension1_d {
+            return Err(Error::invalid(format!(
+                "transfer table size {size} must lie in [2, {}]",
+                ctx.limits().max_image_dimension1_d
+            )));
+        }
+        let needed = vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR
+            | vk::FormatFeatureFlags::TRANSFER_DST;
+        let format = [
+            vk::Format::R32G32B32A32_SFLOAT,
+            vk::Format::R16G16B16A16_SFLOAT,
+        ]
+        .into_iter()
+        .find(|&f| ctx.format_features(f).contains(needed))
+        .ok_or(Error::FormatUnsupported {
+            format: vk::Format::R16G16B16A16_SFLOAT,
+            feature: "linear filtering of a transfer table",
+        })?;
+        let desc = ImageDesc::new_1d(format, size)
+            .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST);
+        let mut texture = Self {
+            image: Image::new(ctx, desc, "transfer function")?,
+            sampler: Sampler::linear_clamp(ctx, "transfer sampler")?,
+            size,
+            opacity_unit: tf.opacity_unit(),
+        };
+        texture.write(ctx, tf, Access::Nothing)?;
+        Ok(texture)
+    }
+
+    /// Replaces the table's contents with `tf`. The caller makes sure no GPU work that reads
+    /// the table is pending (the library's own renders wait for completion).
+    pub fn update(&mut self, ctx: &Context, tf: &TransferFunction) -> Result<()> {
+        self.opacity_unit = tf.opacity_unit();
+        self.write(ctx, tf, Access::ShaderSampled)
+    }
+
+    fn write(&mut self, ctx: &Context, tf: &TransferFunction, from: Access) -> Result<()> {
+        let table = table_entries(tf, self.size, self.image.format());
+        let is_f32 = self.image.format() == vk::Format::R32G32B32A32_SFLOAT;
+        let texel_bytes = if is_f32 { 16 } else { 8 };
+        let bytes: Vec<u8> = table
+            .iter()
+            .flatten()
+            .flat_map(|&v| {
+                if is_f32 {
+                    v.to_le_bytes().to_vec()
+                } else {
+                    half::f16::from_f32(v).to_le_bytes().to_vec()
+                }
+            })
+            .collect();
+        let layout = RowLayout::of_image(&self.image, texel_bytes);
+        upload_rows(
+            ctx,
+            &self.image,
+            layout,
+            layout.total_bytes(),
+            from,
+            Access::ShaderSampled,
+            |_, staging| {
+                staging.copy_from_slice(&bytes);
+                Ok(())
+            },
+        )
+    }
+
+    pub fn image(&self) -> &Image {
+        &self.image
+    }
+
+    pub fn sampler(&self) -> &Sampler {
+        &self.sampler
+    }
+
+    /// Number of entries.
+    pub fn size(&self) -> u32 {
+        self.size
+    }
+
+    /// The opacity unit the stored optical depths refer to.
+    pub fn opacity_unit(&self) -> f64 {
+        self.opacity_unit
+    }
+}
+
+/// The table's entries `[r, g, b, -ln(1 - a)]` at `s = i / (size - 1)`.
+pub fn table_entries(tf: &TransferFunction, size: u32, format: vk::Format) -> Vec<[f32; 4]> {
+    let opaque = if format == vk::Format::R32G32B32A32_SFLOAT {
+        OPAQUE_DEPTH_F32
+    } else {
+        OPAQUE_DEPTH_F16
+    };
+    (0..size)
+        .map(|i| {
+            let s = f64::from(i) / f64::from(size - 1);
+            let [r, g, b, a] = tf.evaluate(s);
+            let depth = optical_depth_per_unit(a);
+            let depth = if depth.is_finite() {
+                (depth as f32).min(opaque)
+            } else {
+                opaque
+            };
+            [r as f32, g as f32, b as f32, depth]
+        })
+        .collect()
+}

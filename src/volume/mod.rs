@@ -1,0 +1,225 @@
+//! Volume data on the CPU: voxels at their stored precision, spacing, and the window that maps
+//! raw values to the normalised scalar `s` of SPEC §1. The GPU side lives in [`texture`].
+
+pub mod synthetic;
+pub mod texture;
+
+use glam::DVec3;
+
+use crate::error::{Error, Result};
+
+/// Voxels in memory order (x fastest, then y, then z), at the precision they were stored with.
+#[derive(Clone, Debug, PartialEq)]
+pub enum VoxelData {
+    U8(Vec<u8>),
+    U16(Vec<u16>),
+    I16(Vec<i16>),
+    F32(Vec<f32>),
+}
+
+impl VoxelData {
+    /// Number of voxels.
+    pub fn len(&self) -> usize {
+        match self {
+            Self::U8(v) => v.len(),
+            Self::U16(v) => v.len(),
+            Self::I16(v) => v.len(),
+            Self::F32(v) => v.len(),
+        }
+    }
+
+    /// Whether there are no voxels.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Bytes per voxel.
+    pub fn bytes_per_voxel(&self) -> usize {
+        match self {
+            Self::U8(_) => 1,
+            Self::U16(_) | Self::I16(_) => 2,
+            Self::F32(_) => 4,
+        }
+    }
+
+    /// The short type name used in sidecars and messages (`u8`, `u16`, `i16`, `f32`).
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Self::U8(_) => "u8",
+            Self::U16(_) => "u16",
+            Self::I16(_) => "i16",
+            Self::F32(_) => "f32",
+        }
+    }
+
+    /// The raw value of voxel `index` as f64.
+    #[inline]
+    pub fn value(&self, index: usize) -> f64 {
+        match self {
+            Self::U8(v) => f64::from(v[index]),
+            Self::U16(v) => f64::from(v[index]),
+            Self::I16(v) => f64::from(v[index]),
+            Self::F32(v) => f64::from(v[index]),
+        }
+    }
+
+    /// The voxels as little-endian bytes, as the GPU upload consumes them.
+    pub fn as_bytes(&self) -> &[u8] {
+        fn bytes<T>(v: &[T]) -> &[u8] {
+            // SAFETY: u8/u16/i16/f32 have no padding and every bit pattern is a valid u8.
+            unsafe { std::slice::from_raw_parts(v.as_ptr().cast::<u8>(), std::mem::size_of_val(v)) }
+        }
+        match self {
+            Self::U8(v) => v,
+            Self::U16(v) => bytes(v),
+            Self::I16(v) => bytes(v),
+            Self::F32(v) => bytes(v),
+        }
+    }
+}
+
+/// A volume: dims, spacing, voxels and the window `[lo, hi]` that maps raw values to `s`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Volume {
+    dims: [u32; 3],
+    spacing: [f64; 3],
+    data: VoxelData,
+    window: [f64; 2],
+}
+
+impl Volume {
+    /// A volume whose window is the data's min and max (SPEC §1's default).
+    pub fn new(dims: [u32; 3], spacing: [f64; 3], data: VoxelData) -> Result<Self> {
+        let count = dims
+            .iter()
+            .try_fold(1usize, |acc, &d| acc.checked_mul(d as usize))
+            .ok_or_else(|| Error::invalid(format!("volume dims {dims:?} overflow")))?;
+        if dims.contains(&0) {
+            return Err(Error::invalid(format!("volume dims {dims:?} contain a zero")));
+        }
+        if count != data.len() {
+            return Err(Error::invalid(format!(
+                "volume dims {dims:?} need {count} voxels, the data has {}",
+                data.len()
+            )));
+        }
+        if spacing.iter().any(|s| !s.is_finite() || *s <= 0.0) {
+            return Err(Error::invalid(format!(
+                "volume spacing {spacing:?} must be positive and finite"
+            )));
+        }
+        let mut volume = Self {
+            dims,
+            spacing,
+            data,
+            window: [0.0, 1.0],
+        };
+        volume.window = volume.value_range();
+        Ok(volume)
+    }
+
+    /// Replaces the window (the scene's `volume.window`).
+    pub fn with_window(mut self, window: [f64; 2]) -> Result<Self> {
+        if !window.iter().all(|w| w.is_finite()) || window[0] == window[1] {
+            return Err(Error::invalid(format!(
+                "volume window {window:?} must be two different finite numbers"
+            )));
+        }
+        self.window = window;
+        Ok(self)
+    }
+
+    pub fn dims(&self) -> [u32; 3] {
+        self.dims
+    }
+
+    pub fn spacing(&self) -> [f64; 3] {
+        self.spacing
+    }
+
+    pub fn data(&self) -> &VoxelData {
+        &self.data
+    }
+
+    pub fn window(&self) -> [f64; 2] {
+        self.window
+    }
+
+    /// The smallest and largest finite raw value.
+    pub fn value_range(&self) -> [f64; 2] {
+        let (lo, hi) = (0..self.data.len())
+            .map(|i| self.data.value(i))
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        if lo > hi {
+            [0.0, 1.0]
+        } else {
+            [lo, hi]
+        }
+    }
+
+    /// The box half-extent `h = E / (2 max(E))` of SPEC §1: the volume is `[-h, h]`.
+    pub fn half_extent(&self) -> DVec3 {
+        let e = DVec3::new(
+            f64::from(self.dims[0]) * self.spacing[0],
+            f64::from(self.dims[1]) * self.spacing[1],
+            f64::from(self.dims[2]) * self.spacing[2],
+        );
+        e / (2.0 * e.max_element())
+    }
+
+    /// The normalised scalar `s` of voxel `(i, j, k)`: `clamp((v - lo) / (hi - lo), 0, 1)`.
+    #[inline]
+    pub fn scalar(&self, i: u32, j: u32, k: u32) -> f64 {
+        let [nx, ny, _] = self.dims;
+        let index = (k as usize * ny as usize + j as usize) * nx as usize + i as usize;
+        self.normalise(self.data.value(index))
+    }
+
+    /// Maps a raw value through the window; non-finite values map to the window's low end.
+    #[inline]
+    pub fn normalise(&self, raw: f64) -> f64 {
+        let [lo, hi] = self.window;
+        let s = (raw - lo) / (hi - lo);
+        if s.is_nan() {
+            0.0
+        } else {
+            s.clamp(0.0, 1.0)
+        }
+    }
+
+    /// Trilinear reconstruction of `s` at texture coordinate `t` in `[0,1]^3`, clamp-to-edge,
+    /// voxel centres at `(i + 0.5) / n` (SPEC §1). Interpolates raw values, then windows, as
+    /// the GPU does (the window is affine, the clamp is applied after filtering).
+    pub fn sample(&self, t: DVec3) -> f64 {
+        let dims = self.dims;
+        let mut base = [0u32; 3];
+        let mut next = [0u32; 3];
+        let mut frac = [0.0f64; 3];
+        for axis in 0..3 {
+            let n = dims[axis];
+            let x = (t[axis] * f64::from(n) - 0.5).clamp(0.0, f64::from(n - 1));
+            let i = (x.floor() as u32).min(n - 1);
+            base[axis] = i;
+            next[axis] = (i + 1).min(n - 1);
+            frac[axis] = x - f64::from(i);
+        }
+        let [nx, ny, _] = dims;
+        let raw = |i: u32, j: u32, k: u32| {
+            self.data
+                .value((k as usize * ny as usize + j as usize) * nx as usize + i as usize)
+        };
+        let lerp = |a: f64, b: f64, w: f64| a + (b - a) * w;
+        let [i0, j0, k0] = base;
+        let [i1, j1, k1] = next;
+        let [fx, fy, fz] = frac;
+        let c00 = lerp(raw(i0, j0, k0), raw(i1, j0, k0), fx);
+        let c10 = lerp(raw(i0, j1, k0), raw(i1, j1, k0), fx);
+        let c01 = lerp(raw(i0, j0, k1), raw(i1, j0, k1), fx);
+        let c11 = lerp(raw(i0, j1, k1), raw(i1, j1, k1), fx);
+        let value = lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+        self.normalise(value)
+    }
+}

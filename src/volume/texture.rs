@@ -1,0 +1,270 @@
+//! The volume as a `VK_IMAGE_TYPE_3D` image at its stored precision, uploaded through a staging
+//! buffer in slabs, and the linear clamp-to-edge sampler SPEC §1 reconstructs with.
+//!
+//! Formats (docs/CONVENTIONS.md): u8 -> R8_UNORM, u16 -> R16_UNORM, f32 -> R32_SFLOAT, and
+//! i16 -> R16_UNORM biased by 32768. The bias keeps every value exact (R16_SNORM would merge
+//! -32768 and -32767) and is undone by the affine value mapping, which linear filtering
+//! commutes with.
+
+use ash::vk;
+
+use super::{Volume, VoxelData};
+use crate::error::{Error, Result};
+use crate::vulkan::staging::{download_rows, upload_rows, RowLayout, DEFAULT_STAGING_BUDGET};
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
+
+/// How a voxel type is stored on the GPU: `raw = texel * raw_scale + raw_offset`, where
+/// `texel` is what the sampler returns (UNORM in `[0,1]`, float as is).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TexelEncoding {
+    pub format: vk::Format,
+    pub bytes: u64,
+    pub raw_scale: f64,
+    pub raw_offset: f64,
+}
+
+impl TexelEncoding {
+    /// The encoding of a voxel type.
+    pub fn of(data: &VoxelData) -> Self {
+        let (format, bytes, raw_scale, raw_offset) = match data {
+            VoxelData::U8(_) => (vk::Format::R8_UNORM, 1, 255.0, 0.0),
+            VoxelData::U16(_) => (vk::Format::R16_UNORM, 2, 65535.0, 0.0),
+            VoxelData::I16(_) => (vk::Format::R16_UNORM, 2, 65535.0, -32768.0),
+            VoxelData::F32(_) => (vk::Format::R32_SFLOAT, 4, 1.0, 0.0),
+        };
+        Self {
+            format,
+            bytes,
+            raw_scale,
+            raw_offset,
+        }
+    }
+}
+
+/// Options of the upload.
+#[derive(Clone, Copy, Debug)]
+pub struct UploadOptions {
+    /// The most bytes of staging memory the upload uses at once.
+    pub staging_budget: u64,
+}
+
+impl Default for UploadOptions {
+    fn default() -> Self {
+        Self {
+            staging_budget: DEFAULT_STAGING_BUDGET,
+        }
+    }
+}
+
+/// A volume on the GPU.
+pub struct VolumeTexture {
+    image: Image,
+    sampler: Sampler,
+    encoding: TexelEncoding,
+    voxel_type: &'static str,
+    window: [f64; 2],
+    dims: [u32; 3],
+}
+
+impl VolumeTexture {
+    /// Checks that the device can hold `volume`, then uploads it.
+    pub fn upload(ctx: &Context, volume: &Volume, options: UploadOptions) -> Result<Self> {
+        let dims = volume.dims();
+        let encoding = TexelEncoding::of(volume.data());
+        check_device_can_hold(ctx, dims, &encoding)?;
+        let desc = ImageDesc::new_3d(encoding.format, dims).usage(
+            vk::ImageUsageFlags::SAMPLED
+                | vk::ImageUsageFlags::TRANSFER_DST
+                | vk::ImageUsageFlags::TRANSFER_SRC,
+        );
+        let image = Image::new(ctx, desc, "volume")?;
+        let layout = RowLayout::of_image(&image, encoding.bytes);
+        let source = volume.data().as_bytes();
+        let is_biased = matches!(volume.data(), VoxelData::I16(_));
+        upload_rows(
+            ctx,
+            &image,
+            layout,
+            options.staging_budget,
+            Access::Nothing,
+            Access::ShaderSampled,
+            |first_row, staging| {
+                let start = (first_row * layout.row_bytes) as usize;
+                let chunk = source
+                    .get(start..start + staging.len())
+                    .ok_or_else(|| Error::invalid("volume data shorter than its dims"))?;
+                staging.copy_from_slice(chunk);
+                if is_biased {
+                    flip_sign_bits(staging);
+                }
+                Ok(())
+            },
+        )?;
+        Ok(Self {
+            image,
+            sampler: Sampler::linear_clamp(ctx, "volume sampler")?,
+            encoding,
+            voxel_type: volume.data().type_name(),
+            window: volume.window(),
+            dims,
+        })
+    }
+
+    /// Reads the voxels back, in the type they were uploaded from (for tests and checks).
+    pub fn read_back(&self, ctx: &Context, options: UploadOptions) -> Result<VoxelData> {
+        let layout = RowLayout::of_image(&self.image, self.encoding.bytes);
+        let mut bytes = Vec::with_capacity(layout.total_bytes() as usize);
+        download_rows(
+            ctx,
+            &self.image,
+            layout,
+            options.staging_budget,
+            Access::ShaderSampled,
+            Access::ShaderSampled,
+            |_, rows| {
+                bytes.extend_from_slice(rows);
+                Ok(())
+            },
+        )?;
+        let data = match self.voxel_type {
+            "u8" => VoxelData::U8(bytes),
+            "u16" => VoxelData::U16(from_le_words(&bytes, u16::from_le_bytes)),
+            "i16" => {
+                flip_sign_bits(&mut bytes);
+                VoxelData::I16(from_le_words(&bytes, i16::from_le_bytes))
+            }
+            _ => VoxelData::F32(from_le_words(&bytes, f32::from_le_bytes)),
+        };
+        Ok(data)
+    }
+
+    pub fn image(&self) -> &Image {
+        &self.image
+    }
+
+    pub fn sampler(&self) -> &Sampler {
+        &self.sampler
+    }
+
+    pub fn encoding(&self) -> TexelEncoding {
+        self.encoding
+    }
+
+    pub fn dims(&self) -> [u32; 3] {
+        self.dims
+    }
+
+    pub fn window(&self) -> [f64; 2] {
+        self.window
+    }
+
+    /// `(a, b)` with `s = clamp(texel * a + b, 0, 1)`: the storage encoding and the window in
+    /// one affine map, applied after filtering (as the CPU reference does).
+    pub fn scalar_mapping(&self) -> [f32; 2] {
+        let [lo, hi] = self.window;
+        let e = self.encoding;
+        [
+            (e.raw_scale / (hi - lo)) as f32,
+            ((e.raw_offset - lo) / (hi - lo)) as f32,
+        ]
+    }
+
+    /// Bytes of device memory the voxels take.
+    pub fn gpu_bytes(&self) -> u64 {
+        volume_bytes(self.dims, &self.encoding)
+    }
+}
+
+fn volume_bytes(dims: [u32; 3], encoding: &TexelEncoding) -> u64 {
+    dims.iter().map(|&d| u64::from(d)).product::<u64>() * encoding.bytes
+}
+
+/// i16 two's complement <-> u16 biased by 32768: flip the sign bit of each little-endian word.
+fn flip_sign_bits(bytes: &mut [u8]) {
+    for high in bytes.iter_mut().skip(1).step_by(2) {
+        *high ^= 0x80;
+    }
+}
+
+fn from_le_words<T, const N: usize>(bytes: &[u8], convert: fn([u8; N]) -> T) -> Vec<T> {
+    bytes
+        .chunks_exact(N)
+        .map(|c| {
+            let mut word = [0u8; N];
+            word.copy_from_slice(c);
+            convert(word)
+        })
+        .collect()
+}
+
+/// The dimension limit, the format's support (sampled, linear filter, transfer) and the memory
+/// of the device, checked before anything is allocated.
+pub fn check_device_can_hold(
+    ctx: &Context,
+    dims: [u32; 3],
+    encoding: &TexelEncoding,
+) -> Result<()> {
+    let what = || format!("a {}x{}x{} volume", dims[0], dims[1], dims[2]);
+    let max = ctx.limits().max_image_dimension3_d;
+    if dims.iter().any(|&d| d > max) {
+        return Err(Error::DeviceLimit {
+            what: what(),
+            reason: format!("maxImageDimension3D is {max} (bricking is not implemented yet)"),
+        });
+    }
+    let features = ctx.format_features(encoding.format);
+    let needed = [
+        (vk::FormatFeatureFlags::SAMPLED_IMAGE, "sampling"),
+        (
+            vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR,
+            "linear filtering",
+        ),
+        (vk::FormatFeatureFlags::TRANSFER_DST, "transfer"),
+    ];
+    if let Some((_, feature)) = needed.iter().find(|(flag, _)| !features.contains(*flag)) {
+        return Err(Error::FormatUnsupported {
+            format: encoding.format,
+            feature,
+        });
+    }
+    let bytes = volume_bytes(dims, encoding);
+    // SAFETY: valid physical device; the query has no other preconditions.
+    let properties = unsafe {
+        ctx.instance().get_physical_device_image_format_properties(
+            ctx.physical_device(),
+            encoding.format,
+            vk::ImageType::TYPE_3D,
+            vk::ImageTiling::OPTIMAL,
+            vk::ImageUsageFlags::SAMPLED
+                | vk::ImageUsageFlags::TRANSFER_DST
+                | vk::ImageUsageFlags::TRANSFER_SRC,
+            vk::ImageCreateFlags::empty(),
+        )
+    }
+    .map_err(|result| Error::DeviceLimit {
+        what: what(),
+        reason: format!("the format's image properties are unavailable ({result})"),
+    })?;
+    if bytes > properties.max_resource_size {
+        return Err(Error::DeviceLimit {
+            what: what(),
+            reason: format!(
+                "it needs {} MiB, the largest 3D image is {} MiB",
+                bytes >> 20,
+                properties.max_resource_size >> 20
+            ),
+        });
+    }
+    let memory = ctx.device_local_bytes();
+    if bytes > memory {
+        return Err(Error::DeviceLimit {
+            what: what(),
+            reason: format!(
+                "it needs {} MiB, the device has {} MiB",
+                bytes >> 20,
+                memory >> 20
+            ),
+        });
+    }
+    Ok(())
+}

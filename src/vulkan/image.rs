@@ -1,0 +1,178 @@
+//! Images as value-type descriptors (`ImageDesc::new_3d(format, extent).usage(..)`) and owned
+//! images with one full view, freed on drop.
+
+use ash::vk;
+use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
+use gpu_allocator::MemoryLocation;
+
+use super::Context;
+use crate::error::{Error, Result, VkContext};
+
+/// The shape, format and use of an image.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ImageDesc {
+    pub image_type: vk::ImageType,
+    pub format: vk::Format,
+    pub extent: vk::Extent3D,
+    pub usage: vk::ImageUsageFlags,
+}
+
+impl ImageDesc {
+    pub fn new_1d(format: vk::Format, width: u32) -> Self {
+        Self::new(vk::ImageType::TYPE_1D, format, [width, 1, 1])
+    }
+
+    pub fn new_2d(format: vk::Format, [width, height]: [u32; 2]) -> Self {
+        Self::new(vk::ImageType::TYPE_2D, format, [width, height, 1])
+    }
+
+    pub fn new_3d(format: vk::Format, extent: [u32; 3]) -> Self {
+        Self::new(vk::ImageType::TYPE_3D, format, extent)
+    }
+
+    fn new(image_type: vk::ImageType, format: vk::Format, [w, h, d]: [u32; 3]) -> Self {
+        Self {
+            image_type,
+            format,
+            extent: vk::Extent3D {
+                width: w,
+                height: h,
+                depth: d,
+            },
+            usage: vk::ImageUsageFlags::empty(),
+        }
+    }
+
+    pub fn usage(mut self, usage: vk::ImageUsageFlags) -> Self {
+        self.usage = usage;
+        self
+    }
+
+    fn view_type(&self) -> vk::ImageViewType {
+        match self.image_type {
+            vk::ImageType::TYPE_1D => vk::ImageViewType::TYPE_1D,
+            vk::ImageType::TYPE_3D => vk::ImageViewType::TYPE_3D,
+            _ => vk::ImageViewType::TYPE_2D,
+        }
+    }
+}
+
+/// The one colour subresource every image of the library has (one mip, one layer).
+pub const COLOR_RANGE: vk::ImageSubresourceRange = vk::ImageSubresourceRange {
+    aspect_mask: vk::ImageAspectFlags::COLOR,
+    base_mip_level: 0,
+    level_count: 1,
+    base_array_layer: 0,
+    layer_count: 1,
+};
+
+/// The colour layers of mip 0, for copies.
+pub const COLOR_LAYERS: vk::ImageSubresourceLayers = vk::ImageSubresourceLayers {
+    aspect_mask: vk::ImageAspectFlags::COLOR,
+    mip_level: 0,
+    base_array_layer: 0,
+    layer_count: 1,
+};
+
+/// An image, its memory and a view of all of it.
+pub struct Image {
+    ctx: Context,
+    raw: vk::Image,
+    view: vk::ImageView,
+    allocation: Option<Allocation>,
+    desc: ImageDesc,
+}
+
+impl Image {
+    pub fn new(ctx: &Context, desc: ImageDesc, name: &str) -> Result<Self> {
+        let device = ctx.device();
+        let info = vk::ImageCreateInfo::default()
+            .image_type(desc.image_type)
+            .format(desc.format)
+            .extent(desc.extent)
+            .mip_levels(1)
+            .array_layers(1)
+            .samples(vk::SampleCountFlags::TYPE_1)
+            .tiling(vk::ImageTiling::OPTIMAL)
+            .usage(desc.usage)
+            .sharing_mode(vk::SharingMode::EXCLUSIVE)
+            .initial_layout(vk::ImageLayout::UNDEFINED);
+        // SAFETY: valid device and create info.
+        let raw = unsafe { device.create_image(&info, None) }.vk("vkCreateImage")?;
+        let mut image = Self {
+            ctx: ctx.clone(),
+            raw,
+            view: vk::ImageView::null(),
+            allocation: None,
+            desc,
+        };
+        // SAFETY: `raw` was just created on this device.
+        let requirements = unsafe { device.get_image_memory_requirements(raw) };
+        let allocation = ctx
+            .lock_allocator()?
+            .allocate(&AllocationCreateDesc {
+                name,
+                requirements,
+                location: MemoryLocation::GpuOnly,
+                linear: false,
+                allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+            })
+            .map_err(|source| Error::Allocation {
+                what: "image",
+                source,
+            })?;
+        // SAFETY: memory and offset come from an allocation that fits the requirements.
+        unsafe { device.bind_image_memory(raw, allocation.memory(), allocation.offset()) }
+            .vk("vkBindImageMemory")?;
+        image.allocation = Some(allocation);
+        let view_info = vk::ImageViewCreateInfo::default()
+            .image(raw)
+            .view_type(desc.view_type())
+            .format(desc.format)
+            .subresource_range(COLOR_RANGE);
+        // SAFETY: the image is bound to memory and the view matches its type and format.
+        image.view = unsafe { device.create_image_view(&view_info, None) }
+            .vk("vkCreateImageView")?;
+        ctx.set_name(raw, name);
+        ctx.set_name(image.view, name);
+        Ok(image)
+    }
+
+    pub fn raw(&self) -> vk::Image {
+        self.raw
+    }
+
+    pub fn view(&self) -> vk::ImageView {
+        self.view
+    }
+
+    pub fn desc(&self) -> &ImageDesc {
+        &self.desc
+    }
+
+    pub fn extent(&self) -> vk::Extent3D {
+        self.desc.extent
+    }
+
+    pub fn format(&self) -> vk::Format {
+        self.desc.format
+    }
+}
+
+impl Drop for Image {
+    fn drop(&mut self) {
+        let device = self.ctx.device();
+        // SAFETY: the owner guarantees the GPU no longer uses the image (submissions wait).
+        unsafe {
+            if self.view != vk::ImageView::null() {
+                device.destroy_image_view(self.view, None);
+            }
+            device.destroy_image(self.raw, None);
+        }
+        if let (Some(allocation), Ok(mut allocator)) =
+            (self.allocation.take(), self.ctx.lock_allocator())
+        {
+            let _ = allocator.free(allocation);
+        }
+    }
+}

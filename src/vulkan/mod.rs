@@ -1,0 +1,30 @@
+//! Vulkan plumbing, one concept per file.
+//!
+//! Design notes:
+//! - [`Context`] is a cheap clone of an `Arc`: every resource keeps one, so the device outlives
+//!   what was made on it, and RAII destroys resources in any order. A context is created by the
+//!   library ([`Context::new`]) or wraps a host's handles ([`Context::from_host`]); borrowed
+//!   handles are never destroyed.
+//! - Memory comes from gpu-allocator behind `Arc<Mutex<_>>`, the host's one when it lends it.
+//! - Barriers are synchronization2 and expressed as typed [`Access`] states mapped to
+//!   (stage, access, layout) in one table ([`barrier`]).
+//! - Shaders are SPIR-V embedded at build time ([`shaders`]).
+
+pub mod barrier;
+pub mod buffer;
+pub mod commands;
+pub mod context;
+pub mod debug;
+pub mod descriptor;
+pub mod image;
+pub mod pipeline;
+pub mod query;
+pub mod sampler;
+pub mod shaders;
+pub mod staging;
+
+pub use barrier::Access;
+pub use buffer::{Buffer, BufferDesc};
+pub use context::{Context, ContextDesc, HostHandles, Validation};
+pub use image::{Image, ImageDesc};
+pub use sampler::Sampler;

@@ -1,0 +1,226 @@
+//! Compute and graphics pipelines with their layouts, destroyed on drop. Graphics pipelines use
+//! dynamic rendering (no render passes) and dynamic viewport and scissor.
+
+use ash::vk;
+
+use super::shaders::ShaderModule;
+use super::Context;
+use crate::error::{Result, VkContext};
+
+/// A pipeline and its layout.
+pub struct Pipeline {
+    ctx: Context,
+    raw: vk::Pipeline,
+    layout: vk::PipelineLayout,
+    bind_point: vk::PipelineBindPoint,
+}
+
+/// What a graphics pipeline draws with.
+#[derive(Clone, Copy, Debug)]
+pub struct GraphicsDesc<'a> {
+    pub vertex_shader: &'a str,
+    pub fragment_shader: &'a str,
+    pub set_layouts: &'a [vk::DescriptorSetLayout],
+    pub push_constant_bytes: u32,
+    pub topology: vk::PrimitiveTopology,
+    pub color_format: vk::Format,
+    pub blend: vk::PipelineColorBlendAttachmentState,
+}
+
+const MAIN: &std::ffi::CStr = c"main";
+
+impl Pipeline {
+    pub fn compute(
+        ctx: &Context,
+        shader: &str,
+        set_layouts: &[vk::DescriptorSetLayout],
+        push_constant_bytes: u32,
+    ) -> Result<Self> {
+        let layout = create_layout(ctx, set_layouts, push_constant_bytes, vk::ShaderStageFlags::COMPUTE)?;
+        let mut pipeline = Self {
+            ctx: ctx.clone(),
+            raw: vk::Pipeline::null(),
+            layout,
+            bind_point: vk::PipelineBindPoint::COMPUTE,
+        };
+        let module = ShaderModule::new(ctx, shader)?;
+        let stage = vk::PipelineShaderStageCreateInfo::default()
+            .stage(vk::ShaderStageFlags::COMPUTE)
+            .module(module.raw)
+            .name(MAIN);
+        let info = [vk::ComputePipelineCreateInfo::default()
+            .stage(stage)
+            .layout(layout)];
+        // SAFETY: valid device, module and layout.
+        pipeline.raw = unsafe {
+            ctx.device()
+                .create_compute_pipelines(vk::PipelineCache::null(), &info, None)
+        }
+        .map_err(|(_, result)| result)
+        .vk("vkCreateComputePipelines")?[0];
+        ctx.set_name(pipeline.raw, shader);
+        Ok(pipeline)
+    }
+
+    pub fn graphics(ctx: &Context, desc: &GraphicsDesc<'_>) -> Result<Self> {
+        let layout = create_layout(
+            ctx,
+            desc.set_layouts,
+            desc.push_constant_bytes,
+            vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+        )?;
+        let mut pipeline = Self {
+            ctx: ctx.clone(),
+            raw: vk::Pipeline::null(),
+            layout,
+            bind_point: vk::PipelineBindPoint::GRAPHICS,
+        };
+        let vertex = ShaderModule::new(ctx, desc.vertex_shader)?;
+        let fragment = ShaderModule::new(ctx, desc.fragment_shader)?;
+        let stages = [
+            vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::VERTEX)
+                .module(vertex.raw)
+                .name(MAIN),
+            vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::FRAGMENT)
+                .module(fragment.raw)
+                .name(MAIN),
+        ];
+        let vertex_input = vk::PipelineVertexInputStateCreateInfo::default();
+        let input_assembly =
+            vk::PipelineInputAssemblyStateCreateInfo::default().topology(desc.topology);
+        let viewport = vk::PipelineViewportStateCreateInfo::default()
+            .viewport_count(1)
+            .scissor_count(1);
+        let rasterization = vk::PipelineRasterizationStateCreateInfo::default()
+            .polygon_mode(vk::PolygonMode::FILL)
+            .cull_mode(vk::CullModeFlags::NONE)
+            .front_face(vk::FrontFace::COUNTER_CLOCKWISE)
+            .line_width(1.0);
+        let multisample = vk::PipelineMultisampleStateCreateInfo::default()
+            .rasterization_samples(vk::SampleCountFlags::TYPE_1);
+        let attachments = [desc.blend];
+        let blend = vk::PipelineColorBlendStateCreateInfo::default().attachments(&attachments);
+        let dynamic_states = [vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
+        let dynamic = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
+        let formats = [desc.color_format];
+        let mut rendering =
+            vk::PipelineRenderingCreateInfo::default().color_attachment_formats(&formats);
+        let info = [vk::GraphicsPipelineCreateInfo::default()
+            .stages(&stages)
+            .vertex_input_state(&vertex_input)
+            .input_assembly_state(&input_assembly)
+            .viewport_state(&viewport)
+            .rasterization_state(&rasterization)
+            .multisample_state(&multisample)
+            .color_blend_state(&blend)
+            .dynamic_state(&dynamic)
+            .layout(layout)
+            .push_next(&mut rendering)];
+        // SAFETY: valid device, modules and layout; everything lives until the call returns.
+        pipeline.raw = unsafe {
+            ctx.device()
+                .create_graphics_pipelines(vk::PipelineCache::null(), &info, None)
+        }
+        .map_err(|(_, result)| result)
+        .vk("vkCreateGraphicsPipelines")?[0];
+        ctx.set_name(pipeline.raw, desc.fragment_shader);
+        Ok(pipeline)
+    }
+
+    pub fn raw(&self) -> vk::Pipeline {
+        self.raw
+    }
+
+    pub fn layout(&self) -> vk::PipelineLayout {
+        self.layout
+    }
+
+    /// Binds the pipeline and `sets` (from set 0).
+    ///
+    /// # Safety
+    /// `cmd` must be recording on this pipeline's device, and the sets must match the layout.
+    pub unsafe fn bind(&self, cmd: vk::CommandBuffer, sets: &[vk::DescriptorSet]) {
+        let device = self.ctx.device();
+        // SAFETY: upheld by the caller.
+        unsafe {
+            device.cmd_bind_pipeline(cmd, self.bind_point, self.raw);
+            if !sets.is_empty() {
+                device.cmd_bind_descriptor_sets(cmd, self.bind_point, self.layout, 0, sets, &[]);
+            }
+        }
+    }
+
+    /// Pushes `bytes` as push constants at offset 0, for every stage of the layout.
+    ///
+    /// # Safety
+    /// `cmd` must be recording with this pipeline bound, and `bytes` fit the declared range.
+    pub unsafe fn push_constants(&self, cmd: vk::CommandBuffer, bytes: &[u8]) {
+        let stages = match self.bind_point {
+            vk::PipelineBindPoint::COMPUTE => vk::ShaderStageFlags::COMPUTE,
+            _ => vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+        };
+        // SAFETY: upheld by the caller.
+        unsafe {
+            self.ctx
+                .device()
+                .cmd_push_constants(cmd, self.layout, stages, 0, bytes)
+        };
+    }
+}
+
+fn create_layout(
+    ctx: &Context,
+    set_layouts: &[vk::DescriptorSetLayout],
+    push_constant_bytes: u32,
+    stages: vk::ShaderStageFlags,
+) -> Result<vk::PipelineLayout> {
+    let ranges = [vk::PushConstantRange::default()
+        .stage_flags(stages)
+        .offset(0)
+        .size(push_constant_bytes)];
+    let ranges: &[vk::PushConstantRange] = if push_constant_bytes == 0 { &[] } else { &ranges };
+    let info = vk::PipelineLayoutCreateInfo::default()
+        .set_layouts(set_layouts)
+        .push_constant_ranges(ranges);
+    // SAFETY: valid device and create info.
+    unsafe { ctx.device().create_pipeline_layout(&info, None) }.vk("vkCreatePipelineLayout")
+}
+
+impl Drop for Pipeline {
+    fn drop(&mut self) {
+        let device = self.ctx.device();
+        // SAFETY: the owner guarantees no pending GPU work uses the pipeline.
+        unsafe {
+            if self.raw != vk::Pipeline::null() {
+                device.destroy_pipeline(self.raw, None);
+            }
+            device.destroy_pipeline_layout(self.layout, None);
+        }
+    }
+}
+
+/// Viewport and scissor covering `extent`, set dynamically.
+///
+/// # Safety
+/// `cmd` must be recording inside a rendering scope on `device`.
+pub unsafe fn cmd_set_viewport(device: &ash::Device, cmd: vk::CommandBuffer, extent: vk::Extent2D) {
+    let viewport = vk::Viewport {
+        x: 0.0,
+        y: 0.0,
+        width: extent.width as f32,
+        height: extent.height as f32,
+        min_depth: 0.0,
+        max_depth: 1.0,
+    };
+    let scissor = vk::Rect2D {
+        offset: vk::Offset2D::default(),
+        extent,
+    };
+    // SAFETY: upheld by the caller.
+    unsafe {
+        device.cmd_set_viewport(cmd, 0, &[viewport]);
+        device.cmd_set_scissor(cmd, 0, &[scissor]);
+    }
+}

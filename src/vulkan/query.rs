@@ -1,0 +1,86 @@
+//! Timestamp queries: GPU time between points of a command buffer.
+
+use ash::vk;
+
+use super::Context;
+use crate::error::{Error, Result, VkContext};
+
+/// A pool of `count` timestamps.
+pub struct TimestampQueries {
+    ctx: Context,
+    pool: vk::QueryPool,
+    count: u32,
+}
+
+impl TimestampQueries {
+    pub fn new(ctx: &Context, count: u32) -> Result<Self> {
+        if ctx.limits().timestamp_compute_and_graphics == 0 {
+            return Err(Error::invalid("the device has no timestamps on its queue"));
+        }
+        let info = vk::QueryPoolCreateInfo::default()
+            .query_type(vk::QueryType::TIMESTAMP)
+            .query_count(count);
+        // SAFETY: valid device and create info.
+        let pool = unsafe { ctx.device().create_query_pool(&info, None) }
+            .vk("vkCreateQueryPool")?;
+        Ok(Self {
+            ctx: ctx.clone(),
+            pool,
+            count,
+        })
+    }
+
+    /// Resets all queries; record before the first [`Self::cmd_write`].
+    ///
+    /// # Safety
+    /// `cmd` must be recording outside a rendering scope on this device.
+    pub unsafe fn cmd_reset(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: upheld by the caller.
+        unsafe { self.ctx.device().cmd_reset_query_pool(cmd, self.pool, 0, self.count) };
+    }
+
+    /// Writes timestamp `index` once all earlier work has passed `stage`.
+    ///
+    /// # Safety
+    /// `cmd` must be recording on this device and `index < count`.
+    pub unsafe fn cmd_write(
+        &self,
+        cmd: vk::CommandBuffer,
+        index: u32,
+        stage: vk::PipelineStageFlags2,
+    ) {
+        // SAFETY: upheld by the caller.
+        unsafe {
+            self.ctx
+                .device()
+                .cmd_write_timestamp2(cmd, stage, self.pool, index)
+        };
+    }
+
+    /// Milliseconds between consecutive timestamps (waits for the results).
+    pub fn read_intervals_ms(&self) -> Result<Vec<f64>> {
+        let mut ticks = vec![0u64; self.count as usize];
+        // SAFETY: the queries were written by completed work.
+        unsafe {
+            self.ctx.device().get_query_pool_results(
+                self.pool,
+                0,
+                &mut ticks,
+                vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
+            )
+        }
+        .vk("vkGetQueryPoolResults")?;
+        let period_ns = f64::from(self.ctx.limits().timestamp_period);
+        Ok(ticks
+            .windows(2)
+            .map(|w| w[1].wrapping_sub(w[0]) as f64 * period_ns * 1e-6)
+            .collect())
+    }
+}
+
+impl Drop for TimestampQueries {
+    fn drop(&mut self) {
+        // SAFETY: the owner guarantees no pending GPU work uses the pool.
+        unsafe { self.ctx.device().destroy_query_pool(self.pool, None) };
+    }
+}

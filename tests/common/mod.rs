@@ -1,0 +1,144 @@
+//! Test harness: a validated Vulkan context per test, a zero-validation-error check, seeded
+//! data, and image comparison that writes `-actual.png`/`-expected.png`/`-diff.png` on failure.
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+use dvr::output::FloatImage;
+use dvr::vulkan::{Context, ContextDesc};
+
+/// A context with the validation layer required (and synchronization validation).
+pub fn context() -> Context {
+    Context::new(&ContextDesc::for_tests())
+        .unwrap_or_else(|e| panic!("cannot create a validated Vulkan context: {e}"))
+}
+
+/// Runs `body` with a validated context and fails if the layer reported any error.
+pub fn with_context(body: impl FnOnce(&Context)) {
+    let ctx = context();
+    assert!(ctx.validation_enabled(), "tests need the validation layer");
+    body(&ctx);
+    ctx.wait_idle().expect("device idle");
+    assert_eq!(
+        ctx.validation_errors(),
+        0,
+        "the validation layer reported errors (see stderr)"
+    );
+}
+
+/// A small deterministic generator (SplitMix64), so failures reproduce.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[0, 1)`.
+    pub fn unit(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Where tests write their images.
+pub fn output_dir() -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("images");
+    std::fs::create_dir_all(&dir).expect("create test output dir");
+    dir
+}
+
+/// Errors of `actual` against `expected` over RGB(A).
+#[derive(Clone, Copy, Debug)]
+pub struct ImageError {
+    pub max_abs: f64,
+    pub rmse: f64,
+    /// Pixels with a channel off by more than the comparison's per-channel threshold.
+    pub failing_pixels: usize,
+}
+
+/// Bounds of a comparison in the manner of the Vulkan CTS: a per-channel threshold, a bounded
+/// count of pixels over it, and an RMSE bound.
+#[derive(Clone, Copy, Debug)]
+pub struct Bounds {
+    pub threshold: f64,
+    pub max_failing_pixels: usize,
+    pub rmse: f64,
+    /// Compare alpha as well as RGB.
+    pub alpha: bool,
+}
+
+pub fn measure(actual: &FloatImage, expected: &FloatImage, bounds: &Bounds) -> ImageError {
+    assert_eq!((actual.width, actual.height), (expected.width, expected.height));
+    let channels = if bounds.alpha { 4 } else { 3 };
+    let mut sum = 0.0;
+    let mut max_abs = 0.0f64;
+    let mut failing = 0;
+    for (a, e) in actual.pixels.iter().zip(&expected.pixels) {
+        let mut pixel_fails = false;
+        for c in 0..channels {
+            let d = (f64::from(a[c]) - f64::from(e[c])).abs();
+            let d = if d.is_nan() { f64::INFINITY } else { d };
+            sum += d * d;
+            max_abs = max_abs.max(d);
+            pixel_fails |= d > bounds.threshold;
+        }
+        failing += usize::from(pixel_fails);
+    }
+    ImageError {
+        max_abs,
+        rmse: (sum / (actual.pixels.len() * channels) as f64).sqrt(),
+        failing_pixels: failing,
+    }
+}
+
+/// Compares and, on failure, writes `name-actual.png`, `name-expected.png` and `name-diff.png`
+/// (the absolute difference, scaled by 1 / threshold) before panicking with the numbers.
+pub fn assert_images_close(
+    name: &str,
+    actual: &FloatImage,
+    expected: &FloatImage,
+    bounds: &Bounds,
+) -> ImageError {
+    let error = measure(actual, expected, bounds);
+    println!("{name}: {error:?} (bounds {bounds:?})");
+    let ok = error.failing_pixels <= bounds.max_failing_pixels && error.rmse <= bounds.rmse;
+    if !ok {
+        let dir = output_dir();
+        let diff = FloatImage {
+            width: actual.width,
+            height: actual.height,
+            pixels: actual
+                .pixels
+                .iter()
+                .zip(&expected.pixels)
+                .map(|(a, e)| {
+                    let d = |c: usize| ((a[c] - e[c]).abs() as f64 / bounds.threshold) as f32;
+                    [d(0), d(1), d(2), 1.0]
+                })
+                .collect(),
+        };
+        let opaque = |image: &FloatImage| FloatImage {
+            pixels: image.pixels.iter().map(|p| [p[0], p[1], p[2], 1.0]).collect(),
+            ..image.clone()
+        };
+        for (suffix, image) in [
+            ("actual", opaque(actual)),
+            ("expected", opaque(expected)),
+            ("diff", diff),
+        ] {
+            let path = dir.join(format!("{name}-{suffix}.png"));
+            image.write_png(&path).expect("write failure image");
+            eprintln!("wrote {}", path.display());
+        }
+        panic!("{name}: {error:?} exceeds {bounds:?}");
+    }
+    error
+}
