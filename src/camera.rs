@@ -165,7 +165,9 @@ impl Camera {
             .iter()
             .map(|c| (*c - self.eye).dot(forward))
             .fold(0.0f64, f64::max);
-        let far = far.max(1e-3) * 1.01 + 1e-3;
+        // Nothing depth-tests, so a generous far plane costs nothing; a tight one (1% beyond the
+        // farthest corner) was seen to clip the last slices near that corner on lavapipe.
+        let far = far.max(1e-3) * 2.0 + 1e-3;
         let near = if self.is_orthographic() {
             0.0
         } else {

@@ -512,7 +512,8 @@ mod tests {
             height: 4,
         };
         let ray = camera.ray(1, 2);
-        let (t0, t1) = intersect_box(&ray, volume.half_extent()).ok_or_else(|| Error::invalid("miss"))?;
+        let (t0, t1) =
+            intersect_box(&ray, volume.half_extent()).ok_or_else(|| Error::invalid("miss"))?;
         assert_eq!(t0, 0.0);
         let pixel = trace_ray(&volume, &tf, &ray, Compositing::Under, &options(0.003));
         assert_close(pixel, closed_form(rgba, unit, t1), 1e-9);
@@ -531,8 +532,20 @@ mod tests {
             origin: DVec3::new(0.05, 0.03, 2.0),
             direction: DVec3::NEG_Z,
         };
-        let coarse = trace_ray(&volume, &tf, &ray, Compositing::Under, &options(1.0 / 128.0));
-        let fine = trace_ray(&volume, &tf, &ray, Compositing::Under, &options(1.0 / 1024.0));
+        let coarse = trace_ray(
+            &volume,
+            &tf,
+            &ray,
+            Compositing::Under,
+            &options(1.0 / 128.0),
+        );
+        let fine = trace_ray(
+            &volume,
+            &tf,
+            &ray,
+            Compositing::Under,
+            &options(1.0 / 1024.0),
+        );
         assert_close(coarse, fine, 2e-3);
         Ok(())
     }
@@ -543,7 +556,8 @@ mod tests {
         let tf = constant_tf([1.0, 1.0, 1.0, 0.5], 1.0 / 256.0)?;
         let camera = ortho_camera(DVec3::new(0.0, 0.0, 2.0), DVec3::ZERO, 4);
         for step in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e-12] {
-            let result = render_reference(&volume, &tf, &camera, Compositing::Under, &options(step));
+            let result =
+                render_reference(&volume, &tf, &camera, Compositing::Under, &options(step));
             assert!(matches!(result, Err(Error::Invalid(_))), "step {step}");
         }
         let bad_bg = ReferenceOptions {
@@ -556,7 +570,13 @@ mod tests {
             ..camera
         };
         assert!(matches!(
-            render_reference(&volume, &tf, &bad_camera, Compositing::Under, &options(0.01)),
+            render_reference(
+                &volume,
+                &tf,
+                &bad_camera,
+                Compositing::Under,
+                &options(0.01)
+            ),
             Err(Error::Invalid(_))
         ));
         // trace_ray itself does not loop forever on a bad step.

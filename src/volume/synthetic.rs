@@ -205,8 +205,7 @@ mod tests {
         assert!((voxel(&volume, 4, 4, 4) - centre).abs() < 1e-6);
         // Voxel (4, 4, 8): p = (0, 0, 4/9), so z = 8/9, r = 0.
         let z = 8.0 / 9.0;
-        let expected =
-            (1.0 - (PI * z / 2.0).sin() + 2.0 * ML_ALPHA) / (2.0 * (1.0 + ML_ALPHA));
+        let expected = (1.0 - (PI * z / 2.0).sin() + 2.0 * ML_ALPHA) / (2.0 * (1.0 + ML_ALPHA));
         assert!((voxel(&volume, 4, 4, 8) - expected).abs() < 1e-6);
         // Voxel (8, 4, 4): p = (4/9, 0, 0), so r = 8/9, z = 0.
         let r = 8.0 / 9.0;
