@@ -41,7 +41,8 @@ fn run() -> Result<(), String> {
     collect_files(&root, &mut files)?;
     files.sort();
 
-    let compiler = shaderc::Compiler::new().map_err(|e| format!("shaderc: cannot create a compiler: {e}"))?;
+    let compiler =
+        shaderc::Compiler::new().map_err(|e| format!("shaderc: cannot create a compiler: {e}"))?;
     let mut table = String::from("pub static SPIRV: &[(&str, &[u8])] = &[\n");
     for file in &files {
         println!("cargo:rerun-if-changed={}", file.display());
@@ -64,8 +65,12 @@ fn run() -> Result<(), String> {
             let spv_path = out_dir.join(format!("{}.spv", key.replace(['/', '#'], "_")));
             std::fs::write(&spv_path, spirv)
                 .map_err(|e| format!("{}: cannot write: {e}", spv_path.display()))?;
-            writeln!(table, "    ({key:?}, include_bytes!({:?})),", spv_path.display())
-                .map_err(|e| e.to_string())?;
+            writeln!(
+                table,
+                "    ({key:?}, include_bytes!({:?})),",
+                spv_path.display()
+            )
+            .map_err(|e| e.to_string())?;
         }
     }
     table.push_str("];\n");
@@ -131,8 +136,7 @@ fn compile(
     variant: &Variant,
     release: bool,
 ) -> Result<Vec<u8>, String> {
-    let mut options =
-        shaderc::CompileOptions::new()
+    let mut options = shaderc::CompileOptions::new()
         .map_err(|e| format!("shaderc: cannot create compile options: {e}"))?;
     // Vulkan1_4 silently yields SPIR-V 1.0 with Debian's shaderc 2023.2 (TOOLCHAIN.md).
     options.set_target_env(

@@ -17,7 +17,10 @@ pub fn sample_volume(
     volume: &VolumeTexture,
     coordinates: &[[f32; 3]],
 ) -> Result<Vec<f32>> {
-    let padded: Vec<[f32; 4]> = coordinates.iter().map(|&[x, y, z]| [x, y, z, 0.0]).collect();
+    let padded: Vec<[f32; 4]> = coordinates
+        .iter()
+        .map(|&[x, y, z]| [x, y, z, 0.0])
+        .collect();
     let results = run_probe(
         ctx,
         "probe/sample.comp#volume",
@@ -93,13 +96,22 @@ fn run_probe(
             pipeline.bind(cmd, &[set.raw()]);
             pipeline.push_constants(cmd, &count.to_le_bytes());
             ctx.device().cmd_dispatch(cmd, count.div_ceil(64), 1, 1);
-            cmd_memory_barrier(ctx.device(), cmd, Access::ComputeStorageWrite, Access::HostRead);
+            cmd_memory_barrier(
+                ctx.device(),
+                cmd,
+                Access::ComputeStorageWrite,
+                Access::HostRead,
+            );
         }
         Ok(())
     })?;
     Ok(output
         .mapped()?
         .chunks_exact(16)
-        .map(|c| std::array::from_fn(|i| f32::from_le_bytes([c[4 * i], c[4 * i + 1], c[4 * i + 2], c[4 * i + 3]])))
+        .map(|c| {
+            std::array::from_fn(|i| {
+                f32::from_le_bytes([c[4 * i], c[4 * i + 1], c[4 * i + 2], c[4 * i + 3]])
+            })
+        })
         .collect())
 }

@@ -19,6 +19,7 @@ use crate::error::{Error, Result};
 use crate::reference::Compositing;
 use crate::transfer::{TransferFunction, DEFAULT_OPACITY_UNIT};
 use crate::volume::synthetic::{Synthetic, MAX_VOXELS};
+use crate::volume::Volume;
 
 /// The largest image side a scene or flag may ask for.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
@@ -120,28 +121,9 @@ impl Default for Sampling {
     }
 }
 
-/// The colour format of the offscreen framebuffer compositing happens in.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
-pub enum FramebufferFormat {
-    Rgba8,
-    #[default]
-    Rgba16F,
-    Rgba32F,
-}
-
-impl FramebufferFormat {
-    /// Every format, in the order messages list them.
-    pub const ALL: [FramebufferFormat; 3] = [Self::Rgba8, Self::Rgba16F, Self::Rgba32F];
-
-    /// The name a scene file and the command line use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Rgba8 => "rgba8",
-            Self::Rgba16F => "rgba16f",
-            Self::Rgba32F => "rgba32f",
-        }
-    }
-}
+/// The colour format of the offscreen framebuffer compositing happens in (the render
+/// target's format; default rgba16f).
+pub use crate::target::TargetFormat as FramebufferFormat;
 
 /// `FromStr` and `Display` for the name-keyed enums, with an error listing the valid names.
 macro_rules! named_enum {
@@ -336,6 +318,20 @@ impl Scene {
         Ok(())
     }
 
+    /// Reads or generates the scene's volume, with the scene's window applied.
+    pub fn load_volume(&self) -> Result<Volume> {
+        let volume = match &self.volume {
+            VolumeSource::File(path) => crate::volume::open(path)?,
+            VolumeSource::Synthetic { kind, size } => {
+                crate::volume::synthetic::generate(*kind, *size)?
+            }
+        };
+        match self.window {
+            Some(window) => volume.with_window(window),
+            None => Ok(volume),
+        }
+    }
+
     /// The built-in demo ([`DEMO_SCENE`]): a 64³ Marschner-Lobb volume seen at an oblique angle,
     /// 512x512, slice3d, under, step 1/256. Relative paths resolve against `.`.
     ///
@@ -378,7 +374,7 @@ struct RawTransfer {
     classification: Option<String>,
 }
 
-#[derive(Deserialize)]
+#[derive(Deserialize, Default)]
 struct RawCamera {
     eye: Option<Vec<f64>>,
     target: Option<Vec<f64>>,
@@ -658,16 +654,7 @@ fn build_transfer(raw: Option<RawTransfer>) -> Check<(TransferFunction, Classifi
 }
 
 fn build_camera(raw: Option<RawCamera>, warnings: &mut Vec<String>) -> Check<Camera> {
-    let raw = raw.unwrap_or(RawCamera {
-        eye: None,
-        target: None,
-        up: None,
-        projection: None,
-        fov_y: None,
-        ortho_height: None,
-        width: None,
-        height: None,
-    });
+    let raw = raw.unwrap_or_default();
     let vec3_or = |key: &str, v: Option<Vec<f64>>, default: DVec3| match v {
         Some(v) => vec3(key, &v).map(DVec3::from_array),
         None => Ok(default),

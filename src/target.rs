@@ -9,9 +9,10 @@ use crate::vulkan::staging::{download_rows, RowLayout, DEFAULT_STAGING_BUDGET};
 use crate::vulkan::{Access, Context, Image, ImageDesc};
 
 /// The colour formats a renderer blends into.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum TargetFormat {
     Rgba8,
+    #[default]
     Rgba16F,
     Rgba32F,
 }
@@ -136,7 +137,10 @@ impl RenderTarget {
             from,
             after,
             |_, rows| {
-                pixels.extend(rows.chunks_exact(texel_bytes).map(|t| self.format.decode(t)));
+                pixels.extend(
+                    rows.chunks_exact(texel_bytes)
+                        .map(|t| self.format.decode(t)),
+                );
                 Ok(())
             },
         )?;

@@ -25,13 +25,18 @@ fn trilinear(texels: &[f64], dims: [u32; 3], t: [f64; 3]) -> (f64, f64) {
         i1[a] = (i0[a] + 1).min(dims[a] as usize - 1);
         f[a] = x - i0[a] as f64;
     }
-    let at = |x: usize, y: usize, z: usize| {
-        texels[(z * dims[1] as usize + y) * dims[0] as usize + x]
-    };
+    let at =
+        |x: usize, y: usize, z: usize| texels[(z * dims[1] as usize + y) * dims[0] as usize + x];
     let mut value = 0.0;
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for corner in 0..8 {
-        let pick = |a: usize| if corner & (1 << a) != 0 { (i1[a], f[a]) } else { (i0[a], 1.0 - f[a]) };
+        let pick = |a: usize| {
+            if corner & (1 << a) != 0 {
+                (i1[a], f[a])
+            } else {
+                (i0[a], 1.0 - f[a])
+            }
+        };
         let ((x, wx), (y, wy), (z, wz)) = (pick(0), pick(1), pick(2));
         let v = at(x, y, z);
         value += v * wx * wy * wz;
@@ -52,21 +57,55 @@ fn the_3d_image_reconstructs_trilinearly() {
         let count = (dims[0] * dims[1] * dims[2]) as usize;
         let mut rng = Rng::new(7);
         let cases = [
-            ("u8", VoxelData::U8((0..count).map(|_| rng.next_u64() as u8).collect()), 255.0, 0.0, 0.5 / 255.0),
-            ("u16", VoxelData::U16((0..count).map(|_| rng.next_u64() as u16).collect()), 65535.0, 0.0, 0.5 / 65535.0),
-            ("i16", VoxelData::I16((0..count).map(|_| rng.next_u64() as i16).collect()), 65535.0, -32768.0, 0.5 / 65535.0),
-            ("f32", VoxelData::F32((0..count).map(|_| rng.unit() as f32).collect()), 1.0, 0.0, 1e-6),
+            (
+                "u8",
+                VoxelData::U8((0..count).map(|_| rng.next_u64() as u8).collect()),
+                255.0,
+                0.0,
+                0.5 / 255.0,
+            ),
+            (
+                "u16",
+                VoxelData::U16((0..count).map(|_| rng.next_u64() as u16).collect()),
+                65535.0,
+                0.0,
+                0.5 / 65535.0,
+            ),
+            (
+                "i16",
+                VoxelData::I16((0..count).map(|_| rng.next_u64() as i16).collect()),
+                65535.0,
+                -32768.0,
+                0.5 / 65535.0,
+            ),
+            (
+                "f32",
+                VoxelData::F32((0..count).map(|_| rng.unit() as f32).collect()),
+                1.0,
+                0.0,
+                1e-6,
+            ),
         ];
         for (kind, data, scale, offset, format_error) in cases {
             let volume = Volume::new(dims, [1.0; 3], data.clone()).expect("volume");
-            let texture = VolumeTexture::upload(ctx, &volume, UploadOptions::default()).expect("upload");
+            let texture =
+                VolumeTexture::upload(ctx, &volume, UploadOptions::default()).expect("upload");
             // The texel values the GPU holds, in the sampler's units.
-            let texels: Vec<f64> = (0..count).map(|i| (data.value(i) - offset) / scale).collect();
+            let texels: Vec<f64> = (0..count)
+                .map(|i| (data.value(i) - offset) / scale)
+                .collect();
             let mut points = Vec::new();
             for k in 0..dims[2] {
                 for j in 0..dims[1] {
                     for i in 0..dims[0] {
-                        points.push([i, j, k].map(|v| v as f64).iter().zip(dims).map(|(&v, n)| (v + 0.5) / n as f64).collect::<Vec<_>>());
+                        points.push(
+                            [i, j, k]
+                                .map(|v| v as f64)
+                                .iter()
+                                .zip(dims)
+                                .map(|(&v, n)| (v + 0.5) / n as f64)
+                                .collect::<Vec<_>>(),
+                        );
                     }
                 }
             }
@@ -75,12 +114,19 @@ fn the_3d_image_reconstructs_trilinearly() {
                 // Between centres, and a margin outside [0,1] for clamp-to-edge.
                 points.push((0..3).map(|_| rng.unit() * 1.2 - 0.1).collect());
             }
-            let coords: Vec<[f32; 3]> = points.iter().map(|p| [p[0] as f32, p[1] as f32, p[2] as f32]).collect();
+            let coords: Vec<[f32; 3]> = points
+                .iter()
+                .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+                .collect();
             let gpu = sample_volume(ctx, &texture, &coords).expect("probe");
             let (mut worst_centre, mut worst_between, mut worst_ratio) = (0.0f64, 0.0f64, 0.0f64);
             for (n, (p, &g)) in points.iter().zip(&gpu).enumerate() {
                 // The probe sees the f32 coordinate, so the CPU does too.
-                let t = [coords[n][0] as f64, coords[n][1] as f64, coords[n][2] as f64];
+                let t = [
+                    coords[n][0] as f64,
+                    coords[n][1] as f64,
+                    coords[n][2] as f64,
+                ];
                 let _ = p;
                 let (expected, spread) = trilinear(&texels, dims, t);
                 let error = (f64::from(g) - expected).abs();
@@ -89,7 +135,10 @@ fn the_3d_image_reconstructs_trilinearly() {
                 let bound = weight_error * spread + 2.0 * format_error + 1e-6;
                 if n < centres {
                     worst_centre = worst_centre.max(error);
-                    assert!(error <= format_error + 1e-6, "{kind}: centre {n} off by {error}");
+                    assert!(
+                        error <= format_error + 1e-6,
+                        "{kind}: centre {n} off by {error}"
+                    );
                 } else {
                     worst_between = worst_between.max(error);
                     worst_ratio = worst_ratio.max(error / bound);
@@ -155,14 +204,22 @@ fn the_transfer_table_matches_the_piecewise_linear_function() {
                     worst_alpha = worst_alpha.max((alpha - expected[3]).abs());
                 }
             }
-            println!("{label}: max |rgb error| {worst_rgb:.3e}, max |alpha error| {worst_alpha:.3e}");
+            println!(
+                "{label}: max |rgb error| {worst_rgb:.3e}, max |alpha error| {worst_alpha:.3e}"
+            );
             assert!(worst_rgb <= 1.0e-2, "{label}: rgb error {worst_rgb}");
             assert!(worst_alpha <= 1.0e-2, "{label}: alpha error {worst_alpha}");
             // Opaque stays opaque: a = 1 is stored as an optical depth that saturates.
             let last = gpu.last().expect("samples");
-            assert!(last[3] > 1.0e4, "a = 1 must be stored as a huge optical depth, got {}", last[3]);
+            assert!(
+                last[3] > 1.0e4,
+                "a = 1 must be stored as a huge optical depth, got {}",
+                last[3]
+            );
         }
         let format = table.image().format();
-        assert!(format == vk::Format::R32G32B32A32_SFLOAT || format == vk::Format::R16G16B16A16_SFLOAT);
+        assert!(
+            format == vk::Format::R32G32B32A32_SFLOAT || format == vk::Format::R16G16B16A16_SFLOAT
+        );
     });
 }

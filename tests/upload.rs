@@ -43,7 +43,10 @@ fn round_trip(ctx: &dvr::vulkan::Context, dims: [u32; 3], kind: &str, budget: u6
     };
     let texture = VolumeTexture::upload(ctx, &volume, options).expect("upload");
     let back = texture.read_back(ctx, options).expect("read back");
-    assert!(back == data, "{kind} {dims:?} (budget {budget}) did not round-trip");
+    assert!(
+        back == data,
+        "{kind} {dims:?} (budget {budget}) did not round-trip"
+    );
 }
 
 #[test]
@@ -75,8 +78,12 @@ fn uploads_larger_than_the_staging_budget_go_in_slabs() {
 fn a_volume_the_device_cannot_hold_gives_a_typed_error() {
     with_context(|ctx| {
         let max = ctx.limits().max_image_dimension3_d;
-        let too_long = Volume::new([max + 1, 1, 1], [1.0; 3], VoxelData::U8(vec![0; max as usize + 1]))
-            .expect("valid volume");
+        let too_long = Volume::new(
+            [max + 1, 1, 1],
+            [1.0; 3],
+            VoxelData::U8(vec![0; max as usize + 1]),
+        )
+        .expect("valid volume");
         let result = VolumeTexture::upload(ctx, &too_long, UploadOptions::default());
         assert!(
             matches!(result, Err(Error::DeviceLimit { .. })),
@@ -86,7 +93,8 @@ fn a_volume_the_device_cannot_hold_gives_a_typed_error() {
         // More memory than the device has: checked before any allocation.
         let memory = ctx.device_local_bytes();
         let side = (max).min(4096);
-        let slices = (memory / (u64::from(side) * u64::from(side) * 4) + 1).min(u64::from(max)) as u32;
+        let slices =
+            (memory / (u64::from(side) * u64::from(side) * 4) + 1).min(u64::from(max)) as u32;
         let encoding = TexelEncoding::of(&VoxelData::F32(Vec::new()));
         let bytes = u64::from(side) * u64::from(side) * u64::from(slices) * 4;
         if bytes > memory {

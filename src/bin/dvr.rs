@@ -1,1 +1,206 @@
-fn main(){}
+//! `dvr`: the command line over the library (SPEC §8). Headless rendering of scene files to
+//! PNG/EXR, and a built-in demo.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use clap::{Args, Parser, Subcommand};
+use dvr::render::{check_method, needs_gpu, render_scene, Rendered};
+use dvr::scene::{Overrides, Scene};
+use dvr::volume::texture::TexelEncoding;
+use dvr::vulkan::{Context, ContextDesc};
+use dvr::Result;
+
+#[derive(Parser)]
+#[command(name = "dvr", version, about = "A Vulkan direct volume renderer")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene file headless to PNG (and optionally EXR).
+    Render {
+        /// The scene (TOML, SPEC §8).
+        scene: PathBuf,
+        /// Output PNG (8-bit linear RGBA).
+        #[arg(short, long)]
+        output: PathBuf,
+        #[command(flatten)]
+        flags: RenderFlags,
+    },
+    /// Render the built-in demo scene (Marschner-Lobb) to demo.png.
+    Demo {
+        #[arg(short, long, default_value = "demo.png")]
+        output: PathBuf,
+        #[command(flatten)]
+        flags: RenderFlags,
+    },
+    /// Describe a volume file: dims, spacing, type, value range, histogram, GPU memory.
+    Info {
+        /// A `.raw` file with its `.json` sidecar.
+        file: PathBuf,
+    },
+}
+
+/// Flags that override the scene's keys of the same name.
+#[derive(Args)]
+struct RenderFlags {
+    /// Also write a 32-bit float EXR (linear, unclamped, alpha = 1 - T).
+    #[arg(long)]
+    exr: Option<PathBuf>,
+    /// Rendering method: slice3d | reference.
+    #[arg(long)]
+    method: Option<String>,
+    /// under | over | mip | minip | xray.
+    #[arg(long)]
+    compositing: Option<String>,
+    /// Sampling distance in box units.
+    #[arg(long, allow_negative_numbers = true)]
+    step: Option<f64>,
+    /// Number of slices across the volume (instead of --step).
+    #[arg(long)]
+    slices: Option<u32>,
+    /// rgba8 | rgba16f | rgba32f.
+    #[arg(long)]
+    framebuffer: Option<String>,
+    #[arg(long)]
+    width: Option<u32>,
+    #[arg(long)]
+    height: Option<u32>,
+}
+
+impl RenderFlags {
+    fn overrides(&self) -> Overrides {
+        Overrides {
+            method: self.method.clone(),
+            compositing: self.compositing.clone(),
+            step: self.step,
+            slices: self.slices,
+            framebuffer: self.framebuffer.clone(),
+            width: self.width,
+            height: self.height,
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(error) if !error.use_stderr() => error.exit(), // --help, --version
+        Err(error) => {
+            // One line, as for every other bad input; `--help` has the usage.
+            let text = error.to_string();
+            let first = text.lines().next().unwrap_or("invalid arguments");
+            eprintln!("dvr: {}", first.trim_start_matches("error: "));
+            return ExitCode::from(2);
+        }
+    };
+    match run(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("dvr: {error}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(command: Command) -> Result<()> {
+    match command {
+        Command::Render {
+            scene,
+            output,
+            flags,
+        } => {
+            let mut loaded = Scene::load(&scene)?;
+            // Errors name the scene file unless they already name a file of their own.
+            let name_scene = |e: dvr::Error| match e {
+                dvr::Error::File { .. } | dvr::Error::Output { .. } => e,
+                other => dvr::Error::file(&scene, other),
+            };
+            loaded.apply(&flags.overrides()).map_err(name_scene)?;
+            render_to_files(&loaded, &output, flags.exr.as_deref()).map_err(name_scene)
+        }
+        Command::Demo { output, flags } => {
+            let mut scene = Scene::demo()?;
+            scene.apply(&flags.overrides())?;
+            render_to_files(&scene, &output, flags.exr.as_deref())
+        }
+        Command::Info { file } => info(&file),
+    }
+}
+
+fn render_to_files(scene: &Scene, png: &Path, exr: Option<&Path>) -> Result<()> {
+    for warning in &scene.warnings {
+        eprintln!("dvr: warning: {warning}");
+    }
+    check_method(&scene.render.method)?;
+    let volume = scene.load_volume()?;
+    let ctx = if needs_gpu(&scene.render.method) {
+        Some(Context::new(&ContextDesc::default())?)
+    } else {
+        None
+    };
+    let started = std::time::Instant::now();
+    let rendered = render_scene(ctx.as_ref(), scene, &volume)?;
+    let wall_ms = started.elapsed().as_secs_f64() * 1e3;
+    rendered.image.write_png(png)?;
+    if let Some(exr) = exr {
+        rendered.image.write_exr(exr)?;
+    }
+    report(scene, &rendered, ctx.as_ref(), wall_ms, png);
+    Ok(())
+}
+
+fn report(scene: &Scene, rendered: &Rendered, ctx: Option<&Context>, wall_ms: f64, png: &Path) {
+    let device = ctx.map_or_else(|| "CPU".to_string(), Context::device_name);
+    let mut line = format!(
+        "dvr: {} {}x{} {} {} on {device}",
+        scene.render.method,
+        scene.camera.width,
+        scene.camera.height,
+        scene.render.compositing.name(),
+        scene.render.framebuffer.name(),
+    );
+    if let Some(slices) = rendered.slices {
+        line.push_str(&format!(", {slices} slices"));
+    }
+    if let Some(gpu_ms) = rendered.gpu_ms {
+        line.push_str(&format!(", GPU {gpu_ms:.2} ms"));
+    }
+    line.push_str(&format!(", total {wall_ms:.0} ms -> {}", png.display()));
+    eprintln!("{line}");
+}
+
+fn info(file: &Path) -> Result<()> {
+    let volume = dvr::volume::open(file)?;
+    let [nx, ny, nz] = volume.dims();
+    let [lo, hi] = volume.value_range();
+    let data = volume.data();
+    println!("file     {}", file.display());
+    println!("dims     {nx} x {ny} x {nz}");
+    println!("spacing  {:?}", volume.spacing());
+    println!("type     {}", data.type_name());
+    println!("range    [{lo}, {hi}]");
+    let gpu_bytes = u64::from(nx) * u64::from(ny) * u64::from(nz) * TexelEncoding::of(data).bytes;
+    println!(
+        "gpu      {:.1} MiB ({:?})",
+        gpu_bytes as f64 / (1 << 20) as f64,
+        TexelEncoding::of(data).format
+    );
+    const BINS: usize = 16;
+    let mut bins = [0u64; BINS];
+    for i in 0..data.len() {
+        let s = volume.normalise(data.value(i));
+        bins[((s * BINS as f64) as usize).min(BINS - 1)] += 1;
+    }
+    let peak = bins.iter().copied().max().unwrap_or(1).max(1);
+    println!("histogram (window [{lo}, {hi}])");
+    for (i, count) in bins.iter().enumerate() {
+        let bar = "#".repeat((count * 40 / peak) as usize);
+        let from = lo + (hi - lo) * i as f64 / BINS as f64;
+        println!("  {from:>12.4} {count:>10} {bar}");
+    }
+    Ok(())
+}

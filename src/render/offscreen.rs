@@ -38,7 +38,11 @@ pub fn render_slices(
             cmd_image_barriers(
                 device,
                 cmd,
-                &[image_barrier(image, Access::Nothing, Access::ColorAttachment)],
+                &[image_barrier(
+                    image,
+                    Access::Nothing,
+                    Access::ColorAttachment,
+                )],
             );
             timestamps.cmd_write(cmd, 0, vk::PipelineStageFlags2::TOP_OF_PIPE);
             slicer.cmd_draw(cmd, target.image().view(), target.extent())?;
@@ -46,7 +50,11 @@ pub fn render_slices(
         }
         Ok(())
     })?;
-    let gpu_ms = timestamps.read_intervals_ms()?.first().copied().unwrap_or(0.0);
+    let gpu_ms = timestamps
+        .read_intervals_ms()?
+        .first()
+        .copied()
+        .unwrap_or(0.0);
     let image = target.read_back(ctx, Access::ColorAttachment)?;
     Ok(Rendered {
         image,

@@ -52,7 +52,11 @@ impl SlicePlan {
     pub fn new(camera: &Camera, half: DVec3, spacing: SliceSpacing) -> Result<Self> {
         let forward = camera.frame().forward;
         let depths = box_corners(half).map(|c| (c - camera.eye).dot(forward));
-        let nearest = depths.iter().copied().fold(f64::INFINITY, f64::min).max(0.0);
+        let nearest = depths
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min)
+            .max(0.0);
         let farthest = depths.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let range = farthest - nearest;
         if range <= 0.0 {
@@ -230,7 +234,13 @@ impl Slice3d {
         } else {
             "slicing/slice.frag#emission"
         };
-        let slices = graphics("slicing/slice.vert", fragment, fan, format.vk(), slice_blend)?;
+        let slices = graphics(
+            "slicing/slice.vert",
+            fragment,
+            fan,
+            format.vk(),
+            slice_blend,
+        )?;
         let background = (compositing == Compositing::Under)
             .then(|| {
                 graphics(
@@ -307,7 +317,12 @@ impl Slice3d {
             ],
             forward: [f.x as f32, f.y as f32, f.z as f32, plan.spacing as f32],
             half_extent: [h.x, h.y, h.z, plan.first_depth as f32],
-            background: [bg_r, bg_g, bg_b, proxy_margin(camera, self.half_extent) as f32],
+            background: [
+                bg_r,
+                bg_g,
+                bg_b,
+                proxy_margin(camera, self.half_extent) as f32,
+            ],
             params: [
                 self.scalar_mapping[0],
                 self.scalar_mapping[1],
@@ -354,7 +369,11 @@ impl Slice3d {
                     cmd_image_barriers(
                         device,
                         cmd,
-                        &[image_barrier(image, Access::Nothing, Access::ColorAttachment)],
+                        &[image_barrier(
+                            image,
+                            Access::Nothing,
+                            Access::ColorAttachment,
+                        )],
                     );
                     self.begin(cmd, intermediate.image().view(), extent, clear);
                     self.slices.bind(cmd, &sets);

@@ -79,12 +79,13 @@ impl TransferFunction {
         self.opacity_unit
     }
 
-    /// RGBA at scalar `s`: linear between points, clamped to the end points outside them.
+    /// RGBA at scalar `s`: linear between points, clamped to the end points outside them
+    /// (NaN evaluates as the first point, like the window's low end).
     pub fn evaluate(&self, s: f64) -> [f64; 4] {
         let points = &self.points;
         let first = points[0];
         let last = points[points.len() - 1];
-        if s <= first.x {
+        if s <= first.x || s.is_nan() {
             return first.rgba;
         }
         if s >= last.x {

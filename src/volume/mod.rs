@@ -1,6 +1,7 @@
 //! Volume data on the CPU: voxels at their stored precision, spacing, and the window that maps
 //! raw values to the normalised scalar `s` of SPEC §1. The GPU side lives in [`texture`].
 
+pub mod raw;
 pub mod synthetic;
 pub mod texture;
 
@@ -95,7 +96,9 @@ impl Volume {
             .try_fold(1usize, |acc, &d| acc.checked_mul(d as usize))
             .ok_or_else(|| Error::invalid(format!("volume dims {dims:?} overflow")))?;
         if dims.contains(&0) {
-            return Err(Error::invalid(format!("volume dims {dims:?} contain a zero")));
+            return Err(Error::invalid(format!(
+                "volume dims {dims:?} contain a zero"
+            )));
         }
         if count != data.len() {
             return Err(Error::invalid(format!(
@@ -221,5 +224,27 @@ impl Volume {
         let c11 = lerp(raw(i0, j1, k1), raw(i1, j1, k1), fx);
         let value = lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
         self.normalise(value)
+    }
+}
+
+/// Opens a volume file by its extension: `.raw` (with its `.json` sidecar) for now; NIfTI and
+/// NRRD are refused with a clear error until their readers land.
+pub fn open(path: &std::path::Path) -> Result<Volume> {
+    let name = path.to_string_lossy().to_lowercase();
+    if name.ends_with(".raw") {
+        raw::load(path)
+    } else if [".nii", ".nii.gz", ".nrrd", ".nhdr"]
+        .iter()
+        .any(|ext| name.ends_with(ext))
+    {
+        Err(Error::file(
+            path,
+            "NIfTI and NRRD reading is not implemented yet; convert to .raw with a .json sidecar",
+        ))
+    } else {
+        Err(Error::file(
+            path,
+            "unknown volume format (expected .raw with a .json sidecar, .nii, .nii.gz, .nrrd or .nhdr)",
+        ))
     }
 }

@@ -95,11 +95,9 @@ pub fn generate(kind: Synthetic, size: [u32; 3]) -> Result<Volume> {
             "synthetic volume size {size:?} contains a zero"
         )));
     }
-    let count = size
-        .iter()
-        .try_fold(1u64, |acc, &n| acc.checked_mul(u64::from(n)))
-        .unwrap_or(u64::MAX);
-    if count > MAX_VOXELS {
+    // u128: three u32 factors cannot overflow it.
+    let count: u128 = size.iter().map(|&n| u128::from(n)).product();
+    if count > u128::from(MAX_VOXELS) {
         return Err(Error::invalid(format!(
             "synthetic volume size {size:?} has {count} voxels, more than the {MAX_VOXELS} allowed"
         )));

@@ -27,9 +27,7 @@ pub enum Access {
 }
 
 /// (stage, access, layout) of an [`Access`].
-pub fn access_info(
-    access: Access,
-) -> (vk::PipelineStageFlags2, vk::AccessFlags2, vk::ImageLayout) {
+pub fn access_info(access: Access) -> (vk::PipelineStageFlags2, vk::AccessFlags2, vk::ImageLayout) {
     use vk::AccessFlags2 as A;
     use vk::ImageLayout as L;
     use vk::PipelineStageFlags2 as S;

@@ -19,8 +19,8 @@ impl Context {
             .level(vk::CommandBufferLevel::PRIMARY)
             .command_buffer_count(1);
         // SAFETY: the pool belongs to this device and is locked for the duration.
-        let cmd = unsafe { device.allocate_command_buffers(&info) }
-            .vk("vkAllocateCommandBuffers")?[0];
+        let cmd =
+            unsafe { device.allocate_command_buffers(&info) }.vk("vkAllocateCommandBuffers")?[0];
         // SAFETY: the fence is created, waited and destroyed here.
         let fence = unsafe { device.create_fence(&vk::FenceCreateInfo::default(), None) }
             .vk("vkCreateFence");

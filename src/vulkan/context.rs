@@ -169,23 +169,21 @@ impl Context {
             }
         };
         let debug_utils_enabled = messenger_handles.is_some() || has_debug_utils(&entry);
-        Self::assemble(
-            Assembly {
-                entry,
-                instance,
-                physical_device,
-                device,
-                queue_family_index,
-                queue: None,
-                allocator: None,
-                debug_utils_enabled,
-                features,
-                messenger: messenger_handles,
-                validation,
-                validation_enabled,
-                owns_handles: true,
-            },
-        )
+        Self::assemble(Assembly {
+            entry,
+            instance,
+            physical_device,
+            device,
+            queue_family_index,
+            queue: None,
+            allocator: None,
+            debug_utils_enabled,
+            features,
+            messenger: messenger_handles,
+            validation,
+            validation_enabled,
+            owns_handles: true,
+        })
     }
 
     /// Wraps a host's handles. Nothing in `host` is destroyed by the library; the library makes
@@ -290,8 +288,8 @@ impl Context {
                 });
             }
         };
-        let debug_utils = debug_utils_enabled
-            .then(|| ash::ext::debug_utils::Device::new(&instance, &device));
+        let debug_utils =
+            debug_utils_enabled.then(|| ash::ext::debug_utils::Device::new(&instance, &device));
         let shared = Shared {
             entry,
             instance,
@@ -683,7 +681,7 @@ fn create_device(
         .queue_create_infos(&queue_info)
         .push_next(&mut features);
     // SAFETY: valid physical device; the create info lives until the call returns.
-    let device = unsafe { instance.create_device(physical_device, &info, None) }
-        .vk("vkCreateDevice")?;
+    let device =
+        unsafe { instance.create_device(physical_device, &info, None) }.vk("vkCreateDevice")?;
     Ok((device, optional))
 }

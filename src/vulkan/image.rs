@@ -131,8 +131,8 @@ impl Image {
             .format(desc.format)
             .subresource_range(COLOR_RANGE);
         // SAFETY: the image is bound to memory and the view matches its type and format.
-        image.view = unsafe { device.create_image_view(&view_info, None) }
-            .vk("vkCreateImageView")?;
+        image.view =
+            unsafe { device.create_image_view(&view_info, None) }.vk("vkCreateImageView")?;
         ctx.set_name(raw, name);
         ctx.set_name(image.view, name);
         Ok(image)

@@ -36,7 +36,12 @@ impl Pipeline {
         set_layouts: &[vk::DescriptorSetLayout],
         push_constant_bytes: u32,
     ) -> Result<Self> {
-        let layout = create_layout(ctx, set_layouts, push_constant_bytes, vk::ShaderStageFlags::COMPUTE)?;
+        let layout = create_layout(
+            ctx,
+            set_layouts,
+            push_constant_bytes,
+            vk::ShaderStageFlags::COMPUTE,
+        )?;
         let mut pipeline = Self {
             ctx: ctx.clone(),
             raw: vk::Pipeline::null(),
@@ -180,7 +185,11 @@ fn create_layout(
         .stage_flags(stages)
         .offset(0)
         .size(push_constant_bytes)];
-    let ranges: &[vk::PushConstantRange] = if push_constant_bytes == 0 { &[] } else { &ranges };
+    let ranges: &[vk::PushConstantRange] = if push_constant_bytes == 0 {
+        &[]
+    } else {
+        &ranges
+    };
     let info = vk::PipelineLayoutCreateInfo::default()
         .set_layouts(set_layouts)
         .push_constant_ranges(ranges);

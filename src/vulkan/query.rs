@@ -21,8 +21,8 @@ impl TimestampQueries {
             .query_type(vk::QueryType::TIMESTAMP)
             .query_count(count);
         // SAFETY: valid device and create info.
-        let pool = unsafe { ctx.device().create_query_pool(&info, None) }
-            .vk("vkCreateQueryPool")?;
+        let pool =
+            unsafe { ctx.device().create_query_pool(&info, None) }.vk("vkCreateQueryPool")?;
         Ok(Self {
             ctx: ctx.clone(),
             pool,
@@ -36,7 +36,11 @@ impl TimestampQueries {
     /// `cmd` must be recording outside a rendering scope on this device.
     pub unsafe fn cmd_reset(&self, cmd: vk::CommandBuffer) {
         // SAFETY: upheld by the caller.
-        unsafe { self.ctx.device().cmd_reset_query_pool(cmd, self.pool, 0, self.count) };
+        unsafe {
+            self.ctx
+                .device()
+                .cmd_reset_query_pool(cmd, self.pool, 0, self.count)
+        };
     }
 
     /// Writes timestamp `index` once all earlier work has passed `stage`.

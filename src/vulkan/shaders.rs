@@ -15,7 +15,8 @@ pub fn spirv(name: &str) -> Result<Vec<u32>> {
         .find(|(key, _)| *key == name)
         .map(|(_, bytes)| *bytes)
         .ok_or_else(|| Error::Shader(name.to_string()))?;
-    ash::util::read_spv(&mut std::io::Cursor::new(bytes)).map_err(|_| Error::Shader(name.to_string()))
+    ash::util::read_spv(&mut std::io::Cursor::new(bytes))
+        .map_err(|_| Error::Shader(name.to_string()))
 }
 
 /// Names of every embedded shader.
@@ -34,8 +35,8 @@ impl ShaderModule {
         let words = spirv(name)?;
         let info = vk::ShaderModuleCreateInfo::default().code(&words);
         // SAFETY: valid device; the words are SPIR-V compiled by build.rs.
-        let raw = unsafe { ctx.device().create_shader_module(&info, None) }
-            .vk("vkCreateShaderModule")?;
+        let raw =
+            unsafe { ctx.device().create_shader_module(&info, None) }.vk("vkCreateShaderModule")?;
         ctx.set_name(raw, name);
         Ok(Self {
             ctx: ctx.clone(),

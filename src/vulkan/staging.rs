@@ -112,7 +112,11 @@ pub fn upload_rows(
         let regions = layout.regions(width, first, count);
         let (is_first, is_last) = (first == 0, first + count == total);
         ctx.submit_and_wait(|cmd| {
-            let before = if is_first { from } else { Access::TransferWrite };
+            let before = if is_first {
+                from
+            } else {
+                Access::TransferWrite
+            };
             // SAFETY: `cmd` is recording; the image is in `before`'s layout.
             unsafe {
                 cmd_image_barriers(

@@ -76,7 +76,10 @@ pub struct Bounds {
 }
 
 pub fn measure(actual: &FloatImage, expected: &FloatImage, bounds: &Bounds) -> ImageError {
-    assert_eq!((actual.width, actual.height), (expected.width, expected.height));
+    assert_eq!(
+        (actual.width, actual.height),
+        (expected.width, expected.height)
+    );
     let channels = if bounds.alpha { 4 } else { 3 };
     let mut sum = 0.0;
     let mut max_abs = 0.0f64;
@@ -126,7 +129,11 @@ pub fn assert_images_close(
                 .collect(),
         };
         let opaque = |image: &FloatImage| FloatImage {
-            pixels: image.pixels.iter().map(|p| [p[0], p[1], p[2], 1.0]).collect(),
+            pixels: image
+                .pixels
+                .iter()
+                .map(|p| [p[0], p[1], p[2], 1.0])
+                .collect(),
             ..image.clone()
         };
         for (suffix, image) in [

@@ -1,0 +1,214 @@
+//! The `dvr` command line: renders a scene to PNG and EXR, applies flag overrides, renders the
+//! demo, and turns bad input into one line on stderr and an exit code that is not a panic's.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn dvr(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dvr"))
+        .args(args)
+        .current_dir(dir)
+        .env("DVR_VALIDATION", "required")
+        .output()
+        .expect("run dvr")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("cli")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+const SCENE: &str = r#"
+[volume]
+synthetic = "sphere"
+size = [32, 32, 32]
+
+[transfer]
+points = [[0.0, 0,0,0, 0.0], [0.5, 1.0,0.5,0.2, 0.05], [1.0, 1,1,1, 0.3]]
+
+[camera]
+eye = [1.2, 0.8, 1.9]
+width = 48
+height = 40
+
+[render]
+method = "slice3d"
+compositing = "under"
+step = 0.0078125
+background = [0.1, 0.1, 0.2]
+framebuffer = "rgba32f"
+"#;
+
+fn assert_clean_success(output: &Output) {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "dvr failed: {stderr}");
+    assert!(
+        !stderr.contains("[vulkan error"),
+        "validation errors: {stderr}"
+    );
+}
+
+#[test]
+fn render_writes_png_and_exr_that_agree() {
+    let dir = scratch("render");
+    std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
+    let output = dvr(
+        &["render", "scene.toml", "-o", "out.png", "--exr", "out.exr"],
+        &dir,
+    );
+    assert_clean_success(&output);
+    let png = image::open(dir.join("out.png")).expect("png").to_rgba8();
+    let exr = image::open(dir.join("out.exr")).expect("exr").to_rgba32f();
+    assert_eq!(png.dimensions(), (48, 40));
+    assert_eq!(exr.dimensions(), (48, 40));
+    for (p, e) in png.pixels().zip(exr.pixels()) {
+        for c in 0..4 {
+            assert_eq!(
+                p[c],
+                dvr::output::encode_unorm8(e[c]),
+                "PNG = round(clamp(EXR) * 255)"
+            );
+        }
+    }
+    // The corner pixel misses the volume: background, alpha 0.
+    let corner = exr.get_pixel(0, 0);
+    assert!((corner[0] - 0.1).abs() < 1e-6 && (corner[2] - 0.2).abs() < 1e-6 && corner[3] == 0.0);
+}
+
+#[test]
+fn flags_override_the_scene_and_the_reference_agrees() {
+    let dir = scratch("flags");
+    std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
+    let gpu = dvr(
+        &[
+            "render",
+            "scene.toml",
+            "-o",
+            "gpu.png",
+            "--exr",
+            "gpu.exr",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "--step",
+            "0.00390625",
+        ],
+        &dir,
+    );
+    assert_clean_success(&gpu);
+    let cpu = dvr(
+        &[
+            "render",
+            "scene.toml",
+            "-o",
+            "cpu.png",
+            "--exr",
+            "cpu.exr",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "--method",
+            "reference",
+        ],
+        &dir,
+    );
+    assert_clean_success(&cpu);
+    let gpu = image::open(dir.join("gpu.exr")).expect("exr").to_rgba32f();
+    let cpu = image::open(dir.join("cpu.exr")).expect("exr").to_rgba32f();
+    assert_eq!(gpu.dimensions(), (32, 24));
+    let worst = gpu
+        .pixels()
+        .zip(cpu.pixels())
+        .flat_map(|(g, c)| (0..4).map(move |i| (g[i] - c[i]).abs()))
+        .fold(0.0f32, f32::max);
+    assert!(worst < 2e-3, "slice3d vs reference: {worst}");
+}
+
+#[test]
+fn demo_renders_without_input() {
+    let dir = scratch("demo");
+    let output = dvr(&["demo", "--width", "64", "--height", "64"], &dir);
+    assert_clean_success(&output);
+    let demo = image::open(dir.join("demo.png"))
+        .expect("demo.png")
+        .to_rgba8();
+    assert_eq!(demo.dimensions(), (64, 64));
+    assert!(demo.pixels().any(|p| p[3] > 0), "the demo shows something");
+}
+
+#[test]
+fn bad_input_gives_one_line_and_no_panic() {
+    let dir = scratch("bad");
+    // (scene file, its text, extra flags, what the one line must name)
+    let cases: &[(&str, &str, &[&str], &str)] = &[
+        ("syntax.toml", "[volume\nsynthetic = 1", &[], "line 1"),
+        (
+            "unsorted.toml",
+            &SCENE.replace(
+                "[0.5, 1.0,0.5,0.2, 0.05], [1.0",
+                "[1.0, 1.0,0.5,0.2, 0.05], [0.5",
+            ),
+            &[],
+            "sorted",
+        ),
+        (
+            "zero-width.toml",
+            &SCENE.replace("width = 48", "width = 0"),
+            &[],
+            "camera.width",
+        ),
+        (
+            "method.toml",
+            &SCENE.replace("\"slice3d\"", "\"teapot\""),
+            &[],
+            "teapot",
+        ),
+        (
+            "missing-raw.toml",
+            &SCENE.replace(
+                "synthetic = \"sphere\"\nsize = [32, 32, 32]",
+                "path = \"nothing.raw\"",
+            ),
+            &[],
+            "nothing.raw",
+        ),
+        ("flag.toml", SCENE, &["--step", "-1"], "--step"),
+        ("huge.toml", SCENE, &["--width", "100000"], "--width"),
+    ];
+    for (file, text, extra, named) in cases {
+        std::fs::write(dir.join(file), text).expect("scene");
+        let mut args = vec!["render", file, "-o", "out.png"];
+        args.extend_from_slice(extra);
+        let output = dvr(&args, &dir);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        let code = output.status.code();
+        assert!(
+            code.is_some() && code != Some(0) && code != Some(101),
+            "{file}: exit {code:?}, {stderr}"
+        );
+        let lines: Vec<&str> = stderr.lines().filter(|l| !l.is_empty()).collect();
+        assert_eq!(lines.len(), 1, "{file}: expected one line, got {stderr}");
+        assert!(
+            lines[0].contains(named),
+            "{file}: the message names {named}: {}",
+            lines[0]
+        );
+        let names_a_file = lines[0].contains(file) || lines[0].contains("nothing.raw");
+        assert!(
+            names_a_file,
+            "{file}: the message names the file: {}",
+            lines[0]
+        );
+        println!("{file}: {}", lines[0]);
+    }
+    let output = dvr(&["render", "absent.toml", "-o", "out.png"], &dir);
+    assert_eq!(output.status.code(), Some(2));
+}
