@@ -39,7 +39,7 @@ enum Command {
     },
     /// Describe a volume file: dims, spacing, type, value range, histogram, GPU memory.
     Info {
-        /// A `.raw` file with its `.json` sidecar.
+        /// A .nii, .nii.gz, .nrrd or .nhdr file, or a .raw file with its .json sidecar.
         file: PathBuf,
     },
 }
@@ -174,20 +174,35 @@ fn report(scene: &Scene, rendered: &Rendered, ctx: Option<&Context>, wall_ms: f6
 }
 
 fn info(file: &Path) -> Result<()> {
-    let volume = dvr::volume::open(file)?;
+    use std::fmt::Write as _;
+    let loaded = dvr::volume::load(file)?;
+    for warning in &loaded.warnings {
+        eprintln!("dvr: warning: {warning}");
+    }
+    let volume = &loaded.volume;
     let [nx, ny, nz] = volume.dims();
     let [lo, hi] = volume.value_range();
     let data = volume.data();
-    println!("file     {}", file.display());
-    println!("dims     {nx} x {ny} x {nz}");
-    println!("spacing  {:?}", volume.spacing());
-    println!("type     {}", data.type_name());
-    println!("range    [{lo}, {hi}]");
-    let gpu_bytes = u64::from(nx) * u64::from(ny) * u64::from(nz) * TexelEncoding::of(data).bytes;
-    println!(
+    let encoding = TexelEncoding::of(data);
+    let gpu_bytes = u64::from(nx) * u64::from(ny) * u64::from(nz) * encoding.bytes;
+    let mut stored = format!("file: {}", loaded.file_type);
+    if let Some((slope, inter)) = loaded.scaling {
+        stored.push_str(&format!(", scaled by {slope} and offset by {inter}"));
+    }
+    // Written to a string first and printed at once: `dvr info x | head` must not panic on
+    // the closed pipe.
+    let mut out = String::new();
+    let _ = writeln!(out, "file     {}", file.display());
+    let _ = writeln!(out, "format   {}", loaded.format);
+    let _ = writeln!(out, "dims     {nx} x {ny} x {nz}");
+    let _ = writeln!(out, "spacing  {:?}", volume.spacing());
+    let _ = writeln!(out, "type     {} ({stored})", data.type_name());
+    let _ = writeln!(out, "range    [{lo}, {hi}]");
+    let _ = writeln!(
+        out,
         "gpu      {:.1} MiB ({:?})",
         gpu_bytes as f64 / (1 << 20) as f64,
-        TexelEncoding::of(data).format
+        encoding.format
     );
     const BINS: usize = 16;
     let mut bins = [0u64; BINS];
@@ -196,11 +211,18 @@ fn info(file: &Path) -> Result<()> {
         bins[((s * BINS as f64) as usize).min(BINS - 1)] += 1;
     }
     let peak = bins.iter().copied().max().unwrap_or(1).max(1);
-    println!("histogram (window [{lo}, {hi}])");
+    let [wlo, whi] = volume.window();
+    let _ = writeln!(out, "histogram (window [{wlo}, {whi}], {BINS} bins)");
     for (i, count) in bins.iter().enumerate() {
         let bar = "#".repeat((count * 40 / peak) as usize);
-        let from = lo + (hi - lo) * i as f64 / BINS as f64;
-        println!("  {from:>12.4} {count:>10} {bar}");
+        let from = wlo + (whi - wlo) * i as f64 / BINS as f64;
+        let _ = writeln!(out, "  {from:>12.4} {count:>10} {bar}");
     }
-    Ok(())
+    use std::io::Write as _;
+    match std::io::stdout().lock().write_all(out.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(dvr::Error::invalid(format!("cannot write to stdout: {e}")))
+        }
+        _ => Ok(()),
+    }
 }

@@ -1,6 +1,8 @@
 //! Volume data on the CPU: voxels at their stored precision, spacing, and the window that maps
 //! raw values to the normalised scalar `s` of SPEC §1. The GPU side lives in [`texture`].
 
+pub mod nifti;
+pub mod nrrd;
 pub mod raw;
 pub mod synthetic;
 pub mod texture;
@@ -227,24 +229,69 @@ impl Volume {
     }
 }
 
-/// Opens a volume file by its extension: `.raw` (with its `.json` sidecar) for now; NIfTI and
-/// NRRD are refused with a clear error until their readers land.
-pub fn open(path: &std::path::Path) -> Result<Volume> {
-    let name = path.to_string_lossy().to_lowercase();
-    if name.ends_with(".raw") {
-        raw::load(path)
-    } else if [".nii", ".nii.gz", ".nrrd", ".nhdr"]
-        .iter()
-        .any(|ext| name.ends_with(ext))
-    {
-        Err(Error::file(
-            path,
-            "NIfTI and NRRD reading is not implemented yet; convert to .raw with a .json sidecar",
-        ))
-    } else {
-        Err(Error::file(
+/// A volume read from a file, with what the reading has to say about it.
+#[derive(Clone, Debug)]
+pub struct Loaded {
+    pub volume: Volume,
+    /// One line each, naming the file: a 4-D file of which the first volume is used, NaN or
+    /// infinite voxels replaced, integers rounded to f32, ... The CLI prints them on stderr.
+    pub warnings: Vec<String>,
+    /// `"NIfTI-1"`, `"NRRD"` or `"raw"`.
+    pub format: &'static str,
+    /// The sample type the file stores (the volume's [`VoxelData`] may differ: see
+    /// docs/FORMATS.md).
+    pub file_type: raw::SampleType,
+    /// `(slope, inter)` applied to the stored values (NIfTI's `scl_slope`/`scl_inter`), where set.
+    pub scaling: Option<(f64, f64)>,
+}
+
+/// The volume formats, by file name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// `.raw` with a `.json` sidecar (SPEC §1).
+    Raw,
+    /// `.nii` or `.nii.gz`.
+    Nifti,
+    /// `.nrrd`, or `.nhdr` with detached data.
+    Nrrd,
+}
+
+impl Format {
+    /// The format a file name says, by its extension (case-insensitive).
+    pub fn of(path: &std::path::Path) -> Option<Self> {
+        let name = path.file_name()?.to_string_lossy().to_lowercase();
+        if name.ends_with(".raw") {
+            Some(Self::Raw)
+        } else if name.ends_with(".nii") || name.ends_with(".nii.gz") {
+            Some(Self::Nifti)
+        } else if name.ends_with(".nrrd") || name.ends_with(".nhdr") {
+            Some(Self::Nrrd)
+        } else {
+            None
+        }
+    }
+}
+
+/// Reads a volume file by its extension: `.raw` (with its `.json` sidecar), `.nii`, `.nii.gz`,
+/// `.nrrd` or `.nhdr`. Every failure is one [`Error::File`] line naming the file.
+pub fn load(path: &std::path::Path) -> Result<Loaded> {
+    match Format::of(path) {
+        Some(Format::Raw) => raw::read(path),
+        Some(Format::Nifti) => nifti::read(path),
+        Some(Format::Nrrd) => nrrd::read(path),
+        None => Err(Error::file(
             path,
             "unknown volume format (expected .raw with a .json sidecar, .nii, .nii.gz, .nrrd or .nhdr)",
-        ))
+        )),
     }
+}
+
+/// [`load`], keeping the volume and its warnings (print them: `dvr: warning: {w}`).
+pub fn open_with_warnings(path: &std::path::Path) -> Result<(Volume, Vec<String>)> {
+    load(path).map(|loaded| (loaded.volume, loaded.warnings))
+}
+
+/// [`load`]'s volume alone; the warnings are dropped (see [`open_with_warnings`]).
+pub fn open(path: &std::path::Path) -> Result<Volume> {
+    load(path).map(|loaded| loaded.volume)
 }
