@@ -10,6 +10,7 @@
 //! - [`render`]: one renderer method per module, recording into any command buffer.
 //! - [`camera`], [`scene`], [`output`]: the contract's camera, scene file and image encodings.
 
+pub mod bench;
 pub mod camera;
 pub mod error;
 pub mod output;

@@ -42,6 +42,54 @@ enum Command {
         /// A .nii, .nii.gz, .nrrd or .nhdr file, or a .raw file with its .json sidecar.
         file: PathBuf,
     },
+    /// Time a scene's frames on the GPU, or measure the fill-rate roofline or the course's table.
+    Bench {
+        /// The scene (TOML); none with --fill-rate or --table.
+        scene: Option<PathBuf>,
+        /// Measure the fill-rate and blending roofline instead of a scene.
+        #[arg(long)]
+        fill_rate: bool,
+        /// Reproduce the course's table: slicing, RC, RC-α, RC-β on four data sets.
+        #[arg(long)]
+        table: bool,
+        /// Measured frames.
+        #[arg(long)]
+        frames: Option<u32>,
+        /// Unmeasured frames before them.
+        #[arg(long)]
+        warmup: Option<u32>,
+        /// Degrees the camera orbits per frame.
+        #[arg(long, allow_negative_numbers = true)]
+        orbit: Option<f64>,
+        /// Full-screen quads per roofline frame (--fill-rate).
+        #[arg(long)]
+        layers: Option<u32>,
+        /// End stdout with one JSON object on one line.
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        flags: RenderFlags,
+    },
+    /// Render every combination of --vary values; time each and measure its error against the
+    /// CPU reference; write DIR/results.csv, DIR/results.json and plots.
+    Sweep {
+        /// The scene (TOML).
+        scene: PathBuf,
+        /// KEY=V1,V2,... (step, slices, method, framebuffer, compositing, ...); repeatable.
+        #[arg(long)]
+        vary: Vec<String>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Measured frames per combination.
+        #[arg(long)]
+        frames: Option<u32>,
+        /// Unmeasured frames before them.
+        #[arg(long)]
+        warmup: Option<u32>,
+        #[command(flatten)]
+        flags: RenderFlags,
+    },
 }
 
 /// Flags that override the scene's keys of the same name.
@@ -128,6 +176,51 @@ fn run(command: Command) -> Result<()> {
             render_to_files(&scene, &output, flags.exr.as_deref())
         }
         Command::Info { file } => info(&file),
+        Command::Bench {
+            scene,
+            fill_rate,
+            table,
+            frames,
+            warmup,
+            orbit,
+            layers,
+            json,
+            flags,
+        } => {
+            let args = dvr::bench::BenchArgs {
+                scene,
+                fill_rate,
+                table,
+                frames,
+                warmup,
+                orbit,
+                layers,
+                json,
+                overrides: flags.overrides(),
+                exr: flags.exr.clone(),
+            };
+            print!("{}", dvr::bench::bench_command(&args)?);
+            Ok(())
+        }
+        Command::Sweep {
+            scene,
+            vary,
+            out,
+            frames,
+            warmup,
+            flags,
+        } => {
+            let args = dvr::bench::SweepArgs {
+                scene,
+                vary,
+                out,
+                frames,
+                warmup,
+                overrides: flags.overrides(),
+            };
+            print!("{}", dvr::bench::sweep_command(&args)?);
+            Ok(())
+        }
     }
 }
 

@@ -1,0 +1,318 @@
+//! Experiments: GPU timing of any method, the fill-rate and blending roofline, parameter
+//! sweeps of speed against accuracy, and the course's table. Method-agnostic: everything
+//! drives a [`crate::render::scene_renderer::SceneRenderer`], so every method it renders is
+//! measured the same way.
+//!
+//! - [`harness`]: `dvr bench SCENE.toml` (frames, warm-up, orbit; GPU time from timestamps,
+//!   fragments from a pipeline-statistics query, CPU recording time, wall time);
+//! - [`fill_rate`]: `dvr bench --fill-rate`, full-screen quads per blend state and format,
+//!   and slicing's efficiency against it;
+//! - [`sweep`]: `dvr sweep SCENE.toml --vary KEY=V1,V2 --out DIR`, with the error against
+//!   the CPU reference, CSV, JSON and [`plots`];
+//! - [`table`]: `dvr bench --table`, the course's fps table;
+//! - [`stats`]: min/median/max summaries and image errors.
+//!
+//! No timing is asserted anywhere: numbers depend on the machine.
+
+pub mod fill_rate;
+pub mod harness;
+pub mod plots;
+pub mod stats;
+pub mod sweep;
+pub mod table;
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::render::{check_method, needs_gpu};
+use crate::scene::{Overrides, Scene};
+use crate::target::TargetFormat;
+use crate::vulkan::{Context, ContextDesc};
+use fill_rate::{format_results, run_fill_rate, FillRateOptions};
+use harness::{bench_scene, BenchOptions};
+use sweep::{run_sweep, Axis, SweepOptions};
+use table::{format_table, run_table, table_json, TableOptions};
+
+/// What `dvr bench` was asked for.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BenchArgs {
+    /// The scene to bench (none for `--fill-rate` and `--table`).
+    pub scene: Option<PathBuf>,
+    pub fill_rate: bool,
+    pub table: bool,
+    pub frames: Option<u32>,
+    pub warmup: Option<u32>,
+    /// Degrees per frame.
+    pub orbit: Option<f64>,
+    /// Roofline layers (`--fill-rate`).
+    pub layers: Option<u32>,
+    /// End stdout with one JSON object on one line.
+    pub json: bool,
+    /// `dvr render`'s flags.
+    pub overrides: Overrides,
+    /// Write the last frame as EXR.
+    pub exr: Option<PathBuf>,
+}
+
+/// What `dvr sweep` was asked for.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SweepArgs {
+    pub scene: PathBuf,
+    /// `KEY=V1,V2,...`, one per axis.
+    pub vary: Vec<String>,
+    pub out: PathBuf,
+    pub frames: Option<u32>,
+    pub warmup: Option<u32>,
+    pub overrides: Overrides,
+}
+
+fn context() -> Result<Context> {
+    Context::new(&ContextDesc::default())
+}
+
+/// Errors name the scene file unless they already name a file of their own.
+fn naming(scene: &Path) -> impl Fn(Error) -> Error + '_ {
+    move |e| match e {
+        Error::File { .. } | Error::Output { .. } => e,
+        other => Error::file(scene, other),
+    }
+}
+
+fn load_scene(path: &Path, overrides: &Overrides) -> Result<Scene> {
+    let mut scene = Scene::load(path)?;
+    scene.apply(overrides).map_err(naming(path))?;
+    for warning in &scene.warnings {
+        eprintln!("dvr: warning: {warning}");
+    }
+    Ok(scene)
+}
+
+fn json_line(value: &serde_json::Value) -> String {
+    format!("{value}\n")
+}
+
+/// Runs `dvr bench`; returns what goes to stdout.
+pub fn bench_command(args: &BenchArgs) -> Result<String> {
+    match (args.fill_rate, args.table, &args.scene) {
+        (true, true, _) => Err(Error::invalid(
+            "--fill-rate and --table are separate benches: give one",
+        )),
+        (true, false, None) => fill_rate_command(args),
+        (false, true, None) => table_command(args),
+        (true, _, Some(_)) | (_, true, Some(_)) => {
+            Err(Error::invalid("--fill-rate and --table take no scene file"))
+        }
+        (false, false, Some(scene)) => scene_command(scene, args),
+        (false, false, None) => Err(Error::invalid(
+            "dvr bench needs a scene file, --fill-rate or --table",
+        )),
+    }
+}
+
+fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
+    if args.layers.is_some() {
+        return Err(Error::invalid("--layers belongs to --fill-rate"));
+    }
+    let scene = load_scene(path, &args.overrides)?;
+    let name = naming(path);
+    check_method(&scene.render.method).map_err(&name)?;
+    if !needs_gpu(&scene.render.method) {
+        return Err(name(Error::invalid(
+            "dvr bench times GPU methods; the reference renders on the CPU",
+        )));
+    }
+    let defaults = BenchOptions::default();
+    let options = BenchOptions {
+        frames: args.frames.unwrap_or(defaults.frames),
+        warmup: args.warmup.unwrap_or(defaults.warmup),
+        orbit_deg: args.orbit.unwrap_or(0.0),
+    };
+    options.validate()?;
+    let volume = scene.load_volume()?;
+    let ctx = context()?;
+    let (bench, image) = bench_scene(&ctx, &scene, &volume, &options).map_err(&name)?;
+    if let Some(exr) = &args.exr {
+        image.write_exr(exr)?;
+    }
+    let mut out = bench.summary_text();
+    if args.json {
+        out.push_str(&json_line(&bench.to_json()));
+    }
+    Ok(out)
+}
+
+fn reject_scene_flags(o: &Overrides, what: &str) -> Result<()> {
+    let given = [
+        ("--method", o.method.is_some()),
+        ("--compositing", o.compositing.is_some()),
+        ("--step", o.step.is_some()),
+        ("--slices", o.slices.is_some()),
+        ("--early-termination", o.early_termination.is_some()),
+        ("--empty-space-skipping", o.empty_space_skipping.is_some()),
+        ("--jitter", o.jitter.is_some()),
+    ];
+    match given.iter().find(|(_, on)| *on) {
+        Some((flag, _)) => Err(Error::invalid(format!("{flag} does not apply to {what}"))),
+        None => Ok(()),
+    }
+}
+
+fn fill_rate_command(args: &BenchArgs) -> Result<String> {
+    reject_scene_flags(&args.overrides, "--fill-rate")?;
+    if args.orbit.is_some() || args.exr.is_some() {
+        return Err(Error::invalid(
+            "--orbit and --exr do not apply to --fill-rate",
+        ));
+    }
+    let defaults = FillRateOptions::default();
+    let formats = match &args.overrides.framebuffer {
+        Some(name) => vec![name.parse::<TargetFormat>()?],
+        None => defaults.formats.clone(),
+    };
+    let options = FillRateOptions {
+        width: args.overrides.width.unwrap_or(defaults.width),
+        height: args.overrides.height.unwrap_or(defaults.height),
+        layers: args.layers.unwrap_or(defaults.layers),
+        formats,
+        frames: args.frames.unwrap_or(defaults.frames),
+        warmup: args.warmup.unwrap_or(defaults.warmup),
+        ..defaults
+    };
+    let ctx = context()?;
+    let results = run_fill_rate(&ctx, &options, |r| {
+        eprintln!(
+            "dvr: fill rate {} {} {}: {:.1} M fragments/s",
+            r.framebuffer,
+            r.shader.name(),
+            r.blend.name(),
+            r.fragments_per_s * 1e-6
+        );
+    })?;
+    let mut out = format!(
+        "fill-rate roofline on {}: {}x{}, {} layers, {} frames after {} warm-up\n",
+        ctx.device_name(),
+        options.width,
+        options.height,
+        options.layers,
+        options.frames,
+        options.warmup
+    );
+    out.push_str(&format_results(&results));
+    if args.json {
+        out.push_str(&json_line(&serde_json::json!({
+            "device": ctx.device_name(),
+            "width": options.width,
+            "height": options.height,
+            "layers": options.layers,
+            "results": results,
+        })));
+    }
+    Ok(out)
+}
+
+fn table_command(args: &BenchArgs) -> Result<String> {
+    reject_scene_flags(&args.overrides, "--table")?;
+    if args.overrides.framebuffer.is_some() || args.orbit.is_some() || args.layers.is_some() {
+        return Err(Error::invalid(
+            "--table takes --width, --height, --frames, --warmup and --json",
+        ));
+    }
+    let defaults = TableOptions::default();
+    let options = TableOptions {
+        width: args.overrides.width.unwrap_or(defaults.width),
+        height: args.overrides.height.unwrap_or(defaults.height),
+        bench: BenchOptions {
+            frames: args.frames.unwrap_or(defaults.bench.frames),
+            warmup: args.warmup.unwrap_or(defaults.bench.warmup),
+            orbit_deg: 0.0,
+        },
+        ..defaults
+    };
+    if !options.colin27.is_file() {
+        eprintln!(
+            "dvr: note: Colin27 is not installed at {} (apt-get install mricron-data); \
+             the table has the synthetic data sets only",
+            options.colin27.display()
+        );
+    }
+    let ctx = context()?;
+    let cells = run_table(&ctx, &options, |c| {
+        eprintln!(
+            "dvr: table {} {}: {:.2} fps (GPU median {:.1} ms)",
+            c.dataset, c.preset, c.fps, c.gpu_ms.median
+        );
+    })?;
+    let mut out = format!(
+        "fps (1000 / median GPU ms) at {}x{} on {}, {} frames after {} warm-up\n",
+        options.width,
+        options.height,
+        ctx.device_name(),
+        options.bench.frames,
+        options.bench.warmup
+    );
+    out.push_str(&format_table(&cells));
+    if args.json {
+        out.push_str(&json_line(&table_json(
+            &cells,
+            &ctx.device_name(),
+            &options,
+        )));
+    }
+    Ok(out)
+}
+
+/// Runs `dvr sweep`; returns what goes to stdout.
+pub fn sweep_command(args: &SweepArgs) -> Result<String> {
+    let axes = args
+        .vary
+        .iter()
+        .map(|spec| Axis::parse(spec))
+        .collect::<Result<Vec<_>>>()?;
+    let scene = load_scene(&args.scene, &args.overrides)?;
+    let name = naming(&args.scene);
+    let options = SweepOptions {
+        axes,
+        out_dir: args.out.clone(),
+        bench: BenchOptions {
+            frames: args.frames.unwrap_or(3),
+            warmup: args.warmup.unwrap_or(1),
+            orbit_deg: 0.0,
+        },
+        progress: true,
+    };
+    options.bench.validate()?;
+    let volume = scene.load_volume()?;
+    let ctx = context()?;
+    let result = run_sweep(&ctx, &scene, &volume, &options).map_err(&name)?;
+    let mut out =
+        String::from("  #  label            gpu ms    rmse        max       psnr dB   samples\n");
+    for row in &result.rows {
+        match &row.failure {
+            Some(failure) => out.push_str(&format!(
+                "{:>3}  {:<16} failed: {failure}\n",
+                row.index, row.label
+            )),
+            None => out.push_str(&format!(
+                "{:>3}  {:<16} {:>8.2}  {:>10.3e} {:>10.3e} {:>7.2}   {}\n",
+                row.index,
+                row.label,
+                row.gpu_ms.median,
+                row.error.rmse,
+                row.error.max_abs,
+                row.error.psnr_db,
+                row.samples
+                    .map_or_else(|| "n/a".to_string(), |s| s.to_string())
+            )),
+        }
+    }
+    out.push_str(&format!(
+        "wrote {}, {}",
+        result.csv.display(),
+        result.json.display()
+    ));
+    for plot in &result.plots {
+        out.push_str(&format!(", {}", plot.display()));
+    }
+    out.push('\n');
+    Ok(out)
+}

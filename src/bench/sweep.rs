@@ -1,0 +1,531 @@
+//! Parameter sweeps: every combination of the `--vary` axes renders the scene, is timed like a
+//! bench, and is compared with the CPU reference (RMSE, maximum, PSNR over RGB). Rows go to
+//! `DIR/results.csv` (written and flushed one row at a time) and `DIR/results.json`
+//! (rewritten after every row), so an interrupted sweep keeps what it measured; the plots are
+//! drawn at the end.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::{json, Map, Value};
+
+use super::harness::{bench_frames, summarise, BenchOptions};
+use super::plots;
+use super::stats::{finite, ImageError, Summary};
+use super::table::preset_overrides;
+use crate::error::{Error, Result};
+use crate::output::FloatImage;
+use crate::render::render_scene;
+use crate::render::scene_renderer::SceneRenderer;
+use crate::scene::{Overrides, Sampling, Scene};
+use crate::volume::Volume;
+use crate::vulkan::Context;
+
+/// The keys `--vary` accepts (a `-` may stand for `_`).
+pub const SWEEP_KEYS: [&str; 10] = [
+    "step",
+    "slices",
+    "method",
+    "framebuffer",
+    "compositing",
+    "early_termination",
+    "empty_space_skipping",
+    "jitter",
+    "width",
+    "height",
+];
+
+/// One `--vary KEY=V1,V2,...`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Axis {
+    pub key: String,
+    pub values: Vec<String>,
+}
+
+impl Axis {
+    /// Parses `KEY=V1,V2,...`.
+    pub fn parse(spec: &str) -> Result<Self> {
+        let (key, values) = spec.split_once('=').ok_or_else(|| {
+            Error::invalid(format!("--vary {spec:?}: expected KEY=VALUE[,VALUE...]"))
+        })?;
+        let key = key.trim().replace('-', "_");
+        if !SWEEP_KEYS.contains(&key.as_str()) {
+            return Err(Error::invalid(format!(
+                "--vary: unknown key {key:?} (expected one of: {})",
+                SWEEP_KEYS.join(", ")
+            )));
+        }
+        let values: Vec<String> = values
+            .split(',')
+            .map(|v| v.trim().to_string())
+            .filter(|v| !v.is_empty())
+            .collect();
+        if values.is_empty() {
+            return Err(Error::invalid(format!("--vary {key}: no values")));
+        }
+        Ok(Self { key, values })
+    }
+}
+
+/// Every combination of `axes`, the first axis varying slowest; one empty combination when
+/// there are no axes.
+pub fn combinations(axes: &[Axis]) -> Vec<Vec<(String, String)>> {
+    axes.iter().fold(vec![Vec::new()], |combos, axis| {
+        combos
+            .iter()
+            .flat_map(|combo| {
+                axis.values.iter().map(move |value| {
+                    let mut next = combo.clone();
+                    next.push((axis.key.clone(), value.clone()));
+                    next
+                })
+            })
+            .collect()
+    })
+}
+
+fn parse_value<T: std::str::FromStr>(key: &str, value: &str) -> Result<T> {
+    value
+        .parse()
+        .map_err(|_| Error::invalid(format!("--vary {key}: cannot parse {value:?}")))
+}
+
+/// The overrides of one combination. A `method` value may be a method name or a preset of the
+/// course's table (`slicing`, `rc`, `rc-alpha`, `rc-beta`); explicit keys win over a preset.
+pub fn overrides_for(combo: &[(String, String)]) -> Result<Overrides> {
+    let mut o = Overrides::default();
+    if let Some((_, method)) = combo.iter().find(|(k, _)| k == "method") {
+        o = preset_overrides(method).unwrap_or(Overrides {
+            method: Some(method.clone()),
+            ..Overrides::default()
+        });
+    }
+    for (key, value) in combo {
+        match key.as_str() {
+            "method" => {}
+            "step" => o.step = Some(parse_value(key, value)?),
+            "slices" => o.slices = Some(parse_value(key, value)?),
+            "framebuffer" => o.framebuffer = Some(value.clone()),
+            "compositing" => o.compositing = Some(value.clone()),
+            "early_termination" => o.early_termination = Some(parse_value(key, value)?),
+            "empty_space_skipping" => o.empty_space_skipping = Some(parse_value(key, value)?),
+            "jitter" => o.jitter = Some(parse_value(key, value)?),
+            "width" => o.width = Some(parse_value(key, value)?),
+            "height" => o.height = Some(parse_value(key, value)?),
+            other => return Err(Error::invalid(format!("--vary: unknown key {other:?}"))),
+        }
+    }
+    Ok(o)
+}
+
+/// What a sweep does.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepOptions {
+    pub axes: Vec<Axis>,
+    pub out_dir: PathBuf,
+    /// Frames per combination (the median is reported).
+    pub bench: BenchOptions,
+    /// Draw a progress bar on stderr (it hides itself where stderr is not a terminal).
+    pub progress: bool,
+}
+
+/// One combination's measurements.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepRow {
+    pub index: usize,
+    /// The combination, in axis order.
+    pub params: Vec<(String, String)>,
+    /// What the plots group by: the `method` value of the combination (a preset name or a
+    /// method), else the scene's method.
+    pub label: String,
+    pub method: String,
+    pub framebuffer: String,
+    /// The sampling distance, when the scene samples by step.
+    pub step: Option<f64>,
+    /// Slices per frame (slicing).
+    pub slices: Option<u32>,
+    /// Volume samples per frame.
+    pub samples: Option<u64>,
+    pub fragments: Option<u64>,
+    pub gpu_ms: Summary,
+    pub wall_ms_median: f64,
+    pub error: ImageError,
+    /// Why this combination could not be measured (the other fields are then empty).
+    pub failure: Option<String>,
+}
+
+impl SweepRow {
+    fn to_json(&self) -> Value {
+        let params: Map<String, Value> = self
+            .params
+            .iter()
+            .map(|(k, v)| (k.clone(), Value::String(v.clone())))
+            .collect();
+        json!({
+            "index": self.index,
+            "params": params,
+            "label": self.label,
+            "method": self.method,
+            "framebuffer": self.framebuffer,
+            "step": self.step,
+            "slices": self.slices,
+            "samples": self.samples,
+            "fragments": self.fragments,
+            "gpu_ms_min": self.gpu_ms.min,
+            "gpu_ms_median": self.gpu_ms.median,
+            "gpu_ms_max": self.gpu_ms.max,
+            "wall_ms_median": self.wall_ms_median,
+            "rmse": finite(self.error.rmse),
+            "max_abs": finite(self.error.max_abs),
+            "psnr_db": finite(self.error.psnr_db),
+            "failure": self.failure,
+        })
+    }
+}
+
+/// What a sweep wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepResult {
+    pub rows: Vec<SweepRow>,
+    pub csv: PathBuf,
+    pub json: PathBuf,
+    pub plots: Vec<PathBuf>,
+}
+
+const CSV_FIXED: [&str; 14] = [
+    "label",
+    "method",
+    "framebuffer",
+    "step",
+    "slices",
+    "samples",
+    "fragments",
+    "gpu_ms_min",
+    "gpu_ms_median",
+    "gpu_ms_max",
+    "wall_ms_median",
+    "rmse",
+    "max_abs",
+    "psnr_db",
+];
+
+/// A CSV field, quoted where it needs to be.
+fn csv_field(text: &str) -> String {
+    if text.contains([',', '"', '\n']) {
+        format!("\"{}\"", text.replace('"', "\"\""))
+    } else {
+        text.to_string()
+    }
+}
+
+fn opt<T: ToString>(value: Option<T>) -> String {
+    value.map_or_else(String::new, |v| v.to_string())
+}
+
+fn csv_line(row: &SweepRow) -> String {
+    let failed = row.failure.is_some();
+    let number = |v: f64| if failed { String::new() } else { v.to_string() };
+    let mut fields = vec![row.index.to_string()];
+    fields.extend(row.params.iter().map(|(_, v)| v.clone()));
+    fields.extend([
+        row.label.clone(),
+        row.method.clone(),
+        row.framebuffer.clone(),
+        opt(row.step),
+        opt(row.slices),
+        opt(row.samples),
+        opt(row.fragments),
+        number(row.gpu_ms.min),
+        number(row.gpu_ms.median),
+        number(row.gpu_ms.max),
+        number(row.wall_ms_median),
+        number(row.error.rmse),
+        number(row.error.max_abs),
+        number(row.error.psnr_db),
+        row.failure.clone().unwrap_or_default(),
+    ]);
+    let fields: Vec<String> = fields.iter().map(|f| csv_field(f)).collect();
+    fields.join(",") + "\n"
+}
+
+fn io_error(path: &Path, e: std::io::Error) -> Error {
+    Error::Output {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// Writes `value` to `path` through a temporary file, so a reader never sees half of it.
+fn write_json(path: &Path, value: &Value) -> Result<()> {
+    let temporary = path.with_extension("json.tmp");
+    let text = serde_json::to_string_pretty(value).map_err(|e| Error::Output {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    std::fs::write(&temporary, text + "\n").map_err(|e| io_error(&temporary, e))?;
+    std::fs::rename(&temporary, path).map_err(|e| io_error(path, e))
+}
+
+/// The reference of a combination: the CPU reference at a quarter voxel of the longest axis,
+/// whatever the combination's step, cached by what it depends on (camera, compositing,
+/// background).
+fn reference_scene(scene: &Scene, volume: &Volume) -> Scene {
+    let quarter_voxel = 0.25 / f64::from(volume.dims().into_iter().max().unwrap_or(1));
+    let mut reference = scene.clone();
+    reference.render.method = "reference".to_string();
+    reference.render.sampling = Sampling::Step(quarter_voxel);
+    reference
+}
+
+fn measure(
+    ctx: &Context,
+    scene: &Scene,
+    volume: &Volume,
+    bench: &BenchOptions,
+    reference: &FloatImage,
+) -> Result<(super::harness::SceneBench, ImageError)> {
+    let mut renderer = SceneRenderer::new(ctx, scene, volume)?;
+    let frames = bench_frames(&mut renderer, bench)?;
+    let image = renderer.read_image()?;
+    let summary = summarise(ctx, &renderer, bench, frames);
+    Ok((summary, ImageError::between(&image, reference)?))
+}
+
+/// Runs the sweep of `base` (whose volume is `volume`). Every combination is checked before
+/// anything renders; one that fails to render is recorded with its failure and the sweep goes
+/// on.
+pub fn run_sweep(
+    ctx: &Context,
+    base: &Scene,
+    volume: &Volume,
+    options: &SweepOptions,
+) -> Result<SweepResult> {
+    options.bench.validate()?;
+    if options.bench.orbit_deg != 0.0 {
+        return Err(Error::invalid(
+            "a sweep compares each frame with the reference: --orbit is not allowed",
+        ));
+    }
+    let combos = combinations(&options.axes);
+    let mut scenes = Vec::with_capacity(combos.len());
+    for combo in &combos {
+        let mut scene = base.clone();
+        scene
+            .apply(&overrides_for(combo)?)
+            .map_err(|e| Error::invalid(format!("{}: {e}", describe(combo))))?;
+        if scene.render.method == "reference" {
+            return Err(Error::invalid(
+                "a sweep measures GPU methods against the reference; the reference is not one",
+            ));
+        }
+        crate::render::check_method(&scene.render.method)?;
+        scenes.push(scene);
+    }
+    let dir = &options.out_dir;
+    std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
+    let csv_path = dir.join("results.csv");
+    let json_path = dir.join("results.json");
+    let mut csv = File::create(&csv_path).map_err(|e| io_error(&csv_path, e))?;
+    let mut header: Vec<String> = vec!["index".into()];
+    header.extend(options.axes.iter().map(|a| format!("vary_{}", a.key)));
+    header.extend(CSV_FIXED.iter().map(|s| s.to_string()));
+    header.push("failure".into());
+    writeln!(csv, "{}", header.join(",")).map_err(|e| io_error(&csv_path, e))?;
+
+    let bar = if options.progress {
+        ProgressBar::new(combos.len() as u64)
+    } else {
+        ProgressBar::hidden()
+    };
+    if let Ok(style) =
+        ProgressStyle::with_template("{bar:30} {pos}/{len} [{elapsed} < {eta}] {msg}")
+    {
+        bar.set_style(style);
+    }
+    let device = ctx.device_name();
+    let method_varied = options.axes.iter().any(|a| a.key == "method");
+    let mut references: HashMap<String, FloatImage> = HashMap::new();
+    let mut rows = Vec::with_capacity(combos.len());
+    for (index, (combo, scene)) in combos.iter().zip(&scenes).enumerate() {
+        bar.set_message(describe(combo));
+        let label = if method_varied {
+            combo
+                .iter()
+                .find(|(k, _)| k == "method")
+                .map_or_else(|| scene.render.method.clone(), |(_, v)| v.clone())
+        } else {
+            scene.render.method.clone()
+        };
+        let reference_scene = reference_scene(scene, volume);
+        let key = format!(
+            "{:?}",
+            (
+                reference_scene.camera,
+                reference_scene.render.compositing,
+                reference_scene.render.background
+            )
+        );
+        if !references.contains_key(&key) {
+            let image = render_scene(None, &reference_scene, volume)?.image;
+            references.insert(key.clone(), image);
+        }
+        let reference = references
+            .get(&key)
+            .ok_or_else(|| Error::invalid("the reference cache lost an image"))?;
+        let mut row = SweepRow {
+            index,
+            params: combo.clone(),
+            label,
+            method: scene.render.method.clone(),
+            framebuffer: scene.render.framebuffer.name().to_string(),
+            step: match scene.render.sampling {
+                Sampling::Step(step) => Some(step),
+                Sampling::Slices(_) => None,
+            },
+            slices: None,
+            samples: None,
+            fragments: None,
+            gpu_ms: Summary::default(),
+            wall_ms_median: 0.0,
+            error: ImageError::default(),
+            failure: None,
+        };
+        match measure(ctx, scene, volume, &options.bench, reference) {
+            Ok((bench, error)) => {
+                row.slices = bench.slices;
+                row.samples = bench.samples;
+                row.fragments = bench.fragments;
+                row.gpu_ms = bench.gpu_ms;
+                row.wall_ms_median = bench.wall_ms.median;
+                row.error = error;
+            }
+            Err(e) => row.failure = Some(e.to_string()),
+        }
+        csv.write_all(csv_line(&row).as_bytes())
+            .and_then(|()| csv.flush())
+            .map_err(|e| io_error(&csv_path, e))?;
+        rows.push(row);
+        write_json(&json_path, &results_json(base, &device, options, &rows))?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let measured: Vec<&SweepRow> = rows.iter().filter(|r| r.failure.is_none()).collect();
+    let plots = vec![
+        plots::error_vs_time(&measured, &dir.join("error_vs_time.png"))?,
+        plots::time_vs_samples(&measured, &dir.join("time_vs_samples.png"))?,
+    ];
+    Ok(SweepResult {
+        rows,
+        csv: csv_path,
+        json: json_path,
+        plots,
+    })
+}
+
+fn describe(combo: &[(String, String)]) -> String {
+    if combo.is_empty() {
+        return "the scene as it is".to_string();
+    }
+    combo
+        .iter()
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn results_json(base: &Scene, device: &str, options: &SweepOptions, rows: &[SweepRow]) -> Value {
+    let axes: Vec<Value> = options
+        .axes
+        .iter()
+        .map(|a| json!({"key": a.key, "values": a.values}))
+        .collect();
+    json!({
+        "device": device,
+        "width": base.camera.width,
+        "height": base.camera.height,
+        "frames": options.bench.frames,
+        "warmup": options.bench.warmup,
+        "axes": axes,
+        "combinations": combinations(&options.axes).len(),
+        "error_channels": "rgb",
+        "rows": rows.iter().map(SweepRow::to_json).collect::<Vec<_>>(),
+    })
+}
+
+/// The points on the Pareto front of (time, error) pairs: those no other point beats in both
+/// (lower or equal in both, lower in one). Returns indices sorted by time.
+pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].0.is_finite() && points[i].1.is_finite())
+        .collect();
+    order.sort_by(|&a, &b| {
+        points[a]
+            .0
+            .total_cmp(&points[b].0)
+            .then(points[a].1.total_cmp(&points[b].1))
+    });
+    let mut front = Vec::new();
+    let mut best = f64::INFINITY;
+    for i in order {
+        if points[i].1 < best {
+            best = points[i].1;
+            front.push(i);
+        }
+    }
+    front
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axes_and_combinations() -> Result<()> {
+        let a = Axis::parse("step=0.1,0.2")?;
+        let b = Axis::parse("framebuffer = rgba8, rgba16f,rgba32f")?;
+        assert_eq!(b.values, ["rgba8", "rgba16f", "rgba32f"]);
+        let combos = combinations(&[a, b]);
+        assert_eq!(combos.len(), 6);
+        assert_eq!(combos[1][0].1, "0.1");
+        assert_eq!(combos[1][1].1, "rgba16f");
+        assert_eq!(combinations(&[]), vec![Vec::new()]);
+        assert!(Axis::parse("colour=red").is_err());
+        assert!(Axis::parse("step").is_err());
+        assert!(Axis::parse("step=").is_err());
+        assert_eq!(Axis::parse("early-termination=1")?.key, "early_termination");
+        Ok(())
+    }
+
+    #[test]
+    fn presets_and_explicit_keys() -> Result<()> {
+        let combo = vec![
+            ("method".to_string(), "rc-beta".to_string()),
+            ("early_termination".to_string(), "0.9".to_string()),
+        ];
+        let o = overrides_for(&combo)?;
+        assert_eq!(o.method.as_deref(), Some("raycast"));
+        assert_eq!(o.early_termination, Some(0.9));
+        assert_eq!(o.empty_space_skipping, Some(true));
+        let o = overrides_for(&[("method".to_string(), "slice3d".to_string())])?;
+        assert_eq!(o.method.as_deref(), Some("slice3d"));
+        assert!(overrides_for(&[("step".to_string(), "x".to_string())]).is_err());
+        Ok(())
+    }
+
+    #[test]
+    fn pareto() {
+        let points = [(1.0, 5.0), (2.0, 3.0), (3.0, 4.0), (4.0, 1.0), (2.0, 6.0)];
+        assert_eq!(pareto_front(&points), vec![0, 1, 3]);
+        assert!(pareto_front(&[]).is_empty());
+    }
+
+    #[test]
+    fn csv_quoting() {
+        assert_eq!(csv_field("a,b"), "\"a,b\"");
+        assert_eq!(csv_field("say \"x\""), "\"say \"\"x\"\"\"");
+        assert_eq!(csv_field("plain"), "plain");
+    }
+}

@@ -1,0 +1,447 @@
+//! The experiment harness: `dvr bench` (scene, fill rate), `dvr sweep`, the course's table and
+//! the plots. No timing is asserted: these check that the harness runs, that its JSON has its
+//! keys, that a sweep writes one row per combination, and that the error it reports matches an
+//! independent computation.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use common::with_context;
+use dvr::bench::harness::{orbit_camera, BenchOptions};
+use dvr::bench::plots;
+use dvr::bench::stats::{ImageError, Summary};
+use dvr::bench::sweep::{run_sweep, Axis, SweepOptions, SweepRow};
+use dvr::bench::table::{format_table, run_table, TableOptions, PRESETS};
+use dvr::render::render_scene;
+use dvr::scene::{Sampling, Scene};
+use glam::DVec3;
+
+fn dvr(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dvr"))
+        .args(args)
+        .current_dir(dir)
+        .env("DVR_VALIDATION", "required")
+        .output()
+        .expect("run dvr")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("bench")
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
+}
+
+const SCENE: &str = r#"
+[volume]
+synthetic = "sphere"
+size = [24, 24, 24]
+
+[transfer]
+points = [[0.0, 0,0,0, 0.0], [0.5, 1.0,0.5,0.2, 0.05], [1.0, 1,1,1, 0.3]]
+
+[camera]
+eye = [1.2, 0.8, 1.9]
+width = 40
+height = 32
+
+[render]
+method = "slice3d"
+compositing = "under"
+step = 0.015625
+background = [0.1, 0.1, 0.2]
+framebuffer = "rgba32f"
+"#;
+
+fn write_scene(dir: &Path) {
+    std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
+}
+
+fn assert_clean_success(output: &Output) -> String {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "dvr failed: {stderr}");
+    assert!(
+        !stderr.contains("[vulkan error"),
+        "validation errors: {stderr}"
+    );
+    String::from_utf8_lossy(&output.stdout).into_owned()
+}
+
+fn last_json_line(stdout: &str) -> serde_json::Value {
+    let line = stdout.lines().last().expect("stdout has lines");
+    serde_json::from_str(line).unwrap_or_else(|e| panic!("last line is not JSON ({e}): {line}"))
+}
+
+fn assert_one_line_error(output: &Output, needle: &str) {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "stderr: {stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "one line: {stderr}");
+    assert!(stderr.contains(needle), "{needle:?} in {stderr}");
+}
+
+#[test]
+fn bench_json_has_its_keys() {
+    let dir = scratch("json");
+    write_scene(&dir);
+    for method in ["slice3d", "raycast", "raycast-multipass"] {
+        let output = dvr(
+            &[
+                "bench",
+                "scene.toml",
+                "--frames",
+                "2",
+                "--warmup",
+                "1",
+                "--orbit",
+                "15",
+                "--method",
+                method,
+                "--json",
+            ],
+            &dir,
+        );
+        let stdout = assert_clean_success(&output);
+        assert!(stdout.contains("median"), "{stdout}");
+        let json = last_json_line(&stdout);
+        for key in [
+            "gpu_ms_median",
+            "gpu_ms_min",
+            "gpu_ms_max",
+            "wall_ms_median",
+            "cpu_record_us_median",
+            "fragments",
+            "samples",
+            "method",
+            "framebuffer",
+            "width",
+            "height",
+            "device",
+            "passes",
+        ] {
+            assert!(json.get(key).is_some(), "{method}: no {key} in {json}");
+        }
+        assert_eq!(json["method"], method);
+        assert_eq!(json["framebuffer"], "rgba32f");
+        assert_eq!(json["width"], 40);
+        assert_eq!(json["height"], 32);
+        assert_eq!(json["per_frame"].as_array().map(Vec::len), Some(2));
+        assert!(json["gpu_ms_median"].as_f64().is_some_and(|t| t > 0.0));
+        assert!(json["samples"].as_u64().is_some_and(|s| s > 0));
+        // Slicing benches report their efficiency against the roofline.
+        let efficiency = &json["efficiency"];
+        assert_eq!(method == "slice3d", efficiency.is_object(), "{json}");
+        if method == "slice3d" {
+            assert!(efficiency["efficiency"].as_f64().is_some_and(|e| e > 0.0));
+            assert_eq!(efficiency["blend"], "under");
+        }
+    }
+}
+
+#[test]
+fn fill_rate_reports_every_blend_and_shader() {
+    let dir = scratch("fill");
+    let output = dvr(
+        &[
+            "bench",
+            "--fill-rate",
+            "--framebuffer",
+            "rgba16f",
+            "--width",
+            "32",
+            "--height",
+            "24",
+            "--layers",
+            "4",
+            "--frames",
+            "1",
+            "--warmup",
+            "0",
+            "--json",
+        ],
+        &dir,
+    );
+    let stdout = assert_clean_success(&output);
+    let json = last_json_line(&stdout);
+    let results = json["results"].as_array().expect("results");
+    assert_eq!(results.len(), 2 * 4, "{json}");
+    for blend in ["none", "over", "under", "max"] {
+        for shader in ["trivial", "fetch"] {
+            let result = results
+                .iter()
+                .find(|r| r["blend"] == blend && r["shader"] == shader)
+                .unwrap_or_else(|| panic!("no {shader} {blend} in {json}"));
+            assert_eq!(result["framebuffer"], "rgba16f");
+            assert_eq!(result["fragments"], 32 * 24 * 4);
+            assert!(result["fragments_per_s"].as_f64().is_some_and(|r| r > 0.0));
+        }
+    }
+}
+
+#[test]
+fn bad_bench_and_sweep_input_is_one_line() {
+    let dir = scratch("errors");
+    write_scene(&dir);
+    assert_one_line_error(&dvr(&["bench"], &dir), "needs a scene file");
+    assert_one_line_error(
+        &dvr(&["bench", "--fill-rate", "--method", "raycast"], &dir),
+        "--method",
+    );
+    assert_one_line_error(
+        &dvr(&["bench", "--fill-rate", "--framebuffer", "rgb9"], &dir),
+        "rgb9",
+    );
+    assert_one_line_error(
+        &dvr(&["bench", "scene.toml", "--method", "reference"], &dir),
+        "scene.toml",
+    );
+    assert_one_line_error(&dvr(&["bench", "missing.toml"], &dir), "missing.toml");
+    assert_one_line_error(
+        &dvr(&["bench", "scene.toml", "--frames", "0"], &dir),
+        "--frames",
+    );
+    assert_one_line_error(
+        &dvr(
+            &["sweep", "scene.toml", "--vary", "colour=red", "--out", "o"],
+            &dir,
+        ),
+        "colour",
+    );
+    assert_one_line_error(
+        &dvr(
+            &["sweep", "scene.toml", "--vary", "step=-1", "--out", "o"],
+            &dir,
+        ),
+        "scene.toml",
+    );
+}
+
+#[test]
+fn sweep_writes_one_row_per_combination_and_plots() {
+    let dir = scratch("sweep");
+    write_scene(&dir);
+    let output = dvr(
+        &[
+            "sweep",
+            "scene.toml",
+            "--vary",
+            "step=0.03,0.015",
+            "--vary",
+            "method=slicing,rc-beta",
+            "--vary",
+            "framebuffer=rgba8,rgba32f",
+            "--out",
+            "out",
+            "--frames",
+            "1",
+            "--warmup",
+            "0",
+        ],
+        &dir,
+    );
+    assert_clean_success(&output);
+    let out = dir.join("out");
+    let csv = std::fs::read_to_string(out.join("results.csv")).expect("results.csv");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert_eq!(lines.len(), 1 + 8, "{csv}");
+    let header: Vec<&str> = lines[0].split(',').collect();
+    for column in [
+        "vary_step",
+        "vary_method",
+        "vary_framebuffer",
+        "gpu_ms_median",
+        "rmse",
+        "max_abs",
+        "psnr_db",
+    ] {
+        assert!(header.contains(&column), "{column} in {header:?}");
+    }
+    let rmse = header
+        .iter()
+        .position(|c| *c == "rmse")
+        .expect("rmse column");
+    for line in &lines[1..] {
+        let fields: Vec<&str> = line.split(',').collect();
+        assert_eq!(fields.len(), header.len(), "{line}");
+        let value: f64 = fields[rmse].parse().expect("rmse is a number");
+        assert!(value.is_finite() && value >= 0.0, "{line}");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).expect("json"))
+            .expect("results.json parses");
+    assert_eq!(json["rows"].as_array().map(Vec::len), Some(8));
+    assert_eq!(json["rows"][3]["params"]["framebuffer"], "rgba32f");
+    assert_eq!(json["rows"][3]["method"], "raycast");
+    for plot in ["error_vs_time.png", "time_vs_samples.png"] {
+        let image = image::open(out.join(plot)).expect("plot is a PNG");
+        assert!(image.width() >= 400 && image.height() >= 300);
+    }
+}
+
+/// The sweep's error for one combination against one computed here: the GPU image from
+/// `render_scene`, the reference at a quarter voxel, RMSE / max / PSNR over RGB by hand.
+#[test]
+fn sweep_error_matches_an_independent_computation() {
+    let dir = scratch("independent");
+    with_context(|ctx| {
+        let base = Scene::parse(SCENE, &dir, &dir.join("scene.toml")).expect("scene");
+        let volume = base.load_volume().expect("volume");
+        let options = SweepOptions {
+            axes: vec![
+                Axis::parse("method=slice3d,raycast").expect("axis"),
+                Axis::parse("step=0.02").expect("axis"),
+            ],
+            out_dir: dir.join("out"),
+            bench: BenchOptions {
+                frames: 1,
+                warmup: 0,
+                orbit_deg: 0.0,
+            },
+            progress: false,
+        };
+        let result = run_sweep(ctx, &base, &volume, &options).expect("sweep");
+        assert_eq!(result.rows.len(), 2);
+        let mut reference_scene = base.clone();
+        reference_scene.render.method = "reference".into();
+        reference_scene.render.sampling = Sampling::Step(0.25 / 24.0);
+        let reference = render_scene(None, &reference_scene, &volume)
+            .expect("reference")
+            .image;
+        for (row, method) in result.rows.iter().zip(["slice3d", "raycast"]) {
+            assert!(row.failure.is_none(), "{row:?}");
+            let mut scene = base.clone();
+            scene.render.method = method.into();
+            scene.render.sampling = Sampling::Step(0.02);
+            let image = render_scene(Some(ctx), &scene, &volume)
+                .expect("render")
+                .image;
+            let (mut sum, mut max, mut n) = (0.0f64, 0.0f64, 0usize);
+            for (a, b) in image.pixels.iter().zip(&reference.pixels) {
+                for c in 0..3 {
+                    let d = f64::from(a[c]) - f64::from(b[c]);
+                    sum += d * d;
+                    max = max.max(d.abs());
+                    n += 1;
+                }
+            }
+            let rmse = (sum / n as f64).sqrt();
+            let psnr = 20.0 * (1.0 / rmse).log10();
+            println!(
+                "{method}: sweep {:?}, here rmse {rmse} max {max} psnr {psnr}",
+                row.error
+            );
+            assert!(rmse > 0.0);
+            assert!(
+                (row.error.rmse - rmse).abs() <= 1e-9 + 1e-6 * rmse,
+                "{method}"
+            );
+            assert!((row.error.max_abs - max).abs() <= 1e-9, "{method}");
+            assert!((row.error.psnr_db - psnr).abs() <= 1e-6, "{method}");
+        }
+    });
+}
+
+#[test]
+fn table_runs_every_preset_on_every_stand_in() {
+    with_context(|ctx| {
+        let options = TableOptions {
+            width: 24,
+            height: 24,
+            synthetic_size: 16,
+            bench: BenchOptions {
+                frames: 1,
+                warmup: 0,
+                orbit_deg: 0.0,
+            },
+            colin27: PathBuf::from("/nonexistent/ch2.nii.gz"),
+        };
+        let cells = run_table(ctx, &options, |_| {}).expect("table");
+        assert_eq!(cells.len(), 3 * PRESETS.len());
+        assert!(cells.iter().all(|c| c.fps > 0.0));
+        let text = format_table(&cells);
+        for name in ["aneurysm", "foot", "engine", "RC-β"] {
+            assert!(text.contains(name), "{text}");
+        }
+        assert_eq!(text.lines().count(), 2 + 3, "{text}");
+    });
+}
+
+#[test]
+fn plots_are_written_with_and_without_text() {
+    let dir = scratch("plots");
+    let row = |index: usize, label: &str, ms: f64, rmse: f64| SweepRow {
+        index,
+        params: vec![],
+        label: label.into(),
+        method: label.into(),
+        framebuffer: "rgba16f".into(),
+        step: Some(0.01),
+        slices: None,
+        samples: Some(1000 * index as u64 + 10),
+        fragments: None,
+        gpu_ms: Summary {
+            min: ms,
+            median: ms,
+            max: ms,
+        },
+        wall_ms_median: ms,
+        error: ImageError {
+            rmse,
+            max_abs: rmse,
+            psnr_db: -20.0 * rmse.log10(),
+        },
+        failure: None,
+    };
+    let rows = [
+        row(0, "a", 1.0, 1e-2),
+        row(1, "a", 2.0, 1e-3),
+        row(2, "b", 1.5, 5e-3),
+        row(3, "b", 3.0, 0.0), // not drawable on a log axis: left out, not an error
+    ];
+    let refs: Vec<&SweepRow> = rows.iter().collect();
+    for text in [false, true] {
+        let a = plots::error_vs_time_with(&refs, &dir.join(format!("e{text}.png")), text)
+            .expect("error plot");
+        let b = plots::time_vs_samples_with(&refs, &dir.join(format!("t{text}.png")), text)
+            .expect("time plot");
+        for path in [a, b] {
+            assert!(image::open(&path).is_ok(), "{}", path.display());
+        }
+    }
+    // An empty sweep still draws (empty) plots.
+    plots::error_vs_time_with(&[], &dir.join("empty.png"), false).expect("empty plot");
+}
+
+#[test]
+fn orbit_turns_the_eye_about_the_target() {
+    let scene = Scene::parse(SCENE, Path::new("."), Path::new("scene.toml")).expect("scene");
+    let camera = scene.camera;
+    let turned = orbit_camera(&camera, 90.0);
+    let radius = (camera.eye - camera.target).length();
+    assert!(((turned.eye - turned.target).length() - radius).abs() < 1e-12);
+    // About +y: the height stays, the horizontal offset turns by 90 degrees.
+    assert!((turned.eye.y - camera.eye.y).abs() < 1e-12);
+    let horizontal = |v: DVec3| DVec3::new(v.x, 0.0, v.z);
+    assert!(horizontal(turned.eye).dot(horizontal(camera.eye)).abs() < 1e-12);
+    assert!(orbit_camera(&camera, 360.0).eye.distance(camera.eye) < 1e-12);
+}
+
+/// `benches/scenes/*.toml` are the table's scenes, so `dvr bench`, `dvr sweep` and
+/// `docs/PERFORMANCE.md` can name them.
+#[test]
+fn scene_files_match_the_table() {
+    let options = TableOptions::default();
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/scenes");
+    let sets = dvr::bench::table::datasets(&options).expect("datasets");
+    assert!(sets.len() >= 3);
+    for (name, scene) in sets {
+        let file = Scene::load(&dir.join(format!("{name}.toml"))).expect("scene file");
+        assert_eq!(file.volume, scene.volume, "{name}");
+        assert_eq!(file.transfer, scene.transfer, "{name}");
+        assert_eq!(file.camera, scene.camera, "{name}");
+        assert_eq!(file.render, scene.render, "{name}");
+    }
+}
