@@ -18,6 +18,7 @@ pub mod probe;
 pub mod reference;
 pub mod render;
 pub mod scene;
+pub mod shading;
 pub mod target;
 pub mod transfer;
 pub mod volume;

@@ -15,6 +15,7 @@ use rayon::prelude::*;
 use crate::camera::{intersect_box, Camera, Ray};
 use crate::error::{Error, Result};
 use crate::output::FloatImage;
+use crate::shading::{gradient, ShadingModel, ShadowLight};
 use crate::transfer::{opacity_of_depth, optical_depth_per_unit, TransferFunction};
 use crate::volume::Volume;
 
@@ -92,6 +93,11 @@ pub struct ReferenceOptions {
     pub step: f64,
     /// Colour behind the volume.
     pub background: [f64; 3],
+    /// Blinn-Phong shading (SPEC §5) of emission-absorption samples; `None`: unshaded.
+    pub shading: Option<ShadingModel>,
+    /// Shadows from a directional light (SPEC §6): a shadow ray marched from every sample
+    /// towards the light with the same step; `None`: no shadows.
+    pub shadow: Option<ShadowLight>,
 }
 
 impl Default for ReferenceOptions {
@@ -100,6 +106,8 @@ impl Default for ReferenceOptions {
         Self {
             step: 1.0 / 256.0,
             background: [0.0; 3],
+            shading: None,
+            shadow: None,
         }
     }
 }
@@ -187,6 +195,8 @@ pub fn trace_ray(
         t0,
         t1,
         step: options.step,
+        shading: options.shading,
+        shadow: options.shadow,
     };
     match compositing {
         Compositing::Under | Compositing::Over => {
@@ -216,6 +226,8 @@ struct March<'a> {
     t0: f64,
     t1: f64,
     step: f64,
+    shading: Option<ShadingModel>,
+    shadow: Option<ShadowLight>,
 }
 
 impl March<'_> {
@@ -258,20 +270,63 @@ impl March<'_> {
             if length <= 0.0 {
                 continue;
             }
-            let [r, g, b, a] = tf.evaluate(self.sample(0.5 * (start + end)));
+            let middle = 0.5 * (start + end);
+            let [r, g, b, a] = tf.evaluate(self.sample(middle));
             if a <= 0.0 {
                 continue;
+            }
+            let mut rgb = DVec3::new(r, g, b);
+            let p = self.ray.origin + middle * self.ray.direction;
+            let t = (p + self.half) / (2.0 * self.half);
+            // Towards the eye: back along the ray, for perspective and orthographic alike.
+            let towards_eye = -self.ray.direction;
+            if let Some(light) = &self.shadow {
+                let arriving = light.color * self.transmittance_towards_light(tf, p, light);
+                let shading = self
+                    .shading
+                    .as_ref()
+                    .map(|m| (m, gradient(self.volume, t), towards_eye));
+                rgb = light.light(rgb, arriving, shading);
+            } else if let Some(model) = &self.shading {
+                rgb = model.shade(rgb, gradient(self.volume, t), towards_eye);
             }
             // a = 1 gives depth = inf: opacity 1 and exp(-inf) = 0, no NaN.
             let depth = optical_depth_per_unit(a) / unit * length;
             let opacity = opacity_of_depth(depth);
-            colour += transmittance * opacity * DVec3::new(r, g, b);
+            colour += transmittance * opacity * rgb;
             transmittance *= (-depth).exp();
             if transmittance == 0.0 {
                 break;
             }
         }
         (colour, transmittance)
+    }
+
+    /// `exp(-integral kappa)` from `p` towards the light to the box's exit (SPEC §6).
+    fn transmittance_towards_light(
+        &self,
+        tf: &TransferFunction,
+        p: DVec3,
+        light: &ShadowLight,
+    ) -> f64 {
+        let ray = Ray {
+            origin: p,
+            direction: -light.light_dir,
+        };
+        let Some((t0, t1)) = intersect_box(&ray, self.half) else {
+            return 1.0;
+        };
+        let march = March {
+            volume: self.volume,
+            ray: &ray,
+            half: self.half,
+            t0,
+            t1,
+            step: self.step,
+            shading: None,
+            shadow: None,
+        };
+        (-march.optical_depth(tf)).exp()
     }
 
     /// `integral kappa` over the span.
@@ -335,6 +390,8 @@ mod tests {
         ReferenceOptions {
             step,
             background: BG,
+            shading: None,
+            shadow: None,
         }
     }
 
@@ -563,6 +620,8 @@ mod tests {
         let bad_bg = ReferenceOptions {
             step: 0.01,
             background: [0.0, f64::NAN, 0.0],
+            shading: None,
+            shadow: None,
         };
         assert!(render_reference(&volume, &tf, &camera, Compositing::Under, &bad_bg).is_err());
         let bad_camera = Camera {

@@ -32,6 +32,8 @@ pub const MIN_STEP: f64 = 1e-5;
 pub const MAX_SLICES: u32 = 100_000;
 /// SPEC §8's default sampling distance.
 pub const DEFAULT_STEP: f64 = 1.0 / 256.0;
+/// Default opacity at which ray casters stop a ray.
+pub const DEFAULT_EARLY_TERMINATION: f64 = 0.99;
 
 /// The built-in demo scene ([`Scene::demo`]), as a scene file would write it.
 pub const DEMO_SCENE: &str = r#"# dvr's built-in demo: the Marschner-Lobb test signal (its 64^3 sampling aliases, which
@@ -155,6 +157,7 @@ macro_rules! named_enum {
 }
 
 named_enum!(Classification, "classification");
+named_enum!(Gradients, "gradient source");
 named_enum!(FramebufferFormat, "framebuffer format");
 
 /// The `[render]` table.
@@ -166,6 +169,14 @@ pub struct RenderSettings {
     pub sampling: Sampling,
     pub background: [f64; 3],
     pub framebuffer: FramebufferFormat,
+    /// Rays stop once their opacity reaches this (ray casters); 1 turns termination off.
+    pub early_termination: f64,
+    /// Skip bricks that are empty under the transfer function (ray casters).
+    pub empty_space_skipping: bool,
+    /// Jitter ray starts by a seeded fraction of a step (ray casters).
+    pub jitter: bool,
+    /// Seed of the jitter pattern.
+    pub jitter_seed: u32,
 }
 
 impl Default for RenderSettings {
@@ -176,6 +187,10 @@ impl Default for RenderSettings {
             sampling: Sampling::default(),
             background: [0.0; 3],
             framebuffer: FramebufferFormat::default(),
+            early_termination: DEFAULT_EARLY_TERMINATION,
+            empty_space_skipping: true,
+            jitter: false,
+            jitter_seed: 0,
         }
     }
 }
@@ -187,6 +202,10 @@ pub struct Shading {
     pub diffuse: f64,
     pub specular: f64,
     pub shininess: f64,
+    /// Where gradients come from.
+    pub gradients: Gradients,
+    /// Direction towards the light (box space); `None`: a headlight, towards the eye.
+    pub light_dir: Option<[f64; 3]>,
 }
 
 impl Default for Shading {
@@ -196,6 +215,29 @@ impl Default for Shading {
             diffuse: 0.7,
             specular: 0.2,
             shininess: 32.0,
+            gradients: Gradients::default(),
+            light_dir: None,
+        }
+    }
+}
+
+/// How shading gets its gradients (SPEC §5 defines them as central differences).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Gradients {
+    /// Six extra fetches per sample, at the sample.
+    #[default]
+    OnTheFly,
+    /// A gradient volume computed on upload (RGBA16F: 8 bytes per voxel), one fetch per sample.
+    Precomputed,
+}
+
+impl Gradients {
+    pub const ALL: [Gradients; 2] = [Self::OnTheFly, Self::Precomputed];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::OnTheFly => "on-the-fly",
+            Self::Precomputed => "precomputed",
         }
     }
 }
@@ -208,6 +250,8 @@ pub struct Shadow {
     pub light_color: [f64; 3],
     /// The unshadowed share of the light.
     pub ambient: f64,
+    /// `shadow.light_resolution`: the light buffer's size; `None`: the image's.
+    pub light_resolution: Option<[u32; 2]>,
 }
 
 /// Command-line flags that replace the scene's keys of the same name.
@@ -220,6 +264,9 @@ pub struct Overrides {
     pub framebuffer: Option<String>,
     pub width: Option<u32>,
     pub height: Option<u32>,
+    pub early_termination: Option<f64>,
+    pub empty_space_skipping: Option<bool>,
+    pub jitter: Option<bool>,
 }
 
 /// A validated scene.
@@ -304,6 +351,16 @@ impl Scene {
         if let Some(name) = &o.framebuffer {
             next.framebuffer = parse_named("--framebuffer", name).map_err(Error::Invalid)?;
         }
+        if let Some(value) = o.early_termination {
+            next.early_termination =
+                check_termination("--early-termination", value).map_err(Error::Invalid)?;
+        }
+        if let Some(on) = o.empty_space_skipping {
+            next.empty_space_skipping = on;
+        }
+        if let Some(on) = o.jitter {
+            next.jitter = on;
+        }
         if let Some(width) = o.width {
             camera.width =
                 check_count("--width", i64::from(width), MAX_IMAGE_SIDE).map_err(Error::Invalid)?;
@@ -320,16 +377,24 @@ impl Scene {
 
     /// Reads or generates the scene's volume, with the scene's window applied.
     pub fn load_volume(&self) -> Result<Volume> {
-        let volume = match &self.volume {
-            VolumeSource::File(path) => crate::volume::open(path)?,
-            VolumeSource::Synthetic { kind, size } => {
-                crate::volume::synthetic::generate(*kind, *size)?
-            }
+        self.load_volume_with_warnings().map(|(volume, _)| volume)
+    }
+
+    /// [`Self::load_volume`], with what the reader warns about (4-D files, non-finite voxels,
+    /// precision lost in conversion); each warning names the file.
+    pub fn load_volume_with_warnings(&self) -> Result<(Volume, Vec<String>)> {
+        let (volume, warnings) = match &self.volume {
+            VolumeSource::File(path) => crate::volume::open_with_warnings(path)?,
+            VolumeSource::Synthetic { kind, size } => (
+                crate::volume::synthetic::generate(*kind, *size)?,
+                Vec::new(),
+            ),
         };
-        match self.window {
-            Some(window) => volume.with_window(window),
-            None => Ok(volume),
-        }
+        let volume = match self.window {
+            Some(window) => volume.with_window(window)?,
+            None => volume,
+        };
+        Ok((volume, warnings))
     }
 
     /// The built-in demo ([`DEMO_SCENE`]): a 64³ Marschner-Lobb volume seen at an oblique angle,
@@ -394,6 +459,10 @@ struct RawRender {
     slices: Option<i64>,
     background: Option<Vec<f64>>,
     framebuffer: Option<String>,
+    early_termination: Option<f64>,
+    empty_space_skipping: Option<bool>,
+    jitter: Option<bool>,
+    jitter_seed: Option<i64>,
 }
 
 #[derive(Deserialize)]
@@ -402,12 +471,15 @@ struct RawShading {
     diffuse: Option<f64>,
     specular: Option<f64>,
     shininess: Option<f64>,
+    gradients: Option<String>,
+    light_dir: Option<Vec<f64>>,
 }
 
 #[derive(Deserialize)]
 struct RawShadow {
     light_dir: Option<Vec<f64>>,
     light_color: Option<Vec<f64>>,
+    light_resolution: Option<Vec<i64>>,
     ambient: Option<f64>,
 }
 
@@ -742,6 +814,23 @@ fn build_render(raw: Option<RawRender>) -> Check<RenderSettings> {
             Some(name) => parse_named("render.framebuffer", &name)?,
             None => defaults.framebuffer,
         },
+        early_termination: match raw.early_termination {
+            Some(v) => check_termination("render.early_termination", v)?,
+            None => defaults.early_termination,
+        },
+        empty_space_skipping: raw
+            .empty_space_skipping
+            .unwrap_or(defaults.empty_space_skipping),
+        jitter: raw.jitter.unwrap_or(defaults.jitter),
+        jitter_seed: match raw.jitter_seed {
+            Some(seed) => u32::try_from(seed).map_err(|_| {
+                format!(
+                    "render.jitter_seed must lie in [0, {}], got {seed}",
+                    u32::MAX
+                )
+            })?,
+            None => defaults.jitter_seed,
+        },
     })
 }
 
@@ -752,6 +841,20 @@ fn build_shading(raw: RawShading) -> Check<Shading> {
         diffuse: non_negative("shading.diffuse", raw.diffuse.unwrap_or(d.diffuse))?,
         specular: non_negative("shading.specular", raw.specular.unwrap_or(d.specular))?,
         shininess: non_negative("shading.shininess", raw.shininess.unwrap_or(d.shininess))?,
+        gradients: match raw.gradients {
+            Some(name) => parse_named("shading.gradients", &name)?,
+            None => d.gradients,
+        },
+        light_dir: match raw.light_dir {
+            Some(v) => {
+                let v = vec3("shading.light_dir", &v)?;
+                if DVec3::from_array(v).length() < 1e-12 {
+                    return Err("shading.light_dir must not be the zero vector".to_owned());
+                }
+                Some(v)
+            }
+            None => None,
+        },
     })
 }
 
@@ -776,6 +879,21 @@ fn build_shadow(raw: RawShadow) -> Check<Shadow> {
         light_dir,
         light_color,
         ambient: non_negative("shadow.ambient", raw.ambient.unwrap_or(0.2))?,
+        light_resolution: match raw.light_resolution {
+            Some(size) => {
+                let [w, h] = <[i64; 2]>::try_from(size.as_slice()).map_err(|_| {
+                    format!(
+                        "shadow.light_resolution must be [width, height], it has {} numbers",
+                        size.len()
+                    )
+                })?;
+                Some([
+                    check_count("shadow.light_resolution[0]", w, MAX_IMAGE_SIDE)?,
+                    check_count("shadow.light_resolution[1]", h, MAX_IMAGE_SIDE)?,
+                ])
+            }
+            None => None,
+        },
     })
 }
 
@@ -822,6 +940,17 @@ fn check_method(key: &str, method: &str) -> Check<String> {
         Err(format!("{key} must not be empty"))
     } else {
         Ok(method.to_owned())
+    }
+}
+
+/// An early-termination opacity: in (0, 1], 1 meaning off.
+fn check_termination(key: &str, value: f64) -> Check<f64> {
+    if value.is_finite() && value > 0.0 && value <= 1.0 {
+        Ok(value)
+    } else {
+        Err(format!(
+            "{key} must lie in (0, 1] (1 turns it off), got {value}"
+        ))
     }
 }
 
@@ -922,7 +1051,8 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
             Some(Shadow {
                 light_dir: [-1.0; 3],
                 light_color: [1.0; 3],
-                ambient: 0.2
+                ambient: 0.2,
+                light_resolution: None,
             })
         );
         assert!(scene.warnings.is_empty(), "{:?}", scene.warnings);

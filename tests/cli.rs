@@ -212,3 +212,77 @@ fn bad_input_gives_one_line_and_no_panic() {
     let output = dvr(&["render", "absent.toml", "-o", "out.png"], &dir);
     assert_eq!(output.status.code(), Some(2));
 }
+
+#[test]
+fn every_gpu_method_renders_through_the_command_line() {
+    let dir = scratch("methods");
+    std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
+    let shadow = format!("{SCENE}\n[shadow]\nlight_dir = [0.0, -1.0, 0.0]\n");
+    std::fs::write(dir.join("shadow.toml"), shadow).expect("scene");
+    let shaded = format!("{SCENE}\n[shading]\ngradients = \"precomputed\"\n");
+    std::fs::write(dir.join("shaded.toml"), shaded).expect("scene");
+    let reference = dvr(
+        &[
+            "render",
+            "scene.toml",
+            "-o",
+            "ref.png",
+            "--exr",
+            "ref.exr",
+            "--method",
+            "reference",
+        ],
+        &dir,
+    );
+    assert_clean_success(&reference);
+    let expected = image::open(dir.join("ref.exr")).expect("exr").to_rgba32f();
+    for (scene, method) in [
+        ("scene.toml", "raycast"),
+        ("scene.toml", "raycast-multipass"),
+        ("shaded.toml", "raycast"),
+        ("shaded.toml", "slice3d"),
+        ("shadow.toml", "halfangle"),
+        ("shadow.toml", "slice3d"),
+    ] {
+        let out = format!("{method}.exr");
+        let output = dvr(
+            &[
+                "render", scene, "-o", "out.png", "--exr", &out, "--method", method,
+            ],
+            &dir,
+        );
+        assert_clean_success(&output);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        let shown = if scene == "shadow.toml" {
+            "halfangle"
+        } else {
+            method
+        };
+        assert!(stderr.contains(shown), "{scene} {method}: {stderr}");
+        let image = image::open(dir.join(&out)).expect("exr").to_rgba32f();
+        assert_eq!(image.dimensions(), (48, 40));
+        if scene == "scene.toml" {
+            let worst = image
+                .pixels()
+                .zip(expected.pixels())
+                .flat_map(|(a, b)| (0..4).map(move |i| (a[i] - b[i]).abs()))
+                .fold(0.0f32, f32::max);
+            assert!(worst < 2e-2, "{method} vs reference: {worst}");
+        }
+    }
+    for (scene, method, named) in [
+        ("scene.toml", "halfangle", "[shadow]"),
+        ("shadow.toml", "raycast", "shadows"),
+    ] {
+        let output = dvr(
+            &["render", scene, "-o", "out.png", "--method", method],
+            &dir,
+        );
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{scene} {method}: {stderr}");
+        assert!(
+            stderr.contains(named) && stderr.lines().count() == 1,
+            "{stderr}"
+        );
+    }
+}

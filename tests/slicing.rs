@@ -6,8 +6,10 @@ use common::{assert_images_close, with_context, Bounds};
 use dvr::camera::{intersect_box, Camera, Projection};
 use dvr::output::FloatImage;
 use dvr::reference::{render_reference, Compositing, ReferenceOptions};
-use dvr::render::offscreen::render_slices;
+use dvr::render::offscreen::render_frame;
 use dvr::render::slice3d::{FrameSettings, Slice3d, SliceSpacing};
+use dvr::scene::Gradients;
+use dvr::shading::ShadingModel;
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
@@ -42,6 +44,22 @@ fn render(
     background: [f64; 3],
     format: TargetFormat,
 ) -> FloatImage {
+    render_shaded(
+        ctx,
+        setup,
+        camera,
+        (compositing, spacing, background, format),
+        None,
+    )
+}
+
+fn render_shaded(
+    ctx: &Context,
+    setup: &Setup,
+    camera: Camera,
+    (compositing, spacing, background, format): (Compositing, SliceSpacing, [f64; 3], TargetFormat),
+    shading: Option<(ShadingModel, Gradients)>,
+) -> FloatImage {
     let extent = ash::vk::Extent2D {
         width: camera.width,
         height: camera.height,
@@ -50,10 +68,10 @@ fn render(
         ctx,
         &setup.texture,
         &setup.table,
-        setup.volume.half_extent(),
         compositing,
         format,
         extent,
+        shading,
     )
     .expect("slicer");
     let target = RenderTarget::new(ctx, camera.width, camera.height, format).expect("target");
@@ -62,9 +80,8 @@ fn render(
         spacing,
         background,
     };
-    render_slices(ctx, &mut slicer, &target, &settings)
-        .expect("render")
-        .image
+    slicer.prepare(&settings).expect("prepare");
+    render_frame(ctx, &slicer, &target).expect("render").image
 }
 
 fn uniform_volume(dims: [u32; 3]) -> Volume {
@@ -399,6 +416,8 @@ fn reference_case(
     let options = ReferenceOptions {
         step: step.min(1.0 / 1024.0),
         background: BACKGROUND,
+        shading: None,
+        shadow: None,
     };
     let expected =
         render_reference(&setup.volume, tf, &cam, compositing, &options).expect("reference");
@@ -587,5 +606,71 @@ fn over_equals_under_and_halving_the_step_changes_little() {
             close.rmse < far.rmse,
             "a finer step must move the image less"
         );
+    });
+}
+
+#[test]
+fn shaded_slicing_matches_the_reference() {
+    with_context(|ctx| {
+        let tf = sphere_tf();
+        let setup = setup(
+            ctx,
+            generate(Synthetic::Sphere, [48, 48, 48]).expect("sphere"),
+            &tf,
+        );
+        let cam = camera([1.2, 0.7, 1.8], Projection::Perspective { fov_y: 35.0 }, 96);
+        let model = ShadingModel {
+            ambient: 0.3,
+            diffuse: 0.7,
+            specular: 0.2,
+            shininess: 32.0,
+            towards_light: Some(DVec3::new(0.3, 1.0, 0.5).normalize()),
+        };
+        let step = 1.0 / 256.0;
+        let expected = render_reference(
+            &setup.volume,
+            &tf,
+            &cam,
+            Compositing::Under,
+            &ReferenceOptions {
+                step: 1.0 / 1024.0,
+                background: BACKGROUND,
+                shading: Some(model),
+                shadow: None,
+            },
+        )
+        .expect("reference");
+        for (label, gradients, b) in [
+            ("slice-shaded-fly", Gradients::OnTheFly, (2e-4, 2e-5)),
+            (
+                "slice-shaded-precomputed",
+                Gradients::Precomputed,
+                (2e-4, 2e-5),
+            ),
+        ] {
+            let image = render_shaded(
+                ctx,
+                &setup,
+                cam,
+                (
+                    Compositing::Under,
+                    SliceSpacing::Step(step),
+                    BACKGROUND,
+                    TargetFormat::Rgba32F,
+                ),
+                Some((model, gradients)),
+            );
+            assert_images_close(
+                label,
+                &image,
+                &expected,
+                &Bounds {
+                    threshold: b.0,
+                    max_failing_pixels: 0,
+                    rmse: b.1,
+                    alpha: true,
+                },
+            );
+        }
     });
 }

@@ -8,21 +8,42 @@ layout(set = 0, binding = 0, std140) uniform Frame {
     vec4 params;       // x, y: s = clamp(texel * x + y, 0, 1); z: 1 / opacity_unit; w: table size
     uvec4 counts;      // x: slice count; y: 1 if slices are drawn back to front; z: coverage
                        // value written by scalar (MIP/MinIP) passes
+    vec4 shading;      // ka, kd, ks, shininess
+    vec4 light;        // xyz: towards the light; w: 1 for that light, 0 for a headlight
+    vec4 voxel;        // xyz: one voxel in texture space (1 / dims)
+    vec4 spacing;      // xyz: twice the voxel spacing (central-difference denominators)
+    mat4 light_clip_from_world; // half-angle slicing: the light's view of the box
+    vec4 light_dir;    // xyz: from the light into the scene (unit)
+    vec4 light_color;  // rgb: the light's colour; w: the unshadowed (ambient) share
 } frame;
 
 layout(set = 0, binding = 1) uniform sampler3D volume;
 layout(set = 0, binding = 2) uniform sampler1D transfer;
+#ifdef GRADIENT_VOLUME
+layout(set = 0, binding = 4) uniform sampler3D gradients;
+#endif
+#ifdef SHADOWS
+layout(set = 0, binding = 5) uniform sampler2D light_buffer;
+#endif
 
 // Whether box-space point p is inside the volume's box [-h, h].
 bool inside_box(vec3 p) {
     return all(lessThanEqual(abs(p), frame.half_extent.xyz));
 }
 
-// The normalised scalar s at box-space point p (SPEC §1: texture coordinate (p + h) / 2h).
+// SPEC §1's texture coordinate (p + h) / 2h of box-space point p.
+vec3 to_texture(vec3 p) {
+    return p / (2.0 * frame.half_extent.xyz) + 0.5;
+}
+
+// The normalised scalar s at texture coordinate t.
+float scalar_at_texture(vec3 t) {
+    return clamp(textureLod(volume, t, 0.0).r * frame.params.x + frame.params.y, 0.0, 1.0);
+}
+
+// The normalised scalar s at box-space point p.
 float scalar_at(vec3 p) {
-    vec3 t = p / (2.0 * frame.half_extent.xyz) + 0.5;
-    float texel = textureLod(volume, t, 0.0).r;
-    return clamp(texel * frame.params.x + frame.params.y, 0.0, 1.0);
+    return scalar_at_texture(to_texture(p));
 }
 
 // The transfer function at s: rgb colour, a = optical depth of one opacity unit.

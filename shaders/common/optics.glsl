@@ -4,6 +4,15 @@ float opacity_of_depth(float tau) {
     return tau < 1.0e-3 ? tau * (1.0 - tau * (0.5 - tau / 6.0)) : 1.0 - exp(-tau);
 }
 
+// The length of ray a slice sample at t_sample stands for, with the neighbouring slices'
+// samples at t_sample -+ spacing: half-way to each, or up to the box's boundary (range) where
+// a neighbour falls outside it.
+float segment_length(float t_sample, float spacing, vec2 range) {
+    float start = (t_sample - spacing < range.x) ? range.x : t_sample - 0.5 * spacing;
+    float end = (t_sample + spacing > range.y) ? range.y : t_sample + 0.5 * spacing;
+    return max(end - start, 0.0);
+}
+
 // Where the ray origin + t dir is inside the box [-h, h]: (t_enter, t_exit) with t_enter
 // clamped at 0; t_enter >= t_exit when it misses.
 vec2 box_range(vec3 origin, vec3 dir, vec3 h) {

@@ -5,49 +5,106 @@
 // to the box: the first sample inside the box along a ray covers from the ray's entry (or the
 // eye), the last up to its exit, so a constant volume integrates exactly.
 //! variant emission EMISSION
+//! variant emission_shaded EMISSION SHADING
+//! variant emission_shaded_gradients EMISSION SHADING GRADIENT_VOLUME
+//! variant shadowed EMISSION SHADOWS
+//! variant shadowed_shaded EMISSION SHADOWS SHADING
+//! variant shadowed_shaded_gradients EMISSION SHADOWS SHADING GRADIENT_VOLUME
+//! variant light LIGHT_PASS
 //! variant scalar SCALAR
 
 #include "../common/frame.glsl"
 #include "../common/optics.glsl"
+#include "../common/shading.glsl"
 
 layout(location = 0) in vec3 world;
 layout(location = 0) out vec4 color;
 
+vec3 gradient_at(vec3 t) {
+#ifdef GRADIENT_VOLUME
+    return textureLod(gradients, t, 0.0).xyz;
+#else
+    return central_gradient(t, frame.voxel.xyz, frame.spacing.xyz);
+#endif
+}
+
+#if defined(SHADOWS)
+// The light that reaches p: the light buffer holds what passed the earlier slices, whose
+// stretches of the light's ray end half-way to this one (or at the box's entry); the rest of
+// the way, this sample's own half-stretch, attenuates with its own extinction.
+vec3 light_arriving(vec3 p, float depth_per_unit) {
+    vec4 light_clip = frame.light_clip_from_world * vec4(p, 1.0);
+    vec3 li = textureLod(light_buffer, light_clip.xy / light_clip.w * 0.5 + 0.5, 0.0).rgb;
+    vec3 dir = frame.light_dir.xyz;
+    float t_sample = 4.0;
+    vec2 range = box_range(p - t_sample * dir, dir, frame.half_extent.xyz);
+    float spacing = frame.forward.w / max(abs(dot(dir, frame.forward.xyz)), 1.0e-6);
+    float before = (t_sample - spacing < range.x) ? t_sample - range.x : 0.5 * spacing;
+    return li * exp(-depth_per_unit * max(before, 0.0) * frame.params.z);
+}
+#endif
+
+// The sample's colour: shaded (SPEC §5) and lit through the light buffer (SPEC §6) as the
+// scene asks; `depth_per_unit` is the transfer function's optical depth at the sample.
+vec3 shade(vec3 c, vec3 p, vec3 towards_eye, float depth_per_unit) {
+    vec3 t = to_texture(p);
+#if defined(SHADOWS)
+    vec3 li = light_arriving(p, depth_per_unit);
+#if defined(SHADING)
+    return blinn_phong_lit(c, gradient_at(t), -frame.light_dir.xyz, towards_eye,
+                           frame.shading, li, frame.light_color.w);
+#else
+    return c * (frame.light_color.w + li);
+#endif
+#elif defined(SHADING)
+    vec3 l = frame.light.w > 0.5 ? frame.light.xyz : towards_eye;
+    return blinn_phong(c, gradient_at(t), l, towards_eye, frame.shading);
+#else
+    return c;
+#endif
+}
+
 void main() {
     float s = scalar_at(world);
-#ifdef SCALAR
+#if defined(SCALAR)
     if (!inside_box(world)) {
         discard; // in the proxy's margin
     }
     color = vec4(s, s, s, float(frame.counts.z));
 #else
     vec4 tf = classify(s);
-    vec3 f = frame.forward.xyz;
-    vec3 eye = frame.eye.xyz;
+    vec3 axis = frame.forward.xyz;
     vec3 dir;
     vec3 origin;
     float t_sample;
+#if defined(LIGHT_PASS)
+    // The light's parallel rays, parametrised from a point well outside the box.
+    dir = frame.light_dir.xyz;
+    t_sample = 4.0;
+    origin = world - t_sample * dir;
+#else
+    vec3 eye = frame.eye.xyz;
     if (frame.eye.w > 0.5) {
         dir = normalize(world - eye);
         origin = eye;
         t_sample = length(world - eye);
     } else {
-        dir = f;
-        t_sample = dot(world - eye, f);
-        origin = world - t_sample * f;
+        dir = axis;
+        t_sample = dot(world - eye, axis);
+        origin = world - t_sample * axis;
     }
-    float spacing = frame.forward.w / max(dot(dir, f), 1.0e-6);
+#endif
+    float spacing = frame.forward.w / max(abs(dot(dir, axis)), 1.0e-6);
     vec2 range = box_range(origin, dir, frame.half_extent.xyz);
     if (t_sample < range.x || t_sample > range.y) {
         discard; // in the proxy's margin (or behind the eye): this sample stands for nothing
     }
-    // The neighbouring slices' samples on this ray lie at t_sample -+ spacing; where one of them
-    // falls outside the box (it is discarded by the test above), this sample covers up to the
-    // box's boundary instead of half-way.
-    float start = (t_sample - spacing < range.x) ? range.x : t_sample - 0.5 * spacing;
-    float end = (t_sample + spacing > range.y) ? range.y : t_sample + 0.5 * spacing;
-    float tau = tf.a * max(end - start, 0.0) * frame.params.z;
+    float tau = tf.a * segment_length(t_sample, spacing, range) * frame.params.z;
     float alpha = opacity_of_depth(tau);
-    color = vec4(tf.rgb * alpha, alpha);
+#if defined(LIGHT_PASS)
+    color = vec4(0.0, 0.0, 0.0, alpha); // attenuation only
+#else
+    color = vec4(shade(tf.rgb, world, -dir, tf.a) * alpha, alpha);
+#endif
 #endif
 }

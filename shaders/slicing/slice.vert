@@ -9,6 +9,9 @@
 // edge between paths if the plane crosses it, else repeat the previous vertex (a degenerate
 // triangle). Walking paths and dashed edges in this order yields the convex polygon in order.
 
+//! variant view VIEW_PASS
+//! variant light LIGHT_PASS
+
 #include "../common/frame.glsl"
 
 layout(location = 0) out vec3 world;
@@ -83,5 +86,9 @@ void main() {
         }
     }
     world = p;
+#ifdef LIGHT_PASS
+    gl_Position = frame.light_clip_from_world * vec4(p, 1.0);
+#else
     gl_Position = frame.clip_from_world * vec4(p, 1.0);
+#endif
 }

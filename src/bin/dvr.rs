@@ -98,7 +98,7 @@ struct RenderFlags {
     /// Also write a 32-bit float EXR (linear, unclamped, alpha = 1 - T).
     #[arg(long)]
     exr: Option<PathBuf>,
-    /// Rendering method: slice3d | reference.
+    /// Rendering method: slice3d | raycast | raycast-multipass | reference.
     #[arg(long)]
     method: Option<String>,
     /// under | over | mip | minip | xray.
@@ -117,6 +117,15 @@ struct RenderFlags {
     width: Option<u32>,
     #[arg(long)]
     height: Option<u32>,
+    /// Opacity at which ray casters stop a ray (1 turns it off; default 0.99).
+    #[arg(long)]
+    early_termination: Option<f64>,
+    /// Skip bricks that are empty under the transfer function: true | false.
+    #[arg(long)]
+    empty_space_skipping: Option<bool>,
+    /// Jitter ray starts (seeded by render.jitter_seed): true | false.
+    #[arg(long)]
+    jitter: Option<bool>,
 }
 
 impl RenderFlags {
@@ -129,6 +138,9 @@ impl RenderFlags {
             framebuffer: self.framebuffer.clone(),
             width: self.width,
             height: self.height,
+            early_termination: self.early_termination,
+            empty_space_skipping: self.empty_space_skipping,
+            jitter: self.jitter,
         }
     }
 }
@@ -229,7 +241,10 @@ fn render_to_files(scene: &Scene, png: &Path, exr: Option<&Path>) -> Result<()> 
         eprintln!("dvr: warning: {warning}");
     }
     check_method(&scene.render.method)?;
-    let volume = scene.load_volume()?;
+    let (volume, warnings) = scene.load_volume_with_warnings()?;
+    for warning in &warnings {
+        eprintln!("dvr: warning: {warning}");
+    }
     let ctx = if needs_gpu(&scene.render.method) {
         Some(Context::new(&ContextDesc::default())?)
     } else {
@@ -250,7 +265,7 @@ fn report(scene: &Scene, rendered: &Rendered, ctx: Option<&Context>, wall_ms: f6
     let device = ctx.map_or_else(|| "CPU".to_string(), Context::device_name);
     let mut line = format!(
         "dvr: {} {}x{} {} {} on {device}",
-        scene.render.method,
+        rendered.method,
         scene.camera.width,
         scene.camera.height,
         scene.render.compositing.name(),

@@ -2,26 +2,40 @@
 //!
 //! Methods (the scene's `render.method`):
 //! - `slice3d`: view-aligned 3D-texture slicing ([`slice3d`]);
+//! - `halfangle`: half-angle slicing with volumetric shadows ([`halfangle`]); `slice3d` with
+//!   a `[shadow]` table renders this way;
+//! - `raycast`: single-pass ray casting ([`raycast`]);
+//! - `raycast-multipass`: the course's multi-pass ray casting ([`raycast_multipass`]);
 //! - `reference`: the CPU reference ([`crate::reference`]), the oracle the others are
 //!   measured against.
 
 pub mod blend;
+pub mod geometry;
+pub mod halfangle;
 pub mod offscreen;
+pub mod raycast;
+pub mod raycast_multipass;
+pub mod scene_renderer;
+pub mod skipping;
 pub mod slice3d;
 
 use crate::error::{Error, Result};
 use crate::output::FloatImage;
 use crate::reference::{render_reference, ReferenceOptions};
-use crate::scene::{Sampling, Scene};
-use crate::target::RenderTarget;
-use crate::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
-use crate::volume::texture::{UploadOptions, VolumeTexture};
+use crate::scene::{Gradients, Sampling, Scene};
+use crate::shading::{ShadingModel, ShadowLight};
 use crate::volume::Volume;
 use crate::vulkan::Context;
-use slice3d::{FrameSettings, Slice3d, SliceSpacing};
+use scene_renderer::SceneRenderer;
 
 /// The methods `render.method` accepts.
-pub const METHODS: [&str; 2] = ["slice3d", "reference"];
+pub const METHODS: [&str; 5] = [
+    "slice3d",
+    "halfangle",
+    "raycast",
+    "raycast-multipass",
+    "reference",
+];
 
 /// Refuses a method that is not implemented, listing those that are.
 pub fn check_method(method: &str) -> Result<()> {
@@ -48,17 +62,32 @@ pub struct Rendered {
     pub gpu_ms: Option<f64>,
     /// Slices drawn, for slicing methods.
     pub slices: Option<u32>,
+    /// The method that rendered (`slice3d` with a `[shadow]` table renders as `halfangle`).
+    pub method: &'static str,
+}
+
+/// The scene's shading model and gradient source, if it asks for shading.
+pub(crate) fn shading_of(scene: &Scene) -> Option<(ShadingModel, Gradients)> {
+    scene
+        .shading
+        .as_ref()
+        .map(|s| (ShadingModel::from(s), s.gradients))
+}
+
+/// The sampling distance of a scene for methods that march rays: its step, or for `slices = N`
+/// the box's diagonal divided by N.
+pub fn step_of(sampling: Sampling, volume: &Volume) -> f64 {
+    match sampling {
+        Sampling::Step(step) => step,
+        Sampling::Slices(count) => 2.0 * volume.half_extent().length() / f64::from(count.max(1)),
+    }
 }
 
 /// The reference's segment length for a scene: its step, but no longer than a quarter voxel of
 /// the longest axis, so the reference stays close to the integral it stands for.
 pub fn reference_step(scene: &Scene, volume: &Volume) -> f64 {
     let quarter_voxel = 0.25 / f64::from(volume.dims().into_iter().max().unwrap_or(1));
-    let step = match scene.render.sampling {
-        Sampling::Step(step) => step,
-        Sampling::Slices(count) => 1.0 / f64::from(count.max(1)),
-    };
-    step.min(quarter_voxel)
+    step_of(scene.render.sampling, volume).min(quarter_voxel)
 }
 
 /// Renders `scene` (whose volume is `volume`) with its method. `ctx` is needed for GPU methods.
@@ -68,6 +97,8 @@ pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Re
         let options = ReferenceOptions {
             step: reference_step(scene, volume),
             background: scene.render.background,
+            shading: scene.shading.as_ref().map(ShadingModel::from),
+            shadow: scene.shadow.as_ref().and_then(ShadowLight::from_scene),
         };
         let image = render_reference(
             volume,
@@ -80,37 +111,16 @@ pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Re
             image,
             gpu_ms: None,
             slices: None,
+            method: "reference",
         });
     }
-    check_method(method)?;
     let ctx = ctx.ok_or_else(|| Error::invalid(format!("method {method} needs a GPU context")))?;
-    let texture = VolumeTexture::upload(ctx, volume, UploadOptions::default())?;
-    let table = TransferTexture::new(ctx, &scene.transfer, DEFAULT_TABLE_SIZE)?;
-    let camera = scene.camera;
-    let format = scene.render.framebuffer;
-    let target = RenderTarget::new(ctx, camera.width, camera.height, format)?;
-    let mut slicer = Slice3d::new(
-        ctx,
-        &texture,
-        &table,
-        volume.half_extent(),
-        scene.render.compositing,
-        format,
-        target.extent(),
-    )?;
-    let spacing = match scene.render.sampling {
-        Sampling::Step(step) => SliceSpacing::Step(step),
-        Sampling::Slices(count) => SliceSpacing::Count(count),
-    };
-    let settings = FrameSettings {
-        camera,
-        spacing,
-        background: scene.render.background,
-    };
-    let rendered = offscreen::render_slices(ctx, &mut slicer, &target, &settings)?;
+    let mut renderer = SceneRenderer::new(ctx, scene, volume)?;
+    let report = renderer.render(&scene.camera)?;
     Ok(Rendered {
-        image: rendered.image,
-        gpu_ms: Some(rendered.gpu_ms),
-        slices: Some(rendered.plan.count),
+        image: renderer.read_image()?,
+        gpu_ms: Some(report.timing.gpu_ms),
+        slices: report.slices,
+        method: renderer.method(),
     })
 }

@@ -1,40 +1,141 @@
-//! Headless rendering: the library owns the target, records one frame, times it with
-//! timestamp queries and reads the image back.
+//! Headless rendering: the library owns the target, records one frame of any renderer, times
+//! it with timestamp queries and reads the image back.
 
 use ash::vk;
 
-use super::slice3d::{FrameSettings, Slice3d, SlicePlan};
 use crate::error::Result;
 use crate::output::FloatImage;
 use crate::target::RenderTarget;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
-use crate::vulkan::query::TimestampQueries;
+use crate::vulkan::query::{FragmentCounter, TimestampQueries};
 use crate::vulkan::{Access, Context};
+use std::time::Instant;
 
-/// An image rendered headless, with what it cost.
+/// A renderer that records a prepared frame into a colour target.
+pub trait RecordFrame {
+    /// Records the frame into `cmd`, drawing into `target`, a view of `image` (in
+    /// `COLOR_ATTACHMENT_OPTIMAL`).
+    ///
+    /// # Safety
+    /// `cmd` must be recording on the renderer's device, outside a rendering scope, and the
+    /// renderer's inputs must be alive and in their sampled state.
+    unsafe fn record(
+        &self,
+        cmd: vk::CommandBuffer,
+        image: vk::Image,
+        target: vk::ImageView,
+        extent: vk::Extent2D,
+    ) -> Result<()>;
+}
+
+impl RecordFrame for super::slice3d::Slice3d {
+    unsafe fn record(
+        &self,
+        cmd: vk::CommandBuffer,
+        _image: vk::Image,
+        target: vk::ImageView,
+        extent: vk::Extent2D,
+    ) -> Result<()> {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.cmd_draw(cmd, target, extent) }
+    }
+}
+
+impl RecordFrame for super::raycast::Raycaster {
+    unsafe fn record(
+        &self,
+        cmd: vk::CommandBuffer,
+        _image: vk::Image,
+        target: vk::ImageView,
+        extent: vk::Extent2D,
+    ) -> Result<()> {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.cmd_draw(cmd, target, extent) }
+    }
+}
+
+impl RecordFrame for super::raycast_multipass::MultipassRaycaster {
+    unsafe fn record(
+        &self,
+        cmd: vk::CommandBuffer,
+        _image: vk::Image,
+        target: vk::ImageView,
+        extent: vk::Extent2D,
+    ) -> Result<()> {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.cmd_draw(cmd, target, extent) }
+    }
+}
+
+impl RecordFrame for super::halfangle::HalfAngle {
+    unsafe fn record(
+        &self,
+        cmd: vk::CommandBuffer,
+        image: vk::Image,
+        target: vk::ImageView,
+        extent: vk::Extent2D,
+    ) -> Result<()> {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.cmd_draw(cmd, target, image, extent) }
+    }
+}
+
+/// What one frame cost.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FrameTiming {
+    /// GPU time of the frame's commands (timestamps), in milliseconds.
+    pub gpu_ms: f64,
+    /// From submission until the fence signalled: what a user waits for.
+    pub wall_ms: f64,
+    /// CPU time to record the command buffer, in microseconds.
+    pub cpu_record_us: f64,
+    /// Fragment-shader invocations (pipeline statistics), where the device counts them.
+    pub fragments: Option<u64>,
+}
+
+/// A frame rendered headless and what it cost on the GPU.
 #[derive(Clone, Debug)]
-pub struct Rendered {
+pub struct Frame {
     pub image: FloatImage,
     /// GPU time of the frame's commands (timestamps), in milliseconds.
     pub gpu_ms: f64,
-    pub plan: SlicePlan,
 }
 
-/// Renders one frame of `slicer` into `target` and reads it back.
-pub fn render_slices(
+/// Renders one prepared frame of `renderer` into `target` and reads it back.
+pub fn render_frame(
     ctx: &Context,
-    slicer: &mut Slice3d,
+    renderer: &dyn RecordFrame,
     target: &RenderTarget,
-    settings: &FrameSettings,
-) -> Result<Rendered> {
-    let plan = slicer.prepare(settings)?;
+) -> Result<Frame> {
+    let timing = time_frame(ctx, renderer, target)?;
+    let image = target.read_back(ctx, Access::ColorAttachment)?;
+    Ok(Frame {
+        image,
+        gpu_ms: timing.gpu_ms,
+    })
+}
+
+/// Renders one prepared frame of `renderer` into `target` and measures it; the image stays on
+/// the GPU (in `COLOR_ATTACHMENT_OPTIMAL`).
+pub fn time_frame(
+    ctx: &Context,
+    renderer: &dyn RecordFrame,
+    target: &RenderTarget,
+) -> Result<FrameTiming> {
     let timestamps = TimestampQueries::new(ctx, 2)?;
+    let fragments = FragmentCounter::new(ctx)?;
     let device = ctx.device();
     let image = target.image().raw();
+    let mut cpu_record_us = 0.0;
+    let mut submitted = Instant::now();
     ctx.submit_and_wait(|cmd| {
-        // SAFETY: `cmd` is recording; the target, slicer and its inputs outlive the wait.
+        let recording = Instant::now();
+        // SAFETY: `cmd` is recording; the target and renderer outlive the wait.
         unsafe {
             timestamps.cmd_reset(cmd);
+            if let Some(counter) = &fragments {
+                counter.cmd_reset(cmd);
+            }
             cmd_image_barriers(
                 device,
                 cmd,
@@ -45,20 +146,30 @@ pub fn render_slices(
                 )],
             );
             timestamps.cmd_write(cmd, 0, vk::PipelineStageFlags2::TOP_OF_PIPE);
-            slicer.cmd_draw(cmd, target.image().view(), target.extent())?;
+            if let Some(counter) = &fragments {
+                counter.cmd_begin(cmd);
+            }
+            renderer.record(cmd, image, target.image().view(), target.extent())?;
+            if let Some(counter) = &fragments {
+                counter.cmd_end(cmd);
+            }
             timestamps.cmd_write(cmd, 1, vk::PipelineStageFlags2::BOTTOM_OF_PIPE);
         }
+        cpu_record_us = recording.elapsed().as_secs_f64() * 1e6;
+        submitted = Instant::now();
         Ok(())
     })?;
+    let wall_ms = submitted.elapsed().as_secs_f64() * 1e3;
     let gpu_ms = timestamps
         .read_intervals_ms()?
         .first()
         .copied()
         .unwrap_or(0.0);
-    let image = target.read_back(ctx, Access::ColorAttachment)?;
-    Ok(Rendered {
-        image,
+    let fragments = fragments.map(|f| f.read()).transpose()?;
+    Ok(FrameTiming {
         gpu_ms,
-        plan,
+        wall_ms,
+        cpu_record_us,
+        fragments,
     })
 }

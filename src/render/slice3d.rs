@@ -15,11 +15,15 @@ use ash::vk;
 use glam::DVec3;
 
 use super::blend;
+use super::geometry::RenderGeometry;
 use crate::camera::{box_corners, Camera, Projection};
 use crate::error::{Error, Result};
 use crate::reference::Compositing;
+use crate::scene::Gradients;
+use crate::shading::ShadingModel;
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::TransferTexture;
+use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
@@ -48,15 +52,28 @@ pub struct SlicePlan {
 }
 
 impl SlicePlan {
-    /// Planes centred in slabs that tile the box's depth range in front of the eye.
+    /// Planes perpendicular to the view direction, centred in slabs that tile the box's depth
+    /// range in front of the eye.
     pub fn new(camera: &Camera, half: DVec3, spacing: SliceSpacing) -> Result<Self> {
-        let forward = camera.frame().forward;
-        let depths = box_corners(half).map(|c| (c - camera.eye).dot(forward));
-        let nearest = depths
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min)
-            .max(0.0);
+        Self::along(camera.frame().forward, camera.eye, half, spacing, true)
+    }
+
+    /// Planes perpendicular to unit `axis`, at depths along it measured from `eye`, tiling the
+    /// box's range (only the part in front of the eye when `in_front_only`).
+    pub fn along(
+        axis: DVec3,
+        eye: DVec3,
+        half: DVec3,
+        spacing: SliceSpacing,
+        in_front_only: bool,
+    ) -> Result<Self> {
+        let depths = box_corners(half).map(|c| (c - eye).dot(axis));
+        let nearest = depths.iter().copied().fold(f64::INFINITY, f64::min);
+        let nearest = if in_front_only {
+            nearest.max(0.0)
+        } else {
+            nearest
+        };
         let farthest = depths.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let range = farthest - nearest;
         if range <= 0.0 {
@@ -102,34 +119,110 @@ fn proxy_margin(camera: &Camera, half: DVec3) -> f64 {
     0.05 * view_height / f64::from(camera.height.max(1))
 }
 
-/// The uniform block of `shaders/common/frame.glsl` (std140, 160 bytes).
+/// The uniform block of `shaders/common/frame.glsl` (std140, 320 bytes).
 #[derive(Clone, Copy, Debug, Default)]
-struct FrameUniforms {
-    clip_from_world: [f32; 16],
-    eye: [f32; 4],
-    forward: [f32; 4],
-    half_extent: [f32; 4],
-    background: [f32; 4],
-    params: [f32; 4],
-    counts: [u32; 4],
+pub(crate) struct FrameUniforms {
+    pub(crate) clip_from_world: [f32; 16],
+    pub(crate) eye: [f32; 4],
+    pub(crate) forward: [f32; 4],
+    pub(crate) half_extent: [f32; 4],
+    pub(crate) background: [f32; 4],
+    pub(crate) params: [f32; 4],
+    pub(crate) counts: [u32; 4],
+    pub(crate) shading: [f32; 4],
+    pub(crate) light: [f32; 4],
+    pub(crate) voxel: [f32; 4],
+    pub(crate) spacing: [f32; 4],
+    pub(crate) light_clip_from_world: [f32; 16],
+    pub(crate) light_dir: [f32; 4],
+    pub(crate) light_color: [f32; 4],
 }
 
 impl FrameUniforms {
-    const BYTES: u64 = 160;
+    pub(crate) const BYTES: u64 = 320;
 
-    fn to_bytes(self) -> Vec<u8> {
-        let floats = self
+    /// Everything but the counts and the light of shadows: slices along `axis` as `plan`
+    /// says, seen by `camera`.
+    pub(crate) fn new(
+        geometry: &RenderGeometry,
+        camera: &Camera,
+        (axis, plan): (DVec3, SlicePlan),
+        background: [f64; 3],
+        shading: Option<&ShadingModel>,
+    ) -> Self {
+        let v4 = |v: DVec3, w: f64| [v.x as f32, v.y as f32, v.z as f32, w as f32];
+        let perspective = if camera.is_orthographic() { 0.0 } else { 1.0 };
+        let [bg_r, bg_g, bg_b] = background;
+        let twice = geometry.spacing.map(|s| 2.0 * s);
+        Self {
+            clip_from_world: camera.clip_from_world(geometry.half_extent).to_cols_array(),
+            eye: v4(camera.eye, perspective),
+            forward: v4(axis, plan.spacing),
+            half_extent: v4(geometry.half_extent, plan.first_depth),
+            background: v4(
+                DVec3::new(bg_r, bg_g, bg_b),
+                proxy_margin(camera, geometry.half_extent),
+            ),
+            params: [
+                geometry.scalar_mapping[0],
+                geometry.scalar_mapping[1],
+                (1.0 / geometry.opacity_unit) as f32,
+                geometry.table_size as f32,
+            ],
+            counts: [plan.count, 0, 1, 0],
+            shading: shading.map_or([1.0, 0.0, 0.0, 1.0], |m| {
+                [m.ambient, m.diffuse, m.specular, m.shininess].map(|v| v as f32)
+            }),
+            light: shading
+                .and_then(|m| m.towards_light)
+                .map_or([0.0; 4], |l| v4(l, 1.0)),
+            voxel: [
+                1.0 / geometry.dims[0] as f32,
+                1.0 / geometry.dims[1] as f32,
+                1.0 / geometry.dims[2] as f32,
+                0.0,
+            ],
+            spacing: v4(DVec3::from_array(twice), 0.0),
+            light_clip_from_world: [0.0; 16],
+            light_dir: [0.0; 4],
+            light_color: [0.0; 4],
+        }
+    }
+
+    pub(crate) fn to_bytes(self) -> Vec<u8> {
+        let floats = |values: &[[f32; 4]]| -> Vec<u8> {
+            values
+                .iter()
+                .flatten()
+                .flat_map(|v| v.to_le_bytes())
+                .collect()
+        };
+        let mut bytes: Vec<u8> = self
             .clip_from_world
             .iter()
-            .chain(&self.eye)
-            .chain(&self.forward)
-            .chain(&self.half_extent)
-            .chain(&self.background)
-            .chain(&self.params)
-            .flat_map(|v| v.to_le_bytes());
-        floats
-            .chain(self.counts.iter().flat_map(|v| v.to_le_bytes()))
-            .collect()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        bytes.extend(floats(&[
+            self.eye,
+            self.forward,
+            self.half_extent,
+            self.background,
+            self.params,
+        ]));
+        bytes.extend(self.counts.iter().flat_map(|v| v.to_le_bytes()));
+        bytes.extend(floats(&[
+            self.shading,
+            self.light,
+            self.voxel,
+            self.spacing,
+        ]));
+        bytes.extend(
+            self.light_clip_from_world
+                .iter()
+                .flat_map(|v| v.to_le_bytes()),
+        );
+        bytes.extend(floats(&[self.light_dir, self.light_color]));
+        bytes
     }
 }
 
@@ -152,11 +245,10 @@ pub struct Slice3d {
     background: Option<Pipeline>,
     resolve: Option<Pipeline>,
     extremum: Option<(RenderTarget, Sampler)>,
+    gradients: Option<GradientVolume>,
+    shading: Option<(ShadingModel, Gradients)>,
+    geometry: RenderGeometry,
     background_color: [f32; 3],
-    half_extent: DVec3,
-    scalar_mapping: [f32; 2],
-    table_size: u32,
-    opacity_unit: f64,
     plan: Option<SlicePlan>,
 }
 
@@ -167,21 +259,28 @@ impl Slice3d {
         ctx: &Context,
         volume: &VolumeTexture,
         transfer: &TransferTexture,
-        half_extent: DVec3,
         compositing: Compositing,
         format: TargetFormat,
         extent: vk::Extent2D,
+        shading: Option<(ShadingModel, Gradients)>,
     ) -> Result<Self> {
         let is_extremum = matches!(compositing, Compositing::Mip | Compositing::MinIp);
+        // Shading applies to emission; MIP/MinIP and x-ray have no colour to shade.
+        let shading =
+            shading.filter(|_| matches!(compositing, Compositing::Under | Compositing::Over));
+        let precomputed = matches!(shading, Some((_, Gradients::Precomputed)));
         let mut bindings = vec![
-            BindingKind::Uniform,
-            BindingKind::Sampled,
-            BindingKind::Sampled,
+            (0, BindingKind::Uniform),
+            (1, BindingKind::Sampled),
+            (2, BindingKind::Sampled),
         ];
         if is_extremum {
-            bindings.push(BindingKind::Sampled);
+            bindings.push((3, BindingKind::Sampled));
         }
-        let set = DescriptorSet::new(
+        if precomputed {
+            bindings.push((4, BindingKind::Sampled));
+        }
+        let set = DescriptorSet::with_bindings(
             ctx,
             &bindings,
             vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
@@ -207,16 +306,12 @@ impl Slice3d {
         );
         let layouts = [set.layout()];
         let graphics = |vertex_shader, fragment_shader, topology, color_format, blend| {
+            let formats = [color_format];
             Pipeline::graphics(
                 ctx,
                 &GraphicsDesc {
-                    vertex_shader,
-                    fragment_shader,
-                    set_layouts: &layouts,
-                    push_constant_bytes: 0,
                     topology,
-                    color_format,
-                    blend,
+                    ..GraphicsDesc::new(vertex_shader, fragment_shader, &layouts, &formats, blend)
                 },
             )
         };
@@ -229,13 +324,26 @@ impl Slice3d {
             Compositing::Mip => blend::extremum(vk::BlendOp::MAX),
             Compositing::MinIp => blend::extremum(vk::BlendOp::MIN),
         };
-        let fragment = if is_extremum {
-            "slicing/slice.frag#scalar"
+        let fragment = match (is_extremum, shading.is_some(), precomputed) {
+            (true, _, _) => "slicing/slice.frag#scalar",
+            (false, false, _) => "slicing/slice.frag#emission",
+            (false, true, false) => "slicing/slice.frag#emission_shaded",
+            (false, true, true) => "slicing/slice.frag#emission_shaded_gradients",
+        };
+        let gradients = if precomputed {
+            let gradients = GradientVolume::compute(ctx, volume)?;
+            set.write_image(
+                4,
+                gradients.image().view(),
+                gradients.sampler().raw(),
+                vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+            );
+            Some(gradients)
         } else {
-            "slicing/slice.frag#emission"
+            None
         };
         let slices = graphics(
-            "slicing/slice.vert",
+            "slicing/slice.vert#view",
             fragment,
             fan,
             format.vk(),
@@ -282,10 +390,9 @@ impl Slice3d {
             background,
             resolve,
             extremum,
-            half_extent,
-            scalar_mapping: volume.scalar_mapping(),
-            table_size: transfer.size(),
-            opacity_unit: transfer.opacity_unit(),
+            gradients,
+            shading,
+            geometry: RenderGeometry::new(volume, transfer),
             plan: None,
             background_color: [0.0; 3],
         })
@@ -296,41 +403,23 @@ impl Slice3d {
     pub fn prepare(&mut self, settings: &FrameSettings) -> Result<SlicePlan> {
         let camera = &settings.camera;
         camera.validate()?;
-        let plan = SlicePlan::new(camera, self.half_extent, settings.spacing)?;
-        let frame = camera.frame();
-        let f = frame.forward;
-        let perspective = if camera.is_orthographic() { 0.0 } else { 1.0 };
-        let [bg_r, bg_g, bg_b] = settings.background.map(|c| c as f32);
+        let half = self.geometry.half_extent;
+        let forward = camera.frame().forward;
+        let plan = SlicePlan::along(forward, camera.eye, half, settings.spacing, true)?;
         let coverage = match self.compositing {
             Compositing::MinIp => 0,
             _ => 1,
         };
         let back_to_front = u32::from(self.compositing == Compositing::Over);
-        let h = self.half_extent.as_vec3();
-        let uniforms = FrameUniforms {
-            clip_from_world: camera.clip_from_world(self.half_extent).to_cols_array(),
-            eye: [
-                camera.eye.x as f32,
-                camera.eye.y as f32,
-                camera.eye.z as f32,
-                perspective,
-            ],
-            forward: [f.x as f32, f.y as f32, f.z as f32, plan.spacing as f32],
-            half_extent: [h.x, h.y, h.z, plan.first_depth as f32],
-            background: [
-                bg_r,
-                bg_g,
-                bg_b,
-                proxy_margin(camera, self.half_extent) as f32,
-            ],
-            params: [
-                self.scalar_mapping[0],
-                self.scalar_mapping[1],
-                (1.0 / self.opacity_unit) as f32,
-                self.table_size as f32,
-            ],
-            counts: [plan.count, back_to_front, coverage, 0],
-        };
+        let mut uniforms = FrameUniforms::new(
+            &self.geometry,
+            camera,
+            (forward, plan),
+            settings.background,
+            self.shading.as_ref().map(|(m, _)| m),
+        );
+        uniforms.counts = [plan.count, back_to_front, coverage, 0];
+        let [bg_r, bg_g, bg_b] = settings.background.map(|c| c as f32);
         self.uniforms.write(&uniforms.to_bytes())?;
         self.plan = Some(plan);
         self.background_color = [bg_r, bg_g, bg_b];
@@ -449,6 +538,11 @@ impl Slice3d {
 
     pub fn format(&self) -> TargetFormat {
         self.format
+    }
+
+    /// The gradient volume, when shading uses precomputed gradients.
+    pub fn gradients(&self) -> Option<&GradientVolume> {
+        self.gradients.as_ref()
     }
 
     pub fn compositing(&self) -> Compositing {

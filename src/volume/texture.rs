@@ -7,6 +7,7 @@
 //! commutes with.
 
 use ash::vk;
+use glam::DVec3;
 
 use super::{Volume, VoxelData};
 use crate::error::{Error, Result};
@@ -64,6 +65,8 @@ pub struct VolumeTexture {
     voxel_type: &'static str,
     window: [f64; 2],
     dims: [u32; 3],
+    spacing: [f64; 3],
+    half_extent: DVec3,
 }
 
 impl VolumeTexture {
@@ -107,6 +110,8 @@ impl VolumeTexture {
             voxel_type: volume.data().type_name(),
             window: volume.window(),
             dims,
+            spacing: volume.spacing(),
+            half_extent: volume.half_extent(),
         })
     }
 
@@ -156,6 +161,16 @@ impl VolumeTexture {
 
     pub fn window(&self) -> [f64; 2] {
         self.window
+    }
+
+    /// Voxel spacing, as in the volume file.
+    pub fn spacing(&self) -> [f64; 3] {
+        self.spacing
+    }
+
+    /// The box half-extent `h` of SPEC §1: the volume occupies `[-h, h]`.
+    pub fn half_extent(&self) -> DVec3 {
+        self.half_extent
     }
 
     /// `(a, b)` with `s = clamp(texel * a + b, 0, 1)`: the storage encoding and the window in

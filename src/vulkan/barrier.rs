@@ -22,6 +22,8 @@ pub enum Access {
     ComputeStorageWrite,
     /// Rendered to, with blending (reads and writes the attachment).
     ColorAttachment,
+    /// Depth tested and written.
+    DepthAttachment,
     /// Read by the host after the GPU wrote it.
     HostRead,
 }
@@ -60,13 +62,28 @@ pub fn access_info(access: Access) -> (vk::PipelineStageFlags2, vk::AccessFlags2
             A::COLOR_ATTACHMENT_WRITE | A::COLOR_ATTACHMENT_READ,
             L::COLOR_ATTACHMENT_OPTIMAL,
         ),
+        Access::DepthAttachment => (
+            S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+            A::DEPTH_STENCIL_ATTACHMENT_READ | A::DEPTH_STENCIL_ATTACHMENT_WRITE,
+            L::DEPTH_ATTACHMENT_OPTIMAL,
+        ),
         Access::HostRead => (S::HOST, A::HOST_READ, L::GENERAL),
     }
 }
 
-/// An image layout transition and memory dependency from `from` to `to`, whole image.
+/// An image layout transition and memory dependency from `from` to `to`, whole colour image.
 pub fn image_barrier(
     image: vk::Image,
+    from: Access,
+    to: Access,
+) -> vk::ImageMemoryBarrier2<'static> {
+    image_barrier_aspect(image, vk::ImageAspectFlags::COLOR, from, to)
+}
+
+/// [`image_barrier`] for the given aspect (`DEPTH` for depth images).
+pub fn image_barrier_aspect(
+    image: vk::Image,
+    aspect: vk::ImageAspectFlags,
     from: Access,
     to: Access,
 ) -> vk::ImageMemoryBarrier2<'static> {
@@ -82,7 +99,10 @@ pub fn image_barrier(
         .src_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
         .dst_queue_family_index(vk::QUEUE_FAMILY_IGNORED)
         .image(image)
-        .subresource_range(COLOR_RANGE)
+        .subresource_range(vk::ImageSubresourceRange {
+            aspect_mask: aspect,
+            ..COLOR_RANGE
+        })
 }
 
 /// A global memory dependency (buffers) from `from` to `to`.

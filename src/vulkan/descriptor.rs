@@ -26,29 +26,42 @@ impl BindingKind {
     }
 }
 
-/// One descriptor set; binding `i` is `bindings[i]`.
+/// One descriptor set with its own layout and pool.
 pub struct DescriptorSet {
     ctx: Context,
     layout: vk::DescriptorSetLayout,
     pool: vk::DescriptorPool,
     set: vk::DescriptorSet,
-    kinds: Vec<BindingKind>,
+    bindings: Vec<(u32, BindingKind)>,
 }
 
 impl DescriptorSet {
+    /// A set whose binding `i` is `bindings[i]`.
     pub fn new(
         ctx: &Context,
         bindings: &[BindingKind],
         stages: vk::ShaderStageFlags,
         name: &str,
     ) -> Result<Self> {
+        let numbered: Vec<_> = (0u32..).zip(bindings.iter().copied()).collect();
+        Self::with_bindings(ctx, &numbered, stages, name)
+    }
+
+    /// A set of the given `(binding, kind)` pairs. Only bindings a shader variant uses belong
+    /// in its layout: every binding of a bound set must be written (some drivers read them
+    /// all, whatever the shader uses).
+    pub fn with_bindings(
+        ctx: &Context,
+        bindings: &[(u32, BindingKind)],
+        stages: vk::ShaderStageFlags,
+        name: &str,
+    ) -> Result<Self> {
         let device = ctx.device();
         let layout_bindings: Vec<_> = bindings
             .iter()
-            .enumerate()
-            .map(|(i, kind)| {
+            .map(|&(binding, kind)| {
                 vk::DescriptorSetLayoutBinding::default()
-                    .binding(i as u32)
+                    .binding(binding)
                     .descriptor_type(kind.descriptor_type())
                     .descriptor_count(1)
                     .stage_flags(stages)
@@ -63,11 +76,11 @@ impl DescriptorSet {
             layout,
             pool: vk::DescriptorPool::null(),
             set: vk::DescriptorSet::null(),
-            kinds: bindings.to_vec(),
+            bindings: bindings.to_vec(),
         };
         let sizes: Vec<_> = bindings
             .iter()
-            .map(|kind| {
+            .map(|(_, kind)| {
                 vk::DescriptorPoolSize::default()
                     .ty(kind.descriptor_type())
                     .descriptor_count(1)
@@ -90,6 +103,13 @@ impl DescriptorSet {
         Ok(set)
     }
 
+    fn kind_of(&self, binding: u32) -> Option<BindingKind> {
+        self.bindings
+            .iter()
+            .find(|(b, _)| *b == binding)
+            .map(|(_, kind)| *kind)
+    }
+
     pub fn layout(&self) -> vk::DescriptorSetLayout {
         self.layout
     }
@@ -100,7 +120,7 @@ impl DescriptorSet {
 
     /// Points binding `binding` at a whole buffer (uniform or storage, as declared).
     pub fn write_buffer(&self, binding: u32, buffer: &Buffer) {
-        let Some(&kind) = self.kinds.get(binding as usize) else {
+        let Some(kind) = self.kind_of(binding) else {
             return;
         };
         let info = [vk::DescriptorBufferInfo::default()
@@ -123,7 +143,7 @@ impl DescriptorSet {
         sampler: vk::Sampler,
         layout: vk::ImageLayout,
     ) {
-        let Some(&kind) = self.kinds.get(binding as usize) else {
+        let Some(kind) = self.kind_of(binding) else {
             return;
         };
         let info = [vk::DescriptorImageInfo::default()

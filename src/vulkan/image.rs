@@ -48,6 +48,16 @@ impl ImageDesc {
         self
     }
 
+    /// The aspect of the image's one subresource: depth for depth formats, else colour.
+    pub fn aspect(&self) -> vk::ImageAspectFlags {
+        match self.format {
+            vk::Format::D16_UNORM | vk::Format::D32_SFLOAT | vk::Format::X8_D24_UNORM_PACK32 => {
+                vk::ImageAspectFlags::DEPTH
+            }
+            _ => vk::ImageAspectFlags::COLOR,
+        }
+    }
+
     fn view_type(&self) -> vk::ImageViewType {
         match self.image_type {
             vk::ImageType::TYPE_1D => vk::ImageViewType::TYPE_1D,
@@ -129,7 +139,10 @@ impl Image {
             .image(raw)
             .view_type(desc.view_type())
             .format(desc.format)
-            .subresource_range(COLOR_RANGE);
+            .subresource_range(vk::ImageSubresourceRange {
+                aspect_mask: desc.aspect(),
+                ..COLOR_RANGE
+            });
         // SAFETY: the image is bound to memory and the view matches its type and format.
         image.view =
             unsafe { device.create_image_view(&view_info, None) }.vk("vkCreateImageView")?;

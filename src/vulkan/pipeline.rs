@@ -23,8 +23,43 @@ pub struct GraphicsDesc<'a> {
     pub set_layouts: &'a [vk::DescriptorSetLayout],
     pub push_constant_bytes: u32,
     pub topology: vk::PrimitiveTopology,
-    pub color_format: vk::Format,
+    /// One blend state per colour attachment, in attachment order.
+    pub color_formats: &'a [vk::Format],
     pub blend: vk::PipelineColorBlendAttachmentState,
+    pub cull_mode: vk::CullModeFlags,
+    pub depth: Option<DepthDesc>,
+}
+
+/// A depth attachment: its format, and how fragments test and write it.
+#[derive(Clone, Copy, Debug)]
+pub struct DepthDesc {
+    pub format: vk::Format,
+    pub test: bool,
+    pub write: bool,
+    pub compare: vk::CompareOp,
+}
+
+impl<'a> GraphicsDesc<'a> {
+    /// Triangles into one colour attachment, no culling, no depth.
+    pub fn new(
+        vertex_shader: &'a str,
+        fragment_shader: &'a str,
+        set_layouts: &'a [vk::DescriptorSetLayout],
+        color_formats: &'a [vk::Format],
+        blend: vk::PipelineColorBlendAttachmentState,
+    ) -> Self {
+        Self {
+            vertex_shader,
+            fragment_shader,
+            set_layouts,
+            push_constant_bytes: 0,
+            topology: vk::PrimitiveTopology::TRIANGLE_LIST,
+            color_formats,
+            blend,
+            cull_mode: vk::CullModeFlags::NONE,
+            depth: None,
+        }
+    }
 }
 
 const MAIN: &std::ffi::CStr = c"main";
@@ -100,18 +135,26 @@ impl Pipeline {
             .scissor_count(1);
         let rasterization = vk::PipelineRasterizationStateCreateInfo::default()
             .polygon_mode(vk::PolygonMode::FILL)
-            .cull_mode(vk::CullModeFlags::NONE)
+            .cull_mode(desc.cull_mode)
             .front_face(vk::FrontFace::COUNTER_CLOCKWISE)
             .line_width(1.0);
         let multisample = vk::PipelineMultisampleStateCreateInfo::default()
             .rasterization_samples(vk::SampleCountFlags::TYPE_1);
-        let attachments = [desc.blend];
+        let attachments = vec![desc.blend; desc.color_formats.len()];
         let blend = vk::PipelineColorBlendStateCreateInfo::default().attachments(&attachments);
+        let depth_stencil =
+            desc.depth
+                .map_or_else(vk::PipelineDepthStencilStateCreateInfo::default, |d| {
+                    vk::PipelineDepthStencilStateCreateInfo::default()
+                        .depth_test_enable(d.test)
+                        .depth_write_enable(d.write)
+                        .depth_compare_op(d.compare)
+                });
         let dynamic_states = [vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
         let dynamic = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
-        let formats = [desc.color_format];
-        let mut rendering =
-            vk::PipelineRenderingCreateInfo::default().color_attachment_formats(&formats);
+        let mut rendering = vk::PipelineRenderingCreateInfo::default()
+            .color_attachment_formats(desc.color_formats)
+            .depth_attachment_format(desc.depth.map_or(vk::Format::UNDEFINED, |d| d.format));
         let info = [vk::GraphicsPipelineCreateInfo::default()
             .stages(&stages)
             .vertex_input_state(&vertex_input)
@@ -120,6 +163,7 @@ impl Pipeline {
             .rasterization_state(&rasterization)
             .multisample_state(&multisample)
             .color_blend_state(&blend)
+            .depth_stencil_state(&depth_stencil)
             .dynamic_state(&dynamic)
             .layout(layout)
             .push_next(&mut rendering)];

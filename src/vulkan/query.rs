@@ -88,3 +88,79 @@ impl Drop for TimestampQueries {
         unsafe { self.ctx.device().destroy_query_pool(self.pool, None) };
     }
 }
+
+/// A pipeline-statistics query counting fragment-shader invocations.
+pub struct FragmentCounter {
+    ctx: Context,
+    pool: vk::QueryPool,
+}
+
+impl FragmentCounter {
+    /// `None` where the device lacks `pipelineStatisticsQuery`.
+    pub fn new(ctx: &Context) -> Result<Option<Self>> {
+        if !ctx.optional_features().pipeline_statistics_query {
+            return Ok(None);
+        }
+        let info = vk::QueryPoolCreateInfo::default()
+            .query_type(vk::QueryType::PIPELINE_STATISTICS)
+            .query_count(1)
+            .pipeline_statistics(vk::QueryPipelineStatisticFlags::FRAGMENT_SHADER_INVOCATIONS);
+        // SAFETY: valid device and create info; the feature is enabled.
+        let pool =
+            unsafe { ctx.device().create_query_pool(&info, None) }.vk("vkCreateQueryPool")?;
+        Ok(Some(Self {
+            ctx: ctx.clone(),
+            pool,
+        }))
+    }
+
+    /// Resets the query; record outside a rendering scope before [`Self::cmd_begin`].
+    ///
+    /// # Safety
+    /// `cmd` must be recording outside a rendering scope on this device.
+    pub unsafe fn cmd_reset(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: upheld by the caller.
+        unsafe { self.ctx.device().cmd_reset_query_pool(cmd, self.pool, 0, 1) };
+    }
+
+    /// # Safety
+    /// `cmd` must be recording on this device, the query reset and not active.
+    pub unsafe fn cmd_begin(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: upheld by the caller.
+        unsafe {
+            self.ctx
+                .device()
+                .cmd_begin_query(cmd, self.pool, 0, vk::QueryControlFlags::empty())
+        };
+    }
+
+    /// # Safety
+    /// `cmd` must be recording on this device with the query active.
+    pub unsafe fn cmd_end(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: upheld by the caller.
+        unsafe { self.ctx.device().cmd_end_query(cmd, self.pool, 0) };
+    }
+
+    /// The count (waits for the result).
+    pub fn read(&self) -> Result<u64> {
+        let mut count = [0u64; 1];
+        // SAFETY: the query was ended by completed work.
+        unsafe {
+            self.ctx.device().get_query_pool_results(
+                self.pool,
+                0,
+                &mut count,
+                vk::QueryResultFlags::TYPE_64 | vk::QueryResultFlags::WAIT,
+            )
+        }
+        .vk("vkGetQueryPoolResults")?;
+        Ok(count[0])
+    }
+}
+
+impl Drop for FragmentCounter {
+    fn drop(&mut self) {
+        // SAFETY: the owner guarantees no pending GPU work uses the pool.
+        unsafe { self.ctx.device().destroy_query_pool(self.pool, None) };
+    }
+}

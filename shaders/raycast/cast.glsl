@@ -1,0 +1,63 @@
+// Per-frame parameters of the ray casters. Mirrors `render::raycast::CastUniforms`.
+layout(set = 0, binding = 0, std140) uniform Cast {
+    vec4 eye;          // xyz: eye (box space); w: 1 perspective, 0 orthographic
+    vec4 right;        // xyz: r; w: horizontal half-extent of the view at unit distance (or ortho)
+    vec4 up;           // xyz: u; w: vertical half-extent
+    vec4 forward;      // xyz: f; w: step (box units)
+    vec4 half_extent;  // xyz: h; w: early-termination opacity (1: off)
+    vec4 background;   // rgb: background; w: 1 if ray starts are jittered
+    vec4 params;       // x, y: s = clamp(texel * x + y, 0, 1); z: 1 / opacity_unit; w: table size
+    vec4 shading;      // ka, kd, ks, shininess
+    vec4 light;        // xyz: towards the light; w: 1 for that light, 0 for a headlight
+    vec4 voxel;        // xyz: one voxel in texture space (1 / dims); w: brick size in voxels
+    vec4 spacing;      // xyz: twice the voxel spacing (central-difference denominators)
+    uvec4 counts;      // x: mode (0 emission, 1 x-ray, 2 MIP, 3 MinIP); y: jitter seed; zw: image size
+    uvec4 bricks;      // xyz: brick grid
+    mat4 clip_from_world;
+} rc;
+
+layout(set = 0, binding = 1) uniform sampler3D volume;
+layout(set = 0, binding = 2) uniform sampler1D transfer;
+#ifdef SKIPPING
+layout(set = 0, binding = 3, std430) readonly buffer Flags { uint brick_visible[]; };
+#endif
+#ifdef GRADIENT_VOLUME
+layout(set = 0, binding = 4) uniform sampler3D gradients;
+#endif
+
+float scalar_at_texture(vec3 t) {
+    return clamp(textureLod(volume, t, 0.0).r * rc.params.x + rc.params.y, 0.0, 1.0);
+}
+
+vec3 to_texture(vec3 p) {
+    return p / (2.0 * rc.half_extent.xyz) + 0.5;
+}
+
+vec4 classify(float s) {
+    float n = rc.params.w;
+    return textureLod(transfer, (s * (n - 1.0) + 0.5) / n, 0.0);
+}
+
+// The ray through pixel centre `pixel` (gl_FragCoord.xy), exactly as SPEC §4 writes it.
+void camera_ray(vec2 pixel, out vec3 origin, out vec3 dir) {
+    vec2 size = vec2(rc.counts.zw);
+    float x = 2.0 * pixel.x / size.x - 1.0;
+    float y = 1.0 - 2.0 * pixel.y / size.y;
+    vec3 offset = x * rc.right.w * rc.right.xyz + y * rc.up.w * rc.up.xyz;
+    if (rc.eye.w > 0.5) {
+        origin = rc.eye.xyz;
+        dir = normalize(rc.forward.xyz + offset);
+    } else {
+        origin = rc.eye.xyz + offset;
+        dir = rc.forward.xyz;
+    }
+}
+
+// A reproducible value in [0, 1) per pixel and seed (PCG hash).
+float jitter_of(uvec2 pixel, uint seed) {
+    uint v = pixel.x * 1973u + pixel.y * 9277u + seed * 26699u;
+    v = v * 747796405u + 2891336453u;
+    v = ((v >> ((v >> 28u) + 4u)) ^ v) * 277803737u;
+    v = (v >> 22u) ^ v;
+    return float(v >> 8u) / 16777216.0;
+}

@@ -1,0 +1,118 @@
+// Marching one ray through [t0, t1]: segment k spans [B(k), B(k + 1)] with B(0) = t0 and
+// B(k) = t0 + (k - 1 + j) step (j in (0, 1] the jitter), clipped at t1, so the segments cover
+// the span exactly; each is sampled at its midpoint with the opacity of its own length.
+
+// The sample's shaded colour: SPEC §5 with the gradient on the fly or from the gradient volume.
+vec3 shade(vec3 c, vec3 t, vec3 towards_eye) {
+#ifdef SHADING
+#ifdef GRADIENT_VOLUME
+    vec3 g = textureLod(gradients, t, 0.0).xyz;
+#else
+    vec3 g = central_gradient(t, rc.voxel.xyz, rc.spacing.xyz);
+#endif
+    vec3 l = rc.light.w > 0.5 ? rc.light.xyz : towards_eye;
+    return blinn_phong(c, g, l, towards_eye, rc.shading);
+#else
+    return c;
+#endif
+}
+
+float boundary(uint k, float t0, float t1, float step, float j) {
+    return k == 0u ? t0 : min(t0 + (float(k) - 1.0 + j) * step, t1);
+}
+
+#ifdef SKIPPING
+// Where the ray leaves the brick holding point p.
+float brick_exit(vec3 origin, vec3 dir, vec3 p, out bool visible) {
+    vec3 voxels = vec3(textureSize(volume, 0));
+    float size = rc.voxel.w;
+    uvec3 grid = rc.bricks.xyz;
+    uvec3 brick = min(uvec3(clamp(to_texture(p), 0.0, 1.0) * voxels / size), grid - 1u);
+    visible = brick_visible[brick.x + grid.x * (brick.y + grid.y * brick.z)] != 0u;
+    vec3 h = rc.half_extent.xyz;
+    vec3 lo = (min(vec3(brick) * size / voxels, 1.0) * 2.0 - 1.0) * h;
+    vec3 hi = (min(vec3(brick + 1u) * size / voxels, 1.0) * 2.0 - 1.0) * h;
+    vec3 safe = mix(dir, vec3(1.0e-30), equal(dir, vec3(0.0)));
+    vec3 a = (lo - origin) / safe;
+    vec3 b = (hi - origin) / safe;
+    vec3 far_side = max(a, b);
+    return min(min(far_side.x, far_side.y), far_side.z);
+}
+#endif
+
+// Front-to-back emission-absorption (mode 0) or attenuation only (mode 1): (C, T).
+vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xray) {
+    float step = rc.forward.w;
+    float unit_inv = rc.params.z;
+    float threshold = rc.half_extent.w;
+    vec3 colour = vec3(0.0);
+    float transmittance = 1.0;
+    uint k = 0u;
+    float start = t0;
+    while (start < t1) {
+        float end = boundary(k + 1u, t0, t1, step, j);
+        float middle = 0.5 * (start + end);
+        vec3 p = origin + middle * dir;
+#ifdef SKIPPING
+        bool visible;
+        float exit_t = brick_exit(origin, dir, p, visible);
+        if (!visible) {
+            // Every sample in an empty brick contributes nothing: resume at the first segment
+            // whose midpoint lies beyond the brick (a hair early, never late).
+            float m = (exit_t - 1.0e-6 - t0) / step + 0.5 - j;
+            uint next = max(k + 1u, uint(max(ceil(m), 0.0)));
+            k = next;
+            start = boundary(k, t0, t1, step, j);
+            continue;
+        }
+#endif
+        vec3 t = to_texture(p);
+        vec4 tf = classify(scalar_at_texture(t));
+        float tau = tf.a * (end - start) * unit_inv;
+        if (tau > 0.0) {
+            float alpha = opacity_of_depth(tau);
+            if (!xray) {
+                colour += transmittance * alpha * shade(tf.rgb, t, -dir);
+            }
+            transmittance *= 1.0 - alpha;
+            if (1.0 - transmittance >= threshold) {
+                break;
+            }
+        }
+        k += 1u;
+        start = end;
+    }
+    return vec4(colour, transmittance);
+}
+
+// The extremum of s over the span, sampled at every segment's ends and midpoint.
+float march_extremum(vec3 origin, vec3 dir, float t0, float t1, float j, bool maximum) {
+    float step = rc.forward.w;
+    float best = scalar_at_texture(to_texture(origin + t0 * dir));
+    uint k = 0u;
+    float start = t0;
+    while (start < t1) {
+        float end = boundary(k + 1u, t0, t1, step, j);
+        float a = scalar_at_texture(to_texture(origin + 0.5 * (start + end) * dir));
+        float b = scalar_at_texture(to_texture(origin + end * dir));
+        best = maximum ? max(best, max(a, b)) : min(best, min(a, b));
+        k += 1u;
+        start = end;
+    }
+    return best;
+}
+
+// SPEC §3's pixel for `mode`, from the ray's span.
+vec4 resolve_pixel(vec3 origin, vec3 dir, float t0, float t1, float j) {
+    vec3 bg = rc.background.rgb;
+    uint mode = rc.counts.x;
+    if (mode >= 2u) {
+        float s = march_extremum(origin, dir, t0, t1, j, mode == 2u);
+        vec4 tf = classify(s);
+        float a = 1.0 - exp(-tf.a);
+        return vec4(a * tf.rgb + (1.0 - a) * bg, a);
+    }
+    vec4 ct = march_emission(origin, dir, t0, t1, j, mode == 1u);
+    vec3 rgb = mode == 1u ? ct.a * bg : ct.rgb + ct.a * bg;
+    return vec4(rgb, 1.0 - ct.a);
+}

@@ -1,0 +1,29 @@
+#version 460
+// Single-pass ray casting: one fragment per pixel, ray-box intersection here, the eye as the
+// start for a camera inside the box, front-to-back accumulation in registers.
+//! variant plain PLAIN
+//! variant shaded SHADING
+//! variant shaded_gradients SHADING GRADIENT_VOLUME
+//! variant skip SKIPPING
+//! variant skip_shaded SKIPPING SHADING
+//! variant skip_shaded_gradients SKIPPING SHADING GRADIENT_VOLUME
+
+#include "cast.glsl"
+#include "../common/optics.glsl"
+#include "../common/shading.glsl"
+#include "march.glsl"
+
+layout(location = 0) out vec4 color;
+
+void main() {
+    vec3 origin;
+    vec3 dir;
+    camera_ray(gl_FragCoord.xy, origin, dir);
+    vec2 range = box_range(origin, dir, rc.half_extent.xyz);
+    if (range.x >= range.y) {
+        color = vec4(rc.background.rgb, 0.0);
+        return;
+    }
+    float j = rc.background.w > 0.5 ? 1.0 - jitter_of(uvec2(gl_FragCoord.xy), rc.counts.y) : 1.0;
+    color = resolve_pixel(origin, dir, range.x, range.y, j);
+}

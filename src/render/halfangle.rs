@@ -1,0 +1,413 @@
+//! Half-angle slicing (`method = "halfangle"`): volumetric shadows in two passes with separate
+//! eye and light framebuffers (Kniss et al. 2003), approximating SPEC §6.
+//!
+//! Slices are perpendicular to the half-angle vector between the view direction and the
+//! light's direction (between the light's and the negated view direction when the two point
+//! towards each other; the eye then composites back to front, `over`, instead of front to
+//! back, `under`). They are drawn in the order the light meets them; for each slice:
+//! 1. the eye pass draws it into the eye buffer, its fragment shader reading the light
+//!    buffer (projected with the light's view) for the light that reached the slice;
+//! 2. the light pass draws it from the light's view into the light buffer, blending
+//!    attenuation only.
+//!
+//! A pass never samples the image it renders to: the light buffer is read by eye passes and
+//! written by light passes, with a synchronization2 barrier (and layout change) between every
+//! pair. The light buffer is RGBA16F, cleared to the light's colour, at a resolution of its
+//! own (default the eye's). Slice polygons come from the same vertex-shader box-plane
+//! intersection as view-aligned slicing, and opacity is corrected for the actual sampling
+//! distance along the eye's rays and along the light's rays.
+
+use ash::vk;
+use glam::DVec3;
+
+use super::blend;
+use super::geometry::RenderGeometry;
+use super::slice3d::{FrameSettings, FrameUniforms, SlicePlan};
+use crate::camera::{Camera, Projection};
+use crate::error::{Error, Result};
+use crate::scene::Gradients;
+use crate::shading::{ShadingModel, ShadowLight};
+use crate::target::TargetFormat;
+use crate::transfer::texture::TransferTexture;
+use crate::volume::gradient::GradientVolume;
+use crate::volume::texture::VolumeTexture;
+use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::pipeline::{cmd_set_viewport, GraphicsDesc, Pipeline};
+use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
+
+const LIGHT_FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
+
+/// The eye's compositing order for one frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EyeOrder {
+    /// Light behind the viewer: front to back.
+    Under,
+    /// Light facing the viewer: back to front.
+    Over,
+}
+
+/// Where one frame's slices lie and in which order the eye composites them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HalfAnglePlan {
+    pub slices: SlicePlan,
+    /// The slicing axis (unit), the half-angle vector.
+    pub axis: DVec3,
+    pub order: EyeOrder,
+}
+
+/// The half-angle vector and eye order for view direction `view` and light direction `light`
+/// (from the light into the scene), both unit.
+pub fn half_angle(view: DVec3, light: DVec3) -> (DVec3, EyeOrder) {
+    if view.dot(light) >= 0.0 {
+        ((view + light).normalize_or(light), EyeOrder::Under)
+    } else {
+        ((light - view).normalize_or(light), EyeOrder::Over)
+    }
+}
+
+/// The light's orthographic view of a box of half-extent `half`, `extent` pixels.
+pub fn light_camera(light: DVec3, half: DVec3, extent: vk::Extent2D) -> Camera {
+    let radius = half.length();
+    let up = if light.cross(DVec3::Y).length() > 1e-3 {
+        DVec3::Y
+    } else {
+        DVec3::Z
+    };
+    let aspect = f64::from(extent.width) / f64::from(extent.height.max(1));
+    Camera {
+        eye: -light * (2.0 * radius + 1.0),
+        target: DVec3::ZERO,
+        up,
+        // Cover the box's bounding sphere in the shorter direction, with a margin.
+        projection: Projection::Orthographic {
+            height: 2.1 * radius / aspect.min(1.0),
+        },
+        width: extent.width,
+        height: extent.height,
+    }
+}
+
+/// The half-angle slicer for one volume, transfer table, light, target format and size.
+pub struct HalfAngle {
+    ctx: Context,
+    format: TargetFormat,
+    light: ShadowLight,
+    shading: Option<(ShadingModel, Gradients)>,
+    set: DescriptorSet,
+    uniforms: Buffer,
+    eye_under: Pipeline,
+    eye_over: Pipeline,
+    light_pass: Pipeline,
+    background: Pipeline,
+    light_buffer: Image,
+    light_extent: vk::Extent2D,
+    _light_sampler: Sampler,
+    _gradients: Option<GradientVolume>,
+    geometry: RenderGeometry,
+    plan: Option<HalfAnglePlan>,
+    background_color: [f32; 3],
+}
+
+impl HalfAngle {
+    pub fn new(
+        ctx: &Context,
+        volume: &VolumeTexture,
+        transfer: &TransferTexture,
+        format: TargetFormat,
+        shading: Option<(ShadingModel, Gradients)>,
+        light: ShadowLight,
+        light_extent: vk::Extent2D,
+    ) -> Result<Self> {
+        let needed = vk::FormatFeatureFlags::COLOR_ATTACHMENT_BLEND
+            | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
+        if !ctx.format_features(LIGHT_FORMAT).contains(needed) {
+            return Err(Error::FormatUnsupported {
+                format: LIGHT_FORMAT,
+                feature: "blending and linear filtering for the light buffer",
+            });
+        }
+        let light_buffer = Image::new(
+            ctx,
+            ImageDesc::new_2d(LIGHT_FORMAT, [light_extent.width, light_extent.height])
+                .usage(vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED),
+            "light buffer",
+        )?;
+        let precomputed = matches!(shading, Some((_, Gradients::Precomputed)));
+        let sampled = BindingKind::Sampled;
+        let mut bindings = vec![
+            (0, BindingKind::Uniform),
+            (1, sampled),
+            (2, sampled),
+            (5, sampled),
+        ];
+        if precomputed {
+            bindings.push((4, sampled));
+        }
+        let set = DescriptorSet::with_bindings(
+            ctx,
+            &bindings,
+            vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+            "halfangle",
+        )?;
+        let uniforms = Buffer::new(
+            ctx,
+            BufferDesc::upload(FrameUniforms::BYTES, vk::BufferUsageFlags::UNIFORM_BUFFER),
+            "halfangle uniforms",
+        )?;
+        let read = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
+        let light_sampler = Sampler::linear_clamp(ctx, "light buffer sampler")?;
+        set.write_buffer(0, &uniforms);
+        set.write_image(1, volume.image().view(), volume.sampler().raw(), read);
+        set.write_image(2, transfer.image().view(), transfer.sampler().raw(), read);
+        set.write_image(5, light_buffer.view(), light_sampler.raw(), read);
+        let gradients = if precomputed {
+            let gradients = GradientVolume::compute(ctx, volume)?;
+            set.write_image(4, gradients.image().view(), gradients.sampler().raw(), read);
+            Some(gradients)
+        } else {
+            None
+        };
+        let eye_fragment = match (shading.is_some(), precomputed) {
+            (false, _) => "slicing/slice.frag#shadowed",
+            (true, false) => "slicing/slice.frag#shadowed_shaded",
+            (true, true) => "slicing/slice.frag#shadowed_shaded_gradients",
+        };
+        let layouts = [set.layout()];
+        let eye_formats = [format.vk()];
+        let light_formats = [LIGHT_FORMAT];
+        let fan = |vertex, fragment, formats, blend| {
+            Pipeline::graphics(
+                ctx,
+                &GraphicsDesc {
+                    topology: vk::PrimitiveTopology::TRIANGLE_FAN,
+                    ..GraphicsDesc::new(vertex, fragment, &layouts, formats, blend)
+                },
+            )
+        };
+        let view = "slicing/slice.vert#view";
+        Ok(Self {
+            ctx: ctx.clone(),
+            format,
+            light,
+            shading,
+            eye_under: fan(view, eye_fragment, &eye_formats, blend::under())?,
+            eye_over: fan(view, eye_fragment, &eye_formats, blend::over())?,
+            light_pass: fan(
+                "slicing/slice.vert#light",
+                "slicing/slice.frag#light",
+                &light_formats,
+                blend::attenuate(),
+            )?,
+            background: Pipeline::graphics(
+                ctx,
+                &GraphicsDesc::new(
+                    "common/fullscreen.vert",
+                    "slicing/background.frag",
+                    &layouts,
+                    &eye_formats,
+                    blend::background_under(),
+                ),
+            )?,
+            set,
+            uniforms,
+            light_buffer,
+            light_extent,
+            _light_sampler: light_sampler,
+            _gradients: gradients,
+            geometry: RenderGeometry::new(volume, transfer),
+            plan: None,
+            background_color: [0.0; 3],
+        })
+    }
+
+    /// Chooses the half-angle axis and order, plans the slices (all of the box: slices behind
+    /// the eye still shadow those in front) and writes the frame's uniforms.
+    pub fn prepare(&mut self, settings: &FrameSettings) -> Result<HalfAnglePlan> {
+        let camera = &settings.camera;
+        camera.validate()?;
+        let half = self.geometry.half_extent;
+        let light = self.light.light_dir;
+        let (axis, order) = half_angle(camera.frame().forward, light);
+        let slices = SlicePlan::along(axis, camera.eye, half, settings.spacing, false)?;
+        let mut uniforms = FrameUniforms::new(
+            &self.geometry,
+            camera,
+            (axis, slices),
+            settings.background,
+            self.shading.as_ref().map(|(m, _)| m),
+        );
+        let light_view = light_camera(light, half, self.light_extent);
+        let light_view_uniforms =
+            FrameUniforms::new(&self.geometry, &light_view, (axis, slices), [0.0; 3], None);
+        // The proxy margin must cover both views' sub-pixel snapping.
+        uniforms.background[3] = uniforms.background[3].max(light_view_uniforms.background[3]);
+        uniforms.light_clip_from_world = light_view_uniforms.clip_from_world;
+        uniforms.light_dir = [light.x as f32, light.y as f32, light.z as f32, 0.0];
+        let c = self.light.color;
+        uniforms.light_color = [
+            c.x as f32,
+            c.y as f32,
+            c.z as f32,
+            self.light.ambient as f32,
+        ];
+        self.uniforms.write(&uniforms.to_bytes())?;
+        let plan = HalfAnglePlan {
+            slices,
+            axis,
+            order,
+        };
+        self.plan = Some(plan);
+        self.background_color = settings.background.map(|v| v as f32);
+        Ok(plan)
+    }
+
+    /// Records the frame into `cmd`, rendering into `target` (an image of this slicer's format
+    /// and `extent`, in `COLOR_ATTACHMENT_OPTIMAL`, cleared here). Leaves it in
+    /// `COLOR_ATTACHMENT_OPTIMAL`.
+    ///
+    /// # Safety
+    /// `cmd` must be recording on this slicer's device, outside a rendering scope, and
+    /// `target_image` must be the image `target` views; the volume and transfer table it was
+    /// made with must still be alive and in `ShaderSampled`.
+    pub unsafe fn cmd_draw(
+        &self,
+        cmd: vk::CommandBuffer,
+        target: vk::ImageView,
+        target_image: vk::Image,
+        extent: vk::Extent2D,
+    ) -> Result<()> {
+        let plan = self
+            .plan
+            .ok_or_else(|| Error::invalid("HalfAngle::prepare was not called"))?;
+        let device = self.ctx.device();
+        let sets = [self.set.raw()];
+        let light = self.light_buffer.raw();
+        let c = self.light.color;
+        let light_clear = [c.x as f32, c.y as f32, c.z as f32, 0.0];
+        let bg = self.background_color;
+        let (eye_pipeline, eye_clear) = match plan.order {
+            EyeOrder::Under => (&self.eye_under, [0.0; 4]),
+            EyeOrder::Over => (&self.eye_over, [bg[0], bg[1], bg[2], 0.0]),
+        };
+        // SAFETY: upheld by the caller; the light buffer is this slicer's own.
+        unsafe {
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    light,
+                    Access::Nothing,
+                    Access::ColorAttachment,
+                )],
+            );
+            self.begin(
+                cmd,
+                self.light_buffer.view(),
+                self.light_extent,
+                Some(light_clear),
+            );
+            device.cmd_end_rendering(cmd);
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    light,
+                    Access::ColorAttachment,
+                    Access::FragmentSampled,
+                )],
+            );
+            self.begin(cmd, target, extent, Some(eye_clear));
+            for slice in 0..plan.slices.count {
+                if slice > 0 {
+                    self.begin(cmd, target, extent, None);
+                }
+                eye_pipeline.bind(cmd, &sets);
+                device.cmd_draw(cmd, 6, 1, 0, slice);
+                device.cmd_end_rendering(cmd);
+                cmd_image_barriers(
+                    device,
+                    cmd,
+                    &[image_barrier(
+                        light,
+                        Access::FragmentSampled,
+                        Access::ColorAttachment,
+                    )],
+                );
+                self.begin(cmd, self.light_buffer.view(), self.light_extent, None);
+                self.light_pass.bind(cmd, &sets);
+                device.cmd_draw(cmd, 6, 1, 0, slice);
+                device.cmd_end_rendering(cmd);
+                cmd_image_barriers(
+                    device,
+                    cmd,
+                    &[
+                        image_barrier(light, Access::ColorAttachment, Access::FragmentSampled),
+                        image_barrier(
+                            target_image,
+                            Access::ColorAttachment,
+                            Access::ColorAttachment,
+                        ),
+                    ],
+                );
+            }
+            if plan.slices.count == 0 {
+                device.cmd_end_rendering(cmd);
+            }
+            if plan.order == EyeOrder::Under {
+                self.begin(cmd, target, extent, None);
+                self.background.bind(cmd, &sets);
+                device.cmd_draw(cmd, 3, 1, 0, 0);
+                device.cmd_end_rendering(cmd);
+            }
+        }
+        Ok(())
+    }
+
+    /// # Safety
+    /// `cmd` must be recording outside a rendering scope; `view` in `COLOR_ATTACHMENT_OPTIMAL`.
+    unsafe fn begin(
+        &self,
+        cmd: vk::CommandBuffer,
+        view: vk::ImageView,
+        extent: vk::Extent2D,
+        clear: Option<[f32; 4]>,
+    ) {
+        let attachments = [vk::RenderingAttachmentInfo::default()
+            .image_view(view)
+            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+            .load_op(if clear.is_some() {
+                vk::AttachmentLoadOp::CLEAR
+            } else {
+                vk::AttachmentLoadOp::LOAD
+            })
+            .store_op(vk::AttachmentStoreOp::STORE)
+            .clear_value(vk::ClearValue {
+                color: vk::ClearColorValue {
+                    float32: clear.unwrap_or([0.0; 4]),
+                },
+            })];
+        let info = vk::RenderingInfo::default()
+            .render_area(vk::Rect2D {
+                offset: vk::Offset2D::default(),
+                extent,
+            })
+            .layer_count(1)
+            .color_attachments(&attachments);
+        let device = self.ctx.device();
+        // SAFETY: upheld by the caller.
+        unsafe {
+            device.cmd_begin_rendering(cmd, &info);
+            cmd_set_viewport(device, cmd, extent);
+        }
+    }
+
+    pub fn format(&self) -> TargetFormat {
+        self.format
+    }
+
+    /// The light buffer's size.
+    pub fn light_extent(&self) -> vk::Extent2D {
+        self.light_extent
+    }
+}

@@ -1,0 +1,497 @@
+//! Multi-pass GPU ray casting (`method = "raycast-multipass"`), as the course describes it
+//! (Krüger & Westermann 2003):
+//!
+//! 1. the box's front faces are rasterised into an entry texture;
+//! 2. its back faces into the ray texture (direction in RGB, length in A) and a start texture
+//!    (the entry, or the eye for a camera inside the box);
+//! 3. ray-marching passes of `steps_per_pass` steps each composite their stretch of every ray
+//!    front to back into an accumulation texture by blending;
+//! 4. between marching passes, a check pass marks in the depth buffer the rays whose opacity
+//!    passed the early-termination threshold or that left the box, so that the next marching
+//!    pass skips them by the early depth test;
+//! 5. a last pass adds the background.
+//!
+//! Emission-absorption and x-ray only (MIP/MinIP cast in one pass with `raycast`); shading as
+//! in the single-pass caster; no empty-space skipping.
+
+use ash::vk;
+
+use super::blend;
+use super::geometry::RenderGeometry;
+use super::raycast::{CastOptions, CastSettings, CastUniforms, UNIFORM_BYTES};
+use crate::error::{Error, Result};
+use crate::reference::Compositing;
+use crate::scene::Gradients;
+use crate::target::TargetFormat;
+use crate::transfer::texture::TransferTexture;
+use crate::volume::gradient::GradientVolume;
+use crate::volume::texture::VolumeTexture;
+use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
+use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::pipeline::{cmd_set_viewport, DepthDesc, GraphicsDesc, Pipeline};
+use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
+
+/// Marching steps per pass unless told otherwise.
+pub const DEFAULT_STEPS_PER_PASS: u32 = 64;
+
+const POSITION_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
+const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
+
+struct Passes {
+    entry: Pipeline,
+    rays: Pipeline,
+    march: Pipeline,
+    check: Pipeline,
+    resolve: Pipeline,
+}
+
+/// The multi-pass ray caster for one volume, transfer table, options and target size.
+pub struct MultipassRaycaster {
+    ctx: Context,
+    options: CastOptions,
+    steps_per_pass: u32,
+    set: DescriptorSet,
+    uniforms: Buffer,
+    passes: Passes,
+    entry: Image,
+    rays: Image,
+    starts: Image,
+    accumulated: Image,
+    depth: Image,
+    _sampler: Sampler,
+    _gradients: Option<GradientVolume>,
+    geometry: RenderGeometry,
+    extent: vk::Extent2D,
+    pass_count: Option<u32>,
+    background: [f32; 3],
+}
+
+impl MultipassRaycaster {
+    pub fn new(
+        ctx: &Context,
+        volume: &VolumeTexture,
+        transfer: &TransferTexture,
+        options: CastOptions,
+        extent: vk::Extent2D,
+        steps_per_pass: u32,
+    ) -> Result<Self> {
+        if !matches!(
+            options.compositing,
+            Compositing::Under | Compositing::Over | Compositing::XRay
+        ) {
+            return Err(Error::invalid(format!(
+                "raycast-multipass composites under, over or xray, not {} (use raycast)",
+                options.compositing.name()
+            )));
+        }
+        if steps_per_pass == 0 {
+            return Err(Error::invalid(
+                "raycast-multipass needs at least one step per pass",
+            ));
+        }
+        let depth_features = ctx.format_features(DEPTH_FORMAT);
+        if !depth_features.contains(vk::FormatFeatureFlags::DEPTH_STENCIL_ATTACHMENT) {
+            return Err(Error::FormatUnsupported {
+                format: DEPTH_FORMAT,
+                feature: "depth attachment",
+            });
+        }
+        let precomputed = matches!(options.shading, Some((_, Gradients::Precomputed)));
+        let sampled = BindingKind::Sampled;
+        let mut bindings = vec![
+            (0, BindingKind::Uniform),
+            (1, sampled),
+            (2, sampled),
+            (5, sampled),
+            (6, sampled),
+            (7, sampled),
+            (8, sampled),
+        ];
+        if precomputed {
+            bindings.push((4, sampled));
+        }
+        let set = DescriptorSet::with_bindings(
+            ctx,
+            &bindings,
+            vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+            "raycast-multipass",
+        )?;
+        let uniforms = Buffer::new(
+            ctx,
+            BufferDesc::upload(UNIFORM_BYTES, vk::BufferUsageFlags::UNIFORM_BUFFER),
+            "raycast-multipass uniforms",
+        )?;
+        let size = [extent.width, extent.height];
+        let color = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED;
+        let image =
+            |format, name| Image::new(ctx, ImageDesc::new_2d(format, size).usage(color), name);
+        let entry = image(POSITION_FORMAT, "multipass entry")?;
+        let rays = image(POSITION_FORMAT, "multipass rays")?;
+        let starts = image(POSITION_FORMAT, "multipass starts")?;
+        let accumulated = image(options.format.vk(), "multipass accumulation")?;
+        let depth = Image::new(
+            ctx,
+            ImageDesc::new_2d(DEPTH_FORMAT, size)
+                .usage(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT),
+            "multipass depth",
+        )?;
+        let sampler = Sampler::nearest_clamp(ctx, "multipass sampler")?;
+        let read = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
+        set.write_buffer(0, &uniforms);
+        set.write_image(1, volume.image().view(), volume.sampler().raw(), read);
+        set.write_image(2, transfer.image().view(), transfer.sampler().raw(), read);
+        for (binding, image) in [(5, &entry), (6, &rays), (7, &starts), (8, &accumulated)] {
+            set.write_image(binding, image.view(), sampler.raw(), read);
+        }
+        let gradients = if precomputed {
+            let gradients = GradientVolume::compute(ctx, volume)?;
+            set.write_image(4, gradients.image().view(), gradients.sampler().raw(), read);
+            Some(gradients)
+        } else {
+            None
+        };
+        let passes = Self::pipelines(ctx, &set, &options, precomputed)?;
+        Ok(Self {
+            ctx: ctx.clone(),
+            options,
+            steps_per_pass,
+            set,
+            uniforms,
+            passes,
+            entry,
+            rays,
+            starts,
+            accumulated,
+            depth,
+            _sampler: sampler,
+            _gradients: gradients,
+            geometry: RenderGeometry::new(volume, transfer),
+            extent,
+            pass_count: None,
+            background: [0.0; 3],
+        })
+    }
+
+    fn pipelines(
+        ctx: &Context,
+        set: &DescriptorSet,
+        options: &CastOptions,
+        precomputed: bool,
+    ) -> Result<Passes> {
+        let layouts = [set.layout()];
+        let positions = [POSITION_FORMAT];
+        let ray_outputs = [POSITION_FORMAT, POSITION_FORMAT];
+        let target = [options.format.vk()];
+        let frag = "raycast/multipass.frag";
+        let variant = |name: &str| format!("{frag}#{name}");
+        let build = |vertex: &str, fragment: String, formats: &[vk::Format], blend, depth| {
+            Pipeline::graphics(
+                ctx,
+                &GraphicsDesc {
+                    push_constant_bytes: 8,
+                    depth,
+                    ..GraphicsDesc::new(vertex, &fragment, &layouts, formats, blend)
+                },
+            )
+        };
+        let depth = |test, write, compare| {
+            Some(DepthDesc {
+                format: DEPTH_FORMAT,
+                test,
+                write,
+                compare,
+            })
+        };
+        let march_variant = match (options.shading.is_some(), precomputed) {
+            (false, _) => "march",
+            (true, false) => "march_shaded",
+            (true, true) => "march_shaded_gradients",
+        };
+        let march_blend = if options.compositing == Compositing::XRay {
+            blend::attenuate()
+        } else {
+            blend::under()
+        };
+        Ok(Passes {
+            entry: build(
+                "raycast/box.vert",
+                variant("entry"),
+                &positions,
+                blend::replace(),
+                None,
+            )?,
+            rays: build(
+                "raycast/box.vert",
+                variant("rays"),
+                &ray_outputs,
+                blend::replace(),
+                None,
+            )?,
+            march: build(
+                "common/fullscreen.vert",
+                variant(march_variant),
+                &target,
+                march_blend,
+                depth(true, false, vk::CompareOp::LESS),
+            )?,
+            check: build(
+                "common/fullscreen.vert",
+                variant("check"),
+                &[],
+                blend::replace(),
+                depth(true, true, vk::CompareOp::ALWAYS),
+            )?,
+            resolve: build(
+                "common/fullscreen.vert",
+                variant("resolve"),
+                &target,
+                blend::replace(),
+                None,
+            )?,
+        })
+    }
+
+    /// Writes the frame's uniforms and decides the number of marching passes (enough for the
+    /// longest path through the box, its diagonal).
+    pub fn prepare(&mut self, settings: &CastSettings) -> Result<u32> {
+        if (settings.camera.width, settings.camera.height)
+            != (self.extent.width, self.extent.height)
+        {
+            return Err(Error::invalid(format!(
+                "the camera's {}x{} differs from the {}x{} this caster was made for",
+                settings.camera.width,
+                settings.camera.height,
+                self.extent.width,
+                self.extent.height
+            )));
+        }
+        let bytes = self.geometry.uniform_bytes(&self.options, settings, None)?;
+        self.uniforms.write(&bytes)?;
+        let diagonal = 2.0 * self.geometry.half_extent.length();
+        let span = f64::from(self.steps_per_pass) * settings.step;
+        let passes = (diagonal / span).ceil().clamp(1.0, 1e6) as u32;
+        self.pass_count = Some(passes);
+        self.background = settings.background.map(|c| c as f32);
+        Ok(passes)
+    }
+
+    /// Records the frame into `cmd`, rendering into `target` (an image of this caster's format
+    /// and extent, in `COLOR_ATTACHMENT_OPTIMAL`; every pixel is written).
+    ///
+    /// # Safety
+    /// `cmd` must be recording on this caster's device, outside a rendering scope; the volume
+    /// and transfer table it was made with must still be alive and in `ShaderSampled`.
+    pub unsafe fn cmd_draw(
+        &self,
+        cmd: vk::CommandBuffer,
+        target: vk::ImageView,
+        extent: vk::Extent2D,
+    ) -> Result<()> {
+        let passes = self
+            .pass_count
+            .ok_or_else(|| Error::invalid("MultipassRaycaster::prepare was not called"))?;
+        let device = self.ctx.device();
+        let sets = [self.set.raw()];
+        let depth_aspect = vk::ImageAspectFlags::DEPTH;
+        let xray = self.options.compositing == Compositing::XRay;
+        // SAFETY: upheld by the caller; every image but `target` is this caster's own.
+        unsafe {
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[
+                    image_barrier(self.entry.raw(), Access::Nothing, Access::ColorAttachment),
+                    image_barrier(self.rays.raw(), Access::Nothing, Access::ColorAttachment),
+                    image_barrier(self.starts.raw(), Access::Nothing, Access::ColorAttachment),
+                    image_barrier(
+                        self.accumulated.raw(),
+                        Access::Nothing,
+                        Access::ColorAttachment,
+                    ),
+                    image_barrier_aspect(
+                        self.depth.raw(),
+                        depth_aspect,
+                        Access::Nothing,
+                        Access::DepthAttachment,
+                    ),
+                ],
+            );
+            self.begin(cmd, &[(self.entry.view(), Some([0.0; 4]))], None, extent);
+            self.passes.entry.bind(cmd, &sets);
+            device.cmd_draw(cmd, 36, 1, 0, 0);
+            device.cmd_end_rendering(cmd);
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    self.entry.raw(),
+                    Access::ColorAttachment,
+                    Access::FragmentSampled,
+                )],
+            );
+            let clear = Some([0.0; 4]);
+            self.begin(
+                cmd,
+                &[(self.rays.view(), clear), (self.starts.view(), clear)],
+                None,
+                extent,
+            );
+            self.passes.rays.bind(cmd, &sets);
+            device.cmd_draw(cmd, 36, 1, 0, 0);
+            device.cmd_end_rendering(cmd);
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[
+                    image_barrier(
+                        self.rays.raw(),
+                        Access::ColorAttachment,
+                        Access::FragmentSampled,
+                    ),
+                    image_barrier(
+                        self.starts.raw(),
+                        Access::ColorAttachment,
+                        Access::FragmentSampled,
+                    ),
+                ],
+            );
+            let bg = self.background;
+            let acc_clear = if xray {
+                [bg[0], bg[1], bg[2], 0.0]
+            } else {
+                [0.0; 4]
+            };
+            for pass in 0..passes {
+                let push = [pass, self.steps_per_pass];
+                let push: Vec<u8> = push.iter().flat_map(|v| v.to_le_bytes()).collect();
+                let first = pass == 0;
+                self.begin(
+                    cmd,
+                    &[(self.accumulated.view(), first.then_some(acc_clear))],
+                    Some((self.depth.view(), first)),
+                    extent,
+                );
+                self.passes.march.bind(cmd, &sets);
+                self.passes.march.push_constants(cmd, &push);
+                device.cmd_draw(cmd, 3, 1, 0, 0);
+                device.cmd_end_rendering(cmd);
+                cmd_image_barriers(
+                    device,
+                    cmd,
+                    &[
+                        image_barrier(
+                            self.accumulated.raw(),
+                            Access::ColorAttachment,
+                            Access::FragmentSampled,
+                        ),
+                        image_barrier_aspect(
+                            self.depth.raw(),
+                            depth_aspect,
+                            Access::DepthAttachment,
+                            Access::DepthAttachment,
+                        ),
+                    ],
+                );
+                if pass + 1 == passes {
+                    break;
+                }
+                self.begin(cmd, &[], Some((self.depth.view(), false)), extent);
+                self.passes.check.bind(cmd, &sets);
+                self.passes.check.push_constants(cmd, &push);
+                device.cmd_draw(cmd, 3, 1, 0, 0);
+                device.cmd_end_rendering(cmd);
+                cmd_image_barriers(
+                    device,
+                    cmd,
+                    &[
+                        image_barrier(
+                            self.accumulated.raw(),
+                            Access::FragmentSampled,
+                            Access::ColorAttachment,
+                        ),
+                        image_barrier_aspect(
+                            self.depth.raw(),
+                            depth_aspect,
+                            Access::DepthAttachment,
+                            Access::DepthAttachment,
+                        ),
+                    ],
+                );
+            }
+            self.begin(cmd, &[(target, None)], None, extent);
+            self.passes.resolve.bind(cmd, &sets);
+            device.cmd_draw(cmd, 3, 1, 0, 0);
+            device.cmd_end_rendering(cmd);
+        }
+        Ok(())
+    }
+
+    /// # Safety
+    /// `cmd` must be recording outside a rendering scope; the views in attachment layouts.
+    /// A colour view with `Some(clear)` is cleared to it, `None` loaded (or not read, for a
+    /// target every pixel of which is written); the depth view is cleared to 1 when `true`.
+    unsafe fn begin(
+        &self,
+        cmd: vk::CommandBuffer,
+        colors: &[(vk::ImageView, Option<[f32; 4]>)],
+        depth: Option<(vk::ImageView, bool)>,
+        extent: vk::Extent2D,
+    ) {
+        let attachments: Vec<_> = colors
+            .iter()
+            .map(|&(view, clear)| {
+                vk::RenderingAttachmentInfo::default()
+                    .image_view(view)
+                    .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+                    .load_op(if clear.is_some() {
+                        vk::AttachmentLoadOp::CLEAR
+                    } else {
+                        vk::AttachmentLoadOp::LOAD
+                    })
+                    .store_op(vk::AttachmentStoreOp::STORE)
+                    .clear_value(vk::ClearValue {
+                        color: vk::ClearColorValue {
+                            float32: clear.unwrap_or([0.0; 4]),
+                        },
+                    })
+            })
+            .collect();
+        let depth_attachment = depth.map(|(view, clear)| {
+            vk::RenderingAttachmentInfo::default()
+                .image_view(view)
+                .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+                .load_op(if clear {
+                    vk::AttachmentLoadOp::CLEAR
+                } else {
+                    vk::AttachmentLoadOp::LOAD
+                })
+                .store_op(vk::AttachmentStoreOp::STORE)
+                .clear_value(vk::ClearValue {
+                    depth_stencil: vk::ClearDepthStencilValue {
+                        depth: 1.0,
+                        stencil: 0,
+                    },
+                })
+        });
+        let mut info = vk::RenderingInfo::default()
+            .render_area(vk::Rect2D {
+                offset: vk::Offset2D::default(),
+                extent,
+            })
+            .layer_count(1)
+            .color_attachments(&attachments);
+        if let Some(depth_attachment) = &depth_attachment {
+            info = info.depth_attachment(depth_attachment);
+        }
+        let device = self.ctx.device();
+        // SAFETY: upheld by the caller.
+        unsafe {
+            device.cmd_begin_rendering(cmd, &info);
+            cmd_set_viewport(device, cmd, extent);
+        }
+    }
+
+    pub fn format(&self) -> TargetFormat {
+        self.options.format
+    }
+}

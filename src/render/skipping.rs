@@ -1,0 +1,214 @@
+//! Empty-space skipping: a min-max grid over bricks of the volume (with a one-voxel apron, so
+//! trilinear samples on brick borders are covered), computed on upload, and a per-brick
+//! "visible under this transfer function" flag, recomputed on the GPU whenever the transfer
+//! function changes. A brick is empty when the function's largest opacity over the brick's
+//! scalar range is zero; ray casters jump over empty bricks.
+
+use ash::vk;
+
+use crate::error::Result;
+use crate::transfer::texture::TransferTexture;
+use crate::volume::texture::VolumeTexture;
+use crate::vulkan::barrier::cmd_memory_barrier;
+use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::pipeline::Pipeline;
+use crate::vulkan::{Access, Buffer, BufferDesc, Context};
+
+/// Voxels per brick edge.
+pub const DEFAULT_BRICK_SIZE: u32 = 8;
+/// Scalar bins of the transfer function's opacity summary.
+const BINS: u64 = 256;
+
+/// The brick grid of one volume.
+pub struct BrickGrid {
+    ctx: Context,
+    grid: [u32; 3],
+    brick_size: u32,
+    scalar_mapping: [f32; 2],
+    minmax: Buffer,
+    bins: Buffer,
+    flags: Buffer,
+    set: DescriptorSet,
+    bins_pipeline: Pipeline,
+    bricks_pipeline: Pipeline,
+}
+
+impl BrickGrid {
+    /// Computes the min-max grid of `volume` and the flags for `transfer`.
+    pub fn new(
+        ctx: &Context,
+        volume: &VolumeTexture,
+        transfer: &TransferTexture,
+        brick_size: u32,
+    ) -> Result<Self> {
+        let brick_size = brick_size.max(1);
+        let grid = volume.dims().map(|d| d.div_ceil(brick_size));
+        let count = grid.iter().map(|&g| u64::from(g)).product::<u64>();
+        let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let minmax = Buffer::new(
+            ctx,
+            BufferDesc {
+                size: count * 8,
+                usage: storage,
+                location: gpu_allocator::MemoryLocation::GpuOnly,
+            },
+            "brick min-max",
+        )?;
+        let bins = Buffer::new(
+            ctx,
+            BufferDesc {
+                size: BINS * 4,
+                usage: storage,
+                location: gpu_allocator::MemoryLocation::GpuOnly,
+            },
+            "opacity bins",
+        )?;
+        let flags = Buffer::new(ctx, BufferDesc::readback(count * 4, storage), "brick flags")?;
+        let minmax_set = DescriptorSet::new(
+            ctx,
+            &[BindingKind::Sampled, BindingKind::StorageBuffer],
+            vk::ShaderStageFlags::COMPUTE,
+            "brick min-max",
+        )?;
+        minmax_set.write_image(
+            0,
+            volume.image().view(),
+            volume.sampler().raw(),
+            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+        );
+        minmax_set.write_buffer(1, &minmax);
+        let minmax_pipeline =
+            Pipeline::compute(ctx, "skipping/minmax.comp", &[minmax_set.layout()], 16)?;
+        let push: Vec<u8> = [grid[0], grid[1], grid[2], brick_size]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        ctx.submit_and_wait(|cmd| {
+            // SAFETY: `cmd` is recording; everything bound lives until the wait ends.
+            unsafe {
+                minmax_pipeline.bind(cmd, &[minmax_set.raw()]);
+                minmax_pipeline.push_constants(cmd, &push);
+                ctx.device()
+                    .cmd_dispatch(cmd, (count as u32).div_ceil(64), 1, 1);
+                cmd_memory_barrier(
+                    ctx.device(),
+                    cmd,
+                    Access::ComputeStorageWrite,
+                    Access::ComputeStorageWrite,
+                );
+            }
+            Ok(())
+        })?;
+        let set = DescriptorSet::new(
+            ctx,
+            &[
+                BindingKind::Sampled,
+                BindingKind::StorageBuffer,
+                BindingKind::StorageBuffer,
+                BindingKind::StorageBuffer,
+            ],
+            vk::ShaderStageFlags::COMPUTE,
+            "brick visibility",
+        )?;
+        set.write_image(
+            0,
+            transfer.image().view(),
+            transfer.sampler().raw(),
+            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+        );
+        set.write_buffer(1, &bins);
+        set.write_buffer(2, &minmax);
+        set.write_buffer(3, &flags);
+        let layouts = [set.layout()];
+        let grid_object = Self {
+            ctx: ctx.clone(),
+            grid,
+            brick_size,
+            scalar_mapping: volume.scalar_mapping(),
+            bins_pipeline: Pipeline::compute(ctx, "skipping/visibility.comp#bins", &layouts, 32)?,
+            bricks_pipeline: Pipeline::compute(
+                ctx,
+                "skipping/visibility.comp#bricks",
+                &layouts,
+                32,
+            )?,
+            minmax,
+            bins,
+            flags,
+            set,
+        };
+        grid_object.update_visibility()?;
+        Ok(grid_object)
+    }
+
+    /// Recomputes the flags after the transfer table this grid was made with changed.
+    pub fn update_visibility(&self) -> Result<()> {
+        let ctx = &self.ctx;
+        let count = self.brick_count();
+        let [a, b] = self.scalar_mapping;
+        let mut push: Vec<u8> = [a, b, 0.0, 0.0]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        push.extend_from_slice(&(count as u32).to_le_bytes());
+        push.resize(32, 0);
+        ctx.submit_and_wait(|cmd| {
+            let device = ctx.device();
+            // SAFETY: `cmd` is recording; everything bound lives until the wait ends.
+            unsafe {
+                self.bins_pipeline.bind(cmd, &[self.set.raw()]);
+                self.bins_pipeline.push_constants(cmd, &push);
+                device.cmd_dispatch(cmd, (BINS as u32).div_ceil(64), 1, 1);
+                cmd_memory_barrier(
+                    device,
+                    cmd,
+                    Access::ComputeStorageWrite,
+                    Access::ComputeStorageWrite,
+                );
+                self.bricks_pipeline.bind(cmd, &[self.set.raw()]);
+                self.bricks_pipeline.push_constants(cmd, &push);
+                device.cmd_dispatch(cmd, (count as u32).div_ceil(64), 1, 1);
+                cmd_memory_barrier(
+                    device,
+                    cmd,
+                    Access::ComputeStorageWrite,
+                    Access::FragmentSampled,
+                );
+                cmd_memory_barrier(device, cmd, Access::ComputeStorageWrite, Access::HostRead);
+            }
+            Ok(())
+        })
+    }
+
+    pub fn grid(&self) -> [u32; 3] {
+        self.grid
+    }
+
+    pub fn brick_size(&self) -> u32 {
+        self.brick_size
+    }
+
+    pub fn brick_count(&self) -> u64 {
+        self.grid.iter().map(|&g| u64::from(g)).product()
+    }
+
+    /// The flags buffer (one `uint` per brick, x fastest), for binding in a renderer.
+    pub fn flags(&self) -> &Buffer {
+        &self.flags
+    }
+
+    /// The flags as the GPU computed them (for tests and statistics).
+    pub fn visible(&self) -> Result<Vec<bool>> {
+        Ok(self
+            .flags
+            .mapped()?
+            .chunks_exact(4)
+            .map(|c| c != [0, 0, 0, 0])
+            .collect())
+    }
+
+    /// Bytes of device memory the grid takes.
+    pub fn gpu_bytes(&self) -> u64 {
+        self.minmax.size() + self.bins.size() + self.flags.size()
+    }
+}

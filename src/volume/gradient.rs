@@ -1,0 +1,116 @@
+//! The precomputed gradient volume: SPEC §5's central-difference gradient of the windowed
+//! scalar per voxel (xyz) and the scalar (w), in RGBA16F (8 bytes a voxel), computed by a
+//! compute shader on upload. Shading then costs one filtered fetch per sample instead of six.
+
+use ash::vk;
+
+use super::texture::VolumeTexture;
+use crate::error::{Error, Result};
+use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::pipeline::Pipeline;
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
+
+const FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
+
+/// Gradients of a volume on the GPU.
+pub struct GradientVolume {
+    image: Image,
+    sampler: Sampler,
+}
+
+impl GradientVolume {
+    /// Computes the gradients of `volume` (with its window).
+    pub fn compute(ctx: &Context, volume: &VolumeTexture) -> Result<Self> {
+        let needed = vk::FormatFeatureFlags::STORAGE_IMAGE
+            | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
+        if !ctx.format_features(FORMAT).contains(needed) {
+            return Err(Error::FormatUnsupported {
+                format: FORMAT,
+                feature: "storage and linear filtering for a gradient volume",
+            });
+        }
+        let dims = volume.dims();
+        let image = Image::new(
+            ctx,
+            ImageDesc::new_3d(FORMAT, dims)
+                .usage(vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::SAMPLED),
+            "gradient volume",
+        )?;
+        let set = DescriptorSet::new(
+            ctx,
+            &[BindingKind::Sampled, BindingKind::StorageImage],
+            vk::ShaderStageFlags::COMPUTE,
+            "gradient volume",
+        )?;
+        set.write_image(
+            0,
+            volume.image().view(),
+            volume.sampler().raw(),
+            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+        );
+        set.write_image(
+            1,
+            image.view(),
+            vk::Sampler::null(),
+            vk::ImageLayout::GENERAL,
+        );
+        let pipeline = Pipeline::compute(ctx, "gradient/gradient.comp", &[set.layout()], 32)?;
+        let [a, b] = volume.scalar_mapping();
+        let spacing = volume.spacing().map(|s| (2.0 * s) as f32);
+        let push: Vec<u8> = [a, b, 0.0, 0.0, spacing[0], spacing[1], spacing[2], 0.0]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        ctx.submit_and_wait(|cmd| {
+            // SAFETY: `cmd` is recording; everything bound lives until the wait ends.
+            unsafe {
+                cmd_image_barriers(
+                    ctx.device(),
+                    cmd,
+                    &[image_barrier(
+                        image.raw(),
+                        Access::Nothing,
+                        Access::ComputeStorageWrite,
+                    )],
+                );
+                pipeline.bind(cmd, &[set.raw()]);
+                pipeline.push_constants(cmd, &push);
+                ctx.device().cmd_dispatch(
+                    cmd,
+                    dims[0].div_ceil(4),
+                    dims[1].div_ceil(4),
+                    dims[2].div_ceil(4),
+                );
+                cmd_image_barriers(
+                    ctx.device(),
+                    cmd,
+                    &[image_barrier(
+                        image.raw(),
+                        Access::ComputeStorageWrite,
+                        Access::ShaderSampled,
+                    )],
+                );
+            }
+            Ok(())
+        })?;
+        Ok(Self {
+            image,
+            sampler: Sampler::linear_clamp(ctx, "gradient sampler")?,
+        })
+    }
+
+    pub fn image(&self) -> &Image {
+        &self.image
+    }
+
+    pub fn sampler(&self) -> &Sampler {
+        &self.sampler
+    }
+
+    /// Bytes of device memory the gradients take.
+    pub fn gpu_bytes(&self) -> u64 {
+        let e = self.image.extent();
+        u64::from(e.width) * u64::from(e.height) * u64::from(e.depth) * 8
+    }
+}

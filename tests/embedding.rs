@@ -1,0 +1,175 @@
+//! Embedding: a host creates its own instance, device, queue and allocator, lends them to the
+//! library, renders with them, and keeps using (and finally destroys) them itself.
+
+mod common;
+
+use std::ffi::c_void;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+use ash::vk;
+use dvr::camera::{Camera, Projection};
+use dvr::reference::Compositing;
+use dvr::render::offscreen::render_frame;
+use dvr::render::slice3d::{FrameSettings, Slice3d, SliceSpacing};
+use dvr::target::{RenderTarget, TargetFormat};
+use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use dvr::transfer::TransferFunction;
+use dvr::volume::synthetic::{generate, Synthetic};
+use dvr::volume::texture::{UploadOptions, VolumeTexture};
+use dvr::vulkan::{Context, HostHandles};
+use glam::DVec3;
+use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
+
+static HOST_ERRORS: AtomicU64 = AtomicU64::new(0);
+
+unsafe extern "system" fn count_errors(
+    severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    _kind: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    _user: *mut c_void,
+) -> vk::Bool32 {
+    if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
+        HOST_ERRORS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: the loader passes valid callback data.
+        let message = unsafe { std::ffi::CStr::from_ptr((*data).p_message) };
+        eprintln!("[host validation error] {}", message.to_string_lossy());
+    }
+    vk::FALSE
+}
+
+#[test]
+fn a_host_lends_its_device_and_keeps_it() {
+    // SAFETY: plain host-side Vulkan setup and teardown, in order.
+    unsafe {
+        let entry = ash::Entry::load().expect("loader");
+        let layers = [c"VK_LAYER_KHRONOS_validation".as_ptr()];
+        let extensions = [ash::ext::debug_utils::NAME.as_ptr()];
+        let app = vk::ApplicationInfo::default().api_version(vk::API_VERSION_1_3);
+        let instance = entry
+            .create_instance(
+                &vk::InstanceCreateInfo::default()
+                    .application_info(&app)
+                    .enabled_layer_names(&layers)
+                    .enabled_extension_names(&extensions),
+                None,
+            )
+            .expect("host instance");
+        let debug = ash::ext::debug_utils::Instance::new(&entry, &instance);
+        let messenger = debug
+            .create_debug_utils_messenger(
+                &vk::DebugUtilsMessengerCreateInfoEXT::default()
+                    .message_severity(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR)
+                    .message_type(vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION)
+                    .pfn_user_callback(Some(count_errors)),
+                None,
+            )
+            .expect("messenger");
+        let physical = instance.enumerate_physical_devices().expect("devices")[0];
+        let family = instance
+            .get_physical_device_queue_family_properties(physical)
+            .iter()
+            .position(|f| f.queue_flags.contains(vk::QueueFlags::GRAPHICS))
+            .expect("graphics family") as u32;
+        let priorities = [1.0];
+        let queues = [vk::DeviceQueueCreateInfo::default()
+            .queue_family_index(family)
+            .queue_priorities(&priorities)];
+        let mut features13 = vk::PhysicalDeviceVulkan13Features::default()
+            .dynamic_rendering(true)
+            .synchronization2(true)
+            .maintenance4(true);
+        let device = instance
+            .create_device(
+                physical,
+                &vk::DeviceCreateInfo::default()
+                    .queue_create_infos(&queues)
+                    .push_next(&mut features13),
+                None,
+            )
+            .expect("host device");
+        let queue = device.get_device_queue(family, 0);
+        let allocator = Arc::new(Mutex::new(
+            Allocator::new(&AllocatorCreateDesc {
+                instance: instance.clone(),
+                device: device.clone(),
+                physical_device: physical,
+                debug_settings: Default::default(),
+                buffer_device_address: false,
+                allocation_sizes: Default::default(),
+            })
+            .expect("host allocator"),
+        ));
+        {
+            let ctx = Context::from_host(HostHandles {
+                entry: entry.clone(),
+                instance: instance.clone(),
+                physical_device: physical,
+                device: device.clone(),
+                queue_family_index: family,
+                queue,
+                allocator: Some(allocator.clone()),
+                debug_utils_enabled: true,
+            })
+            .expect("borrowed context");
+            let volume = generate(Synthetic::Sphere, [24, 24, 24]).expect("sphere");
+            let tf = TransferFunction::from_rows(
+                &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
+                1.0 / 256.0,
+            )
+            .expect("tf");
+            let texture =
+                VolumeTexture::upload(&ctx, &volume, UploadOptions::default()).expect("upload");
+            let table = TransferTexture::new(&ctx, &tf, DEFAULT_TABLE_SIZE).expect("table");
+            let target = RenderTarget::new(&ctx, 32, 32, TargetFormat::Rgba16F).expect("target");
+            let mut slicer = Slice3d::new(
+                &ctx,
+                &texture,
+                &table,
+                Compositing::Under,
+                TargetFormat::Rgba16F,
+                target.extent(),
+                None,
+            )
+            .expect("slicer");
+            slicer
+                .prepare(&FrameSettings {
+                    camera: Camera {
+                        eye: DVec3::new(0.0, 0.0, 2.0),
+                        target: DVec3::ZERO,
+                        up: DVec3::Y,
+                        projection: Projection::Perspective { fov_y: 40.0 },
+                        width: 32,
+                        height: 32,
+                    },
+                    spacing: SliceSpacing::Step(1.0 / 128.0),
+                    background: [0.0; 3],
+                })
+                .expect("prepare");
+            let image = render_frame(&ctx, &slicer, &target).expect("render").image;
+            let centre = image.get(16, 16);
+            assert!(centre[3] > 0.5, "the sphere covers the centre: {centre:?}");
+        }
+        // Everything the library made is gone, everything it borrowed still works.
+        let buffer = device
+            .create_buffer(
+                &vk::BufferCreateInfo::default()
+                    .size(64)
+                    .usage(vk::BufferUsageFlags::UNIFORM_BUFFER),
+                None,
+            )
+            .expect("the host's device still works");
+        device.destroy_buffer(buffer, None);
+        assert_eq!(
+            Arc::strong_count(&allocator),
+            1,
+            "the library let go of the host's allocator"
+        );
+        drop(allocator);
+        device.device_wait_idle().expect("idle");
+        device.destroy_device(None);
+        debug.destroy_debug_utils_messenger(messenger, None);
+        instance.destroy_instance(None);
+        assert_eq!(HOST_ERRORS.load(Ordering::Relaxed), 0, "validation errors");
+    }
+}

@@ -1,0 +1,726 @@
+//! Single-pass ray casting against closed forms and the CPU reference: termination, skipping,
+//! jitter and shading.
+
+mod common;
+
+use common::{assert_images_close, measure, with_context, Bounds, ImageError};
+use dvr::camera::{intersect_box, Camera, Projection};
+use dvr::output::FloatImage;
+use dvr::reference::{render_reference, Compositing, ReferenceOptions};
+use dvr::render::offscreen::render_frame;
+use dvr::render::raycast::{CastOptions, CastSettings, Raycaster};
+use dvr::scene::Gradients;
+use dvr::shading::ShadingModel;
+use dvr::target::{RenderTarget, TargetFormat};
+use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use dvr::transfer::TransferFunction;
+use dvr::volume::synthetic::{generate, Synthetic};
+use dvr::volume::texture::{UploadOptions, VolumeTexture};
+use dvr::volume::{Volume, VoxelData};
+use dvr::vulkan::Context;
+use glam::DVec3;
+
+const BACKGROUND: [f64; 3] = [0.1, 0.2, 0.3];
+
+struct Setup {
+    volume: Volume,
+    texture: VolumeTexture,
+    table: TransferTexture,
+}
+
+fn setup(ctx: &Context, volume: Volume, tf: &TransferFunction) -> Setup {
+    let texture = VolumeTexture::upload(ctx, &volume, UploadOptions::default()).expect("upload");
+    let table = TransferTexture::new(ctx, tf, DEFAULT_TABLE_SIZE).expect("table");
+    Setup {
+        volume,
+        texture,
+        table,
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Cast {
+    compositing: Compositing,
+    shading: Option<(ShadingModel, Gradients)>,
+    skipping: bool,
+    step: f64,
+    termination: f64,
+    jitter: Option<u32>,
+}
+
+impl Cast {
+    fn plain(compositing: Compositing, step: f64) -> Self {
+        Self {
+            compositing,
+            shading: None,
+            skipping: false,
+            step,
+            termination: 1.0,
+            jitter: None,
+        }
+    }
+}
+
+fn cast(ctx: &Context, setup: &Setup, camera: Camera, c: Cast) -> FloatImage {
+    let options = CastOptions {
+        compositing: c.compositing,
+        format: TargetFormat::Rgba32F,
+        shading: c.shading,
+        empty_space_skipping: c.skipping,
+    };
+    let mut caster = Raycaster::new(ctx, &setup.texture, &setup.table, options).expect("caster");
+    caster
+        .prepare(&CastSettings {
+            camera,
+            step: c.step,
+            background: BACKGROUND,
+            early_termination: c.termination,
+            jitter_seed: c.jitter,
+        })
+        .expect("prepare");
+    let target =
+        RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
+    render_frame(ctx, &caster, &target).expect("render").image
+}
+
+fn camera(eye: [f64; 3], target: [f64; 3], projection: Projection, size: u32) -> Camera {
+    Camera {
+        eye: DVec3::from(eye),
+        target: DVec3::from(target),
+        up: DVec3::Y,
+        projection,
+        width: size,
+        height: size,
+    }
+}
+
+fn reference(setup: &Setup, tf: &TransferFunction, camera: &Camera, c: Cast) -> FloatImage {
+    let options = ReferenceOptions {
+        step: 1.0 / 1024.0,
+        background: BACKGROUND,
+        shading: c.shading.map(|(model, _)| model),
+        shadow: None,
+    };
+    render_reference(&setup.volume, tf, camera, c.compositing, &options).expect("reference")
+}
+
+fn bounds(threshold: f64, rmse: f64) -> Bounds {
+    Bounds {
+        threshold,
+        max_failing_pixels: 0,
+        rmse,
+        alpha: true,
+    }
+}
+
+#[test]
+fn uniform_volume_matches_the_closed_form_exactly() {
+    with_context(|ctx| {
+        let rgb = [0.9, 0.6, 0.3];
+        let tf = TransferFunction::from_rows(
+            &[
+                [0.0, rgb[0], rgb[1], rgb[2], 0.02],
+                [1.0, rgb[0], rgb[1], rgb[2], 0.02],
+            ],
+            1.0 / 256.0,
+        )
+        .expect("tf");
+        let kappa = tf.extinction(1.0);
+        let volume = Volume::new([8, 6, 5], [1.0; 3], VoxelData::F32(vec![1.0; 240]))
+            .and_then(|v| v.with_window([0.0, 1.0]))
+            .expect("volume");
+        let setup = setup(ctx, volume, &tf);
+        let half = setup.volume.half_extent();
+        let cameras = [
+            (
+                "ortho",
+                camera(
+                    [1.3, 0.9, 2.0],
+                    [0.0; 3],
+                    Projection::Orthographic { height: 1.4 },
+                    64,
+                ),
+            ),
+            (
+                "persp",
+                camera(
+                    [1.1, -0.8, 1.9],
+                    [0.0; 3],
+                    Projection::Perspective { fov_y: 40.0 },
+                    64,
+                ),
+            ),
+            (
+                "inside",
+                camera(
+                    [0.1, 0.05, 0.2],
+                    [-1.0, -0.3, -0.4],
+                    Projection::Perspective { fov_y: 70.0 },
+                    64,
+                ),
+            ),
+        ];
+        for (name, cam) in cameras {
+            // The segments tile each ray's span exactly, so a constant volume has no quadrature
+            // error at any step: only fp32 accumulation remains.
+            for step in [1.0 / 37.0, 1.0 / 256.0] {
+                for compositing in [Compositing::Under, Compositing::XRay] {
+                    let image = cast(ctx, &setup, cam, Cast::plain(compositing, step));
+                    let mut expected = FloatImage::filled(64, 64, [0.0; 4]);
+                    for py in 0..64 {
+                        for px in 0..64 {
+                            let length =
+                                intersect_box(&cam.ray(px, py), half).map_or(0.0, |(a, b)| b - a);
+                            let t = (-kappa * length).exp();
+                            let pixel: [f64; 4] = match compositing {
+                                Compositing::XRay => [
+                                    t * BACKGROUND[0],
+                                    t * BACKGROUND[1],
+                                    t * BACKGROUND[2],
+                                    1.0 - t,
+                                ],
+                                _ => std::array::from_fn(|c| {
+                                    if c == 3 {
+                                        1.0 - t
+                                    } else {
+                                        rgb[c] * (1.0 - t) + t * BACKGROUND[c]
+                                    }
+                                }),
+                            };
+                            expected.pixels[(py * 64 + px) as usize] = pixel.map(|v| v as f32);
+                        }
+                    }
+                    let label = format!(
+                        "rc-closed-{name}-{}-{}",
+                        compositing.name(),
+                        (1.0 / step).round()
+                    );
+                    assert_images_close(&label, &image, &expected, &bounds(1e-4, 2e-5));
+                }
+            }
+        }
+    });
+}
+
+fn sphere_tf() -> TransferFunction {
+    TransferFunction::from_rows(
+        &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.2, 0.2, 0.4, 1.0, 0.0],
+            [0.3, 0.2, 0.4, 1.0, 0.02],
+            [0.6, 1.0, 0.7, 0.2, 0.08],
+            [1.0, 1.0, 1.0, 1.0, 0.4],
+        ],
+        1.0 / 256.0,
+    )
+    .expect("tf")
+}
+
+fn ml_tf() -> TransferFunction {
+    TransferFunction::from_rows(
+        &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.45, 0.2, 0.3, 0.8, 0.0],
+            [0.5, 1.0, 0.6, 0.1, 0.08],
+            [0.55, 1.0, 0.8, 0.4, 0.0],
+            [0.72, 0.3, 0.5, 1.0, 0.0],
+            [0.75, 0.5, 0.8, 1.0, 0.05],
+            [0.78, 0.3, 0.5, 1.0, 0.0],
+        ],
+        1.0 / 256.0,
+    )
+    .expect("tf")
+}
+
+fn persp() -> Camera {
+    camera(
+        [1.2, 0.7, 1.8],
+        [0.0; 3],
+        Projection::Perspective { fov_y: 35.0 },
+        96,
+    )
+}
+
+fn ortho() -> Camera {
+    camera(
+        [-1.0, 1.4, 1.5],
+        [0.0; 3],
+        Projection::Orthographic { height: 1.3 },
+        96,
+    )
+}
+
+fn inside() -> Camera {
+    camera(
+        [0.05, 0.1, 0.15],
+        [-0.5, -0.2, -1.0],
+        Projection::Perspective { fov_y: 75.0 },
+        96,
+    )
+}
+
+fn compare(
+    ctx: &Context,
+    label: &str,
+    setup: &Setup,
+    tf: &TransferFunction,
+    cam: Camera,
+    c: Cast,
+    b: Bounds,
+) -> ImageError {
+    let image = cast(ctx, setup, cam, c);
+    let expected = reference(setup, tf, &cam, c);
+    assert_images_close(label, &image, &expected, &b)
+}
+
+#[test]
+fn the_caster_matches_the_reference() {
+    with_context(|ctx| {
+        let sphere = setup(
+            ctx,
+            generate(Synthetic::Sphere, [48, 48, 48]).expect("sphere"),
+            &sphere_tf(),
+        );
+        let ml = setup(
+            ctx,
+            generate(Synthetic::MarschnerLobb, [41, 41, 41]).expect("ml"),
+            &ml_tf(),
+        );
+        let step = 1.0 / 256.0;
+        // Bounds are about three times what was measured on lavapipe.
+        for (label, s, tf, cam, compositing, b) in [
+            (
+                "rc-sphere-persp",
+                &sphere,
+                sphere_tf(),
+                persp(),
+                Compositing::Under,
+                bounds(2e-4, 2e-5),
+            ),
+            (
+                "rc-sphere-inside",
+                &sphere,
+                sphere_tf(),
+                inside(),
+                Compositing::Under,
+                bounds(5e-4, 1.5e-4),
+            ),
+            (
+                "rc-sphere-mip",
+                &sphere,
+                sphere_tf(),
+                ortho(),
+                Compositing::Mip,
+                bounds(2e-3, 5e-5),
+            ),
+            (
+                "rc-ml-persp",
+                &ml,
+                ml_tf(),
+                persp(),
+                Compositing::Under,
+                bounds(0.035, 3e-3),
+            ),
+            (
+                "rc-ml-ortho-xray",
+                &ml,
+                ml_tf(),
+                ortho(),
+                Compositing::XRay,
+                bounds(0.04, 2.5e-3),
+            ),
+            (
+                "rc-ml-inside",
+                &ml,
+                ml_tf(),
+                inside(),
+                Compositing::Under,
+                bounds(0.035, 3e-3),
+            ),
+        ] {
+            compare(ctx, label, s, &tf, cam, Cast::plain(compositing, step), b);
+        }
+    });
+}
+
+#[test]
+fn shading_matches_the_reference_with_both_gradient_sources() {
+    with_context(|ctx| {
+        let tf = sphere_tf();
+        let sphere = setup(
+            ctx,
+            generate(Synthetic::Sphere, [48, 48, 48]).expect("sphere"),
+            &tf,
+        );
+        let headlight = ShadingModel {
+            ambient: 0.3,
+            diffuse: 0.7,
+            specular: 0.2,
+            shininess: 32.0,
+            towards_light: None,
+        };
+        let side_light = ShadingModel {
+            towards_light: Some(DVec3::new(1.0, 1.0, 0.3).normalize()),
+            ..headlight
+        };
+        for (label, model, gradients, cam, b) in [
+            (
+                "rc-shaded-fly",
+                headlight,
+                Gradients::OnTheFly,
+                persp(),
+                bounds(2e-3, 2e-4),
+            ),
+            (
+                "rc-shaded-side",
+                side_light,
+                Gradients::OnTheFly,
+                ortho(),
+                bounds(2e-3, 2e-4),
+            ),
+            (
+                "rc-shaded-inside",
+                headlight,
+                Gradients::OnTheFly,
+                inside(),
+                bounds(2e-3, 3e-4),
+            ),
+            // Interpolated precomputed gradients differ from gradients at the sample, and are
+            // stored in half floats: a looser bound (measured 1.0e-4 max, 7.6e-6 RMSE).
+            (
+                "rc-shaded-precomputed",
+                headlight,
+                Gradients::Precomputed,
+                persp(),
+                bounds(1e-3, 5e-5),
+            ),
+        ] {
+            let c = Cast {
+                shading: Some((model, gradients)),
+                ..Cast::plain(Compositing::Under, 1.0 / 256.0)
+            };
+            compare(ctx, label, &sphere, &tf, cam, c, b);
+        }
+    });
+}
+
+#[test]
+fn early_termination_and_empty_space_skipping_change_little() {
+    with_context(|ctx| {
+        // The sphere's core is nearly opaque, so termination at 0.99 really stops rays.
+        let tf = sphere_tf();
+        let ml = setup(
+            ctx,
+            generate(Synthetic::Sphere, [48, 48, 48]).expect("sphere"),
+            &tf,
+        );
+        let base = Cast::plain(Compositing::Under, 1.0 / 256.0);
+        let full = cast(ctx, &ml, persp(), base);
+        // Stopping at opacity 0.99 drops at most T * (max c + max bg) <= 0.01 * 1.3 per channel.
+        let terminated = cast(
+            ctx,
+            &ml,
+            persp(),
+            Cast {
+                termination: 0.99,
+                ..base
+            },
+        );
+        let e = assert_images_close("rc-termination", &terminated, &full, &bounds(0.013, 0.013));
+        println!("termination 0.99 vs off: {e:?}");
+        assert!(e.max_abs > 0.0, "some rays must have been stopped");
+        // Skipping only jumps over samples that contribute nothing: the same image.
+        for (label, c) in [
+            (
+                "rc-skipping",
+                Cast {
+                    skipping: true,
+                    ..base
+                },
+            ),
+            (
+                "rc-skipping-terminated",
+                Cast {
+                    skipping: true,
+                    termination: 0.99,
+                    ..base
+                },
+            ),
+        ] {
+            let skipped = cast(ctx, &ml, persp(), c);
+            let reference = if c.termination < 1.0 {
+                &terminated
+            } else {
+                &full
+            };
+            assert_images_close(label, &skipped, reference, &bounds(1e-5, 1e-6));
+        }
+        let inside_full = cast(ctx, &ml, inside(), base);
+        let inside_skipped = cast(
+            ctx,
+            &ml,
+            inside(),
+            Cast {
+                skipping: true,
+                ..base
+            },
+        );
+        assert_images_close(
+            "rc-skipping-inside",
+            &inside_skipped,
+            &inside_full,
+            &bounds(1e-5, 1e-6),
+        );
+    });
+}
+
+#[test]
+fn brick_flags_follow_the_transfer_function() {
+    with_context(|ctx| {
+        let tf = ml_tf();
+        let volume = generate(Synthetic::MarschnerLobb, [41, 41, 41]).expect("ml");
+        let mut ml = setup(ctx, volume, &tf);
+        let options = CastOptions {
+            compositing: Compositing::Under,
+            format: TargetFormat::Rgba32F,
+            shading: None,
+            empty_space_skipping: true,
+        };
+        let mut caster = Raycaster::new(ctx, &ml.texture, &ml.table, options).expect("caster");
+        // The CPU's view of the same grid: min-max with a one-voxel apron, visible where the
+        // function's largest opacity over the range is positive.
+        let cpu_flags = |tf: &TransferFunction| -> Vec<bool> {
+            let grid = caster.bricks().expect("skipping on").grid();
+            let size = caster.bricks().expect("skipping on").brick_size();
+            let dims = ml.volume.dims();
+            let mut flags = Vec::new();
+            for bz in 0..grid[2] {
+                for by in 0..grid[1] {
+                    for bx in 0..grid[0] {
+                        let range = |b: u32, n: u32| {
+                            (b * size).saturating_sub(1)..=((b + 1) * size).min(n - 1)
+                        };
+                        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                        for k in range(bz, dims[2]) {
+                            for j in range(by, dims[1]) {
+                                for i in range(bx, dims[0]) {
+                                    let s = ml.volume.scalar(i, j, k);
+                                    lo = lo.min(s);
+                                    hi = hi.max(s);
+                                }
+                            }
+                        }
+                        flags.push(tf.max_opacity(lo, hi) > 0.0);
+                    }
+                }
+            }
+            flags
+        };
+        let gpu = caster
+            .bricks()
+            .expect("skipping on")
+            .visible()
+            .expect("flags");
+        let cpu = cpu_flags(&tf);
+        // The GPU decides per scalar bin (1/256 wide), so it may keep a brick the CPU finds
+        // empty, never the reverse.
+        let missed = gpu.iter().zip(&cpu).filter(|(g, c)| !**g && **c).count();
+        let extra = gpu.iter().zip(&cpu).filter(|(g, c)| **g && !**c).count();
+        println!(
+            "bricks: {} visible on the GPU, {} on the CPU, {extra} conservative extras",
+            gpu.iter().filter(|v| **v).count(),
+            cpu.iter().filter(|v| **v).count()
+        );
+        assert_eq!(missed, 0, "a visible brick was flagged empty");
+        assert!(
+            extra <= gpu.len() / 20,
+            "too conservative: {extra} extra bricks"
+        );
+        // A function that is transparent everywhere: every brick empty; an opaque one: none.
+        for (rows, expect_visible) in [
+            (
+                vec![[0.0, 1.0, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 1.0, 0.0]],
+                false,
+            ),
+            (
+                vec![[0.0, 1.0, 1.0, 1.0, 0.5], [1.0, 1.0, 1.0, 1.0, 0.5]],
+                true,
+            ),
+        ] {
+            let changed = TransferFunction::from_rows(&rows, 1.0 / 256.0).expect("tf");
+            ml.table.update(ctx, &changed).expect("update");
+            caster.transfer_changed().expect("recompute");
+            let flags = caster
+                .bricks()
+                .expect("skipping on")
+                .visible()
+                .expect("flags");
+            assert!(
+                flags.iter().all(|&v| v == expect_visible),
+                "after the update every brick is {expect_visible}"
+            );
+        }
+    });
+}
+
+#[test]
+fn jitter_is_reproducible_and_trades_banding_for_noise() {
+    with_context(|ctx| {
+        let tf = ml_tf();
+        let ml = setup(
+            ctx,
+            generate(Synthetic::MarschnerLobb, [41, 41, 41]).expect("ml"),
+            &tf,
+        );
+        let coarse = Cast::plain(Compositing::Under, 1.0 / 64.0);
+        let expected = reference(&ml, &tf, &ortho(), coarse);
+        let plain = cast(ctx, &ml, ortho(), coarse);
+        let jittered = cast(
+            ctx,
+            &ml,
+            ortho(),
+            Cast {
+                jitter: Some(7),
+                ..coarse
+            },
+        );
+        let again = cast(
+            ctx,
+            &ml,
+            ortho(),
+            Cast {
+                jitter: Some(7),
+                ..coarse
+            },
+        );
+        let other = cast(
+            ctx,
+            &ml,
+            ortho(),
+            Cast {
+                jitter: Some(8),
+                ..coarse
+            },
+        );
+        assert_eq!(
+            jittered.pixels, again.pixels,
+            "the same seed gives the same image"
+        );
+        assert_ne!(
+            jittered.pixels, other.pixels,
+            "another seed gives another pattern"
+        );
+        let loose = bounds(1.0, 1.0);
+        let plain_error = measure(&plain, &expected, &loose);
+        let jitter_error = measure(&jittered, &expected, &loose);
+        println!("step 1/64 vs reference: no jitter {plain_error:?}, jitter {jitter_error:?}");
+        // Jitter does not reduce the error's size, it breaks its structure: the RMSE stays of
+        // the same order (within a factor of two either way).
+        assert!(
+            jitter_error.rmse < 2.0 * plain_error.rmse
+                && plain_error.rmse < 2.0 * jitter_error.rmse
+        );
+    });
+}
+
+fn cast_multipass(
+    ctx: &Context,
+    setup: &Setup,
+    camera: Camera,
+    c: Cast,
+    steps_per_pass: u32,
+) -> FloatImage {
+    use dvr::render::raycast_multipass::MultipassRaycaster;
+    let options = CastOptions {
+        compositing: c.compositing,
+        format: TargetFormat::Rgba32F,
+        shading: c.shading,
+        empty_space_skipping: false,
+    };
+    let extent = ash::vk::Extent2D {
+        width: camera.width,
+        height: camera.height,
+    };
+    let mut caster = MultipassRaycaster::new(
+        ctx,
+        &setup.texture,
+        &setup.table,
+        options,
+        extent,
+        steps_per_pass,
+    )
+    .expect("multipass caster");
+    caster
+        .prepare(&CastSettings {
+            camera,
+            step: c.step,
+            background: BACKGROUND,
+            early_termination: c.termination,
+            jitter_seed: None,
+        })
+        .expect("prepare");
+    let target =
+        RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
+    render_frame(ctx, &caster, &target).expect("render").image
+}
+
+#[test]
+fn the_multipass_caster_matches_the_single_pass_caster() {
+    with_context(|ctx| {
+        let tf = sphere_tf();
+        let sphere = setup(
+            ctx,
+            generate(Synthetic::Sphere, [48, 48, 48]).expect("sphere"),
+            &tf,
+        );
+        let step = 1.0 / 256.0;
+        for (label, cam, c) in [
+            ("mp-persp", persp(), Cast::plain(Compositing::Under, step)),
+            ("mp-inside", inside(), Cast::plain(Compositing::Under, step)),
+            (
+                "mp-ortho-xray",
+                ortho(),
+                Cast::plain(Compositing::XRay, step),
+            ),
+            (
+                "mp-persp-terminated",
+                persp(),
+                Cast {
+                    termination: 0.99,
+                    ..Cast::plain(Compositing::Under, step)
+                },
+            ),
+        ] {
+            let single = cast(ctx, &sphere, cam, c);
+            let multi = cast_multipass(ctx, &sphere, cam, c, 16);
+            // Rays start at the rasterised front face rather than at the analytic entry, and
+            // termination is checked between passes (every 16 steps) rather than per step.
+            let bound = if c.termination < 1.0 {
+                bounds(0.013, 3e-3)
+            } else {
+                bounds(5e-5, 5e-6)
+            };
+            assert_images_close(label, &multi, &single, &bound);
+        }
+        // And against the reference, shaded.
+        let model = ShadingModel {
+            ambient: 0.3,
+            diffuse: 0.7,
+            specular: 0.2,
+            shininess: 32.0,
+            towards_light: None,
+        };
+        let c = Cast {
+            shading: Some((model, Gradients::OnTheFly)),
+            ..Cast::plain(Compositing::Under, step)
+        };
+        let multi = cast_multipass(ctx, &sphere, persp(), c, 64);
+        let expected = reference(&sphere, &tf, &persp(), c);
+        assert_images_close(
+            "mp-shaded-reference",
+            &multi,
+            &expected,
+            &bounds(2e-3, 2e-4),
+        );
+    });
+}
