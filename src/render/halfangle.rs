@@ -33,7 +33,8 @@ use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::pipeline::{cmd_set_viewport, GraphicsDesc, Pipeline};
+use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
+use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
 
 const LIGHT_FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
@@ -301,11 +302,12 @@ impl HalfAngle {
                     Access::ColorAttachment,
                 )],
             );
-            self.begin(
+            cmd_begin_rendering(
+                device,
                 cmd,
-                self.light_buffer.view(),
                 self.light_extent,
-                Some(light_clear),
+                &[(self.light_buffer.view(), Load::Clear(light_clear))],
+                None,
             );
             device.cmd_end_rendering(cmd);
             cmd_image_barriers(
@@ -317,10 +319,16 @@ impl HalfAngle {
                     Access::FragmentSampled,
                 )],
             );
-            self.begin(cmd, target, extent, Some(eye_clear));
+            cmd_begin_rendering(
+                device,
+                cmd,
+                extent,
+                &[(target, Load::Clear(eye_clear))],
+                None,
+            );
             for slice in 0..plan.slices.count {
                 if slice > 0 {
-                    self.begin(cmd, target, extent, None);
+                    cmd_begin_rendering(device, cmd, extent, &[(target, Load::Keep)], None);
                 }
                 eye_pipeline.bind(cmd, &sets);
                 device.cmd_draw(cmd, 6, 1, 0, slice);
@@ -334,7 +342,13 @@ impl HalfAngle {
                         Access::ColorAttachment,
                     )],
                 );
-                self.begin(cmd, self.light_buffer.view(), self.light_extent, None);
+                cmd_begin_rendering(
+                    device,
+                    cmd,
+                    self.light_extent,
+                    &[(self.light_buffer.view(), Load::Keep)],
+                    None,
+                );
                 self.light_pass.bind(cmd, &sets);
                 device.cmd_draw(cmd, 6, 1, 0, slice);
                 device.cmd_end_rendering(cmd);
@@ -355,51 +369,13 @@ impl HalfAngle {
                 device.cmd_end_rendering(cmd);
             }
             if plan.order == EyeOrder::Under {
-                self.begin(cmd, target, extent, None);
+                cmd_begin_rendering(device, cmd, extent, &[(target, Load::Keep)], None);
                 self.background.bind(cmd, &sets);
                 device.cmd_draw(cmd, 3, 1, 0, 0);
                 device.cmd_end_rendering(cmd);
             }
         }
         Ok(())
-    }
-
-    /// # Safety
-    /// `cmd` must be recording outside a rendering scope; `view` in `COLOR_ATTACHMENT_OPTIMAL`.
-    unsafe fn begin(
-        &self,
-        cmd: vk::CommandBuffer,
-        view: vk::ImageView,
-        extent: vk::Extent2D,
-        clear: Option<[f32; 4]>,
-    ) {
-        let attachments = [vk::RenderingAttachmentInfo::default()
-            .image_view(view)
-            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-            .load_op(if clear.is_some() {
-                vk::AttachmentLoadOp::CLEAR
-            } else {
-                vk::AttachmentLoadOp::LOAD
-            })
-            .store_op(vk::AttachmentStoreOp::STORE)
-            .clear_value(vk::ClearValue {
-                color: vk::ClearColorValue {
-                    float32: clear.unwrap_or([0.0; 4]),
-                },
-            })];
-        let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D::default(),
-                extent,
-            })
-            .layer_count(1)
-            .color_attachments(&attachments);
-        let device = self.ctx.device();
-        // SAFETY: upheld by the caller.
-        unsafe {
-            device.cmd_begin_rendering(cmd, &info);
-            cmd_set_viewport(device, cmd, extent);
-        }
     }
 
     pub fn format(&self) -> TargetFormat {

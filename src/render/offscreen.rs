@@ -28,44 +28,29 @@ pub trait RecordFrame {
     ) -> Result<()>;
 }
 
-impl RecordFrame for super::slice3d::Slice3d {
-    unsafe fn record(
-        &self,
-        cmd: vk::CommandBuffer,
-        _image: vk::Image,
-        target: vk::ImageView,
-        extent: vk::Extent2D,
-    ) -> Result<()> {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.cmd_draw(cmd, target, extent) }
-    }
+/// `RecordFrame` for renderers whose `cmd_draw(cmd, view, extent)` needs no image handle.
+macro_rules! record_with_cmd_draw {
+    ($($renderer:ty),+) => {$(
+        impl RecordFrame for $renderer {
+            unsafe fn record(
+                &self,
+                cmd: vk::CommandBuffer,
+                _image: vk::Image,
+                target: vk::ImageView,
+                extent: vk::Extent2D,
+            ) -> Result<()> {
+                // SAFETY: forwarded from the caller.
+                unsafe { self.cmd_draw(cmd, target, extent) }
+            }
+        }
+    )+};
 }
 
-impl RecordFrame for super::raycast::Raycaster {
-    unsafe fn record(
-        &self,
-        cmd: vk::CommandBuffer,
-        _image: vk::Image,
-        target: vk::ImageView,
-        extent: vk::Extent2D,
-    ) -> Result<()> {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.cmd_draw(cmd, target, extent) }
-    }
-}
-
-impl RecordFrame for super::raycast_multipass::MultipassRaycaster {
-    unsafe fn record(
-        &self,
-        cmd: vk::CommandBuffer,
-        _image: vk::Image,
-        target: vk::ImageView,
-        extent: vk::Extent2D,
-    ) -> Result<()> {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.cmd_draw(cmd, target, extent) }
-    }
-}
+record_with_cmd_draw!(
+    super::slice3d::Slice3d,
+    super::raycast::Raycaster,
+    super::raycast_multipass::MultipassRaycaster
+);
 
 impl RecordFrame for super::halfangle::HalfAngle {
     unsafe fn record(

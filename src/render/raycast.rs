@@ -24,7 +24,8 @@ use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::pipeline::{cmd_set_viewport, GraphicsDesc, Pipeline};
+use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
+use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::{Buffer, BufferDesc, Context};
 
 /// What a ray caster is built for.
@@ -200,23 +201,10 @@ impl Raycaster {
         if !self.prepared {
             return Err(Error::invalid("Raycaster::prepare was not called"));
         }
-        let attachments = [vk::RenderingAttachmentInfo::default()
-            .image_view(target)
-            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-            .load_op(vk::AttachmentLoadOp::DONT_CARE)
-            .store_op(vk::AttachmentStoreOp::STORE)];
-        let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D::default(),
-                extent,
-            })
-            .layer_count(1)
-            .color_attachments(&attachments);
         let device = self.ctx.device();
         // SAFETY: upheld by the caller.
         unsafe {
-            device.cmd_begin_rendering(cmd, &info);
-            cmd_set_viewport(device, cmd, extent);
+            cmd_begin_rendering(device, cmd, extent, &[(target, Load::DontCare)], None);
             self.pipeline.bind(cmd, &[self.set.raw()]);
             device.cmd_draw(cmd, 3, 1, 0, 0);
             device.cmd_end_rendering(cmd);

@@ -28,7 +28,8 @@ use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::pipeline::{cmd_set_viewport, DepthDesc, GraphicsDesc, Pipeline};
+use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
+use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
 
 /// Marching steps per pass unless told otherwise.
@@ -294,6 +295,18 @@ impl MultipassRaycaster {
         let sets = [self.set.raw()];
         let depth_aspect = vk::ImageAspectFlags::DEPTH;
         let xray = self.options.compositing == Compositing::XRay;
+        // Between marching and check passes: the accumulation changes hands, depth stays.
+        let between_passes = |from, to| {
+            [
+                image_barrier(self.accumulated.raw(), from, to),
+                image_barrier_aspect(
+                    self.depth.raw(),
+                    depth_aspect,
+                    Access::DepthAttachment,
+                    Access::DepthAttachment,
+                ),
+            ]
+        };
         // SAFETY: upheld by the caller; every image but `target` is this caster's own.
         unsafe {
             cmd_image_barriers(
@@ -316,7 +329,13 @@ impl MultipassRaycaster {
                     ),
                 ],
             );
-            self.begin(cmd, &[(self.entry.view(), Some([0.0; 4]))], None, extent);
+            cmd_begin_rendering(
+                device,
+                cmd,
+                extent,
+                &[(self.entry.view(), Load::Clear([0.0; 4]))],
+                None,
+            );
             self.passes.entry.bind(cmd, &sets);
             device.cmd_draw(cmd, 36, 1, 0, 0);
             device.cmd_end_rendering(cmd);
@@ -329,12 +348,13 @@ impl MultipassRaycaster {
                     Access::FragmentSampled,
                 )],
             );
-            let clear = Some([0.0; 4]);
-            self.begin(
+            let clear = Load::Clear([0.0; 4]);
+            cmd_begin_rendering(
+                device,
                 cmd,
+                extent,
                 &[(self.rays.view(), clear), (self.starts.view(), clear)],
                 None,
-                extent,
             );
             self.passes.rays.bind(cmd, &sets);
             device.cmd_draw(cmd, 36, 1, 0, 0);
@@ -365,11 +385,17 @@ impl MultipassRaycaster {
                 let push = [pass, self.steps_per_pass];
                 let push: Vec<u8> = push.iter().flat_map(|v| v.to_le_bytes()).collect();
                 let first = pass == 0;
-                self.begin(
+                let load = if first {
+                    Load::Clear(acc_clear)
+                } else {
+                    Load::Keep
+                };
+                cmd_begin_rendering(
+                    device,
                     cmd,
-                    &[(self.accumulated.view(), first.then_some(acc_clear))],
-                    Some((self.depth.view(), first)),
                     extent,
+                    &[(self.accumulated.view(), load)],
+                    Some((self.depth.view(), first.then_some(1.0))),
                 );
                 self.passes.march.bind(cmd, &sets);
                 self.passes.march.push_constants(cmd, &push);
@@ -378,24 +404,12 @@ impl MultipassRaycaster {
                 cmd_image_barriers(
                     device,
                     cmd,
-                    &[
-                        image_barrier(
-                            self.accumulated.raw(),
-                            Access::ColorAttachment,
-                            Access::FragmentSampled,
-                        ),
-                        image_barrier_aspect(
-                            self.depth.raw(),
-                            depth_aspect,
-                            Access::DepthAttachment,
-                            Access::DepthAttachment,
-                        ),
-                    ],
+                    &between_passes(Access::ColorAttachment, Access::FragmentSampled),
                 );
                 if pass + 1 == passes {
                     break;
                 }
-                self.begin(cmd, &[], Some((self.depth.view(), false)), extent);
+                cmd_begin_rendering(device, cmd, extent, &[], Some((self.depth.view(), None)));
                 self.passes.check.bind(cmd, &sets);
                 self.passes.check.push_constants(cmd, &push);
                 device.cmd_draw(cmd, 3, 1, 0, 0);
@@ -403,92 +417,15 @@ impl MultipassRaycaster {
                 cmd_image_barriers(
                     device,
                     cmd,
-                    &[
-                        image_barrier(
-                            self.accumulated.raw(),
-                            Access::FragmentSampled,
-                            Access::ColorAttachment,
-                        ),
-                        image_barrier_aspect(
-                            self.depth.raw(),
-                            depth_aspect,
-                            Access::DepthAttachment,
-                            Access::DepthAttachment,
-                        ),
-                    ],
+                    &between_passes(Access::FragmentSampled, Access::ColorAttachment),
                 );
             }
-            self.begin(cmd, &[(target, None)], None, extent);
+            cmd_begin_rendering(device, cmd, extent, &[(target, Load::DontCare)], None);
             self.passes.resolve.bind(cmd, &sets);
             device.cmd_draw(cmd, 3, 1, 0, 0);
             device.cmd_end_rendering(cmd);
         }
         Ok(())
-    }
-
-    /// # Safety
-    /// `cmd` must be recording outside a rendering scope; the views in attachment layouts.
-    /// A colour view with `Some(clear)` is cleared to it, `None` loaded (or not read, for a
-    /// target every pixel of which is written); the depth view is cleared to 1 when `true`.
-    unsafe fn begin(
-        &self,
-        cmd: vk::CommandBuffer,
-        colors: &[(vk::ImageView, Option<[f32; 4]>)],
-        depth: Option<(vk::ImageView, bool)>,
-        extent: vk::Extent2D,
-    ) {
-        let attachments: Vec<_> = colors
-            .iter()
-            .map(|&(view, clear)| {
-                vk::RenderingAttachmentInfo::default()
-                    .image_view(view)
-                    .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-                    .load_op(if clear.is_some() {
-                        vk::AttachmentLoadOp::CLEAR
-                    } else {
-                        vk::AttachmentLoadOp::LOAD
-                    })
-                    .store_op(vk::AttachmentStoreOp::STORE)
-                    .clear_value(vk::ClearValue {
-                        color: vk::ClearColorValue {
-                            float32: clear.unwrap_or([0.0; 4]),
-                        },
-                    })
-            })
-            .collect();
-        let depth_attachment = depth.map(|(view, clear)| {
-            vk::RenderingAttachmentInfo::default()
-                .image_view(view)
-                .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
-                .load_op(if clear {
-                    vk::AttachmentLoadOp::CLEAR
-                } else {
-                    vk::AttachmentLoadOp::LOAD
-                })
-                .store_op(vk::AttachmentStoreOp::STORE)
-                .clear_value(vk::ClearValue {
-                    depth_stencil: vk::ClearDepthStencilValue {
-                        depth: 1.0,
-                        stencil: 0,
-                    },
-                })
-        });
-        let mut info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D::default(),
-                extent,
-            })
-            .layer_count(1)
-            .color_attachments(&attachments);
-        if let Some(depth_attachment) = &depth_attachment {
-            info = info.depth_attachment(depth_attachment);
-        }
-        let device = self.ctx.device();
-        // SAFETY: upheld by the caller.
-        unsafe {
-            device.cmd_begin_rendering(cmd, &info);
-            cmd_set_viewport(device, cmd, extent);
-        }
     }
 
     pub fn format(&self) -> TargetFormat {

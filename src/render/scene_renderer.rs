@@ -152,25 +152,17 @@ impl SceneRenderer {
         };
         let (recorder, slices): (&dyn RecordFrame, Option<u32>) = match &mut self.method {
             Method::Slice3d(slicer) => {
-                let spacing = match render.sampling {
-                    Sampling::Step(step) => SliceSpacing::Step(step),
-                    Sampling::Slices(count) => SliceSpacing::Count(count),
-                };
                 let plan = slicer.prepare(&FrameSettings {
                     camera: *camera,
-                    spacing,
+                    spacing: slice_spacing(render.sampling),
                     background: render.background,
                 })?;
                 (&**slicer, Some(plan.count))
             }
             Method::HalfAngle(slicer) => {
-                let spacing = match render.sampling {
-                    Sampling::Step(step) => SliceSpacing::Step(step),
-                    Sampling::Slices(count) => SliceSpacing::Count(count),
-                };
                 let plan = slicer.prepare(&FrameSettings {
                     camera: *camera,
-                    spacing,
+                    spacing: slice_spacing(render.sampling),
                     background: render.background,
                 })?;
                 (&**slicer, Some(plan.slices.count))
@@ -218,6 +210,14 @@ impl SceneRenderer {
     /// The target's extent.
     pub fn extent(&self) -> vk::Extent2D {
         self.target.extent()
+    }
+}
+
+/// A scene's sampling as slice spacing.
+fn slice_spacing(sampling: Sampling) -> SliceSpacing {
+    match sampling {
+        Sampling::Step(step) => SliceSpacing::Step(step),
+        Sampling::Slices(count) => SliceSpacing::Count(count),
     }
 }
 

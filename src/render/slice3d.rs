@@ -27,7 +27,8 @@ use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::pipeline::{cmd_set_viewport, GraphicsDesc, Pipeline};
+use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
+use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Sampler};
 
 /// The most slices one draw makes; more is a mistake in the scene rather than a request.
@@ -464,7 +465,13 @@ impl Slice3d {
                             Access::ColorAttachment,
                         )],
                     );
-                    self.begin(cmd, intermediate.image().view(), extent, clear);
+                    cmd_begin_rendering(
+                        device,
+                        cmd,
+                        extent,
+                        &[(intermediate.image().view(), Load::Clear(clear))],
+                        None,
+                    );
                     self.slices.bind(cmd, &sets);
                     device.cmd_draw(cmd, 6, plan.count, 0, 0);
                     device.cmd_end_rendering(cmd);
@@ -477,7 +484,7 @@ impl Slice3d {
                             Access::FragmentSampled,
                         )],
                     );
-                    self.begin(cmd, target, extent, [0.0; 4]);
+                    cmd_begin_rendering(device, cmd, extent, &[(target, Load::DontCare)], None);
                     resolve.bind(cmd, &sets);
                     device.cmd_draw(cmd, 3, 1, 0, 0);
                     device.cmd_end_rendering(cmd);
@@ -490,7 +497,7 @@ impl Slice3d {
                 };
                 // SAFETY: upheld by the caller.
                 unsafe {
-                    self.begin(cmd, target, extent, clear);
+                    cmd_begin_rendering(device, cmd, extent, &[(target, Load::Clear(clear))], None);
                     self.slices.bind(cmd, &sets);
                     device.cmd_draw(cmd, 6, plan.count, 0, 0);
                     if let Some(background) = &self.background {
@@ -502,38 +509,6 @@ impl Slice3d {
             }
         }
         Ok(())
-    }
-
-    /// # Safety
-    /// `cmd` must be recording outside a rendering scope; `view` in `COLOR_ATTACHMENT_OPTIMAL`.
-    unsafe fn begin(
-        &self,
-        cmd: vk::CommandBuffer,
-        view: vk::ImageView,
-        extent: vk::Extent2D,
-        clear: [f32; 4],
-    ) {
-        let attachments = [vk::RenderingAttachmentInfo::default()
-            .image_view(view)
-            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-            .load_op(vk::AttachmentLoadOp::CLEAR)
-            .store_op(vk::AttachmentStoreOp::STORE)
-            .clear_value(vk::ClearValue {
-                color: vk::ClearColorValue { float32: clear },
-            })];
-        let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D::default(),
-                extent,
-            })
-            .layer_count(1)
-            .color_attachments(&attachments);
-        let device = self.ctx.device();
-        // SAFETY: upheld by the caller.
-        unsafe {
-            device.cmd_begin_rendering(cmd, &info);
-            cmd_set_viewport(device, cmd, extent);
-        }
     }
 
     pub fn format(&self) -> TargetFormat {

@@ -19,6 +19,7 @@ pub mod descriptor;
 pub mod image;
 pub mod pipeline;
 pub mod query;
+pub mod rendering;
 pub mod sampler;
 pub mod shaders;
 pub mod staging;

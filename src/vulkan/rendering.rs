@@ -1,0 +1,83 @@
+//! Dynamic-rendering scopes: one helper to begin them, so every renderer states only what each
+//! attachment starts as.
+
+use ash::vk;
+
+use super::pipeline::cmd_set_viewport;
+
+/// What a colour attachment holds when a rendering scope begins.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Load {
+    /// Cleared to this value.
+    Clear([f32; 4]),
+    /// What an earlier scope left there.
+    Keep,
+    /// Anything: every pixel will be written.
+    DontCare,
+}
+
+/// Begins a rendering scope over `extent` with `colors` (in `COLOR_ATTACHMENT_OPTIMAL`) and
+/// optionally a depth view (in `DEPTH_ATTACHMENT_OPTIMAL`; `Some(clear)` clears it, `None`
+/// keeps it), and sets the viewport and scissor to the whole extent.
+///
+/// # Safety
+/// `cmd` must be recording on `device` outside a rendering scope, and the views must be in
+/// the layouts named above.
+pub unsafe fn cmd_begin_rendering(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    extent: vk::Extent2D,
+    colors: &[(vk::ImageView, Load)],
+    depth: Option<(vk::ImageView, Option<f32>)>,
+) {
+    let attachments: Vec<_> = colors
+        .iter()
+        .map(|&(view, load)| {
+            let (op, clear) = match load {
+                Load::Clear(value) => (vk::AttachmentLoadOp::CLEAR, value),
+                Load::Keep => (vk::AttachmentLoadOp::LOAD, [0.0; 4]),
+                Load::DontCare => (vk::AttachmentLoadOp::DONT_CARE, [0.0; 4]),
+            };
+            vk::RenderingAttachmentInfo::default()
+                .image_view(view)
+                .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+                .load_op(op)
+                .store_op(vk::AttachmentStoreOp::STORE)
+                .clear_value(vk::ClearValue {
+                    color: vk::ClearColorValue { float32: clear },
+                })
+        })
+        .collect();
+    let depth_attachment = depth.map(|(view, clear)| {
+        vk::RenderingAttachmentInfo::default()
+            .image_view(view)
+            .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+            .load_op(if clear.is_some() {
+                vk::AttachmentLoadOp::CLEAR
+            } else {
+                vk::AttachmentLoadOp::LOAD
+            })
+            .store_op(vk::AttachmentStoreOp::STORE)
+            .clear_value(vk::ClearValue {
+                depth_stencil: vk::ClearDepthStencilValue {
+                    depth: clear.unwrap_or(1.0),
+                    stencil: 0,
+                },
+            })
+    });
+    let mut info = vk::RenderingInfo::default()
+        .render_area(vk::Rect2D {
+            offset: vk::Offset2D::default(),
+            extent,
+        })
+        .layer_count(1)
+        .color_attachments(&attachments);
+    if let Some(depth_attachment) = &depth_attachment {
+        info = info.depth_attachment(depth_attachment);
+    }
+    // SAFETY: upheld by the caller.
+    unsafe {
+        device.cmd_begin_rendering(cmd, &info);
+        cmd_set_viewport(device, cmd, extent);
+    }
+}
