@@ -286,3 +286,21 @@ fn every_gpu_method_renders_through_the_command_line() {
         );
     }
 }
+
+#[test]
+fn the_example_demo_scene_is_the_built_in_one() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/scenes/demo.toml");
+    let text = std::fs::read_to_string(path).expect("examples/scenes/demo.toml");
+    assert_eq!(
+        text,
+        dvr::scene::DEMO_SCENE,
+        "regenerate it from DEMO_SCENE"
+    );
+    for scene in ["raycast.toml", "shadows.toml"] {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/scenes")
+            .join(scene);
+        let loaded = dvr::scene::Scene::load(&path).expect("example scene parses");
+        assert!(loaded.warnings.is_empty(), "{scene}: {:?}", loaded.warnings);
+    }
+}
