@@ -19,7 +19,8 @@ use crate::transfer::TransferFunction;
 use crate::volume::synthetic::{generate, Synthetic};
 use crate::volume::texture::{UploadOptions, VolumeTexture};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::pipeline::{cmd_set_viewport, GraphicsDesc, Pipeline};
+use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
+use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::Context;
 
 /// The most layers one roofline draw takes.
@@ -172,29 +173,19 @@ impl RecordFrame for FillPass<'_> {
         target: vk::ImageView,
         extent: vk::Extent2D,
     ) -> Result<()> {
-        let attachments = [vk::RenderingAttachmentInfo::default()
-            .image_view(target)
-            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
-            .load_op(vk::AttachmentLoadOp::CLEAR)
-            .store_op(vk::AttachmentStoreOp::STORE)
-            .clear_value(vk::ClearValue {
-                color: vk::ClearColorValue { float32: [0.0; 4] },
-            })];
-        let info = vk::RenderingInfo::default()
-            .render_area(vk::Rect2D {
-                offset: vk::Offset2D::default(),
-                extent,
-            })
-            .layer_count(1)
-            .color_attachments(&attachments);
         let device = self.ctx.device();
         let push: Vec<u8> = self.push.iter().flat_map(|v| v.to_le_bytes()).collect();
         let sets: Vec<vk::DescriptorSet> = self.set.into_iter().collect();
         // SAFETY: upheld by the caller (time_frame): `cmd` is recording outside a rendering
         // scope and the target is in COLOR_ATTACHMENT_OPTIMAL; the set's textures outlive it.
         unsafe {
-            device.cmd_begin_rendering(cmd, &info);
-            cmd_set_viewport(device, cmd, extent);
+            cmd_begin_rendering(
+                device,
+                cmd,
+                extent,
+                &[(target, Load::Clear([0.0; 4]))],
+                None,
+            );
             self.pipeline.bind(cmd, &sets);
             self.pipeline.push_constants(cmd, &push);
             device.cmd_draw(cmd, 3, self.layers, 0, 0);

@@ -161,6 +161,12 @@ fn draw(
     let front: Option<Vec<(f64, f64)>> =
         front.map(|f| f.iter().map(|&(x, y)| (xa.map(x), ya.map(y))).collect());
     let x_range = xa.range(mapped.iter().flatten().map(|p| p.0));
+    // Room on the right for the legend, so it covers no point.
+    let x_range = if with_text {
+        x_range.start..x_range.end + 0.3 * (x_range.end - x_range.start)
+    } else {
+        x_range
+    };
     let y_range = ya.range(mapped.iter().flatten().map(|p| p.1));
     let (width, height) = SIZE;
     let mut buffer = vec![0u8; (width * height * 3) as usize];
