@@ -101,6 +101,8 @@ fn bench_json_has_its_keys() {
                 "--method",
                 method,
                 "--json",
+                "--exr",
+                "last.exr",
             ],
             &dir,
         );
@@ -125,6 +127,8 @@ fn bench_json_has_its_keys() {
             assert!(json.get(key).is_some(), "{method}: no {key} in {json}");
         }
         assert_eq!(json["method"], method);
+        let last = image::open(dir.join("last.exr")).expect("the last frame as EXR");
+        assert_eq!((last.width(), last.height()), (40, 32));
         assert_eq!(json["framebuffer"], "rgba32f");
         assert_eq!(json["width"], 40);
         assert_eq!(json["height"], 32);
@@ -444,4 +448,62 @@ fn scene_files_match_the_table() {
         assert_eq!(file.camera, scene.camera, "{name}");
         assert_eq!(file.render, scene.render, "{name}");
     }
+}
+
+/// A sweep killed part-way keeps whole rows: every CSV line it wrote is complete, and the
+/// JSON beside it parses and holds those rows (or all but the one being written).
+#[test]
+fn an_interrupted_sweep_keeps_what_it_measured() {
+    let dir = scratch("interrupted");
+    write_scene(&dir);
+    let steps: Vec<String> = (0..40)
+        .map(|k| format!("{}", 0.03 - 0.0005 * k as f64))
+        .collect();
+    let vary = format!("step={}", steps.join(","));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_dvr"))
+        .args([
+            "sweep",
+            "scene.toml",
+            "--vary",
+            &vary,
+            "--vary",
+            "method=slicing,rc",
+        ])
+        .args(["--out", "out", "--frames", "1", "--warmup", "0"])
+        .current_dir(&dir)
+        .env("DVR_VALIDATION", "0")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("start dvr sweep");
+    let csv_path = dir.join("out").join("results.csv");
+    let started = std::time::Instant::now();
+    loop {
+        let rows = std::fs::read_to_string(&csv_path).map_or(0, |t| t.lines().count());
+        let exited = child.try_wait().expect("poll dvr").is_some();
+        if rows >= 3 || exited || started.elapsed().as_secs() > 120 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    let csv = std::fs::read_to_string(&csv_path).expect("results.csv");
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(csv.ends_with('\n'), "the last row is complete");
+    let columns = lines[0].split(',').count();
+    for line in &lines[1..] {
+        assert_eq!(line.split(',').count(), columns, "{line}");
+    }
+    let rows = lines.len() - 1;
+    assert!((1..=80).contains(&rows), "{rows} rows");
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("out").join("results.json")).expect("results.json"),
+    )
+    .expect("results.json parses");
+    let json_rows = json["rows"].as_array().map_or(0, Vec::len);
+    assert!(
+        json_rows == rows || json_rows + 1 == rows,
+        "{json_rows} vs {rows}"
+    );
 }
