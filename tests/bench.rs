@@ -507,3 +507,29 @@ fn an_interrupted_sweep_keeps_what_it_measured() {
         "{json_rows} vs {rows}"
     );
 }
+
+/// Any method the scene renderer has is benched the same way: a scene with shadows renders
+/// with half-angle slicing, which the bench reports (without a slicing efficiency: its
+/// fragments include the light buffer's).
+#[test]
+fn bench_reports_the_method_that_renders() {
+    let dir = scratch("halfangle");
+    let scene = format!("{SCENE}\n[shadow]\nlight_dir = [-1.0, -1.0, -1.0]\n");
+    std::fs::write(dir.join("scene.toml"), scene).expect("scene");
+    let output = dvr(
+        &[
+            "bench",
+            "scene.toml",
+            "--frames",
+            "1",
+            "--warmup",
+            "0",
+            "--json",
+        ],
+        &dir,
+    );
+    let json = last_json_line(&assert_clean_success(&output));
+    assert_eq!(json["method"], "halfangle", "{json}");
+    assert!(json["efficiency"].is_null(), "{json}");
+    assert!(json["slices"].as_u64().is_some_and(|s| s > 0), "{json}");
+}

@@ -245,7 +245,7 @@ pub fn summarise(
     };
     let slices = counts(|f| f.slices.map(u64::from)).and_then(|s| u32::try_from(s).ok());
     SceneBench {
-        method: scene.render.method.clone(),
+        method: renderer.method().to_string(),
         compositing: scene.render.compositing.name(),
         framebuffer: scene.render.framebuffer.name(),
         width: scene.camera.width,
@@ -264,7 +264,8 @@ pub fn summarise(
 }
 
 /// Benchmarks `scene` (whose volume is `volume`); returns the summary and the last frame's
-/// image. Slicing benches also measure the roofline for their efficiency.
+/// image. `slice3d` benches also measure the roofline for their efficiency. The method
+/// reported is the one that renders (`slice3d` with a `[shadow]` table is `halfangle`).
 pub fn bench_scene(
     ctx: &Context,
     scene: &Scene,
@@ -276,7 +277,8 @@ pub fn bench_scene(
     let image = renderer.read_image()?;
     let mut bench = summarise(ctx, &renderer, options, frames);
     drop(renderer);
-    if let Some(slices) = bench.slices {
+    // Half-angle slicing also draws into a light buffer: its fragments are not the eye's.
+    if let (Some(slices), "slice3d") = (bench.slices, bench.method.as_str()) {
         bench.efficiency = slicing_efficiency(ctx, scene, &bench, slices)?;
     }
     Ok((bench, image))

@@ -395,6 +395,7 @@ pub fn run_sweep(
         };
         match measure(ctx, scene, volume, &options.bench, reference) {
             Ok((bench, error)) => {
+                row.method = bench.method.clone();
                 row.slices = bench.slices;
                 row.samples = bench.samples;
                 row.fragments = bench.fragments;
