@@ -172,7 +172,8 @@ fn recording(c: &mut Criterion) {
         b.iter(|| {
             recorder.record(|cmd| {
                 // SAFETY: recording outside a rendering scope; never submitted.
-                unsafe { slicer.cmd_draw(cmd, target.image().view(), extent) }.expect("record")
+                unsafe { slicer.cmd_draw(cmd, target.image().view(), extent, None) }
+                    .expect("record")
             })
         })
     });
@@ -197,7 +198,8 @@ fn recording(c: &mut Criterion) {
         b.iter(|| {
             recorder.record(|cmd| {
                 // SAFETY: as above.
-                unsafe { caster.cmd_draw(cmd, target.image().view(), extent) }.expect("record")
+                unsafe { caster.cmd_draw(cmd, target.image().view(), extent, None) }
+                    .expect("record")
             })
         })
     });

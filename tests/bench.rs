@@ -127,6 +127,18 @@ fn bench_json_has_its_keys() {
             assert!(json.get(key).is_some(), "{method}: no {key} in {json}");
         }
         assert_eq!(json["method"], method);
+        // The passes split the frame: their medians add up to about the frame's.
+        let passes = json["passes"].as_array().expect("passes");
+        assert!(!passes.is_empty(), "{json}");
+        let sum: f64 = passes
+            .iter()
+            .filter_map(|p| p["gpu_ms_median"].as_f64())
+            .sum();
+        let frame = json["gpu_ms_median"].as_f64().unwrap_or(0.0);
+        assert!(
+            sum > 0.5 * frame && sum < 1.5 * frame,
+            "passes {sum} vs frame {frame}"
+        );
         let last = image::open(dir.join("last.exr")).expect("the last frame as EXR");
         assert_eq!((last.width(), last.height()), (40, 32));
         assert_eq!(json["framebuffer"], "rgba32f");

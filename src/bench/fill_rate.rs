@@ -12,7 +12,7 @@ use super::stats::{median_count, Summary};
 use crate::error::{Error, Result};
 use crate::reference::Compositing;
 use crate::render::blend;
-use crate::render::offscreen::{time_frame, RecordFrame};
+use crate::render::offscreen::{time_frame, PassMarks, RecordFrame};
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use crate::transfer::TransferFunction;
@@ -172,6 +172,7 @@ impl RecordFrame for FillPass<'_> {
         _image: vk::Image,
         target: vk::ImageView,
         extent: vk::Extent2D,
+        _marks: Option<&PassMarks>,
     ) -> Result<()> {
         let device = self.ctx.device();
         let push: Vec<u8> = self.push.iter().flat_map(|v| v.to_le_bytes()).collect();

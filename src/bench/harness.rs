@@ -2,9 +2,10 @@
 //! the camera optionally orbiting, and each frame's timestamps, fragment count and recording
 //! time are summarised.
 //!
-//! Per-pass GPU time: the renderers record one timestamp pair around the whole frame, so the
-//! one pass reported (`frame`) is the frame; methods with several passes (the slicer's
-//! background or MIP resolve pass, the multi-pass ray caster) are reported as that one pass.
+//! Per-pass GPU time: renderers write a timestamp at the end of each pass (slice3d: `slices`,
+//! and `resolve` for MIP/MinIP; halfangle: `eye` and `light`, summed over the slices, and
+//! `background`; raycast: `raycast`; raycast-multipass: `entry`, `rays`, `march`, `check`,
+//! `resolve`), and each pass's median over the frames is reported.
 
 use glam::{DQuat, DVec3};
 use serde::Serialize;
@@ -105,6 +106,36 @@ pub struct SceneBench {
 }
 
 impl SceneBench {
+    /// Each pass's median GPU time over the frames, in the order the passes first ran.
+    pub fn pass_medians(&self) -> Vec<(&'static str, Summary)> {
+        let mut names: Vec<&'static str> = Vec::new();
+        for frame in &self.frames {
+            for (name, _) in &frame.timing.passes {
+                if !names.contains(name) {
+                    names.push(name);
+                }
+            }
+        }
+        names
+            .into_iter()
+            .map(|name| {
+                let times: Vec<f64> = self
+                    .frames
+                    .iter()
+                    .map(|f| {
+                        f.timing
+                            .passes
+                            .iter()
+                            .filter(|(n, _)| *n == name)
+                            .map(|(_, ms)| ms)
+                            .sum()
+                    })
+                    .collect();
+                (name, Summary::of(&times))
+            })
+            .collect()
+    }
+
     /// Fragment rate at the median GPU time.
     pub fn fragments_per_s(&self) -> Option<f64> {
         self.fragments.map(|f| rate(f, self.gpu_ms.median))
@@ -148,7 +179,11 @@ impl SceneBench {
             "samples": self.samples,
             "slices": self.slices,
             "fragments_per_s": self.fragments_per_s().and_then(finite),
-            "passes": [{"name": "frame", "gpu_ms_median": self.gpu_ms.median}],
+            "passes": self
+                .pass_medians()
+                .iter()
+                .map(|(name, s)| json!({"name": name, "gpu_ms_median": s.median, "gpu_ms_min": s.min}))
+                .collect::<Vec<_>>(),
             "efficiency": self.efficiency.as_ref().map(|e| json!({
                 "blend": e.blend.name(),
                 "roofline_layers": e.roofline_layers,
@@ -189,7 +224,9 @@ impl SceneBench {
             "fps",
             1e3 / self.gpu_ms.median
         ));
-        text.push_str("  per pass     frame (one timestamp pair per frame)\n");
+        for (name, summary) in self.pass_medians() {
+            text.push_str(&row(&format!("pass {name}"), &summary, "ms"));
+        }
         let count = |v: Option<u64>| v.map_or_else(|| "n/a".to_string(), |v| v.to_string());
         text.push_str(&format!(
             "  {:<12} {}   samples {}{}\n",

@@ -22,6 +22,7 @@ use glam::DVec3;
 
 use super::blend;
 use super::geometry::RenderGeometry;
+use super::offscreen::{end_pass, PassMarks};
 use super::slice3d::{FrameSettings, FrameUniforms, SlicePlan};
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
@@ -277,6 +278,7 @@ impl HalfAngle {
         target: vk::ImageView,
         target_image: vk::Image,
         extent: vk::Extent2D,
+        marks: Option<&PassMarks>,
     ) -> Result<()> {
         let plan = self
             .plan
@@ -333,6 +335,7 @@ impl HalfAngle {
                 eye_pipeline.bind(cmd, &sets);
                 device.cmd_draw(cmd, 6, 1, 0, slice);
                 device.cmd_end_rendering(cmd);
+                end_pass(marks, cmd, "eye");
                 cmd_image_barriers(
                     device,
                     cmd,
@@ -352,6 +355,7 @@ impl HalfAngle {
                 self.light_pass.bind(cmd, &sets);
                 device.cmd_draw(cmd, 6, 1, 0, slice);
                 device.cmd_end_rendering(cmd);
+                end_pass(marks, cmd, "light");
                 cmd_image_barriers(
                     device,
                     cmd,
@@ -373,6 +377,7 @@ impl HalfAngle {
                 self.background.bind(cmd, &sets);
                 device.cmd_draw(cmd, 3, 1, 0, 0);
                 device.cmd_end_rendering(cmd);
+                end_pass(marks, cmd, "background");
             }
         }
         Ok(())

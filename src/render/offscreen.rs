@@ -9,6 +9,7 @@ use crate::target::RenderTarget;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::query::{FragmentCounter, TimestampQueries};
 use crate::vulkan::{Access, Context};
+use std::cell::RefCell;
 use std::time::Instant;
 
 /// A renderer that records a prepared frame into a colour target.
@@ -25,6 +26,7 @@ pub trait RecordFrame {
         image: vk::Image,
         target: vk::ImageView,
         extent: vk::Extent2D,
+        marks: Option<&PassMarks>,
     ) -> Result<()>;
 }
 
@@ -38,9 +40,10 @@ macro_rules! record_with_cmd_draw {
                 _image: vk::Image,
                 target: vk::ImageView,
                 extent: vk::Extent2D,
+                marks: Option<&PassMarks>,
             ) -> Result<()> {
                 // SAFETY: forwarded from the caller.
-                unsafe { self.cmd_draw(cmd, target, extent) }
+                unsafe { self.cmd_draw(cmd, target, extent, marks) }
             }
         }
     )+};
@@ -59,14 +62,60 @@ impl RecordFrame for super::halfangle::HalfAngle {
         image: vk::Image,
         target: vk::ImageView,
         extent: vk::Extent2D,
+        marks: Option<&PassMarks>,
     ) -> Result<()> {
         // SAFETY: forwarded from the caller.
-        unsafe { self.cmd_draw(cmd, target, image, extent) }
+        unsafe { self.cmd_draw(cmd, target, image, extent, marks) }
     }
 }
 
+/// Timestamps a renderer writes at the end of each of its passes, so a frame's GPU time splits
+/// by pass. Passes of the same name (the half-angle slicer's eye and light passes, one per
+/// slice) add up.
+pub struct PassMarks<'a> {
+    queries: &'a TimestampQueries,
+    capacity: u32,
+    names: RefCell<Vec<&'static str>>,
+}
+
+impl PassMarks<'_> {
+    /// Marks the end of pass `name`: the GPU time since the previous mark (or the frame's
+    /// start) is charged to it. Marks beyond the pool's capacity are dropped (their time goes
+    /// to the next mark that fits, or to `other`).
+    ///
+    /// # Safety
+    /// `cmd` must be recording the frame these marks were made for, outside a rendering scope.
+    pub unsafe fn end_pass(&self, cmd: vk::CommandBuffer, name: &'static str) {
+        let mut names = self.names.borrow_mut();
+        // Index 0 is the frame's start; the last index is kept for its end.
+        let index = names.len() as u32 + 1;
+        if index + 1 < self.capacity {
+            // SAFETY: upheld by the caller; the index is within the pool.
+            unsafe {
+                self.queries
+                    .cmd_write(cmd, index, vk::PipelineStageFlags2::ALL_COMMANDS)
+            };
+            names.push(name);
+        }
+    }
+}
+
+/// Marks `name`'s end if marks are being taken.
+///
+/// # Safety
+/// As [`PassMarks::end_pass`].
+pub unsafe fn end_pass(marks: Option<&PassMarks>, cmd: vk::CommandBuffer, name: &'static str) {
+    if let Some(marks) = marks {
+        // SAFETY: forwarded from the caller.
+        unsafe { marks.end_pass(cmd, name) };
+    }
+}
+
+/// Timestamps per frame: enough for the half-angle slicer's two passes per slice at 2000 slices.
+const PASS_MARKS: u32 = 4096;
+
 /// What one frame cost.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct FrameTiming {
     /// GPU time of the frame's commands (timestamps), in milliseconds.
     pub gpu_ms: f64,
@@ -76,6 +125,9 @@ pub struct FrameTiming {
     pub cpu_record_us: f64,
     /// Fragment-shader invocations (pipeline statistics), where the device counts them.
     pub fragments: Option<u64>,
+    /// GPU milliseconds per pass name, in the order passes first ran; time after the last
+    /// marked pass is `other`.
+    pub passes: Vec<(&'static str, f64)>,
 }
 
 /// A frame rendered headless and what it cost on the GPU.
@@ -107,7 +159,12 @@ pub fn time_frame(
     renderer: &dyn RecordFrame,
     target: &RenderTarget,
 ) -> Result<FrameTiming> {
-    let timestamps = TimestampQueries::new(ctx, 2)?;
+    let timestamps = TimestampQueries::new(ctx, PASS_MARKS)?;
+    let marks = PassMarks {
+        queries: &timestamps,
+        capacity: PASS_MARKS,
+        names: RefCell::new(Vec::new()),
+    };
     let fragments = FragmentCounter::new(ctx)?;
     let device = ctx.device();
     let image = target.image().raw();
@@ -134,27 +191,42 @@ pub fn time_frame(
             if let Some(counter) = &fragments {
                 counter.cmd_begin(cmd);
             }
-            renderer.record(cmd, image, target.image().view(), target.extent())?;
+            renderer.record(
+                cmd,
+                image,
+                target.image().view(),
+                target.extent(),
+                Some(&marks),
+            )?;
             if let Some(counter) = &fragments {
                 counter.cmd_end(cmd);
             }
-            timestamps.cmd_write(cmd, 1, vk::PipelineStageFlags2::BOTTOM_OF_PIPE);
+            let end = marks.names.borrow().len() as u32 + 1;
+            timestamps.cmd_write(cmd, end, vk::PipelineStageFlags2::BOTTOM_OF_PIPE);
         }
         cpu_record_us = recording.elapsed().as_secs_f64() * 1e6;
         submitted = Instant::now();
         Ok(())
     })?;
     let wall_ms = submitted.elapsed().as_secs_f64() * 1e3;
-    let gpu_ms = timestamps
-        .read_intervals_ms()?
-        .first()
-        .copied()
-        .unwrap_or(0.0);
+    let names = marks.names.into_inner();
+    let intervals = timestamps.read_intervals_ms(names.len() as u32 + 2)?;
+    let gpu_ms = intervals.iter().sum();
+    let mut passes: Vec<(&'static str, f64)> = Vec::new();
+    for (i, ms) in intervals.iter().enumerate() {
+        let name = names.get(i).copied().unwrap_or("other");
+        match passes.iter_mut().find(|(n, _)| *n == name) {
+            Some((_, total)) => *total += ms,
+            None => passes.push((name, *ms)),
+        }
+    }
+    passes.retain(|(name, ms)| *name != "other" || *ms > 0.0);
     let fragments = fragments.map(|f| f.read()).transpose()?;
     Ok(FrameTiming {
         gpu_ms,
         wall_ms,
         cpu_record_us,
         fragments,
+        passes,
     })
 }

@@ -13,6 +13,7 @@ use ash::vk;
 
 use super::blend;
 use super::geometry::RenderGeometry;
+use super::offscreen::{end_pass, PassMarks};
 use super::skipping::{BrickGrid, DEFAULT_BRICK_SIZE};
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
@@ -197,6 +198,7 @@ impl Raycaster {
         cmd: vk::CommandBuffer,
         target: vk::ImageView,
         extent: vk::Extent2D,
+        marks: Option<&PassMarks>,
     ) -> Result<()> {
         if !self.prepared {
             return Err(Error::invalid("Raycaster::prepare was not called"));
@@ -208,6 +210,7 @@ impl Raycaster {
             self.pipeline.bind(cmd, &[self.set.raw()]);
             device.cmd_draw(cmd, 3, 1, 0, 0);
             device.cmd_end_rendering(cmd);
+            end_pass(marks, cmd, "raycast");
         }
         Ok(())
     }

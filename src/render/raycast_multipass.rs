@@ -18,6 +18,7 @@ use ash::vk;
 
 use super::blend;
 use super::geometry::RenderGeometry;
+use super::offscreen::{end_pass, PassMarks};
 use super::raycast::{CastOptions, CastSettings, CastUniforms, UNIFORM_BYTES};
 use crate::error::{Error, Result};
 use crate::reference::Compositing;
@@ -287,6 +288,7 @@ impl MultipassRaycaster {
         cmd: vk::CommandBuffer,
         target: vk::ImageView,
         extent: vk::Extent2D,
+        marks: Option<&PassMarks>,
     ) -> Result<()> {
         let passes = self
             .pass_count
@@ -339,6 +341,7 @@ impl MultipassRaycaster {
             self.passes.entry.bind(cmd, &sets);
             device.cmd_draw(cmd, 36, 1, 0, 0);
             device.cmd_end_rendering(cmd);
+            end_pass(marks, cmd, "entry");
             cmd_image_barriers(
                 device,
                 cmd,
@@ -359,6 +362,7 @@ impl MultipassRaycaster {
             self.passes.rays.bind(cmd, &sets);
             device.cmd_draw(cmd, 36, 1, 0, 0);
             device.cmd_end_rendering(cmd);
+            end_pass(marks, cmd, "rays");
             cmd_image_barriers(
                 device,
                 cmd,
@@ -401,6 +405,7 @@ impl MultipassRaycaster {
                 self.passes.march.push_constants(cmd, &push);
                 device.cmd_draw(cmd, 3, 1, 0, 0);
                 device.cmd_end_rendering(cmd);
+                end_pass(marks, cmd, "march");
                 cmd_image_barriers(
                     device,
                     cmd,
@@ -414,6 +419,7 @@ impl MultipassRaycaster {
                 self.passes.check.push_constants(cmd, &push);
                 device.cmd_draw(cmd, 3, 1, 0, 0);
                 device.cmd_end_rendering(cmd);
+                end_pass(marks, cmd, "check");
                 cmd_image_barriers(
                     device,
                     cmd,
@@ -424,6 +430,7 @@ impl MultipassRaycaster {
             self.passes.resolve.bind(cmd, &sets);
             device.cmd_draw(cmd, 3, 1, 0, 0);
             device.cmd_end_rendering(cmd);
+            end_pass(marks, cmd, "resolve");
         }
         Ok(())
     }

@@ -29,7 +29,7 @@ enum Method {
 }
 
 /// What one frame of a [`SceneRenderer`] cost and did.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct FrameReport {
     pub timing: FrameTiming,
     /// Slices drawn (slicing methods).

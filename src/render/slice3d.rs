@@ -16,6 +16,7 @@ use glam::DVec3;
 
 use super::blend;
 use super::geometry::RenderGeometry;
+use super::offscreen::{end_pass, PassMarks};
 use crate::camera::{box_corners, Camera, Projection};
 use crate::error::{Error, Result};
 use crate::reference::Compositing;
@@ -439,6 +440,7 @@ impl Slice3d {
         cmd: vk::CommandBuffer,
         target: vk::ImageView,
         extent: vk::Extent2D,
+        marks: Option<&PassMarks>,
     ) -> Result<()> {
         let plan = self
             .plan
@@ -475,6 +477,7 @@ impl Slice3d {
                     self.slices.bind(cmd, &sets);
                     device.cmd_draw(cmd, 6, plan.count, 0, 0);
                     device.cmd_end_rendering(cmd);
+                    end_pass(marks, cmd, "slices");
                     cmd_image_barriers(
                         device,
                         cmd,
@@ -488,6 +491,7 @@ impl Slice3d {
                     resolve.bind(cmd, &sets);
                     device.cmd_draw(cmd, 3, 1, 0, 0);
                     device.cmd_end_rendering(cmd);
+                    end_pass(marks, cmd, "resolve");
                 }
             }
             _ => {
@@ -505,6 +509,7 @@ impl Slice3d {
                         device.cmd_draw(cmd, 3, 1, 0, 0);
                     }
                     device.cmd_end_rendering(cmd);
+                    end_pass(marks, cmd, "slices");
                 }
             }
         }

@@ -61,9 +61,9 @@ impl TimestampQueries {
         };
     }
 
-    /// Milliseconds between consecutive timestamps (waits for the results).
-    pub fn read_intervals_ms(&self) -> Result<Vec<f64>> {
-        let mut ticks = vec![0u64; self.count as usize];
+    /// Milliseconds between consecutive timestamps among the first `count` (waits for them).
+    pub fn read_intervals_ms(&self, count: u32) -> Result<Vec<f64>> {
+        let mut ticks = vec![0u64; count.min(self.count) as usize];
         // SAFETY: the queries were written by completed work.
         unsafe {
             self.ctx.device().get_query_pool_results(
