@@ -25,9 +25,15 @@ impl FloatImage {
         }
     }
 
-    /// The pixel at `(x, y)`.
+    /// The pixel at `(x, y)` (NaN outside the image).
     pub fn get(&self, x: u32, y: u32) -> [f32; 4] {
-        self.pixels[y as usize * self.width as usize + x as usize]
+        if x >= self.width || y >= self.height {
+            return [f32::NAN; 4];
+        }
+        self.pixels
+            .get(y as usize * self.width as usize + x as usize)
+            .copied()
+            .unwrap_or([f32::NAN; 4])
     }
 
     /// The 8-bit encoding of SPEC §7.

@@ -56,15 +56,16 @@ impl VoxelData {
         }
     }
 
-    /// The raw value of voxel `index` as f64.
+    /// The raw value of voxel `index` as f64 (NaN past the end).
     #[inline]
     pub fn value(&self, index: usize) -> f64 {
-        match self {
-            Self::U8(v) => f64::from(v[index]),
-            Self::U16(v) => f64::from(v[index]),
-            Self::I16(v) => f64::from(v[index]),
-            Self::F32(v) => f64::from(v[index]),
-        }
+        let value = match self {
+            Self::U8(v) => v.get(index).copied().map(f64::from),
+            Self::U16(v) => v.get(index).copied().map(f64::from),
+            Self::I16(v) => v.get(index).copied().map(f64::from),
+            Self::F32(v) => v.get(index).copied().map(f64::from),
+        };
+        value.unwrap_or(f64::NAN)
     }
 
     /// The voxels as little-endian bytes, as the GPU upload consumes them.
@@ -176,10 +177,12 @@ impl Volume {
         e / (2.0 * e.max_element())
     }
 
-    /// The normalised scalar `s` of voxel `(i, j, k)`: `clamp((v - lo) / (hi - lo), 0, 1)`.
+    /// The normalised scalar `s` of voxel `(i, j, k)`: `clamp((v - lo) / (hi - lo), 0, 1)`;
+    /// indices past the edge clamp to it.
     #[inline]
     pub fn scalar(&self, i: u32, j: u32, k: u32) -> f64 {
-        let [nx, ny, _] = self.dims;
+        let [nx, ny, nz] = self.dims;
+        let (i, j, k) = (i.min(nx - 1), j.min(ny - 1), k.min(nz - 1));
         let index = (k as usize * ny as usize + j as usize) * nx as usize + i as usize;
         self.normalise(self.data.value(index))
     }
