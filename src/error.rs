@@ -46,11 +46,27 @@ pub enum Error {
     #[error("{0}")]
     Invalid(String),
     /// A file could not be read or parsed; the message names the file.
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {message}", one_line(path))]
     File { path: PathBuf, message: String },
     /// An image could not be encoded or written.
-    #[error("{}: {message}", path.display())]
+    #[error("{}: {message}", one_line(path))]
     Output { path: PathBuf, message: String },
+}
+
+/// A path as one line: control characters (a newline in a file name) are escaped, so every
+/// error stays the one line `dvr` promises.
+fn one_line(path: &std::path::Path) -> String {
+    path.display()
+        .to_string()
+        .chars()
+        .flat_map(|c| {
+            if c.is_control() {
+                c.escape_default().collect::<Vec<_>>()
+            } else {
+                vec![c]
+            }
+        })
+        .collect()
 }
 
 /// The library's result type.
