@@ -8,7 +8,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use common::with_context;
+use common::{run_dvr, scratch_dir, with_context};
 use dvr::bench::harness::{orbit_camera, BenchOptions};
 use dvr::bench::plots;
 use dvr::bench::stats::{ImageError, Summary};
@@ -17,24 +17,6 @@ use dvr::bench::table::{format_table, run_table, TableOptions, PRESETS};
 use dvr::render::render_scene;
 use dvr::scene::{Sampling, Scene};
 use glam::DVec3;
-
-fn dvr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dvr"))
-        .args(args)
-        .current_dir(dir)
-        .env("DVR_VALIDATION", "required")
-        .output()
-        .expect("run dvr")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("bench")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
-}
 
 const SCENE: &str = r#"
 [volume]
@@ -85,10 +67,10 @@ fn assert_one_line_error(output: &Output, needle: &str) {
 
 #[test]
 fn bench_json_has_its_keys() {
-    let dir = scratch("json");
+    let dir = scratch_dir("bench", "json");
     write_scene(&dir);
     for method in ["slice3d", "raycast", "raycast-multipass"] {
-        let output = dvr(
+        let output = run_dvr(
             &[
                 "bench",
                 "scene.toml",
@@ -159,8 +141,8 @@ fn bench_json_has_its_keys() {
 
 #[test]
 fn fill_rate_reports_every_blend_and_shader() {
-    let dir = scratch("fill");
-    let output = dvr(
+    let dir = scratch_dir("bench", "fill");
+    let output = run_dvr(
         &[
             "bench",
             "--fill-rate",
@@ -199,35 +181,35 @@ fn fill_rate_reports_every_blend_and_shader() {
 
 #[test]
 fn bad_bench_and_sweep_input_is_one_line() {
-    let dir = scratch("errors");
+    let dir = scratch_dir("bench", "errors");
     write_scene(&dir);
-    assert_one_line_error(&dvr(&["bench"], &dir), "needs a scene file");
+    assert_one_line_error(&run_dvr(&["bench"], &dir), "needs a scene file");
     assert_one_line_error(
-        &dvr(&["bench", "--fill-rate", "--method", "raycast"], &dir),
+        &run_dvr(&["bench", "--fill-rate", "--method", "raycast"], &dir),
         "--method",
     );
     assert_one_line_error(
-        &dvr(&["bench", "--fill-rate", "--framebuffer", "rgb9"], &dir),
+        &run_dvr(&["bench", "--fill-rate", "--framebuffer", "rgb9"], &dir),
         "rgb9",
     );
     assert_one_line_error(
-        &dvr(&["bench", "scene.toml", "--method", "reference"], &dir),
+        &run_dvr(&["bench", "scene.toml", "--method", "reference"], &dir),
         "scene.toml",
     );
-    assert_one_line_error(&dvr(&["bench", "missing.toml"], &dir), "missing.toml");
+    assert_one_line_error(&run_dvr(&["bench", "missing.toml"], &dir), "missing.toml");
     assert_one_line_error(
-        &dvr(&["bench", "scene.toml", "--frames", "0"], &dir),
+        &run_dvr(&["bench", "scene.toml", "--frames", "0"], &dir),
         "--frames",
     );
     assert_one_line_error(
-        &dvr(
+        &run_dvr(
             &["sweep", "scene.toml", "--vary", "colour=red", "--out", "o"],
             &dir,
         ),
         "colour",
     );
     assert_one_line_error(
-        &dvr(
+        &run_dvr(
             &["sweep", "scene.toml", "--vary", "step=-1", "--out", "o"],
             &dir,
         ),
@@ -237,9 +219,9 @@ fn bad_bench_and_sweep_input_is_one_line() {
 
 #[test]
 fn sweep_writes_one_row_per_combination_and_plots() {
-    let dir = scratch("sweep");
+    let dir = scratch_dir("bench", "sweep");
     write_scene(&dir);
-    let output = dvr(
+    let output = run_dvr(
         &[
             "sweep",
             "scene.toml",
@@ -301,7 +283,7 @@ fn sweep_writes_one_row_per_combination_and_plots() {
 /// `render_scene`, the reference at a quarter voxel, RMSE / max / PSNR over RGB by hand.
 #[test]
 fn sweep_error_matches_an_independent_computation() {
-    let dir = scratch("independent");
+    let dir = scratch_dir("bench", "independent");
     with_context(|ctx| {
         let base = Scene::parse(SCENE, &dir, &dir.join("scene.toml")).expect("scene");
         let volume = base.load_volume().expect("volume");
@@ -387,7 +369,7 @@ fn table_runs_every_preset_on_every_stand_in() {
 
 #[test]
 fn plots_are_written_with_and_without_text() {
-    let dir = scratch("plots");
+    let dir = scratch_dir("bench", "plots");
     let row = |index: usize, label: &str, ms: f64, rmse: f64| SweepRow {
         index,
         params: vec![],
@@ -466,7 +448,7 @@ fn scene_files_match_the_table() {
 /// JSON beside it parses and holds those rows (or all but the one being written).
 #[test]
 fn an_interrupted_sweep_keeps_what_it_measured() {
-    let dir = scratch("interrupted");
+    let dir = scratch_dir("bench", "interrupted");
     write_scene(&dir);
     let steps: Vec<String> = (0..40)
         .map(|k| format!("{}", 0.03 - 0.0005 * k as f64))
@@ -525,10 +507,10 @@ fn an_interrupted_sweep_keeps_what_it_measured() {
 /// fragments include the light buffer's).
 #[test]
 fn bench_reports_the_method_that_renders() {
-    let dir = scratch("halfangle");
+    let dir = scratch_dir("bench", "halfangle");
     let scene = format!("{SCENE}\n[shadow]\nlight_dir = [-1.0, -1.0, -1.0]\n");
     std::fs::write(dir.join("scene.toml"), scene).expect("scene");
-    let output = dvr(
+    let output = run_dvr(
         &[
             "bench",
             "scene.toml",

@@ -3,26 +3,10 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
+use std::process::Output;
 
-fn dvr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dvr"))
-        .args(args)
-        .current_dir(dir)
-        .env("DVR_VALIDATION", "required")
-        .output()
-        .expect("run dvr")
-}
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("cli")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
-}
+use common::{run_dvr, scratch_dir};
 
 const SCENE: &str = r#"
 [volume]
@@ -56,9 +40,9 @@ fn assert_clean_success(output: &Output) {
 
 #[test]
 fn render_writes_png_and_exr_that_agree() {
-    let dir = scratch("render");
+    let dir = scratch_dir("cli", "render");
     std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
-    let output = dvr(
+    let output = run_dvr(
         &["render", "scene.toml", "-o", "out.png", "--exr", "out.exr"],
         &dir,
     );
@@ -83,9 +67,9 @@ fn render_writes_png_and_exr_that_agree() {
 
 #[test]
 fn flags_override_the_scene_and_the_reference_agrees() {
-    let dir = scratch("flags");
+    let dir = scratch_dir("cli", "flags");
     std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
-    let gpu = dvr(
+    let gpu = run_dvr(
         &[
             "render",
             "scene.toml",
@@ -103,7 +87,7 @@ fn flags_override_the_scene_and_the_reference_agrees() {
         &dir,
     );
     assert_clean_success(&gpu);
-    let cpu = dvr(
+    let cpu = run_dvr(
         &[
             "render",
             "scene.toml",
@@ -134,8 +118,8 @@ fn flags_override_the_scene_and_the_reference_agrees() {
 
 #[test]
 fn demo_renders_without_input() {
-    let dir = scratch("demo");
-    let output = dvr(&["demo", "--width", "64", "--height", "64"], &dir);
+    let dir = scratch_dir("cli", "demo");
+    let output = run_dvr(&["demo", "--width", "64", "--height", "64"], &dir);
     assert_clean_success(&output);
     let demo = image::open(dir.join("demo.png"))
         .expect("demo.png")
@@ -146,7 +130,7 @@ fn demo_renders_without_input() {
 
 #[test]
 fn bad_input_gives_one_line_and_no_panic() {
-    let dir = scratch("bad");
+    let dir = scratch_dir("cli", "bad");
     // (scene file, its text, extra flags, what the one line must name)
     let cases: &[(&str, &str, &[&str], &str)] = &[
         ("syntax.toml", "[volume\nsynthetic = 1", &[], "line 1"),
@@ -187,7 +171,7 @@ fn bad_input_gives_one_line_and_no_panic() {
         std::fs::write(dir.join(file), text).expect("scene");
         let mut args = vec!["render", file, "-o", "out.png"];
         args.extend_from_slice(extra);
-        let output = dvr(&args, &dir);
+        let output = run_dvr(&args, &dir);
         let stderr = String::from_utf8_lossy(&output.stderr);
         let code = output.status.code();
         assert!(
@@ -209,19 +193,19 @@ fn bad_input_gives_one_line_and_no_panic() {
         );
         println!("{file}: {}", lines[0]);
     }
-    let output = dvr(&["render", "absent.toml", "-o", "out.png"], &dir);
+    let output = run_dvr(&["render", "absent.toml", "-o", "out.png"], &dir);
     assert_eq!(output.status.code(), Some(2));
 }
 
 #[test]
 fn every_gpu_method_renders_through_the_command_line() {
-    let dir = scratch("methods");
+    let dir = scratch_dir("cli", "methods");
     std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
     let shadow = format!("{SCENE}\n[shadow]\nlight_dir = [0.0, -1.0, 0.0]\n");
     std::fs::write(dir.join("shadow.toml"), shadow).expect("scene");
     let shaded = format!("{SCENE}\n[shading]\ngradients = \"precomputed\"\n");
     std::fs::write(dir.join("shaded.toml"), shaded).expect("scene");
-    let reference = dvr(
+    let reference = run_dvr(
         &[
             "render",
             "scene.toml",
@@ -245,7 +229,7 @@ fn every_gpu_method_renders_through_the_command_line() {
         ("shadow.toml", "slice3d"),
     ] {
         let out = format!("{method}.exr");
-        let output = dvr(
+        let output = run_dvr(
             &[
                 "render", scene, "-o", "out.png", "--exr", &out, "--method", method,
             ],
@@ -274,7 +258,7 @@ fn every_gpu_method_renders_through_the_command_line() {
         ("scene.toml", "halfangle", "[shadow]"),
         ("shadow.toml", "raycast", "shadows"),
     ] {
-        let output = dvr(
+        let output = run_dvr(
             &["render", scene, "-o", "out.png", "--method", method],
             &dir,
         );

@@ -3,7 +3,9 @@
 
 mod common;
 
-use common::{assert_images_close, measure, with_context, Bounds, ImageError};
+use common::{
+    assert_images_close, look_at, measure, ml_tf, setup, with_context, Bounds, ImageError, Setup,
+};
 use dvr::camera::{intersect_box, Camera, Projection};
 use dvr::output::FloatImage;
 use dvr::reference::{render_reference, Compositing, ReferenceOptions};
@@ -12,31 +14,13 @@ use dvr::render::raycast::{CastOptions, CastSettings, Raycaster};
 use dvr::scene::Gradients;
 use dvr::shading::ShadingModel;
 use dvr::target::{RenderTarget, TargetFormat};
-use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
 use dvr::volume::synthetic::{generate, Synthetic};
-use dvr::volume::texture::{UploadOptions, VolumeTexture};
 use dvr::volume::{Volume, VoxelData};
 use dvr::vulkan::Context;
 use glam::DVec3;
 
 const BACKGROUND: [f64; 3] = [0.1, 0.2, 0.3];
-
-struct Setup {
-    volume: Volume,
-    texture: VolumeTexture,
-    table: TransferTexture,
-}
-
-fn setup(ctx: &Context, volume: Volume, tf: &TransferFunction) -> Setup {
-    let texture = VolumeTexture::upload(ctx, &volume, UploadOptions::default()).expect("upload");
-    let table = TransferTexture::new(ctx, tf, DEFAULT_TABLE_SIZE).expect("table");
-    Setup {
-        volume,
-        texture,
-        table,
-    }
-}
 
 #[derive(Clone, Copy)]
 struct Cast {
@@ -83,17 +67,6 @@ fn cast(ctx: &Context, setup: &Setup, camera: Camera, c: Cast) -> FloatImage {
     render_frame(ctx, &caster, &target).expect("render").image
 }
 
-fn camera(eye: [f64; 3], target: [f64; 3], projection: Projection, size: u32) -> Camera {
-    Camera {
-        eye: DVec3::from(eye),
-        target: DVec3::from(target),
-        up: DVec3::Y,
-        projection,
-        width: size,
-        height: size,
-    }
-}
-
 fn reference(setup: &Setup, tf: &TransferFunction, camera: &Camera, c: Cast) -> FloatImage {
     let options = ReferenceOptions {
         step: 1.0 / 1024.0,
@@ -134,7 +107,7 @@ fn uniform_volume_matches_the_closed_form_exactly() {
         let cameras = [
             (
                 "ortho",
-                camera(
+                look_at(
                     [1.3, 0.9, 2.0],
                     [0.0; 3],
                     Projection::Orthographic { height: 1.4 },
@@ -143,7 +116,7 @@ fn uniform_volume_matches_the_closed_form_exactly() {
             ),
             (
                 "persp",
-                camera(
+                look_at(
                     [1.1, -0.8, 1.9],
                     [0.0; 3],
                     Projection::Perspective { fov_y: 40.0 },
@@ -152,7 +125,7 @@ fn uniform_volume_matches_the_closed_form_exactly() {
             ),
             (
                 "inside",
-                camera(
+                look_at(
                     [0.1, 0.05, 0.2],
                     [-1.0, -0.3, -0.4],
                     Projection::Perspective { fov_y: 70.0 },
@@ -216,24 +189,8 @@ fn sphere_tf() -> TransferFunction {
     .expect("tf")
 }
 
-fn ml_tf() -> TransferFunction {
-    TransferFunction::from_rows(
-        &[
-            [0.0, 0.0, 0.0, 0.0, 0.0],
-            [0.45, 0.2, 0.3, 0.8, 0.0],
-            [0.5, 1.0, 0.6, 0.1, 0.08],
-            [0.55, 1.0, 0.8, 0.4, 0.0],
-            [0.72, 0.3, 0.5, 1.0, 0.0],
-            [0.75, 0.5, 0.8, 1.0, 0.05],
-            [0.78, 0.3, 0.5, 1.0, 0.0],
-        ],
-        1.0 / 256.0,
-    )
-    .expect("tf")
-}
-
 fn persp() -> Camera {
-    camera(
+    look_at(
         [1.2, 0.7, 1.8],
         [0.0; 3],
         Projection::Perspective { fov_y: 35.0 },
@@ -242,7 +199,7 @@ fn persp() -> Camera {
 }
 
 fn ortho() -> Camera {
-    camera(
+    look_at(
         [-1.0, 1.4, 1.5],
         [0.0; 3],
         Projection::Orthographic { height: 1.3 },
@@ -251,7 +208,7 @@ fn ortho() -> Camera {
 }
 
 fn inside() -> Camera {
-    camera(
+    look_at(
         [0.05, 0.1, 0.15],
         [-0.5, -0.2, -1.0],
         Projection::Perspective { fov_y: 75.0 },

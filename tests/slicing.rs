@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{assert_images_close, with_context, Bounds};
+use common::{assert_images_close, ml_tf, setup, with_context, Bounds, Setup};
 use dvr::camera::{intersect_box, Camera, Projection};
 use dvr::output::FloatImage;
 use dvr::reference::{render_reference, Compositing, ReferenceOptions};
@@ -11,29 +11,11 @@ use dvr::render::slice3d::{FrameSettings, Slice3d, SliceSpacing};
 use dvr::scene::Gradients;
 use dvr::shading::ShadingModel;
 use dvr::target::{RenderTarget, TargetFormat};
-use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
 use dvr::volume::synthetic::{generate, Synthetic};
-use dvr::volume::texture::{UploadOptions, VolumeTexture};
 use dvr::volume::{Volume, VoxelData};
 use dvr::vulkan::Context;
 use glam::DVec3;
-
-struct Setup {
-    volume: Volume,
-    texture: VolumeTexture,
-    table: TransferTexture,
-}
-
-fn setup(ctx: &Context, volume: Volume, tf: &TransferFunction) -> Setup {
-    let texture = VolumeTexture::upload(ctx, &volume, UploadOptions::default()).expect("upload");
-    let table = TransferTexture::new(ctx, tf, DEFAULT_TABLE_SIZE).expect("table");
-    Setup {
-        volume,
-        texture,
-        table,
-    }
-}
 
 fn render(
     ctx: &Context,
@@ -431,22 +413,6 @@ fn sphere_tf() -> TransferFunction {
             [0.2, 0.2, 0.4, 1.0, 0.01],
             [0.6, 1.0, 0.7, 0.2, 0.05],
             [1.0, 1.0, 1.0, 1.0, 0.3],
-        ],
-        1.0 / 256.0,
-    )
-    .expect("tf")
-}
-
-fn ml_tf() -> TransferFunction {
-    TransferFunction::from_rows(
-        &[
-            [0.0, 0.0, 0.0, 0.0, 0.0],
-            [0.45, 0.2, 0.3, 0.8, 0.0],
-            [0.5, 1.0, 0.6, 0.1, 0.08],
-            [0.55, 1.0, 0.8, 0.4, 0.0],
-            [0.72, 0.3, 0.5, 1.0, 0.0],
-            [0.75, 0.5, 0.8, 1.0, 0.05],
-            [0.78, 0.3, 0.5, 1.0, 0.0],
         ],
         1.0 / 256.0,
     )

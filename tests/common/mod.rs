@@ -2,10 +2,17 @@
 //! data, and image comparison that writes `-actual.png`/`-expected.png`/`-diff.png` on failure.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
+use dvr::camera::{Camera, Projection};
 use dvr::output::FloatImage;
+use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use dvr::transfer::TransferFunction;
+use dvr::volume::texture::{UploadOptions, VolumeTexture};
+use dvr::volume::Volume;
 use dvr::vulkan::{Context, ContextDesc};
+use glam::DVec3;
 
 /// A context with the validation layer required (and synchronization validation).
 pub fn context() -> Context {
@@ -148,4 +155,70 @@ pub fn assert_images_close(
         panic!("{name}: {error:?} exceeds {bounds:?}");
     }
     error
+}
+
+/// A volume, its texture and a transfer table, uploaded for a test.
+pub struct Setup {
+    pub volume: Volume,
+    pub texture: VolumeTexture,
+    pub table: TransferTexture,
+}
+
+pub fn setup(ctx: &Context, volume: Volume, tf: &TransferFunction) -> Setup {
+    let texture = VolumeTexture::upload(ctx, &volume, UploadOptions::default()).expect("upload");
+    let table = TransferTexture::new(ctx, tf, DEFAULT_TABLE_SIZE).expect("table");
+    Setup {
+        volume,
+        texture,
+        table,
+    }
+}
+
+/// The Marschner-Lobb tests' transfer function: thin layers around s = 0.5 and s = 0.75.
+pub fn ml_tf() -> TransferFunction {
+    TransferFunction::from_rows(
+        &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.45, 0.2, 0.3, 0.8, 0.0],
+            [0.5, 1.0, 0.6, 0.1, 0.08],
+            [0.55, 1.0, 0.8, 0.4, 0.0],
+            [0.72, 0.3, 0.5, 1.0, 0.0],
+            [0.75, 0.5, 0.8, 1.0, 0.05],
+            [0.78, 0.3, 0.5, 1.0, 0.0],
+        ],
+        1.0 / 256.0,
+    )
+    .expect("tf")
+}
+
+/// A square camera of `size` pixels at `eye` looking at `target`, up +y.
+pub fn look_at(eye: [f64; 3], target: [f64; 3], projection: Projection, size: u32) -> Camera {
+    Camera {
+        eye: DVec3::from(eye),
+        target: DVec3::from(target),
+        up: DVec3::Y,
+        projection,
+        width: size,
+        height: size,
+    }
+}
+
+/// Runs the `dvr` binary in `dir` with the validation layer required.
+pub fn run_dvr(args: &[&str], dir: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_dvr"))
+        .args(args)
+        .current_dir(dir)
+        .env("DVR_VALIDATION", "required")
+        .output()
+        .expect("run dvr")
+}
+
+/// An empty directory for one test's files, under `CARGO_TARGET_TMPDIR/group/name`.
+pub fn scratch_dir(group: &str, name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(group)
+        .join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("scratch dir");
+    dir
 }
