@@ -93,6 +93,8 @@ pub struct HostHandles {
 pub struct OptionalFeatures {
     pub pipeline_statistics_query: bool,
     pub host_query_reset: bool,
+    /// `VK_EXT_memory_budget`: how much memory the process may still use, per heap.
+    pub memory_budget: bool,
 }
 
 pub(crate) struct Shared {
@@ -410,13 +412,34 @@ impl Context {
         let _ = unsafe { debug_utils.set_debug_utils_object_name(&info) };
     }
 
-    /// Bytes of device-local memory: the largest device-local heap.
+    /// Bytes of device-local memory the process can still take: the largest device-local
+    /// heap's remaining budget where `VK_EXT_memory_budget` reports it, else that heap's size.
     pub fn device_local_bytes(&self) -> u64 {
         let memory = &self.shared.memory_properties;
-        memory.memory_heaps[..memory.memory_heap_count as usize]
+        let count = (memory.memory_heap_count as usize).min(vk::MAX_MEMORY_HEAPS);
+        let mut budget = vk::PhysicalDeviceMemoryBudgetPropertiesEXT::default();
+        if self.shared.features.memory_budget {
+            let mut properties =
+                vk::PhysicalDeviceMemoryProperties2::default().push_next(&mut budget);
+            // SAFETY: valid physical device; the extension is enabled on the device.
+            unsafe {
+                self.shared.instance.get_physical_device_memory_properties2(
+                    self.shared.physical_device,
+                    &mut properties,
+                )
+            };
+        }
+        memory.memory_heaps[..count]
             .iter()
-            .filter(|h| h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL))
-            .map(|h| h.size)
+            .enumerate()
+            .filter(|(_, h)| h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL))
+            .map(|(i, h)| {
+                if self.shared.features.memory_budget {
+                    budget.heap_budget[i].saturating_sub(budget.heap_usage[i])
+                } else {
+                    h.size
+                }
+            })
             .max()
             .unwrap_or(0)
     }
@@ -657,9 +680,23 @@ fn create_device(
     let mut supported = vk::PhysicalDeviceFeatures2::default().push_next(&mut supported12);
     // SAFETY: valid physical device.
     unsafe { instance.get_physical_device_features2(physical_device, &mut supported) };
+    // SAFETY: valid physical device.
+    let extensions = unsafe { instance.enumerate_device_extension_properties(physical_device) }
+        .vk("vkEnumerateDeviceExtensionProperties")?;
+    let has_extension = |name: &std::ffi::CStr| {
+        extensions
+            .iter()
+            .any(|e| e.extension_name_as_c_str().is_ok_and(|n| n == name))
+    };
     let optional = OptionalFeatures {
         pipeline_statistics_query: supported.features.pipeline_statistics_query != 0,
         host_query_reset: supported12.host_query_reset != 0,
+        memory_budget: has_extension(ash::ext::memory_budget::NAME),
+    };
+    let enabled_extensions: Vec<*const c_char> = if optional.memory_budget {
+        vec![ash::ext::memory_budget::NAME.as_ptr()]
+    } else {
+        Vec::new()
     };
     let priorities = [1.0f32];
     let queue_info = [vk::DeviceQueueCreateInfo::default()
@@ -679,6 +716,7 @@ fn create_device(
         .push_next(&mut features13);
     let info = vk::DeviceCreateInfo::default()
         .queue_create_infos(&queue_info)
+        .enabled_extension_names(&enabled_extensions)
         .push_next(&mut features);
     // SAFETY: valid physical device; the create info lives until the call returns.
     let device =
