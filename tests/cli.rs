@@ -257,11 +257,11 @@ fn every_gpu_method_renders_through_the_command_line() {
     for (scene, method, named) in [
         ("scene.toml", "halfangle", "[shadow]"),
         ("shadow.toml", "raycast", "shadows"),
+        ("shadow.toml", "slice3d --compositing mip", "mip"),
     ] {
-        let output = run_dvr(
-            &["render", scene, "-o", "out.png", "--method", method],
-            &dir,
-        );
+        let mut args = vec!["render", scene, "-o", "out.png", "--method"];
+        args.extend(method.split(' '));
+        let output = run_dvr(&args, &dir);
         let stderr = String::from_utf8_lossy(&output.stderr);
         assert_eq!(output.status.code(), Some(2), "{scene} {method}: {stderr}");
         assert!(

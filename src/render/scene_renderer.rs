@@ -80,6 +80,13 @@ impl SceneRenderer {
                 let light = shadow.ok_or_else(|| {
                     Error::invalid("method halfangle needs a [shadow] table (SPEC §6)")
                 })?;
+                if !scene.render.compositing.is_emission_absorption() {
+                    return Err(Error::invalid(format!(
+                        "shadows (SPEC §6) light emission-absorption; compositing {} has none to \
+                         light: use under or over, or drop the [shadow] table",
+                        scene.render.compositing.name()
+                    )));
+                }
                 let light_extent = scene
                     .shadow
                     .as_ref()
