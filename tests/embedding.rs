@@ -146,6 +146,7 @@ fn a_host_lends_its_device_and_keeps_it() {
                     background: [0.0; 3],
                 })
                 .expect("prepare");
+            // The textures outlive the call and the target matches the renderer.
             let image = render_frame(&ctx, &slicer, &target).expect("render").image;
             let centre = image.get(16, 16);
             assert!(centre[3] > 0.5, "the sphere covers the centre: {centre:?}");

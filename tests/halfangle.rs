@@ -119,7 +119,10 @@ fn render(
         .expect("prepare");
     let target = RenderTarget::new(ctx, SIZE, SIZE, TargetFormat::Rgba32F).expect("target");
     (
-        render_frame(ctx, &slicer, &target).expect("render").image,
+        // SAFETY: the textures outlive the call; the target matches the renderer.
+        unsafe { render_frame(ctx, &slicer, &target) }
+            .expect("render")
+            .image,
         plan.order,
     )
 }
@@ -174,6 +177,19 @@ fn half_angle_shadows_match_the_reference() {
                 Case {
                     light: light([0.1, -0.4, 1.0]),
                     camera: camera(eye),
+                    shading: None,
+                    light_extent: 256,
+                },
+                EyeOrder::Over,
+            ),
+            (
+                "ha-ortho-light-side",
+                Case {
+                    light: light([1.0, -0.3, 0.0]),
+                    camera: Camera {
+                        projection: Projection::Orthographic { height: 1.2 },
+                        ..camera(eye)
+                    },
                     shading: None,
                     light_extent: 256,
                 },

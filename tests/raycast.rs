@@ -64,7 +64,10 @@ fn cast(ctx: &Context, setup: &Setup, camera: Camera, c: Cast) -> FloatImage {
         .expect("prepare");
     let target =
         RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
-    render_frame(ctx, &caster, &target).expect("render").image
+    // SAFETY: the textures outlive the call; the target matches the renderer.
+    unsafe { render_frame(ctx, &caster, &target) }
+        .expect("render")
+        .image
 }
 
 fn reference(setup: &Setup, tf: &TransferFunction, camera: &Camera, c: Cast) -> FloatImage {
@@ -618,7 +621,10 @@ fn cast_multipass(
         .expect("prepare");
     let target =
         RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
-    render_frame(ctx, &caster, &target).expect("render").image
+    // SAFETY: the textures outlive the call; the target matches the renderer.
+    unsafe { render_frame(ctx, &caster, &target) }
+        .expect("render")
+        .image
 }
 
 #[test]

@@ -63,7 +63,10 @@ fn render_shaded(
         background,
     };
     slicer.prepare(&settings).expect("prepare");
-    render_frame(ctx, &slicer, &target).expect("render").image
+    // SAFETY: the textures outlive the call; the target matches the renderer.
+    unsafe { render_frame(ctx, &slicer, &target) }
+        .expect("render")
+        .image
 }
 
 fn uniform_volume(dims: [u32; 3]) -> Volume {

@@ -15,6 +15,8 @@ layout(set = 0, binding = 0, std140) uniform Frame {
     mat4 light_clip_from_world; // half-angle slicing: the light's view of the box
     vec4 light_dir;    // xyz: from the light into the scene (unit)
     vec4 light_color;  // rgb: the light's colour; w: the unshadowed (ambient) share
+    vec4 view_forward; // xyz: the camera's view direction f (the slicing axis differs from it
+                       // in half-angle slicing)
 } frame;
 
 layout(set = 0, binding = 1) uniform sampler3D volume;

@@ -1,3 +1,10 @@
+// normalize(l + v), or zero when the light faces the eye exactly (no highlight, as on the CPU).
+vec3 half_vector(vec3 l, vec3 v) {
+    vec3 sum = l + v;
+    float len = length(sum);
+    return len > 1.0e-6 ? sum / len : vec3(0.0);
+}
+
 // Blinn-Phong of SPEC §5: c' = c (ka + kd |n.l|) + ks |n.h|^p, two-sided, n = -g / |g|;
 // unshaded where |g| < 1e-6. k = (ka, kd, ks, p); l towards the light, v towards the eye.
 vec3 blinn_phong(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k) {
@@ -6,7 +13,7 @@ vec3 blinn_phong(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k) {
         return c;
     }
     vec3 n = -g / magnitude;
-    vec3 h = normalize(l + v);
+    vec3 h = half_vector(l, v);
     float specular = k.w > 0.0 ? pow(max(abs(dot(n, h)), 1.0e-30), k.w) : 1.0;
     return c * (k.x + k.y * abs(dot(n, l))) + k.z * specular;
 }
@@ -19,7 +26,7 @@ vec3 blinn_phong_lit(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k, vec3 li, float ambi
         return c * (ambient + li);
     }
     vec3 n = -g / magnitude;
-    vec3 h = normalize(l + v);
+    vec3 h = half_vector(l, v);
     float specular = k.w > 0.0 ? pow(max(abs(dot(n, h)), 1.0e-30), k.w) : 1.0;
     return c * (k.x + k.y * abs(dot(n, l)) * li) + k.z * specular * li;
 }

@@ -11,7 +11,8 @@ layout(push_constant) uniform Push {
 } push;
 
 void main() {
-    uint index = gl_GlobalInvocationID.x;
+    // Dispatched as a 2-D grid of groups so that large grids stay within the group-count limit.
+    uint index = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 64u + gl_LocalInvocationID.x;
     uvec3 grid = push.bricks.xyz;
     if (index >= grid.x * grid.y * grid.z) {
         return;

@@ -18,7 +18,8 @@ layout(push_constant) uniform Push {
 } push;
 
 void main() {
-    uint index = gl_GlobalInvocationID.x;
+    // Dispatched as a 2-D grid of groups so that large grids stay within the group-count limit.
+    uint index = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * 64u + gl_LocalInvocationID.x;
 #ifdef BINS
     // Bin b covers s in [b, b + 1] / 256: the largest optical depth of the table entries that
     // linear filtering can mix there (entries at i / (n - 1), one more on either side).

@@ -89,9 +89,10 @@ void main() {
         origin = eye;
         t_sample = length(world - eye);
     } else {
-        dir = axis;
-        t_sample = dot(world - eye, axis);
-        origin = world - t_sample * axis;
+        // Orthographic rays run along the camera's view direction, whatever the slicing axis.
+        dir = frame.view_forward.xyz;
+        t_sample = dot(world - eye, dir);
+        origin = world - t_sample * dir;
     }
 #endif
     float spacing = frame.forward.w / max(abs(dot(dir, axis)), 1.0e-6);

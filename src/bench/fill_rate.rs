@@ -277,7 +277,9 @@ impl FillRate {
         let mut gpu_ms = Vec::new();
         let mut counts = Vec::new();
         for frame in 0..warmup + frames {
-            let timing = time_frame(&self.ctx, &pass, &target)?;
+            // SAFETY: the pass samples this roofline's own textures and renders into `target`,
+            // made here for it.
+            let timing = unsafe { time_frame(&self.ctx, &pass, &target)? };
             if frame >= warmup {
                 gpu_ms.push(timing.gpu_ms);
                 counts.extend(timing.fragments);

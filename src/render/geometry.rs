@@ -1,20 +1,28 @@
 //! The facts of a volume and transfer table that every renderer's uniforms need.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
 
 /// What renderers' uniforms need to know of the volume and the transfer table.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub(crate) struct RenderGeometry {
     pub(crate) dims: [u32; 3],
     pub(crate) spacing: [f64; 3],
     pub(crate) half_extent: glam::DVec3,
     pub(crate) scalar_mapping: [f32; 2],
     pub(crate) table_size: u32,
-    pub(crate) opacity_unit: f64,
+    opacity_unit: Arc<AtomicU64>,
 }
 
 impl RenderGeometry {
+    /// The transfer table's opacity unit now (it follows `TransferTexture::update`).
+    pub(crate) fn opacity_unit(&self) -> f64 {
+        f64::from_bits(self.opacity_unit.load(Ordering::Relaxed))
+    }
+
     pub(crate) fn new(volume: &VolumeTexture, transfer: &TransferTexture) -> Self {
         Self {
             dims: volume.dims(),
@@ -22,7 +30,7 @@ impl RenderGeometry {
             half_extent: volume.half_extent(),
             scalar_mapping: volume.scalar_mapping(),
             table_size: transfer.size(),
-            opacity_unit: transfer.opacity_unit(),
+            opacity_unit: transfer.shared_opacity_unit(),
         }
     }
 }

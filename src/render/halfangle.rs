@@ -300,7 +300,7 @@ impl HalfAngle {
                 cmd,
                 &[image_barrier(
                     light,
-                    Access::Nothing,
+                    Access::Reused,
                     Access::ColorAttachment,
                 )],
             );

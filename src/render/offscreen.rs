@@ -139,12 +139,20 @@ pub struct Frame {
 }
 
 /// Renders one prepared frame of `renderer` into `target` and reads it back.
-pub fn render_frame(
+///
+/// # Safety
+/// The textures `renderer` was made with (volume, transfer table) must still be alive, and
+/// `target` must have the format and extent the renderer was made for. A [`SceneRenderer`]
+/// (which owns all of them) is the safe way to render.
+///
+/// [`SceneRenderer`]: super::scene_renderer::SceneRenderer
+pub unsafe fn render_frame(
     ctx: &Context,
     renderer: &dyn RecordFrame,
     target: &RenderTarget,
 ) -> Result<Frame> {
-    let timing = time_frame(ctx, renderer, target)?;
+    // SAFETY: forwarded from the caller.
+    let timing = unsafe { time_frame(ctx, renderer, target)? };
     let image = target.read_back(ctx, Access::ColorAttachment)?;
     Ok(Frame {
         image,
@@ -154,7 +162,10 @@ pub fn render_frame(
 
 /// Renders one prepared frame of `renderer` into `target` and measures it; the image stays on
 /// the GPU (in `COLOR_ATTACHMENT_OPTIMAL`).
-pub fn time_frame(
+///
+/// # Safety
+/// As for [`render_frame`].
+pub unsafe fn time_frame(
     ctx: &Context,
     renderer: &dyn RecordFrame,
     target: &RenderTarget,
@@ -183,7 +194,7 @@ pub fn time_frame(
                 cmd,
                 &[image_barrier(
                     image,
-                    Access::Nothing,
+                    Access::Reused,
                     Access::ColorAttachment,
                 )],
             );

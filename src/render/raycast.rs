@@ -301,7 +301,7 @@ impl CastUniforms for RenderGeometry {
             [
                 self.scalar_mapping[0],
                 self.scalar_mapping[1],
-                (1.0 / self.opacity_unit) as f32,
+                (1.0 / self.opacity_unit()) as f32,
                 self.table_size as f32,
             ],
             coefficients,

@@ -315,18 +315,18 @@ impl MultipassRaycaster {
                 device,
                 cmd,
                 &[
-                    image_barrier(self.entry.raw(), Access::Nothing, Access::ColorAttachment),
-                    image_barrier(self.rays.raw(), Access::Nothing, Access::ColorAttachment),
-                    image_barrier(self.starts.raw(), Access::Nothing, Access::ColorAttachment),
+                    image_barrier(self.entry.raw(), Access::Reused, Access::ColorAttachment),
+                    image_barrier(self.rays.raw(), Access::Reused, Access::ColorAttachment),
+                    image_barrier(self.starts.raw(), Access::Reused, Access::ColorAttachment),
                     image_barrier(
                         self.accumulated.raw(),
-                        Access::Nothing,
+                        Access::Reused,
                         Access::ColorAttachment,
                     ),
                     image_barrier_aspect(
                         self.depth.raw(),
                         depth_aspect,
-                        Access::Nothing,
+                        Access::Reused,
                         Access::DepthAttachment,
                     ),
                 ],

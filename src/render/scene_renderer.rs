@@ -183,7 +183,9 @@ impl SceneRenderer {
                 (&**caster, None)
             }
         };
-        let timing = time_frame(&self.ctx, recorder, &self.target)?;
+        // SAFETY: this renderer owns the textures its method samples and the target it was
+        // made for.
+        let timing = unsafe { time_frame(&self.ctx, recorder, &self.target)? };
         let samples = match slices {
             Some(_) => timing.fragments,
             None => Some(ray_samples(camera, self.half_extent, self.step)),

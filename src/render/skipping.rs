@@ -14,6 +14,14 @@ use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::pipeline::Pipeline;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context};
 
+/// `(x, y)` group counts covering `invocations` in groups of 64 within the device's limit.
+fn groups_for(ctx: &Context, invocations: u64) -> (u32, u32) {
+    let groups = invocations.div_ceil(64).max(1);
+    let max_x = u64::from(ctx.limits().max_compute_work_group_count[0].max(1));
+    let x = groups.min(max_x);
+    (x as u32, groups.div_ceil(x).min(u64::from(u32::MAX)) as u32)
+}
+
 /// Voxels per brick edge.
 pub const DEFAULT_BRICK_SIZE: u32 = 8;
 /// Scalar bins of the transfer function's opacity summary.
@@ -88,8 +96,8 @@ impl BrickGrid {
             unsafe {
                 minmax_pipeline.bind(cmd, &[minmax_set.raw()]);
                 minmax_pipeline.push_constants(cmd, &push);
-                ctx.device()
-                    .cmd_dispatch(cmd, (count as u32).div_ceil(64), 1, 1);
+                let (gx, gy) = groups_for(ctx, count);
+                ctx.device().cmd_dispatch(cmd, gx, gy, 1);
                 cmd_memory_barrier(
                     ctx.device(),
                     cmd,
@@ -167,7 +175,8 @@ impl BrickGrid {
                 );
                 self.bricks_pipeline.bind(cmd, &[self.set.raw()]);
                 self.bricks_pipeline.push_constants(cmd, &push);
-                device.cmd_dispatch(cmd, (count as u32).div_ceil(64), 1, 1);
+                let (gx, gy) = groups_for(ctx, count);
+                device.cmd_dispatch(cmd, gx, gy, 1);
                 cmd_memory_barrier(
                     device,
                     cmd,

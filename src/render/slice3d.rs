@@ -121,7 +121,7 @@ fn proxy_margin(camera: &Camera, half: DVec3) -> f64 {
     0.05 * view_height / f64::from(camera.height.max(1))
 }
 
-/// The uniform block of `shaders/common/frame.glsl` (std140, 320 bytes).
+/// The uniform block of `shaders/common/frame.glsl` (std140, 336 bytes).
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct FrameUniforms {
     pub(crate) clip_from_world: [f32; 16],
@@ -138,10 +138,11 @@ pub(crate) struct FrameUniforms {
     pub(crate) light_clip_from_world: [f32; 16],
     pub(crate) light_dir: [f32; 4],
     pub(crate) light_color: [f32; 4],
+    pub(crate) view_forward: [f32; 4],
 }
 
 impl FrameUniforms {
-    pub(crate) const BYTES: u64 = 320;
+    pub(crate) const BYTES: u64 = 336;
 
     /// Everything but the counts and the light of shadows: slices along `axis` as `plan`
     /// says, seen by `camera`.
@@ -168,7 +169,7 @@ impl FrameUniforms {
             params: [
                 geometry.scalar_mapping[0],
                 geometry.scalar_mapping[1],
-                (1.0 / geometry.opacity_unit) as f32,
+                (1.0 / geometry.opacity_unit()) as f32,
                 geometry.table_size as f32,
             ],
             counts: [plan.count, 0, 1, 0],
@@ -188,6 +189,7 @@ impl FrameUniforms {
             light_clip_from_world: [0.0; 16],
             light_dir: [0.0; 4],
             light_color: [0.0; 4],
+            view_forward: v4(camera.frame().forward, 0.0),
         }
     }
 
@@ -223,7 +225,11 @@ impl FrameUniforms {
                 .iter()
                 .flat_map(|v| v.to_le_bytes()),
         );
-        bytes.extend(floats(&[self.light_dir, self.light_color]));
+        bytes.extend(floats(&[
+            self.light_dir,
+            self.light_color,
+            self.view_forward,
+        ]));
         bytes
     }
 }
@@ -463,7 +469,7 @@ impl Slice3d {
                         cmd,
                         &[image_barrier(
                             image,
-                            Access::Nothing,
+                            Access::Reused,
                             Access::ColorAttachment,
                         )],
                     );

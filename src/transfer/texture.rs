@@ -7,6 +7,9 @@
 //! never mixes an infinity. Shaders look up `u = (s (N - 1) + 0.5) / N` so that entries sit
 //! at texel centres.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
 use ash::vk;
 
 use super::{optical_depth_per_unit, TransferFunction};
@@ -27,7 +30,9 @@ pub struct TransferTexture {
     image: Image,
     sampler: Sampler,
     size: u32,
-    opacity_unit: f64,
+    // The opacity unit the table's optical depths refer to, as f64 bits, shared with the
+    // renderers made with this table so that an update reaches their next frame.
+    opacity_unit: Arc<AtomicU64>,
 }
 
 impl TransferTexture {
@@ -58,7 +63,7 @@ impl TransferTexture {
             image: Image::new(ctx, desc, "transfer function")?,
             sampler: Sampler::linear_clamp(ctx, "transfer sampler")?,
             size,
-            opacity_unit: tf.opacity_unit(),
+            opacity_unit: Arc::new(AtomicU64::new(tf.opacity_unit().to_bits())),
         };
         texture.write(ctx, tf, Access::Nothing)?;
         Ok(texture)
@@ -67,8 +72,10 @@ impl TransferTexture {
     /// Replaces the table's contents with `tf`. The caller makes sure no GPU work that reads
     /// the table is pending (the library's own renders wait for completion).
     pub fn update(&mut self, ctx: &Context, tf: &TransferFunction) -> Result<()> {
-        self.opacity_unit = tf.opacity_unit();
-        self.write(ctx, tf, Access::ShaderSampled)
+        self.write(ctx, tf, Access::ShaderSampled)?;
+        self.opacity_unit
+            .store(tf.opacity_unit().to_bits(), Ordering::Relaxed);
+        Ok(())
     }
 
     fn write(&mut self, ctx: &Context, tf: &TransferFunction, from: Access) -> Result<()> {
@@ -116,7 +123,12 @@ impl TransferTexture {
 
     /// The opacity unit the stored optical depths refer to.
     pub fn opacity_unit(&self) -> f64 {
-        self.opacity_unit
+        f64::from_bits(self.opacity_unit.load(Ordering::Relaxed))
+    }
+
+    /// The opacity unit as renderers follow it across updates.
+    pub(crate) fn shared_opacity_unit(&self) -> Arc<AtomicU64> {
+        Arc::clone(&self.opacity_unit)
     }
 }
 

@@ -177,6 +177,10 @@ impl VolumeTexture {
     /// one affine map, applied after filtering (as the CPU reference does).
     pub fn scalar_mapping(&self) -> [f32; 2] {
         let [lo, hi] = self.window;
+        if hi == lo {
+            // A constant volume's default window is empty: every voxel is s = 0, as on the CPU.
+            return [0.0, 0.0];
+        }
         let e = self.encoding;
         [
             (e.raw_scale / (hi - lo)) as f32,

@@ -10,6 +10,10 @@ use super::image::COLOR_RANGE;
 pub enum Access {
     /// Contents not needed (first use, or about to be overwritten).
     Nothing,
+    /// Contents not needed, but an earlier frame may still read or write the image as a
+    /// sampled texture or an attachment: the transition waits for that (no write-after-read
+    /// across frames recorded back to back).
+    Reused,
     TransferWrite,
     TransferRead,
     /// Sampled or read by a fragment shader.
@@ -35,6 +39,15 @@ pub fn access_info(access: Access) -> (vk::PipelineStageFlags2, vk::AccessFlags2
     use vk::PipelineStageFlags2 as S;
     match access {
         Access::Nothing => (S::NONE, A::NONE, L::UNDEFINED),
+        Access::Reused => (
+            S::FRAGMENT_SHADER
+                | S::ALL_TRANSFER
+                | S::COLOR_ATTACHMENT_OUTPUT
+                | S::EARLY_FRAGMENT_TESTS
+                | S::LATE_FRAGMENT_TESTS,
+            A::COLOR_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_WRITE,
+            L::UNDEFINED,
+        ),
         Access::TransferWrite => (S::ALL_TRANSFER, A::TRANSFER_WRITE, L::TRANSFER_DST_OPTIMAL),
         Access::TransferRead => (S::ALL_TRANSFER, A::TRANSFER_READ, L::TRANSFER_SRC_OPTIMAL),
         Access::FragmentSampled => (

@@ -4,7 +4,7 @@
 use ash::vk;
 
 use super::Context;
-use crate::error::{Result, VkContext};
+use crate::error::{Error, Result, VkContext};
 
 impl Context {
     /// Records `record` into a fresh primary command buffer, submits it and waits for it.
@@ -24,14 +24,28 @@ impl Context {
         // SAFETY: the fence is created, waited and destroyed here.
         let fence = unsafe { device.create_fence(&vk::FenceCreateInfo::default(), None) }
             .vk("vkCreateFence");
+        let mut maybe_pending = false;
         let result = fence.and_then(|fence| {
             let outcome = self.record_submit_wait(cmd, fence, record);
-            // SAFETY: the fence was waited for (or never submitted).
-            unsafe { device.destroy_fence(fence, None) };
+            maybe_pending = matches!(
+                outcome,
+                Err(Error::Vulkan {
+                    operation: "vkWaitForFences",
+                    ..
+                })
+            );
+            if !maybe_pending {
+                // SAFETY: the fence was waited for (or never submitted).
+                unsafe { device.destroy_fence(fence, None) };
+            }
             outcome
         });
-        // SAFETY: the command buffer is no longer pending (waited) or never submitted.
-        unsafe { device.free_command_buffers(*pool, &[cmd]) };
+        // A failed wait may leave the work pending: leak the fence and command buffer rather
+        // than free what the GPU may still use.
+        if !maybe_pending {
+            // SAFETY: the command buffer is no longer pending (waited) or never submitted.
+            unsafe { device.free_command_buffers(*pool, &[cmd]) };
+        }
         result
     }
 

@@ -484,7 +484,12 @@ impl Drop for Shared {
         // SAFETY: every resource holds a clone of the context, so none is alive any more; the
         // allocator goes before the device it allocates from.
         unsafe {
-            let _ = self.device.device_wait_idle();
+            if self.owns_handles {
+                let _ = self.device.device_wait_idle();
+            } else if let Ok(queue) = self.queue.get_mut() {
+                // A host's other queues are its own business (and not ours to synchronise).
+                let _ = self.device.queue_wait_idle(*queue);
+            }
             if let Ok(pool) = self.command_pool.get_mut() {
                 self.device.destroy_command_pool(*pool, None);
             }
