@@ -254,19 +254,46 @@ fn every_gpu_method_renders_through_the_command_line() {
             assert!(worst < 2e-2, "{method} vs reference: {worst}");
         }
     }
-    for (scene, method, named) in [
-        ("scene.toml", "halfangle", "[shadow]"),
-        ("shadow.toml", "raycast", "shadows"),
-        ("shadow.toml", "slice3d --compositing mip", "mip"),
+    let output = run_dvr(
+        &[
+            "render",
+            "scene.toml",
+            "-o",
+            "out.png",
+            "--method",
+            "halfangle",
+        ],
+        &dir,
+    );
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("[shadow]") && stderr.lines().count() == 1,
+        "{stderr}"
+    );
+    // What the GPU cannot do as asked it renders another way, and says so.
+    for (scene, method, renders, warned) in [
+        ("shadow.toml", "raycast", "halfangle", "casts no shadows"),
+        (
+            "shadow.toml",
+            "slice3d --compositing mip",
+            "slice3d",
+            "without the [shadow] light",
+        ),
+        ("scene.toml", "slice2d", "slice3d", "slice2d"),
     ] {
         let mut args = vec!["render", scene, "-o", "out.png", "--method"];
         args.extend(method.split(' '));
         let output = run_dvr(&args, &dir);
+        assert_clean_success(&output);
         let stderr = String::from_utf8_lossy(&output.stderr);
-        assert_eq!(output.status.code(), Some(2), "{scene} {method}: {stderr}");
         assert!(
-            stderr.contains(named) && stderr.lines().count() == 1,
-            "{stderr}"
+            stderr.contains("warning") && stderr.contains(warned),
+            "{method}: {stderr}"
+        );
+        assert!(
+            stderr.contains(&format!("dvr: {renders} ")),
+            "{method}: {stderr}"
         );
     }
 }

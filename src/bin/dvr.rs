@@ -252,6 +252,9 @@ fn render_to_files(scene: &Scene, png: &Path, exr: Option<&Path>) -> Result<()> 
     };
     let started = std::time::Instant::now();
     let rendered = render_scene(ctx.as_ref(), scene, &volume)?;
+    for warning in &rendered.warnings {
+        eprintln!("dvr: warning: {warning}");
+    }
     let wall_ms = started.elapsed().as_secs_f64() * 1e3;
     rendered.image.write_png(png)?;
     if let Some(exr) = exr {

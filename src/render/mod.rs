@@ -39,7 +39,7 @@ pub const METHODS: [&str; 5] = [
 
 /// Refuses a method that is not implemented, listing those that are.
 pub fn check_method(method: &str) -> Result<()> {
-    if METHODS.contains(&method) {
+    if METHODS.contains(&method) || method == "slice2d" {
         Ok(())
     } else {
         Err(Error::invalid(format!(
@@ -64,6 +64,8 @@ pub struct Rendered {
     pub slices: Option<u32>,
     /// The method that rendered (`slice3d` with a `[shadow]` table renders as `halfangle`).
     pub method: &'static str,
+    /// What differs from what the scene asked for, one line each.
+    pub warnings: Vec<String>,
 }
 
 /// The scene's shading model and gradient source, if it asks for shading.
@@ -112,6 +114,7 @@ pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Re
             gpu_ms: None,
             slices: None,
             method: "reference",
+            warnings: Vec::new(),
         });
     }
     let ctx = ctx.ok_or_else(|| Error::invalid(format!("method {method} needs a GPU context")))?;
@@ -122,5 +125,6 @@ pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Re
         gpu_ms: Some(report.timing.gpu_ms),
         slices: report.slices,
         method: renderer.method(),
+        warnings: renderer.warnings().to_vec(),
     })
 }

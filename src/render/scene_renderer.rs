@@ -13,6 +13,7 @@ use super::{check_method, shading_of, step_of};
 use crate::camera::{intersect_box, Camera};
 use crate::error::{Error, Result};
 use crate::output::FloatImage;
+use crate::reference::Compositing;
 use crate::scene::{Sampling, Scene};
 use crate::shading::ShadowLight;
 use crate::target::RenderTarget;
@@ -47,6 +48,7 @@ pub struct SceneRenderer {
     step: f64,
     // Declared before the textures it samples, so it is dropped first.
     method: Method,
+    warnings: Vec<String>,
     target: RenderTarget,
     _table: TransferTexture,
     _texture: VolumeTexture,
@@ -74,19 +76,13 @@ impl SceneRenderer {
             empty_space_skipping: scene.render.empty_space_skipping,
         };
         let shadow = scene.shadow.as_ref().and_then(ShadowLight::from_scene);
-        let method_name = resolve_method(method_name, shadow.is_some())?;
+        let (method_name, warning) =
+            resolve_method(method_name, shadow.is_some(), scene.render.compositing)?;
         let method = match method_name {
             "halfangle" => {
                 let light = shadow.ok_or_else(|| {
                     Error::invalid("method halfangle needs a [shadow] table (SPEC §6)")
                 })?;
-                if !scene.render.compositing.is_emission_absorption() {
-                    return Err(Error::invalid(format!(
-                        "shadows (SPEC §6) light emission-absorption; compositing {} has none to \
-                         light: use under or over, or drop the [shadow] table",
-                        scene.render.compositing.name()
-                    )));
-                }
                 let light_extent = scene
                     .shadow
                     .as_ref()
@@ -135,6 +131,7 @@ impl SceneRenderer {
             half_extent: volume.half_extent(),
             step: step_of(scene.render.sampling, volume),
             method,
+            warnings: warning.into_iter().collect(),
             target,
             _table: table,
             _texture: texture,
@@ -202,6 +199,11 @@ impl SceneRenderer {
         self.target.read_back(&self.ctx, Access::ColorAttachment)
     }
 
+    /// What differs from what the scene asked for (see [`resolve_method`]).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
     /// The method that renders (see [`resolve_method`]).
     pub fn method(&self) -> &'static str {
         match self.method {
@@ -230,22 +232,57 @@ fn slice_spacing(sampling: Sampling) -> SliceSpacing {
     }
 }
 
-/// The method that renders: `slice3d` with a `[shadow]` table is half-angle slicing; ray
-/// casters do not cast shadows yet, so they refuse a scene that asks for them.
-pub fn resolve_method(method: &str, shadows: bool) -> Result<&'static str> {
-    match (method, shadows) {
-        ("slice3d" | "halfangle", true) => Ok("halfangle"),
-        ("halfangle", false) => Err(Error::invalid(
-            "method halfangle needs a [shadow] table (SPEC §6)",
-        )),
-        ("slice3d", false) => Ok("slice3d"),
-        ("raycast" | "raycast-multipass", true) => Err(Error::invalid(format!(
-            "method {method} does not render shadows; use halfangle (or slice3d) for a scene with [shadow]"
-        ))),
-        ("raycast", false) => Ok("raycast"),
-        ("raycast-multipass", false) => Ok("raycast-multipass"),
-        _ => Err(Error::invalid(format!("method {method:?} has no GPU renderer"))),
+/// The method that renders a scene, and a warning when it is not the one the scene names.
+///
+/// - `slice3d` with a `[shadow]` table is half-angle slicing; `halfangle` without one is an
+///   error.
+/// - Shadows light emission-absorption only: with `mip`, `minip` or `xray` the light is left
+///   out (as the reference does), with a warning.
+/// - Ray casters cast no shadows yet: a `[shadow]` scene renders with `halfangle`, with a
+///   warning, rather than not at all.
+/// - `slice2d` (object-aligned stacks) is not implemented yet: it renders with `slice3d`.
+pub fn resolve_method(
+    method: &str,
+    shadows: bool,
+    compositing: Compositing,
+) -> Result<(&'static str, Option<String>)> {
+    let (method, mut warning): (&str, Option<String>) = match method {
+        "slice2d" => (
+            "slice3d",
+            Some("method slice2d (object-aligned stacks) is not implemented yet; rendering with slice3d".into()),
+        ),
+        other => (other, None),
+    };
+    let lit = shadows && compositing.is_emission_absorption();
+    if shadows && !lit {
+        warning = Some(format!(
+            "shadows (SPEC §6) light emission-absorption only; rendering {} without the [shadow] light",
+            compositing.name()
+        ));
     }
+    let resolved = match (method, lit) {
+        ("slice3d" | "halfangle", true) => "halfangle",
+        ("halfangle", false) if !shadows => {
+            return Err(Error::invalid(
+                "method halfangle needs a [shadow] table (SPEC §6)",
+            ))
+        }
+        ("slice3d" | "halfangle", false) => "slice3d",
+        ("raycast" | "raycast-multipass", true) => {
+            warning = Some(format!(
+                "method {method} casts no shadows yet; rendering the [shadow] scene with halfangle"
+            ));
+            "halfangle"
+        }
+        ("raycast", false) => "raycast",
+        ("raycast-multipass", false) => "raycast-multipass",
+        _ => {
+            return Err(Error::invalid(format!(
+                "method {method:?} has no GPU renderer"
+            )))
+        }
+    };
+    Ok((resolved, warning))
 }
 
 /// Segments a ray caster marches for `camera`: per pixel, its path through the box over `step`.
