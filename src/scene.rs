@@ -124,7 +124,7 @@ impl Default for Sampling {
 }
 
 /// The colour format of the offscreen framebuffer compositing happens in (the render
-/// target's format; default rgba16f).
+/// target's format; default rgba32f).
 pub use crate::target::TargetFormat as FramebufferFormat;
 
 /// `FromStr` and `Display` for the name-keyed enums, with an error listing the valid names.

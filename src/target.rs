@@ -9,11 +9,14 @@ use crate::vulkan::staging::{download_rows, RowLayout, DEFAULT_STAGING_BUDGET};
 use crate::vulkan::{Access, Context, Image, ImageDesc};
 
 /// The colour formats a renderer blends into.
+/// The default is `Rgba32F`: blending hundreds of slices into half floats loses what each
+/// adds (docs/CONVENTIONS.md), and a reference implementation's default image should be exact;
+/// `rgba16f` and `rgba8` are the speed trades a scene can ask for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
 pub enum TargetFormat {
     Rgba8,
-    #[default]
     Rgba16F,
+    #[default]
     Rgba32F,
 }
 
