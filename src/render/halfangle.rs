@@ -163,13 +163,9 @@ impl HalfAngle {
         set.write_image(1, volume.image().view(), volume.sampler().raw(), read);
         set.write_image(2, transfer.image().view(), transfer.sampler().raw(), read);
         set.write_image(5, light_buffer.view(), light_sampler.raw(), read);
-        let gradients = if precomputed {
-            let gradients = GradientVolume::compute(ctx, volume)?;
-            set.write_image(4, gradients.image().view(), gradients.sampler().raw(), read);
-            Some(gradients)
-        } else {
-            None
-        };
+        let gradients = precomputed
+            .then(|| GradientVolume::compute_bound(ctx, volume, &set, 4))
+            .transpose()?;
         let eye_fragment = match (shading.is_some(), precomputed) {
             (false, _) => "slicing/slice.frag#shadowed",
             (true, false) => "slicing/slice.frag#shadowed_shaded",

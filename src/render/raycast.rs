@@ -120,18 +120,9 @@ impl Raycaster {
         } else {
             None
         };
-        let gradients = if precomputed {
-            let gradients = GradientVolume::compute(ctx, volume)?;
-            set.write_image(
-                4,
-                gradients.image().view(),
-                gradients.sampler().raw(),
-                sampled,
-            );
-            Some(gradients)
-        } else {
-            None
-        };
+        let gradients = precomputed
+            .then(|| GradientVolume::compute_bound(ctx, volume, &set, 4))
+            .transpose()?;
         let variant = match (skipping, options.shading.is_some(), precomputed) {
             (false, false, _) => "plain",
             (false, true, false) => "shaded",

@@ -145,13 +145,9 @@ impl MultipassRaycaster {
         for (binding, image) in [(5, &entry), (6, &rays), (7, &starts), (8, &accumulated)] {
             set.write_image(binding, image.view(), sampler.raw(), read);
         }
-        let gradients = if precomputed {
-            let gradients = GradientVolume::compute(ctx, volume)?;
-            set.write_image(4, gradients.image().view(), gradients.sampler().raw(), read);
-            Some(gradients)
-        } else {
-            None
-        };
+        let gradients = precomputed
+            .then(|| GradientVolume::compute_bound(ctx, volume, &set, 4))
+            .transpose()?;
         let passes = Self::pipelines(ctx, &set, &options, precomputed)?;
         Ok(Self {
             ctx: ctx.clone(),

@@ -338,18 +338,9 @@ impl Slice3d {
             (false, true, false) => "slicing/slice.frag#emission_shaded",
             (false, true, true) => "slicing/slice.frag#emission_shaded_gradients",
         };
-        let gradients = if precomputed {
-            let gradients = GradientVolume::compute(ctx, volume)?;
-            set.write_image(
-                4,
-                gradients.image().view(),
-                gradients.sampler().raw(),
-                vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-            );
-            Some(gradients)
-        } else {
-            None
-        };
+        let gradients = precomputed
+            .then(|| GradientVolume::compute_bound(ctx, volume, &set, 4))
+            .transpose()?;
         let slices = graphics(
             "slicing/slice.vert#view",
             fragment,
