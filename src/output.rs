@@ -1,6 +1,7 @@
-//! Rendered images on the host and their encodings (SPEC §7): PNG as 8-bit linear RGBA with
-//! `round(clamp(x, 0, 1) * 255)`, EXR as 32-bit float linear RGBA, unclamped. Alpha is `1 - T`
-//! in both (docs/CONVENTIONS.md).
+//! Rendered images on the host and their encodings (docs/MODEL.md §7): PNG as 8-bit linear
+//! RGB, the pixel as rendered over its background, `round(clamp(x, 0, 1) * 255)`, with no
+//! gAMA, sRGB or iCCP chunk, and optionally the coverage `1 - T` as alpha ([`PngAlpha`]); EXR
+//! as 32-bit float linear RGBA, unclamped, alpha = `1 - T`.
 
 use std::path::Path;
 
@@ -36,25 +37,35 @@ impl FloatImage {
             .unwrap_or([f32::NAN; 4])
     }
 
-    /// The 8-bit encoding of SPEC §7.
-    pub fn to_rgba8(&self) -> image::RgbaImage {
-        let bytes = self
+    /// The PNG file's bytes: 8-bit linear RGB, or RGBA with `alpha`'s coverage. The encoder
+    /// writes no colour-space chunk (gAMA, sRGB, iCCP, cHRM), so viewers show the stored
+    /// values as they are.
+    pub fn encode_png(&self, alpha: PngAlpha) -> std::result::Result<Vec<u8>, String> {
+        use image::ImageEncoder as _;
+        let (channels, colour) = match alpha {
+            PngAlpha::Opaque => (3, image::ExtendedColorType::Rgb8),
+            PngAlpha::Coverage => (4, image::ExtendedColorType::Rgba8),
+        };
+        let bytes: Vec<u8> = self
             .pixels
             .iter()
-            .flat_map(|p| p.map(encode_unorm8))
+            .flat_map(|p| p[..channels].iter().map(|&x| encode_unorm8(x)))
             .collect();
-        image::RgbaImage::from_raw(self.width, self.height, bytes)
-            .unwrap_or_else(|| image::RgbaImage::new(self.width, self.height))
+        let mut png = Vec::new();
+        image::codecs::png::PngEncoder::new(&mut png)
+            .write_image(&bytes, self.width, self.height, colour)
+            .map_err(|e| e.to_string())?;
+        Ok(png)
     }
 
-    /// Writes an 8-bit linear RGBA PNG.
-    pub fn write_png(&self, path: &Path) -> Result<()> {
-        self.to_rgba8()
-            .save_with_format(path, image::ImageFormat::Png)
-            .map_err(|e| Error::Output {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            })
+    /// Writes the PNG of [`Self::encode_png`].
+    pub fn write_png(&self, path: &Path, alpha: PngAlpha) -> Result<()> {
+        let output_error = |message: String| Error::Output {
+            path: path.to_path_buf(),
+            message,
+        };
+        let png = self.encode_png(alpha).map_err(output_error)?;
+        std::fs::write(path, png).map_err(|e| output_error(e.to_string()))
     }
 
     /// Writes a 32-bit float linear RGBA OpenEXR file.
@@ -72,11 +83,66 @@ impl FloatImage {
     }
 }
 
+/// What a PNG's alpha channel holds (docs/MODEL.md §7).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum PngAlpha {
+    /// No alpha channel: RGB, the pixel as rendered over its background (the default).
+    #[default]
+    Opaque,
+    /// Alpha = coverage `1 - T`, for compositing (`dvr render --png-alpha`); the colour still
+    /// holds the background, so render over a black one to get premultiplied colour.
+    Coverage,
+}
+
 /// `round(clamp(x, 0, 1) * 255)`; NaN encodes as 0.
 pub fn encode_unorm8(x: f32) -> u8 {
     if x.is_nan() {
         0
     } else {
         (x.clamp(0.0, 1.0) * 255.0).round() as u8
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The PNG's chunk types, in order.
+    fn chunks(png: &[u8]) -> Vec<String> {
+        let mut names = Vec::new();
+        let mut at = 8;
+        while at + 8 <= png.len() {
+            let length = u32::from_be_bytes([png[at], png[at + 1], png[at + 2], png[at + 3]]);
+            names.push(String::from_utf8_lossy(&png[at + 4..at + 8]).into_owned());
+            at += 12 + length as usize;
+        }
+        names
+    }
+
+    #[test]
+    fn png_is_opaque_rgb_without_colour_space_chunks() {
+        let mut image = FloatImage::filled(3, 2, [0.25, 1.5, f32::NAN, 0.5]);
+        image.pixels[1] = [-1.0, 0.5, 1.0, 1.0];
+        for (alpha, colour_type, channels) in
+            [(PngAlpha::Opaque, 2u8, 3usize), (PngAlpha::Coverage, 6, 4)]
+        {
+            let png = image.encode_png(alpha).expect("encode");
+            let names = chunks(&png);
+            assert_eq!(names.first().map(String::as_str), Some("IHDR"), "{names:?}");
+            for unwanted in ["gAMA", "sRGB", "iCCP", "cHRM"] {
+                assert!(!names.iter().any(|n| n == unwanted), "{names:?}");
+            }
+            // IHDR: width, height, bit depth, colour type.
+            assert_eq!(&png[16..26], &[0, 0, 0, 3, 0, 0, 0, 2, 8, colour_type]);
+            let decoded = image::load_from_memory(&png).expect("decode");
+            let bytes = decoded.as_bytes();
+            assert_eq!(bytes.len(), 6 * channels);
+            let expected: [u8; 4] = [64, 255, 0, 128];
+            assert_eq!(&bytes[..channels], &expected[..channels]);
+            assert_eq!(
+                &bytes[channels..2 * channels],
+                &[0, 128, 255, 255][..channels]
+            );
+        }
     }
 }

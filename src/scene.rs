@@ -204,7 +204,9 @@ pub struct Shading {
     pub shininess: f64,
     /// Where gradients come from.
     pub gradients: Gradients,
-    /// Direction towards the light (box space); `None`: a headlight, towards the eye.
+    /// `shading.light_dir`: from the light into the scene (box space), like
+    /// `shadow.light_dir`, so the light lies towards `-light_dir`; not necessarily of unit
+    /// length. `None`: a headlight, towards the eye (or the `[shadow]` light when there is one).
     pub light_dir: Option<[f64; 3]>,
 }
 
@@ -573,8 +575,11 @@ fn build(raw: RawScene, base_dir: &Path, warnings: &mut Vec<String>) -> Check<Sc
     let (transfer, classification) = build_transfer(raw.transfer)?;
     let camera = build_camera(raw.camera, warnings)?;
     let render = build_render(raw.render)?;
-    let shading = raw.shading.map(build_shading).transpose()?;
+    let mut shading = raw.shading.map(build_shading).transpose()?;
     let shadow = raw.shadow.map(build_shadow).transpose()?;
+    if let (Some(shading), Some(shadow)) = (&mut shading, &shadow) {
+        one_light(shading, shadow)?;
+    }
     Ok(Scene {
         volume,
         window,
@@ -636,9 +641,9 @@ fn build_volume(
                     w.len()
                 )
             })?;
-            if !(lo.is_finite() && hi.is_finite()) || lo == hi {
+            if !(lo.is_finite() && hi.is_finite()) {
                 return Err(format!(
-                    "volume.window [{lo}, {hi}] must be two different finite numbers"
+                    "volume.window [{lo}, {hi}] must be two finite numbers"
                 ));
             }
             Some([lo, hi])
@@ -694,8 +699,14 @@ fn build_transfer(raw: Option<RawTransfer>) -> Check<(TransferFunction, Classifi
         if point.iter().any(|v| !v.is_finite()) {
             return Err(format!("{key} contains a non-finite number"));
         }
-        if point.iter().any(|v| !(0.0..=1.0).contains(v)) {
-            return Err(format!("{key}: x, r, g, b and a must all lie in [0, 1]"));
+        let [x, r, g, b, a] = point;
+        if !(0.0..=1.0).contains(&x) || !(0.0..=1.0).contains(&a) {
+            return Err(format!("{key}: x and a must lie in [0, 1]"));
+        }
+        if [r, g, b].iter().any(|&c| c < 0.0) {
+            return Err(format!(
+                "{key}: r, g and b must not be negative (they may exceed 1)"
+            ));
         }
         if let Some(previous) = points.last().map(|p: &[f64; 5]| p[0]) {
             if point[0] < previous {
@@ -856,6 +867,24 @@ fn build_shading(raw: RawShading) -> Check<Shading> {
             None => None,
         },
     })
+}
+
+/// With a `[shadow]` table its light is the scene's one light (docs/MODEL.md §5): an absent
+/// `shading.light_dir` becomes the shadow's, and a different direction is an error.
+fn one_light(shading: &mut Shading, shadow: &Shadow) -> Check<()> {
+    let shadow_dir = DVec3::from_array(shadow.light_dir).normalize();
+    match shading.light_dir {
+        None => shading.light_dir = Some(shadow.light_dir),
+        Some(dir) if DVec3::from_array(dir).normalize().abs_diff_eq(shadow_dir, 1e-9) => {}
+        Some(dir) => {
+            return Err(format!(
+                "shading.light_dir {dir:?} differs from shadow.light_dir {:?}: with a [shadow] \
+                 table its light is the light; give the same direction or leave shading.light_dir out",
+                shadow.light_dir
+            ))
+        }
+    }
+    Ok(())
 }
 
 fn build_shadow(raw: RawShadow) -> Check<Shadow> {
@@ -1045,7 +1074,14 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
         assert_eq!(scene.render.compositing, Compositing::Under);
         assert_eq!(scene.render.sampling, Sampling::Step(1.0 / 256.0));
         assert_eq!(scene.render.framebuffer, FramebufferFormat::Rgba16F);
-        assert_eq!(scene.shading, Some(Shading::default()));
+        // Without a light of its own, shading takes the [shadow] table's.
+        assert_eq!(
+            scene.shading,
+            Some(Shading {
+                light_dir: Some([-1.0; 3]),
+                ..Shading::default()
+            })
+        );
         assert_eq!(
             scene.shadow,
             Some(Shadow {
@@ -1107,6 +1143,7 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
             scene.shading,
             Some(Shading {
                 specular: 0.5,
+                light_dir: Some([0.0, -1.0, 0.0]),
                 ..Shading::default()
             })
         );
@@ -1265,7 +1302,9 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
                 "transfer.points[2]: x values must be sorted",
             ),
             (MINIMAL.replace("[1.0, 1, 1, 1, 0.1]", "[1.0, 1, 1, 0.1]"), "transfer.points[1] must have 5 numbers"),
-            (MINIMAL.replace("0.1]", "1.5]"), "transfer.points[1]: x, r, g, b and a must all lie in [0, 1]"),
+            (MINIMAL.replace("0.1]", "1.5]"), "transfer.points[1]: x and a must lie in [0, 1]"),
+            (MINIMAL.replace("[1.0, 1, 1, 1, 0.1]", "[1.5, 1, 1, 1, 0.1]"), "transfer.points[1]: x and a must lie in [0, 1]"),
+            (MINIMAL.replace("[1.0, 1, 1, 1, 0.1]", "[1.0, 1, -0.5, 1, 0.1]"), "r, g and b must not be negative"),
             (MINIMAL.replace("0.1]", "nan]"), "non-finite"),
             (MINIMAL.replace("points = [[", "points = []\n#"), "at least one"),
             (with("opacity_unit = 0"), "transfer.opacity_unit"),
@@ -1299,7 +1338,7 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
                 "only applies",
             ),
             (
-                MINIMAL.replace("synthetic = \"sphere\"", "path = \"a.raw\"\nwindow = [1, 1]"),
+                MINIMAL.replace("synthetic = \"sphere\"", "path = \"a.raw\"\nwindow = [1, nan]"),
                 "volume.window",
             ),
             ("volume = 3".into(), "line 1"),
@@ -1311,6 +1350,41 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
                 "message `{message}` lacks `{needle}` for\n{text}"
             );
         }
+    }
+
+    #[test]
+    fn conventions_of_spec_sections_1_2_and_5() -> Result<()> {
+        // An explicit window with lo = hi is a threshold, not an error.
+        let file = MINIMAL.replace(
+            "synthetic = \"sphere\"",
+            "path = \"a.raw\"\nwindow = [7, 7]",
+        );
+        assert_eq!(parse(&file)?.window, Some([7.0, 7.0]));
+        // Colours may exceed 1 (HDR emission).
+        let hdr = parse(&MINIMAL.replace("[1.0, 1, 1, 1, 0.1]", "[1.0, 4, 2.5, 1, 0.1]"))?;
+        assert_eq!(hdr.transfer.evaluate(1.0), [4.0, 2.5, 1.0, 0.1]);
+        // shading.light_dir points from the light into the scene: the light lies at -light_dir.
+        let lit = parse(&format!("{MINIMAL}[shading]\nlight_dir = [0, 0, -2]\n"))?;
+        let model = crate::shading::ShadingModel::from(lit.shading.as_ref().expect("shading"));
+        assert_eq!(model.towards_light, Some(DVec3::Z));
+        // With a [shadow] table its light is the light: inherited when absent, ...
+        let shadow = "[shadow]\nlight_dir = [0, -1, 0]\n";
+        let inherited = parse(&format!("{MINIMAL}[shading]\nambient = 0.1\n{shadow}"))?;
+        let model =
+            crate::shading::ShadingModel::from(inherited.shading.as_ref().expect("shading"));
+        assert_eq!(model.towards_light, Some(DVec3::Y));
+        // ... the same after normalising is fine, a different one is an error.
+        parse(&format!(
+            "{MINIMAL}[shading]\nlight_dir = [0, -3, 0]\n{shadow}"
+        ))?;
+        let message = error_message(&format!(
+            "{MINIMAL}[shading]\nlight_dir = [0, 1, 0]\n{shadow}"
+        ));
+        assert!(
+            message.contains("differs from shadow.light_dir"),
+            "{message}"
+        );
+        Ok(())
     }
 
     #[test]

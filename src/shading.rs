@@ -27,7 +27,8 @@ impl From<&Shading> for ShadingModel {
             diffuse: s.diffuse,
             specular: s.specular,
             shininess: s.shininess,
-            towards_light: s.light_dir.map(|d| DVec3::from_array(d).normalize()),
+            // `light_dir` points from the light into the scene (docs/MODEL.md §5).
+            towards_light: s.light_dir.map(|d| -DVec3::from_array(d).normalize()),
         }
     }
 }

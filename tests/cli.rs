@@ -38,6 +38,8 @@ fn assert_clean_success(output: &Output) {
     );
 }
 
+/// docs/MODEL.md §7: the PNG is opaque RGB, `--png-alpha` adds the coverage; both are the EXR
+/// rounded.
 #[test]
 fn render_writes_png_and_exr_that_agree() {
     let dir = scratch_dir("cli", "render");
@@ -47,17 +49,31 @@ fn render_writes_png_and_exr_that_agree() {
         &dir,
     );
     assert_clean_success(&output);
-    let png = image::open(dir.join("out.png")).expect("png").to_rgba8();
+    let with_alpha = run_dvr(
+        &["render", "scene.toml", "-o", "alpha.png", "--png-alpha"],
+        &dir,
+    );
+    assert_clean_success(&with_alpha);
+    let png = image::open(dir.join("out.png")).expect("png");
+    assert_eq!(png.color(), image::ColorType::Rgb8, "an opaque RGB PNG");
+    let png = png.to_rgb8();
+    let alpha = image::open(dir.join("alpha.png")).expect("png");
+    assert_eq!(
+        alpha.color(),
+        image::ColorType::Rgba8,
+        "--png-alpha adds alpha"
+    );
+    let alpha = alpha.to_rgba8();
     let exr = image::open(dir.join("out.exr")).expect("exr").to_rgba32f();
     assert_eq!(png.dimensions(), (48, 40));
     assert_eq!(exr.dimensions(), (48, 40));
-    for (p, e) in png.pixels().zip(exr.pixels()) {
+    for ((p, a), e) in png.pixels().zip(alpha.pixels()).zip(exr.pixels()) {
         for c in 0..4 {
-            assert_eq!(
-                p[c],
-                dvr::output::encode_unorm8(e[c]),
-                "PNG = round(clamp(EXR) * 255)"
-            );
+            let encoded = dvr::output::encode_unorm8(e[c]);
+            assert_eq!(a[c], encoded, "PNG = round(clamp(EXR) * 255)");
+            if c < 3 {
+                assert_eq!(p[c], encoded, "PNG = round(clamp(EXR) * 255)");
+            }
         }
     }
     // The corner pixel misses the volume: background, alpha 0.
@@ -123,9 +139,12 @@ fn demo_renders_without_input() {
     assert_clean_success(&output);
     let demo = image::open(dir.join("demo.png"))
         .expect("demo.png")
-        .to_rgba8();
+        .to_rgb8();
     assert_eq!(demo.dimensions(), (64, 64));
-    assert!(demo.pixels().any(|p| p[3] > 0), "the demo shows something");
+    assert!(
+        demo.pixels().any(|p| p.0 != [0, 0, 0]),
+        "the demo shows something over its black background"
+    );
 }
 
 #[test]

@@ -5,7 +5,7 @@ layout(set = 0, binding = 0, std140) uniform Frame {
     vec4 forward;      // xyz: view direction f; w: slice spacing along f (box units)
     vec4 half_extent;  // xyz: h, the box is [-h, h]; w: depth of slice 0 from the eye along f
     vec4 background;   // rgb: background colour; w: proxy-geometry margin (box units)
-    vec4 params;       // x, y: s = clamp(texel * x + y, 0, 1); z: 1 / opacity_unit; w: table size
+    vec4 params;       // x, y: s = clamp((texel - x) * y, 0, 1); z: 1 / opacity_unit; w: table size
     uvec4 counts;      // x: slice count; y: 1 if slices are drawn back to front; z: coverage
                        // value written by scalar (MIP/MinIP) passes
     vec4 shading;      // ka, kd, ks, shininess
@@ -40,7 +40,7 @@ vec3 to_texture(vec3 p) {
 
 // The normalised scalar s at texture coordinate t.
 float scalar_at_texture(vec3 t) {
-    return clamp(textureLod(volume, t, 0.0).r * frame.params.x + frame.params.y, 0.0, 1.0);
+    return clamp((textureLod(volume, t, 0.0).r - frame.params.x) * frame.params.y, 0.0, 1.0);
 }
 
 // The normalised scalar s at box-space point p.

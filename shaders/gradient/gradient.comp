@@ -7,12 +7,12 @@ layout(local_size_x = 4, local_size_y = 4, local_size_z = 4) in;
 layout(set = 0, binding = 0) uniform sampler3D volume;
 layout(set = 0, binding = 1, rgba16f) uniform writeonly image3D gradients;
 layout(push_constant) uniform Push {
-    vec4 mapping;        // xy: s = clamp(texel * x + y, 0, 1)
+    vec4 mapping;        // xy: s = clamp((texel - x) * y, 0, 1)
     vec4 twice_spacing;  // xyz: 2 * spacing
 } push;
 
 float scalar_at_texture(vec3 t) {
-    return clamp(textureLod(volume, t, 0.0).r * push.mapping.x + push.mapping.y, 0.0, 1.0);
+    return clamp((textureLod(volume, t, 0.0).r - push.mapping.x) * push.mapping.y, 0.0, 1.0);
 }
 
 #include "../common/shading.glsl"

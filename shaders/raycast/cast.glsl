@@ -6,7 +6,7 @@ layout(set = 0, binding = 0, std140) uniform Cast {
     vec4 forward;      // xyz: f; w: step (box units)
     vec4 half_extent;  // xyz: h; w: early-termination opacity (1: off)
     vec4 background;   // rgb: background; w: 1 if ray starts are jittered
-    vec4 params;       // x, y: s = clamp(texel * x + y, 0, 1); z: 1 / opacity_unit; w: table size
+    vec4 params;       // x, y: s = clamp((texel - x) * y, 0, 1); z: 1 / opacity_unit; w: table size
     vec4 shading;      // ka, kd, ks, shininess
     vec4 light;        // xyz: towards the light; w: 1 for that light, 0 for a headlight
     vec4 voxel;        // xyz: one voxel in texture space (1 / dims); w: brick size in voxels
@@ -26,7 +26,7 @@ layout(set = 0, binding = 4) uniform sampler3D gradients;
 #endif
 
 float scalar_at_texture(vec3 t) {
-    return clamp(textureLod(volume, t, 0.0).r * rc.params.x + rc.params.y, 0.0, 1.0);
+    return clamp((textureLod(volume, t, 0.0).r - rc.params.x) * rc.params.y, 0.0, 1.0);
 }
 
 vec3 to_texture(vec3 p) {

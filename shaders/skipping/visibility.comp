@@ -13,7 +13,7 @@ layout(set = 0, binding = 1, std430) buffer Bins { float bins[]; };
 layout(set = 0, binding = 2, std430) readonly buffer MinMax { vec2 minmax[]; };
 layout(set = 0, binding = 3, std430) writeonly buffer Flags { uint flags[]; };
 layout(push_constant) uniform Push {
-    vec4 mapping;  // xy: s = texel * x + y (before clamping)
+    vec4 mapping;  // xy: s = (texel - x) * y (before clamping)
     uint count;    // bricks
 } push;
 
@@ -39,7 +39,7 @@ void main() {
     if (index >= push.count) {
         return;
     }
-    vec2 range = minmax[index] * push.mapping.x + push.mapping.y;
+    vec2 range = (minmax[index] - push.mapping.x) * push.mapping.y;
     float lo = clamp(min(range.x, range.y), 0.0, 1.0);
     float hi = clamp(max(range.x, range.y), 0.0, 1.0);
     uint first = min(uint(floor(lo * float(BIN_COUNT))), BIN_COUNT - 1u);

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use dvr::output::PngAlpha;
 use dvr::render::{check_method, needs_gpu, render_scene, Rendered};
 use dvr::scene::{Overrides, Scene};
 use dvr::volume::texture::TexelEncoding;
@@ -24,7 +25,7 @@ enum Command {
     Render {
         /// The scene (TOML, SPEC §8).
         scene: PathBuf,
-        /// Output PNG (8-bit linear RGBA).
+        /// Output PNG (8-bit linear RGB, the render over its background; see --png-alpha).
         #[arg(short, long)]
         output: PathBuf,
         #[command(flatten)]
@@ -98,6 +99,10 @@ struct RenderFlags {
     /// Also write a 32-bit float EXR (linear, unclamped, alpha = 1 - T).
     #[arg(long)]
     exr: Option<PathBuf>,
+    /// Add the coverage 1 - T as the PNG's alpha, for compositing (the colour still holds the
+    /// background: render over black for premultiplied colour).
+    #[arg(long)]
+    png_alpha: bool,
     /// Rendering method: slice3d | raycast | raycast-multipass | reference.
     #[arg(long)]
     method: Option<String>,
@@ -180,12 +185,12 @@ fn run(command: Command) -> Result<()> {
                 other => dvr::Error::file(&scene, other),
             };
             loaded.apply(&flags.overrides()).map_err(name_scene)?;
-            render_to_files(&loaded, &output, flags.exr.as_deref()).map_err(name_scene)
+            render_to_files(&loaded, &output, &flags).map_err(name_scene)
         }
         Command::Demo { output, flags } => {
             let mut scene = Scene::demo()?;
             scene.apply(&flags.overrides())?;
-            render_to_files(&scene, &output, flags.exr.as_deref())
+            render_to_files(&scene, &output, &flags)
         }
         Command::Info { file } => info(&file),
         Command::Bench {
@@ -236,7 +241,7 @@ fn run(command: Command) -> Result<()> {
     }
 }
 
-fn render_to_files(scene: &Scene, png: &Path, exr: Option<&Path>) -> Result<()> {
+fn render_to_files(scene: &Scene, png: &Path, flags: &RenderFlags) -> Result<()> {
     for warning in &scene.warnings {
         eprintln!("dvr: warning: {warning}");
     }
@@ -256,8 +261,13 @@ fn render_to_files(scene: &Scene, png: &Path, exr: Option<&Path>) -> Result<()> 
         eprintln!("dvr: warning: {warning}");
     }
     let wall_ms = started.elapsed().as_secs_f64() * 1e3;
-    rendered.image.write_png(png)?;
-    if let Some(exr) = exr {
+    let alpha = if flags.png_alpha {
+        PngAlpha::Coverage
+    } else {
+        PngAlpha::Opaque
+    };
+    rendered.image.write_png(png, alpha)?;
+    if let Some(exr) = &flags.exr {
         rendered.image.write_exr(exr)?;
     }
     report(scene, &rendered, ctx.as_ref(), wall_ms, png);

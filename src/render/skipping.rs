@@ -153,8 +153,8 @@ impl BrickGrid {
     pub fn update_visibility(&self) -> Result<()> {
         let ctx = &self.ctx;
         let count = self.brick_count();
-        let [a, b] = self.scalar_mapping;
-        let mut push: Vec<u8> = [a, b, 0.0, 0.0]
+        let [t0, k] = self.scalar_mapping;
+        let mut push: Vec<u8> = [t0, k, 0.0, 0.0]
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();

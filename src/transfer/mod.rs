@@ -23,8 +23,10 @@ pub struct TransferFunction {
 }
 
 impl TransferFunction {
-    /// Checks SPEC §2's constraints: at least one point, `x` sorted in `[0,1]`, every value finite
-    /// and in `[0,1]`, `opacity_unit` positive and finite.
+    /// Checks SPEC §2's constraints (docs/MODEL.md §2): at least one point, `x` sorted in
+    /// `[0,1]`, every value finite, opacity in `[0,1]`, colours not negative (they may exceed 1:
+    /// HDR emission stays unclamped in float targets and EXR), `opacity_unit` positive and
+    /// finite.
     pub fn new(points: Vec<ControlPoint>, opacity_unit: f64) -> Result<Self> {
         if points.is_empty() {
             return Err(Error::invalid("transfer function has no control points"));
@@ -36,9 +38,15 @@ impl TransferFunction {
                     "transfer point {index} has a non-finite value"
                 )));
             }
-            if values.clone().any(|v| !(0.0..=1.0).contains(&v)) {
+            let [r, g, b, a] = point.rgba;
+            if !(0.0..=1.0).contains(&point.x) || !(0.0..=1.0).contains(&a) {
                 return Err(Error::invalid(format!(
-                    "transfer point {index} has a value outside [0, 1]"
+                    "transfer point {index}: x and a must lie in [0, 1]"
+                )));
+            }
+            if [r, g, b].iter().any(|&c| c < 0.0) {
+                return Err(Error::invalid(format!(
+                    "transfer point {index} has a negative colour"
                 )));
             }
         }

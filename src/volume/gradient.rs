@@ -56,7 +56,7 @@ impl GradientVolume {
             vk::ImageLayout::GENERAL,
         );
         let pipeline = Pipeline::compute(ctx, "gradient/gradient.comp", &[set.layout()], 32)?;
-        let [a, b] = volume.scalar_mapping();
+        let [t0, k] = volume.scalar_mapping();
         // Spacing relative to the largest keeps the gradients' magnitude near that of voxel
         // differences (half floats overflow at 65504, e.g. for micrometre spacing in metres);
         // only their direction shades.
@@ -65,7 +65,7 @@ impl GradientVolume {
             .into_iter()
             .fold(f64::MIN_POSITIVE, f64::max);
         let spacing = volume.spacing().map(|s| (2.0 * s / largest) as f32);
-        let push: Vec<u8> = [a, b, 0.0, 0.0, spacing[0], spacing[1], spacing[2], 0.0]
+        let push: Vec<u8> = [t0, k, 0.0, 0.0, spacing[0], spacing[1], spacing[2], 0.0]
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();

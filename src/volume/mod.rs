@@ -125,11 +125,12 @@ impl Volume {
         Ok(volume)
     }
 
-    /// Replaces the window (the scene's `volume.window`).
+    /// Replaces the window (the scene's `volume.window`). `lo = hi` is a threshold: `s = 1`
+    /// where `v > lo`, else 0 (docs/MODEL.md §1).
     pub fn with_window(mut self, window: [f64; 2]) -> Result<Self> {
-        if !window.iter().all(|w| w.is_finite()) || window[0] == window[1] {
+        if !window.iter().all(|w| w.is_finite()) {
             return Err(Error::invalid(format!(
-                "volume window {window:?} must be two different finite numbers"
+                "volume window {window:?} must be two finite numbers"
             )));
         }
         self.window = window;
@@ -188,6 +189,8 @@ impl Volume {
     }
 
     /// Maps a raw value through the window; non-finite values map to the window's low end.
+    /// Where `lo = hi` the division gives `±inf` (or NaN at `v = lo`), so the clamp makes the
+    /// step SPEC §1 defines as the limit of a narrowing window: 1 where `v > lo`, else 0.
     #[inline]
     pub fn normalise(&self, raw: f64) -> f64 {
         let [lo, hi] = self.window;

@@ -14,6 +14,11 @@ use crate::error::{Error, Result};
 use crate::vulkan::staging::{download_rows, upload_rows, RowLayout, DEFAULT_STAGING_BUDGET};
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
+/// How far above the low end's texel value (relative to it, or absolute below 1) the step of a
+/// `lo = hi` window sits: far above f32 rounding and UNORM conversion error (about 2^-24),
+/// below a 16-bit texel's quantum (2^-16).
+pub const STEP_MARGIN: f64 = 1.0 / (1u64 << 20) as f64;
+
 /// How a voxel type is stored on the GPU: `raw = texel * raw_scale + raw_offset`, where
 /// `texel` is what the sampler returns (UNORM in `[0,1]`, float as is).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -173,19 +178,23 @@ impl VolumeTexture {
         self.half_extent
     }
 
-    /// `(a, b)` with `s = clamp(texel * a + b, 0, 1)`: the storage encoding and the window in
-    /// one affine map, applied after filtering (as the CPU reference does).
+    /// `(t0, k)` with `s = clamp((texel - t0) * k, 0, 1)`: the storage encoding and the window
+    /// in one affine map, applied after filtering (as the CPU reference does); `t0` is the
+    /// texel value of the window's low end.
+    ///
+    /// A window with `lo = hi` (given so, or a constant volume's default) is the limit of a
+    /// narrowing window, a step: `s = 1` where `v > lo`, else 0 (docs/MODEL.md §1). `k` is then
+    /// the largest float, and `t0` sits [`STEP_MARGIN`] (relative) above `lo`'s texel so that
+    /// voxels equal to `lo` stay at 0 through the device's texel conversion and filtering.
     pub fn scalar_mapping(&self) -> [f32; 2] {
         let [lo, hi] = self.window;
-        if hi == lo {
-            // A constant volume's default window is empty: every voxel is s = 0, as on the CPU.
-            return [0.0, 0.0];
-        }
         let e = self.encoding;
-        [
-            (e.raw_scale / (hi - lo)) as f32,
-            ((e.raw_offset - lo) / (hi - lo)) as f32,
-        ]
+        let t0 = (lo - e.raw_offset) / e.raw_scale;
+        if hi == lo {
+            let margin = STEP_MARGIN * t0.abs().max(1.0);
+            return [(t0 + margin) as f32, f32::MAX];
+        }
+        [t0 as f32, (e.raw_scale / (hi - lo)) as f32]
     }
 
     /// Bytes of device memory the voxels take.

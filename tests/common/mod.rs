@@ -149,7 +149,9 @@ pub fn assert_images_close(
             ("diff", diff),
         ] {
             let path = dir.join(format!("{name}-{suffix}.png"));
-            image.write_png(&path).expect("write failure image");
+            image
+                .write_png(&path, dvr::output::PngAlpha::Coverage)
+                .expect("write failure image");
             eprintln!("wrote {}", path.display());
         }
         panic!("{name}: {error:?} exceeds {bounds:?}");
