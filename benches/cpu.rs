@@ -6,9 +6,11 @@
 use ash::vk;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use dvr::camera::{Camera, Projection};
-use dvr::reference::Compositing;
-use dvr::render::raycast::{CastOptions, CastSettings, Raycaster};
-use dvr::render::slice3d::{FrameSettings, Slice3d, SliceSpacing};
+use dvr::model::Compositing;
+use dvr::model::Sampling;
+use dvr::render::raycast::{CastOptions, Raycaster};
+use dvr::render::slicing::Slice3d;
+use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::texture::{table_entries, TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
@@ -162,18 +164,13 @@ fn recording(c: &mut Criterion) {
     )
     .expect("slicer");
     slicer
-        .prepare(&FrameSettings {
-            camera,
-            spacing: SliceSpacing::Step(1.0 / 256.0),
-            background: [0.0; 3],
-        })
+        .prepare(&FrameSettings::new(camera, Sampling::Step(1.0 / 256.0)))
         .expect("prepare");
     group.bench_function("slice3d", |b| {
         b.iter(|| {
             recorder.record(|cmd| {
                 // SAFETY: recording outside a rendering scope; never submitted.
-                unsafe { slicer.cmd_draw(cmd, target.image().view(), extent, None) }
-                    .expect("record")
+                unsafe { slicer.cmd_draw(cmd, &target.view(), None) }.expect("record")
             })
         })
     });
@@ -186,20 +183,16 @@ fn recording(c: &mut Criterion) {
     };
     let mut caster = Raycaster::new(&ctx, &texture, &table, options).expect("ray caster");
     caster
-        .prepare(&CastSettings {
-            camera,
-            step: 1.0 / 256.0,
-            background: [0.0; 3],
+        .prepare(&FrameSettings {
             early_termination: 0.99,
-            jitter_seed: None,
+            ..FrameSettings::new(camera, Sampling::Step(1.0 / 256.0))
         })
         .expect("prepare");
     group.bench_function("raycast", |b| {
         b.iter(|| {
             recorder.record(|cmd| {
                 // SAFETY: as above.
-                unsafe { caster.cmd_draw(cmd, target.image().view(), extent, None) }
-                    .expect("record")
+                unsafe { caster.cmd_draw(cmd, &target.view(), None) }.expect("record")
             })
         })
     });

@@ -8,17 +8,19 @@
 //!   context is either created by the library or borrowed from a host engine.
 //! - [`volume`], [`transfer`]: data on the CPU and its GPU textures.
 //! - [`render`]: one renderer method per module, recording into any command buffer.
+//! - [`model`]: the optical model's vocabulary (compositing, classification, sampling,
+//!   shading, shadow light, methods), shared by the scene parser, renderers and reference.
 //! - [`camera`], [`scene`], [`output`]: the contract's camera, scene file and image encodings.
 
 pub mod bench;
 pub mod camera;
 pub mod error;
+pub mod model;
 pub mod output;
 pub mod probe;
 pub mod reference;
 pub mod render;
 pub mod scene;
-pub mod shading;
 pub mod target;
 pub mod transfer;
 pub mod volume;

@@ -6,16 +6,13 @@
 //! Within a segment the scalar is taken as constant (its value at the midpoint); the only
 //! error is that midpoint rule, which vanishes as `step` shrinks.
 
-use std::fmt;
-use std::str::FromStr;
-
 use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::camera::{intersect_box, Camera, Ray};
 use crate::error::{Error, Result};
+use crate::model::{Compositing, ShadingModel, ShadowLight};
 use crate::output::FloatImage;
-use crate::shading::{gradient, ShadingModel, ShadowLight};
 use crate::transfer::{opacity_of_depth, optical_depth_per_unit, TransferFunction};
 use crate::volume::Volume;
 
@@ -26,64 +23,17 @@ pub const MAX_IMAGE_SIDE: u32 = 16384;
 /// than left to run for hours.
 pub const MAX_SEGMENTS_PER_RAY: f64 = (1u64 << 24) as f64;
 
-/// How samples along a ray combine into a pixel (SPEC §3).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
-pub enum Compositing {
-    /// Emission-absorption, front to back.
-    #[default]
-    Under,
-    /// Emission-absorption, back to front: the same integral, so the same image.
-    Over,
-    /// Maximum intensity projection.
-    Mip,
-    /// Minimum intensity projection.
-    MinIp,
-    /// Attenuation only, as a radiograph.
-    XRay,
-}
-
-impl Compositing {
-    /// Every mode, in the order messages list them.
-    pub const ALL: [Compositing; 5] = [Self::Under, Self::Over, Self::Mip, Self::MinIp, Self::XRay];
-
-    /// The name a scene file and the command line use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Under => "under",
-            Self::Over => "over",
-            Self::Mip => "mip",
-            Self::MinIp => "minip",
-            Self::XRay => "xray",
-        }
-    }
-
-    /// Whether this mode evaluates the emission-absorption integral (under or over).
-    pub fn is_emission_absorption(self) -> bool {
-        matches!(self, Self::Under | Self::Over)
-    }
-}
-
-impl fmt::Display for Compositing {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for Compositing {
-    type Err = Error;
-
-    fn from_str(name: &str) -> Result<Self> {
-        Self::ALL
-            .into_iter()
-            .find(|mode| mode.name() == name)
-            .ok_or_else(|| {
-                let valid: Vec<&str> = Self::ALL.iter().map(|m| m.name()).collect();
-                Error::invalid(format!(
-                    "unknown compositing `{name}` (expected one of: {})",
-                    valid.join(", ")
-                ))
-            })
-    }
+/// docs/MODEL.md §5's gradient of `s` at texture coordinate `t`: central differences one voxel either
+/// side in texture space, divided by the physical distance between them.
+pub fn gradient(volume: &Volume, t: DVec3) -> DVec3 {
+    let dims = volume.dims();
+    let spacing = volume.spacing();
+    let axis = |a: usize| {
+        let mut offset = DVec3::ZERO;
+        offset[a] = 1.0 / f64::from(dims[a]);
+        (volume.sample(t + offset) - volume.sample(t - offset)) / (2.0 * spacing[a])
+    };
+    DVec3::new(axis(0), axis(1), axis(2))
 }
 
 /// Parameters of a reference render.

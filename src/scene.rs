@@ -7,7 +7,6 @@
 //! Unknown keys are not errors: `serde_ignored` reports them and they become
 //! [`Scene::warnings`], so a typo is visible without breaking an older or newer scene file.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
@@ -16,7 +15,9 @@ use serde::Deserialize;
 
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
-use crate::reference::Compositing;
+use crate::model::{
+    named_enum, Classification, Compositing, Gradients, Method, Sampling, ShadingModel, ShadowLight,
+};
 use crate::transfer::{TransferFunction, DEFAULT_OPACITY_UNIT};
 use crate::volume::synthetic::{Synthetic, MAX_VOXELS};
 use crate::volume::Volume;
@@ -30,8 +31,6 @@ pub const MAX_SYNTHETIC_SIDE: u32 = 4096;
 pub const MIN_STEP: f64 = 1e-5;
 /// The largest slice count.
 pub const MAX_SLICES: u32 = 100_000;
-/// SPEC §8's default sampling distance.
-pub const DEFAULT_STEP: f64 = 1.0 / 256.0;
 /// Default opacity at which ray casters stop a ray.
 pub const DEFAULT_EARLY_TERMINATION: f64 = 0.99;
 
@@ -82,89 +81,16 @@ pub enum VolumeSource {
     Synthetic { kind: Synthetic, size: [u32; 3] },
 }
 
-/// When the transfer function is applied relative to reconstruction (SPEC §3).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
-pub enum Classification {
-    /// Interpolate the scalar, then classify (the reference).
-    #[default]
-    Post,
-    /// Classify voxels, then interpolate RGBA.
-    Pre,
-    /// Look up pre-integrated segments `(s_front, s_back)`.
-    PreIntegrated,
-}
-
-impl Classification {
-    /// Every kind, in the order messages list them.
-    pub const ALL: [Classification; 3] = [Self::Post, Self::Pre, Self::PreIntegrated];
-
-    /// The name a scene file uses.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Post => "post",
-            Self::Pre => "pre",
-            Self::PreIntegrated => "preintegrated",
-        }
-    }
-}
-
-/// Sampling density along the view direction.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Sampling {
-    /// Distance between samples, in box units.
-    Step(f64),
-    /// Number of slices through the volume.
-    Slices(u32),
-}
-
-impl Default for Sampling {
-    fn default() -> Self {
-        Self::Step(DEFAULT_STEP)
-    }
-}
-
 /// The colour format of the offscreen framebuffer compositing happens in (the render
 /// target's format; default rgba32f).
 pub use crate::target::TargetFormat as FramebufferFormat;
 
-/// `FromStr` and `Display` for the name-keyed enums, with an error listing the valid names.
-macro_rules! named_enum {
-    ($ty:ty, $what:literal) => {
-        impl fmt::Display for $ty {
-            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-                f.write_str(self.name())
-            }
-        }
-
-        impl FromStr for $ty {
-            type Err = Error;
-
-            fn from_str(name: &str) -> Result<Self> {
-                <$ty>::ALL
-                    .into_iter()
-                    .find(|v| v.name() == name)
-                    .ok_or_else(|| {
-                        let valid: Vec<&str> = <$ty>::ALL.iter().map(|v| v.name()).collect();
-                        Error::invalid(format!(
-                            "unknown {} `{name}` (expected one of: {})",
-                            $what,
-                            valid.join(", ")
-                        ))
-                    })
-            }
-        }
-    };
-}
-
-named_enum!(Classification, "classification");
-named_enum!(Gradients, "gradient source");
 named_enum!(FramebufferFormat, "framebuffer format");
 
 /// The `[render]` table.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RenderSettings {
-    /// Rendering method name; the renderer registry validates it.
-    pub method: String,
+    pub method: Method,
     pub compositing: Compositing,
     pub sampling: Sampling,
     pub background: [f64; 3],
@@ -182,7 +108,7 @@ pub struct RenderSettings {
 impl Default for RenderSettings {
     fn default() -> Self {
         Self {
-            method: "slice3d".to_owned(),
+            method: Method::default(),
             compositing: Compositing::Under,
             sampling: Sampling::default(),
             background: [0.0; 3],
@@ -223,27 +149,6 @@ impl Default for Shading {
     }
 }
 
-/// How shading gets its gradients (SPEC §5 defines them as central differences).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
-pub enum Gradients {
-    /// Six extra fetches per sample, at the sample.
-    #[default]
-    OnTheFly,
-    /// A gradient volume computed on upload (RGBA16F: 8 bytes per voxel), one fetch per sample.
-    Precomputed,
-}
-
-impl Gradients {
-    pub const ALL: [Gradients; 2] = [Self::OnTheFly, Self::Precomputed];
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::OnTheFly => "on-the-fly",
-            Self::Precomputed => "precomputed",
-        }
-    }
-}
-
 /// A directional light with shadows (SPEC §6).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Shadow {
@@ -254,6 +159,31 @@ pub struct Shadow {
     pub ambient: f64,
     /// `shadow.light_resolution`: the light buffer's size; `None`: the image's.
     pub light_resolution: Option<[u32; 2]>,
+}
+
+impl From<&Shading> for ShadingModel {
+    fn from(s: &Shading) -> Self {
+        Self {
+            ambient: s.ambient,
+            diffuse: s.diffuse,
+            specular: s.specular,
+            shininess: s.shininess,
+            // `light_dir` points from the light into the scene (docs/MODEL.md §5).
+            towards_light: s.light_dir.map(|d| -DVec3::from_array(d).normalize()),
+        }
+    }
+}
+
+impl Shadow {
+    /// The light of docs/MODEL.md §6; `None` for a zero direction (which parsing refuses).
+    pub fn light(&self) -> Option<ShadowLight> {
+        let dir = DVec3::from_array(self.light_dir);
+        (dir.length() > 0.0).then(|| ShadowLight {
+            light_dir: dir.normalize(),
+            color: DVec3::from_array(self.light_color),
+            ambient: self.ambient,
+        })
+    }
 }
 
 /// Command-line flags that replace the scene's keys of the same name.
@@ -337,7 +267,7 @@ impl Scene {
         let mut next = self.render.clone();
         let mut camera = self.camera;
         if let Some(method) = &o.method {
-            next.method = check_method("--method", method).map_err(Error::Invalid)?;
+            next.method = Method::parse_for("--method", method)?;
         }
         if let Some(name) = &o.compositing {
             next.compositing = parse_named("--compositing", name).map_err(Error::Invalid)?;
@@ -809,7 +739,7 @@ fn build_render(raw: Option<RawRender>) -> Check<RenderSettings> {
     };
     Ok(RenderSettings {
         method: match raw.method {
-            Some(method) => check_method("render.method", &method)?,
+            Some(method) => parse_named("render.method", method.trim())?,
             None => defaults.method,
         },
         compositing: match raw.compositing {
@@ -963,15 +893,6 @@ fn check_step(key: &str, step: f64) -> Check<f64> {
     }
 }
 
-fn check_method(key: &str, method: &str) -> Check<String> {
-    let method = method.trim();
-    if method.is_empty() {
-        Err(format!("{key} must not be empty"))
-    } else {
-        Ok(method.to_owned())
-    }
-}
-
 /// An early-termination opacity: in (0, 1], 1 meaning off.
 fn check_termination(key: &str, value: f64) -> Check<f64> {
     if value.is_finite() && value > 0.0 && value <= 1.0 {
@@ -1070,7 +991,7 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
             Projection::Perspective { fov_y: 30.0 }
         );
         assert_eq!((scene.camera.width, scene.camera.height), (256, 256));
-        assert_eq!(scene.render.method, "slice3d");
+        assert_eq!(scene.render.method, Method::Slice3d);
         assert_eq!(scene.render.compositing, Compositing::Under);
         assert_eq!(scene.render.sampling, Sampling::Step(1.0 / 256.0));
         assert_eq!(scene.render.framebuffer, FramebufferFormat::Rgba16F);
@@ -1220,7 +1141,7 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
             height: Some(480),
             ..Overrides::default()
         })?;
-        assert_eq!(scene.render.method, "raycast");
+        assert_eq!(scene.render.method, Method::Raycast);
         assert_eq!(scene.render.compositing, Compositing::XRay);
         assert_eq!(scene.render.sampling, Sampling::Step(0.002));
         assert_eq!(scene.render.framebuffer, FramebufferFormat::Rgba32F);
@@ -1365,13 +1286,12 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
         assert_eq!(hdr.transfer.evaluate(1.0), [4.0, 2.5, 1.0, 0.1]);
         // shading.light_dir points from the light into the scene: the light lies at -light_dir.
         let lit = parse(&format!("{MINIMAL}[shading]\nlight_dir = [0, 0, -2]\n"))?;
-        let model = crate::shading::ShadingModel::from(lit.shading.as_ref().expect("shading"));
+        let model = ShadingModel::from(lit.shading.as_ref().expect("shading"));
         assert_eq!(model.towards_light, Some(DVec3::Z));
         // With a [shadow] table its light is the light: inherited when absent, ...
         let shadow = "[shadow]\nlight_dir = [0, -1, 0]\n";
         let inherited = parse(&format!("{MINIMAL}[shading]\nambient = 0.1\n{shadow}"))?;
-        let model =
-            crate::shading::ShadingModel::from(inherited.shading.as_ref().expect("shading"));
+        let model = ShadingModel::from(inherited.shading.as_ref().expect("shading"));
         assert_eq!(model.towards_light, Some(DVec3::Y));
         // ... the same after normalising is fine, a different one is an error.
         parse(&format!(
@@ -1429,7 +1349,7 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
             }
         );
         assert_eq!((scene.camera.width, scene.camera.height), (512, 512));
-        assert_eq!(scene.render.method, "slice3d");
+        assert_eq!(scene.render.method, Method::Slice3d);
         assert_eq!(scene.render.compositing, Compositing::Under);
         assert_eq!(scene.render.sampling, Sampling::Step(1.0 / 256.0));
         assert!(!scene.camera.is_orthographic());

@@ -5,6 +5,7 @@ use ash::vk;
 
 use crate::error::{Error, Result};
 use crate::output::FloatImage;
+use crate::render::TargetView;
 use crate::vulkan::staging::{download_rows, RowLayout, DEFAULT_STAGING_BUDGET};
 use crate::vulkan::{Access, Context, Image, ImageDesc};
 
@@ -117,6 +118,15 @@ impl RenderTarget {
         vk::Extent2D {
             width: e.width,
             height: e.height,
+        }
+    }
+
+    /// What a renderer records into.
+    pub fn view(&self) -> TargetView {
+        TargetView {
+            image: self.image.raw(),
+            view: self.image.view(),
+            extent: self.extent(),
         }
     }
 

@@ -14,8 +14,9 @@ use dvr::bench::plots;
 use dvr::bench::stats::{ImageError, Summary};
 use dvr::bench::sweep::{run_sweep, Axis, SweepOptions, SweepRow};
 use dvr::bench::table::{format_table, run_table, TableOptions, PRESETS};
+use dvr::model::{Method, Sampling};
 use dvr::render::render_scene;
-use dvr::scene::{Sampling, Scene};
+use dvr::scene::Scene;
 use glam::DVec3;
 
 const SCENE: &str = r#"
@@ -303,15 +304,15 @@ fn sweep_error_matches_an_independent_computation() {
         let result = run_sweep(ctx, &base, &volume, &options).expect("sweep");
         assert_eq!(result.rows.len(), 2);
         let mut reference_scene = base.clone();
-        reference_scene.render.method = "reference".into();
+        reference_scene.render.method = Method::Reference;
         reference_scene.render.sampling = Sampling::Step(0.25 / 24.0);
         let reference = render_scene(None, &reference_scene, &volume)
             .expect("reference")
             .image;
-        for (row, method) in result.rows.iter().zip(["slice3d", "raycast"]) {
+        for (row, method) in result.rows.iter().zip([Method::Slice3d, Method::Raycast]) {
             assert!(row.failure.is_none(), "{row:?}");
             let mut scene = base.clone();
-            scene.render.method = method.into();
+            scene.render.method = method;
             scene.render.sampling = Sampling::Step(0.02);
             let image = render_scene(Some(ctx), &scene, &volume)
                 .expect("render")

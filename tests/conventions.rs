@@ -5,6 +5,7 @@
 mod common;
 
 use common::{assert_images_close, scratch_dir, with_context, Bounds};
+use dvr::model::Method;
 use dvr::output::FloatImage;
 use dvr::render::render_scene;
 use dvr::scene::Scene;
@@ -81,9 +82,14 @@ fn threshold_window_and_hdr_colours_match_the_closed_form_for_every_method() {
     std::fs::write(&path, scene_text()).expect("scene");
     let expected = expected();
     with_context(|ctx| {
-        for method in ["reference", "slice3d", "raycast", "raycast-multipass"] {
+        for method in [
+            Method::Reference,
+            Method::Slice3d,
+            Method::Raycast,
+            Method::RaycastMultipass,
+        ] {
             let mut scene = Scene::load(&path).expect("scene");
-            scene.render.method = method.to_owned();
+            scene.render.method = method;
             let volume = scene.load_volume().expect("volume");
             let rendered = render_scene(Some(ctx), &scene, &volume).expect("render");
             // Each ray meets one constant `s`, which every method integrates exactly (slices

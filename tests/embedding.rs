@@ -9,9 +9,11 @@ use std::sync::{Arc, Mutex};
 
 use ash::vk;
 use dvr::camera::{Camera, Projection};
-use dvr::reference::Compositing;
+use dvr::model::Compositing;
+use dvr::model::Sampling;
 use dvr::render::offscreen::render_frame;
-use dvr::render::slice3d::{FrameSettings, Slice3d, SliceSpacing};
+use dvr::render::slicing::Slice3d;
+use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
@@ -133,8 +135,8 @@ fn a_host_lends_its_device_and_keeps_it() {
             )
             .expect("slicer");
             slicer
-                .prepare(&FrameSettings {
-                    camera: Camera {
+                .prepare(&FrameSettings::new(
+                    Camera {
                         eye: DVec3::new(0.0, 0.0, 2.0),
                         target: DVec3::ZERO,
                         up: DVec3::Y,
@@ -142,9 +144,8 @@ fn a_host_lends_its_device_and_keeps_it() {
                         width: 32,
                         height: 32,
                     },
-                    spacing: SliceSpacing::Step(1.0 / 128.0),
-                    background: [0.0; 3],
-                })
+                    Sampling::Step(1.0 / 128.0),
+                ))
                 .expect("prepare");
             // The textures outlive the call and the target matches the renderer.
             let image = render_frame(&ctx, &slicer, &target).expect("render").image;

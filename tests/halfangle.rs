@@ -7,13 +7,15 @@ mod common;
 use ash::vk;
 use common::{assert_images_close, with_context, Bounds, ImageError};
 use dvr::camera::{Camera, Projection};
+use dvr::model::Compositing;
+use dvr::model::Gradients;
+use dvr::model::Sampling;
+use dvr::model::{ShadingModel, ShadowLight};
 use dvr::output::FloatImage;
-use dvr::reference::{render_reference, Compositing, ReferenceOptions};
-use dvr::render::halfangle::{half_angle, EyeOrder, HalfAngle};
+use dvr::reference::{render_reference, ReferenceOptions};
 use dvr::render::offscreen::render_frame;
-use dvr::render::slice3d::{FrameSettings, SliceSpacing};
-use dvr::scene::Gradients;
-use dvr::shading::{ShadingModel, ShadowLight};
+use dvr::render::slicing::{half_angle, EyeOrder, HalfAngle};
+use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
@@ -110,13 +112,13 @@ fn render(
         extent,
     )
     .expect("halfangle");
-    let plan = slicer
+    slicer
         .prepare(&FrameSettings {
-            camera: case.camera,
-            spacing: SliceSpacing::Step(step),
             background: BACKGROUND,
+            ..FrameSettings::new(case.camera, Sampling::Step(step))
         })
         .expect("prepare");
+    let plan = slicer.plan().expect("planned");
     let target = RenderTarget::new(ctx, SIZE, SIZE, TargetFormat::Rgba32F).expect("target");
     (
         // SAFETY: the textures outlive the call; the target matches the renderer.

@@ -7,12 +7,15 @@ use common::{
     assert_images_close, look_at, measure, ml_tf, setup, with_context, Bounds, ImageError, Setup,
 };
 use dvr::camera::{intersect_box, Camera, Projection};
+use dvr::model::Compositing;
+use dvr::model::Gradients;
+use dvr::model::Sampling;
+use dvr::model::ShadingModel;
 use dvr::output::FloatImage;
-use dvr::reference::{render_reference, Compositing, ReferenceOptions};
+use dvr::reference::{render_reference, ReferenceOptions};
 use dvr::render::offscreen::render_frame;
-use dvr::render::raycast::{CastOptions, CastSettings, Raycaster};
-use dvr::scene::Gradients;
-use dvr::shading::ShadingModel;
+use dvr::render::raycast::{CastOptions, MultipassRaycaster, Raycaster};
+use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::TransferFunction;
 use dvr::volume::synthetic::{generate, Synthetic};
@@ -54,9 +57,9 @@ fn cast(ctx: &Context, setup: &Setup, camera: Camera, c: Cast) -> FloatImage {
     };
     let mut caster = Raycaster::new(ctx, &setup.texture, &setup.table, options).expect("caster");
     caster
-        .prepare(&CastSettings {
+        .prepare(&FrameSettings {
             camera,
-            step: c.step,
+            sampling: Sampling::Step(c.step),
             background: BACKGROUND,
             early_termination: c.termination,
             jitter_seed: c.jitter,
@@ -590,7 +593,6 @@ fn cast_multipass(
     c: Cast,
     steps_per_pass: u32,
 ) -> FloatImage {
-    use dvr::render::raycast_multipass::MultipassRaycaster;
     let options = CastOptions {
         compositing: c.compositing,
         format: TargetFormat::Rgba32F,
@@ -611,9 +613,9 @@ fn cast_multipass(
     )
     .expect("multipass caster");
     caster
-        .prepare(&CastSettings {
+        .prepare(&FrameSettings {
             camera,
-            step: c.step,
+            sampling: Sampling::Step(c.step),
             background: BACKGROUND,
             early_termination: c.termination,
             jitter_seed: None,

@@ -4,12 +4,15 @@ mod common;
 
 use common::{assert_images_close, ml_tf, setup, with_context, Bounds, Setup};
 use dvr::camera::{intersect_box, Camera, Projection};
+use dvr::model::Compositing;
+use dvr::model::Gradients;
+use dvr::model::Sampling;
+use dvr::model::ShadingModel;
 use dvr::output::FloatImage;
-use dvr::reference::{render_reference, Compositing, ReferenceOptions};
+use dvr::reference::{render_reference, ReferenceOptions};
 use dvr::render::offscreen::render_frame;
-use dvr::render::slice3d::{FrameSettings, Slice3d, SliceSpacing};
-use dvr::scene::Gradients;
-use dvr::shading::ShadingModel;
+use dvr::render::slicing::Slice3d;
+use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::TransferFunction;
 use dvr::volume::synthetic::{generate, Synthetic};
@@ -22,7 +25,7 @@ fn render(
     setup: &Setup,
     camera: Camera,
     compositing: Compositing,
-    spacing: SliceSpacing,
+    spacing: Sampling,
     background: [f64; 3],
     format: TargetFormat,
 ) -> FloatImage {
@@ -39,7 +42,7 @@ fn render_shaded(
     ctx: &Context,
     setup: &Setup,
     camera: Camera,
-    (compositing, spacing, background, format): (Compositing, SliceSpacing, [f64; 3], TargetFormat),
+    (compositing, spacing, background, format): (Compositing, Sampling, [f64; 3], TargetFormat),
     shading: Option<(ShadingModel, Gradients)>,
 ) -> FloatImage {
     let extent = ash::vk::Extent2D {
@@ -58,9 +61,8 @@ fn render_shaded(
     .expect("slicer");
     let target = RenderTarget::new(ctx, camera.width, camera.height, format).expect("target");
     let settings = FrameSettings {
-        camera,
-        spacing,
         background,
+        ..FrameSettings::new(camera, spacing)
     };
     slicer.prepare(&settings).expect("prepare");
     // SAFETY: the textures outlive the call; the target matches the renderer.
@@ -249,7 +251,7 @@ fn closed_form_cases(
                     &setup,
                     *cam,
                     compositing,
-                    SliceSpacing::Step(step),
+                    Sampling::Step(step),
                     BACKGROUND,
                     format,
                 );
@@ -394,7 +396,7 @@ fn reference_case(
         &setup,
         cam,
         compositing,
-        SliceSpacing::Step(step),
+        Sampling::Step(step),
         BACKGROUND,
         TargetFormat::Rgba32F,
     );
@@ -525,7 +527,7 @@ fn over_equals_under_and_halving_the_step_changes_little() {
                 &setup,
                 cam,
                 compositing,
-                SliceSpacing::Step(step),
+                Sampling::Step(step),
                 BACKGROUND,
                 TargetFormat::Rgba32F,
             )
@@ -623,7 +625,7 @@ fn shaded_slicing_matches_the_reference() {
                 cam,
                 (
                     Compositing::Under,
-                    SliceSpacing::Step(step),
+                    Sampling::Step(step),
                     BACKGROUND,
                     TargetFormat::Rgba32F,
                 ),

@@ -10,9 +10,10 @@ use serde::Serialize;
 
 use super::stats::{median_count, Summary};
 use crate::error::{Error, Result};
-use crate::reference::Compositing;
+use crate::model::Compositing;
 use crate::render::blend;
-use crate::render::offscreen::{time_frame, PassMarks, RecordFrame};
+use crate::render::offscreen::time_frame;
+use crate::render::renderer::TargetView;
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use crate::transfer::TransferFunction;
@@ -165,26 +166,23 @@ struct FillPass<'a> {
     push: [f32; 4],
 }
 
-impl RecordFrame for FillPass<'_> {
-    unsafe fn record(
-        &self,
-        cmd: vk::CommandBuffer,
-        _image: vk::Image,
-        target: vk::ImageView,
-        extent: vk::Extent2D,
-        _marks: Option<&PassMarks>,
-    ) -> Result<()> {
+impl FillPass<'_> {
+    /// Records the frame's quads into `target`.
+    ///
+    /// # Safety
+    /// `cmd` must be recording outside a rendering scope, `target` in
+    /// `COLOR_ATTACHMENT_OPTIMAL`; the set's textures must outlive the commands.
+    unsafe fn record(&self, cmd: vk::CommandBuffer, target: &TargetView) -> Result<()> {
         let device = self.ctx.device();
         let push: Vec<u8> = self.push.iter().flat_map(|v| v.to_le_bytes()).collect();
         let sets: Vec<vk::DescriptorSet> = self.set.into_iter().collect();
-        // SAFETY: upheld by the caller (time_frame): `cmd` is recording outside a rendering
-        // scope and the target is in COLOR_ATTACHMENT_OPTIMAL; the set's textures outlive it.
+        // SAFETY: upheld by the caller.
         unsafe {
             cmd_begin_rendering(
                 device,
                 cmd,
-                extent,
-                &[(target, Load::Clear([0.0; 4]))],
+                target.extent,
+                &[(target.view, Load::Clear([0.0; 4]))],
                 None,
             );
             self.pipeline.bind(cmd, &sets);
@@ -279,7 +277,8 @@ impl FillRate {
         for frame in 0..warmup + frames {
             // SAFETY: the pass samples this roofline's own textures and renders into `target`,
             // made here for it.
-            let timing = unsafe { time_frame(&self.ctx, &pass, &target)? };
+            let timing =
+                unsafe { time_frame(&self.ctx, &target, |cmd, view, _| pass.record(cmd, view))? };
             if frame >= warmup {
                 gpu_ms.push(timing.gpu_ms);
                 counts.extend(timing.fragments);

@@ -24,7 +24,6 @@ pub mod table;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
-use crate::render::{check_method, needs_gpu};
 use crate::scene::{Overrides, Scene};
 use crate::target::TargetFormat;
 use crate::vulkan::{Context, ContextDesc};
@@ -115,8 +114,7 @@ fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
     }
     let scene = load_scene(path, &args.overrides)?;
     let name = naming(path);
-    check_method(&scene.render.method).map_err(&name)?;
-    if !needs_gpu(&scene.render.method) {
+    if !scene.render.method.runs_on_gpu() {
         return Err(name(Error::invalid(
             "dvr bench times GPU methods; the reference renders on the CPU",
         )));

@@ -17,10 +17,11 @@ use super::plots;
 use super::stats::{finite, ImageError, Summary};
 use super::table::preset_overrides;
 use crate::error::{Error, Result};
+use crate::model::Sampling;
 use crate::output::FloatImage;
 use crate::render::render_scene;
 use crate::render::scene_renderer::SceneRenderer;
-use crate::scene::{Overrides, Sampling, Scene};
+use crate::scene::{Overrides, Scene};
 use crate::volume::Volume;
 use crate::vulkan::Context;
 
@@ -275,7 +276,7 @@ fn write_json(path: &Path, value: &Value) -> Result<()> {
 fn reference_scene(scene: &Scene, volume: &Volume) -> Scene {
     let quarter_voxel = 0.25 / f64::from(volume.dims().into_iter().max().unwrap_or(1));
     let mut reference = scene.clone();
-    reference.render.method = "reference".to_string();
+    reference.render.method = crate::model::Method::Reference;
     reference.render.sampling = Sampling::Step(quarter_voxel);
     reference
 }
@@ -316,12 +317,11 @@ pub fn run_sweep(
         scene
             .apply(&overrides_for(combo)?)
             .map_err(|e| Error::invalid(format!("{}: {e}", describe(combo))))?;
-        if scene.render.method == "reference" {
+        if !scene.render.method.runs_on_gpu() {
             return Err(Error::invalid(
                 "a sweep measures GPU methods against the reference; the reference is not one",
             ));
         }
-        crate::render::check_method(&scene.render.method)?;
         scenes.push(scene);
     }
     let dir = &options.out_dir;
@@ -355,9 +355,9 @@ pub fn run_sweep(
             combo
                 .iter()
                 .find(|(k, _)| k == "method")
-                .map_or_else(|| scene.render.method.clone(), |(_, v)| v.clone())
+                .map_or_else(|| scene.render.method.to_string(), |(_, v)| v.clone())
         } else {
-            scene.render.method.clone()
+            scene.render.method.to_string()
         };
         let reference_scene = reference_scene(scene, volume);
         let key = format!(
@@ -379,7 +379,7 @@ pub fn run_sweep(
             index,
             params: combo.clone(),
             label,
-            method: scene.render.method.clone(),
+            method: scene.render.method.to_string(),
             framebuffer: scene.render.framebuffer.name().to_string(),
             step: match scene.render.sampling {
                 Sampling::Step(step) => Some(step),

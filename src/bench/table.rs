@@ -181,7 +181,7 @@ pub fn run_table(
                 dataset: name.clone(),
                 dims: volume.dims(),
                 preset,
-                method: scene.render.method.clone(),
+                method: scene.render.method.to_string(),
                 gpu_ms: bench.gpu_ms,
                 wall_ms_median: bench.wall_ms.median,
                 fps: if bench.gpu_ms.median > 0.0 {

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 use dvr::output::PngAlpha;
-use dvr::render::{check_method, needs_gpu, render_scene, Rendered};
+use dvr::render::{render_scene, Rendered};
 use dvr::scene::{Overrides, Scene};
 use dvr::volume::texture::TexelEncoding;
 use dvr::vulkan::{Context, ContextDesc};
@@ -245,12 +245,11 @@ fn render_to_files(scene: &Scene, png: &Path, flags: &RenderFlags) -> Result<()>
     for warning in &scene.warnings {
         eprintln!("dvr: warning: {warning}");
     }
-    check_method(&scene.render.method)?;
     let (volume, warnings) = scene.load_volume_with_warnings()?;
     for warning in &warnings {
         eprintln!("dvr: warning: {warning}");
     }
-    let ctx = if needs_gpu(&scene.render.method) {
+    let ctx = if scene.render.method.runs_on_gpu() {
         Some(Context::new(&ContextDesc::default())?)
     } else {
         None

@@ -1,58 +1,36 @@
-//! The renderers, one method per module, and the headless driver that renders a scene.
+//! The renderers, one method per module (mirroring `shaders/`), the contract they share
+//! ([`Renderer`]), and the headless driver that renders a scene.
 //!
-//! Methods (the scene's `render.method`):
-//! - `slice3d`: view-aligned 3D-texture slicing ([`slice3d`]);
-//! - `halfangle`: half-angle slicing with volumetric shadows ([`halfangle`]); `slice3d` with
-//!   a `[shadow]` table renders this way;
-//! - `raycast`: single-pass ray casting ([`raycast`]);
-//! - `raycast-multipass`: the course's multi-pass ray casting ([`raycast_multipass`]);
+//! Methods (the scene's `render.method`, [`Method`]):
+//! - `slice3d`: view-aligned 3D-texture slicing ([`slicing::Slice3d`]);
+//! - `halfangle`: half-angle slicing with volumetric shadows ([`slicing::HalfAngle`]);
+//!   `slice3d` with a `[shadow]` table renders this way;
+//! - `raycast`: single-pass ray casting ([`raycast::Raycaster`]);
+//! - `raycast-multipass`: the course's multi-pass ray casting
+//!   ([`raycast::MultipassRaycaster`]);
 //! - `reference`: the CPU reference ([`crate::reference`]), the oracle the others are
 //!   measured against.
 
+pub(crate) mod bindings;
 pub mod blend;
-pub mod geometry;
-pub mod halfangle;
+pub(crate) mod geometry;
 pub mod offscreen;
 pub mod raycast;
-pub mod raycast_multipass;
+pub mod renderer;
 pub mod scene_renderer;
 pub mod skipping;
-pub mod slice3d;
+pub mod slicing;
+
+pub use renderer::{FramePlan, FrameSettings, Renderer, TargetView};
 
 use crate::error::{Error, Result};
+use crate::model::{Gradients, Method, ShadingModel};
 use crate::output::FloatImage;
 use crate::reference::{render_reference, ReferenceOptions};
-use crate::scene::{Gradients, Sampling, Scene};
-use crate::shading::{ShadingModel, ShadowLight};
+use crate::scene::{Scene, Shadow};
 use crate::volume::Volume;
 use crate::vulkan::Context;
 use scene_renderer::SceneRenderer;
-
-/// The methods `render.method` accepts.
-pub const METHODS: [&str; 5] = [
-    "slice3d",
-    "halfangle",
-    "raycast",
-    "raycast-multipass",
-    "reference",
-];
-
-/// Refuses a method that is not implemented, listing those that are.
-pub fn check_method(method: &str) -> Result<()> {
-    if METHODS.contains(&method) || method == "slice2d" {
-        Ok(())
-    } else {
-        Err(Error::invalid(format!(
-            "render.method {method:?} is not implemented; available: {}",
-            METHODS.join(", ")
-        )))
-    }
-}
-
-/// Whether `method` runs on the GPU (and so needs a Vulkan context).
-pub fn needs_gpu(method: &str) -> bool {
-    method != "reference"
-}
 
 /// An image rendered headless, with what it cost.
 #[derive(Clone, Debug)]
@@ -63,7 +41,7 @@ pub struct Rendered {
     /// Slices drawn, for slicing methods.
     pub slices: Option<u32>,
     /// The method that rendered (`slice3d` with a `[shadow]` table renders as `halfangle`).
-    pub method: &'static str,
+    pub method: Method,
     /// What differs from what the scene asked for, one line each.
     pub warnings: Vec<String>,
 }
@@ -76,31 +54,26 @@ pub(crate) fn shading_of(scene: &Scene) -> Option<(ShadingModel, Gradients)> {
         .map(|s| (ShadingModel::from(s), s.gradients))
 }
 
-/// The sampling distance of a scene for methods that march rays: its step, or for `slices = N`
-/// the box's diagonal divided by N.
-pub fn step_of(sampling: Sampling, volume: &Volume) -> f64 {
-    match sampling {
-        Sampling::Step(step) => step,
-        Sampling::Slices(count) => 2.0 * volume.half_extent().length() / f64::from(count.max(1)),
-    }
-}
-
 /// The reference's segment length for a scene: its step, but no longer than a quarter voxel of
 /// the longest axis, so the reference stays close to the integral it stands for.
 pub fn reference_step(scene: &Scene, volume: &Volume) -> f64 {
     let quarter_voxel = 0.25 / f64::from(volume.dims().into_iter().max().unwrap_or(1));
-    step_of(scene.render.sampling, volume).min(quarter_voxel)
+    scene
+        .render
+        .sampling
+        .step(volume.half_extent())
+        .min(quarter_voxel)
 }
 
 /// Renders `scene` (whose volume is `volume`) with its method. `ctx` is needed for GPU methods.
 pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Result<Rendered> {
-    let method = scene.render.method.as_str();
-    if method == "reference" {
+    let method = scene.render.method;
+    if method == Method::Reference {
         let options = ReferenceOptions {
             step: reference_step(scene, volume),
             background: scene.render.background,
             shading: scene.shading.as_ref().map(ShadingModel::from),
-            shadow: scene.shadow.as_ref().and_then(ShadowLight::from_scene),
+            shadow: scene.shadow.as_ref().and_then(Shadow::light),
         };
         let image = render_reference(
             volume,
@@ -113,7 +86,7 @@ pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Re
             image,
             gpu_ms: None,
             slices: None,
-            method: "reference",
+            method: Method::Reference,
             warnings: Vec::new(),
         });
     }

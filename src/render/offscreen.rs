@@ -3,6 +3,7 @@
 
 use ash::vk;
 
+use super::renderer::{Renderer, TargetView};
 use crate::error::Result;
 use crate::output::FloatImage;
 use crate::target::RenderTarget;
@@ -11,63 +12,6 @@ use crate::vulkan::query::{FragmentCounter, TimestampQueries};
 use crate::vulkan::{Access, Context};
 use std::cell::RefCell;
 use std::time::Instant;
-
-/// A renderer that records a prepared frame into a colour target.
-pub trait RecordFrame {
-    /// Records the frame into `cmd`, drawing into `target`, a view of `image` (in
-    /// `COLOR_ATTACHMENT_OPTIMAL`).
-    ///
-    /// # Safety
-    /// `cmd` must be recording on the renderer's device, outside a rendering scope, and the
-    /// renderer's inputs must be alive and in their sampled state.
-    unsafe fn record(
-        &self,
-        cmd: vk::CommandBuffer,
-        image: vk::Image,
-        target: vk::ImageView,
-        extent: vk::Extent2D,
-        marks: Option<&PassMarks>,
-    ) -> Result<()>;
-}
-
-/// `RecordFrame` for renderers whose `cmd_draw(cmd, view, extent)` needs no image handle.
-macro_rules! record_with_cmd_draw {
-    ($($renderer:ty),+) => {$(
-        impl RecordFrame for $renderer {
-            unsafe fn record(
-                &self,
-                cmd: vk::CommandBuffer,
-                _image: vk::Image,
-                target: vk::ImageView,
-                extent: vk::Extent2D,
-                marks: Option<&PassMarks>,
-            ) -> Result<()> {
-                // SAFETY: forwarded from the caller.
-                unsafe { self.cmd_draw(cmd, target, extent, marks) }
-            }
-        }
-    )+};
-}
-
-record_with_cmd_draw!(
-    super::slice3d::Slice3d,
-    super::raycast::Raycaster,
-    super::raycast_multipass::MultipassRaycaster
-);
-
-impl RecordFrame for super::halfangle::HalfAngle {
-    unsafe fn record(
-        &self,
-        cmd: vk::CommandBuffer,
-        image: vk::Image,
-        target: vk::ImageView,
-        extent: vk::Extent2D,
-        marks: Option<&PassMarks>,
-    ) -> Result<()> {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.cmd_draw(cmd, target, image, extent, marks) }
-    }
-}
 
 /// Timestamps a renderer writes at the end of each of its passes, so a frame's GPU time splits
 /// by pass. Passes of the same name (the half-angle slicer's eye and light passes, one per
@@ -148,11 +92,15 @@ pub struct Frame {
 /// [`SceneRenderer`]: super::scene_renderer::SceneRenderer
 pub unsafe fn render_frame(
     ctx: &Context,
-    renderer: &dyn RecordFrame,
+    renderer: &dyn Renderer,
     target: &RenderTarget,
 ) -> Result<Frame> {
     // SAFETY: forwarded from the caller.
-    let timing = unsafe { time_frame(ctx, renderer, target)? };
+    let timing = unsafe {
+        time_frame(ctx, target, |cmd, view, marks| {
+            renderer.cmd_draw(cmd, view, marks)
+        })?
+    };
     let image = target.read_back(ctx, Access::ColorAttachment)?;
     Ok(Frame {
         image,
@@ -160,15 +108,17 @@ pub unsafe fn render_frame(
     })
 }
 
-/// Renders one prepared frame of `renderer` into `target` and measures it; the image stays on
-/// the GPU (in `COLOR_ATTACHMENT_OPTIMAL`).
+/// Records one frame with `record` (which draws into the target it is given, in
+/// `COLOR_ATTACHMENT_OPTIMAL`, ending its passes with the marks), submits it and measures it;
+/// the image stays on the GPU (in `COLOR_ATTACHMENT_OPTIMAL`).
 ///
 /// # Safety
-/// As for [`render_frame`].
+/// What `record` records must be valid for `target` (its format and extent), and whatever it
+/// samples must stay alive until this returns.
 pub unsafe fn time_frame(
     ctx: &Context,
-    renderer: &dyn RecordFrame,
     target: &RenderTarget,
+    record: impl FnOnce(vk::CommandBuffer, &TargetView, Option<&PassMarks>) -> Result<()>,
 ) -> Result<FrameTiming> {
     let timestamps = TimestampQueries::new(ctx, PASS_MARKS)?;
     let marks = PassMarks {
@@ -202,13 +152,7 @@ pub unsafe fn time_frame(
             if let Some(counter) = &fragments {
                 counter.cmd_begin(cmd);
             }
-            renderer.record(
-                cmd,
-                image,
-                target.image().view(),
-                target.extent(),
-                Some(&marks),
-            )?;
+            record(cmd, &target.view(), Some(&marks))?;
             if let Some(counter) = &fragments {
                 counter.cmd_end(cmd);
             }

@@ -4,30 +4,21 @@
 
 use ash::vk;
 
-use super::halfangle::HalfAngle;
-use super::offscreen::{time_frame, FrameTiming, RecordFrame};
-use super::raycast::{CastOptions, CastSettings, Raycaster};
-use super::raycast_multipass::{MultipassRaycaster, DEFAULT_STEPS_PER_PASS};
-use super::slice3d::{FrameSettings, Slice3d, SliceSpacing};
-use super::{check_method, shading_of, step_of};
+use super::offscreen::{time_frame, FrameTiming};
+use super::raycast::{CastOptions, MultipassRaycaster, Raycaster, DEFAULT_STEPS_PER_PASS};
+use super::renderer::{FrameSettings, Renderer};
+use super::shading_of;
+use super::slicing::{HalfAngle, Slice3d};
 use crate::camera::{intersect_box, Camera};
 use crate::error::{Error, Result};
+use crate::model::{Compositing, Method};
 use crate::output::FloatImage;
-use crate::reference::Compositing;
-use crate::scene::{Sampling, Scene};
-use crate::shading::ShadowLight;
+use crate::scene::Scene;
 use crate::target::RenderTarget;
 use crate::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use crate::volume::texture::{UploadOptions, VolumeTexture};
 use crate::volume::Volume;
 use crate::vulkan::{Access, Context};
-
-enum Method {
-    Slice3d(Box<Slice3d>),
-    HalfAngle(Box<HalfAngle>),
-    Raycast(Box<Raycaster>),
-    Multipass(Box<MultipassRaycaster>),
-}
 
 /// What one frame of a [`SceneRenderer`] cost and did.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -45,9 +36,8 @@ pub struct SceneRenderer {
     ctx: Context,
     scene: Scene,
     half_extent: glam::DVec3,
-    step: f64,
     // Declared before the textures it samples, so it is dropped first.
-    method: Method,
+    renderer: Box<dyn Renderer>,
     warnings: Vec<String>,
     target: RenderTarget,
     _table: TransferTexture,
@@ -57,9 +47,7 @@ pub struct SceneRenderer {
 impl SceneRenderer {
     /// Uploads `volume` (the scene's volume) and builds the scene's method.
     pub fn new(ctx: &Context, scene: &Scene, volume: &Volume) -> Result<Self> {
-        let method_name = scene.render.method.as_str();
-        check_method(method_name)?;
-        if method_name == "reference" {
+        if !scene.render.method.runs_on_gpu() {
             return Err(Error::invalid(
                 "the reference renders on the CPU (render::render_scene)",
             ));
@@ -75,14 +63,14 @@ impl SceneRenderer {
             shading: shading_of(scene),
             empty_space_skipping: scene.render.empty_space_skipping,
         };
-        let shadow = scene.shadow.as_ref().and_then(ShadowLight::from_scene);
-        let (method_name, warning) =
-            resolve_method(method_name, shadow.is_some(), scene.render.compositing)?;
-        let method = match method_name {
-            "halfangle" => {
-                let light = shadow.ok_or_else(|| {
-                    Error::invalid("method halfangle needs a [shadow] table (SPEC §6)")
-                })?;
+        let shadow = scene.shadow.as_ref().and_then(|s| s.light());
+        let (method, warning) = resolve_method(
+            scene.render.method,
+            shadow.is_some(),
+            scene.render.compositing,
+        )?;
+        let renderer: Box<dyn Renderer> = match (method, shadow) {
+            (Method::HalfAngle, Some(light)) => {
                 let light_extent = scene
                     .shadow
                     .as_ref()
@@ -91,7 +79,7 @@ impl SceneRenderer {
                         width,
                         height,
                     });
-                Method::HalfAngle(Box::new(HalfAngle::new(
+                Box::new(HalfAngle::new(
                     ctx,
                     &texture,
                     &table,
@@ -99,23 +87,18 @@ impl SceneRenderer {
                     shading_of(scene),
                     light,
                     light_extent,
-                )?))
+                )?)
             }
-            "raycast" => Method::Raycast(Box::new(Raycaster::new(
-                ctx,
-                &texture,
-                &table,
-                cast_options,
-            )?)),
-            "raycast-multipass" => Method::Multipass(Box::new(MultipassRaycaster::new(
+            (Method::Raycast, _) => Box::new(Raycaster::new(ctx, &texture, &table, cast_options)?),
+            (Method::RaycastMultipass, _) => Box::new(MultipassRaycaster::new(
                 ctx,
                 &texture,
                 &table,
                 cast_options,
                 target.extent(),
                 DEFAULT_STEPS_PER_PASS,
-            )?)),
-            _ => Method::Slice3d(Box::new(Slice3d::new(
+            )?),
+            (Method::Slice3d, _) => Box::new(Slice3d::new(
                 ctx,
                 &texture,
                 &table,
@@ -123,14 +106,18 @@ impl SceneRenderer {
                 format,
                 target.extent(),
                 shading_of(scene),
-            )?)),
+            )?),
+            (other, _) => {
+                return Err(Error::invalid(format!(
+                    "method {other} has no GPU renderer"
+                )))
+            }
         };
         Ok(Self {
             ctx: ctx.clone(),
             scene: scene.clone(),
             half_extent: volume.half_extent(),
-            step: step_of(scene.render.sampling, volume),
-            method,
+            renderer,
             warnings: warning.into_iter().collect(),
             target,
             _table: table,
@@ -147,49 +134,31 @@ impl SceneRenderer {
             ));
         }
         let render = &self.scene.render;
-        let cast_settings = CastSettings {
+        let plan = self.renderer.prepare(&FrameSettings {
             camera: *camera,
-            step: self.step,
+            sampling: render.sampling,
             background: render.background,
             early_termination: render.early_termination,
             jitter_seed: render.jitter.then_some(render.jitter_seed),
-        };
-        let (recorder, slices): (&dyn RecordFrame, Option<u32>) = match &mut self.method {
-            Method::Slice3d(slicer) => {
-                let plan = slicer.prepare(&FrameSettings {
-                    camera: *camera,
-                    spacing: slice_spacing(render.sampling),
-                    background: render.background,
-                })?;
-                (&**slicer, Some(plan.count))
-            }
-            Method::HalfAngle(slicer) => {
-                let plan = slicer.prepare(&FrameSettings {
-                    camera: *camera,
-                    spacing: slice_spacing(render.sampling),
-                    background: render.background,
-                })?;
-                (&**slicer, Some(plan.slices.count))
-            }
-            Method::Raycast(caster) => {
-                caster.prepare(&cast_settings)?;
-                (&**caster, None)
-            }
-            Method::Multipass(caster) => {
-                caster.prepare(&cast_settings)?;
-                (&**caster, None)
-            }
-        };
+        })?;
+        let renderer = &*self.renderer;
         // SAFETY: this renderer owns the textures its method samples and the target it was
         // made for.
-        let timing = unsafe { time_frame(&self.ctx, recorder, &self.target)? };
-        let samples = match slices {
+        let timing = unsafe {
+            time_frame(&self.ctx, &self.target, |cmd, target, marks| {
+                renderer.cmd_draw(cmd, target, marks)
+            })?
+        };
+        let samples = match plan.slices {
             Some(_) => timing.fragments,
-            None => Some(ray_samples(camera, self.half_extent, self.step)),
+            None => {
+                let step = render.sampling.step(self.half_extent);
+                Some(ray_samples(camera, self.half_extent, step))
+            }
         };
         Ok(FrameReport {
             timing,
-            slices,
+            slices: plan.slices,
             samples,
         })
     }
@@ -205,13 +174,8 @@ impl SceneRenderer {
     }
 
     /// The method that renders (see [`resolve_method`]).
-    pub fn method(&self) -> &'static str {
-        match self.method {
-            Method::Slice3d(_) => "slice3d",
-            Method::HalfAngle(_) => "halfangle",
-            Method::Raycast(_) => "raycast",
-            Method::Multipass(_) => "raycast-multipass",
-        }
+    pub fn method(&self) -> Method {
+        self.renderer.method()
     }
 
     pub fn scene(&self) -> &Scene {
@@ -221,14 +185,6 @@ impl SceneRenderer {
     /// The target's extent.
     pub fn extent(&self) -> vk::Extent2D {
         self.target.extent()
-    }
-}
-
-/// A scene's sampling as slice spacing.
-fn slice_spacing(sampling: Sampling) -> SliceSpacing {
-    match sampling {
-        Sampling::Step(step) => SliceSpacing::Step(step),
-        Sampling::Slices(count) => SliceSpacing::Count(count),
     }
 }
 
@@ -242,13 +198,13 @@ fn slice_spacing(sampling: Sampling) -> SliceSpacing {
 ///   warning, rather than not at all.
 /// - `slice2d` (object-aligned stacks) is not implemented yet: it renders with `slice3d`.
 pub fn resolve_method(
-    method: &str,
+    method: Method,
     shadows: bool,
     compositing: Compositing,
-) -> Result<(&'static str, Option<String>)> {
-    let (method, mut warning): (&str, Option<String>) = match method {
-        "slice2d" => (
-            "slice3d",
+) -> Result<(Method, Option<String>)> {
+    let (method, mut warning) = match method {
+        Method::Slice2d => (
+            Method::Slice3d,
             Some("method slice2d (object-aligned stacks) is not implemented yet; rendering with slice3d".into()),
         ),
         other => (other, None),
@@ -256,29 +212,27 @@ pub fn resolve_method(
     let lit = shadows && compositing.is_emission_absorption();
     if shadows && !lit {
         warning = Some(format!(
-            "shadows (SPEC §6) light emission-absorption only; rendering {} without the [shadow] light",
-            compositing.name()
+            "shadows (docs/MODEL.md §6) light emission-absorption only; rendering {compositing} without the [shadow] light"
         ));
     }
     let resolved = match (method, lit) {
-        ("slice3d" | "halfangle", true) => "halfangle",
-        ("halfangle", false) if !shadows => {
+        (Method::Slice3d | Method::HalfAngle, true) => Method::HalfAngle,
+        (Method::HalfAngle, false) if !shadows => {
             return Err(Error::invalid(
-                "method halfangle needs a [shadow] table (SPEC §6)",
+                "method halfangle needs a [shadow] table (docs/MODEL.md §6)",
             ))
         }
-        ("slice3d" | "halfangle", false) => "slice3d",
-        ("raycast" | "raycast-multipass", true) => {
+        (Method::Slice3d | Method::HalfAngle, false) => Method::Slice3d,
+        (Method::Raycast | Method::RaycastMultipass, true) => {
             warning = Some(format!(
                 "method {method} casts no shadows yet; rendering the [shadow] scene with halfangle"
             ));
-            "halfangle"
+            Method::HalfAngle
         }
-        ("raycast", false) => "raycast",
-        ("raycast-multipass", false) => "raycast-multipass",
-        _ => {
+        (other, _) if other.runs_on_gpu() => other,
+        (other, _) => {
             return Err(Error::invalid(format!(
-                "method {method:?} has no GPU renderer"
+                "method {other} has no GPU renderer"
             )))
         }
     };

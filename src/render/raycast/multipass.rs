@@ -16,28 +16,35 @@
 
 use ash::vk;
 
-use super::blend;
-use super::geometry::RenderGeometry;
-use super::offscreen::{end_pass, PassMarks};
-use super::raycast::{CastOptions, CastSettings, CastUniforms, UNIFORM_BYTES};
+use super::{uniform_bytes, CastOptions, UNIFORM_BYTES};
 use crate::error::{Error, Result};
-use crate::reference::Compositing;
-use crate::scene::Gradients;
+use crate::model::{Compositing, Gradients, Method};
+use crate::render::bindings::SharedBindings;
+use crate::render::blend;
+use crate::render::geometry::RenderGeometry;
+use crate::render::offscreen::{end_pass, PassMarks};
+use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetView};
 use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
-use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
-use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 /// Marching steps per pass unless told otherwise.
 pub const DEFAULT_STEPS_PER_PASS: u32 = 64;
 
 const POSITION_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
+
+/// This caster's own bindings (`shaders/raycast/multipass.frag`): the entry, ray, start and
+/// accumulation textures.
+const ENTRY_BINDING: u32 = 5;
+const RAYS_BINDING: u32 = 6;
+const STARTS_BINDING: u32 = 7;
+const ACCUMULATED_BINDING: u32 = 8;
 
 struct Passes {
     entry: Pipeline,
@@ -52,8 +59,7 @@ pub struct MultipassRaycaster {
     ctx: Context,
     options: CastOptions,
     steps_per_pass: u32,
-    set: DescriptorSet,
-    uniforms: Buffer,
+    bindings: SharedBindings,
     passes: Passes,
     entry: Image,
     rays: Image,
@@ -61,7 +67,6 @@ pub struct MultipassRaycaster {
     accumulated: Image,
     depth: Image,
     _sampler: Sampler,
-    _gradients: Option<GradientVolume>,
     geometry: RenderGeometry,
     extent: vk::Extent2D,
     pass_count: Option<u32>,
@@ -98,30 +103,21 @@ impl MultipassRaycaster {
                 feature: "depth attachment",
             });
         }
-        let precomputed = matches!(options.shading, Some((_, Gradients::Precomputed)));
         let sampled = BindingKind::Sampled;
-        let mut bindings = vec![
-            (0, BindingKind::Uniform),
-            (1, sampled),
-            (2, sampled),
-            (5, sampled),
-            (6, sampled),
-            (7, sampled),
-            (8, sampled),
+        let own = [
+            (ENTRY_BINDING, sampled),
+            (RAYS_BINDING, sampled),
+            (STARTS_BINDING, sampled),
+            (ACCUMULATED_BINDING, sampled),
         ];
-        if precomputed {
-            bindings.push((4, sampled));
-        }
-        let set = DescriptorSet::with_bindings(
+        let gradients = options.shading.map(|(_, g)| g);
+        let bindings = SharedBindings::new(
             ctx,
-            &bindings,
-            vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+            (volume, transfer),
+            UNIFORM_BYTES,
+            gradients,
+            &own,
             "raycast-multipass",
-        )?;
-        let uniforms = Buffer::new(
-            ctx,
-            BufferDesc::upload(UNIFORM_BYTES, vk::BufferUsageFlags::UNIFORM_BUFFER),
-            "raycast-multipass uniforms",
         )?;
         let size = [extent.width, extent.height];
         let color = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED;
@@ -139,22 +135,18 @@ impl MultipassRaycaster {
         )?;
         let sampler = Sampler::nearest_clamp(ctx, "multipass sampler")?;
         let read = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
-        set.write_buffer(0, &uniforms);
-        set.write_image(1, volume.image().view(), volume.sampler().raw(), read);
-        set.write_image(2, transfer.image().view(), transfer.sampler().raw(), read);
-        for (binding, image) in [(5, &entry), (6, &rays), (7, &starts), (8, &accumulated)] {
-            set.write_image(binding, image.view(), sampler.raw(), read);
+        let images = [&entry, &rays, &starts, &accumulated];
+        for ((binding, _), image) in own.iter().zip(images) {
+            bindings
+                .set
+                .write_image(*binding, image.view(), sampler.raw(), read);
         }
-        let gradients = precomputed
-            .then(|| GradientVolume::compute_bound(ctx, volume, &set, 4))
-            .transpose()?;
-        let passes = Self::pipelines(ctx, &set, &options, precomputed)?;
+        let passes = Self::pipelines(ctx, &bindings.set, &options, gradients)?;
         Ok(Self {
             ctx: ctx.clone(),
             options,
             steps_per_pass,
-            set,
-            uniforms,
+            bindings,
             passes,
             entry,
             rays,
@@ -162,7 +154,6 @@ impl MultipassRaycaster {
             accumulated,
             depth,
             _sampler: sampler,
-            _gradients: gradients,
             geometry: RenderGeometry::new(volume, transfer),
             extent,
             pass_count: None,
@@ -174,7 +165,7 @@ impl MultipassRaycaster {
         ctx: &Context,
         set: &DescriptorSet,
         options: &CastOptions,
-        precomputed: bool,
+        gradients: Option<Gradients>,
     ) -> Result<Passes> {
         let layouts = [set.layout()];
         let positions = [POSITION_FORMAT];
@@ -200,10 +191,10 @@ impl MultipassRaycaster {
                 compare,
             })
         };
-        let march_variant = match (options.shading.is_some(), precomputed) {
-            (false, _) => "march",
-            (true, false) => "march_shaded",
-            (true, true) => "march_shaded_gradients",
+        let march_variant = match gradients {
+            None => "march",
+            Some(Gradients::OnTheFly) => "march_shaded",
+            Some(Gradients::Precomputed) => "march_shaded_gradients",
         };
         let march_blend = if options.compositing == Compositing::XRay {
             blend::attenuate()
@@ -248,10 +239,20 @@ impl MultipassRaycaster {
             )?,
         })
     }
+}
+
+impl Renderer for MultipassRaycaster {
+    fn method(&self) -> Method {
+        Method::RaycastMultipass
+    }
+
+    fn format(&self) -> TargetFormat {
+        self.options.format
+    }
 
     /// Writes the frame's uniforms and decides the number of marching passes (enough for the
     /// longest path through the box, its diagonal).
-    pub fn prepare(&mut self, settings: &CastSettings) -> Result<u32> {
+    fn prepare(&mut self, settings: &FrameSettings) -> Result<FramePlan> {
         if (settings.camera.width, settings.camera.height)
             != (self.extent.width, self.extent.height)
         {
@@ -263,34 +264,33 @@ impl MultipassRaycaster {
                 self.extent.height
             )));
         }
-        let bytes = self.geometry.uniform_bytes(&self.options, settings, None)?;
-        self.uniforms.write(&bytes)?;
+        let bytes = uniform_bytes(&self.geometry, &self.options, settings, None)?;
+        self.bindings.uniforms.write(&bytes)?;
         let diagonal = 2.0 * self.geometry.half_extent.length();
-        let span = f64::from(self.steps_per_pass) * settings.step;
+        let span = f64::from(self.steps_per_pass) * settings.ray_step(self.geometry.half_extent)?;
         let passes = (diagonal / span).ceil().clamp(1.0, 1e6) as u32;
         self.pass_count = Some(passes);
         self.background = settings.background.map(|c| c as f32);
-        Ok(passes)
+        Ok(FramePlan {
+            slices: None,
+            passes: Some(passes),
+        })
     }
 
-    /// Records the frame into `cmd`, rendering into `target` (an image of this caster's format
-    /// and extent, in `COLOR_ATTACHMENT_OPTIMAL`; every pixel is written).
-    ///
-    /// # Safety
-    /// `cmd` must be recording on this caster's device, outside a rendering scope; the volume
-    /// and transfer table it was made with must still be alive and in `ShaderSampled`.
-    pub unsafe fn cmd_draw(
+    /// Writes every pixel of `target`: entry and ray textures, marching and check passes,
+    /// then the background.
+    unsafe fn cmd_draw(
         &self,
         cmd: vk::CommandBuffer,
-        target: vk::ImageView,
-        extent: vk::Extent2D,
+        target: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
+        let (extent, target) = (target.extent, target.view);
         let passes = self
             .pass_count
             .ok_or_else(|| Error::invalid("MultipassRaycaster::prepare was not called"))?;
         let device = self.ctx.device();
-        let sets = [self.set.raw()];
+        let sets = [self.bindings.set.raw()];
         let depth_aspect = vk::ImageAspectFlags::DEPTH;
         let xray = self.options.compositing == Compositing::XRay;
         // Between marching and check passes: the accumulation changes hands, depth stays.
@@ -429,9 +429,5 @@ impl MultipassRaycaster {
             end_pass(marks, cmd, "resolve");
         }
         Ok(())
-    }
-
-    pub fn format(&self) -> TargetFormat {
-        self.options.format
     }
 }

@@ -20,25 +20,27 @@
 use ash::vk;
 use glam::DVec3;
 
-use super::blend;
-use super::geometry::RenderGeometry;
-use super::offscreen::{end_pass, PassMarks};
-use super::slice3d::{FrameSettings, FrameUniforms, SlicePlan};
+use super::{FrameUniforms, SlicePlan};
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
-use crate::scene::Gradients;
-use crate::shading::{ShadingModel, ShadowLight};
+use crate::model::{Gradients, Method, ShadingModel, ShadowLight};
+use crate::render::bindings::SharedBindings;
+use crate::render::blend;
+use crate::render::geometry::RenderGeometry;
+use crate::render::offscreen::{end_pass, PassMarks};
+use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetView};
 use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
-use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
-use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
-use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 const LIGHT_FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
+/// Binding of the light buffer, read by the eye passes.
+const LIGHT_BINDING: u32 = 5;
 
 /// The eye's compositing order for one frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -95,9 +97,8 @@ pub struct HalfAngle {
     ctx: Context,
     format: TargetFormat,
     light: ShadowLight,
-    shading: Option<(ShadingModel, Gradients)>,
-    set: DescriptorSet,
-    uniforms: Buffer,
+    shading: Option<ShadingModel>,
+    bindings: SharedBindings,
     eye_under: Pipeline,
     eye_over: Pipeline,
     light_pass: Pipeline,
@@ -105,7 +106,6 @@ pub struct HalfAngle {
     light_buffer: Image,
     light_extent: vk::Extent2D,
     _light_sampler: Sampler,
-    _gradients: Option<GradientVolume>,
     geometry: RenderGeometry,
     plan: Option<HalfAnglePlan>,
     background_color: [f32; 3],
@@ -135,43 +135,28 @@ impl HalfAngle {
                 .usage(vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED),
             "light buffer",
         )?;
-        let precomputed = matches!(shading, Some((_, Gradients::Precomputed)));
-        let sampled = BindingKind::Sampled;
-        let mut bindings = vec![
-            (0, BindingKind::Uniform),
-            (1, sampled),
-            (2, sampled),
-            (5, sampled),
-        ];
-        if precomputed {
-            bindings.push((4, sampled));
-        }
-        let set = DescriptorSet::with_bindings(
+        let gradients = shading.map(|(_, g)| g);
+        let bindings = SharedBindings::new(
             ctx,
-            &bindings,
-            vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+            (volume, transfer),
+            FrameUniforms::BYTES,
+            gradients,
+            &[(LIGHT_BINDING, BindingKind::Sampled)],
             "halfangle",
         )?;
-        let uniforms = Buffer::new(
-            ctx,
-            BufferDesc::upload(FrameUniforms::BYTES, vk::BufferUsageFlags::UNIFORM_BUFFER),
-            "halfangle uniforms",
-        )?;
-        let read = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
         let light_sampler = Sampler::linear_clamp(ctx, "light buffer sampler")?;
-        set.write_buffer(0, &uniforms);
-        set.write_image(1, volume.image().view(), volume.sampler().raw(), read);
-        set.write_image(2, transfer.image().view(), transfer.sampler().raw(), read);
-        set.write_image(5, light_buffer.view(), light_sampler.raw(), read);
-        let gradients = precomputed
-            .then(|| GradientVolume::compute_bound(ctx, volume, &set, 4))
-            .transpose()?;
-        let eye_fragment = match (shading.is_some(), precomputed) {
-            (false, _) => "slicing/slice.frag#shadowed",
-            (true, false) => "slicing/slice.frag#shadowed_shaded",
-            (true, true) => "slicing/slice.frag#shadowed_shaded_gradients",
+        bindings.set.write_image(
+            LIGHT_BINDING,
+            light_buffer.view(),
+            light_sampler.raw(),
+            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+        );
+        let eye_fragment = match gradients {
+            None => "slicing/slice.frag#shadowed",
+            Some(Gradients::OnTheFly) => "slicing/slice.frag#shadowed_shaded",
+            Some(Gradients::Precomputed) => "slicing/slice.frag#shadowed_shaded_gradients",
         };
-        let layouts = [set.layout()];
+        let layouts = [bindings.set.layout()];
         let eye_formats = [format.vk()];
         let light_formats = [LIGHT_FORMAT];
         let fan = |vertex, fragment, formats, blend| {
@@ -188,7 +173,7 @@ impl HalfAngle {
             ctx: ctx.clone(),
             format,
             light,
-            shading,
+            shading: shading.map(|(m, _)| m),
             eye_under: fan(view, eye_fragment, &eye_formats, blend::under())?,
             eye_over: fan(view, eye_fragment, &eye_formats, blend::over())?,
             light_pass: fan(
@@ -207,33 +192,51 @@ impl HalfAngle {
                     blend::background_under(),
                 ),
             )?,
-            set,
-            uniforms,
+            bindings,
             light_buffer,
             light_extent,
             _light_sampler: light_sampler,
-            _gradients: gradients,
             geometry: RenderGeometry::new(volume, transfer),
             plan: None,
             background_color: [0.0; 3],
         })
     }
 
+    /// The last prepared frame's slices, axis and eye order.
+    pub fn plan(&self) -> Option<HalfAnglePlan> {
+        self.plan
+    }
+
+    /// The light buffer's size.
+    pub fn light_extent(&self) -> vk::Extent2D {
+        self.light_extent
+    }
+}
+
+impl Renderer for HalfAngle {
+    fn method(&self) -> Method {
+        Method::HalfAngle
+    }
+
+    fn format(&self) -> TargetFormat {
+        self.format
+    }
+
     /// Chooses the half-angle axis and order, plans the slices (all of the box: slices behind
     /// the eye still shadow those in front) and writes the frame's uniforms.
-    pub fn prepare(&mut self, settings: &FrameSettings) -> Result<HalfAnglePlan> {
-        let camera = &settings.camera;
+    fn prepare(&mut self, frame: &FrameSettings) -> Result<FramePlan> {
+        let camera = &frame.camera;
         camera.validate()?;
         let half = self.geometry.half_extent;
         let light = self.light.light_dir;
         let (axis, order) = half_angle(camera.frame().forward, light);
-        let slices = SlicePlan::along(axis, camera.eye, half, settings.spacing, false)?;
+        let slices = SlicePlan::along(axis, camera.eye, half, frame.sampling, false)?;
         let mut uniforms = FrameUniforms::new(
             &self.geometry,
             camera,
             (axis, slices),
-            settings.background,
-            self.shading.as_ref().map(|(m, _)| m),
+            frame.background,
+            self.shading.as_ref(),
         );
         let light_view = light_camera(light, half, self.light_extent);
         let light_view_uniforms =
@@ -249,38 +252,34 @@ impl HalfAngle {
             c.z as f32,
             self.light.ambient as f32,
         ];
-        self.uniforms.write(&uniforms.to_bytes())?;
+        self.bindings.uniforms.write(&uniforms.to_bytes())?;
         let plan = HalfAnglePlan {
             slices,
             axis,
             order,
         };
         self.plan = Some(plan);
-        self.background_color = settings.background.map(|v| v as f32);
-        Ok(plan)
+        self.background_color = frame.background.map(|v| v as f32);
+        Ok(FramePlan {
+            slices: Some(slices.count),
+            passes: None,
+        })
     }
 
-    /// Records the frame into `cmd`, rendering into `target` (an image of this slicer's format
-    /// and `extent`, in `COLOR_ATTACHMENT_OPTIMAL`, cleared here). Leaves it in
-    /// `COLOR_ATTACHMENT_OPTIMAL`.
-    ///
-    /// # Safety
-    /// `cmd` must be recording on this slicer's device, outside a rendering scope, and
-    /// `target_image` must be the image `target` views; the volume and transfer table it was
-    /// made with must still be alive and in `ShaderSampled`.
-    pub unsafe fn cmd_draw(
+    /// Clears `target` and, slice by slice, draws the eye pass into it and the light pass into
+    /// the light buffer.
+    unsafe fn cmd_draw(
         &self,
         cmd: vk::CommandBuffer,
-        target: vk::ImageView,
-        target_image: vk::Image,
-        extent: vk::Extent2D,
+        target: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
+        let (extent, target_image, target) = (target.extent, target.image, target.view);
         let plan = self
             .plan
             .ok_or_else(|| Error::invalid("HalfAngle::prepare was not called"))?;
         let device = self.ctx.device();
-        let sets = [self.set.raw()];
+        let sets = [self.bindings.set.raw()];
         let light = self.light_buffer.raw();
         let c = self.light.color;
         let light_clear = [c.x as f32, c.y as f32, c.z as f32, 0.0];
@@ -377,14 +376,5 @@ impl HalfAngle {
             }
         }
         Ok(())
-    }
-
-    pub fn format(&self) -> TargetFormat {
-        self.format
-    }
-
-    /// The light buffer's size.
-    pub fn light_extent(&self) -> vk::Extent2D {
-        self.light_extent
     }
 }

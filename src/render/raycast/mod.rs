@@ -1,0 +1,123 @@
+//! Ray casting: each pixel's ray built exactly as docs/MODEL.md §4 does, marched front to back
+//! through the box with segments that tile its span, each sampled at its midpoint with the
+//! opacity of its own length.
+//!
+//! - [`Raycaster`]: single pass, one full-screen triangle, the march in registers;
+//! - [`MultipassRaycaster`]: the course's multi-pass caster, the march in textures.
+//!
+//! Both read the uniform block of `shaders/raycast/cast.glsl`, written here.
+
+mod multipass;
+mod single_pass;
+
+pub use multipass::{MultipassRaycaster, DEFAULT_STEPS_PER_PASS};
+pub use single_pass::Raycaster;
+
+use super::geometry::RenderGeometry;
+use super::renderer::FrameSettings;
+use super::skipping::DEFAULT_BRICK_SIZE;
+use crate::camera::Projection;
+use crate::error::{Error, Result};
+use crate::model::{Compositing, Gradients, ShadingModel};
+use crate::target::TargetFormat;
+
+/// What a ray caster is built for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CastOptions {
+    pub compositing: Compositing,
+    pub format: TargetFormat,
+    /// Shading and where its gradients come from; `None`: unshaded.
+    pub shading: Option<(ShadingModel, Gradients)>,
+    /// Skip empty bricks (emission-absorption and x-ray only: an extremum can lie in a
+    /// transparent brick, so MIP/MinIP never skip).
+    pub empty_space_skipping: bool,
+}
+
+/// Bytes of the uniform block of `shaders/raycast/cast.glsl` (std140).
+pub(crate) const UNIFORM_BYTES: u64 = 13 * 16 + 64;
+
+/// The uniform block of `shaders/raycast/cast.glsl` ([`UNIFORM_BYTES`]) for one frame of a
+/// ray caster built with `options` for `geometry`; `bricks` is the brick grid and brick size
+/// when skipping.
+pub(crate) fn uniform_bytes(
+    geometry: &RenderGeometry,
+    options: &CastOptions,
+    settings: &FrameSettings,
+    bricks: Option<([u32; 3], u32)>,
+) -> Result<Vec<u8>> {
+    let camera = &settings.camera;
+    camera.validate()?;
+    let step = settings.ray_step(geometry.half_extent)?;
+    let threshold = settings.early_termination;
+    if !(threshold > 0.0 && threshold <= 1.0) {
+        return Err(Error::invalid(format!(
+            "early termination {threshold} must lie in (0, 1]"
+        )));
+    }
+    let frame = camera.frame();
+    let (perspective, half_height) = match camera.projection {
+        Projection::Perspective { fov_y } => (1.0, (fov_y.to_radians() * 0.5).tan()),
+        Projection::Orthographic { height } => (0.0, height * 0.5),
+    };
+    let half_width = half_height * camera.aspect();
+    let v3 = |v: glam::DVec3, w: f64| [v.x as f32, v.y as f32, v.z as f32, w as f32];
+    let (coefficients, light) = match &options.shading {
+        Some((m, _)) => (
+            [m.ambient, m.diffuse, m.specular, m.shininess].map(|v| v as f32),
+            m.towards_light.map_or([0.0; 4], |l| v3(l, 1.0)),
+        ),
+        None => ([1.0, 0.0, 0.0, 1.0], [0.0; 4]),
+    };
+    let [bg_r, bg_g, bg_b] = settings.background;
+    let mode = match options.compositing {
+        Compositing::Under | Compositing::Over => 0u32,
+        Compositing::XRay => 1,
+        Compositing::Mip => 2,
+        Compositing::MinIp => 3,
+    };
+    let (grid, brick_size) = bricks.unwrap_or(([1; 3], DEFAULT_BRICK_SIZE));
+    let twice_spacing = geometry.spacing.map(|s| (2.0 * s) as f32);
+    let jitter = if settings.jitter_seed.is_some() {
+        1.0
+    } else {
+        0.0
+    };
+    let floats: [[f32; 4]; 11] = [
+        v3(camera.eye, perspective),
+        v3(frame.right, half_width),
+        v3(frame.up, half_height),
+        v3(frame.forward, step),
+        v3(geometry.half_extent, threshold),
+        v3(glam::DVec3::new(bg_r, bg_g, bg_b), jitter),
+        [
+            geometry.scalar_mapping[0],
+            geometry.scalar_mapping[1],
+            (1.0 / geometry.opacity_unit()) as f32,
+            geometry.table_size as f32,
+        ],
+        coefficients,
+        light,
+        [
+            1.0 / geometry.dims[0] as f32,
+            1.0 / geometry.dims[1] as f32,
+            1.0 / geometry.dims[2] as f32,
+            brick_size as f32,
+        ],
+        [twice_spacing[0], twice_spacing[1], twice_spacing[2], 0.0],
+    ];
+    let counts = [
+        mode,
+        settings.jitter_seed.unwrap_or(0),
+        camera.width,
+        camera.height,
+    ];
+    let bricks = [grid[0], grid[1], grid[2], 0];
+    let clip = camera.clip_from_world(geometry.half_extent).to_cols_array();
+    Ok(floats
+        .iter()
+        .flatten()
+        .flat_map(|v| v.to_le_bytes())
+        .chain(counts.iter().chain(&bricks).flat_map(|v| v.to_le_bytes()))
+        .chain(clip.iter().flat_map(|v| v.to_le_bytes()))
+        .collect())
+}

@@ -1,0 +1,178 @@
+//! Single-pass GPU ray casting (`method = "raycast"`).
+//!
+//! One full-screen triangle; each fragment builds its pixel's ray exactly as SPEC §4 does,
+//! intersects it with the box (the eye is the start for a camera inside), and marches front to
+//! back in registers with segments that tile the span exactly, each sampled at its midpoint with
+//! the opacity of its own length (SPEC §2). Options, each built only when asked for:
+//! - early ray termination at an opacity threshold (1 turns it off);
+//! - empty-space skipping over a brick grid ([`crate::render::skipping`]);
+//! - jittered ray starts, seeded so images are reproducible;
+//! - Blinn-Phong shading with gradients on the fly or from a precomputed gradient volume.
+
+use ash::vk;
+
+use super::{uniform_bytes, CastOptions, UNIFORM_BYTES};
+use crate::error::{Error, Result};
+use crate::model::{Compositing, Gradients, Method};
+use crate::render::bindings::SharedBindings;
+use crate::render::blend;
+use crate::render::geometry::RenderGeometry;
+use crate::render::offscreen::{end_pass, PassMarks};
+use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetView};
+use crate::render::skipping::{BrickGrid, DEFAULT_BRICK_SIZE};
+use crate::target::TargetFormat;
+use crate::transfer::texture::TransferTexture;
+use crate::volume::gradient::GradientVolume;
+use crate::volume::texture::VolumeTexture;
+use crate::vulkan::descriptor::BindingKind;
+use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
+use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::Context;
+
+/// Binding of the brick flags, when skipping.
+const BRICK_FLAGS_BINDING: u32 = 3;
+
+/// A single-pass ray caster for one volume, transfer table and set of options.
+pub struct Raycaster {
+    ctx: Context,
+    options: CastOptions,
+    bindings: SharedBindings,
+    pipeline: Pipeline,
+    bricks: Option<BrickGrid>,
+    geometry: RenderGeometry,
+    prepared: bool,
+}
+
+impl Raycaster {
+    pub fn new(
+        ctx: &Context,
+        volume: &VolumeTexture,
+        transfer: &TransferTexture,
+        options: CastOptions,
+    ) -> Result<Self> {
+        let skipping = options.empty_space_skipping
+            && matches!(
+                options.compositing,
+                Compositing::Under | Compositing::Over | Compositing::XRay
+            );
+        let gradients = options.shading.map(|(_, g)| g);
+        let own: &[(u32, BindingKind)] = if skipping {
+            &[(BRICK_FLAGS_BINDING, BindingKind::StorageBuffer)]
+        } else {
+            &[]
+        };
+        let bindings = SharedBindings::new(
+            ctx,
+            (volume, transfer),
+            UNIFORM_BYTES,
+            gradients,
+            own,
+            "raycast",
+        )?;
+        let bricks = if skipping {
+            let grid = BrickGrid::new(ctx, volume, transfer, DEFAULT_BRICK_SIZE)?;
+            bindings.set.write_buffer(BRICK_FLAGS_BINDING, grid.flags());
+            Some(grid)
+        } else {
+            None
+        };
+        let variant = match (skipping, gradients) {
+            (false, None) => "plain",
+            (false, Some(Gradients::OnTheFly)) => "shaded",
+            (false, Some(Gradients::Precomputed)) => "shaded_gradients",
+            (true, None) => "skip",
+            (true, Some(Gradients::OnTheFly)) => "skip_shaded",
+            (true, Some(Gradients::Precomputed)) => "skip_shaded_gradients",
+        };
+        let fragment = format!("raycast/raycast.frag#{variant}");
+        let layouts = [bindings.set.layout()];
+        let formats = [options.format.vk()];
+        let pipeline = Pipeline::graphics(
+            ctx,
+            &GraphicsDesc::new(
+                "common/fullscreen.vert",
+                &fragment,
+                &layouts,
+                &formats,
+                blend::replace(),
+            ),
+        )?;
+        Ok(Self {
+            ctx: ctx.clone(),
+            options,
+            bindings,
+            pipeline,
+            bricks,
+            geometry: RenderGeometry::new(volume, transfer),
+            prepared: false,
+        })
+    }
+
+    /// The brick grid, when skipping is on.
+    pub fn bricks(&self) -> Option<&BrickGrid> {
+        self.bricks.as_ref()
+    }
+
+    /// The gradient volume, when shading uses precomputed gradients.
+    pub fn gradients(&self) -> Option<&GradientVolume> {
+        self.bindings.gradients.as_ref()
+    }
+
+    pub fn options(&self) -> &CastOptions {
+        &self.options
+    }
+}
+
+impl Renderer for Raycaster {
+    fn method(&self) -> Method {
+        Method::Raycast
+    }
+
+    fn format(&self) -> TargetFormat {
+        self.options.format
+    }
+
+    fn prepare(&mut self, frame: &FrameSettings) -> Result<FramePlan> {
+        let bricks = self.bricks.as_ref().map(|b| (b.grid(), b.brick_size()));
+        let bytes = uniform_bytes(&self.geometry, &self.options, frame, bricks)?;
+        self.bindings.uniforms.write(&bytes)?;
+        self.prepared = true;
+        Ok(FramePlan::default())
+    }
+
+    /// Writes every pixel of `target` with its ray's colour over the background.
+    unsafe fn cmd_draw(
+        &self,
+        cmd: vk::CommandBuffer,
+        target: &TargetView,
+        marks: Option<&PassMarks>,
+    ) -> Result<()> {
+        if !self.prepared {
+            return Err(Error::invalid("Raycaster::prepare was not called"));
+        }
+        let device = self.ctx.device();
+        // SAFETY: upheld by the caller.
+        unsafe {
+            cmd_begin_rendering(
+                device,
+                cmd,
+                target.extent,
+                &[(target.view, Load::DontCare)],
+                None,
+            );
+            self.pipeline.bind(cmd, &[self.bindings.set.raw()]);
+            device.cmd_draw(cmd, 3, 1, 0, 0);
+            device.cmd_end_rendering(cmd);
+            end_pass(marks, cmd, "raycast");
+        }
+        Ok(())
+    }
+
+    /// Recomputes the brick flags.
+    fn transfer_changed(&mut self) -> Result<()> {
+        match &self.bricks {
+            Some(grid) => grid.update_visibility(),
+            None => Ok(()),
+        }
+    }
+}

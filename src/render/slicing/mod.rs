@@ -1,0 +1,214 @@
+//! Slicing: planes through the box, their polygons computed in the vertex shader
+//! (`shaders/slicing/slice.vert`), composited by fixed-function blending.
+//!
+//! - [`Slice3d`]: view-aligned 3D-texture slicing;
+//! - [`HalfAngle`]: half-angle slicing with volumetric shadows.
+//!
+//! What both share lives here: where a frame's planes lie ([`SlicePlan`]) and the uniform
+//! block of `shaders/common/frame.glsl` ([`FrameUniforms`]).
+
+mod halfangle;
+mod slice3d;
+
+pub use halfangle::{half_angle, light_camera, EyeOrder, HalfAngle, HalfAnglePlan};
+pub use slice3d::Slice3d;
+
+use glam::DVec3;
+
+use super::geometry::RenderGeometry;
+use crate::camera::{box_corners, Camera, Projection};
+use crate::error::{Error, Result};
+use crate::model::{Sampling, ShadingModel};
+
+/// The most slices one draw makes; more is a mistake in the scene rather than a request.
+pub const MAX_SLICES: u32 = 1 << 20;
+
+/// Where the slices of one frame lie: depth of the first plane from the eye along the view
+/// direction, spacing, and count.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SlicePlan {
+    pub first_depth: f64,
+    pub spacing: f64,
+    pub count: u32,
+}
+
+impl SlicePlan {
+    /// Planes perpendicular to the view direction, centred in slabs that tile the box's depth
+    /// range in front of the eye.
+    pub fn new(camera: &Camera, half: DVec3, sampling: Sampling) -> Result<Self> {
+        Self::along(camera.frame().forward, camera.eye, half, sampling, true)
+    }
+
+    /// Planes perpendicular to unit `axis`, at depths along it measured from `eye`, tiling the
+    /// box's range (only the part in front of the eye when `in_front_only`).
+    pub fn along(
+        axis: DVec3,
+        eye: DVec3,
+        half: DVec3,
+        sampling: Sampling,
+        in_front_only: bool,
+    ) -> Result<Self> {
+        let depths = box_corners(half).map(|c| (c - eye).dot(axis));
+        let nearest = depths.iter().copied().fold(f64::INFINITY, f64::min);
+        let nearest = if in_front_only {
+            nearest.max(0.0)
+        } else {
+            nearest
+        };
+        let farthest = depths.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let range = farthest - nearest;
+        if range <= 0.0 {
+            return Ok(Self {
+                first_depth: nearest,
+                spacing: 1.0,
+                count: 0,
+            });
+        }
+        let (step, count) = match sampling {
+            Sampling::Step(step) if step.is_finite() && step > 0.0 => {
+                let count = (range / step).ceil();
+                (step, count)
+            }
+            Sampling::Slices(count) if count > 0 => (range / f64::from(count), f64::from(count)),
+            _ => {
+                return Err(Error::invalid(format!(
+                    "slice spacing {sampling:?} must be a positive step or count"
+                )))
+            }
+        };
+        if count > f64::from(MAX_SLICES) {
+            return Err(Error::invalid(format!(
+                "{count} slices exceed the limit of {MAX_SLICES}; use a larger step"
+            )));
+        }
+        Ok(Self {
+            first_depth: nearest + 0.5 * step,
+            spacing: step,
+            count: count as u32,
+        })
+    }
+}
+
+/// A twentieth of the largest pixel footprint on the box: far more than rasterisation's
+/// sub-pixel snapping, far less than a pixel.
+fn proxy_margin(camera: &Camera, half: DVec3) -> f64 {
+    let (_, far) = camera.depth_range(half);
+    let view_height = match camera.projection {
+        Projection::Perspective { fov_y } => 2.0 * far * (fov_y.to_radians() * 0.5).tan(),
+        Projection::Orthographic { height } => height,
+    };
+    0.05 * view_height / f64::from(camera.height.max(1))
+}
+
+/// The uniform block of `shaders/common/frame.glsl` (std140, 336 bytes).
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct FrameUniforms {
+    pub(crate) clip_from_world: [f32; 16],
+    pub(crate) eye: [f32; 4],
+    pub(crate) forward: [f32; 4],
+    pub(crate) half_extent: [f32; 4],
+    pub(crate) background: [f32; 4],
+    pub(crate) params: [f32; 4],
+    pub(crate) counts: [u32; 4],
+    pub(crate) shading: [f32; 4],
+    pub(crate) light: [f32; 4],
+    pub(crate) voxel: [f32; 4],
+    pub(crate) spacing: [f32; 4],
+    pub(crate) light_clip_from_world: [f32; 16],
+    pub(crate) light_dir: [f32; 4],
+    pub(crate) light_color: [f32; 4],
+    pub(crate) view_forward: [f32; 4],
+}
+
+impl FrameUniforms {
+    pub(crate) const BYTES: u64 = 336;
+
+    /// Everything but the counts and the light of shadows: slices along `axis` as `plan`
+    /// says, seen by `camera`.
+    pub(crate) fn new(
+        geometry: &RenderGeometry,
+        camera: &Camera,
+        (axis, plan): (DVec3, SlicePlan),
+        background: [f64; 3],
+        shading: Option<&ShadingModel>,
+    ) -> Self {
+        let v4 = |v: DVec3, w: f64| [v.x as f32, v.y as f32, v.z as f32, w as f32];
+        let perspective = if camera.is_orthographic() { 0.0 } else { 1.0 };
+        let [bg_r, bg_g, bg_b] = background;
+        let twice = geometry.spacing.map(|s| 2.0 * s);
+        Self {
+            clip_from_world: camera.clip_from_world(geometry.half_extent).to_cols_array(),
+            eye: v4(camera.eye, perspective),
+            forward: v4(axis, plan.spacing),
+            half_extent: v4(geometry.half_extent, plan.first_depth),
+            background: v4(
+                DVec3::new(bg_r, bg_g, bg_b),
+                proxy_margin(camera, geometry.half_extent),
+            ),
+            params: [
+                geometry.scalar_mapping[0],
+                geometry.scalar_mapping[1],
+                (1.0 / geometry.opacity_unit()) as f32,
+                geometry.table_size as f32,
+            ],
+            counts: [plan.count, 0, 1, 0],
+            shading: shading.map_or([1.0, 0.0, 0.0, 1.0], |m| {
+                [m.ambient, m.diffuse, m.specular, m.shininess].map(|v| v as f32)
+            }),
+            light: shading
+                .and_then(|m| m.towards_light)
+                .map_or([0.0; 4], |l| v4(l, 1.0)),
+            voxel: [
+                1.0 / geometry.dims[0] as f32,
+                1.0 / geometry.dims[1] as f32,
+                1.0 / geometry.dims[2] as f32,
+                0.0,
+            ],
+            spacing: v4(DVec3::from_array(twice), 0.0),
+            light_clip_from_world: [0.0; 16],
+            light_dir: [0.0; 4],
+            light_color: [0.0; 4],
+            view_forward: v4(camera.frame().forward, 0.0),
+        }
+    }
+
+    pub(crate) fn to_bytes(self) -> Vec<u8> {
+        let floats = |values: &[[f32; 4]]| -> Vec<u8> {
+            values
+                .iter()
+                .flatten()
+                .flat_map(|v| v.to_le_bytes())
+                .collect()
+        };
+        let mut bytes: Vec<u8> = self
+            .clip_from_world
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        bytes.extend(floats(&[
+            self.eye,
+            self.forward,
+            self.half_extent,
+            self.background,
+            self.params,
+        ]));
+        bytes.extend(self.counts.iter().flat_map(|v| v.to_le_bytes()));
+        bytes.extend(floats(&[
+            self.shading,
+            self.light,
+            self.voxel,
+            self.spacing,
+        ]));
+        bytes.extend(
+            self.light_clip_from_world
+                .iter()
+                .flat_map(|v| v.to_le_bytes()),
+        );
+        bytes.extend(floats(&[
+            self.light_dir,
+            self.light_color,
+            self.view_forward,
+        ]));
+        bytes
+    }
+}
