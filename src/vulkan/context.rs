@@ -1,32 +1,32 @@
-//! The Vulkan context: instance, physical device, device, one graphics+compute queue, the
-//! allocator and a command pool for the library's own one-shot submissions.
+//! The Vulkan context: the [`Context`] type, the state its clones share (instance, physical
+//! device, device, one graphics+compute queue, the allocator and a command pool for the
+//! library's own one-shot submissions) and its accessors.
 //!
-//! Either the library creates everything ([`Context::new`]) or a host lends its handles
-//! ([`Context::from_host`]); only what the library created is destroyed when the last clone of
-//! the context goes away.
+//! Either the library creates everything ([`Context::new`], from a [`ContextDesc`]) or a host
+//! lends its handles ([`Context::from_host`], in [`super::host`]); only what the library created
+//! is destroyed when the last clone of the context goes away. Creation is split by concept:
+//! [`super::instance`] (layers, validation, the debug messenger), [`super::physical_device`]
+//! (choice, properties, limits and feature queries), [`super::device`] (the logical device and
+//! its required features).
 
-use std::ffi::{c_char, CStr, CString};
+use std::ffi::CString;
 use std::mem::ManuallyDrop;
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use ash::vk;
 use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
 
-use super::debug::{messenger_info, ValidationCounter};
+use super::debug::ValidationCounter;
+use super::device::create_device;
+use super::host::{destroy_if_owned, wait_before_teardown};
+use super::instance::{create_instance, destroy_instance, has_debug_utils, Messenger};
+use super::physical_device::{pick_physical_device, supported_optional_features};
 use crate::error::{Error, Result, VkContext};
 
-const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
-
-/// Whether to enable `VK_LAYER_KHRONOS_validation`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Validation {
-    /// Never.
-    Off,
-    /// When the layer is installed (the default in debug builds).
-    IfAvailable,
-    /// Always; creating the context fails without the layer (what tests use).
-    Required,
-}
+// Paths of `dvr::vulkan::context` from before these items had modules of their own.
+pub use super::host::HostHandles;
+pub use super::instance::Validation;
+pub use super::physical_device::OptionalFeatures;
 
 /// How the library creates its own context.
 #[derive(Clone, Debug)]
@@ -67,36 +67,6 @@ impl ContextDesc {
     }
 }
 
-/// A host's Vulkan handles, lent to the library (see [`Context::from_host`]).
-pub struct HostHandles {
-    /// The loader entry the host's instance was created with.
-    pub entry: ash::Entry,
-    /// The host's instance (Vulkan 1.3).
-    pub instance: ash::Instance,
-    /// The physical device `device` was created on.
-    pub physical_device: vk::PhysicalDevice,
-    /// The host's device, created with `dynamicRendering`, `synchronization2` and `maintenance4`.
-    pub device: ash::Device,
-    /// A queue family with graphics and compute.
-    pub queue_family_index: u32,
-    /// A queue of that family. The library submits to it only from its one-shot helpers, and
-    /// the host must not submit to it from another thread at the same time.
-    pub queue: vk::Queue,
-    /// The host's allocator, if it has one to share; otherwise the library makes its own.
-    pub allocator: Option<Arc<Mutex<Allocator>>>,
-    /// Whether the host enabled `VK_EXT_debug_utils` on the instance (for object names).
-    pub debug_utils_enabled: bool,
-}
-
-/// Optional device features the library uses when present.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct OptionalFeatures {
-    pub pipeline_statistics_query: bool,
-    pub host_query_reset: bool,
-    /// `VK_EXT_memory_budget`: how much memory the process may still use, per heap.
-    pub memory_budget: bool,
-}
-
 pub(crate) struct Shared {
     pub(crate) entry: ash::Entry,
     pub(crate) instance: ash::Instance,
@@ -110,7 +80,7 @@ pub(crate) struct Shared {
     pub(crate) memory_properties: vk::PhysicalDeviceMemoryProperties,
     pub(crate) features: OptionalFeatures,
     debug_utils: Option<ash::ext::debug_utils::Device>,
-    messenger: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
+    messenger: Option<Messenger>,
     // Boxed so the messenger's user-data pointer stays valid however `Shared` moves.
     validation: Box<ValidationCounter>,
     validation_enabled: bool,
@@ -144,15 +114,9 @@ impl Context {
         let (instance, messenger_handles, validation_enabled) =
             create_instance(&entry, desc, &validation)?;
         // From here on, a failure must destroy the instance (and the messenger) we made.
-        let cleanup_instance = |instance: &ash::Instance, messenger: &Option<_>| {
+        let cleanup_instance = |instance: &ash::Instance, messenger: &Option<Messenger>| {
             // SAFETY: nothing else was created from this instance yet.
-            unsafe {
-                if let Some((loader, handle)) = messenger {
-                    let loader: &ash::ext::debug_utils::Instance = loader;
-                    loader.destroy_debug_utils_messenger(*handle, None);
-                }
-                instance.destroy_instance(None);
-            }
+            unsafe { destroy_instance(instance, messenger.as_ref()) };
         };
         let picked = pick_physical_device(&instance, desc.device_filter.as_deref());
         let (physical_device, queue_family_index) = match picked {
@@ -162,7 +126,11 @@ impl Context {
                 return Err(e);
             }
         };
-        let created = create_device(&instance, physical_device, queue_family_index);
+        let created =
+            supported_optional_features(&instance, physical_device).and_then(|features| {
+                create_device(&instance, physical_device, queue_family_index, features)
+                    .map(|device| (device, features))
+            });
         let (device, features) = match created {
             Ok(created) => created,
             Err(e) => {
@@ -188,32 +156,7 @@ impl Context {
         })
     }
 
-    /// Wraps a host's handles. Nothing in `host` is destroyed by the library; the library makes
-    /// (and destroys) only its command pool and, when `host.allocator` is `None`, its allocator.
-    ///
-    /// # Safety
-    /// The handles must be valid, belong together, and outlive every clone of the returned
-    /// context and every resource made with it. The device must have been created with Vulkan
-    /// 1.3's `dynamicRendering`, `synchronization2` and `maintenance4` enabled.
-    pub unsafe fn from_host(host: HostHandles) -> Result<Self> {
-        Self::assemble(Assembly {
-            entry: host.entry,
-            instance: host.instance,
-            physical_device: host.physical_device,
-            device: host.device,
-            queue_family_index: host.queue_family_index,
-            queue: Some(host.queue),
-            allocator: host.allocator,
-            debug_utils_enabled: host.debug_utils_enabled,
-            features: OptionalFeatures::default(),
-            messenger: None,
-            validation: Box::default(),
-            validation_enabled: false,
-            owns_handles: false,
-        })
-    }
-
-    fn assemble(parts: Assembly) -> Result<Self> {
+    pub(super) fn assemble(parts: Assembly) -> Result<Self> {
         let Assembly {
             entry,
             instance,
@@ -230,24 +173,15 @@ impl Context {
             owns_handles,
         } = parts;
         // SAFETY: the handles are valid (created above, or guaranteed by `from_host`'s caller).
-        let (properties, memory_properties, queue) = unsafe {
+        let ((properties, memory_properties), queue) = unsafe {
             (
-                instance.get_physical_device_properties(physical_device),
-                instance.get_physical_device_memory_properties(physical_device),
+                super::physical_device::properties(&instance, physical_device),
                 queue.unwrap_or_else(|| device.get_device_queue(queue_family_index, 0)),
             )
         };
         let destroy_owned = || {
-            if owns_handles {
-                // SAFETY: on this error path nothing else was made from these handles.
-                unsafe {
-                    device.destroy_device(None);
-                    if let Some((loader, handle)) = &messenger {
-                        loader.destroy_debug_utils_messenger(*handle, None);
-                    }
-                    instance.destroy_instance(None);
-                }
-            }
+            // SAFETY: on this error path nothing else was made from these handles.
+            unsafe { destroy_if_owned(owns_handles, &instance, &device, messenger.as_ref()) };
         };
         let allocator = match allocator {
             Some(allocator) => allocator,
@@ -335,27 +269,6 @@ impl Context {
         self.shared.queue_family_index
     }
 
-    pub fn properties(&self) -> &vk::PhysicalDeviceProperties {
-        &self.shared.properties
-    }
-
-    pub fn limits(&self) -> &vk::PhysicalDeviceLimits {
-        &self.shared.properties.limits
-    }
-
-    pub fn optional_features(&self) -> OptionalFeatures {
-        self.shared.features
-    }
-
-    /// The device's name, e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`.
-    pub fn device_name(&self) -> String {
-        self.shared
-            .properties
-            .device_name_as_c_str()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default()
-    }
-
     /// The shared allocator.
     pub fn allocator(&self) -> &Arc<Mutex<Allocator>> {
         &self.shared.allocator
@@ -412,49 +325,6 @@ impl Context {
         let _ = unsafe { debug_utils.set_debug_utils_object_name(&info) };
     }
 
-    /// Bytes of device-local memory the process can still take: the largest device-local
-    /// heap's remaining budget where `VK_EXT_memory_budget` reports it, else that heap's size.
-    pub fn device_local_bytes(&self) -> u64 {
-        let memory = &self.shared.memory_properties;
-        let count = (memory.memory_heap_count as usize).min(vk::MAX_MEMORY_HEAPS);
-        let mut budget = vk::PhysicalDeviceMemoryBudgetPropertiesEXT::default();
-        if self.shared.features.memory_budget {
-            let mut properties =
-                vk::PhysicalDeviceMemoryProperties2::default().push_next(&mut budget);
-            // SAFETY: valid physical device; the extension is enabled on the device.
-            unsafe {
-                self.shared.instance.get_physical_device_memory_properties2(
-                    self.shared.physical_device,
-                    &mut properties,
-                )
-            };
-        }
-        memory.memory_heaps[..count]
-            .iter()
-            .enumerate()
-            .filter(|(_, h)| h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL))
-            .map(|(i, h)| {
-                if self.shared.features.memory_budget {
-                    budget.heap_budget[i].saturating_sub(budget.heap_usage[i])
-                } else {
-                    h.size
-                }
-            })
-            .max()
-            .unwrap_or(0)
-    }
-
-    /// The format's optimal-tiling features.
-    pub fn format_features(&self, format: vk::Format) -> vk::FormatFeatureFlags {
-        // SAFETY: valid physical device.
-        unsafe {
-            self.shared
-                .instance
-                .get_physical_device_format_properties(self.shared.physical_device, format)
-        }
-        .optimal_tiling_features
-    }
-
     /// Waits until the device is idle.
     pub fn wait_idle(&self) -> Result<()> {
         let _queue = self.lock_queue()?;
@@ -463,20 +333,25 @@ impl Context {
     }
 }
 
-struct Assembly {
-    entry: ash::Entry,
-    instance: ash::Instance,
-    physical_device: vk::PhysicalDevice,
-    device: ash::Device,
-    queue_family_index: u32,
-    queue: Option<vk::Queue>,
-    allocator: Option<Arc<Mutex<Allocator>>>,
-    debug_utils_enabled: bool,
-    features: OptionalFeatures,
-    messenger: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
-    validation: Box<ValidationCounter>,
-    validation_enabled: bool,
-    owns_handles: bool,
+/// Everything [`Context::assemble`] puts together, from [`Context::new`] or
+/// [`Context::from_host`].
+pub(super) struct Assembly {
+    pub(super) entry: ash::Entry,
+    pub(super) instance: ash::Instance,
+    pub(super) physical_device: vk::PhysicalDevice,
+    pub(super) device: ash::Device,
+    pub(super) queue_family_index: u32,
+    /// The host's queue; `None`: queue 0 of `queue_family_index`.
+    pub(super) queue: Option<vk::Queue>,
+    /// The host's allocator; `None`: the library makes its own.
+    pub(super) allocator: Option<Arc<Mutex<Allocator>>>,
+    pub(super) debug_utils_enabled: bool,
+    pub(super) features: OptionalFeatures,
+    pub(super) messenger: Option<Messenger>,
+    pub(super) validation: Box<ValidationCounter>,
+    pub(super) validation_enabled: bool,
+    /// Whether the instance, device and messenger are the library's to destroy.
+    pub(super) owns_handles: bool,
 }
 
 impl Drop for Shared {
@@ -484,247 +359,19 @@ impl Drop for Shared {
         // SAFETY: every resource holds a clone of the context, so none is alive any more; the
         // allocator goes before the device it allocates from.
         unsafe {
-            if self.owns_handles {
-                let _ = self.device.device_wait_idle();
-            } else if let Ok(queue) = self.queue.get_mut() {
-                // A host's other queues are its own business (and not ours to synchronise).
-                let _ = self.device.queue_wait_idle(*queue);
-            }
+            let queue = self.queue.get_mut().ok().map(|queue| *queue);
+            wait_before_teardown(self.owns_handles, &self.device, queue);
             if let Ok(pool) = self.command_pool.get_mut() {
                 self.device.destroy_command_pool(*pool, None);
             }
             ManuallyDrop::drop(&mut self.allocator);
-            if self.owns_handles {
-                self.device.destroy_device(None);
-                if let Some((loader, messenger)) = self.messenger.take() {
-                    loader.destroy_debug_utils_messenger(messenger, None);
-                }
-                self.instance.destroy_instance(None);
-            }
+            let messenger = self.messenger.take();
+            destroy_if_owned(
+                self.owns_handles,
+                &self.instance,
+                &self.device,
+                messenger.as_ref(),
+            );
         }
     }
-}
-
-fn has_debug_utils(entry: &ash::Entry) -> bool {
-    // SAFETY: enumerating instance extensions has no preconditions.
-    unsafe { entry.enumerate_instance_extension_properties(None) }
-        .map(|exts| {
-            exts.iter().any(|e| {
-                e.extension_name_as_c_str()
-                    .is_ok_and(|n| n == ash::ext::debug_utils::NAME)
-            })
-        })
-        .unwrap_or(false)
-}
-
-type InstanceParts = (
-    ash::Instance,
-    Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
-    bool,
-);
-
-fn create_instance(
-    entry: &ash::Entry,
-    desc: &ContextDesc,
-    counter: &ValidationCounter,
-) -> Result<InstanceParts> {
-    // SAFETY: enumerating layers and the instance version has no preconditions.
-    let version = unsafe { entry.try_enumerate_instance_version() }
-        .vk("vkEnumerateInstanceVersion")?
-        .unwrap_or(vk::API_VERSION_1_0);
-    if version < vk::API_VERSION_1_3 {
-        return Err(Error::NoSuitableDevice(format!(
-            "the Vulkan loader offers {}.{}, 1.3 is needed",
-            vk::api_version_major(version),
-            vk::api_version_minor(version)
-        )));
-    }
-    let layers = unsafe { entry.enumerate_instance_layer_properties() }
-        .vk("vkEnumerateInstanceLayerProperties")?;
-    let has_layer = layers
-        .iter()
-        .any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION_LAYER));
-    let validation = match desc.validation {
-        Validation::Off => false,
-        Validation::IfAvailable => has_layer,
-        Validation::Required if has_layer => true,
-        Validation::Required => {
-            return Err(Error::Missing {
-                kind: "layer",
-                name: VALIDATION_LAYER.to_string_lossy().into_owned(),
-            })
-        }
-    };
-    let debug_utils = has_debug_utils(entry);
-    let layer_names: Vec<*const c_char> = if validation {
-        vec![VALIDATION_LAYER.as_ptr()]
-    } else {
-        Vec::new()
-    };
-    let mut extension_names: Vec<*const c_char> = Vec::new();
-    if debug_utils {
-        extension_names.push(ash::ext::debug_utils::NAME.as_ptr());
-    }
-    let app_info = vk::ApplicationInfo::default()
-        .application_name(c"dvr")
-        .engine_name(c"dvr")
-        .api_version(vk::API_VERSION_1_3);
-    let enabled_features = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
-    let mut validation_features =
-        vk::ValidationFeaturesEXT::default().enabled_validation_features(&enabled_features);
-    let mut messenger_create = messenger_info(counter);
-    let mut info = vk::InstanceCreateInfo::default()
-        .application_info(&app_info)
-        .enabled_layer_names(&layer_names)
-        .enabled_extension_names(&extension_names);
-    if validation && debug_utils {
-        // Chained so messages from vkCreateInstance itself are counted as well.
-        info = info.push_next(&mut messenger_create);
-    }
-    if validation && desc.synchronization_validation {
-        info = info.push_next(&mut validation_features);
-    }
-    // SAFETY: the create info and everything it points to live until the call returns.
-    let instance = unsafe { entry.create_instance(&info, None) }.vk("vkCreateInstance")?;
-    let messenger = if validation && debug_utils {
-        let loader = ash::ext::debug_utils::Instance::new(entry, &instance);
-        // SAFETY: valid instance; the counter outlives the messenger (both owned by Shared).
-        match unsafe { loader.create_debug_utils_messenger(&messenger_info(counter), None) } {
-            Ok(handle) => Some((loader, handle)),
-            Err(result) => {
-                // SAFETY: nothing else was created from the instance.
-                unsafe { instance.destroy_instance(None) };
-                return Err(Error::Vulkan {
-                    operation: "vkCreateDebugUtilsMessengerEXT",
-                    result,
-                });
-            }
-        }
-    } else {
-        None
-    };
-    Ok((instance, messenger, validation))
-}
-
-/// A physical device with Vulkan 1.3, the features the renderers need and a graphics+compute
-/// queue family, ranked discrete > integrated > virtual > CPU.
-fn pick_physical_device(
-    instance: &ash::Instance,
-    filter: Option<&str>,
-) -> Result<(vk::PhysicalDevice, u32)> {
-    // SAFETY: valid instance.
-    let devices =
-        unsafe { instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
-    let mut rejected = Vec::new();
-    let mut candidates = Vec::new();
-    for physical_device in devices {
-        // SAFETY: valid physical device handles from the enumeration above.
-        let properties = unsafe { instance.get_physical_device_properties(physical_device) };
-        let name = properties
-            .device_name_as_c_str()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        if let Some(filter) = filter {
-            if !name.to_lowercase().contains(&filter.to_lowercase()) {
-                rejected.push(format!("{name}: does not match DVR_DEVICE={filter:?}"));
-                continue;
-            }
-        }
-        if properties.api_version < vk::API_VERSION_1_3 {
-            rejected.push(format!("{name}: Vulkan 1.3 needed"));
-            continue;
-        }
-        let mut features13 = vk::PhysicalDeviceVulkan13Features::default();
-        let mut features = vk::PhysicalDeviceFeatures2::default().push_next(&mut features13);
-        unsafe { instance.get_physical_device_features2(physical_device, &mut features) };
-        if features13.dynamic_rendering == 0
-            || features13.synchronization2 == 0
-            || features13.maintenance4 == 0
-        {
-            rejected.push(format!(
-                "{name}: needs dynamicRendering, synchronization2 and maintenance4"
-            ));
-            continue;
-        }
-        let families =
-            unsafe { instance.get_physical_device_queue_family_properties(physical_device) };
-        let wanted = vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE;
-        let Some(family) = families.iter().position(|f| f.queue_flags.contains(wanted)) else {
-            rejected.push(format!("{name}: no graphics+compute queue family"));
-            continue;
-        };
-        let rank = match properties.device_type {
-            vk::PhysicalDeviceType::DISCRETE_GPU => 0,
-            vk::PhysicalDeviceType::INTEGRATED_GPU => 1,
-            vk::PhysicalDeviceType::VIRTUAL_GPU => 2,
-            vk::PhysicalDeviceType::CPU => 3,
-            _ => 4,
-        };
-        candidates.push((rank, physical_device, family as u32));
-    }
-    candidates.sort_by_key(|c| c.0);
-    candidates
-        .first()
-        .map(|&(_, device, family)| (device, family))
-        .ok_or_else(|| {
-            let detail = if rejected.is_empty() {
-                "no Vulkan devices found (is mesa-vulkan-drivers installed?)".to_string()
-            } else {
-                rejected.join("; ")
-            };
-            Error::NoSuitableDevice(detail)
-        })
-}
-
-fn create_device(
-    instance: &ash::Instance,
-    physical_device: vk::PhysicalDevice,
-    queue_family_index: u32,
-) -> Result<(ash::Device, OptionalFeatures)> {
-    let mut supported12 = vk::PhysicalDeviceVulkan12Features::default();
-    let mut supported = vk::PhysicalDeviceFeatures2::default().push_next(&mut supported12);
-    // SAFETY: valid physical device.
-    unsafe { instance.get_physical_device_features2(physical_device, &mut supported) };
-    // SAFETY: valid physical device.
-    let extensions = unsafe { instance.enumerate_device_extension_properties(physical_device) }
-        .vk("vkEnumerateDeviceExtensionProperties")?;
-    let has_extension = |name: &std::ffi::CStr| {
-        extensions
-            .iter()
-            .any(|e| e.extension_name_as_c_str().is_ok_and(|n| n == name))
-    };
-    let optional = OptionalFeatures {
-        pipeline_statistics_query: supported.features.pipeline_statistics_query != 0,
-        host_query_reset: supported12.host_query_reset != 0,
-        memory_budget: has_extension(ash::ext::memory_budget::NAME),
-    };
-    let enabled_extensions: Vec<*const c_char> = if optional.memory_budget {
-        vec![ash::ext::memory_budget::NAME.as_ptr()]
-    } else {
-        Vec::new()
-    };
-    let priorities = [1.0f32];
-    let queue_info = [vk::DeviceQueueCreateInfo::default()
-        .queue_family_index(queue_family_index)
-        .queue_priorities(&priorities)];
-    let mut features13 = vk::PhysicalDeviceVulkan13Features::default()
-        .dynamic_rendering(true)
-        .synchronization2(true)
-        .maintenance4(true);
-    let mut features12 =
-        vk::PhysicalDeviceVulkan12Features::default().host_query_reset(optional.host_query_reset);
-    let base = vk::PhysicalDeviceFeatures::default()
-        .pipeline_statistics_query(optional.pipeline_statistics_query);
-    let mut features = vk::PhysicalDeviceFeatures2::default()
-        .features(base)
-        .push_next(&mut features12)
-        .push_next(&mut features13);
-    let info = vk::DeviceCreateInfo::default()
-        .queue_create_infos(&queue_info)
-        .enabled_extension_names(&enabled_extensions)
-        .push_next(&mut features);
-    // SAFETY: valid physical device; the create info lives until the call returns.
-    let device =
-        unsafe { instance.create_device(physical_device, &info, None) }.vk("vkCreateDevice")?;
-    Ok((device, optional))
 }

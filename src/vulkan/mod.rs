@@ -1,5 +1,14 @@
 //! Vulkan plumbing, one concept per file.
 //!
+//! The context, by concept: [`context`] (the [`Context`] type, its shared state and
+//! accessors), [`instance`] (instance, layers, validation policy), [`debug`] (the validation
+//! messenger and its counts), [`physical_device`] (choice, `DVR_DEVICE`, properties, limits and
+//! feature queries), [`device`] (the logical device, its queue and required features), [`host`]
+//! (borrowed handles and who destroys what). Resources: [`buffer`], [`image`], [`sampler`],
+//! [`staging`] (uploads and readbacks), [`commands`] (one-shot submissions), [`barrier`],
+//! [`descriptor`], [`pipeline`], [`rendering`] (dynamic rendering), [`query`] (timestamps and
+//! pipeline statistics), [`shaders`].
+//!
 //! Design notes:
 //! - [`Context`] is a cheap clone of an `Arc`: every resource keeps one, so the device outlives
 //!   what was made on it, and RAII destroys resources in any order. A context is created by the
@@ -16,7 +25,11 @@ pub mod commands;
 pub mod context;
 pub mod debug;
 pub mod descriptor;
+pub mod device;
+pub mod host;
 pub mod image;
+pub mod instance;
+pub mod physical_device;
 pub mod pipeline;
 pub mod query;
 pub mod rendering;
@@ -26,6 +39,9 @@ pub mod staging;
 
 pub use barrier::Access;
 pub use buffer::{Buffer, BufferDesc};
-pub use context::{Context, ContextDesc, HostHandles, Validation};
+pub use context::{Context, ContextDesc};
+pub use host::HostHandles;
 pub use image::{Image, ImageDesc};
+pub use instance::Validation;
+pub use physical_device::OptionalFeatures;
 pub use sampler::Sampler;

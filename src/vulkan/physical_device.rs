@@ -1,0 +1,201 @@
+//! The physical device: choosing one for the library's own context (ranked by type, filtered by
+//! `DVR_DEVICE` / [`super::ContextDesc::device_filter`]), and the queries made of it: properties
+//! and limits, memory heaps and budget, the optional features the library uses when present.
+//!
+//! The queries are [`Context`] methods here ([`Context::limits`], [`Context::format_features`],
+//! [`Context::device_local_bytes`], ...). The features a device must have are in
+//! [`super::device`], which enables them; choosing here rejects devices without them.
+
+use ash::vk;
+
+use super::device::has_required_features;
+use super::Context;
+use crate::error::{Error, Result, VkContext};
+
+/// Optional device features the library uses when present.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct OptionalFeatures {
+    pub pipeline_statistics_query: bool,
+    pub host_query_reset: bool,
+    /// `VK_EXT_memory_budget`: how much memory the process may still use, per heap.
+    pub memory_budget: bool,
+}
+
+/// A physical device with Vulkan 1.3, the features the renderers need and a graphics+compute
+/// queue family, ranked discrete > integrated > virtual > CPU; with `filter`, only devices whose
+/// name contains it (case-insensitively). Returns the device and the queue family's index.
+pub(crate) fn pick_physical_device(
+    instance: &ash::Instance,
+    filter: Option<&str>,
+) -> Result<(vk::PhysicalDevice, u32)> {
+    // SAFETY: valid instance.
+    let devices =
+        unsafe { instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
+    let mut rejected = Vec::new();
+    let mut candidates = Vec::new();
+    for physical_device in devices {
+        // SAFETY: valid physical device handles from the enumeration above.
+        let properties = unsafe { instance.get_physical_device_properties(physical_device) };
+        let name = properties
+            .device_name_as_c_str()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if let Some(filter) = filter {
+            if !name.to_lowercase().contains(&filter.to_lowercase()) {
+                rejected.push(format!("{name}: does not match DVR_DEVICE={filter:?}"));
+                continue;
+            }
+        }
+        if properties.api_version < vk::API_VERSION_1_3 {
+            rejected.push(format!("{name}: Vulkan 1.3 needed"));
+            continue;
+        }
+        let mut features13 = vk::PhysicalDeviceVulkan13Features::default();
+        let mut features = vk::PhysicalDeviceFeatures2::default().push_next(&mut features13);
+        unsafe { instance.get_physical_device_features2(physical_device, &mut features) };
+        if !has_required_features(&features13) {
+            rejected.push(format!(
+                "{name}: needs dynamicRendering, synchronization2 and maintenance4"
+            ));
+            continue;
+        }
+        let families =
+            unsafe { instance.get_physical_device_queue_family_properties(physical_device) };
+        let wanted = vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE;
+        let Some(family) = families.iter().position(|f| f.queue_flags.contains(wanted)) else {
+            rejected.push(format!("{name}: no graphics+compute queue family"));
+            continue;
+        };
+        let rank = match properties.device_type {
+            vk::PhysicalDeviceType::DISCRETE_GPU => 0,
+            vk::PhysicalDeviceType::INTEGRATED_GPU => 1,
+            vk::PhysicalDeviceType::VIRTUAL_GPU => 2,
+            vk::PhysicalDeviceType::CPU => 3,
+            _ => 4,
+        };
+        candidates.push((rank, physical_device, family as u32));
+    }
+    candidates.sort_by_key(|c| c.0);
+    candidates
+        .first()
+        .map(|&(_, device, family)| (device, family))
+        .ok_or_else(|| {
+            let detail = if rejected.is_empty() {
+                "no Vulkan devices found (is mesa-vulkan-drivers installed?)".to_string()
+            } else {
+                rejected.join("; ")
+            };
+            Error::NoSuitableDevice(detail)
+        })
+}
+
+/// Which of the [`OptionalFeatures`] `physical_device` supports (and so the library's own
+/// device enables).
+pub(crate) fn supported_optional_features(
+    instance: &ash::Instance,
+    physical_device: vk::PhysicalDevice,
+) -> Result<OptionalFeatures> {
+    let mut supported12 = vk::PhysicalDeviceVulkan12Features::default();
+    let mut supported = vk::PhysicalDeviceFeatures2::default().push_next(&mut supported12);
+    // SAFETY: valid physical device.
+    unsafe { instance.get_physical_device_features2(physical_device, &mut supported) };
+    // SAFETY: valid physical device.
+    let extensions = unsafe { instance.enumerate_device_extension_properties(physical_device) }
+        .vk("vkEnumerateDeviceExtensionProperties")?;
+    let has_extension = |name: &std::ffi::CStr| {
+        extensions
+            .iter()
+            .any(|e| e.extension_name_as_c_str().is_ok_and(|n| n == name))
+    };
+    Ok(OptionalFeatures {
+        pipeline_statistics_query: supported.features.pipeline_statistics_query != 0,
+        host_query_reset: supported12.host_query_reset != 0,
+        memory_budget: has_extension(ash::ext::memory_budget::NAME),
+    })
+}
+
+/// The device's properties (limits included) and memory properties.
+///
+/// # Safety
+/// `physical_device` is a valid handle enumerated from `instance`.
+pub(crate) unsafe fn properties(
+    instance: &ash::Instance,
+    physical_device: vk::PhysicalDevice,
+) -> (
+    vk::PhysicalDeviceProperties,
+    vk::PhysicalDeviceMemoryProperties,
+) {
+    // SAFETY: upheld by the caller.
+    unsafe {
+        (
+            instance.get_physical_device_properties(physical_device),
+            instance.get_physical_device_memory_properties(physical_device),
+        )
+    }
+}
+
+impl Context {
+    pub fn properties(&self) -> &vk::PhysicalDeviceProperties {
+        &self.shared.properties
+    }
+
+    pub fn limits(&self) -> &vk::PhysicalDeviceLimits {
+        &self.shared.properties.limits
+    }
+
+    pub fn optional_features(&self) -> OptionalFeatures {
+        self.shared.features
+    }
+
+    /// The device's name, e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`.
+    pub fn device_name(&self) -> String {
+        self.shared
+            .properties
+            .device_name_as_c_str()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    }
+
+    /// Bytes of device-local memory the process can still take: the largest device-local
+    /// heap's remaining budget where `VK_EXT_memory_budget` reports it, else that heap's size.
+    pub fn device_local_bytes(&self) -> u64 {
+        let memory = &self.shared.memory_properties;
+        let count = (memory.memory_heap_count as usize).min(vk::MAX_MEMORY_HEAPS);
+        let mut budget = vk::PhysicalDeviceMemoryBudgetPropertiesEXT::default();
+        if self.shared.features.memory_budget {
+            let mut properties =
+                vk::PhysicalDeviceMemoryProperties2::default().push_next(&mut budget);
+            // SAFETY: valid physical device; the extension is enabled on the device.
+            unsafe {
+                self.shared.instance.get_physical_device_memory_properties2(
+                    self.shared.physical_device,
+                    &mut properties,
+                )
+            };
+        }
+        memory.memory_heaps[..count]
+            .iter()
+            .enumerate()
+            .filter(|(_, h)| h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL))
+            .map(|(i, h)| {
+                if self.shared.features.memory_budget {
+                    budget.heap_budget[i].saturating_sub(budget.heap_usage[i])
+                } else {
+                    h.size
+                }
+            })
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The format's optimal-tiling features.
+    pub fn format_features(&self, format: vk::Format) -> vk::FormatFeatureFlags {
+        // SAFETY: valid physical device.
+        unsafe {
+            self.shared
+                .instance
+                .get_physical_device_format_properties(self.shared.physical_device, format)
+        }
+        .optimal_tiling_features
+    }
+}
