@@ -1,7 +1,8 @@
 //! # dvr: a Vulkan-native direct volume renderer
 //!
 //! The classic direct-volume-rendering techniques on the GPU, each approximating the optical
-//! model of `SPEC.md`, with an exact CPU reference ([`reference`]) to measure them against.
+//! model of `SPEC.md`, with an exact CPU reference ([`reference`](mod@reference)) to measure
+//! them against.
 //!
 //! Layout:
 //! - [`vulkan`]: thin Vulkan plumbing (context, memory, images, barriers, pipelines). The

@@ -17,7 +17,7 @@ use super::{Loaded, Volume, VoxelData};
 use crate::error::{Error, Result};
 
 /// A sample type as files store it. Only [`VoxelData`]'s four types reach the GPU; the others
-/// are mapped on reading (see [`SampleType::gpu_type`] and docs/FORMATS.md).
+/// are mapped on reading (see the rules in docs/FORMATS.md).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum SampleType {
     U8,
