@@ -10,7 +10,13 @@
 //! - [`volume`], [`transfer`]: data on the CPU and its GPU textures.
 //! - [`render`]: one renderer method per module, recording into any command buffer.
 //! - [`camera`], [`scene`], [`output`]: the contract's camera, scene file and image encodings.
+//! - `bench` (with the default `cli` feature): experiments behind `dvr bench` and `dvr sweep`.
+//!
+//! Features: `cli` (default) builds the `dvr` binary and the `bench` module, with the crates
+//! only they need (clap, plotters, indicatif). A host embedding the renderers can depend on
+//! `dvr` with `default-features = false`.
 
+#[cfg(feature = "cli")]
 pub mod bench;
 pub mod camera;
 pub mod error;
@@ -26,3 +32,10 @@ pub mod volume;
 pub mod vulkan;
 
 pub use error::{Error, Result};
+
+/// The `ash` this crate is built against. Hosts should use this one (or the same version) so
+/// the handles they lend through [`vulkan::HostHandles`] are the same types.
+pub use ash;
+/// The `gpu-allocator` this crate is built against. Hosts sharing their allocator should use
+/// this one (or the same version) so the `Allocator` they lend is the same type.
+pub use gpu_allocator;

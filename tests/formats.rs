@@ -7,6 +7,7 @@
 mod volume_files;
 
 use std::path::Path;
+#[cfg(feature = "cli")]
 use std::process::Command;
 
 use dvr::volume::raw::SampleType;
@@ -404,6 +405,8 @@ fn nrrd_space_directions_skips_and_four_d() {
     assert!(loaded.warnings[0].contains("2 volumes; using the first"));
 }
 
+// `dvr info` is the command line's (the `cli` feature).
+#[cfg(feature = "cli")]
 #[test]
 fn info_describes_a_volume() {
     let dir = scratch("formats", "info");

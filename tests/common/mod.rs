@@ -2,8 +2,12 @@
 //! data, and image comparison that writes `-actual.png`/`-expected.png`/`-diff.png` on failure.
 #![allow(dead_code)]
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::PathBuf;
+#[cfg(feature = "cli")]
+use std::{
+    path::Path,
+    process::{Command, Output},
+};
 
 use dvr::camera::{Camera, Projection};
 use dvr::output::FloatImage;
@@ -203,7 +207,9 @@ pub fn look_at(eye: [f64; 3], target: [f64; 3], projection: Projection, size: u3
     }
 }
 
-/// Runs the `dvr` binary in `dir` with the validation layer required.
+/// Runs the `dvr` binary in `dir` with the validation layer required (the binary needs the
+/// `cli` feature).
+#[cfg(feature = "cli")]
 pub fn run_dvr(args: &[&str], dir: &Path) -> Output {
     Command::new(env!("CARGO_BIN_EXE_dvr"))
         .args(args)
