@@ -43,6 +43,11 @@ pub(crate) fn messenger_info(
         .user_data(std::ptr::from_ref(counter).cast_mut().cast())
 }
 
+/// The messenger's callback: counts the message and prints it to stderr.
+///
+/// # Safety
+/// Called only by the loader, with `data` null or valid callback data, and `user_data` null or
+/// the [`ValidationCounter`] registered by [`messenger_info`], still alive.
 unsafe extern "system" fn on_message(
     severity: vk::DebugUtilsMessageSeverityFlagsEXT,
     kind: vk::DebugUtilsMessageTypeFlagsEXT,
