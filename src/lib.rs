@@ -1,7 +1,8 @@
 //! # dvr: a Vulkan-native direct volume renderer
 //!
 //! The classic direct-volume-rendering techniques on the GPU, each approximating the optical
-//! model of `SPEC.md`, with an exact CPU reference ([`reference`]) to measure them against.
+//! model of `SPEC.md`, with an exact CPU reference ([`reference`](mod@reference)) to measure
+//! them against.
 //!
 //! Layout:
 //! - [`vulkan`]: thin Vulkan plumbing (context, memory, images, barriers, pipelines). The
@@ -11,7 +12,13 @@
 //! - [`model`]: the optical model's vocabulary (compositing, classification, sampling,
 //!   shading, shadow light, methods), shared by the scene parser, renderers and reference.
 //! - [`camera`], [`scene`], [`output`]: the contract's camera, scene file and image encodings.
+//! - `bench` (with the default `cli` feature): experiments behind `dvr bench` and `dvr sweep`.
+//!
+//! Features: `cli` (default) builds the `dvr` binary and the `bench` module, with the crates
+//! only they need (clap, plotters, indicatif). A host embedding the renderers can depend on
+//! `dvr` with `default-features = false`.
 
+#[cfg(feature = "cli")]
 pub mod bench;
 pub mod camera;
 pub mod error;
@@ -27,3 +34,10 @@ pub mod volume;
 pub mod vulkan;
 
 pub use error::{Error, Result};
+
+/// The `ash` this crate is built against. Hosts should use this one (or the same version) so
+/// the handles they lend through [`vulkan::HostHandles`] are the same types.
+pub use ash;
+/// The `gpu-allocator` this crate is built against. Hosts sharing their allocator should use
+/// this one (or the same version) so the `Allocator` they lend is the same type.
+pub use gpu_allocator;
