@@ -5,7 +5,7 @@
 //! - [`HalfAngle`]: half-angle slicing with volumetric shadows.
 //!
 //! What both share lives here: where a frame's planes lie ([`SlicePlan`]) and the uniform
-//! block of `shaders/common/frame.glsl` ([`FrameUniforms`]).
+//! block of `shaders/common/frame.glsl` (`FrameUniforms`).
 
 mod halfangle;
 mod slice3d;
