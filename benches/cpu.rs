@@ -137,10 +137,6 @@ fn recording(c: &mut Criterion) {
     let texture = VolumeTexture::upload(&ctx, &volume, UploadOptions::default()).expect("upload");
     let table = TransferTexture::new(&ctx, &transfer(), DEFAULT_TABLE_SIZE).expect("table");
     let format = TargetFormat::Rgba16F;
-    let extent = vk::Extent2D {
-        width: 512,
-        height: 512,
-    };
     let target = RenderTarget::new(&ctx, 512, 512, format).expect("target");
     let camera = Camera {
         eye: DVec3::new(1.4, 0.9, 1.8),
@@ -155,44 +151,47 @@ fn recording(c: &mut Criterion) {
 
     let mut slicer = Slice3d::new(
         &ctx,
-        &texture,
-        &table,
+        (&texture, &table),
         Compositing::Under,
         format,
-        extent,
+        &target.desc(),
         None,
     )
     .expect("slicer");
     slicer
-        .prepare(&FrameSettings::new(camera, Sampling::Step(1.0 / 256.0)))
+        .prepare(0, &FrameSettings::new(&camera, Sampling::Step(1.0 / 256.0)))
         .expect("prepare");
     group.bench_function("slice3d", |b| {
         b.iter(|| {
             recorder.record(|cmd| {
                 // SAFETY: recording outside a rendering scope; never submitted.
-                unsafe { slicer.cmd_draw(cmd, &target.view(), None) }.expect("record")
+                unsafe { slicer.cmd_draw(cmd, 0, &target.view(), None) }.expect("record")
             })
         })
     });
 
     let options = CastOptions {
         compositing: Compositing::Under,
-        format,
+        framebuffer: format,
         shading: None,
         empty_space_skipping: true,
     };
-    let mut caster = Raycaster::new(&ctx, &texture, &table, options).expect("ray caster");
+    let mut caster =
+        Raycaster::new(&ctx, (&texture, &table), options, &target.desc()).expect("ray caster");
     caster
-        .prepare(&FrameSettings {
-            early_termination: 0.99,
-            ..FrameSettings::new(camera, Sampling::Step(1.0 / 256.0))
-        })
+        .prepare(
+            0,
+            &FrameSettings {
+                early_termination: 0.99,
+                ..FrameSettings::new(&camera, Sampling::Step(1.0 / 256.0))
+            },
+        )
         .expect("prepare");
     group.bench_function("raycast", |b| {
         b.iter(|| {
             recorder.record(|cmd| {
                 // SAFETY: as above.
-                unsafe { caster.cmd_draw(cmd, &target.view(), None) }.expect("record")
+                unsafe { caster.cmd_draw(cmd, 0, &target.view(), None) }.expect("record")
             })
         })
     });

@@ -30,6 +30,7 @@ pub mod render;
 pub mod scene;
 pub mod target;
 pub mod transfer;
+pub mod view;
 pub mod volume;
 pub mod vulkan;
 

@@ -5,7 +5,7 @@ use ash::vk;
 
 use crate::error::{Error, Result};
 use crate::output::FloatImage;
-use crate::render::TargetView;
+use crate::render::{TargetDesc, TargetView};
 use crate::vulkan::staging::{download_rows, RowLayout, DEFAULT_STAGING_BUDGET};
 use crate::vulkan::{Access, Context, Image, ImageDesc};
 
@@ -121,12 +121,21 @@ impl RenderTarget {
         }
     }
 
+    /// The description of this target for a renderer: its format and size, one frame in
+    /// flight, no depth.
+    pub fn desc(&self) -> TargetDesc {
+        let extent = self.extent();
+        TargetDesc::offscreen(self.format.vk(), extent.width, extent.height)
+    }
+
     /// What a renderer records into.
     pub fn view(&self) -> TargetView {
         TargetView {
             image: self.image.raw(),
             view: self.image.view(),
+            format: self.format.vk(),
             extent: self.extent(),
+            depth: None,
         }
     }
 

@@ -126,29 +126,33 @@ fn a_host_lends_its_device_and_keeps_it() {
             let target = RenderTarget::new(&ctx, 32, 32, TargetFormat::Rgba16F).expect("target");
             let mut slicer = Slice3d::new(
                 &ctx,
-                &texture,
-                &table,
+                (&texture, &table),
                 Compositing::Under,
                 TargetFormat::Rgba16F,
-                target.extent(),
+                &target.desc(),
                 None,
             )
             .expect("slicer");
             slicer
-                .prepare(&FrameSettings::new(
-                    Camera {
-                        eye: DVec3::new(0.0, 0.0, 2.0),
-                        target: DVec3::ZERO,
-                        up: DVec3::Y,
-                        projection: Projection::Perspective { fov_y: 40.0 },
-                        width: 32,
-                        height: 32,
-                    },
-                    Sampling::Step(1.0 / 128.0),
-                ))
+                .prepare(
+                    0,
+                    &FrameSettings::new(
+                        &Camera {
+                            eye: DVec3::new(0.0, 0.0, 2.0),
+                            target: DVec3::ZERO,
+                            up: DVec3::Y,
+                            projection: Projection::Perspective { fov_y: 40.0 },
+                            width: 32,
+                            height: 32,
+                        },
+                        Sampling::Step(1.0 / 128.0),
+                    ),
+                )
                 .expect("prepare");
             // The textures outlive the call and the target matches the renderer.
-            let image = render_frame(&ctx, &slicer, &target).expect("render").image;
+            let image = render_frame(&ctx, &slicer, &target, [0.0; 3])
+                .expect("render")
+                .image;
             let centre = image.get(16, 16);
             assert!(centre[3] > 0.5, "the sphere covers the centre: {centre:?}");
         }

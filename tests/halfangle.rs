@@ -102,27 +102,23 @@ fn render(
         height: case.light_extent,
     };
     let shading = case.shading.map(|m| (m, Gradients::OnTheFly));
+    let target = RenderTarget::new(ctx, SIZE, SIZE, TargetFormat::Rgba32F).expect("target");
     let mut slicer = HalfAngle::new(
         ctx,
-        &texture,
-        &table,
+        (&texture, &table),
         TargetFormat::Rgba32F,
+        &target.desc(),
         shading,
-        case.light,
-        extent,
+        (case.light, extent),
     )
     .expect("halfangle");
     slicer
-        .prepare(&FrameSettings {
-            background: BACKGROUND,
-            ..FrameSettings::new(case.camera, Sampling::Step(step))
-        })
+        .prepare(0, &FrameSettings::new(&case.camera, Sampling::Step(step)))
         .expect("prepare");
-    let plan = slicer.plan().expect("planned");
-    let target = RenderTarget::new(ctx, SIZE, SIZE, TargetFormat::Rgba32F).expect("target");
+    let plan = slicer.plan(0).expect("planned");
     (
         // SAFETY: the textures outlive the call; the target matches the renderer.
-        unsafe { render_frame(ctx, &slicer, &target) }
+        unsafe { render_frame(ctx, &slicer, &target, BACKGROUND) }
             .expect("render")
             .image,
         plan.order,

@@ -51,24 +51,26 @@ impl Cast {
 fn cast(ctx: &Context, setup: &Setup, camera: Camera, c: Cast) -> FloatImage {
     let options = CastOptions {
         compositing: c.compositing,
-        format: TargetFormat::Rgba32F,
+        framebuffer: TargetFormat::Rgba32F,
         shading: c.shading,
         empty_space_skipping: c.skipping,
     };
-    let mut caster = Raycaster::new(ctx, &setup.texture, &setup.table, options).expect("caster");
-    caster
-        .prepare(&FrameSettings {
-            camera,
-            sampling: Sampling::Step(c.step),
-            background: BACKGROUND,
-            early_termination: c.termination,
-            jitter_seed: c.jitter,
-        })
-        .expect("prepare");
     let target =
         RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
+    let mut caster = Raycaster::new(ctx, (&setup.texture, &setup.table), options, &target.desc())
+        .expect("caster");
+    caster
+        .prepare(
+            0,
+            &FrameSettings {
+                early_termination: c.termination,
+                jitter_seed: c.jitter,
+                ..FrameSettings::new(&camera, Sampling::Step(c.step))
+            },
+        )
+        .expect("prepare");
     // SAFETY: the textures outlive the call; the target matches the renderer.
-    unsafe { render_frame(ctx, &caster, &target) }
+    unsafe { render_frame(ctx, &caster, &target, BACKGROUND) }
         .expect("render")
         .image
 }
@@ -445,11 +447,13 @@ fn brick_flags_follow_the_transfer_function() {
         let mut ml = setup(ctx, volume, &tf);
         let options = CastOptions {
             compositing: Compositing::Under,
-            format: TargetFormat::Rgba32F,
+            framebuffer: TargetFormat::Rgba32F,
             shading: None,
             empty_space_skipping: true,
         };
-        let mut caster = Raycaster::new(ctx, &ml.texture, &ml.table, options).expect("caster");
+        let target = RenderTarget::new(ctx, 8, 8, TargetFormat::Rgba32F).expect("target");
+        let mut caster =
+            Raycaster::new(ctx, (&ml.texture, &ml.table), options, &target.desc()).expect("caster");
         // The CPU's view of the same grid: min-max with a one-voxel apron, visible where the
         // function's largest opacity over the range is positive.
         let cpu_flags = |tf: &TransferFunction| -> Vec<bool> {
@@ -595,36 +599,31 @@ fn cast_multipass(
 ) -> FloatImage {
     let options = CastOptions {
         compositing: c.compositing,
-        format: TargetFormat::Rgba32F,
+        framebuffer: TargetFormat::Rgba32F,
         shading: c.shading,
         empty_space_skipping: false,
     };
-    let extent = ash::vk::Extent2D {
-        width: camera.width,
-        height: camera.height,
-    };
+    let target =
+        RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
     let mut caster = MultipassRaycaster::new(
         ctx,
-        &setup.texture,
-        &setup.table,
+        (&setup.texture, &setup.table),
         options,
-        extent,
+        &target.desc(),
         steps_per_pass,
     )
     .expect("multipass caster");
     caster
-        .prepare(&FrameSettings {
-            camera,
-            sampling: Sampling::Step(c.step),
-            background: BACKGROUND,
-            early_termination: c.termination,
-            jitter_seed: None,
-        })
+        .prepare(
+            0,
+            &FrameSettings {
+                early_termination: c.termination,
+                ..FrameSettings::new(&camera, Sampling::Step(c.step))
+            },
+        )
         .expect("prepare");
-    let target =
-        RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
     // SAFETY: the textures outlive the call; the target matches the renderer.
-    unsafe { render_frame(ctx, &caster, &target) }
+    unsafe { render_frame(ctx, &caster, &target, BACKGROUND) }
         .expect("render")
         .image
 }

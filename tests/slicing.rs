@@ -45,28 +45,21 @@ fn render_shaded(
     (compositing, spacing, background, format): (Compositing, Sampling, [f64; 3], TargetFormat),
     shading: Option<(ShadingModel, Gradients)>,
 ) -> FloatImage {
-    let extent = ash::vk::Extent2D {
-        width: camera.width,
-        height: camera.height,
-    };
+    let target = RenderTarget::new(ctx, camera.width, camera.height, format).expect("target");
     let mut slicer = Slice3d::new(
         ctx,
-        &setup.texture,
-        &setup.table,
+        (&setup.texture, &setup.table),
         compositing,
         format,
-        extent,
+        &target.desc(),
         shading,
     )
     .expect("slicer");
-    let target = RenderTarget::new(ctx, camera.width, camera.height, format).expect("target");
-    let settings = FrameSettings {
-        background,
-        ..FrameSettings::new(camera, spacing)
-    };
-    slicer.prepare(&settings).expect("prepare");
+    slicer
+        .prepare(0, &FrameSettings::new(&camera, spacing))
+        .expect("prepare");
     // SAFETY: the textures outlive the call; the target matches the renderer.
-    unsafe { render_frame(ctx, &slicer, &target) }
+    unsafe { render_frame(ctx, &slicer, &target, background) }
         .expect("render")
         .image
 }

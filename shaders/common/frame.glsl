@@ -4,7 +4,8 @@ layout(set = 0, binding = 0, std140) uniform Frame {
     vec4 eye;          // xyz: eye (box space); w: 1 for perspective, 0 for orthographic
     vec4 forward;      // xyz: view direction f; w: slice spacing along f (box units)
     vec4 half_extent;  // xyz: h, the box is [-h, h]; w: depth of slice 0 from the eye along f
-    vec4 background;   // rgb: background colour; w: proxy-geometry margin (box units)
+    vec4 background;   // rgb: unused (the host's target is the background); w: proxy-geometry
+                       // margin (box units)
     vec4 params;       // x, y: s = clamp((texel - x) * y, 0, 1); z: 1 / opacity_unit; w: table size
     uvec4 counts;      // x: slice count; y: 1 if slices are drawn back to front; z: coverage
                        // value written by scalar (MIP/MinIP) passes
@@ -17,6 +18,8 @@ layout(set = 0, binding = 0, std140) uniform Frame {
     vec4 light_color;  // rgb: the light's colour; w: the unshadowed (ambient) share
     vec4 view_forward; // xyz: the camera's view direction f (the slicing axis differs from it
                        // in half-angle slicing)
+    mat4 box_from_clip;  // the inverse of clip_from_world, for the host's depth
+    vec4 depth;          // x: 1 if the host's depth is bound; yz: 1 / the target's size
 } frame;
 
 layout(set = 0, binding = 1) uniform sampler3D volume;
@@ -27,6 +30,15 @@ layout(set = 0, binding = 4) uniform sampler3D gradients;
 #ifdef SHADOWS
 layout(set = 0, binding = 5) uniform sampler2D light_buffer;
 #endif
+layout(set = 0, binding = 9) uniform sampler2D host_depth;
+
+#include "depth.glsl"
+
+// Where the ray origin + t dir through fragment `frag` (gl_FragCoord.xy) meets the host's
+// opaque scene.
+float opaque_distance(vec2 frag, vec3 origin, vec3 dir) {
+    return opaque_distance_of(host_depth, frame.box_from_clip, frame.depth, frag, origin, dir);
+}
 
 // Whether box-space point p is inside the volume's box [-h, h].
 bool inside_box(vec3 p) {

@@ -1,11 +1,12 @@
 // Per-frame parameters of the ray casters. Mirrors `render::raycast::CastUniforms`.
 layout(set = 0, binding = 0, std140) uniform Cast {
     vec4 eye;          // xyz: eye (box space); w: 1 perspective, 0 orthographic
-    vec4 right;        // xyz: r; w: horizontal half-extent of the view at unit distance (or ortho)
-    vec4 up;           // xyz: u; w: vertical half-extent
-    vec4 forward;      // xyz: f; w: step (box units)
+    vec4 right;        // xyz: the ray's change from the image's centre to its right edge
+    vec4 up;           // xyz: the same to its top edge
+    vec4 forward;      // xyz: the central ray's direction (perspective: not unit); w: step
     vec4 half_extent;  // xyz: h; w: early-termination opacity (1: off)
-    vec4 background;   // rgb: background; w: 1 if ray starts are jittered
+    vec4 background;   // rgb: unused (the host's target is the background); w: 1 if ray starts
+                       // are jittered
     vec4 params;       // x, y: s = clamp((texel - x) * y, 0, 1); z: 1 / opacity_unit; w: table size
     vec4 shading;      // ka, kd, ks, shininess
     vec4 light;        // xyz: towards the light; w: 1 for that light, 0 for a headlight
@@ -14,6 +15,8 @@ layout(set = 0, binding = 0, std140) uniform Cast {
     uvec4 counts;      // x: mode (0 emission, 1 x-ray, 2 MIP, 3 MinIP); y: jitter seed; zw: image size
     uvec4 bricks;      // xyz: brick grid
     mat4 clip_from_world;
+    mat4 box_from_clip;  // its inverse, for the host's depth
+    vec4 depth;          // x: 1 if the host's depth is bound; yz: 1 / the target's size
 } rc;
 
 layout(set = 0, binding = 1) uniform sampler3D volume;
@@ -24,6 +27,15 @@ layout(set = 0, binding = 3, std430) readonly buffer Flags { uint brick_visible[
 #ifdef GRADIENT_VOLUME
 layout(set = 0, binding = 4) uniform sampler3D gradients;
 #endif
+layout(set = 0, binding = 9) uniform sampler2D host_depth;
+
+#include "../common/depth.glsl"
+
+// Where the ray origin + t dir through fragment `frag` (gl_FragCoord.xy) meets the host's
+// opaque scene.
+float opaque_distance(vec2 frag, vec3 origin, vec3 dir) {
+    return opaque_distance_of(host_depth, rc.box_from_clip, rc.depth, frag, origin, dir);
+}
 
 float scalar_at_texture(vec3 t) {
     return clamp((textureLod(volume, t, 0.0).r - rc.params.x) * rc.params.y, 0.0, 1.0);
@@ -38,12 +50,13 @@ vec4 classify(float s) {
     return textureLod(transfer, (s * (n - 1.0) + 0.5) / n, 0.0);
 }
 
-// The ray through pixel centre `pixel` (gl_FragCoord.xy), exactly as SPEC §4 writes it.
+// The ray through pixel centre `pixel` (gl_FragCoord.xy): `render::ViewRays`, which for a
+// scene camera is docs/MODEL.md §4 exactly.
 void camera_ray(vec2 pixel, out vec3 origin, out vec3 dir) {
     vec2 size = vec2(rc.counts.zw);
     float x = 2.0 * pixel.x / size.x - 1.0;
     float y = 1.0 - 2.0 * pixel.y / size.y;
-    vec3 offset = x * rc.right.w * rc.right.xyz + y * rc.up.w * rc.up.xyz;
+    vec3 offset = x * rc.right.xyz + y * rc.up.xyz;
     if (rc.eye.w > 0.5) {
         origin = rc.eye.xyz;
         dir = normalize(rc.forward.xyz + offset);

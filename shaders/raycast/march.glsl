@@ -102,17 +102,16 @@ float march_extremum(vec3 origin, vec3 dir, float t0, float t1, float j, bool ma
     return best;
 }
 
-// SPEC §3's pixel for `mode`, from the ray's span.
+// docs/MODEL.md §3's pixel for `mode`, from the ray's span, premultiplied for compositing over
+// the target: (C, 1 - T), x-ray (0, 1 - T) to multiply it, MIP/MinIP (A_m c, A_m).
 vec4 resolve_pixel(vec3 origin, vec3 dir, float t0, float t1, float j) {
-    vec3 bg = rc.background.rgb;
     uint mode = rc.counts.x;
     if (mode >= 2u) {
         float s = march_extremum(origin, dir, t0, t1, j, mode == 2u);
         vec4 tf = classify(s);
         float a = 1.0 - exp(-tf.a);
-        return vec4(a * tf.rgb + (1.0 - a) * bg, a);
+        return vec4(a * tf.rgb, a);
     }
     vec4 ct = march_emission(origin, dir, t0, t1, j, mode == 1u);
-    vec3 rgb = mode == 1u ? ct.a * bg : ct.rgb + ct.a * bg;
-    return vec4(rgb, 1.0 - ct.a);
+    return vec4(ct.rgb, 1.0 - ct.a);
 }

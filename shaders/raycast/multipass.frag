@@ -5,7 +5,7 @@
 // - march: M steps of every live ray, composited front to back by blending;
 // - check: marks rays that are opaque enough or have left the box in the depth buffer, so
 //   the next march pass skips them by the early depth test;
-// - resolve: adds the background.
+// - resolve: the accumulated (C, 1 - T), blended over (x-ray: multiplied into) the target.
 //! variant entry ENTRY
 //! variant rays RAYS
 //! variant march MARCH
@@ -68,7 +68,10 @@ void main() {
     }
     vec3 span = world - start;
     float len = length(span);
-    color = vec4(len > 0.0 ? span / len : rc.forward.xyz, len);
+    vec3 dir = len > 0.0 ? span / len : normalize(rc.forward.xyz);
+    // The ray stops at the host's opaque scene.
+    len = clamp(opaque_distance(gl_FragCoord.xy, start, dir), 0.0, len);
+    color = vec4(dir, len);
     start_out = vec4(start, 1.0);
 #elif defined(MARCH)
     vec4 ray = texelFetch(ray_texture, pixel, 0);
@@ -93,7 +96,6 @@ void main() {
     }
     color = vec4(0.0);
 #else
-    vec4 acc = texelFetch(accumulated, pixel, 0);
-    color = rc.counts.x == 1u ? acc : vec4(acc.rgb + (1.0 - acc.a) * rc.background.rgb, acc.a);
+    color = texelFetch(accumulated, pixel, 0);
 #endif
 }

@@ -20,8 +20,10 @@ void main() {
     vec3 dir;
     camera_ray(gl_FragCoord.xy, origin, dir);
     vec2 range = box_range(origin, dir, rc.half_extent.xyz);
+    // The ray stops at the host's opaque scene.
+    range.y = min(range.y, opaque_distance(gl_FragCoord.xy, origin, dir));
     if (range.x >= range.y) {
-        color = vec4(rc.background.rgb, 0.0);
+        color = vec4(0.0); // nothing over the target
         return;
     }
     float j = rc.background.w > 0.5 ? 1.0 - jitter_of(uvec2(gl_FragCoord.xy), rc.counts.y) : 1.0;

@@ -66,13 +66,6 @@ vec3 shade(vec3 c, vec3 p, vec3 towards_eye, float depth_per_unit) {
 
 void main() {
     float s = scalar_at(world);
-#if defined(SCALAR)
-    if (!inside_box(world)) {
-        discard; // in the proxy's margin
-    }
-    color = vec4(s, s, s, float(frame.counts.z));
-#else
-    vec4 tf = classify(s);
     vec3 axis = frame.forward.xyz;
     vec3 dir;
     vec3 origin;
@@ -97,9 +90,17 @@ void main() {
 #endif
     float spacing = frame.forward.w / max(abs(dot(dir, axis)), 1.0e-6);
     vec2 range = box_range(origin, dir, frame.half_extent.xyz);
+#if !defined(LIGHT_PASS)
+    // The eye's ray stops at the host's opaque scene; the light's passes through it.
+    range.y = min(range.y, opaque_distance(gl_FragCoord.xy, origin, dir));
+#endif
     if (t_sample < range.x || t_sample > range.y) {
-        discard; // in the proxy's margin (or behind the eye): this sample stands for nothing
+        discard; // in the proxy's margin, behind the eye or the opaque scene: stands for nothing
     }
+#if defined(SCALAR)
+    color = vec4(s, s, s, float(frame.counts.z));
+#else
+    vec4 tf = classify(s);
     float tau = tf.a * segment_length(t_sample, spacing, range) * frame.params.z;
     float alpha = opacity_of_depth(tau);
 #if defined(LIGHT_PASS)

@@ -7,88 +7,228 @@
 //! | 1 | the volume, a `sampler3D` |
 //! | 2 | the transfer table, a `sampler1D` |
 //! | 4 | precomputed gradients, a `sampler3D` (only when shading uses them) |
+//! | 9 | the host's depth, a `sampler2D` (a 1x1 stand-in when the host gives none) |
 //!
-//! Bindings 3 and 5 and above are each method's own.
+//! Bindings 3 and 5 to 8 are each method's own. Each frame in flight has a set of its own and
+//! a uniform buffer of its own, so preparing frame `i + 1` never overwrites what frame `i`,
+//! still on the GPU, reads.
+
+use std::cell::Cell;
 
 use ash::vk;
 
-use crate::error::Result;
+use super::renderer::DepthView;
+use crate::error::{Error, Result};
 use crate::model::Gradients;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
+use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::{Buffer, BufferDesc, Context};
+use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
 
 pub(crate) const UNIFORMS: u32 = 0;
 pub(crate) const VOLUME: u32 = 1;
 pub(crate) const TRANSFER: u32 = 2;
 pub(crate) const GRADIENTS: u32 = 4;
+pub(crate) const DEPTH: u32 = 9;
 
-/// A renderer's descriptor set with the shared bindings written, its uniform buffer, and the
-/// gradient volume when shading asks for precomputed gradients.
+/// A renderer's descriptor sets (one per frame in flight) with the shared bindings written,
+/// their uniform buffers, and the gradient volume when shading asks for precomputed gradients.
 pub(crate) struct SharedBindings {
-    pub(crate) set: DescriptorSet,
-    pub(crate) uniforms: Buffer,
+    sets: Vec<DescriptorSet>,
+    uniforms: Vec<Buffer>,
+    /// The depth view each set holds now.
+    depth_views: Vec<Cell<vk::ImageView>>,
+    depth_sampler: Sampler,
+    no_depth: Image,
     pub(crate) gradients: Option<GradientVolume>,
 }
 
 impl SharedBindings {
-    /// Creates the set with the shared bindings and the method's `own` (binding, kind) pairs,
-    /// a host-visible uniform buffer of `uniform_bytes`, and (for `Some(Precomputed)`) the
-    /// gradient volume at binding 4. The method writes its own bindings.
+    /// Creates `frames` sets with the shared bindings and the method's `own` (binding, kind)
+    /// pairs, host-visible uniform buffers of `uniform_bytes`, and (for `Some(Precomputed)`)
+    /// the gradient volume at binding 4. The method writes its own bindings.
     pub(crate) fn new(
         ctx: &Context,
         (volume, transfer): (&VolumeTexture, &TransferTexture),
         uniform_bytes: u64,
         gradients: Option<Gradients>,
         own: &[(u32, BindingKind)],
-        name: &str,
+        (frames, name): (u32, &str),
     ) -> Result<Self> {
         let precomputed = gradients == Some(Gradients::Precomputed);
         let mut bindings = vec![
             (UNIFORMS, BindingKind::Uniform),
             (VOLUME, BindingKind::Sampled),
             (TRANSFER, BindingKind::Sampled),
+            (DEPTH, BindingKind::Sampled),
         ];
         if precomputed {
             bindings.push((GRADIENTS, BindingKind::Sampled));
         }
         bindings.extend_from_slice(own);
-        let set = DescriptorSet::with_bindings(
-            ctx,
-            &bindings,
-            vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
-            name,
-        )?;
-        let uniforms = Buffer::new(
-            ctx,
-            BufferDesc::upload(uniform_bytes, vk::BufferUsageFlags::UNIFORM_BUFFER),
-            &format!("{name} uniforms"),
-        )?;
-        set.write_buffer(UNIFORMS, &uniforms);
+        let no_depth = stand_in_depth(ctx)?;
+        let depth_sampler = Sampler::nearest_clamp(ctx, "host depth sampler")?;
         let sampled = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
-        set.write_image(
-            VOLUME,
-            volume.image().view(),
-            volume.sampler().raw(),
-            sampled,
-        );
-        set.write_image(
-            TRANSFER,
-            transfer.image().view(),
-            transfer.sampler().raw(),
-            sampled,
-        );
+        let mut sets = Vec::new();
+        let mut uniforms = Vec::new();
+        for frame in 0..frames.max(1) {
+            let set = DescriptorSet::with_bindings(
+                ctx,
+                &bindings,
+                vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+                &format!("{name} frame {frame}"),
+            )?;
+            let buffer = Buffer::new(
+                ctx,
+                BufferDesc::upload(uniform_bytes, vk::BufferUsageFlags::UNIFORM_BUFFER),
+                &format!("{name} uniforms, frame {frame}"),
+            )?;
+            set.write_buffer(UNIFORMS, &buffer);
+            set.write_image(
+                VOLUME,
+                volume.image().view(),
+                volume.sampler().raw(),
+                sampled,
+            );
+            set.write_image(
+                TRANSFER,
+                transfer.image().view(),
+                transfer.sampler().raw(),
+                sampled,
+            );
+            set.write_image(DEPTH, no_depth.view(), depth_sampler.raw(), sampled);
+            sets.push(set);
+            uniforms.push(buffer);
+        }
         let gradients = precomputed
-            .then(|| GradientVolume::compute_bound(ctx, volume, &set, GRADIENTS))
+            .then(|| GradientVolume::compute(ctx, volume))
             .transpose()?;
-        Ok(Self {
-            set,
+        let shared = Self {
+            depth_views: sets.iter().map(|_| Cell::new(no_depth.view())).collect(),
+            sets,
             uniforms,
+            depth_sampler,
+            no_depth,
             gradients,
-        })
+        };
+        if let Some(g) = &shared.gradients {
+            shared.write_image(GRADIENTS, g.image().view(), g.sampler().raw(), sampled);
+        }
+        Ok(shared)
     }
+
+    /// The sets' layout (they are all alike).
+    pub(crate) fn layout(&self) -> vk::DescriptorSetLayout {
+        self.sets[0].layout()
+    }
+
+    /// Frame `frame`'s set.
+    pub(crate) fn set(&self, frame: usize) -> Result<vk::DescriptorSet> {
+        self.sets
+            .get(frame)
+            .map(DescriptorSet::raw)
+            .ok_or_else(|| self.frame_error(frame))
+    }
+
+    /// Writes frame `frame`'s uniforms.
+    pub(crate) fn write_uniforms(&mut self, frame: usize, bytes: &[u8]) -> Result<()> {
+        let error = self.frame_error(frame);
+        self.uniforms.get_mut(frame).ok_or(error)?.write(bytes)
+    }
+
+    fn frame_error(&self, frame: usize) -> Error {
+        Error::invalid(format!(
+            "frame index {frame} is not below the {} frames in flight the renderer was made for",
+            self.sets.len()
+        ))
+    }
+
+    /// Points `binding` of every frame's set at `view`.
+    pub(crate) fn write_image(
+        &self,
+        binding: u32,
+        view: vk::ImageView,
+        sampler: vk::Sampler,
+        layout: vk::ImageLayout,
+    ) {
+        for set in &self.sets {
+            set.write_image(binding, view, sampler, layout);
+        }
+    }
+
+    /// Points `binding` of every frame's set at `buffer`.
+    pub(crate) fn write_buffer(&self, binding: u32, buffer: &Buffer) {
+        for set in &self.sets {
+            set.write_buffer(binding, buffer);
+        }
+    }
+
+    /// Points frame `frame`'s depth binding at the host's depth (or the stand-in), rewriting
+    /// the set only when the view changed. Called while recording frame `frame`, whose set no
+    /// pending command buffer uses (the host waited for the frame's previous use).
+    pub(crate) fn bind_depth(&self, frame: usize, depth: Option<DepthView>) -> Result<()> {
+        let set = self
+            .sets
+            .get(frame)
+            .ok_or_else(|| self.frame_error(frame))?;
+        let (view, layout) = depth.map_or(
+            (
+                self.no_depth.view(),
+                vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+            ),
+            |d| (d.view, d.layout),
+        );
+        if self.depth_views[frame].replace(view) != view {
+            set.write_image(DEPTH, view, self.depth_sampler.raw(), layout);
+        }
+        Ok(())
+    }
+}
+
+/// A 1x1 float image in `SHADER_READ_ONLY_OPTIMAL` for the depth binding when the host gives
+/// no depth (the shaders then never read it, but every binding must hold a valid image).
+fn stand_in_depth(ctx: &Context) -> Result<Image> {
+    let image = Image::new(
+        ctx,
+        ImageDesc::new_2d(vk::Format::R32_SFLOAT, [1, 1])
+            .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST),
+        "no host depth",
+    )?;
+    ctx.submit_and_wait(|cmd| {
+        let device = ctx.device();
+        // SAFETY: `cmd` is recording; the image is ours and lives past the wait.
+        unsafe {
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    image.raw(),
+                    Access::Nothing,
+                    Access::TransferWrite,
+                )],
+            );
+            device.cmd_clear_color_image(
+                cmd,
+                image.raw(),
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &vk::ClearColorValue::default(),
+                &[crate::vulkan::image::COLOR_RANGE],
+            );
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    image.raw(),
+                    Access::TransferWrite,
+                    Access::ShaderSampled,
+                )],
+            );
+        }
+        Ok(())
+    })?;
+    Ok(image)
 }
 
 #[cfg(test)]

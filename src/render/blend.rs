@@ -41,15 +41,6 @@ pub fn attenuate() -> vk::PipelineColorBlendAttachmentState {
     )
 }
 
-/// The background under front-to-back results: colour `+= (1 - dst.a) * bg`, alpha kept.
-pub fn background_under() -> vk::PipelineColorBlendAttachmentState {
-    state(
-        (F::ONE_MINUS_DST_ALPHA, F::ONE),
-        (F::ZERO, F::ONE),
-        vk::BlendOp::ADD,
-    )
-}
-
 /// Per-channel maximum (MIP) or minimum (MinIP); factors are ignored by these ops.
 pub fn extremum(op: vk::BlendOp) -> vk::PipelineColorBlendAttachmentState {
     state((F::ONE, F::ONE), (F::ONE, F::ONE), op)

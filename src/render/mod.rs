@@ -13,6 +13,7 @@
 
 pub(crate) mod bindings;
 pub mod blend;
+pub(crate) mod composite;
 pub(crate) mod geometry;
 pub mod offscreen;
 pub mod raycast;
@@ -21,7 +22,9 @@ pub mod scene_renderer;
 pub mod skipping;
 pub mod slicing;
 
-pub use renderer::{FramePlan, FrameSettings, Renderer, TargetView};
+pub use renderer::{
+    camera_reach, DepthView, FramePlan, FrameSettings, Renderer, TargetDesc, TargetView,
+};
 
 use crate::error::{Error, Result};
 use crate::model::{Gradients, Method, ShadingModel};

@@ -9,6 +9,7 @@ use crate::output::FloatImage;
 use crate::target::RenderTarget;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::query::{FragmentCounter, TimestampQueries};
+use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::{Access, Context};
 use std::cell::RefCell;
 use std::time::Instant;
@@ -82,23 +83,27 @@ pub struct Frame {
     pub gpu_ms: f64,
 }
 
-/// Renders one prepared frame of `renderer` into `target` and reads it back.
+/// Renders frame 0 of `renderer`, prepared, over `target` cleared to `background` (alpha 0),
+/// and reads it back: docs/MODEL.md §3's pixel `C + T background`, alpha `1 - T`.
 ///
 /// # Safety
 /// The textures `renderer` was made with (volume, transfer table) must still be alive, and
-/// `target` must have the format and extent the renderer was made for. A [`SceneRenderer`]
-/// (which owns all of them) is the safe way to render.
+/// `target` must match the description the renderer was made for. A [`SceneRenderer`] (which
+/// owns all of them) is the safe way to render.
 ///
 /// [`SceneRenderer`]: super::scene_renderer::SceneRenderer
 pub unsafe fn render_frame(
     ctx: &Context,
     renderer: &dyn Renderer,
     target: &RenderTarget,
+    background: [f64; 3],
 ) -> Result<Frame> {
+    let device = ctx.device();
     // SAFETY: forwarded from the caller.
     let timing = unsafe {
         time_frame(ctx, target, |cmd, view, marks| {
-            renderer.cmd_draw(cmd, view, marks)
+            cmd_clear_target(device, cmd, view, background);
+            renderer.cmd_draw(cmd, 0, view, marks)
         })?
     };
     let image = target.read_back(ctx, Access::ColorAttachment)?;
@@ -106,6 +111,31 @@ pub unsafe fn render_frame(
         image,
         gpu_ms: timing.gpu_ms,
     })
+}
+
+/// Clears `target` (in `COLOR_ATTACHMENT_OPTIMAL`) to `background` with alpha 0: the host's
+/// scene where it has none but a background.
+///
+/// # Safety
+/// `cmd` is recording outside a rendering scope.
+pub unsafe fn cmd_clear_target(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    target: &TargetView,
+    background: [f64; 3],
+) {
+    let [r, g, b] = background.map(|c| c as f32);
+    // SAFETY: upheld by the caller.
+    unsafe {
+        cmd_begin_rendering(
+            device,
+            cmd,
+            target.extent,
+            &[(target.view, Load::Clear([r, g, b, 0.0]))],
+            None,
+        );
+        device.cmd_end_rendering(cmd);
+    }
 }
 
 /// Records one frame with `record` (which draws into the target it is given, in

@@ -4,7 +4,7 @@
 
 use ash::vk;
 
-use super::offscreen::{time_frame, FrameTiming};
+use super::offscreen::{cmd_clear_target, time_frame, FrameTiming};
 use super::raycast::{CastOptions, MultipassRaycaster, Raycaster, DEFAULT_STEPS_PER_PASS};
 use super::renderer::{FrameSettings, Renderer};
 use super::shading_of;
@@ -57,9 +57,11 @@ impl SceneRenderer {
         let camera = scene.camera;
         let format = scene.render.framebuffer;
         let target = RenderTarget::new(ctx, camera.width, camera.height, format)?;
+        let desc = target.desc();
+        let textures = (&texture, &table);
         let cast_options = CastOptions {
             compositing: scene.render.compositing,
-            format,
+            framebuffer: format,
             shading: shading_of(scene),
             empty_space_skipping: scene.render.empty_space_skipping,
         };
@@ -81,30 +83,27 @@ impl SceneRenderer {
                     });
                 Box::new(HalfAngle::new(
                     ctx,
-                    &texture,
-                    &table,
+                    textures,
                     format,
+                    &desc,
                     shading_of(scene),
-                    light,
-                    light_extent,
+                    (light, light_extent),
                 )?)
             }
-            (Method::Raycast, _) => Box::new(Raycaster::new(ctx, &texture, &table, cast_options)?),
+            (Method::Raycast, _) => Box::new(Raycaster::new(ctx, textures, cast_options, &desc)?),
             (Method::RaycastMultipass, _) => Box::new(MultipassRaycaster::new(
                 ctx,
-                &texture,
-                &table,
+                textures,
                 cast_options,
-                target.extent(),
+                &desc,
                 DEFAULT_STEPS_PER_PASS,
             )?),
             (Method::Slice3d, _) => Box::new(Slice3d::new(
                 ctx,
-                &texture,
-                &table,
+                textures,
                 scene.render.compositing,
                 format,
-                target.extent(),
+                &desc,
                 shading_of(scene),
             )?),
             (other, _) => {
@@ -134,19 +133,23 @@ impl SceneRenderer {
             ));
         }
         let render = &self.scene.render;
-        let plan = self.renderer.prepare(&FrameSettings {
-            camera: *camera,
-            sampling: render.sampling,
-            background: render.background,
-            early_termination: render.early_termination,
-            jitter_seed: render.jitter.then_some(render.jitter_seed),
-        })?;
+        let plan = self.renderer.prepare(
+            0,
+            &FrameSettings {
+                early_termination: render.early_termination,
+                jitter_seed: render.jitter.then_some(render.jitter_seed),
+                ..FrameSettings::new(camera, render.sampling)
+            },
+        )?;
         let renderer = &*self.renderer;
+        let background = render.background;
+        let device = self.ctx.device();
         // SAFETY: this renderer owns the textures its method samples and the target it was
         // made for.
         let timing = unsafe {
             time_frame(&self.ctx, &self.target, |cmd, target, marks| {
-                renderer.cmd_draw(cmd, target, marks)
+                cmd_clear_target(device, cmd, target, background);
+                renderer.cmd_draw(cmd, 0, target, marks)
             })?
         };
         let samples = match plan.slices {

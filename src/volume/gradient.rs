@@ -107,25 +107,6 @@ impl GradientVolume {
         })
     }
 
-    /// Computes the gradients of `volume` and points `binding` of `set` (a combined image
-    /// sampler, sampled in `SHADER_READ_ONLY_OPTIMAL`) at them: what every shading renderer
-    /// does with precomputed gradients.
-    pub fn compute_bound(
-        ctx: &Context,
-        volume: &VolumeTexture,
-        set: &DescriptorSet,
-        binding: u32,
-    ) -> Result<Self> {
-        let gradients = Self::compute(ctx, volume)?;
-        set.write_image(
-            binding,
-            gradients.image.view(),
-            gradients.sampler.raw(),
-            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-        );
-        Ok(gradients)
-    }
-
     pub fn image(&self) -> &Image {
         &self.image
     }

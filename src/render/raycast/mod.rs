@@ -14,9 +14,8 @@ pub use multipass::{MultipassRaycaster, DEFAULT_STEPS_PER_PASS};
 pub use single_pass::Raycaster;
 
 use super::geometry::RenderGeometry;
-use super::renderer::FrameSettings;
+use super::renderer::{FrameSettings, TargetDesc};
 use super::skipping::DEFAULT_BRICK_SIZE;
-use crate::camera::Projection;
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, ShadingModel};
 use crate::target::TargetFormat;
@@ -25,7 +24,9 @@ use crate::target::TargetFormat;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CastOptions {
     pub compositing: Compositing,
-    pub format: TargetFormat,
+    /// The format the multi-pass caster accumulates in (the scene's `render.framebuffer`);
+    /// the single-pass caster accumulates in registers and blends straight onto the target.
+    pub framebuffer: TargetFormat,
     /// Shading and where its gradients come from; `None`: unshaded.
     pub shading: Option<(ShadingModel, Gradients)>,
     /// Skip empty bricks (emission-absorption and x-ray only: an extremum can lie in a
@@ -34,19 +35,19 @@ pub struct CastOptions {
 }
 
 /// Bytes of the uniform block of `shaders/raycast/cast.glsl` (std140).
-pub(crate) const UNIFORM_BYTES: u64 = 13 * 16 + 64;
+pub(crate) const UNIFORM_BYTES: u64 = 14 * 16 + 2 * 64;
 
 /// The uniform block of `shaders/raycast/cast.glsl` ([`UNIFORM_BYTES`]) for one frame of a
-/// ray caster built with `options` for `geometry`; `bricks` is the brick grid and brick size
-/// when skipping.
+/// ray caster built with `options` for `geometry` and `target`; `bricks` is the brick grid and
+/// brick size when skipping.
 pub(crate) fn uniform_bytes(
-    geometry: &RenderGeometry,
+    (geometry, target): (&RenderGeometry, &TargetDesc),
     options: &CastOptions,
     settings: &FrameSettings,
     bricks: Option<([u32; 3], u32)>,
 ) -> Result<Vec<u8>> {
-    let camera = &settings.camera;
-    camera.validate()?;
+    let rays = settings.rays(target.extent)?;
+    let clip_from_box = settings.view.clip_from_box();
     let step = settings.ray_step(geometry.half_extent)?;
     let threshold = settings.early_termination;
     if !(threshold > 0.0 && threshold <= 1.0) {
@@ -54,12 +55,7 @@ pub(crate) fn uniform_bytes(
             "early termination {threshold} must lie in (0, 1]"
         )));
     }
-    let frame = camera.frame();
-    let (perspective, half_height) = match camera.projection {
-        Projection::Perspective { fov_y } => (1.0, (fov_y.to_radians() * 0.5).tan()),
-        Projection::Orthographic { height } => (0.0, height * 0.5),
-    };
-    let half_width = half_height * camera.aspect();
+    let perspective = if rays.perspective { 1.0 } else { 0.0 };
     let v3 = |v: glam::DVec3, w: f64| [v.x as f32, v.y as f32, v.z as f32, w as f32];
     let (coefficients, light) = match &options.shading {
         Some((m, _)) => (
@@ -68,7 +64,6 @@ pub(crate) fn uniform_bytes(
         ),
         None => ([1.0, 0.0, 0.0, 1.0], [0.0; 4]),
     };
-    let [bg_r, bg_g, bg_b] = settings.background;
     let mode = match options.compositing {
         Compositing::Under | Compositing::Over => 0u32,
         Compositing::XRay => 1,
@@ -83,12 +78,12 @@ pub(crate) fn uniform_bytes(
         0.0
     };
     let floats: [[f32; 4]; 11] = [
-        v3(camera.eye, perspective),
-        v3(frame.right, half_width),
-        v3(frame.up, half_height),
-        v3(frame.forward, step),
+        v3(rays.eye, perspective),
+        v3(rays.right, 1.0),
+        v3(rays.up, 1.0),
+        v3(rays.forward, step),
         v3(geometry.half_extent, threshold),
-        v3(glam::DVec3::new(bg_r, bg_g, bg_b), jitter),
+        v3(glam::DVec3::ZERO, jitter),
         [
             geometry.scalar_mapping[0],
             geometry.scalar_mapping[1],
@@ -108,16 +103,22 @@ pub(crate) fn uniform_bytes(
     let counts = [
         mode,
         settings.jitter_seed.unwrap_or(0),
-        camera.width,
-        camera.height,
+        target.extent.width,
+        target.extent.height,
     ];
     let bricks = [grid[0], grid[1], grid[2], 0];
-    let clip = camera.clip_from_world(geometry.half_extent).to_cols_array();
+    let clip = clip_from_box.as_mat4().to_cols_array();
+    let box_from_clip = clip_from_box.inverse().as_mat4().to_cols_array();
     Ok(floats
         .iter()
         .flatten()
         .flat_map(|v| v.to_le_bytes())
         .chain(counts.iter().chain(&bricks).flat_map(|v| v.to_le_bytes()))
-        .chain(clip.iter().flat_map(|v| v.to_le_bytes()))
+        .chain(
+            clip.iter()
+                .chain(&box_from_clip)
+                .flat_map(|v| v.to_le_bytes()),
+        )
+        .chain(target.depth_uniform().iter().flat_map(|v| v.to_le_bytes()))
         .collect())
 }

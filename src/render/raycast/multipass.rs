@@ -21,14 +21,14 @@ use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method};
 use crate::render::bindings::SharedBindings;
 use crate::render::blend;
+use crate::render::composite::{cmd_enter_target, composite_blend};
 use crate::render::geometry::RenderGeometry;
 use crate::render::offscreen::{end_pass, PassMarks};
-use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetView};
-use crate::target::TargetFormat;
+use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetDesc, TargetView};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
-use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
@@ -68,20 +68,20 @@ pub struct MultipassRaycaster {
     depth: Image,
     _sampler: Sampler,
     geometry: RenderGeometry,
-    extent: vk::Extent2D,
-    pass_count: Option<u32>,
-    background: [f32; 3],
+    target: TargetDesc,
+    pass_counts: Vec<Option<u32>>,
 }
 
 impl MultipassRaycaster {
     pub fn new(
         ctx: &Context,
-        volume: &VolumeTexture,
-        transfer: &TransferTexture,
+        (volume, transfer): (&VolumeTexture, &TransferTexture),
         options: CastOptions,
-        extent: vk::Extent2D,
+        target: &TargetDesc,
         steps_per_pass: u32,
     ) -> Result<Self> {
+        target.validate(ctx)?;
+        let extent = target.extent;
         if !matches!(
             options.compositing,
             Compositing::Under | Compositing::Over | Compositing::XRay
@@ -117,7 +117,7 @@ impl MultipassRaycaster {
             UNIFORM_BYTES,
             gradients,
             &own,
-            "raycast-multipass",
+            (target.frames_in_flight, "raycast-multipass"),
         )?;
         let size = [extent.width, extent.height];
         let color = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED;
@@ -126,7 +126,7 @@ impl MultipassRaycaster {
         let entry = image(POSITION_FORMAT, "multipass entry")?;
         let rays = image(POSITION_FORMAT, "multipass rays")?;
         let starts = image(POSITION_FORMAT, "multipass starts")?;
-        let accumulated = image(options.format.vk(), "multipass accumulation")?;
+        let accumulated = image(options.framebuffer.vk(), "multipass accumulation")?;
         let depth = Image::new(
             ctx,
             ImageDesc::new_2d(DEPTH_FORMAT, size)
@@ -137,11 +137,9 @@ impl MultipassRaycaster {
         let read = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
         let images = [&entry, &rays, &starts, &accumulated];
         for ((binding, _), image) in own.iter().zip(images) {
-            bindings
-                .set
-                .write_image(*binding, image.view(), sampler.raw(), read);
+            bindings.write_image(*binding, image.view(), sampler.raw(), read);
         }
-        let passes = Self::pipelines(ctx, &bindings.set, &options, gradients)?;
+        let passes = Self::pipelines(ctx, bindings.layout(), &options, target, gradients)?;
         Ok(Self {
             ctx: ctx.clone(),
             options,
@@ -155,22 +153,23 @@ impl MultipassRaycaster {
             depth,
             _sampler: sampler,
             geometry: RenderGeometry::new(volume, transfer),
-            extent,
-            pass_count: None,
-            background: [0.0; 3],
+            target: *target,
+            pass_counts: vec![None; target.frames_in_flight as usize],
         })
     }
 
     fn pipelines(
         ctx: &Context,
-        set: &DescriptorSet,
+        layout: vk::DescriptorSetLayout,
         options: &CastOptions,
+        target: &TargetDesc,
         gradients: Option<Gradients>,
     ) -> Result<Passes> {
-        let layouts = [set.layout()];
+        let layouts = [layout];
         let positions = [POSITION_FORMAT];
         let ray_outputs = [POSITION_FORMAT, POSITION_FORMAT];
-        let target = [options.format.vk()];
+        let accumulation = [options.framebuffer.vk()];
+        let target = [target.color_format];
         let frag = "raycast/multipass.frag";
         let variant = |name: &str| format!("{frag}#{name}");
         let build = |vertex: &str, fragment: String, formats: &[vk::Format], blend, depth| {
@@ -219,7 +218,7 @@ impl MultipassRaycaster {
             march: build(
                 "common/fullscreen.vert",
                 variant(march_variant),
-                &target,
+                &accumulation,
                 march_blend,
                 depth(true, false, vk::CompareOp::LESS),
             )?,
@@ -234,7 +233,7 @@ impl MultipassRaycaster {
                 "common/fullscreen.vert",
                 variant("resolve"),
                 &target,
-                blend::replace(),
+                composite_blend(options.compositing),
                 None,
             )?,
         })
@@ -246,53 +245,53 @@ impl Renderer for MultipassRaycaster {
         Method::RaycastMultipass
     }
 
-    fn format(&self) -> TargetFormat {
-        self.options.format
+    fn target(&self) -> &TargetDesc {
+        &self.target
     }
 
     /// Writes the frame's uniforms and decides the number of marching passes (enough for the
     /// longest path through the box, its diagonal).
-    fn prepare(&mut self, settings: &FrameSettings) -> Result<FramePlan> {
-        if (settings.camera.width, settings.camera.height)
-            != (self.extent.width, self.extent.height)
-        {
-            return Err(Error::invalid(format!(
-                "the camera's {}x{} differs from the {}x{} this caster was made for",
-                settings.camera.width,
-                settings.camera.height,
-                self.extent.width,
-                self.extent.height
-            )));
-        }
-        let bytes = uniform_bytes(&self.geometry, &self.options, settings, None)?;
-        self.bindings.uniforms.write(&bytes)?;
+    fn prepare(&mut self, frame_index: usize, settings: &FrameSettings) -> Result<FramePlan> {
+        let bytes = uniform_bytes(
+            (&self.geometry, &self.target),
+            &self.options,
+            settings,
+            None,
+        )?;
+        self.bindings.write_uniforms(frame_index, &bytes)?;
         let diagonal = 2.0 * self.geometry.half_extent.length();
         let span = f64::from(self.steps_per_pass) * settings.ray_step(self.geometry.half_extent)?;
         let passes = (diagonal / span).ceil().clamp(1.0, 1e6) as u32;
-        self.pass_count = Some(passes);
-        self.background = settings.background.map(|c| c as f32);
+        self.pass_counts[frame_index] = Some(passes);
         Ok(FramePlan {
             slices: None,
             passes: Some(passes),
         })
     }
 
-    /// Writes every pixel of `target`: entry and ray textures, marching and check passes,
-    /// then the background.
+    /// Entry and ray textures, marching and check passes into the accumulation, then its
+    /// composite over `target`.
     unsafe fn cmd_draw(
         &self,
         cmd: vk::CommandBuffer,
-        target: &TargetView,
+        frame_index: usize,
+        target_view: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
-        let (extent, target) = (target.extent, target.view);
+        target_view.check(&self.target)?;
         let passes = self
-            .pass_count
-            .ok_or_else(|| Error::invalid("MultipassRaycaster::prepare was not called"))?;
+            .pass_counts
+            .get(frame_index)
+            .copied()
+            .flatten()
+            .ok_or_else(|| {
+                Error::invalid("MultipassRaycaster::prepare was not called for this frame")
+            })?;
+        self.bindings.bind_depth(frame_index, target_view.depth)?;
+        let (extent, target) = (target_view.extent, target_view.view);
         let device = self.ctx.device();
-        let sets = [self.bindings.set.raw()];
+        let sets = [self.bindings.set(frame_index)?];
         let depth_aspect = vk::ImageAspectFlags::DEPTH;
-        let xray = self.options.compositing == Compositing::XRay;
         // Between marching and check passes: the accumulation changes hands, depth stays.
         let between_passes = |from, to| {
             [
@@ -307,6 +306,7 @@ impl Renderer for MultipassRaycaster {
         };
         // SAFETY: upheld by the caller; every image but `target` is this caster's own.
         unsafe {
+            cmd_enter_target(device, cmd, target_view);
             cmd_image_barriers(
                 device,
                 cmd,
@@ -375,18 +375,12 @@ impl Renderer for MultipassRaycaster {
                     ),
                 ],
             );
-            let bg = self.background;
-            let acc_clear = if xray {
-                [bg[0], bg[1], bg[2], 0.0]
-            } else {
-                [0.0; 4]
-            };
             for pass in 0..passes {
                 let push = [pass, self.steps_per_pass];
                 let push: Vec<u8> = push.iter().flat_map(|v| v.to_le_bytes()).collect();
                 let first = pass == 0;
                 let load = if first {
-                    Load::Clear(acc_clear)
+                    Load::Clear([0.0; 4])
                 } else {
                     Load::Keep
                 };
@@ -422,7 +416,7 @@ impl Renderer for MultipassRaycaster {
                     &between_passes(Access::FragmentSampled, Access::ColorAttachment),
                 );
             }
-            cmd_begin_rendering(device, cmd, extent, &[(target, Load::DontCare)], None);
+            cmd_begin_rendering(device, cmd, extent, &[(target, Load::Keep)], None);
             self.passes.resolve.bind(cmd, &sets);
             device.cmd_draw(cmd, 3, 1, 0, 0);
             device.cmd_end_rendering(cmd);

@@ -15,12 +15,11 @@ use super::{uniform_bytes, CastOptions, UNIFORM_BYTES};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method};
 use crate::render::bindings::SharedBindings;
-use crate::render::blend;
+use crate::render::composite::{cmd_enter_target, composite_blend};
 use crate::render::geometry::RenderGeometry;
 use crate::render::offscreen::{end_pass, PassMarks};
-use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetView};
+use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetDesc, TargetView};
 use crate::render::skipping::{BrickGrid, DEFAULT_BRICK_SIZE};
-use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
@@ -32,24 +31,26 @@ use crate::vulkan::Context;
 /// Binding of the brick flags, when skipping.
 const BRICK_FLAGS_BINDING: u32 = 3;
 
-/// A single-pass ray caster for one volume, transfer table and set of options.
+/// A single-pass ray caster for one volume, transfer table, set of options and target.
 pub struct Raycaster {
     ctx: Context,
     options: CastOptions,
+    target: TargetDesc,
     bindings: SharedBindings,
     pipeline: Pipeline,
     bricks: Option<BrickGrid>,
     geometry: RenderGeometry,
-    prepared: bool,
+    prepared: Vec<bool>,
 }
 
 impl Raycaster {
     pub fn new(
         ctx: &Context,
-        volume: &VolumeTexture,
-        transfer: &TransferTexture,
+        (volume, transfer): (&VolumeTexture, &TransferTexture),
         options: CastOptions,
+        target: &TargetDesc,
     ) -> Result<Self> {
+        target.validate(ctx)?;
         let skipping = options.empty_space_skipping
             && matches!(
                 options.compositing,
@@ -67,11 +68,11 @@ impl Raycaster {
             UNIFORM_BYTES,
             gradients,
             own,
-            "raycast",
+            (target.frames_in_flight, "raycast"),
         )?;
         let bricks = if skipping {
             let grid = BrickGrid::new(ctx, volume, transfer, DEFAULT_BRICK_SIZE)?;
-            bindings.set.write_buffer(BRICK_FLAGS_BINDING, grid.flags());
+            bindings.write_buffer(BRICK_FLAGS_BINDING, grid.flags());
             Some(grid)
         } else {
             None
@@ -85,8 +86,9 @@ impl Raycaster {
             (true, Some(Gradients::Precomputed)) => "skip_shaded_gradients",
         };
         let fragment = format!("raycast/raycast.frag#{variant}");
-        let layouts = [bindings.set.layout()];
-        let formats = [options.format.vk()];
+        let layouts = [bindings.layout()];
+        let formats = [target.color_format];
+        // One fragment per pixel: its blend is the composite onto the target.
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsDesc::new(
@@ -94,17 +96,18 @@ impl Raycaster {
                 &fragment,
                 &layouts,
                 &formats,
-                blend::replace(),
+                composite_blend(options.compositing),
             ),
         )?;
         Ok(Self {
             ctx: ctx.clone(),
             options,
+            target: *target,
             bindings,
             pipeline,
             bricks,
             geometry: RenderGeometry::new(volume, transfer),
-            prepared: false,
+            prepared: vec![false; target.frames_in_flight as usize],
         })
     }
 
@@ -128,39 +131,46 @@ impl Renderer for Raycaster {
         Method::Raycast
     }
 
-    fn format(&self) -> TargetFormat {
-        self.options.format
+    fn target(&self) -> &TargetDesc {
+        &self.target
     }
 
-    fn prepare(&mut self, frame: &FrameSettings) -> Result<FramePlan> {
+    fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
         let bricks = self.bricks.as_ref().map(|b| (b.grid(), b.brick_size()));
-        let bytes = uniform_bytes(&self.geometry, &self.options, frame, bricks)?;
-        self.bindings.uniforms.write(&bytes)?;
-        self.prepared = true;
+        let bytes = uniform_bytes((&self.geometry, &self.target), &self.options, frame, bricks)?;
+        self.bindings.write_uniforms(frame_index, &bytes)?;
+        self.prepared[frame_index] = true;
         Ok(FramePlan::default())
     }
 
-    /// Writes every pixel of `target` with its ray's colour over the background.
+    /// Blends every pixel's ray, premultiplied, over `target`.
     unsafe fn cmd_draw(
         &self,
         cmd: vk::CommandBuffer,
+        frame_index: usize,
         target: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
-        if !self.prepared {
-            return Err(Error::invalid("Raycaster::prepare was not called"));
+        target.check(&self.target)?;
+        if !self.prepared.get(frame_index).copied().unwrap_or(false) {
+            return Err(Error::invalid(
+                "Raycaster::prepare was not called for this frame",
+            ));
         }
+        self.bindings.bind_depth(frame_index, target.depth)?;
+        let set = self.bindings.set(frame_index)?;
         let device = self.ctx.device();
         // SAFETY: upheld by the caller.
         unsafe {
+            cmd_enter_target(device, cmd, target);
             cmd_begin_rendering(
                 device,
                 cmd,
                 target.extent,
-                &[(target.view, Load::DontCare)],
+                &[(target.view, Load::Keep)],
                 None,
             );
-            self.pipeline.bind(cmd, &[self.bindings.set.raw()]);
+            self.pipeline.bind(cmd, &[set]);
             device.cmd_draw(cmd, 3, 1, 0, 0);
             device.cmd_end_rendering(cmd);
             end_pass(marks, cmd, "raycast");

@@ -20,17 +20,21 @@
 use ash::vk;
 use glam::DVec3;
 
-use super::{FrameUniforms, SlicePlan};
+use super::{FrameUniforms, SlicePlan, SliceView};
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
-use crate::model::{Gradients, Method, ShadingModel, ShadowLight};
+use crate::model::{Compositing, Gradients, Method, ShadingModel, ShadowLight};
 use crate::render::bindings::SharedBindings;
 use crate::render::blend;
+use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
 use crate::render::offscreen::{end_pass, PassMarks};
-use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetView};
+use crate::render::renderer::{
+    camera_reach, FramePlan, FrameSettings, Renderer, TargetDesc, TargetView,
+};
 use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
+use crate::view::View;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::BindingKind;
@@ -92,35 +96,37 @@ pub fn light_camera(light: DVec3, half: DVec3, extent: vk::Extent2D) -> Camera {
     }
 }
 
-/// The half-angle slicer for one volume, transfer table, light, target format and size.
+/// The half-angle slicer for one volume, transfer table, light and target.
 pub struct HalfAngle {
     ctx: Context,
-    format: TargetFormat,
+    target: TargetDesc,
     light: ShadowLight,
     shading: Option<ShadingModel>,
     bindings: SharedBindings,
     eye_under: Pipeline,
     eye_over: Pipeline,
     light_pass: Pipeline,
-    background: Pipeline,
+    /// The eye buffer, composited over the target once every slice is in.
+    eye: Accumulation,
     light_buffer: Image,
     light_extent: vk::Extent2D,
     _light_sampler: Sampler,
     geometry: RenderGeometry,
-    plan: Option<HalfAnglePlan>,
-    background_color: [f32; 3],
+    plans: Vec<Option<HalfAnglePlan>>,
 }
 
 impl HalfAngle {
+    /// The eye buffer has the `framebuffer` format, the light buffer (RGBA16F)
+    /// `light_extent`'s size.
     pub fn new(
         ctx: &Context,
-        volume: &VolumeTexture,
-        transfer: &TransferTexture,
-        format: TargetFormat,
+        (volume, transfer): (&VolumeTexture, &TransferTexture),
+        framebuffer: TargetFormat,
+        target: &TargetDesc,
         shading: Option<(ShadingModel, Gradients)>,
-        light: ShadowLight,
-        light_extent: vk::Extent2D,
+        (light, light_extent): (ShadowLight, vk::Extent2D),
     ) -> Result<Self> {
+        target.validate(ctx)?;
         let needed = vk::FormatFeatureFlags::COLOR_ATTACHMENT_BLEND
             | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
         if !ctx.format_features(LIGHT_FORMAT).contains(needed) {
@@ -142,10 +148,10 @@ impl HalfAngle {
             FrameUniforms::BYTES,
             gradients,
             &[(LIGHT_BINDING, BindingKind::Sampled)],
-            "halfangle",
+            (target.frames_in_flight, "halfangle"),
         )?;
         let light_sampler = Sampler::linear_clamp(ctx, "light buffer sampler")?;
-        bindings.set.write_image(
+        bindings.write_image(
             LIGHT_BINDING,
             light_buffer.view(),
             light_sampler.raw(),
@@ -156,8 +162,8 @@ impl HalfAngle {
             Some(Gradients::OnTheFly) => "slicing/slice.frag#shadowed_shaded",
             Some(Gradients::Precomputed) => "slicing/slice.frag#shadowed_shaded_gradients",
         };
-        let layouts = [bindings.set.layout()];
-        let eye_formats = [format.vk()];
+        let layouts = [bindings.layout()];
+        let eye_formats = [framebuffer.vk()];
         let light_formats = [LIGHT_FORMAT];
         let fan = |vertex, fragment, formats, blend| {
             Pipeline::graphics(
@@ -171,7 +177,7 @@ impl HalfAngle {
         let view = "slicing/slice.vert#view";
         Ok(Self {
             ctx: ctx.clone(),
-            format,
+            target: *target,
             light,
             shading: shading.map(|(m, _)| m),
             eye_under: fan(view, eye_fragment, &eye_formats, blend::under())?,
@@ -182,29 +188,25 @@ impl HalfAngle {
                 &light_formats,
                 blend::attenuate(),
             )?,
-            background: Pipeline::graphics(
+            eye: Accumulation::new(
                 ctx,
-                &GraphicsDesc::new(
-                    "common/fullscreen.vert",
-                    "slicing/background.frag",
-                    &layouts,
-                    &eye_formats,
-                    blend::background_under(),
-                ),
+                framebuffer,
+                target,
+                Compositing::Under,
+                "halfangle eye",
             )?,
             bindings,
             light_buffer,
             light_extent,
             _light_sampler: light_sampler,
             geometry: RenderGeometry::new(volume, transfer),
-            plan: None,
-            background_color: [0.0; 3],
+            plans: vec![None; target.frames_in_flight as usize],
         })
     }
 
-    /// The last prepared frame's slices, axis and eye order.
-    pub fn plan(&self) -> Option<HalfAnglePlan> {
-        self.plan
+    /// Frame `frame_index`'s slices, axis and eye order, once prepared.
+    pub fn plan(&self, frame_index: usize) -> Option<HalfAnglePlan> {
+        self.plans.get(frame_index).copied().flatten()
     }
 
     /// The light buffer's size.
@@ -218,29 +220,32 @@ impl Renderer for HalfAngle {
         Method::HalfAngle
     }
 
-    fn format(&self) -> TargetFormat {
-        self.format
+    fn target(&self) -> &TargetDesc {
+        &self.target
     }
 
     /// Chooses the half-angle axis and order, plans the slices (all of the box: slices behind
     /// the eye still shadow those in front) and writes the frame's uniforms.
-    fn prepare(&mut self, frame: &FrameSettings) -> Result<FramePlan> {
-        let camera = &frame.camera;
-        camera.validate()?;
+    fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+        let view = SliceView::new(&frame.view, self.target.extent)?;
         let half = self.geometry.half_extent;
         let light = self.light.light_dir;
-        let (axis, order) = half_angle(camera.frame().forward, light);
-        let slices = SlicePlan::along(axis, camera.eye, half, frame.sampling, false)?;
+        let (axis, order) = half_angle(view.rays.axis(), light);
+        let slices = SlicePlan::along(axis, view.rays.eye, half, frame.sampling, false)?;
         let mut uniforms = FrameUniforms::new(
             &self.geometry,
-            camera,
+            &view,
             (axis, slices),
-            frame.background,
             self.shading.as_ref(),
+            self.target.depth_uniform(),
         );
-        let light_view = light_camera(light, half, self.light_extent);
+        let light_camera = light_camera(light, half, self.light_extent);
+        let light_view = SliceView::new(
+            &View::of_camera(&light_camera, camera_reach(&light_camera)),
+            self.light_extent,
+        )?;
         let light_view_uniforms =
-            FrameUniforms::new(&self.geometry, &light_view, (axis, slices), [0.0; 3], None);
+            FrameUniforms::new(&self.geometry, &light_view, (axis, slices), None, [0.0; 4]);
         // The proxy margin must cover both views' sub-pixel snapping.
         uniforms.background[3] = uniforms.background[3].max(light_view_uniforms.background[3]);
         uniforms.light_clip_from_world = light_view_uniforms.clip_from_world;
@@ -252,44 +257,48 @@ impl Renderer for HalfAngle {
             c.z as f32,
             self.light.ambient as f32,
         ];
-        self.bindings.uniforms.write(&uniforms.to_bytes())?;
-        let plan = HalfAnglePlan {
+        self.bindings
+            .write_uniforms(frame_index, &uniforms.to_bytes())?;
+        self.plans[frame_index] = Some(HalfAnglePlan {
             slices,
             axis,
             order,
-        };
-        self.plan = Some(plan);
-        self.background_color = frame.background.map(|v| v as f32);
+        });
         Ok(FramePlan {
             slices: Some(slices.count),
             passes: None,
         })
     }
 
-    /// Clears `target` and, slice by slice, draws the eye pass into it and the light pass into
-    /// the light buffer.
+    /// Slice by slice, draws the eye pass into the eye buffer and the light pass into the light
+    /// buffer, then composites the eye buffer over `target`.
     unsafe fn cmd_draw(
         &self,
         cmd: vk::CommandBuffer,
+        frame_index: usize,
         target: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
-        let (extent, target_image, target) = (target.extent, target.image, target.view);
+        target.check(&self.target)?;
         let plan = self
-            .plan
-            .ok_or_else(|| Error::invalid("HalfAngle::prepare was not called"))?;
+            .plan(frame_index)
+            .ok_or_else(|| Error::invalid("HalfAngle::prepare was not called for this frame"))?;
+        self.bindings.bind_depth(frame_index, target.depth)?;
         let device = self.ctx.device();
-        let sets = [self.bindings.set.raw()];
+        let sets = [self.bindings.set(frame_index)?];
+        let extent = target.extent;
+        let (eye_image, eye_view) = (self.eye.image(), self.eye.view());
         let light = self.light_buffer.raw();
         let c = self.light.color;
         let light_clear = [c.x as f32, c.y as f32, c.z as f32, 0.0];
-        let bg = self.background_color;
-        let (eye_pipeline, eye_clear) = match plan.order {
-            EyeOrder::Under => (&self.eye_under, [0.0; 4]),
-            EyeOrder::Over => (&self.eye_over, [bg[0], bg[1], bg[2], 0.0]),
+        let eye_pipeline = match plan.order {
+            EyeOrder::Under => &self.eye_under,
+            EyeOrder::Over => &self.eye_over,
         };
-        // SAFETY: upheld by the caller; the light buffer is this slicer's own.
+        // SAFETY: upheld by the caller; the eye and light buffers are this slicer's own.
         unsafe {
+            cmd_enter_target(device, cmd, target);
+            self.eye.cmd_begin(device, cmd);
             cmd_image_barriers(
                 device,
                 cmd,
@@ -320,12 +329,12 @@ impl Renderer for HalfAngle {
                 device,
                 cmd,
                 extent,
-                &[(target, Load::Clear(eye_clear))],
+                &[(eye_view, Load::Clear([0.0; 4]))],
                 None,
             );
             for slice in 0..plan.slices.count {
                 if slice > 0 {
-                    cmd_begin_rendering(device, cmd, extent, &[(target, Load::Keep)], None);
+                    cmd_begin_rendering(device, cmd, extent, &[(eye_view, Load::Keep)], None);
                 }
                 eye_pipeline.bind(cmd, &sets);
                 device.cmd_draw(cmd, 6, 1, 0, slice);
@@ -356,24 +365,15 @@ impl Renderer for HalfAngle {
                     cmd,
                     &[
                         image_barrier(light, Access::ColorAttachment, Access::FragmentSampled),
-                        image_barrier(
-                            target_image,
-                            Access::ColorAttachment,
-                            Access::ColorAttachment,
-                        ),
+                        image_barrier(eye_image, Access::ColorAttachment, Access::ColorAttachment),
                     ],
                 );
             }
             if plan.slices.count == 0 {
                 device.cmd_end_rendering(cmd);
             }
-            if plan.order == EyeOrder::Under {
-                cmd_begin_rendering(device, cmd, extent, &[(target, Load::Keep)], None);
-                self.background.bind(cmd, &sets);
-                device.cmd_draw(cmd, 3, 1, 0, 0);
-                device.cmd_end_rendering(cmd);
-                end_pass(marks, cmd, "background");
-            }
+            self.eye.cmd_composite(device, cmd, target);
+            end_pass(marks, cmd, "composite");
         }
         Ok(())
     }

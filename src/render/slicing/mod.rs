@@ -13,12 +13,14 @@ mod slice3d;
 pub use halfangle::{half_angle, light_camera, EyeOrder, HalfAngle, HalfAnglePlan};
 pub use slice3d::Slice3d;
 
-use glam::DVec3;
+use ash::vk;
+use glam::{DMat4, DVec3};
 
 use super::geometry::RenderGeometry;
-use crate::camera::{box_corners, Camera, Projection};
+use crate::camera::box_corners;
 use crate::error::{Error, Result};
 use crate::model::{Sampling, ShadingModel};
+use crate::view::{View, ViewRays};
 
 /// The most slices one draw makes; more is a mistake in the scene rather than a request.
 pub const MAX_SLICES: u32 = 1 << 20;
@@ -33,10 +35,10 @@ pub struct SlicePlan {
 }
 
 impl SlicePlan {
-    /// Planes perpendicular to the view direction, centred in slabs that tile the box's depth
-    /// range in front of the eye.
-    pub fn new(camera: &Camera, half: DVec3, sampling: Sampling) -> Result<Self> {
-        Self::along(camera.frame().forward, camera.eye, half, sampling, true)
+    /// Planes perpendicular to the view's central ray, centred in slabs that tile the box's
+    /// depth range in front of the eye.
+    pub fn new(rays: &ViewRays, half: DVec3, sampling: Sampling) -> Result<Self> {
+        Self::along(rays.axis(), rays.eye, half, sampling, true)
     }
 
     /// Planes perpendicular to unit `axis`, at depths along it measured from `eye`, tiling the
@@ -91,16 +93,32 @@ impl SlicePlan {
 
 /// A twentieth of the largest pixel footprint on the box: far more than rasterisation's
 /// sub-pixel snapping, far less than a pixel.
-fn proxy_margin(camera: &Camera, half: DVec3) -> f64 {
-    let (_, far) = camera.depth_range(half);
-    let view_height = match camera.projection {
-        Projection::Perspective { fov_y } => 2.0 * far * (fov_y.to_radians() * 0.5).tan(),
-        Projection::Orthographic { height } => height,
-    };
-    0.05 * view_height / f64::from(camera.height.max(1))
+fn proxy_margin(rays: &ViewRays, half: DVec3) -> f64 {
+    let axis = rays.axis();
+    let far = box_corners(half)
+        .iter()
+        .map(|c| (*c - rays.eye).dot(axis))
+        .fold(0.0f64, f64::max);
+    0.05 * rays.pixel_footprint(far)
 }
 
-/// The uniform block of `shaders/common/frame.glsl` (std140, 336 bytes).
+/// One view as the slicing shaders see it: its box-space rays and its clip-from-box matrix.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SliceView {
+    pub(crate) rays: ViewRays,
+    pub(crate) clip_from_box: DMat4,
+}
+
+impl SliceView {
+    pub(crate) fn new(view: &View, extent: vk::Extent2D) -> Result<Self> {
+        Ok(Self {
+            rays: view.rays(extent.width, extent.height)?,
+            clip_from_box: view.clip_from_box(),
+        })
+    }
+}
+
+/// The uniform block of `shaders/common/frame.glsl` (std140, 416 bytes).
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct FrameUniforms {
     pub(crate) clip_from_world: [f32; 16],
@@ -118,33 +136,35 @@ pub(crate) struct FrameUniforms {
     pub(crate) light_dir: [f32; 4],
     pub(crate) light_color: [f32; 4],
     pub(crate) view_forward: [f32; 4],
+    pub(crate) box_from_clip: [f32; 16],
+    pub(crate) depth: [f32; 4],
 }
 
 impl FrameUniforms {
-    pub(crate) const BYTES: u64 = 336;
+    pub(crate) const BYTES: u64 = 416;
 
     /// Everything but the counts and the light of shadows: slices along `axis` as `plan`
-    /// says, seen by `camera`.
+    /// says, seen by `view`, `depth` saying whether the host's depth is bound (`x`) and one
+    /// over the target's size (`yz`).
     pub(crate) fn new(
         geometry: &RenderGeometry,
-        camera: &Camera,
+        view: &SliceView,
         (axis, plan): (DVec3, SlicePlan),
-        background: [f64; 3],
         shading: Option<&ShadingModel>,
+        depth: [f32; 4],
     ) -> Self {
         let v4 = |v: DVec3, w: f64| [v.x as f32, v.y as f32, v.z as f32, w as f32];
-        let perspective = if camera.is_orthographic() { 0.0 } else { 1.0 };
-        let [bg_r, bg_g, bg_b] = background;
+        let rays = &view.rays;
+        let perspective = if rays.perspective { 1.0 } else { 0.0 };
         let twice = geometry.spacing.map(|s| 2.0 * s);
         Self {
-            clip_from_world: camera.clip_from_world(geometry.half_extent).to_cols_array(),
-            eye: v4(camera.eye, perspective),
+            clip_from_world: view.clip_from_box.as_mat4().to_cols_array(),
+            box_from_clip: view.clip_from_box.inverse().as_mat4().to_cols_array(),
+            depth,
+            eye: v4(rays.eye, perspective),
             forward: v4(axis, plan.spacing),
             half_extent: v4(geometry.half_extent, plan.first_depth),
-            background: v4(
-                DVec3::new(bg_r, bg_g, bg_b),
-                proxy_margin(camera, geometry.half_extent),
-            ),
+            background: v4(DVec3::ZERO, proxy_margin(rays, geometry.half_extent)),
             params: [
                 geometry.scalar_mapping[0],
                 geometry.scalar_mapping[1],
@@ -168,7 +188,7 @@ impl FrameUniforms {
             light_clip_from_world: [0.0; 16],
             light_dir: [0.0; 4],
             light_color: [0.0; 4],
-            view_forward: v4(camera.frame().forward, 0.0),
+            view_forward: v4(rays.axis(), 0.0),
         }
     }
 
@@ -209,6 +229,8 @@ impl FrameUniforms {
             self.light_color,
             self.view_forward,
         ]));
+        bytes.extend(self.box_from_clip.iter().flat_map(|v| v.to_le_bytes()));
+        bytes.extend(floats(&[self.depth]));
         bytes
     }
 }

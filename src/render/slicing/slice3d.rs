@@ -5,22 +5,28 @@
 //! plane with the box (`shaders/slicing/slice.vert`), so no slice geometry exists on the CPU.
 //! The fragment shader classifies after interpolation and corrects opacity for the ray length
 //! its sample stands for; fixed-function blending composites:
-//! - `under`: front to back, then the background blended under;
-//! - `over`: back to front into a target cleared to the background;
-//! - `xray`: attenuation of the background, in any order;
+//! - `under`: front to back into an accumulation image, then composited over the target;
+//! - `over`: back to front, straight onto the target when it has the framebuffer format
+//!   (else through an accumulation image);
+//! - `xray`: attenuation of the target, in any order (straight, or as `over`);
 //! - `mip` / `minip`: the extremum of `s` with `VK_BLEND_OP_MAX` / `MIN` into an intermediate
-//!   target of the same format, then a resolve pass that classifies it.
+//!   image of the framebuffer format, then a resolve pass that classifies it and blends it
+//!   over the target.
+//!
+//! Every slice fragment stops at the host's depth (docs/MODEL.md §9): a sample behind the
+//! opaque surface is discarded, the one whose stretch the surface cuts is shortened.
 
 use ash::vk;
 
-use super::{FrameUniforms, SlicePlan};
+use super::{FrameUniforms, SlicePlan, SliceView};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method, ShadingModel};
 use crate::render::bindings::SharedBindings;
 use crate::render::blend;
+use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
 use crate::render::offscreen::{end_pass, PassMarks};
-use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetView};
+use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetDesc, TargetView};
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
@@ -31,37 +37,49 @@ use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::{Access, Context, Sampler};
 
-/// Binding of the MIP/MinIP intermediate target, read by the resolve pass.
+/// Binding of the MIP/MinIP intermediate image, read by the resolve pass.
 const EXTREMUM_BINDING: u32 = 3;
 
-/// The view-aligned slicer for one volume, transfer table, compositing mode and target format.
+/// Where the slices blend.
+enum Blending {
+    /// Straight onto the host's target.
+    Direct,
+    /// Into an accumulation image, then composited.
+    Accumulated(Accumulation),
+    /// The extremum of `s` into an intermediate, then resolved over the target.
+    Extremum {
+        intermediate: RenderTarget,
+        _sampler: Sampler,
+        resolve: Pipeline,
+    },
+}
+
+/// The view-aligned slicer for one volume, transfer table, compositing mode and target.
 pub struct Slice3d {
     ctx: Context,
     compositing: Compositing,
-    format: TargetFormat,
+    target: TargetDesc,
     bindings: SharedBindings,
     slices: Pipeline,
-    background: Option<Pipeline>,
-    resolve: Option<Pipeline>,
-    extremum: Option<(RenderTarget, Sampler)>,
+    blending: Blending,
     shading: Option<ShadingModel>,
     geometry: RenderGeometry,
-    background_color: [f32; 3],
-    plan: Option<SlicePlan>,
+    plans: Vec<Option<SlicePlan>>,
 }
 
 impl Slice3d {
-    /// Builds what `compositing` needs, and nothing else: the background pass only for
-    /// `under`, the intermediate target and resolve pass only for `mip` / `minip`.
+    /// Builds what `compositing` needs, and nothing else: an accumulation image only for
+    /// `under` (or a target of another format than `framebuffer`), the intermediate and the
+    /// resolve pass only for `mip` / `minip`.
     pub fn new(
         ctx: &Context,
-        volume: &VolumeTexture,
-        transfer: &TransferTexture,
+        (volume, transfer): (&VolumeTexture, &TransferTexture),
         compositing: Compositing,
-        format: TargetFormat,
-        extent: vk::Extent2D,
+        framebuffer: TargetFormat,
+        target: &TargetDesc,
         shading: Option<(ShadingModel, Gradients)>,
     ) -> Result<Self> {
+        target.validate(ctx)?;
         let is_extremum = compositing.is_extremum();
         // Shading applies to emission; MIP/MinIP and x-ray have no colour to shade.
         let shading = shading.filter(|_| compositing.is_emission_absorption());
@@ -77,11 +95,11 @@ impl Slice3d {
             FrameUniforms::BYTES,
             gradients,
             own,
-            "slice3d",
+            (target.frames_in_flight, "slice3d"),
         )?;
-        let layouts = [bindings.set.layout()];
-        let graphics = |vertex_shader, fragment_shader, topology, blend| {
-            let formats = [format.vk()];
+        let layouts = [bindings.layout()];
+        let graphics = |vertex_shader, fragment_shader, topology, format, blend| {
+            let formats = [format];
             Pipeline::graphics(
                 ctx,
                 &GraphicsDesc {
@@ -90,8 +108,41 @@ impl Slice3d {
                 },
             )
         };
-        let fan = vk::PrimitiveTopology::TRIANGLE_FAN;
-        let list = vk::PrimitiveTopology::TRIANGLE_LIST;
+        let direct = matches!(compositing, Compositing::Over | Compositing::XRay)
+            && framebuffer.vk() == target.color_format;
+        let blending = if is_extremum {
+            let intermediate =
+                RenderTarget::new(ctx, target.extent.width, target.extent.height, framebuffer)?;
+            let sampler = Sampler::nearest_clamp(ctx, "slice3d extremum sampler")?;
+            bindings.write_image(
+                EXTREMUM_BINDING,
+                intermediate.image().view(),
+                sampler.raw(),
+                vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+            );
+            let resolve = graphics(
+                "common/fullscreen.vert",
+                "slicing/resolve_extremum.frag",
+                vk::PrimitiveTopology::TRIANGLE_LIST,
+                target.color_format,
+                blend::over(),
+            )?;
+            Blending::Extremum {
+                intermediate,
+                _sampler: sampler,
+                resolve,
+            }
+        } else if direct {
+            Blending::Direct
+        } else {
+            Blending::Accumulated(Accumulation::new(
+                ctx,
+                framebuffer,
+                target,
+                compositing,
+                "slice3d",
+            )?)
+        };
         let slice_blend = match compositing {
             Compositing::Under => blend::under(),
             Compositing::Over => blend::over(),
@@ -105,55 +156,33 @@ impl Slice3d {
             (false, Some(Gradients::OnTheFly)) => "slicing/slice.frag#emission_shaded",
             (false, Some(Gradients::Precomputed)) => "slicing/slice.frag#emission_shaded_gradients",
         };
-        let slices = graphics("slicing/slice.vert#view", fragment, fan, slice_blend)?;
-        let background = (compositing == Compositing::Under)
-            .then(|| {
-                graphics(
-                    "common/fullscreen.vert",
-                    "slicing/background.frag",
-                    list,
-                    blend::background_under(),
-                )
-            })
-            .transpose()?;
-        let (resolve, extremum) = if is_extremum {
-            let target = RenderTarget::new(ctx, extent.width, extent.height, format)?;
-            let sampler = Sampler::nearest_clamp(ctx, "slice3d extremum sampler")?;
-            bindings.set.write_image(
-                EXTREMUM_BINDING,
-                target.image().view(),
-                sampler.raw(),
-                vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-            );
-            let resolve = graphics(
-                "common/fullscreen.vert",
-                "slicing/resolve_extremum.frag",
-                list,
-                blend::replace(),
-            )?;
-            (Some(resolve), Some((target, sampler)))
-        } else {
-            (None, None)
+        let slice_format = match blending {
+            Blending::Direct => target.color_format,
+            _ => framebuffer.vk(),
         };
+        let slices = graphics(
+            "slicing/slice.vert#view",
+            fragment,
+            vk::PrimitiveTopology::TRIANGLE_FAN,
+            slice_format,
+            slice_blend,
+        )?;
         Ok(Self {
             ctx: ctx.clone(),
             compositing,
-            format,
+            target: *target,
             bindings,
             slices,
-            background,
-            resolve,
-            extremum,
+            blending,
             shading: shading.map(|(m, _)| m),
             geometry: RenderGeometry::new(volume, transfer),
-            plan: None,
-            background_color: [0.0; 3],
+            plans: vec![None; target.frames_in_flight as usize],
         })
     }
 
-    /// The last prepared frame's slices.
-    pub fn plan(&self) -> Option<SlicePlan> {
-        self.plan
+    /// Frame `frame_index`'s slices, once prepared.
+    pub fn plan(&self, frame_index: usize) -> Option<SlicePlan> {
+        self.plans.get(frame_index).copied().flatten()
     }
 
     /// The gradient volume, when shading uses precomputed gradients.
@@ -171,22 +200,14 @@ impl Renderer for Slice3d {
         Method::Slice3d
     }
 
-    fn format(&self) -> TargetFormat {
-        self.format
+    fn target(&self) -> &TargetDesc {
+        &self.target
     }
 
     /// Computes the frame's slice plan and writes its uniforms.
-    fn prepare(&mut self, frame: &FrameSettings) -> Result<FramePlan> {
-        let camera = &frame.camera;
-        camera.validate()?;
-        let forward = camera.frame().forward;
-        let plan = SlicePlan::along(
-            forward,
-            camera.eye,
-            self.geometry.half_extent,
-            frame.sampling,
-            true,
-        )?;
+    fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+        let view = SliceView::new(&frame.view, self.target.extent)?;
+        let plan = SlicePlan::new(&view.rays, self.geometry.half_extent, frame.sampling)?;
         let coverage = match self.compositing {
             Compositing::MinIp => 0,
             _ => 1,
@@ -194,46 +215,65 @@ impl Renderer for Slice3d {
         let back_to_front = u32::from(self.compositing == Compositing::Over);
         let mut uniforms = FrameUniforms::new(
             &self.geometry,
-            camera,
-            (forward, plan),
-            frame.background,
+            &view,
+            (view.rays.axis(), plan),
             self.shading.as_ref(),
+            self.target.depth_uniform(),
         );
         uniforms.counts = [plan.count, back_to_front, coverage, 0];
-        self.bindings.uniforms.write(&uniforms.to_bytes())?;
-        self.plan = Some(plan);
-        self.background_color = frame.background.map(|c| c as f32);
+        self.bindings
+            .write_uniforms(frame_index, &uniforms.to_bytes())?;
+        self.plans[frame_index] = Some(plan);
         Ok(FramePlan {
             slices: Some(plan.count),
             passes: None,
         })
     }
 
-    /// Clears `target` and slices into it (MIP/MinIP: into the intermediate, then resolves
-    /// into `target`).
     unsafe fn cmd_draw(
         &self,
         cmd: vk::CommandBuffer,
+        frame_index: usize,
         target: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
+        target.check(&self.target)?;
         let plan = self
-            .plan
-            .ok_or_else(|| Error::invalid("Slice3d::prepare was not called"))?;
+            .plan(frame_index)
+            .ok_or_else(|| Error::invalid("Slice3d::prepare was not called for this frame"))?;
+        self.bindings.bind_depth(frame_index, target.depth)?;
         let device = self.ctx.device();
-        let bg = self.background_color;
-        let sets = [self.bindings.set.raw()];
+        let sets = [self.bindings.set(frame_index)?];
         let extent = target.extent;
-        match (&self.extremum, &self.resolve) {
-            (Some((intermediate, _)), Some(resolve)) => {
-                let clear = if self.compositing == Compositing::MinIp {
-                    [1.0; 4]
-                } else {
-                    [0.0; 4]
-                };
-                let image = intermediate.image().raw();
-                // SAFETY: upheld by the caller; the intermediate is this slicer's own.
-                unsafe {
+        // SAFETY: upheld by the caller; the intermediate images are this slicer's own.
+        unsafe {
+            cmd_enter_target(device, cmd, target);
+            let slices = |view: vk::ImageView, load: Load| {
+                cmd_begin_rendering(device, cmd, extent, &[(view, load)], None);
+                self.slices.bind(cmd, &sets);
+                device.cmd_draw(cmd, 6, plan.count, 0, 0);
+                device.cmd_end_rendering(cmd);
+                end_pass(marks, cmd, "slices");
+            };
+            match &self.blending {
+                Blending::Direct => slices(target.view, Load::Keep),
+                Blending::Accumulated(accumulation) => {
+                    accumulation.cmd_begin(device, cmd);
+                    slices(accumulation.view(), Load::Clear([0.0; 4]));
+                    accumulation.cmd_composite(device, cmd, target);
+                    end_pass(marks, cmd, "composite");
+                }
+                Blending::Extremum {
+                    intermediate,
+                    resolve,
+                    ..
+                } => {
+                    let image = intermediate.image().raw();
+                    let clear = if self.compositing == Compositing::MinIp {
+                        [1.0; 4]
+                    } else {
+                        [0.0; 4]
+                    };
                     cmd_image_barriers(
                         device,
                         cmd,
@@ -243,17 +283,7 @@ impl Renderer for Slice3d {
                             Access::ColorAttachment,
                         )],
                     );
-                    cmd_begin_rendering(
-                        device,
-                        cmd,
-                        extent,
-                        &[(intermediate.image().view(), Load::Clear(clear))],
-                        None,
-                    );
-                    self.slices.bind(cmd, &sets);
-                    device.cmd_draw(cmd, 6, plan.count, 0, 0);
-                    device.cmd_end_rendering(cmd);
-                    end_pass(marks, cmd, "slices");
+                    slices(intermediate.image().view(), Load::Clear(clear));
                     cmd_image_barriers(
                         device,
                         cmd,
@@ -263,41 +293,11 @@ impl Renderer for Slice3d {
                             Access::FragmentSampled,
                         )],
                     );
-                    cmd_begin_rendering(
-                        device,
-                        cmd,
-                        extent,
-                        &[(target.view, Load::DontCare)],
-                        None,
-                    );
+                    cmd_begin_rendering(device, cmd, extent, &[(target.view, Load::Keep)], None);
                     resolve.bind(cmd, &sets);
                     device.cmd_draw(cmd, 3, 1, 0, 0);
                     device.cmd_end_rendering(cmd);
                     end_pass(marks, cmd, "resolve");
-                }
-            }
-            _ => {
-                let clear = match self.compositing {
-                    Compositing::Under => [0.0; 4],
-                    _ => [bg[0], bg[1], bg[2], 0.0],
-                };
-                // SAFETY: upheld by the caller.
-                unsafe {
-                    cmd_begin_rendering(
-                        device,
-                        cmd,
-                        extent,
-                        &[(target.view, Load::Clear(clear))],
-                        None,
-                    );
-                    self.slices.bind(cmd, &sets);
-                    device.cmd_draw(cmd, 6, plan.count, 0, 0);
-                    if let Some(background) = &self.background {
-                        background.bind(cmd, &sets);
-                        device.cmd_draw(cmd, 3, 1, 0, 0);
-                    }
-                    device.cmd_end_rendering(cmd);
-                    end_pass(marks, cmd, "slices");
                 }
             }
         }

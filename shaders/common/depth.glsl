@@ -1,0 +1,19 @@
+// The host's opaque scene through its depth buffer (docs/MODEL.md §9): the distance along the
+// ray origin + t dir (dir of unit length) to the surface seen at fragment `frag`, from the depth
+// the host's projection wrote there, unprojected with `box_from_clip`; "infinitely far" where
+// `info.x` says no depth is bound or the surface lies at infinity (a reversed-Z infinite far
+// plane's clear value). `info.yz` is one over the target's size.
+const float NO_SURFACE = 3.0e38;
+
+float opaque_distance_of(sampler2D depth, mat4 box_from_clip, vec4 info, vec2 frag, vec3 origin,
+                         vec3 dir) {
+    if (info.x < 0.5) {
+        return NO_SURFACE;
+    }
+    float d = texelFetch(depth, ivec2(frag), 0).r;
+    vec4 h = box_from_clip * vec4(frag * info.yz * 2.0 - 1.0, d, 1.0);
+    if (abs(h.w) < 1.0e-30) {
+        return NO_SURFACE;
+    }
+    return dot(h.xyz / h.w - origin, dir);
+}

@@ -1,0 +1,154 @@
+//! Accumulating in an image of one's own, then compositing it onto the host's target.
+//!
+//! Front-to-back compositing (`under`) needs the destination's alpha to start at 0, and half-
+//! angle slicing interleaves its eye passes with light passes: such methods accumulate
+//! premultiplied `(C, 1 - T)` in an image of the scene's framebuffer format, then one
+//! full-screen pass blends it over the host's target (`C + T dst`), or for x-ray multiplies the
+//! target by `T`. Methods whose blend already is that composite (back-to-front `over`, a ray
+//! caster's single fragment per pixel) draw straight into the target instead.
+
+use ash::vk;
+
+use super::blend;
+use super::renderer::{TargetDesc, TargetView};
+use crate::error::Result;
+use crate::model::Compositing;
+use crate::target::{RenderTarget, TargetFormat};
+use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
+use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::{Access, Context, Sampler};
+
+/// The blend that composites premultiplied `(C, 1 - T)` onto a target: over, or for x-ray the
+/// target's colour times `T` (alpha as over in both).
+pub(crate) fn composite_blend(compositing: Compositing) -> vk::PipelineColorBlendAttachmentState {
+    if compositing == Compositing::XRay {
+        blend::attenuate()
+    } else {
+        blend::over()
+    }
+}
+
+/// An accumulation image and the pass that composites it onto the host's target.
+pub(crate) struct Accumulation {
+    image: RenderTarget,
+    set: DescriptorSet,
+    _sampler: Sampler,
+    composite: Pipeline,
+}
+
+impl Accumulation {
+    /// An image of `format` and the target's size, composited as `compositing` needs.
+    pub(crate) fn new(
+        ctx: &Context,
+        format: TargetFormat,
+        target: &TargetDesc,
+        compositing: Compositing,
+        name: &str,
+    ) -> Result<Self> {
+        let image = RenderTarget::new(ctx, target.extent.width, target.extent.height, format)?;
+        let set = DescriptorSet::with_bindings(
+            ctx,
+            &[(0, BindingKind::Sampled)],
+            vk::ShaderStageFlags::FRAGMENT,
+            &format!("{name} composite"),
+        )?;
+        let sampler = Sampler::nearest_clamp(ctx, &format!("{name} accumulation sampler"))?;
+        set.write_image(
+            0,
+            image.image().view(),
+            sampler.raw(),
+            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+        );
+        let layouts = [set.layout()];
+        let formats = [target.color_format];
+        let composite = Pipeline::graphics(
+            ctx,
+            &GraphicsDesc::new(
+                "common/fullscreen.vert",
+                "common/composite.frag",
+                &layouts,
+                &formats,
+                composite_blend(compositing),
+            ),
+        )?;
+        Ok(Self {
+            image,
+            set,
+            _sampler: sampler,
+            composite,
+        })
+    }
+
+    /// The accumulation image's view, to render into.
+    pub(crate) fn view(&self) -> vk::ImageView {
+        self.image.image().view()
+    }
+
+    pub(crate) fn image(&self) -> vk::Image {
+        self.image.image().raw()
+    }
+
+    /// Makes the image ready to be cleared and rendered into, after any earlier frame's use.
+    ///
+    /// # Safety
+    /// `cmd` is recording on this image's device, outside a rendering scope.
+    pub(crate) unsafe fn cmd_begin(&self, device: &ash::Device, cmd: vk::CommandBuffer) {
+        let barrier = image_barrier(self.image(), Access::Reused, Access::ColorAttachment);
+        // SAFETY: upheld by the caller.
+        unsafe { cmd_image_barriers(device, cmd, &[barrier]) };
+    }
+
+    /// Composites what was accumulated onto `target` (in `COLOR_ATTACHMENT_OPTIMAL`).
+    ///
+    /// # Safety
+    /// `cmd` is recording on this image's device, outside a rendering scope, after the passes
+    /// that accumulated; `target` matches the description this was made for.
+    pub(crate) unsafe fn cmd_composite(
+        &self,
+        device: &ash::Device,
+        cmd: vk::CommandBuffer,
+        target: &TargetView,
+    ) {
+        let barrier = image_barrier(
+            self.image(),
+            Access::ColorAttachment,
+            Access::FragmentSampled,
+        );
+        // SAFETY: upheld by the caller.
+        unsafe {
+            cmd_image_barriers(device, cmd, &[barrier]);
+            cmd_begin_rendering(
+                device,
+                cmd,
+                target.extent,
+                &[(target.view, Load::Keep)],
+                None,
+            );
+            self.composite.bind(cmd, &[self.set.raw()]);
+            device.cmd_draw(cmd, 3, 1, 0, 0);
+            device.cmd_end_rendering(cmd);
+        }
+    }
+}
+
+/// Makes the host's earlier colour-attachment writes to `target` visible to this frame's
+/// blending (a host that drew its scene just before recording the volume).
+///
+/// # Safety
+/// `cmd` is recording outside a rendering scope; `target.image` is in
+/// `COLOR_ATTACHMENT_OPTIMAL`.
+pub(crate) unsafe fn cmd_enter_target(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    target: &TargetView,
+) {
+    let barrier = image_barrier(
+        target.image,
+        Access::ColorAttachment,
+        Access::ColorAttachment,
+    );
+    // SAFETY: upheld by the caller.
+    unsafe { cmd_image_barriers(device, cmd, &[barrier]) };
+}
