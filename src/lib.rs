@@ -23,6 +23,7 @@ pub mod bench;
 pub mod camera;
 pub mod error;
 pub mod model;
+pub mod opaque;
 pub mod output;
 pub mod probe;
 pub mod reference;

@@ -12,6 +12,7 @@ use rayon::prelude::*;
 use crate::camera::{intersect_box, Camera, Ray};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, ShadingModel, ShadowLight};
+use crate::opaque::{nearest_hit, OpaqueQuad};
 use crate::output::FloatImage;
 use crate::transfer::{opacity_of_depth, optical_depth_per_unit, TransferFunction};
 use crate::volume::Volume;
@@ -37,7 +38,7 @@ pub fn gradient(volume: &Volume, t: DVec3) -> DVec3 {
 }
 
 /// Parameters of a reference render.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct ReferenceOptions {
     /// Segment length along the ray, in box units.
     pub step: f64,
@@ -48,6 +49,9 @@ pub struct ReferenceOptions {
     /// Shadows from a directional light (SPEC §6): a shadow ray marched from every sample
     /// towards the light with the same step; `None`: no shadows.
     pub shadow: Option<ShadowLight>,
+    /// Opaque quads (docs/MODEL.md §9): each ray stops at the nearest it meets, whose colour
+    /// stands in for the background there.
+    pub opaque: Vec<OpaqueQuad>,
 }
 
 impl Default for ReferenceOptions {
@@ -58,6 +62,7 @@ impl Default for ReferenceOptions {
             background: [0.0; 3],
             shading: None,
             shadow: None,
+            opaque: Vec::new(),
         }
     }
 }
@@ -119,7 +124,9 @@ pub fn render_reference(
     Ok(image)
 }
 
-/// One pixel: RGBA of `ray` through the volume's box, alpha `1 - T` (for MIP/MinIP, `a(s)`).
+/// One pixel: RGBA of `ray` through the volume's box, alpha `1 - T` (for MIP/MinIP, `a(s)`);
+/// where the ray meets an opaque quad, the integral stops there, the quad's colour takes the
+/// background's place and alpha is 1 (docs/MODEL.md §9).
 ///
 /// `options` should have passed [`ReferenceOptions::validate`] ([`render_reference`] sees to
 /// it); with a step that is not positive and finite the result is NaN.
@@ -130,13 +137,24 @@ pub fn trace_ray(
     compositing: Compositing,
     options: &ReferenceOptions,
 ) -> [f64; 4] {
-    let background = DVec3::from_array(options.background);
     if !(options.step > 0.0 && options.step.is_finite()) {
         return [f64::NAN; 4];
     }
+    let hit = nearest_hit(&options.opaque, ray);
+    let (background, covered) = match hit {
+        Some((_, colour)) => (colour, true),
+        None => (DVec3::from_array(options.background), false),
+    };
+    let with_alpha = |rgb: DVec3, alpha: f64| {
+        let alpha = if covered { 1.0 } else { alpha };
+        [rgb.x, rgb.y, rgb.z, alpha]
+    };
     let half = volume.half_extent();
-    let Some((t0, t1)) = intersect_box(ray, half) else {
-        return [background.x, background.y, background.z, 0.0];
+    let span = intersect_box(ray, half)
+        .map(|(t0, t1)| (t0, hit.map_or(t1, |(t, _)| t1.min(t))))
+        .filter(|(t0, t1)| t0 < t1);
+    let Some((t0, t1)) = span else {
+        return with_alpha(background, 0.0);
     };
     let march = March {
         volume,
@@ -151,19 +169,16 @@ pub fn trace_ray(
     match compositing {
         Compositing::Under | Compositing::Over => {
             let (colour, transmittance) = march.emission_absorption(tf);
-            let rgb = colour + transmittance * background;
-            [rgb.x, rgb.y, rgb.z, 1.0 - transmittance]
+            with_alpha(colour + transmittance * background, 1.0 - transmittance)
         }
         Compositing::XRay => {
             let depth = march.optical_depth(tf);
-            let rgb = (-depth).exp() * background;
-            [rgb.x, rgb.y, rgb.z, opacity_of_depth(depth)]
+            with_alpha((-depth).exp() * background, opacity_of_depth(depth))
         }
         Compositing::Mip | Compositing::MinIp => {
             let s = march.extreme(compositing == Compositing::Mip);
             let [r, g, b, a] = tf.evaluate(s);
-            let rgb = a * DVec3::new(r, g, b) + (1.0 - a) * background;
-            [rgb.x, rgb.y, rgb.z, a]
+            with_alpha(a * DVec3::new(r, g, b) + (1.0 - a) * background, a)
         }
     }
 }
@@ -342,6 +357,7 @@ mod tests {
             background: BG,
             shading: None,
             shadow: None,
+            opaque: Vec::new(),
         }
     }
 
@@ -572,6 +588,7 @@ mod tests {
             background: [0.0, f64::NAN, 0.0],
             shading: None,
             shadow: None,
+            opaque: Vec::new(),
         };
         assert!(render_reference(&volume, &tf, &camera, Compositing::Under, &bad_bg).is_err());
         let bad_camera = Camera {

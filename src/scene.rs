@@ -18,6 +18,7 @@ use crate::error::{Error, Result};
 use crate::model::{
     named_enum, Classification, Compositing, Gradients, Method, Sampling, ShadingModel, ShadowLight,
 };
+use crate::opaque::OpaqueQuad;
 use crate::transfer::{TransferFunction, DEFAULT_OPACITY_UNIT};
 use crate::volume::synthetic::{Synthetic, MAX_VOXELS};
 use crate::volume::Volume;
@@ -215,6 +216,8 @@ pub struct Scene {
     pub shading: Option<Shading>,
     /// `None` when the file has no `[shadow]` table.
     pub shadow: Option<Shadow>,
+    /// The `[[opaque]]` quads (docs/MODEL.md §9), in the file's order.
+    pub opaque: Vec<OpaqueQuad>,
     /// One line per thing in the file that was ignored (unknown keys and the like).
     pub warnings: Vec<String>,
     /// The directory relative paths were resolved against.
@@ -354,6 +357,13 @@ struct RawScene {
     render: Option<RawRender>,
     shading: Option<RawShading>,
     shadow: Option<RawShadow>,
+    opaque: Option<Vec<RawOpaque>>,
+}
+
+#[derive(Deserialize)]
+struct RawOpaque {
+    corners: Option<Vec<Vec<f64>>>,
+    color: Option<Vec<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -477,7 +487,7 @@ fn describe_toml_error(error: &toml::de::Error, text: &str) -> String {
 
 /// Replaces serde's Rust type names in `message` with TOML's words.
 fn friendly_types(message: &str) -> String {
-    const NAMES: [(&str, &str); 11] = [
+    const NAMES: [(&str, &str); 12] = [
         ("expected i64", "expected an integer"),
         ("expected f64", "expected a number"),
         ("expected a sequence", "expected an array"),
@@ -488,6 +498,7 @@ fn friendly_types(message: &str) -> String {
         ("expected struct RawRender", "expected a table"),
         ("expected struct RawShading", "expected a table"),
         ("expected struct RawShadow", "expected a table"),
+        ("expected struct RawOpaque", "expected a table"),
         ("invalid type: sequence", "invalid type: array"),
     ];
     NAMES
@@ -510,6 +521,13 @@ fn build(raw: RawScene, base_dir: &Path, warnings: &mut Vec<String>) -> Check<Sc
     if let (Some(shading), Some(shadow)) = (&mut shading, &shadow) {
         one_light(shading, shadow)?;
     }
+    let opaque = raw
+        .opaque
+        .unwrap_or_default()
+        .into_iter()
+        .enumerate()
+        .map(|(index, quad)| build_opaque(index, quad))
+        .collect::<Check<Vec<_>>>()?;
     Ok(Scene {
         volume,
         window,
@@ -519,6 +537,7 @@ fn build(raw: RawScene, base_dir: &Path, warnings: &mut Vec<String>) -> Check<Sc
         render,
         shading,
         shadow,
+        opaque,
         warnings: Vec::new(),
         base_dir: base_dir.to_path_buf(),
     })
@@ -815,6 +834,29 @@ fn one_light(shading: &mut Shading, shadow: &Shadow) -> Check<()> {
         }
     }
     Ok(())
+}
+
+/// `opaque[index]`: four corners in order around a planar convex quad, and its colour.
+fn build_opaque(index: usize, raw: RawOpaque) -> Check<OpaqueQuad> {
+    let key = format!("opaque[{index}]");
+    let rows = raw.corners.ok_or_else(|| {
+        format!("{key}.corners is required: four [x, y, z] corners in order around the quad")
+    })?;
+    if rows.len() != 4 {
+        return Err(format!(
+            "{key}.corners must be four [x, y, z] corners, it has {}",
+            rows.len()
+        ));
+    }
+    let mut corners = [DVec3::ZERO; 4];
+    for (i, row) in rows.iter().enumerate() {
+        corners[i] = DVec3::from_array(vec3(&format!("{key}.corners[{i}]"), row)?);
+    }
+    let color = match raw.color {
+        Some(c) => vec3(&format!("{key}.color"), &c)?,
+        None => return Err(format!("{key}.color is required: [r, g, b]")),
+    };
+    OpaqueQuad::new(corners, color).map_err(|e| format!("{key}: {e}"))
 }
 
 fn build_shadow(raw: RawShadow) -> Check<Shadow> {
@@ -1250,6 +1292,23 @@ points = [[0.0, 1, 1, 1, 0.0], [1.0, 1, 1, 1, 0.1]]
             (with("[render]\nmethod = \"\""), "render.method"),
             (with("[shading]\nambient = -1"), "shading.ambient"),
             (with("[shadow]\nambient = 0.5"), "shadow.light_dir is required"),
+            (with("[[opaque]]\ncolor = [1, 1, 1]"), "opaque[0].corners is required"),
+            (
+                with("[[opaque]]\ncorners = [[0, 0, 0], [1, 0, 0], [1, 1, 0]]\ncolor = [1, 1, 1]"),
+                "opaque[0].corners must be four",
+            ),
+            (
+                with("[[opaque]]\ncorners = [[0, 0, 0], [1, 0, 0], [1, 1, 0.5], [0, 1, 0]]\ncolor = [1, 1, 1]"),
+                "opaque[0]: the corners are not planar",
+            ),
+            (
+                with("[[opaque]]\ncorners = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]]\ncolor = [1, 1, 1]"),
+                "opaque[0]: the quad is not convex",
+            ),
+            (
+                with("[[opaque]]\ncorners = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]"),
+                "opaque[0].color is required",
+            ),
             (with("[shadow]\nlight_dir = [0, 0, 0]"), "zero vector"),
             (MINIMAL.replace("\"sphere\"", "\"sphere\"\nsize = [64, 0, 64]"), "volume.size[1]"),
             (MINIMAL.replace("\"sphere\"", "\"sphere\"\nsize = [4096, 4096, 4096]"), "voxels"),

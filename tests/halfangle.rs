@@ -131,6 +131,7 @@ fn reference(volume: &Volume, tf: &TransferFunction, case: &Case) -> FloatImage 
         background: BACKGROUND,
         shading: case.shading,
         shadow: Some(case.light),
+        opaque: Vec::new(),
     };
     render_reference(volume, tf, &case.camera, Compositing::Under, &options).expect("reference")
 }

@@ -81,6 +81,7 @@ fn reference(setup: &Setup, tf: &TransferFunction, camera: &Camera, c: Cast) -> 
         background: BACKGROUND,
         shading: c.shading.map(|(model, _)| model),
         shadow: None,
+        opaque: Vec::new(),
     };
     render_reference(&setup.volume, tf, camera, c.compositing, &options).expect("reference")
 }

@@ -398,6 +398,7 @@ fn reference_case(
         background: BACKGROUND,
         shading: None,
         shadow: None,
+        opaque: Vec::new(),
     };
     let expected =
         render_reference(&setup.volume, tf, &cam, compositing, &options).expect("reference");
@@ -601,6 +602,7 @@ fn shaded_slicing_matches_the_reference() {
                 background: BACKGROUND,
                 shading: Some(model),
                 shadow: None,
+                opaque: Vec::new(),
             },
         )
         .expect("reference");

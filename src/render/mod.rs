@@ -16,6 +16,7 @@ pub mod blend;
 pub(crate) mod composite;
 pub(crate) mod geometry;
 pub mod offscreen;
+pub mod opaque_scene;
 pub mod raycast;
 pub mod renderer;
 pub mod scene_renderer;
@@ -77,6 +78,7 @@ pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Re
             background: scene.render.background,
             shading: scene.shading.as_ref().map(ShadingModel::from),
             shadow: scene.shadow.as_ref().and_then(Shadow::light),
+            opaque: scene.opaque.clone(),
         };
         let image = render_reference(
             volume,

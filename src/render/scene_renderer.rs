@@ -5,8 +5,9 @@
 use ash::vk;
 
 use super::offscreen::{cmd_clear_target, time_frame, FrameTiming};
+use super::opaque_scene::{OpaqueScene, DEPTH_FORMAT as OPAQUE_DEPTH_FORMAT};
 use super::raycast::{CastOptions, MultipassRaycaster, Raycaster, DEFAULT_STEPS_PER_PASS};
-use super::renderer::{FrameSettings, Renderer};
+use super::renderer::{camera_reach, FrameSettings, Renderer, TargetDesc};
 use super::shading_of;
 use super::slicing::{HalfAngle, Slice3d};
 use crate::camera::{intersect_box, Camera};
@@ -16,6 +17,7 @@ use crate::output::FloatImage;
 use crate::scene::Scene;
 use crate::target::RenderTarget;
 use crate::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use crate::view::{DepthDirection, View};
 use crate::volume::texture::{UploadOptions, VolumeTexture};
 use crate::volume::Volume;
 use crate::vulkan::{Access, Context};
@@ -38,6 +40,8 @@ pub struct SceneRenderer {
     half_extent: glam::DVec3,
     // Declared before the textures it samples, so it is dropped first.
     renderer: Box<dyn Renderer>,
+    /// The scene's `[[opaque]]` quads, drawn as a host would before the volume.
+    opaque: Option<OpaqueScene>,
     warnings: Vec<String>,
     target: RenderTarget,
     _table: TransferTexture,
@@ -57,7 +61,21 @@ impl SceneRenderer {
         let camera = scene.camera;
         let format = scene.render.framebuffer;
         let target = RenderTarget::new(ctx, camera.width, camera.height, format)?;
-        let desc = target.desc();
+        let opaque = (!scene.opaque.is_empty())
+            .then(|| {
+                OpaqueScene::new(
+                    ctx,
+                    &scene.opaque,
+                    format.vk(),
+                    target.extent(),
+                    DepthDirection::Reversed,
+                )
+            })
+            .transpose()?;
+        let desc = TargetDesc {
+            depth_format: opaque.as_ref().map(|_| OPAQUE_DEPTH_FORMAT),
+            ..target.desc()
+        };
         let textures = (&texture, &table);
         let cast_options = CastOptions {
             compositing: scene.render.compositing,
@@ -117,6 +135,7 @@ impl SceneRenderer {
             scene: scene.clone(),
             half_extent: volume.half_extent(),
             renderer,
+            opaque,
             warnings: warning.into_iter().collect(),
             target,
             _table: table,
@@ -133,23 +152,32 @@ impl SceneRenderer {
             ));
         }
         let render = &self.scene.render;
+        let view = View::of_camera(camera, scene_reach(camera, &self.scene));
         let plan = self.renderer.prepare(
             0,
             &FrameSettings {
+                view,
+                sampling: render.sampling,
                 early_termination: render.early_termination,
                 jitter_seed: render.jitter.then_some(render.jitter_seed),
-                ..FrameSettings::new(camera, render.sampling)
             },
         )?;
         let renderer = &*self.renderer;
+        let opaque = self.opaque.as_ref();
         let background = render.background;
         let device = self.ctx.device();
-        // SAFETY: this renderer owns the textures its method samples and the target it was
-        // made for.
+        // SAFETY: this renderer owns the textures its method samples, the opaque scene and
+        // the target it was made for.
         let timing = unsafe {
             time_frame(&self.ctx, &self.target, |cmd, target, marks| {
-                cmd_clear_target(device, cmd, target, background);
-                renderer.cmd_draw(cmd, 0, target, marks)
+                let target = match opaque {
+                    Some(scene) => scene.cmd_draw(cmd, target, background, view.clip_from_box()),
+                    None => {
+                        cmd_clear_target(device, cmd, target, background);
+                        *target
+                    }
+                };
+                renderer.cmd_draw(cmd, 0, &target, marks)
             })?
         };
         let samples = match plan.slices {
@@ -240,6 +268,18 @@ pub fn resolve_method(
         }
     };
     Ok((resolved, warning))
+}
+
+/// How far an orthographic camera's depth range must reach for `scene`: its box and its
+/// opaque quads, with room to spare.
+fn scene_reach(camera: &Camera, scene: &Scene) -> f64 {
+    let forward = camera.frame().forward;
+    scene
+        .opaque
+        .iter()
+        .flat_map(|q| q.corners)
+        .map(|c| 2.0 * (c - camera.eye).dot(forward) + 1.0)
+        .fold(camera_reach(camera), f64::max)
 }
 
 /// Segments a ray caster marches for `camera`: per pixel, its path through the box over `step`.

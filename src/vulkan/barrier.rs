@@ -28,6 +28,8 @@ pub enum Access {
     ColorAttachment,
     /// Depth tested and written.
     DepthAttachment,
+    /// A depth image sampled by fragment shaders (a host's depth read by the renderers).
+    DepthSampled,
     /// Read by the host after the GPU wrote it.
     HostRead,
 }
@@ -79,6 +81,11 @@ pub fn access_info(access: Access) -> (vk::PipelineStageFlags2, vk::AccessFlags2
             S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
             A::DEPTH_STENCIL_ATTACHMENT_READ | A::DEPTH_STENCIL_ATTACHMENT_WRITE,
             L::DEPTH_ATTACHMENT_OPTIMAL,
+        ),
+        Access::DepthSampled => (
+            S::FRAGMENT_SHADER,
+            A::SHADER_SAMPLED_READ,
+            L::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
         ),
         Access::HostRead => (S::HOST, A::HOST_READ, L::GENERAL),
     }

@@ -73,10 +73,13 @@ pub struct ImageError {
     pub rmse: f64,
     /// Pixels with a channel off by more than the comparison's per-channel threshold.
     pub failing_pixels: usize,
+    /// RMSE over the pixels within the threshold: what the bounded count of failing pixels
+    /// (edges that rasterisation may put on either side) leaves out.
+    pub rmse_passing: f64,
 }
 
 /// Bounds of a comparison in the manner of the Vulkan CTS: a per-channel threshold, a bounded
-/// count of pixels over it, and an RMSE bound.
+/// count of pixels over it, and an RMSE bound on the pixels within it.
 #[derive(Clone, Copy, Debug)]
 pub struct Bounds {
     pub threshold: f64,
@@ -93,23 +96,36 @@ pub fn measure(actual: &FloatImage, expected: &FloatImage, bounds: &Bounds) -> I
     );
     let channels = if bounds.alpha { 4 } else { 3 };
     let mut sum = 0.0;
+    let mut passing_sum = 0.0;
     let mut max_abs = 0.0f64;
     let mut failing = 0;
     for (a, e) in actual.pixels.iter().zip(&expected.pixels) {
-        let mut pixel_fails = false;
-        for c in 0..channels {
-            let d = (f64::from(a[c]) - f64::from(e[c])).abs();
-            let d = if d.is_nan() { f64::INFINITY } else { d };
-            sum += d * d;
-            max_abs = max_abs.max(d);
-            pixel_fails |= d > bounds.threshold;
+        let squares: Vec<f64> = (0..channels)
+            .map(|c| {
+                let d = (f64::from(a[c]) - f64::from(e[c])).abs();
+                if d.is_nan() {
+                    f64::INFINITY
+                } else {
+                    d
+                }
+            })
+            .inspect(|d| max_abs = max_abs.max(*d))
+            .map(|d| d * d)
+            .collect();
+        let pixel = squares.iter().sum::<f64>();
+        sum += pixel;
+        if squares.iter().any(|sq| sq.sqrt() > bounds.threshold) {
+            failing += 1;
+        } else {
+            passing_sum += pixel;
         }
-        failing += usize::from(pixel_fails);
     }
+    let passing = (actual.pixels.len() - failing).max(1);
     ImageError {
         max_abs,
         rmse: (sum / (actual.pixels.len() * channels) as f64).sqrt(),
         failing_pixels: failing,
+        rmse_passing: (passing_sum / (passing * channels) as f64).sqrt(),
     }
 }
 
@@ -123,7 +139,7 @@ pub fn assert_images_close(
 ) -> ImageError {
     let error = measure(actual, expected, bounds);
     println!("{name}: {error:?} (bounds {bounds:?})");
-    let ok = error.failing_pixels <= bounds.max_failing_pixels && error.rmse <= bounds.rmse;
+    let ok = error.failing_pixels <= bounds.max_failing_pixels && error.rmse_passing <= bounds.rmse;
     if !ok {
         let dir = output_dir();
         let diff = FloatImage {

@@ -1,0 +1,183 @@
+//! The headless host's opaque scene: a scene's `[[opaque]]` quads (docs/MODEL.md §9) drawn
+//! the way a host engine draws its own geometry, into the colour target with a depth buffer of
+//! its own, before the volume is recorded through the public embedding API with that depth as
+//! its input. `dvr render` and the benchmarks use it; an engine has its own.
+
+use ash::vk;
+use glam::DMat4;
+
+use super::renderer::{DepthView, TargetView};
+use crate::error::Result;
+use crate::opaque::OpaqueQuad;
+use crate::view::DepthDirection;
+use crate::vulkan::barrier::{cmd_image_barriers, image_barrier_aspect};
+use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
+use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc};
+
+/// The depth format of the headless host.
+pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
+
+/// Quads, their pipeline and the depth buffer they are drawn with.
+pub struct OpaqueScene {
+    ctx: Context,
+    quads: u32,
+    _buffer: Buffer,
+    set: DescriptorSet,
+    pipeline: Pipeline,
+    depth: Image,
+    direction: DepthDirection,
+}
+
+impl OpaqueScene {
+    /// Uploads `quads` and builds their pipeline for a colour target of `color_format` and a
+    /// depth buffer of `extent`, ordered as `direction` says.
+    pub fn new(
+        ctx: &Context,
+        quads: &[OpaqueQuad],
+        color_format: vk::Format,
+        extent: vk::Extent2D,
+        direction: DepthDirection,
+    ) -> Result<Self> {
+        let floats: Vec<f32> = quads
+            .iter()
+            .flat_map(|q| {
+                let corners = q.corners.map(|c| [c.x, c.y, c.z, 1.0]);
+                let [r, g, b] = q.color;
+                corners.into_iter().chain([[r, g, b, 1.0]])
+            })
+            .flatten()
+            .map(|v| v as f32)
+            .collect();
+        let bytes: Vec<u8> = floats.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let mut buffer = Buffer::new(
+            ctx,
+            BufferDesc::upload(
+                bytes.len().max(16) as u64,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+            ),
+            "opaque quads",
+        )?;
+        buffer.write(&bytes)?;
+        let set = DescriptorSet::with_bindings(
+            ctx,
+            &[(0, BindingKind::StorageBuffer)],
+            vk::ShaderStageFlags::VERTEX,
+            "opaque quads",
+        )?;
+        set.write_buffer(0, &buffer);
+        let depth = Image::new(
+            ctx,
+            ImageDesc::new_2d(DEPTH_FORMAT, [extent.width, extent.height]).usage(
+                vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
+            ),
+            "host depth",
+        )?;
+        let layouts = [set.layout()];
+        let formats = [color_format];
+        let compare = match direction {
+            DepthDirection::Standard => vk::CompareOp::LESS,
+            DepthDirection::Reversed => vk::CompareOp::GREATER,
+        };
+        let pipeline = Pipeline::graphics(
+            ctx,
+            &GraphicsDesc {
+                push_constant_bytes: 64,
+                depth: Some(DepthDesc {
+                    format: DEPTH_FORMAT,
+                    test: true,
+                    write: true,
+                    compare,
+                }),
+                ..GraphicsDesc::new(
+                    "opaque/quad.vert",
+                    "opaque/quad.frag",
+                    &layouts,
+                    &formats,
+                    super::blend::replace(),
+                )
+            },
+        )?;
+        Ok(Self {
+            ctx: ctx.clone(),
+            quads: quads.len() as u32,
+            _buffer: buffer,
+            set,
+            pipeline,
+            depth,
+            direction,
+        })
+    }
+
+    /// Clears `target` to `background` (alpha 0) and the depth buffer to far, draws the quads
+    /// seen through `clip_from_box`, and leaves the depth in `DEPTH_STENCIL_READ_ONLY_OPTIMAL`
+    /// for the volume to read. Returns the target with its depth.
+    ///
+    /// # Safety
+    /// `cmd` is recording outside a rendering scope; `target` is in `COLOR_ATTACHMENT_OPTIMAL`
+    /// and has the format and extent this scene was made for.
+    pub unsafe fn cmd_draw(
+        &self,
+        cmd: vk::CommandBuffer,
+        target: &TargetView,
+        background: [f64; 3],
+        clip_from_box: DMat4,
+    ) -> TargetView {
+        let device = self.ctx.device();
+        let depth = self.depth.raw();
+        let aspect = vk::ImageAspectFlags::DEPTH;
+        let far = match self.direction {
+            DepthDirection::Standard => 1.0,
+            DepthDirection::Reversed => 0.0,
+        };
+        let [r, g, b] = background.map(|c| c as f32);
+        let push: Vec<u8> = clip_from_box
+            .as_mat4()
+            .to_cols_array()
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        // SAFETY: upheld by the caller; the depth image and quads are this scene's own.
+        unsafe {
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier_aspect(
+                    depth,
+                    aspect,
+                    Access::Reused,
+                    Access::DepthAttachment,
+                )],
+            );
+            cmd_begin_rendering(
+                device,
+                cmd,
+                target.extent,
+                &[(target.view, Load::Clear([r, g, b, 0.0]))],
+                Some((self.depth.view(), Some(far))),
+            );
+            self.pipeline.bind(cmd, &[self.set.raw()]);
+            self.pipeline.push_constants(cmd, &push);
+            device.cmd_draw(cmd, 6 * self.quads, 1, 0, 0);
+            device.cmd_end_rendering(cmd);
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier_aspect(
+                    depth,
+                    aspect,
+                    Access::DepthAttachment,
+                    Access::DepthSampled,
+                )],
+            );
+        }
+        TargetView {
+            depth: Some(DepthView {
+                view: self.depth.view(),
+                layout: vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
+            }),
+            ..*target
+        }
+    }
+}
