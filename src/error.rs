@@ -11,6 +11,13 @@ pub enum Error {
     /// The Vulkan loader (libvulkan.so.1) could not be opened.
     #[error("cannot load the Vulkan loader: {0}")]
     Loader(String),
+    /// The device was lost (`VK_ERROR_DEVICE_LOST`): every resource made on it must be
+    /// dropped and the device recreated.
+    #[error("{operation}: the Vulkan device was lost")]
+    DeviceLost { operation: &'static str },
+    /// A swapchain no longer matches its surface (`VK_ERROR_OUT_OF_DATE_KHR`): recreate it.
+    #[error("{operation}: the surface changed; the swapchain must be recreated")]
+    SurfaceOutOfDate { operation: &'static str },
     /// A Vulkan call returned an error code.
     #[error("{operation}: {result}")]
     Vulkan {
@@ -78,6 +85,16 @@ impl Error {
         Self::Invalid(message.into())
     }
 
+    /// The error of Vulkan call `operation` returning `result`: device loss and out-of-date
+    /// surfaces get variants of their own, as a host handles them apart.
+    pub fn from_vk(operation: &'static str, result: vk::Result) -> Self {
+        match result {
+            vk::Result::ERROR_DEVICE_LOST => Self::DeviceLost { operation },
+            vk::Result::ERROR_OUT_OF_DATE_KHR => Self::SurfaceOutOfDate { operation },
+            result => Self::Vulkan { operation, result },
+        }
+    }
+
     /// An [`Error::File`] naming `path`.
     pub fn file(path: impl Into<PathBuf>, message: impl std::fmt::Display) -> Self {
         Self::File {
@@ -94,6 +111,26 @@ pub(crate) trait VkContext<T> {
 
 impl<T> VkContext<T> for std::result::Result<T, vk::Result> {
     fn vk(self, operation: &'static str) -> Result<T> {
-        self.map_err(|result| Error::Vulkan { operation, result })
+        self.map_err(|result| Error::from_vk(operation, result))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn device_loss_and_stale_surfaces_are_typed() {
+        let lost: Result<()> = Err(vk::Result::ERROR_DEVICE_LOST).vk("vkQueueSubmit");
+        assert!(matches!(
+            lost,
+            Err(Error::DeviceLost {
+                operation: "vkQueueSubmit"
+            })
+        ));
+        let stale: Result<()> = Err(vk::Result::ERROR_OUT_OF_DATE_KHR).vk("vkQueuePresentKHR");
+        assert!(matches!(stale, Err(Error::SurfaceOutOfDate { .. })));
+        let other: Result<()> = Err(vk::Result::ERROR_OUT_OF_DEVICE_MEMORY).vk("vkAllocateMemory");
+        assert!(matches!(other, Err(Error::Vulkan { .. })));
     }
 }

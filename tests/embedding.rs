@@ -19,7 +19,7 @@ use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
 use dvr::volume::synthetic::{generate, Synthetic};
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
-use dvr::vulkan::{Context, HostHandles};
+use dvr::vulkan::{Context, DeviceFeatures, HostHandles};
 use glam::DVec3;
 use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
 
@@ -102,18 +102,34 @@ fn a_host_lends_its_device_and_keeps_it() {
             })
             .expect("host allocator"),
         ));
+        let handles = |enabled_features| HostHandles {
+            entry: entry.clone(),
+            instance: instance.clone(),
+            physical_device: physical,
+            device: device.clone(),
+            queue_family_index: family,
+            queue,
+            allocator: Some(allocator.clone()),
+            debug_utils_enabled: true,
+            enabled_features,
+            pipeline_cache: vk::PipelineCache::null(),
+        };
+        // A host that says it left a required feature off is refused, before anything is made.
+        let without_sync2 = DeviceFeatures {
+            synchronization2: false,
+            ..DeviceFeatures::of_vulkan13(&features13)
+        };
+        match Context::from_host(handles(without_sync2)) {
+            Err(dvr::Error::Missing { name, .. }) => assert_eq!(name, "synchronization2"),
+            other => panic!("expected a missing-feature error, got {other:?}"),
+        }
+        assert_eq!(
+            DeviceFeatures::of_vulkan13(&dvr::vulkan::required_device_features().vulkan13()),
+            DeviceFeatures::REQUIRED
+        );
         {
-            let ctx = Context::from_host(HostHandles {
-                entry: entry.clone(),
-                instance: instance.clone(),
-                physical_device: physical,
-                device: device.clone(),
-                queue_family_index: family,
-                queue,
-                allocator: Some(allocator.clone()),
-                debug_utils_enabled: true,
-            })
-            .expect("borrowed context");
+            let ctx = Context::from_host(handles(DeviceFeatures::of_vulkan13(&features13)))
+                .expect("borrowed context");
             let volume = generate(Synthetic::Sphere, [24, 24, 24]).expect("sphere");
             let tf = TransferFunction::from_rows(
                 &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],

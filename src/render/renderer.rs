@@ -259,8 +259,36 @@ pub trait Renderer: Send {
     ) -> Result<()>;
 
     /// Recomputes what depends on the transfer function (such as empty-space flags) after the
-    /// table this renderer was made with was updated.
+    /// table this renderer was made with was updated, and waits for it (the headless path).
     fn transfer_changed(&mut self) -> Result<()> {
         Ok(())
+    }
+
+    /// Records that recomputation into `cmd`, a host's frame, after the table's
+    /// [`crate::transfer::texture::TransferTexture::cmd_update`] and before this frame's
+    /// [`Self::cmd_draw`].
+    ///
+    /// # Safety
+    /// `cmd` must be recording on this renderer's device, outside a rendering scope; the
+    /// renderer's textures must outlive the commands.
+    unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
+        let _ = cmd;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn is_send<T: Send>() {}
+
+    /// Renderers may be built on one thread and recorded on another.
+    #[test]
+    fn renderers_are_send() {
+        is_send::<crate::render::slicing::Slice3d>();
+        is_send::<crate::render::slicing::HalfAngle>();
+        is_send::<crate::render::raycast::Raycaster>();
+        is_send::<crate::render::raycast::MultipassRaycaster>();
+        is_send::<Box<dyn Renderer>>();
     }
 }

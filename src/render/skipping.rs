@@ -149,9 +149,34 @@ impl BrickGrid {
         Ok(grid_object)
     }
 
-    /// Recomputes the flags after the transfer table this grid was made with changed.
+    /// Recomputes the flags after the transfer table this grid was made with changed, and
+    /// waits for them.
     pub fn update_visibility(&self) -> Result<()> {
+        self.ctx.submit_and_wait(|cmd| {
+            // SAFETY: `cmd` is recording outside a rendering scope; everything bound lives
+            // until the wait ends.
+            unsafe {
+                self.cmd_update_visibility(cmd);
+                cmd_memory_barrier(
+                    self.ctx.device(),
+                    cmd,
+                    Access::ComputeStorageWrite,
+                    Access::HostRead,
+                );
+            }
+            Ok(())
+        })
+    }
+
+    /// Records the flags' recomputation into `cmd` (a host's frame), after earlier frames'
+    /// reads of them and before later ones.
+    ///
+    /// # Safety
+    /// `cmd` is recording on this grid's device outside a rendering scope, after any update of
+    /// the transfer table it reads; the grid outlives the commands.
+    pub unsafe fn cmd_update_visibility(&self, cmd: vk::CommandBuffer) {
         let ctx = &self.ctx;
+        let device = ctx.device();
         let count = self.brick_count();
         let [t0, k] = self.scalar_mapping;
         let mut push: Vec<u8> = [t0, k, 0.0, 0.0]
@@ -160,33 +185,35 @@ impl BrickGrid {
             .collect();
         push.extend_from_slice(&(count as u32).to_le_bytes());
         push.resize(32, 0);
-        ctx.submit_and_wait(|cmd| {
-            let device = ctx.device();
-            // SAFETY: `cmd` is recording; everything bound lives until the wait ends.
-            unsafe {
-                self.bins_pipeline.bind(cmd, &[self.set.raw()]);
-                self.bins_pipeline.push_constants(cmd, &push);
-                device.cmd_dispatch(cmd, (BINS as u32).div_ceil(64), 1, 1);
-                cmd_memory_barrier(
-                    device,
-                    cmd,
-                    Access::ComputeStorageWrite,
-                    Access::ComputeStorageWrite,
-                );
-                self.bricks_pipeline.bind(cmd, &[self.set.raw()]);
-                self.bricks_pipeline.push_constants(cmd, &push);
-                let (gx, gy) = groups_for(ctx, count);
-                device.cmd_dispatch(cmd, gx, gy, 1);
-                cmd_memory_barrier(
-                    device,
-                    cmd,
-                    Access::ComputeStorageWrite,
-                    Access::FragmentSampled,
-                );
-                cmd_memory_barrier(device, cmd, Access::ComputeStorageWrite, Access::HostRead);
-            }
-            Ok(())
-        })
+        // SAFETY: upheld by the caller.
+        unsafe {
+            // Earlier frames' ray casters read the flags: no overwriting before they finish.
+            cmd_memory_barrier(
+                device,
+                cmd,
+                Access::FragmentSampled,
+                Access::ComputeStorageWrite,
+            );
+            self.bins_pipeline.bind(cmd, &[self.set.raw()]);
+            self.bins_pipeline.push_constants(cmd, &push);
+            device.cmd_dispatch(cmd, (BINS as u32).div_ceil(64), 1, 1);
+            cmd_memory_barrier(
+                device,
+                cmd,
+                Access::ComputeStorageWrite,
+                Access::ComputeStorageWrite,
+            );
+            self.bricks_pipeline.bind(cmd, &[self.set.raw()]);
+            self.bricks_pipeline.push_constants(cmd, &push);
+            let (gx, gy) = groups_for(ctx, count);
+            device.cmd_dispatch(cmd, gx, gy, 1);
+            cmd_memory_barrier(
+                device,
+                cmd,
+                Access::ComputeStorageWrite,
+                Access::FragmentSampled,
+            );
+        }
     }
 
     pub fn grid(&self) -> [u32; 3] {

@@ -14,8 +14,9 @@ use ash::vk;
 
 use super::{optical_depth_per_unit, TransferFunction};
 use crate::error::{Error, Result};
+use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::staging::{upload_rows, RowLayout};
-use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
 
 /// Default number of table entries.
 pub const DEFAULT_TABLE_SIZE: u32 = 4096;
@@ -69,8 +70,10 @@ impl TransferTexture {
         Ok(texture)
     }
 
-    /// Replaces the table's contents with `tf`. The caller makes sure no GPU work that reads
-    /// the table is pending (the library's own renders wait for completion).
+    /// Replaces the table's contents with `tf`, submitting to the context's queue and waiting
+    /// (the headless path; a host records [`Self::cmd_update`] into its frame instead). Sound
+    /// while every frame that reads the table was submitted to that same queue: the upload's
+    /// barrier orders the copy after their reads.
     pub fn update(&mut self, ctx: &Context, tf: &TransferFunction) -> Result<()> {
         self.write(ctx, tf, Access::ShaderSampled)?;
         self.opacity_unit
@@ -78,11 +81,78 @@ impl TransferTexture {
         Ok(())
     }
 
-    fn write(&mut self, ctx: &Context, tf: &TransferFunction, from: Access) -> Result<()> {
+    /// Records the replacement of the table's contents by `tf` into `cmd`, a host's frame,
+    /// through slot `frame_index` of `staging`: the copy waits for earlier frames' reads of
+    /// the table, and later reads (this frame's renderers) wait for the copy. Renderers made
+    /// with this table use `tf`'s opacity unit from their next `prepare` on: update, then
+    /// prepare, then draw.
+    ///
+    /// # Safety
+    /// `cmd` is recording on the table's device outside a rendering scope, on the queue the
+    /// frames that read the table go to; the frame that last used slot `frame_index` has
+    /// completed; the table and `staging` outlive the commands.
+    pub unsafe fn cmd_update(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        staging: &mut UpdateStaging,
+        frame_index: usize,
+        tf: &TransferFunction,
+    ) -> Result<()> {
+        let bytes = self.table_bytes(tf);
+        let slots = staging.slots.len();
+        let slot = staging.slots.get_mut(frame_index).ok_or_else(|| {
+            Error::invalid(format!(
+                "frame index {frame_index} is not below the staging ring's {slots} slots"
+            ))
+        })?;
+        slot.write(&bytes)?;
+        let device = staging.ctx.device();
+        let image = self.image.raw();
+        let region = vk::BufferImageCopy::default()
+            .image_subresource(
+                vk::ImageSubresourceLayers::default()
+                    .aspect_mask(vk::ImageAspectFlags::COLOR)
+                    .layer_count(1),
+            )
+            .image_extent(self.image.extent());
+        // SAFETY: upheld by the caller.
+        unsafe {
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    image,
+                    Access::ShaderSampled,
+                    Access::TransferWrite,
+                )],
+            );
+            device.cmd_copy_buffer_to_image(
+                cmd,
+                slot.raw(),
+                image,
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &[region],
+            );
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    image,
+                    Access::TransferWrite,
+                    Access::ShaderSampled,
+                )],
+            );
+        }
+        self.opacity_unit
+            .store(tf.opacity_unit().to_bits(), Ordering::Relaxed);
+        Ok(())
+    }
+
+    /// The table's texels for `tf`, as the image stores them.
+    fn table_bytes(&self, tf: &TransferFunction) -> Vec<u8> {
         let table = table_entries(tf, self.size, self.image.format());
         let is_f32 = self.image.format() == vk::Format::R32G32B32A32_SFLOAT;
-        let texel_bytes = if is_f32 { 16 } else { 8 };
-        let bytes: Vec<u8> = table
+        table
             .iter()
             .flatten()
             .flat_map(|&v| {
@@ -92,7 +162,16 @@ impl TransferTexture {
                     half::f16::from_f32(v).to_le_bytes().to_vec()
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    fn write(&mut self, ctx: &Context, tf: &TransferFunction, from: Access) -> Result<()> {
+        let bytes = self.table_bytes(tf);
+        let texel_bytes = if self.image.format() == vk::Format::R32G32B32A32_SFLOAT {
+            16
+        } else {
+            8
+        };
         let layout = RowLayout::of_image(&self.image, texel_bytes);
         upload_rows(
             ctx,
@@ -129,6 +208,41 @@ impl TransferTexture {
     /// The opacity unit as renderers follow it across updates.
     pub(crate) fn shared_opacity_unit(&self) -> Arc<AtomicU64> {
         Arc::clone(&self.opacity_unit)
+    }
+}
+
+/// Host-visible staging for transfer-table updates recorded into a host's frames
+/// ([`TransferTexture::cmd_update`]): one slot per frame in flight, so an update never
+/// overwrites what a pending frame's copy still reads.
+pub struct UpdateStaging {
+    ctx: Context,
+    slots: Vec<Buffer>,
+}
+
+impl UpdateStaging {
+    /// `frames_in_flight` slots, each large enough for `table`.
+    pub fn new(ctx: &Context, table: &TransferTexture, frames_in_flight: u32) -> Result<Self> {
+        let texel_bytes: u64 = if table.image.format() == vk::Format::R32G32B32A32_SFLOAT {
+            16
+        } else {
+            8
+        };
+        let slots = (0..frames_in_flight.max(1))
+            .map(|frame| {
+                Buffer::new(
+                    ctx,
+                    BufferDesc::upload(
+                        u64::from(table.size) * texel_bytes,
+                        vk::BufferUsageFlags::TRANSFER_SRC,
+                    ),
+                    &format!("transfer table staging, frame {frame}"),
+                )
+            })
+            .collect::<Result<_>>()?;
+        Ok(Self {
+            ctx: ctx.clone(),
+            slots,
+        })
     }
 }
 

@@ -32,6 +32,8 @@ impl Context {
                 Err(Error::Vulkan {
                     operation: "vkWaitForFences",
                     ..
+                } | Error::DeviceLost {
+                    operation: "vkWaitForFences"
                 })
             );
             if !maybe_pending {

@@ -79,6 +79,8 @@ pub(crate) struct Shared {
     pub(crate) properties: vk::PhysicalDeviceProperties,
     pub(crate) memory_properties: vk::PhysicalDeviceMemoryProperties,
     pub(crate) features: OptionalFeatures,
+    /// The host's pipeline cache (null: none); borrowed, never destroyed.
+    pub(crate) pipeline_cache: vk::PipelineCache,
     debug_utils: Option<ash::ext::debug_utils::Device>,
     messenger: Option<Messenger>,
     // Boxed so the messenger's user-data pointer stays valid however `Shared` moves.
@@ -149,6 +151,7 @@ impl Context {
             allocator: None,
             debug_utils_enabled,
             features,
+            pipeline_cache: vk::PipelineCache::null(),
             messenger: messenger_handles,
             validation,
             validation_enabled,
@@ -167,6 +170,7 @@ impl Context {
             allocator,
             debug_utils_enabled,
             features,
+            pipeline_cache,
             messenger,
             validation,
             validation_enabled,
@@ -238,6 +242,7 @@ impl Context {
             properties,
             memory_properties,
             features,
+            pipeline_cache,
             debug_utils,
             messenger,
             validation,
@@ -325,11 +330,31 @@ impl Context {
         let _ = unsafe { debug_utils.set_debug_utils_object_name(&info) };
     }
 
+    /// Waits until the context's queue (the host's, for a borrowed one) is idle.
+    pub fn wait_queue_idle(&self) -> Result<()> {
+        let queue = self.lock_queue()?;
+        // SAFETY: valid queue; the lock keeps the library's own submissions out, and a host
+        // does not submit to it from another thread at the same time (`HostHandles::queue`).
+        unsafe { self.shared.device.queue_wait_idle(*queue) }.vk("vkQueueWaitIdle")
+    }
+
     /// Waits until the device is idle.
     pub fn wait_idle(&self) -> Result<()> {
         let _queue = self.lock_queue()?;
         // SAFETY: valid device; the queue lock keeps the library's own submissions out.
         unsafe { self.shared.device.device_wait_idle() }.vk("vkDeviceWaitIdle")
+    }
+}
+
+/// A renderer's first field: dropping the renderer waits for its queue before anything it owns
+/// is freed, so no frame still in flight reads a freed image or buffer. (Fields drop in
+/// declaration order; a renderer is dropped rarely, and never per frame.)
+pub(crate) struct IdleOnDrop(pub(crate) Context);
+
+impl Drop for IdleOnDrop {
+    fn drop(&mut self) {
+        // Nothing useful to do on failure while dropping: a lost device frees nothing late.
+        let _ = self.0.wait_queue_idle();
     }
 }
 
@@ -347,6 +372,7 @@ pub(super) struct Assembly {
     pub(super) allocator: Option<Arc<Mutex<Allocator>>>,
     pub(super) debug_utils_enabled: bool,
     pub(super) features: OptionalFeatures,
+    pub(super) pipeline_cache: vk::PipelineCache,
     pub(super) messenger: Option<Messenger>,
     pub(super) validation: Box<ValidationCounter>,
     pub(super) validation_enabled: bool,

@@ -13,10 +13,10 @@ use ash::vk;
 use gpu_allocator::vulkan::Allocator;
 
 use super::context::Assembly;
+use super::device::DeviceFeatures;
 use super::instance::{destroy_instance, Messenger};
-use super::physical_device::OptionalFeatures;
 use super::Context;
-use crate::error::Result;
+use crate::error::{Error, Result};
 
 /// A host's Vulkan handles, lent to the library (see [`Context::from_host`]).
 pub struct HostHandles {
@@ -26,8 +26,12 @@ pub struct HostHandles {
     pub instance: ash::Instance,
     /// The physical device `device` was created on.
     pub physical_device: vk::PhysicalDevice,
-    /// The host's device, created with `dynamicRendering`, `synchronization2` and `maintenance4`.
+    /// The host's device, created with at least [`DeviceFeatures::REQUIRED`]
+    /// (see [`super::required_device_features`]).
     pub device: ash::Device,
+    /// What the host enabled on `device`: checked against what the renderers need, and the
+    /// optional features it has are used.
+    pub enabled_features: DeviceFeatures,
     /// A queue family with graphics and compute.
     pub queue_family_index: u32,
     /// A queue of that family. The library submits to it only from its one-shot helpers, and
@@ -37,17 +41,36 @@ pub struct HostHandles {
     pub allocator: Option<Arc<Mutex<Allocator>>>,
     /// Whether the host enabled `VK_EXT_debug_utils` on the instance (for object names).
     pub debug_utils_enabled: bool,
+    /// The host's pipeline cache, used for every pipeline the renderers make; null for none.
+    pub pipeline_cache: vk::PipelineCache,
 }
 
 impl Context {
     /// Wraps a host's handles. Nothing in `host` is destroyed by the library; the library makes
     /// (and destroys) only its command pool and, when `host.allocator` is `None`, its allocator.
     ///
+    /// Refuses, with a typed error and before making anything, a physical device below
+    /// Vulkan 1.3 ([`Error::NoSuitableDevice`]) and enabled features that lack one the
+    /// renderers need ([`Error::Missing`]).
+    ///
     /// # Safety
     /// The handles must be valid, belong together, and outlive every clone of the returned
-    /// context and every resource made with it. The device must have been created with Vulkan
-    /// 1.3's `dynamicRendering`, `synchronization2` and `maintenance4` enabled.
+    /// context and every resource made with it; `enabled_features` must be what the device
+    /// was created with.
     pub unsafe fn from_host(host: HostHandles) -> Result<Self> {
+        // SAFETY: the physical device is valid (upheld by the caller).
+        let properties = unsafe {
+            host.instance
+                .get_physical_device_properties(host.physical_device)
+        };
+        if properties.api_version < vk::API_VERSION_1_3 {
+            return Err(Error::NoSuitableDevice(format!(
+                "the host's device supports Vulkan {}.{}; the renderers need 1.3",
+                vk::api_version_major(properties.api_version),
+                vk::api_version_minor(properties.api_version)
+            )));
+        }
+        host.enabled_features.check_required()?;
         Self::assemble(Assembly {
             entry: host.entry,
             instance: host.instance,
@@ -57,7 +80,8 @@ impl Context {
             queue: Some(host.queue),
             allocator: host.allocator,
             debug_utils_enabled: host.debug_utils_enabled,
-            features: OptionalFeatures::default(),
+            features: host.enabled_features.optional,
+            pipeline_cache: host.pipeline_cache,
             messenger: None,
             validation: Box::default(),
             validation_enabled: false,

@@ -40,6 +40,7 @@ pub mod staging;
 pub use barrier::Access;
 pub use buffer::{Buffer, BufferDesc};
 pub use context::{Context, ContextDesc};
+pub use device::{required_device_features, DeviceFeatures};
 pub use host::HostHandles;
 pub use image::{Image, ImageDesc};
 pub use instance::Validation;

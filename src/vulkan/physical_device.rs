@@ -13,7 +13,7 @@ use super::Context;
 use crate::error::{Error, Result, VkContext};
 
 /// Optional device features the library uses when present.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct OptionalFeatures {
     pub pipeline_statistics_query: bool,
     pub host_query_reset: bool,

@@ -94,7 +94,7 @@ impl Pipeline {
         // SAFETY: valid device, module and layout.
         pipeline.raw = unsafe {
             ctx.device()
-                .create_compute_pipelines(vk::PipelineCache::null(), &info, None)
+                .create_compute_pipelines(ctx.shared.pipeline_cache, &info, None)
         }
         .map_err(|(_, result)| result)
         .vk("vkCreateComputePipelines")?[0];
@@ -170,7 +170,7 @@ impl Pipeline {
         // SAFETY: valid device, modules and layout; everything lives until the call returns.
         pipeline.raw = unsafe {
             ctx.device()
-                .create_graphics_pipelines(vk::PipelineCache::null(), &info, None)
+                .create_graphics_pipelines(ctx.shared.pipeline_cache, &info, None)
         }
         .map_err(|(_, result)| result)
         .vk("vkCreateGraphicsPipelines")?[0];

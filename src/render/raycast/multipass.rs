@@ -28,6 +28,7 @@ use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetDesc, Ta
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
+use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
@@ -56,6 +57,8 @@ struct Passes {
 
 /// The multi-pass ray caster for one volume, transfer table, options and target size.
 pub struct MultipassRaycaster {
+    // First, so it drops first: waits for frames in flight before anything below is freed.
+    _idle: IdleOnDrop,
     ctx: Context,
     options: CastOptions,
     steps_per_pass: u32,
@@ -141,6 +144,7 @@ impl MultipassRaycaster {
         }
         let passes = Self::pipelines(ctx, bindings.layout(), &options, target, gradients)?;
         Ok(Self {
+            _idle: IdleOnDrop(ctx.clone()),
             ctx: ctx.clone(),
             options,
             steps_per_pass,

@@ -23,6 +23,7 @@ use crate::render::skipping::{BrickGrid, DEFAULT_BRICK_SIZE};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
+use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
@@ -33,6 +34,8 @@ const BRICK_FLAGS_BINDING: u32 = 3;
 
 /// A single-pass ray caster for one volume, transfer table, set of options and target.
 pub struct Raycaster {
+    // First, so it drops first: waits for frames in flight before anything below is freed.
+    _idle: IdleOnDrop,
     ctx: Context,
     options: CastOptions,
     target: TargetDesc,
@@ -100,6 +103,7 @@ impl Raycaster {
             ),
         )?;
         Ok(Self {
+            _idle: IdleOnDrop(ctx.clone()),
             ctx: ctx.clone(),
             options,
             target: *target,
@@ -183,6 +187,13 @@ impl Renderer for Raycaster {
         match &self.bricks {
             Some(grid) => grid.update_visibility(),
             None => Ok(()),
+        }
+    }
+
+    unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
+        if let Some(grid) = &self.bricks {
+            // SAFETY: forwarded from the caller.
+            unsafe { grid.cmd_update_visibility(cmd) };
         }
     }
 }

@@ -37,6 +37,7 @@ use crate::transfer::texture::TransferTexture;
 use crate::view::View;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
@@ -98,6 +99,8 @@ pub fn light_camera(light: DVec3, half: DVec3, extent: vk::Extent2D) -> Camera {
 
 /// The half-angle slicer for one volume, transfer table, light and target.
 pub struct HalfAngle {
+    // First, so it drops first: waits for frames in flight before anything below is freed.
+    _idle: IdleOnDrop,
     ctx: Context,
     target: TargetDesc,
     light: ShadowLight,
@@ -176,6 +179,7 @@ impl HalfAngle {
         };
         let view = "slicing/slice.vert#view";
         Ok(Self {
+            _idle: IdleOnDrop(ctx.clone()),
             ctx: ctx.clone(),
             target: *target,
             light,

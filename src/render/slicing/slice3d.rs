@@ -32,6 +32,7 @@ use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
@@ -56,6 +57,8 @@ enum Blending {
 
 /// The view-aligned slicer for one volume, transfer table, compositing mode and target.
 pub struct Slice3d {
+    // First, so it drops first: waits for frames in flight before anything below is freed.
+    _idle: IdleOnDrop,
     ctx: Context,
     compositing: Compositing,
     target: TargetDesc,
@@ -168,6 +171,7 @@ impl Slice3d {
             slice_blend,
         )?;
         Ok(Self {
+            _idle: IdleOnDrop(ctx.clone()),
             ctx: ctx.clone(),
             compositing,
             target: *target,
