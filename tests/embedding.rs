@@ -195,3 +195,82 @@ fn a_host_lends_its_device_and_keeps_it() {
         assert_eq!(HOST_ERRORS.load(Ordering::Relaxed), 0, "validation errors");
     }
 }
+
+// The example host engine, compiled into this test so the test drives the code users copy.
+#[path = "../examples/embed.rs"]
+#[allow(dead_code)]
+mod embed;
+
+/// examples/embed.rs, a host with its own device, images, meshes, two frames in flight and a
+/// transfer-function change recorded mid-way, renders what `dvr render` renders: within
+/// 1/255 RMSE of its PNG (both round to 8 bits once), and close to the CPU reference.
+#[test]
+fn the_example_host_matches_dvr_render_and_the_reference() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenes/embed.toml");
+    let output = embed::run(
+        &path,
+        &embed::RunOptions {
+            frames: 6,
+            tf_every: None,
+        },
+    )
+    .expect("the example host renders");
+    assert_eq!(output.validation_errors, 0, "validation errors in the host");
+    let scene = dvr::scene::Scene::load(&path).expect("scene");
+    let volume = scene.load_volume().expect("volume");
+    let ctx = common::context();
+    let rendered = dvr::render::render_scene(Some(&ctx), &scene, &volume).expect("dvr render");
+    let mut reference_scene = scene.clone();
+    reference_scene.render.method = dvr::model::Method::Reference;
+    let reference = dvr::render::render_scene(None, &reference_scene, &volume).expect("reference");
+    let host = dvr::output::FloatImage {
+        width: output.width,
+        height: output.height,
+        pixels: output
+            .rgb
+            .chunks_exact(3)
+            .map(|p| [p[0], p[1], p[2]].map(|c| f32::from(c) / 255.0))
+            .map(|[r, g, b]| [r, g, b, 1.0])
+            .collect(),
+    };
+    let eight_bit = |image: &dvr::output::FloatImage| dvr::output::FloatImage {
+        pixels: image
+            .pixels
+            .iter()
+            .map(|p| {
+                let c = |x: f32| f32::from(dvr::output::encode_unorm8(x)) / 255.0;
+                [c(p[0]), c(p[1]), c(p[2]), 1.0]
+            })
+            .collect(),
+        ..image.clone()
+    };
+    // The host's 8-bit target rounds its clear colour and meshes, then the blend over them
+    // (lavapipe blends UNORM8 in 8 bits), the PNG rounds the float image once: a pixel may
+    // differ by two steps, the image by at most one step RMSE.
+    common::assert_images_close(
+        "embed-vs-dvr-render",
+        &host,
+        &eight_bit(&rendered.image),
+        &common::Bounds {
+            threshold: 2.5 / 255.0,
+            max_failing_pixels: 0,
+            rmse: 1.0 / 255.0,
+            alpha: false,
+        },
+    );
+    // Against the reference: slicing's error on this scene (about 1e-4) and the host's 8-bit
+    // roundings as above; a few pixels on mesh edges may fall either side.
+    common::assert_images_close(
+        "embed-vs-reference",
+        &host,
+        &reference.image,
+        &common::Bounds {
+            threshold: 3.0 / 255.0,
+            max_failing_pixels: 6,
+            rmse: 1.0 / 255.0,
+            alpha: false,
+        },
+    );
+    ctx.wait_idle().expect("idle");
+    assert_eq!(ctx.validation_errors(), 0);
+}

@@ -76,60 +76,7 @@ impl SceneRenderer {
             depth_format: opaque.as_ref().map(|_| OPAQUE_DEPTH_FORMAT),
             ..target.desc()
         };
-        let textures = (&texture, &table);
-        let cast_options = CastOptions {
-            compositing: scene.render.compositing,
-            framebuffer: format,
-            shading: shading_of(scene),
-            empty_space_skipping: scene.render.empty_space_skipping,
-        };
-        let shadow = scene.shadow.as_ref().and_then(|s| s.light());
-        let (method, warning) = resolve_method(
-            scene.render.method,
-            shadow.is_some(),
-            scene.render.compositing,
-        )?;
-        let renderer: Box<dyn Renderer> = match (method, shadow) {
-            (Method::HalfAngle, Some(light)) => {
-                let light_extent = scene
-                    .shadow
-                    .as_ref()
-                    .and_then(|s| s.light_resolution)
-                    .map_or(target.extent(), |[width, height]| vk::Extent2D {
-                        width,
-                        height,
-                    });
-                Box::new(HalfAngle::new(
-                    ctx,
-                    textures,
-                    format,
-                    &desc,
-                    shading_of(scene),
-                    (light, light_extent),
-                )?)
-            }
-            (Method::Raycast, _) => Box::new(Raycaster::new(ctx, textures, cast_options, &desc)?),
-            (Method::RaycastMultipass, _) => Box::new(MultipassRaycaster::new(
-                ctx,
-                textures,
-                cast_options,
-                &desc,
-                DEFAULT_STEPS_PER_PASS,
-            )?),
-            (Method::Slice3d, _) => Box::new(Slice3d::new(
-                ctx,
-                textures,
-                scene.render.compositing,
-                format,
-                &desc,
-                shading_of(scene),
-            )?),
-            (other, _) => {
-                return Err(Error::invalid(format!(
-                    "method {other} has no GPU renderer"
-                )))
-            }
-        };
+        let (renderer, warning) = build_renderer(ctx, scene, (&texture, &table), &desc)?;
         Ok(Self {
             ctx: ctx.clone(),
             scene: scene.clone(),
@@ -217,6 +164,73 @@ impl SceneRenderer {
     pub fn extent(&self) -> vk::Extent2D {
         self.target.extent()
     }
+}
+
+/// The renderer of `scene`'s method (see [`resolve_method`]) for `textures` (its volume and
+/// transfer table) and `target`, the scene's settings applied: what a host embedding a scene
+/// file builds. Returns it with a warning when the method that renders is not the one the
+/// scene names.
+pub fn build_renderer(
+    ctx: &Context,
+    scene: &Scene,
+    textures: (&VolumeTexture, &TransferTexture),
+    target: &TargetDesc,
+) -> Result<(Box<dyn Renderer>, Option<String>)> {
+    let format = scene.render.framebuffer;
+    let cast_options = CastOptions {
+        compositing: scene.render.compositing,
+        framebuffer: format,
+        shading: shading_of(scene),
+        empty_space_skipping: scene.render.empty_space_skipping,
+    };
+    let shadow = scene.shadow.as_ref().and_then(|s| s.light());
+    let (method, warning) = resolve_method(
+        scene.render.method,
+        shadow.is_some(),
+        scene.render.compositing,
+    )?;
+    let renderer: Box<dyn Renderer> = match (method, shadow) {
+        (Method::HalfAngle, Some(light)) => {
+            let light_extent = scene
+                .shadow
+                .as_ref()
+                .and_then(|s| s.light_resolution)
+                .map_or(target.extent, |[width, height]| vk::Extent2D {
+                    width,
+                    height,
+                });
+            Box::new(HalfAngle::new(
+                ctx,
+                textures,
+                format,
+                target,
+                shading_of(scene),
+                (light, light_extent),
+            )?)
+        }
+        (Method::Raycast, _) => Box::new(Raycaster::new(ctx, textures, cast_options, target)?),
+        (Method::RaycastMultipass, _) => Box::new(MultipassRaycaster::new(
+            ctx,
+            textures,
+            cast_options,
+            target,
+            DEFAULT_STEPS_PER_PASS,
+        )?),
+        (Method::Slice3d, _) => Box::new(Slice3d::new(
+            ctx,
+            textures,
+            scene.render.compositing,
+            format,
+            target,
+            shading_of(scene),
+        )?),
+        (other, _) => {
+            return Err(Error::invalid(format!(
+                "method {other} has no GPU renderer"
+            )))
+        }
+    };
+    Ok((renderer, warning))
 }
 
 /// The method that renders a scene, and a warning when it is not the one the scene names.

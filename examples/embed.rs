@@ -1,0 +1,983 @@
+//! A complete minimal host engine with dvr inside its frame (docs/EMBEDDING.md).
+//!
+//! The engine owns everything a real one would: its instance (with the validation layer where
+//! installed), device, queue and gpu-allocator; per frame in flight a colour image, a depth
+//! image, a command buffer and a fence; and its own mesh pipeline (shaders compiled here with
+//! shaderc, vertex buffers, depth test). Each frame it draws its meshes, the `[[opaque]]` quads
+//! of `examples/scenes/embed.toml`, then records the volume through dvr's public API, which
+//! composites over the engine's colour and stops at its depth. Two frames are in flight, and
+//! half-way the transfer function changes, recorded into the frame like everything else.
+//!
+//!     cargo run --release --example embed -- OUT.png [--frames N] [--tf-every K]
+//!
+//! writes the last frame (after the change) to OUT.png; it matches `dvr render` of the scene.
+//! With `--tf-every K` the function alternates every K frames and a line per 100 frames
+//! reports resident memory, the allocator's bytes and the CPU time of recording the volume.
+
+use std::ffi::{c_void, CStr};
+use std::path::Path;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use dvr::ash::vk;
+use dvr::gpu_allocator::vulkan::{
+    Allocation, AllocationCreateDesc, AllocationScheme, Allocator, AllocatorCreateDesc,
+};
+use dvr::gpu_allocator::MemoryLocation;
+use dvr::render::{FrameSettings, TargetDesc, TargetView};
+use dvr::scene::Scene;
+use dvr::transfer::texture::{TransferTexture, UpdateStaging, DEFAULT_TABLE_SIZE};
+use dvr::transfer::TransferFunction;
+use dvr::view::View;
+use dvr::volume::texture::{UploadOptions, VolumeTexture};
+use dvr::vulkan::{required_device_features, Context, HostHandles};
+
+/// The engine's colour format: BGRA, as swapchains usually are.
+const COLOR_FORMAT: vk::Format = vk::Format::B8G8R8A8_UNORM;
+const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
+const FRAMES_IN_FLIGHT: usize = 2;
+
+const MESH_VERTEX: &str = r#"#version 460
+layout(location = 0) in vec3 position;
+layout(location = 1) in vec3 colour;
+layout(location = 0) flat out vec3 frag_colour;
+layout(push_constant) uniform Push { mat4 clip_from_world; } push;
+void main() {
+    frag_colour = colour;
+    gl_Position = push.clip_from_world * vec4(position, 1.0);
+}
+"#;
+
+const MESH_FRAGMENT: &str = r#"#version 460
+layout(location = 0) flat in vec3 frag_colour;
+layout(location = 0) out vec4 color;
+void main() { color = vec4(frag_colour, 1.0); }
+"#;
+
+/// What a run rendered and measured.
+pub struct Output {
+    pub width: u32,
+    pub height: u32,
+    /// The last frame, 8-bit RGB (from the BGRA target).
+    pub rgb: Vec<u8>,
+    /// Errors the validation layer reported (when it is installed).
+    pub validation_errors: u64,
+    /// One line per 100 frames with `--tf-every`.
+    pub report: Vec<String>,
+}
+
+/// How to run.
+#[derive(Clone, Copy, Debug)]
+pub struct RunOptions {
+    pub frames: usize,
+    /// Alternate the transfer function every this many frames; `None`: change it once,
+    /// half-way.
+    pub tf_every: Option<usize>,
+}
+
+static VALIDATION_ERRORS: AtomicU64 = AtomicU64::new(0);
+
+unsafe extern "system" fn on_message(
+    severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    _kind: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    _user: *mut c_void,
+) -> vk::Bool32 {
+    if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
+        VALIDATION_ERRORS.fetch_add(1, Ordering::Relaxed);
+        // SAFETY: the loader passes valid callback data.
+        let message = unsafe { CStr::from_ptr((*data).p_message) };
+        eprintln!("embed: validation error: {}", message.to_string_lossy());
+    }
+    vk::FALSE
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let usage = "usage: embed OUT.png [--frames N] [--tf-every K]";
+    let Some(out) = args.first().filter(|a| !a.starts_with("--")) else {
+        eprintln!("{usage}");
+        return ExitCode::from(2);
+    };
+    let mut options = RunOptions {
+        frames: 8,
+        tf_every: None,
+    };
+    let mut rest = args[1..].iter();
+    while let Some(flag) = rest.next() {
+        let value = rest.next().and_then(|v| v.parse::<usize>().ok());
+        match (flag.as_str(), value) {
+            ("--frames", Some(n)) if n >= 2 => options.frames = n,
+            ("--tf-every", Some(k)) if k >= 1 => options.tf_every = Some(k),
+            _ => {
+                eprintln!("{usage}");
+                return ExitCode::from(2);
+            }
+        }
+    }
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenes/embed.toml");
+    match run(&scene, &options) {
+        Ok(output) => {
+            for line in &output.report {
+                println!("{line}");
+            }
+            let image = image::RgbImage::from_raw(output.width, output.height, output.rgb);
+            let written = image
+                .ok_or_else(|| "the frame has the wrong size".to_owned())
+                .and_then(|i| i.save(out).map_err(|e| e.to_string()));
+            match written {
+                Ok(()) if output.validation_errors == 0 => {
+                    println!("embed: wrote {out}");
+                    ExitCode::SUCCESS
+                }
+                Ok(()) => {
+                    eprintln!("embed: {} validation errors", output.validation_errors);
+                    ExitCode::FAILURE
+                }
+                Err(e) => {
+                    eprintln!("embed: {out}: {e}");
+                    ExitCode::from(2)
+                }
+            }
+        }
+        Err(e) => {
+            eprintln!("embed: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// An image of the engine's, with its memory and view.
+struct HostImage {
+    image: vk::Image,
+    view: vk::ImageView,
+    allocation: Option<Allocation>,
+}
+
+/// The engine's per-frame resources.
+struct FrameSlot {
+    color: HostImage,
+    depth: HostImage,
+    cmd: vk::CommandBuffer,
+    fence: vk::Fence,
+}
+
+type Fallible<T> = std::result::Result<T, String>;
+
+fn vk_err(what: &'static str) -> impl Fn(vk::Result) -> String {
+    move |e| format!("{what}: {e}")
+}
+
+/// Renders `options.frames` frames of the scene at `scene_path` as a host engine would.
+pub fn run(scene_path: &Path, options: &RunOptions) -> Fallible<Output> {
+    let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
+    let volume = scene.load_volume().map_err(|e| e.to_string())?;
+    let (width, height) = (scene.camera.width, scene.camera.height);
+    // SAFETY: the Vulkan calls below follow the specification's rules; every handle is
+    // destroyed once, after the device is idle, in reverse order of creation.
+    unsafe {
+        let entry = dvr::ash::Entry::load().map_err(|e| e.to_string())?;
+        let layer = c"VK_LAYER_KHRONOS_validation";
+        let has_layer = entry
+            .enumerate_instance_layer_properties()
+            .map_err(vk_err("layers"))?
+            .iter()
+            .any(|l| CStr::from_ptr(l.layer_name.as_ptr()) == layer);
+        let layers: Vec<*const i8> = if has_layer {
+            vec![layer.as_ptr()]
+        } else {
+            Vec::new()
+        };
+        let extensions = [dvr::ash::ext::debug_utils::NAME.as_ptr()];
+        let app = vk::ApplicationInfo::default()
+            .application_name(c"embed")
+            .api_version(vk::API_VERSION_1_3);
+        let instance = entry
+            .create_instance(
+                &vk::InstanceCreateInfo::default()
+                    .application_info(&app)
+                    .enabled_layer_names(&layers)
+                    .enabled_extension_names(&extensions),
+                None,
+            )
+            .map_err(vk_err("vkCreateInstance"))?;
+        let debug = dvr::ash::ext::debug_utils::Instance::new(&entry, &instance);
+        let messenger = debug
+            .create_debug_utils_messenger(
+                &vk::DebugUtilsMessengerCreateInfoEXT::default()
+                    .message_severity(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR)
+                    .message_type(vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION)
+                    .pfn_user_callback(Some(on_message)),
+                None,
+            )
+            .map_err(vk_err("vkCreateDebugUtilsMessengerEXT"))?;
+
+        // A Vulkan 1.3 device with a graphics queue, and the features dvr says it needs.
+        let (physical, family) = instance
+            .enumerate_physical_devices()
+            .map_err(vk_err("devices"))?
+            .into_iter()
+            .filter(|&p| {
+                instance.get_physical_device_properties(p).api_version >= vk::API_VERSION_1_3
+            })
+            .find_map(|p| {
+                instance
+                    .get_physical_device_queue_family_properties(p)
+                    .iter()
+                    .position(|f| {
+                        f.queue_flags
+                            .contains(vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE)
+                    })
+                    .map(|f| (p, f as u32))
+            })
+            .ok_or("no Vulkan 1.3 device with a graphics queue")?;
+        let needed = required_device_features();
+        let mut features13 = needed.vulkan13();
+        let device_extensions: Vec<*const i8> =
+            needed.extensions().iter().map(|n| n.as_ptr()).collect();
+        let priorities = [1.0];
+        let queues = [vk::DeviceQueueCreateInfo::default()
+            .queue_family_index(family)
+            .queue_priorities(&priorities)];
+        let device = instance
+            .create_device(
+                physical,
+                &vk::DeviceCreateInfo::default()
+                    .queue_create_infos(&queues)
+                    .enabled_extension_names(&device_extensions)
+                    .push_next(&mut features13),
+                None,
+            )
+            .map_err(vk_err("vkCreateDevice"))?;
+        let queue = device.get_device_queue(family, 0);
+        let allocator = Arc::new(Mutex::new(
+            Allocator::new(&AllocatorCreateDesc {
+                instance: instance.clone(),
+                device: device.clone(),
+                physical_device: physical,
+                debug_settings: Default::default(),
+                buffer_device_address: false,
+                allocation_sizes: Default::default(),
+            })
+            .map_err(|e| e.to_string())?,
+        ));
+        let pool = device
+            .create_command_pool(
+                &vk::CommandPoolCreateInfo::default()
+                    .queue_family_index(family)
+                    .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER),
+                None,
+            )
+            .map_err(vk_err("vkCreateCommandPool"))?;
+
+        let result = (|| -> Fallible<Output> {
+            let ctx = Context::from_host(HostHandles {
+                entry: entry.clone(),
+                instance: instance.clone(),
+                physical_device: physical,
+                device: device.clone(),
+                queue_family_index: family,
+                queue,
+                allocator: Some(allocator.clone()),
+                debug_utils_enabled: true,
+                enabled_features: needed,
+                pipeline_cache: vk::PipelineCache::null(),
+            })
+            .map_err(|e| e.to_string())?;
+            let engine = Engine {
+                device: &device,
+                allocator: &allocator,
+                extent: vk::Extent2D { width, height },
+            };
+            let output = engine.render(&ctx, pool, queue, (&scene, &volume), options);
+            device
+                .device_wait_idle()
+                .map_err(vk_err("vkDeviceWaitIdle"))?;
+            output
+        })();
+        device.destroy_command_pool(pool, None);
+        if Arc::strong_count(&allocator) != 1 {
+            eprintln!("embed: the library kept a reference to the host's allocator");
+        }
+        drop(allocator);
+        device.destroy_device(None);
+        debug.destroy_debug_utils_messenger(messenger, None);
+        instance.destroy_instance(None);
+        let mut output = result?;
+        output.validation_errors = VALIDATION_ERRORS.load(Ordering::Relaxed);
+        Ok(output)
+    }
+}
+
+/// The engine's device-level state a frame needs.
+struct Engine<'a> {
+    device: &'a dvr::ash::Device,
+    allocator: &'a Arc<Mutex<Allocator>>,
+    extent: vk::Extent2D,
+}
+
+impl Engine<'_> {
+    /// # Safety
+    /// `ctx` wraps this engine's device and queue; `pool` is the engine's command pool.
+    unsafe fn render(
+        &self,
+        ctx: &Context,
+        pool: vk::CommandPool,
+        queue: vk::Queue,
+        (scene, volume): (&Scene, &dvr::volume::Volume),
+        options: &RunOptions,
+    ) -> Fallible<Output> {
+        let device = self.device;
+        let err = |e: dvr::Error| e.to_string();
+        // The volume, its transfer function (a first one, then the scene's), and a renderer
+        // built for the engine's target: BGRA colour, its depth, two frames in flight.
+        let texture = VolumeTexture::upload(ctx, volume, UploadOptions::default()).map_err(err)?;
+        let first_tf = recoloured(&scene.transfer).map_err(err)?;
+        let mut table = TransferTexture::new(ctx, &first_tf, DEFAULT_TABLE_SIZE).map_err(err)?;
+        let mut staging = UpdateStaging::new(ctx, &table, FRAMES_IN_FLIGHT as u32).map_err(err)?;
+        let desc = TargetDesc {
+            color_format: COLOR_FORMAT,
+            depth_format: Some(DEPTH_FORMAT),
+            samples: vk::SampleCountFlags::TYPE_1,
+            extent: self.extent,
+            frames_in_flight: FRAMES_IN_FLIGHT as u32,
+        };
+        let (mut renderer, _) =
+            dvr::render::scene_renderer::build_renderer(ctx, scene, (&texture, &table), &desc)
+                .map_err(err)?;
+        let view = View::of_camera(
+            &scene.camera,
+            dvr::render::camera_reach(&scene.camera) + 4.0,
+        );
+        let settings = FrameSettings {
+            view,
+            sampling: scene.render.sampling,
+            early_termination: scene.render.early_termination,
+            jitter_seed: scene.render.jitter.then_some(scene.render.jitter_seed),
+        };
+        let meshes = MeshPipeline::new(self, &scene.opaque)?;
+        let readback = self.buffer(
+            u64::from(self.extent.width) * u64::from(self.extent.height) * 4,
+            vk::BufferUsageFlags::TRANSFER_DST,
+            MemoryLocation::GpuToCpu,
+        )?;
+        let mut slots = Vec::new();
+        for _ in 0..FRAMES_IN_FLIGHT {
+            let cmd = device
+                .allocate_command_buffers(
+                    &vk::CommandBufferAllocateInfo::default()
+                        .command_pool(pool)
+                        .command_buffer_count(1),
+                )
+                .map_err(vk_err("vkAllocateCommandBuffers"))?[0];
+            slots.push(FrameSlot {
+                color: self.image(
+                    COLOR_FORMAT,
+                    vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
+                    vk::ImageAspectFlags::COLOR,
+                )?,
+                depth: self.image(
+                    DEPTH_FORMAT,
+                    vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
+                    vk::ImageAspectFlags::DEPTH,
+                )?,
+                cmd,
+                fence: device
+                    .create_fence(
+                        &vk::FenceCreateInfo::default().flags(vk::FenceCreateFlags::SIGNALED),
+                        None,
+                    )
+                    .map_err(vk_err("vkCreateFence"))?,
+            });
+        }
+        let mut report = Vec::new();
+        let mut record_us = Vec::new();
+        let outcome = (|| -> Fallible<()> {
+            for frame in 0..options.frames {
+                let index = frame % FRAMES_IN_FLIGHT;
+                let slot = &slots[index];
+                device
+                    .wait_for_fences(&[slot.fence], true, u64::MAX)
+                    .map_err(vk_err("vkWaitForFences"))?;
+                device
+                    .reset_fences(&[slot.fence])
+                    .map_err(vk_err("vkResetFences"))?;
+                device
+                    .begin_command_buffer(
+                        slot.cmd,
+                        &vk::CommandBufferBeginInfo::default()
+                            .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT),
+                    )
+                    .map_err(vk_err("vkBeginCommandBuffer"))?;
+                let cmd = slot.cmd;
+                meshes.cmd_draw(self, cmd, slot, scene.render.background, &view);
+                // The transfer function changes: once half-way, or every `tf_every` frames.
+                let change = match options.tf_every {
+                    Some(k) => frame % k == 0,
+                    None => frame == options.frames / 2 || frame == 0,
+                };
+                let recording = Instant::now();
+                if change {
+                    let later = match options.tf_every {
+                        Some(k) => (frame / k) % 2 == 1,
+                        None => frame > 0,
+                    };
+                    let tf = if later { &scene.transfer } else { &first_tf };
+                    table
+                        .cmd_update(cmd, &mut staging, index, tf)
+                        .map_err(err)?;
+                    renderer.cmd_transfer_changed(cmd);
+                }
+                renderer.prepare(index, &settings).map_err(err)?;
+                let target = TargetView {
+                    image: slot.color.image,
+                    view: slot.color.view,
+                    format: COLOR_FORMAT,
+                    extent: self.extent,
+                    depth: Some(dvr::render::DepthView {
+                        view: slot.depth.view,
+                        layout: vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
+                    }),
+                };
+                renderer.cmd_draw(cmd, index, &target, None).map_err(err)?;
+                record_us.push(recording.elapsed().as_secs_f64() * 1e6);
+                if frame + 1 == options.frames {
+                    self.cmd_read_back(cmd, slot.color.image, readback.0);
+                }
+                device
+                    .end_command_buffer(cmd)
+                    .map_err(vk_err("vkEndCommandBuffer"))?;
+                let cmds = [vk::CommandBufferSubmitInfo::default().command_buffer(cmd)];
+                let submit = vk::SubmitInfo2::default().command_buffer_infos(&cmds);
+                device
+                    .queue_submit2(queue, &[submit], slot.fence)
+                    .map_err(vk_err("vkQueueSubmit2"))?;
+                if options.tf_every.is_some() && (frame + 1) % 100 == 0 {
+                    report.push(format!(
+                        "frame {}: rss {} KiB, host allocator {} KiB in {} blocks, record {:.1} us median",
+                        frame + 1,
+                        resident_kib(),
+                        self.allocator
+                            .lock()
+                            .map(|a| a.generate_report().total_allocated_bytes / 1024)
+                            .unwrap_or(0),
+                        self.allocator
+                            .lock()
+                            .map(|a| a.generate_report().blocks.len())
+                            .unwrap_or(0),
+                        median(&mut record_us),
+                    ));
+                }
+            }
+            Ok(())
+        })();
+        device
+            .device_wait_idle()
+            .map_err(vk_err("vkDeviceWaitIdle"))?;
+        outcome?;
+        let bgra = readback
+            .1
+            .as_ref()
+            .and_then(|a| a.mapped_slice())
+            .ok_or("the readback buffer is not mapped")?;
+        let rgb = bgra
+            .chunks_exact(4)
+            .flat_map(|p| [p[2], p[1], p[0]])
+            .collect();
+        drop(renderer);
+        for slot in slots {
+            device.destroy_fence(slot.fence, None);
+            self.destroy_image(slot.color);
+            self.destroy_image(slot.depth);
+        }
+        meshes.destroy(self);
+        self.destroy_buffer(readback);
+        Ok(Output {
+            width: self.extent.width,
+            height: self.extent.height,
+            rgb,
+            validation_errors: 0,
+            report,
+        })
+    }
+
+    /// An image of the engine's size, in device memory, with a view of `aspect`.
+    unsafe fn image(
+        &self,
+        format: vk::Format,
+        usage: vk::ImageUsageFlags,
+        aspect: vk::ImageAspectFlags,
+    ) -> Fallible<HostImage> {
+        let device = self.device;
+        let image = device
+            .create_image(
+                &vk::ImageCreateInfo::default()
+                    .image_type(vk::ImageType::TYPE_2D)
+                    .format(format)
+                    .extent(vk::Extent3D {
+                        width: self.extent.width,
+                        height: self.extent.height,
+                        depth: 1,
+                    })
+                    .mip_levels(1)
+                    .array_layers(1)
+                    .samples(vk::SampleCountFlags::TYPE_1)
+                    .usage(usage),
+                None,
+            )
+            .map_err(vk_err("vkCreateImage"))?;
+        let allocation = self
+            .allocator
+            .lock()
+            .map_err(|_| "allocator lock")?
+            .allocate(&AllocationCreateDesc {
+                name: "engine image",
+                requirements: device.get_image_memory_requirements(image),
+                location: MemoryLocation::GpuOnly,
+                linear: false,
+                allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+            })
+            .map_err(|e| e.to_string())?;
+        device
+            .bind_image_memory(image, allocation.memory(), allocation.offset())
+            .map_err(vk_err("vkBindImageMemory"))?;
+        let view = device
+            .create_image_view(
+                &vk::ImageViewCreateInfo::default()
+                    .image(image)
+                    .view_type(vk::ImageViewType::TYPE_2D)
+                    .format(format)
+                    .subresource_range(range(aspect)),
+                None,
+            )
+            .map_err(vk_err("vkCreateImageView"))?;
+        Ok(HostImage {
+            image,
+            view,
+            allocation: Some(allocation),
+        })
+    }
+
+    unsafe fn destroy_image(&self, mut image: HostImage) {
+        self.device.destroy_image_view(image.view, None);
+        self.device.destroy_image(image.image, None);
+        if let (Some(allocation), Ok(mut allocator)) =
+            (image.allocation.take(), self.allocator.lock())
+        {
+            let _ = allocator.free(allocation);
+        }
+    }
+
+    unsafe fn buffer(
+        &self,
+        size: u64,
+        usage: vk::BufferUsageFlags,
+        location: MemoryLocation,
+    ) -> Fallible<(vk::Buffer, Option<Allocation>)> {
+        let device = self.device;
+        let buffer = device
+            .create_buffer(
+                &vk::BufferCreateInfo::default().size(size).usage(usage),
+                None,
+            )
+            .map_err(vk_err("vkCreateBuffer"))?;
+        let allocation = self
+            .allocator
+            .lock()
+            .map_err(|_| "allocator lock")?
+            .allocate(&AllocationCreateDesc {
+                name: "engine buffer",
+                requirements: device.get_buffer_memory_requirements(buffer),
+                location,
+                linear: true,
+                allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+            })
+            .map_err(|e| e.to_string())?;
+        device
+            .bind_buffer_memory(buffer, allocation.memory(), allocation.offset())
+            .map_err(vk_err("vkBindBufferMemory"))?;
+        Ok((buffer, Some(allocation)))
+    }
+
+    unsafe fn destroy_buffer(&self, (buffer, allocation): (vk::Buffer, Option<Allocation>)) {
+        self.device.destroy_buffer(buffer, None);
+        if let (Some(allocation), Ok(mut allocator)) = (allocation, self.allocator.lock()) {
+            let _ = allocator.free(allocation);
+        }
+    }
+
+    /// Copies the colour image (left in `COLOR_ATTACHMENT_OPTIMAL` by dvr) into `buffer`.
+    unsafe fn cmd_read_back(&self, cmd: vk::CommandBuffer, image: vk::Image, buffer: vk::Buffer) {
+        let device = self.device;
+        barrier(
+            device,
+            cmd,
+            image,
+            range(vk::ImageAspectFlags::COLOR),
+            (
+                vk::PipelineStageFlags2::COLOR_ATTACHMENT_OUTPUT,
+                vk::AccessFlags2::COLOR_ATTACHMENT_WRITE,
+                vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
+            ),
+            (
+                vk::PipelineStageFlags2::COPY,
+                vk::AccessFlags2::TRANSFER_READ,
+                vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+            ),
+        );
+        let region = vk::BufferImageCopy::default()
+            .image_subresource(
+                vk::ImageSubresourceLayers::default()
+                    .aspect_mask(vk::ImageAspectFlags::COLOR)
+                    .layer_count(1),
+            )
+            .image_extent(vk::Extent3D {
+                width: self.extent.width,
+                height: self.extent.height,
+                depth: 1,
+            });
+        device.cmd_copy_image_to_buffer(
+            cmd,
+            image,
+            vk::ImageLayout::TRANSFER_SRC_OPTIMAL,
+            buffer,
+            &[region],
+        );
+        let to_host = vk::MemoryBarrier2::default()
+            .src_stage_mask(vk::PipelineStageFlags2::COPY)
+            .src_access_mask(vk::AccessFlags2::TRANSFER_WRITE)
+            .dst_stage_mask(vk::PipelineStageFlags2::HOST)
+            .dst_access_mask(vk::AccessFlags2::HOST_READ);
+        device.cmd_pipeline_barrier2(
+            cmd,
+            &vk::DependencyInfo::default().memory_barriers(&[to_host]),
+        );
+    }
+}
+
+/// The engine's mesh pipeline and the vertex buffer of the scene's quads.
+struct MeshPipeline {
+    layout: vk::PipelineLayout,
+    pipeline: vk::Pipeline,
+    vertices: (vk::Buffer, Option<Allocation>),
+    vertex_count: u32,
+}
+
+impl MeshPipeline {
+    /// Compiles the mesh shaders and uploads two triangles per quad (position, colour).
+    unsafe fn new(engine: &Engine<'_>, quads: &[dvr::opaque::OpaqueQuad]) -> Fallible<Self> {
+        let device = engine.device;
+        let floats: Vec<f32> = quads
+            .iter()
+            .flat_map(|q| {
+                [0, 1, 2, 0, 2, 3].map(|i| {
+                    let (p, c) = (q.corners[i], q.color);
+                    [p.x, p.y, p.z, c[0], c[1], c[2]].map(|v| v as f32)
+                })
+            })
+            .flatten()
+            .collect();
+        let bytes: Vec<u8> = floats.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let mut vertices = engine.buffer(
+            bytes.len().max(4) as u64,
+            vk::BufferUsageFlags::VERTEX_BUFFER,
+            MemoryLocation::CpuToGpu,
+        )?;
+        vertices
+            .1
+            .as_mut()
+            .and_then(|a| a.mapped_slice_mut())
+            .ok_or("the vertex buffer is not mapped")?[..bytes.len()]
+            .copy_from_slice(&bytes);
+        let compiler = shaderc::Compiler::new().map_err(|e| e.to_string())?;
+        let module = |source: &str, kind, name: &str| -> Fallible<vk::ShaderModule> {
+            let words = compiler
+                .compile_into_spirv(source, kind, name, "main", None)
+                .map_err(|e| e.to_string())?;
+            device
+                .create_shader_module(
+                    &vk::ShaderModuleCreateInfo::default().code(words.as_binary()),
+                    None,
+                )
+                .map_err(vk_err("vkCreateShaderModule"))
+        };
+        let vertex = module(MESH_VERTEX, shaderc::ShaderKind::Vertex, "mesh.vert")?;
+        let fragment = module(MESH_FRAGMENT, shaderc::ShaderKind::Fragment, "mesh.frag")?;
+        let push = [vk::PushConstantRange::default()
+            .stage_flags(vk::ShaderStageFlags::VERTEX)
+            .size(64)];
+        let layout = device
+            .create_pipeline_layout(
+                &vk::PipelineLayoutCreateInfo::default().push_constant_ranges(&push),
+                None,
+            )
+            .map_err(vk_err("vkCreatePipelineLayout"))?;
+        let stages = [
+            vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::VERTEX)
+                .module(vertex)
+                .name(c"main"),
+            vk::PipelineShaderStageCreateInfo::default()
+                .stage(vk::ShaderStageFlags::FRAGMENT)
+                .module(fragment)
+                .name(c"main"),
+        ];
+        let bindings = [vk::VertexInputBindingDescription::default()
+            .stride(24)
+            .input_rate(vk::VertexInputRate::VERTEX)];
+        let attributes = [
+            vk::VertexInputAttributeDescription::default()
+                .location(0)
+                .format(vk::Format::R32G32B32_SFLOAT),
+            vk::VertexInputAttributeDescription::default()
+                .location(1)
+                .format(vk::Format::R32G32B32_SFLOAT)
+                .offset(12),
+        ];
+        let vertex_input = vk::PipelineVertexInputStateCreateInfo::default()
+            .vertex_binding_descriptions(&bindings)
+            .vertex_attribute_descriptions(&attributes);
+        let assembly = vk::PipelineInputAssemblyStateCreateInfo::default()
+            .topology(vk::PrimitiveTopology::TRIANGLE_LIST);
+        let viewport = vk::PipelineViewportStateCreateInfo::default()
+            .viewport_count(1)
+            .scissor_count(1);
+        let raster = vk::PipelineRasterizationStateCreateInfo::default()
+            .polygon_mode(vk::PolygonMode::FILL)
+            .cull_mode(vk::CullModeFlags::NONE)
+            .line_width(1.0);
+        let multisample = vk::PipelineMultisampleStateCreateInfo::default()
+            .rasterization_samples(vk::SampleCountFlags::TYPE_1);
+        // The engine's projection is reversed-Z: nearer is greater.
+        let depth = vk::PipelineDepthStencilStateCreateInfo::default()
+            .depth_test_enable(true)
+            .depth_write_enable(true)
+            .depth_compare_op(vk::CompareOp::GREATER);
+        let blend_attachments = [vk::PipelineColorBlendAttachmentState::default()
+            .color_write_mask(vk::ColorComponentFlags::RGBA)];
+        let blend =
+            vk::PipelineColorBlendStateCreateInfo::default().attachments(&blend_attachments);
+        let dynamic_states = [vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
+        let dynamic = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
+        let formats = [COLOR_FORMAT];
+        let mut rendering = vk::PipelineRenderingCreateInfo::default()
+            .color_attachment_formats(&formats)
+            .depth_attachment_format(DEPTH_FORMAT);
+        let info = vk::GraphicsPipelineCreateInfo::default()
+            .stages(&stages)
+            .vertex_input_state(&vertex_input)
+            .input_assembly_state(&assembly)
+            .viewport_state(&viewport)
+            .rasterization_state(&raster)
+            .multisample_state(&multisample)
+            .depth_stencil_state(&depth)
+            .color_blend_state(&blend)
+            .dynamic_state(&dynamic)
+            .layout(layout)
+            .push_next(&mut rendering);
+        let pipeline = device
+            .create_graphics_pipelines(vk::PipelineCache::null(), &[info], None)
+            .map_err(|(_, e)| format!("vkCreateGraphicsPipelines: {e}"))?[0];
+        device.destroy_shader_module(vertex, None);
+        device.destroy_shader_module(fragment, None);
+        Ok(Self {
+            layout,
+            pipeline,
+            vertices,
+            vertex_count: (floats.len() / 6) as u32,
+        })
+    }
+
+    /// Clears the frame's colour to `background` (alpha 0) and depth to far, draws the meshes,
+    /// and hands the depth to dvr in `DEPTH_STENCIL_READ_ONLY_OPTIMAL`.
+    unsafe fn cmd_draw(
+        &self,
+        engine: &Engine<'_>,
+        cmd: vk::CommandBuffer,
+        slot: &FrameSlot,
+        background: [f64; 3],
+        view: &View,
+    ) {
+        let device = engine.device;
+        let extent = engine.extent;
+        // The previous use of these images (two frames ago) has completed: discard them.
+        barrier(
+            device,
+            cmd,
+            slot.color.image,
+            range(vk::ImageAspectFlags::COLOR),
+            (
+                vk::PipelineStageFlags2::ALL_COMMANDS,
+                vk::AccessFlags2::NONE,
+                vk::ImageLayout::UNDEFINED,
+            ),
+            (
+                vk::PipelineStageFlags2::COLOR_ATTACHMENT_OUTPUT,
+                vk::AccessFlags2::COLOR_ATTACHMENT_WRITE,
+                vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL,
+            ),
+        );
+        let fragment_tests = vk::PipelineStageFlags2::EARLY_FRAGMENT_TESTS
+            | vk::PipelineStageFlags2::LATE_FRAGMENT_TESTS;
+        barrier(
+            device,
+            cmd,
+            slot.depth.image,
+            range(vk::ImageAspectFlags::DEPTH),
+            (
+                vk::PipelineStageFlags2::ALL_COMMANDS,
+                vk::AccessFlags2::NONE,
+                vk::ImageLayout::UNDEFINED,
+            ),
+            (
+                fragment_tests,
+                vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_WRITE
+                    | vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_READ,
+                vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+            ),
+        );
+        let [r, g, b] = background.map(|c| c as f32);
+        let color = [vk::RenderingAttachmentInfo::default()
+            .image_view(slot.color.view)
+            .image_layout(vk::ImageLayout::COLOR_ATTACHMENT_OPTIMAL)
+            .load_op(vk::AttachmentLoadOp::CLEAR)
+            .store_op(vk::AttachmentStoreOp::STORE)
+            .clear_value(vk::ClearValue {
+                color: vk::ClearColorValue {
+                    float32: [r, g, b, 0.0],
+                },
+            })];
+        let depth = vk::RenderingAttachmentInfo::default()
+            .image_view(slot.depth.view)
+            .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+            .load_op(vk::AttachmentLoadOp::CLEAR)
+            .store_op(vk::AttachmentStoreOp::STORE)
+            .clear_value(vk::ClearValue {
+                depth_stencil: vk::ClearDepthStencilValue {
+                    depth: 0.0,
+                    stencil: 0,
+                },
+            });
+        let area = vk::Rect2D {
+            offset: vk::Offset2D::default(),
+            extent,
+        };
+        device.cmd_begin_rendering(
+            cmd,
+            &vk::RenderingInfo::default()
+                .render_area(area)
+                .layer_count(1)
+                .color_attachments(&color)
+                .depth_attachment(&depth),
+        );
+        device.cmd_set_viewport(
+            cmd,
+            0,
+            &[vk::Viewport {
+                x: 0.0,
+                y: 0.0,
+                width: extent.width as f32,
+                height: extent.height as f32,
+                min_depth: 0.0,
+                max_depth: 1.0,
+            }],
+        );
+        device.cmd_set_scissor(cmd, 0, &[area]);
+        device.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::GRAPHICS, self.pipeline);
+        device.cmd_bind_vertex_buffers(cmd, 0, &[self.vertices.0], &[0]);
+        let matrix: Vec<u8> = view
+            .clip_from_box()
+            .as_mat4()
+            .to_cols_array()
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        device.cmd_push_constants(cmd, self.layout, vk::ShaderStageFlags::VERTEX, 0, &matrix);
+        device.cmd_draw(cmd, self.vertex_count, 1, 0, 0);
+        device.cmd_end_rendering(cmd);
+        barrier(
+            device,
+            cmd,
+            slot.depth.image,
+            range(vk::ImageAspectFlags::DEPTH),
+            (
+                fragment_tests,
+                vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_WRITE,
+                vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+            ),
+            (
+                vk::PipelineStageFlags2::FRAGMENT_SHADER,
+                vk::AccessFlags2::SHADER_SAMPLED_READ,
+                vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
+            ),
+        );
+    }
+
+    unsafe fn destroy(self, engine: &Engine<'_>) {
+        engine.device.destroy_pipeline(self.pipeline, None);
+        engine.device.destroy_pipeline_layout(self.layout, None);
+        engine.destroy_buffer(self.vertices);
+    }
+}
+
+fn range(aspect: vk::ImageAspectFlags) -> vk::ImageSubresourceRange {
+    vk::ImageSubresourceRange::default()
+        .aspect_mask(aspect)
+        .level_count(1)
+        .layer_count(1)
+}
+
+type State = (vk::PipelineStageFlags2, vk::AccessFlags2, vk::ImageLayout);
+
+/// One synchronization2 image barrier from `from` to `to`.
+unsafe fn barrier(
+    device: &dvr::ash::Device,
+    cmd: vk::CommandBuffer,
+    image: vk::Image,
+    range: vk::ImageSubresourceRange,
+    from: State,
+    to: State,
+) {
+    let barrier = vk::ImageMemoryBarrier2::default()
+        .image(image)
+        .subresource_range(range)
+        .src_stage_mask(from.0)
+        .src_access_mask(from.1)
+        .old_layout(from.2)
+        .dst_stage_mask(to.0)
+        .dst_access_mask(to.1)
+        .new_layout(to.2);
+    device.cmd_pipeline_barrier2(
+        cmd,
+        &vk::DependencyInfo::default().image_memory_barriers(&[barrier]),
+    );
+}
+
+/// The scene's transfer function with its colours rotated (r, g, b -> b, r, g): the function
+/// the engine starts with before switching to the scene's.
+fn recoloured(tf: &TransferFunction) -> dvr::Result<TransferFunction> {
+    let rows: Vec<[f64; 5]> = tf
+        .points()
+        .iter()
+        .map(|p| {
+            let [r, g, b, a] = p.rgba;
+            [p.x, b, r, g, a]
+        })
+        .collect();
+    TransferFunction::from_rows(&rows, tf.opacity_unit())
+}
+
+/// This process's resident memory in KiB (Linux; 0 elsewhere).
+fn resident_kib() -> u64 {
+    std::fs::read_to_string("/proc/self/statm")
+        .ok()
+        .and_then(|s| s.split_whitespace().nth(1)?.parse::<u64>().ok())
+        .map_or(0, |pages| pages * 4)
+}
+
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values.get(values.len() / 2).copied().unwrap_or(0.0)
+}
