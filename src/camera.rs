@@ -1,4 +1,4 @@
-//! The look-at camera of SPEC §4: ray generation for the CPU reference and the matching Vulkan
+//! The look-at camera of docs/MODEL.md §4: ray generation for the CPU reference and the matching Vulkan
 //! view-projection for the rasterising renderers. Both put row 0 at the top of the image.
 
 use glam::{DMat4, DVec3, DVec4, Mat4};
@@ -93,7 +93,7 @@ impl Camera {
         matches!(self.projection, Projection::Orthographic { .. })
     }
 
-    /// The ray through the centre of pixel `(px, py)`, exactly as SPEC §4 writes it.
+    /// The ray through the centre of pixel `(px, py)`, exactly as docs/MODEL.md §4 writes it.
     pub fn ray(&self, px: u32, py: u32) -> Ray {
         let frame = self.frame();
         let ndc_x = 2.0 * (f64::from(px) + 0.5) / f64::from(self.width) - 1.0;
@@ -132,7 +132,7 @@ impl Camera {
     }
 
     /// Vulkan clip-space projection of camera coordinates (forward = +z, depth in `[0, 1]`
-    /// between `near` and `far`, NDC y pointing down so row 0 is the top, as SPEC §4 has it).
+    /// between `near` and `far`, NDC y pointing down so row 0 is the top, as docs/MODEL.md §4 has it).
     pub fn projection_matrix(&self, near: f64, far: f64) -> DMat4 {
         match self.projection {
             Projection::Perspective { fov_y } => {

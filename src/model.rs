@@ -114,7 +114,7 @@ impl Classification {
 
 named_enum!(Classification, "classification");
 
-/// SPEC §8's default sampling distance, in box units.
+/// docs/MODEL.md §8's default sampling distance, in box units.
 pub const DEFAULT_STEP: f64 = 1.0 / 256.0;
 
 /// Sampling density along the view direction: the slicers' plane spacing, the ray casters'

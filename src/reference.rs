@@ -1,4 +1,4 @@
-//! The CPU reference renderer: SPEC §3's integral evaluated in f64, ray by ray, with exact
+//! The CPU reference renderer: docs/MODEL.md §3's integral evaluated in f64, ray by ray, with exact
 //! per-segment opacity. Every GPU method is measured against it, so it favours being obviously
 //! right over being fast: no lookup tables, no early termination short of `T = 0`, and the
 //! ray's span in the box is covered exactly (the last segment is clipped, not rounded).
@@ -44,9 +44,9 @@ pub struct ReferenceOptions {
     pub step: f64,
     /// Colour behind the volume.
     pub background: [f64; 3],
-    /// Blinn-Phong shading (SPEC §5) of emission-absorption samples; `None`: unshaded.
+    /// Blinn-Phong shading (docs/MODEL.md §5) of emission-absorption samples; `None`: unshaded.
     pub shading: Option<ShadingModel>,
-    /// Shadows from a directional light (SPEC §6): a shadow ray marched from every sample
+    /// Shadows from a directional light (docs/MODEL.md §6): a shadow ray marched from every sample
     /// towards the light with the same step; `None`: no shadows.
     pub shadow: Option<ShadowLight>,
     /// Opaque quads (docs/MODEL.md §9): each ray stops at the nearest it meets, whose colour
@@ -55,7 +55,7 @@ pub struct ReferenceOptions {
 }
 
 impl Default for ReferenceOptions {
-    /// SPEC §8's default sampling distance (1/256) on black.
+    /// docs/MODEL.md §8's default sampling distance (1/256) on black.
     fn default() -> Self {
         Self {
             step: 1.0 / 256.0,
@@ -267,7 +267,7 @@ impl March<'_> {
         (colour, transmittance)
     }
 
-    /// `exp(-integral kappa)` from `p` towards the light to the box's exit (SPEC §6).
+    /// `exp(-integral kappa)` from `p` towards the light to the box's exit (docs/MODEL.md §6).
     fn transmittance_towards_light(
         &self,
         tf: &TransferFunction,

@@ -1,4 +1,4 @@
-//! The TOML scene file of SPEC §8 and the command-line overrides on top of it.
+//! The TOML scene file of docs/MODEL.md §8 and the command-line overrides on top of it.
 //!
 //! Parsing is two-stage: serde reads the text into loosely typed `Raw*` structs (every key
 //! optional, numbers as TOML gives them), then [`Scene::parse`] validates each key by hand.
@@ -78,7 +78,7 @@ framebuffer = "rgba16f"
 pub enum VolumeSource {
     /// A file, already resolved against the scene file's directory.
     File(PathBuf),
-    /// A generated volume (SPEC §1).
+    /// A generated volume (docs/MODEL.md §1).
     Synthetic { kind: Synthetic, size: [u32; 3] },
 }
 
@@ -122,7 +122,7 @@ impl Default for RenderSettings {
     }
 }
 
-/// Blinn-Phong coefficients (SPEC §5).
+/// Blinn-Phong coefficients (docs/MODEL.md §5).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Shading {
     pub ambient: f64,
@@ -150,7 +150,7 @@ impl Default for Shading {
     }
 }
 
-/// A directional light with shadows (SPEC §6).
+/// A directional light with shadows (docs/MODEL.md §6).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Shadow {
     /// From the light into the scene; not necessarily of unit length.

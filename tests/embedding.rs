@@ -13,7 +13,7 @@ use dvr::model::Compositing;
 use dvr::model::Sampling;
 use dvr::render::offscreen::render_frame;
 use dvr::render::slicing::Slice3d;
-use dvr::render::{FrameSettings, Renderer};
+use dvr::render::{FrameSettings, Renderer, TargetView};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
@@ -273,4 +273,130 @@ fn the_example_host_matches_dvr_render_and_the_reference() {
     );
     ctx.wait_idle().expect("idle");
     assert_eq!(ctx.validation_errors(), 0);
+}
+
+/// The depth half of docs/EMBEDDING.md's synchronisation contract, where the layer can see it:
+/// renderers sample the host's depth through a descriptor, which synchronization validation
+/// tracks. A host whose barrier after writing depth does not reach fragment-shader sampled
+/// reads is reported; with the barrier the contract asks for, nothing is.
+#[test]
+fn a_host_depth_write_without_the_contracts_barrier_is_a_reported_hazard() {
+    use dvr::render::raycast::{CastOptions, Raycaster};
+    use dvr::render::{DepthView, TargetDesc};
+    use dvr::vulkan::{Image, ImageDesc};
+
+    let ctx = common::context();
+    let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
+    let tf = TransferFunction::from_rows(
+        &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
+        1.0 / 256.0,
+    )
+    .expect("tf");
+    let setup = common::setup(&ctx, volume, &tf);
+    let target = RenderTarget::new(&ctx, 16, 16, TargetFormat::Rgba16F).expect("target");
+    let depth_format = vk::Format::D32_SFLOAT;
+    let depth = Image::new(
+        &ctx,
+        ImageDesc::new_2d(depth_format, [16, 16]).usage(
+            vk::ImageUsageFlags::SAMPLED
+                | vk::ImageUsageFlags::TRANSFER_DST
+                | vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT,
+        ),
+        "host depth",
+    )
+    .expect("depth");
+    let desc = TargetDesc {
+        depth_format: Some(depth_format),
+        ..target.desc()
+    };
+    let options = CastOptions {
+        compositing: Compositing::Under,
+        framebuffer: TargetFormat::Rgba16F,
+        shading: None,
+        empty_space_skipping: false,
+    };
+    let mut caster =
+        Raycaster::new(&ctx, (&setup.texture, &setup.table), options, &desc).expect("caster");
+    let camera = Camera {
+        eye: DVec3::new(0.0, 0.0, 2.0),
+        target: DVec3::ZERO,
+        up: DVec3::Y,
+        projection: Projection::Perspective { fov_y: 40.0 },
+        width: 16,
+        height: 16,
+    };
+    caster
+        .prepare(0, &FrameSettings::new(&camera, Sampling::Step(1.0 / 64.0)))
+        .expect("prepare");
+    let view = TargetView {
+        depth: Some(DepthView {
+            view: depth.view(),
+            layout: vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
+        }),
+        ..target.view()
+    };
+    let range = vk::ImageSubresourceRange::default()
+        .aspect_mask(vk::ImageAspectFlags::DEPTH)
+        .level_count(1)
+        .layer_count(1);
+    // The host clears its depth by a transfer, then hands it over with a barrier whose second
+    // scope is `reader` (the contract: fragment-shader sampled reads).
+    let frame = |reader: vk::PipelineStageFlags2| {
+        ctx.submit_and_wait(|cmd| {
+            let device = ctx.device();
+            let to_transfer = vk::ImageMemoryBarrier2::default()
+                .image(depth.raw())
+                .subresource_range(range)
+                .src_stage_mask(vk::PipelineStageFlags2::FRAGMENT_SHADER)
+                .dst_stage_mask(vk::PipelineStageFlags2::CLEAR)
+                .dst_access_mask(vk::AccessFlags2::TRANSFER_WRITE)
+                .old_layout(vk::ImageLayout::UNDEFINED)
+                .new_layout(vk::ImageLayout::TRANSFER_DST_OPTIMAL);
+            let to_renderer = vk::ImageMemoryBarrier2::default()
+                .image(depth.raw())
+                .subresource_range(range)
+                .src_stage_mask(vk::PipelineStageFlags2::CLEAR)
+                .src_access_mask(vk::AccessFlags2::TRANSFER_WRITE)
+                .dst_stage_mask(reader)
+                .dst_access_mask(vk::AccessFlags2::SHADER_SAMPLED_READ)
+                .old_layout(vk::ImageLayout::TRANSFER_DST_OPTIMAL)
+                .new_layout(vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL);
+            // SAFETY: `cmd` is recording; every image outlives the wait.
+            unsafe {
+                device.cmd_pipeline_barrier2(
+                    cmd,
+                    &vk::DependencyInfo::default().image_memory_barriers(&[to_transfer]),
+                );
+                device.cmd_clear_depth_stencil_image(
+                    cmd,
+                    depth.raw(),
+                    vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                    &vk::ClearDepthStencilValue {
+                        depth: 0.0,
+                        stencil: 0,
+                    },
+                    &[range],
+                );
+                device.cmd_pipeline_barrier2(
+                    cmd,
+                    &vk::DependencyInfo::default().image_memory_barriers(&[to_renderer]),
+                );
+                dvr::render::offscreen::cmd_clear_target(device, cmd, &view, [0.0; 3]);
+                caster.cmd_draw(cmd, 0, &view, None)
+            }
+        })
+        .expect("frame");
+        ctx.wait_idle().expect("idle");
+        ctx.validation_errors()
+    };
+    assert_eq!(
+        frame(vk::PipelineStageFlags2::FRAGMENT_SHADER),
+        0,
+        "as the contract asks"
+    );
+    let after_wrong_barrier = frame(vk::PipelineStageFlags2::COMPUTE_SHADER);
+    assert!(
+        after_wrong_barrier > 0,
+        "a barrier that stops short of fragment-shader reads must be reported"
+    );
 }

@@ -1,4 +1,4 @@
-//! Half-angle slicing against the CPU reference with SPEC §6 shadows: a dense ball over a
+//! Half-angle slicing against the CPU reference with docs/MODEL.md §6 shadows: a dense ball over a
 //! faint slab lit from above (the ball's shadow on the slab), the light behind the volume as
 //! seen from the eye (back-to-front order), and the light along the view direction.
 

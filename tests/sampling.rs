@@ -1,6 +1,6 @@
 //! Sampling the uploaded textures on the GPU through the renderers' own samplers and comparing
-//! with the CPU: trilinear reconstruction of the 3D image (SPEC §1) and the transfer-function
-//! table against SPEC §2's piecewise-linear function.
+//! with the CPU: trilinear reconstruction of the 3D image (docs/MODEL.md §1) and the transfer-function
+//! table against docs/MODEL.md §2's piecewise-linear function.
 
 mod common;
 

@@ -45,7 +45,7 @@ bool inside_box(vec3 p) {
     return all(lessThanEqual(abs(p), frame.half_extent.xyz));
 }
 
-// SPEC §1's texture coordinate (p + h) / 2h of box-space point p.
+// docs/MODEL.md §1's texture coordinate (p + h) / 2h of box-space point p.
 vec3 to_texture(vec3 p) {
     return p / (2.0 * frame.half_extent.xyz) + 0.5;
 }

@@ -5,7 +5,7 @@ vec3 half_vector(vec3 l, vec3 v) {
     return len > 1.0e-6 ? sum / len : vec3(0.0);
 }
 
-// Blinn-Phong of SPEC §5: c' = c (ka + kd |n.l|) + ks |n.h|^p, two-sided, n = -g / |g|;
+// Blinn-Phong of docs/MODEL.md §5: c' = c (ka + kd |n.l|) + ks |n.h|^p, two-sided, n = -g / |g|;
 // unshaded where |g| < 1e-6. k = (ka, kd, ks, p); l towards the light, v towards the eye.
 vec3 blinn_phong(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k) {
     float magnitude = length(g);
@@ -18,7 +18,7 @@ vec3 blinn_phong(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k) {
     return c * (k.x + k.y * abs(dot(n, l))) + k.z * specular;
 }
 
-// SPEC §6 with §5: the diffuse and specular terms lit by the light that arrives, li;
+// docs/MODEL.md §6 with §5: the diffuse and specular terms lit by the light that arrives, li;
 // a sample without a gradient gets the unshadowed share plus what arrives.
 vec3 blinn_phong_lit(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k, vec3 li, float ambient) {
     float magnitude = length(g);
@@ -31,7 +31,7 @@ vec3 blinn_phong_lit(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k, vec3 li, float ambi
     return c * (k.x + k.y * abs(dot(n, l)) * li) + k.z * specular * li;
 }
 
-// SPEC §5's gradient at texture coordinate t by central differences one voxel either side,
+// docs/MODEL.md §5's gradient at texture coordinate t by central differences one voxel either side,
 // divided by the physical distance between them (`twice_spacing`). `scalar_at_texture` is
 // the includer's windowed scalar lookup.
 vec3 central_gradient(vec3 t, vec3 voxel, vec3 twice_spacing) {

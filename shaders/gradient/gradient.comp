@@ -1,5 +1,5 @@
 #version 460
-// The precomputed gradient volume: per voxel, SPEC §5's central-difference gradient of the
+// The precomputed gradient volume: per voxel, docs/MODEL.md §5's central-difference gradient of the
 // windowed scalar (xyz) and the scalar itself (w), so one filtered fetch gives both.
 
 layout(local_size_x = 4, local_size_y = 4, local_size_z = 4) in;

@@ -2,7 +2,7 @@
 // B(k) = t0 + (k - 1 + j) step (j in (0, 1] the jitter), clipped at t1, so the segments cover
 // the span exactly; each is sampled at its midpoint with the opacity of its own length.
 
-// The sample's shaded colour: SPEC §5 with the gradient on the fly or from the gradient volume.
+// The sample's shaded colour: docs/MODEL.md §5 with the gradient on the fly or from the gradient volume.
 vec3 shade(vec3 c, vec3 t, vec3 towards_eye) {
 #ifdef SHADING
 #ifdef GRADIENT_VOLUME

@@ -1,5 +1,5 @@
 #version 460
-// One slice fragment: reconstruct, classify after interpolation (SPEC §3), and correct the
+// One slice fragment: reconstruct, classify after interpolation (docs/MODEL.md §3), and correct the
 // opacity for the length of ray this sample stands for. That length is the slice spacing
 // divided by the cosine between the fragment's ray and the view direction, and it is clipped
 // to the box: the first sample inside the box along a ray covers from the ray's entry (or the
@@ -44,7 +44,7 @@ vec3 light_arriving(vec3 p, float depth_per_unit) {
 }
 #endif
 
-// The sample's colour: shaded (SPEC §5) and lit through the light buffer (SPEC §6) as the
+// The sample's colour: shaded (docs/MODEL.md §5) and lit through the light buffer (docs/MODEL.md §6) as the
 // scene asks; `depth_per_unit` is the transfer function's optical depth at the sample.
 vec3 shade(vec3 c, vec3 p, vec3 towards_eye, float depth_per_unit) {
     vec3 t = to_texture(p);

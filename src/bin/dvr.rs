@@ -1,4 +1,4 @@
-//! `dvr`: the command line over the library (SPEC §8). Headless rendering of scene files to
+//! `dvr`: the command line over the library (docs/MODEL.md §8). Headless rendering of scene files to
 //! PNG/EXR, and a built-in demo.
 
 use std::path::{Path, PathBuf};
@@ -23,7 +23,7 @@ struct Cli {
 enum Command {
     /// Render a scene file headless to PNG (and optionally EXR).
     Render {
-        /// The scene (TOML, SPEC §8).
+        /// The scene (TOML, docs/MODEL.md §8).
         scene: PathBuf,
         /// Output PNG (8-bit linear RGB, the render over its background; see --png-alpha).
         #[arg(short, long)]

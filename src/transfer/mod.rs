@@ -1,11 +1,11 @@
-//! The 1D transfer function of SPEC §2: piecewise-linear RGBA over control points, where `a` is
+//! The 1D transfer function of docs/MODEL.md §2: piecewise-linear RGBA over control points, where `a` is
 //! the opacity of a slab `opacity_unit` thick. The GPU lookup table lives in [`texture`].
 
 pub mod texture;
 
 use crate::error::{Error, Result};
 
-/// SPEC §2's default opacity unit, in box units.
+/// docs/MODEL.md §2's default opacity unit, in box units.
 pub const DEFAULT_OPACITY_UNIT: f64 = 1.0 / 256.0;
 
 /// One control point `(x, r, g, b, a)`.
@@ -23,7 +23,7 @@ pub struct TransferFunction {
 }
 
 impl TransferFunction {
-    /// Checks SPEC §2's constraints (docs/MODEL.md §2): at least one point, `x` sorted in
+    /// Checks docs/MODEL.md §2's constraints (docs/MODEL.md §2): at least one point, `x` sorted in
     /// `[0,1]`, every value finite, opacity in `[0,1]`, colours not negative (they may exceed 1:
     /// HDR emission stays unclamped in float targets and EXR), `opacity_unit` positive and
     /// finite.

@@ -1,4 +1,4 @@
-//! The precomputed gradient volume: SPEC §5's central-difference gradient of the windowed
+//! The precomputed gradient volume: docs/MODEL.md §5's central-difference gradient of the windowed
 //! scalar per voxel (xyz) and the scalar (w), in RGBA16F (8 bytes a voxel), computed by a
 //! compute shader on upload. Shading then costs one filtered fetch per sample instead of six.
 

@@ -1,5 +1,5 @@
 //! Volume data on the CPU: voxels at their stored precision, spacing, and the window that maps
-//! raw values to the normalised scalar `s` of SPEC §1. The GPU side lives in [`texture`].
+//! raw values to the normalised scalar `s` of docs/MODEL.md §1. The GPU side lives in [`texture`].
 
 pub mod gradient;
 pub mod nifti;
@@ -93,7 +93,7 @@ pub struct Volume {
 }
 
 impl Volume {
-    /// A volume whose window is the data's min and max (SPEC §1's default).
+    /// A volume whose window is the data's min and max (docs/MODEL.md §1's default).
     pub fn new(dims: [u32; 3], spacing: [f64; 3], data: VoxelData) -> Result<Self> {
         let count = dims
             .iter()
@@ -168,7 +168,7 @@ impl Volume {
         }
     }
 
-    /// The box half-extent `h = E / (2 max(E))` of SPEC §1: the volume is `[-h, h]`.
+    /// The box half-extent `h = E / (2 max(E))` of docs/MODEL.md §1: the volume is `[-h, h]`.
     pub fn half_extent(&self) -> DVec3 {
         let e = DVec3::new(
             f64::from(self.dims[0]) * self.spacing[0],
@@ -190,7 +190,7 @@ impl Volume {
 
     /// Maps a raw value through the window; non-finite values map to the window's low end.
     /// Where `lo = hi` the division gives `±inf` (or NaN at `v = lo`), so the clamp makes the
-    /// step SPEC §1 defines as the limit of a narrowing window: 1 where `v > lo`, else 0.
+    /// step docs/MODEL.md §1 defines as the limit of a narrowing window: 1 where `v > lo`, else 0.
     #[inline]
     pub fn normalise(&self, raw: f64) -> f64 {
         let [lo, hi] = self.window;
@@ -203,7 +203,7 @@ impl Volume {
     }
 
     /// Trilinear reconstruction of `s` at texture coordinate `t` in `[0,1]^3`, clamp-to-edge,
-    /// voxel centres at `(i + 0.5) / n` (SPEC §1). Interpolates raw values, then windows, as
+    /// voxel centres at `(i + 0.5) / n` (docs/MODEL.md §1). Interpolates raw values, then windows, as
     /// the GPU does (the window is affine, the clamp is applied after filtering).
     pub fn sample(&self, t: DVec3) -> f64 {
         let dims = self.dims;
@@ -255,7 +255,7 @@ pub struct Loaded {
 /// The volume formats, by file name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
-    /// `.raw` with a `.json` sidecar (SPEC §1).
+    /// `.raw` with a `.json` sidecar (docs/MODEL.md §1).
     Raw,
     /// `.nii` or `.nii.gz`.
     Nifti,

@@ -5,7 +5,7 @@
 //! What is used: `dim` (3-D, or the first volume of 4-D and higher), `datatype`, `pixdim[1..3]`
 //! as spacing, `vox_offset`, and `scl_slope`/`scl_inter` where set (a slope of 0 or a non-finite
 //! one means unset). Orientation (`qform`/`sform`) is not applied: the volume is shown in index
-//! space, as SPEC §1 defines. Sizes are checked against the file (or, for gzip, against what a
+//! space, as docs/MODEL.md §1 defines. Sizes are checked against the file (or, for gzip, against what a
 //! stream of its length can hold) before anything is allocated. docs/FORMATS.md has the rest.
 
 use std::io::{BufRead, Read, Seek};

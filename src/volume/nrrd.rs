@@ -6,7 +6,7 @@
 //! `line skip` and `byte skip` (-1 for raw: the data ends the file). Axes past the third are
 //! volumes, of which the first is used (a warning says so); a non-spatial axis among the first
 //! three (a `kinds` entry such as `vector` or `RGB-color`, or a `none` space direction) is an
-//! error. Orientation is not applied: the volume is shown in index space, as SPEC §1 defines.
+//! error. Orientation is not applied: the volume is shown in index space, as docs/MODEL.md §1 defines.
 //! docs/FORMATS.md has the rest.
 
 use std::io::{BufRead, Read, Seek};

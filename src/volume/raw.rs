@@ -1,4 +1,4 @@
-//! `NAME.raw` voxels with a `NAME.json` sidecar (SPEC §1):
+//! `NAME.raw` voxels with a `NAME.json` sidecar (docs/MODEL.md §1):
 //! `{"dims": [nx, ny, nz], "spacing": [sx, sy, sz], "dtype": "u8"|"u16"|"i16"|"f32", "endian": "little"|"big"}`.
 //! The file's size is checked against the sidecar before anything is allocated.
 //!

@@ -1,4 +1,4 @@
-//! Synthetic test volumes of SPEC §1: float data in `[0, 1]` with the window fixed to `[0, 1]`,
+//! Synthetic test volumes of docs/MODEL.md §1: float data in `[0, 1]` with the window fixed to `[0, 1]`,
 //! each voxel holding the analytic signal at its centre in box space. They need no files, so
 //! tests and demos can compare renderers on signals whose shape is known exactly.
 
@@ -16,9 +16,9 @@ use crate::error::{Error, Result};
 /// would likely abort the process instead of failing cleanly.
 pub const MAX_VOXELS: u64 = 1 << 30;
 
-/// Marschner-Lobb frequency `fM` (SPEC §1).
+/// Marschner-Lobb frequency `fM` (docs/MODEL.md §1).
 const ML_FREQUENCY: f64 = 6.0;
-/// Marschner-Lobb `alpha` (SPEC §1).
+/// Marschner-Lobb `alpha` (docs/MODEL.md §1).
 const ML_ALPHA: f64 = 0.25;
 
 /// Which analytic signal to sample.

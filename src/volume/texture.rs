@@ -1,5 +1,5 @@
 //! The volume as a `VK_IMAGE_TYPE_3D` image at its stored precision, uploaded through a staging
-//! buffer in slabs, and the linear clamp-to-edge sampler SPEC §1 reconstructs with.
+//! buffer in slabs, and the linear clamp-to-edge sampler docs/MODEL.md §1 reconstructs with.
 //!
 //! Formats (docs/CONVENTIONS.md): u8 -> R8_UNORM, u16 -> R16_UNORM, f32 -> R32_SFLOAT, and
 //! i16 -> R16_UNORM biased by 32768. The bias keeps every value exact (R16_SNORM would merge
@@ -173,7 +173,7 @@ impl VolumeTexture {
         self.spacing
     }
 
-    /// The box half-extent `h` of SPEC §1: the volume occupies `[-h, h]`.
+    /// The box half-extent `h` of docs/MODEL.md §1: the volume occupies `[-h, h]`.
     pub fn half_extent(&self) -> DVec3 {
         self.half_extent
     }

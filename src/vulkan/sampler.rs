@@ -13,7 +13,7 @@ pub struct Sampler {
 
 impl Sampler {
     /// Linear filtering with clamp-to-edge on every axis: the trilinear reconstruction of
-    /// SPEC §1, and linear lookups into transfer-function tables.
+    /// docs/MODEL.md §1, and linear lookups into transfer-function tables.
     pub fn linear_clamp(ctx: &Context, name: &str) -> Result<Self> {
         Self::new(ctx, vk::Filter::LINEAR, name)
     }

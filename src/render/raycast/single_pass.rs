@@ -1,9 +1,9 @@
 //! Single-pass GPU ray casting (`method = "raycast"`).
 //!
-//! One full-screen triangle; each fragment builds its pixel's ray exactly as SPEC §4 does,
+//! One full-screen triangle; each fragment builds its pixel's ray exactly as docs/MODEL.md §4 does,
 //! intersects it with the box (the eye is the start for a camera inside), and marches front to
 //! back in registers with segments that tile the span exactly, each sampled at its midpoint with
-//! the opacity of its own length (SPEC §2). Options, each built only when asked for:
+//! the opacity of its own length (docs/MODEL.md §2). Options, each built only when asked for:
 //! - early ray termination at an opacity threshold (1 turns it off);
 //! - empty-space skipping over a brick grid ([`crate::render::skipping`]);
 //! - jittered ray starts, seeded so images are reproducible;

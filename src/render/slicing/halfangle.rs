@@ -1,5 +1,5 @@
 //! Half-angle slicing (`method = "halfangle"`): volumetric shadows in two passes with separate
-//! eye and light framebuffers (Kniss et al. 2003), approximating SPEC §6.
+//! eye and light framebuffers (Kniss et al. 2003), approximating docs/MODEL.md §6.
 //!
 //! Slices are perpendicular to the half-angle vector between the view direction and the
 //! light's direction (between the light's and the negated view direction when the two point
