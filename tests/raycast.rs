@@ -17,6 +17,7 @@ use dvr::render::offscreen::render_frame;
 use dvr::render::raycast::{CastOptions, MultipassRaycaster, Raycaster};
 use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
+use dvr::transfer::texture::UpdateStaging;
 use dvr::transfer::TransferFunction;
 use dvr::volume::synthetic::{generate, Synthetic};
 use dvr::volume::{Volume, VoxelData};
@@ -526,6 +527,30 @@ fn brick_flags_follow_the_transfer_function() {
             assert!(
                 flags.iter().all(|&v| v == expect_visible),
                 "after the update every brick is {expect_visible}"
+            );
+        }
+        // The same, recorded into one frame as a host does: the table's update, then the flags.
+        let mut staging = UpdateStaging::new(ctx, &ml.table, 1).expect("staging");
+        for (alpha, expect_visible) in [(0.0, false), (0.5, true), (0.0, false)] {
+            let rows = [[0.0, 1.0, 1.0, 1.0, alpha], [1.0, 1.0, 1.0, 1.0, alpha]];
+            let changed = TransferFunction::from_rows(&rows, 1.0 / 256.0).expect("tf");
+            ctx.submit_and_wait(|cmd| {
+                // SAFETY: recording; the slot is free; everything outlives the wait.
+                unsafe {
+                    ml.table.cmd_update(cmd, &mut staging, 0, &changed)?;
+                    caster.cmd_transfer_changed(cmd);
+                }
+                Ok(())
+            })
+            .expect("recorded update");
+            let flags = caster
+                .bricks()
+                .expect("skipping on")
+                .visible()
+                .expect("flags");
+            assert!(
+                flags.iter().all(|&v| v == expect_visible),
+                "after the recorded update every brick is {expect_visible}"
             );
         }
     });

@@ -106,3 +106,50 @@ fn a_volume_the_device_cannot_hold_gives_a_typed_error() {
         }
     });
 }
+
+/// A volume that changes over time: updates recorded into a host's frame through the staging
+/// ring replace the voxels bit for bit; a volume of other dims, type or window is refused.
+#[test]
+fn recorded_updates_replace_the_voxels() {
+    use dvr::volume::texture::VolumeStaging;
+    with_context(|ctx| {
+        let dims = [9, 5, 7];
+        let count = 9 * 5 * 7;
+        for kind in ["u8", "u16", "i16", "f32"] {
+            let mut rng = Rng::new(count as u64);
+            let window = [-3.0, 300.0];
+            let make = |data| {
+                Volume::new(dims, [1.0; 3], data)
+                    .and_then(|v| v.with_window(window))
+                    .expect("volume")
+            };
+            let first = make(random_data(kind, count, &mut rng));
+            let second = make(random_data(kind, count, &mut rng));
+            let mut texture =
+                VolumeTexture::upload(ctx, &first, UploadOptions::default()).expect("upload");
+            let mut staging = VolumeStaging::new(ctx, &texture, 2).expect("staging");
+            ctx.submit_and_wait(|cmd| {
+                // SAFETY: recording; nothing else uses the slot; everything outlives the wait.
+                unsafe { texture.cmd_update(cmd, &mut staging, 1, &second) }
+            })
+            .expect("update");
+            let back = texture
+                .read_back(ctx, UploadOptions::default())
+                .expect("read back");
+            assert_eq!(back, *second.data(), "{kind}");
+            let other_dims = Volume::new([9, 5, 1], [1.0; 3], random_data(kind, 45, &mut rng))
+                .and_then(|v| v.with_window(window))
+                .expect("volume");
+            let refused = ctx.submit_and_wait(|cmd| {
+                // SAFETY: as above; the update is refused before recording anything.
+                unsafe { texture.cmd_update(cmd, &mut staging, 0, &other_dims) }
+            });
+            assert!(matches!(refused, Err(Error::Invalid(_))), "{kind}");
+            let past_ring = ctx.submit_and_wait(|cmd| {
+                // SAFETY: as above.
+                unsafe { texture.cmd_update(cmd, &mut staging, 2, &second) }
+            });
+            assert!(matches!(past_ring, Err(Error::Invalid(_))), "{kind}");
+        }
+    });
+}

@@ -1,0 +1,147 @@
+//! A host's own matrices (docs/EMBEDDING.md): a right-handed look-at, glam's standard-depth
+//! Vulkan perspective, and a model matrix that rotates, scales and moves the volume's box in
+//! the host's world, with the host's opaque quads drawn against a standard depth buffer.
+//! Seen through those matrices the box is seen exactly as a scene camera sees it, so every
+//! method must match the CPU reference of that camera: the rays come off the clip matrix, and
+//! opacity stays in box units whatever the model's scale.
+
+mod common;
+
+use common::{assert_images_close, context, Bounds};
+use dvr::model::Method;
+use dvr::render::offscreen::time_frame;
+use dvr::render::opaque_scene::{OpaqueScene, DEPTH_FORMAT};
+use dvr::render::scene_renderer::build_renderer;
+use dvr::render::{render_scene, FrameSettings, TargetDesc};
+use dvr::scene::Scene;
+use dvr::target::RenderTarget;
+use dvr::view::{DepthDirection, View};
+use dvr::vulkan::Access;
+use glam::dcamera::rh::{proj::vulkan, view::look_at_mat4};
+use glam::{DMat4, DQuat, DVec3};
+use std::path::Path;
+
+const SCENE: &str = r#"
+[volume]
+synthetic = "sphere"
+size = [32, 32, 32]
+
+[transfer]
+points = [[0.0, 0.2, 0.4, 1.0, 0.0], [0.3, 0.2, 0.6, 1.0, 0.02], [1.0, 1.0, 0.8, 0.3, 0.08]]
+
+[camera]
+eye = [0.9, 0.5, 1.7]
+fov_y = 36.0
+width = 48
+height = 40
+
+[render]
+step = 0.00390625
+background = [0.1, 0.1, 0.15]
+framebuffer = "rgba32f"
+early_termination = 1.0
+
+[[opaque]]
+corners = [[-0.8, -0.2, 0.0], [0.8, -0.2, 0.0], [0.8, 0.2, 0.0], [-0.8, 0.2, 0.0]]
+color = [0.1, 0.8, 0.2]
+
+[[opaque]]
+corners = [[-1.5, -1.5, -0.8], [1.5, -1.5, -0.8], [1.5, 1.5, -0.8], [-1.5, 1.5, -0.8]]
+color = [0.8, 0.8, 0.8]
+"#;
+
+#[test]
+fn a_hosts_matrices_and_standard_depth_see_what_the_scene_camera_sees() {
+    let ctx = context();
+    let base = Scene::parse(SCENE, Path::new("."), Path::new("host.toml")).expect("scene");
+    let volume = base.load_volume().expect("volume");
+    let camera = base.camera;
+    // The box placed in the host's world; the host's camera is the scene camera carried along.
+    let model = DMat4::from_translation(DVec3::new(3.0, -1.0, 0.5))
+        * DMat4::from_quat(DQuat::from_rotation_y(0.7) * DQuat::from_rotation_x(-0.3))
+        * DMat4::from_scale(DVec3::splat(2.5));
+    let world = |p: DVec3| model.transform_point3(p);
+    let view = View {
+        view: look_at_mat4(
+            world(camera.eye),
+            world(camera.target),
+            model.transform_vector3(camera.up),
+        ),
+        projection: vulkan::perspective(
+            camera_fov(&base).to_radians(),
+            camera.aspect(),
+            0.05,
+            100.0,
+        ),
+        model,
+        depth: DepthDirection::Standard,
+    };
+    let textures = common::setup(&ctx, volume.clone(), &base.transfer);
+    for method in [Method::Slice3d, Method::Raycast, Method::RaycastMultipass] {
+        let mut scene = base.clone();
+        scene.render.method = method;
+        let target = RenderTarget::new(&ctx, camera.width, camera.height, scene.render.framebuffer)
+            .expect("target");
+        let desc = TargetDesc {
+            depth_format: Some(DEPTH_FORMAT),
+            ..target.desc()
+        };
+        let (mut renderer, _) =
+            build_renderer(&ctx, &scene, (&textures.texture, &textures.table), &desc)
+                .expect("renderer");
+        let quads = OpaqueScene::new(
+            &ctx,
+            &scene.opaque,
+            desc.color_format,
+            desc.extent,
+            DepthDirection::Standard,
+        )
+        .expect("quads");
+        renderer
+            .prepare(
+                0,
+                &FrameSettings {
+                    view,
+                    ..FrameSettings::new(&camera, scene.render.sampling)
+                },
+            )
+            .expect("prepare");
+        let background = scene.render.background;
+        // SAFETY: the textures, quads and target outlive the frame.
+        unsafe {
+            time_frame(&ctx, &target, |cmd, target, marks| {
+                let target = quads.cmd_draw(cmd, target, background, view.clip_from_box());
+                renderer.cmd_draw(cmd, 0, &target, marks)
+            })
+        }
+        .expect("frame");
+        let image = target
+            .read_back(&ctx, Access::ColorAttachment)
+            .expect("read back");
+        let mut reference = scene.clone();
+        reference.render.method = Method::Reference;
+        let expected = render_scene(None, &reference, &volume).expect("reference");
+        // As tests/opaque.rs: the method's error on this sphere, and a few pixels on quad
+        // edges that rasterisation may put on either side.
+        assert_images_close(
+            &format!("host-view-{method}"),
+            &image,
+            &expected.image,
+            &Bounds {
+                threshold: 1e-3,
+                max_failing_pixels: 6,
+                rmse: 2.5e-4,
+                alpha: true,
+            },
+        );
+    }
+    ctx.wait_idle().expect("idle");
+    assert_eq!(ctx.validation_errors(), 0);
+}
+
+fn camera_fov(scene: &Scene) -> f64 {
+    match scene.camera.projection {
+        dvr::camera::Projection::Perspective { fov_y } => fov_y,
+        dvr::camera::Projection::Orthographic { .. } => unreachable!("a perspective scene"),
+    }
+}
