@@ -28,7 +28,7 @@ use dvr::gpu_allocator::vulkan::{
 use dvr::gpu_allocator::MemoryLocation;
 use dvr::render::{FrameSettings, TargetDesc, TargetView};
 use dvr::scene::Scene;
-use dvr::transfer::texture::{TransferTexture, UpdateStaging, DEFAULT_TABLE_SIZE};
+use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
 use dvr::view::View;
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
@@ -336,7 +336,9 @@ impl Engine<'_> {
         let texture = VolumeTexture::upload(ctx, volume, UploadOptions::default()).map_err(err)?;
         let first_tf = recoloured(&scene.transfer).map_err(err)?;
         let mut table = TransferTexture::new(ctx, &first_tf, DEFAULT_TABLE_SIZE).map_err(err)?;
-        let mut staging = UpdateStaging::new(ctx, &table, FRAMES_IN_FLIGHT as u32).map_err(err)?;
+        let mut staging = table
+            .staging_ring(ctx, FRAMES_IN_FLIGHT as u32)
+            .map_err(err)?;
         let desc = TargetDesc {
             color_format: COLOR_FORMAT,
             depth_format: Some(DEPTH_FORMAT),

@@ -17,7 +17,6 @@ use dvr::render::offscreen::render_frame;
 use dvr::render::raycast::{CastOptions, MultipassRaycaster, Raycaster};
 use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
-use dvr::transfer::texture::UpdateStaging;
 use dvr::transfer::TransferFunction;
 use dvr::volume::synthetic::{generate, Synthetic};
 use dvr::volume::{Volume, VoxelData};
@@ -530,7 +529,7 @@ fn brick_flags_follow_the_transfer_function() {
             );
         }
         // The same, recorded into one frame as a host does: the table's update, then the flags.
-        let mut staging = UpdateStaging::new(ctx, &ml.table, 1).expect("staging");
+        let mut staging = ml.table.staging_ring(ctx, 1).expect("staging");
         for (alpha, expect_visible) in [(0.0, false), (0.5, true), (0.0, false)] {
             let rows = [[0.0, 1.0, 1.0, 1.0, alpha], [1.0, 1.0, 1.0, 1.0, alpha]];
             let changed = TransferFunction::from_rows(&rows, 1.0 / 256.0).expect("tf");

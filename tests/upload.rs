@@ -111,7 +111,6 @@ fn a_volume_the_device_cannot_hold_gives_a_typed_error() {
 /// ring replace the voxels bit for bit; a volume of other dims, type or window is refused.
 #[test]
 fn recorded_updates_replace_the_voxels() {
-    use dvr::volume::texture::VolumeStaging;
     with_context(|ctx| {
         let dims = [9, 5, 7];
         let count = 9 * 5 * 7;
@@ -127,7 +126,7 @@ fn recorded_updates_replace_the_voxels() {
             let second = make(random_data(kind, count, &mut rng));
             let mut texture =
                 VolumeTexture::upload(ctx, &first, UploadOptions::default()).expect("upload");
-            let mut staging = VolumeStaging::new(ctx, &texture, 2).expect("staging");
+            let mut staging = texture.staging_ring(ctx, 2).expect("staging");
             ctx.submit_and_wait(|cmd| {
                 // SAFETY: recording; nothing else uses the slot; everything outlives the wait.
                 unsafe { texture.cmd_update(cmd, &mut staging, 1, &second) }

@@ -17,7 +17,7 @@ use std::cell::Cell;
 
 use ash::vk;
 
-use super::renderer::DepthView;
+use super::renderer::{DepthView, TargetDesc, TargetView};
 use crate::error::{Error, Result};
 use crate::model::Gradients;
 use crate::transfer::texture::TransferTexture;
@@ -163,6 +163,20 @@ impl SharedBindings {
         for set in &self.sets {
             set.write_buffer(binding, buffer);
         }
+    }
+
+    /// The start of every `cmd_draw`: checks `target` against the description the renderer was
+    /// made for, points frame `frame`'s depth binding at the target's depth, and returns the
+    /// frame's set.
+    pub(crate) fn enter_frame(
+        &self,
+        frame: usize,
+        target: &TargetView,
+        desc: &TargetDesc,
+    ) -> Result<vk::DescriptorSet> {
+        target.check(desc)?;
+        self.bind_depth(frame, target.depth)?;
+        self.set(frame)
     }
 
     /// Points frame `frame`'s depth binding at the host's depth (or the stand-in), rewriting

@@ -216,6 +216,47 @@ pub fn camera_reach(camera: &Camera) -> f64 {
         .fold(0.0f64, f64::max);
     2.0 * farthest + 2.0
 }
+/// What each frame in flight's `prepare` planned, for its `cmd_draw` to find.
+pub(crate) struct FramePlans<P> {
+    plans: Vec<Option<P>>,
+    renderer: &'static str,
+}
+
+impl<P: Copy> FramePlans<P> {
+    /// One empty slot per frame in flight of `target`, for the renderer named `renderer`.
+    pub(crate) fn new(target: &TargetDesc, renderer: &'static str) -> Self {
+        Self {
+            plans: vec![None; target.frames_in_flight as usize],
+            renderer,
+        }
+    }
+
+    pub(crate) fn set(&mut self, frame: usize, plan: P) -> Result<()> {
+        let frames = self.plans.len();
+        let slot = self.plans.get_mut(frame).ok_or_else(|| {
+            Error::invalid(format!(
+                "frame index {frame} is not below the {frames} frames in flight"
+            ))
+        })?;
+        *slot = Some(plan);
+        Ok(())
+    }
+
+    pub(crate) fn get(&self, frame: usize) -> Option<P> {
+        self.plans.get(frame).copied().flatten()
+    }
+
+    /// Frame `frame`'s plan, or the error of recording a frame that was not prepared.
+    pub(crate) fn prepared(&self, frame: usize) -> Result<P> {
+        self.get(frame).ok_or_else(|| {
+            Error::invalid(format!(
+                "{}::prepare was not called for frame {frame}",
+                self.renderer
+            ))
+        })
+    }
+}
+
 /// What [`Renderer::prepare`] planned for a frame.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct FramePlan {

@@ -14,9 +14,8 @@ use ash::vk;
 
 use super::{optical_depth_per_unit, TransferFunction};
 use crate::error::{Error, Result};
-use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
-use crate::vulkan::staging::{upload_rows, RowLayout};
-use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::staging::{upload_rows, RowLayout, StagingRing};
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 /// Default number of table entries.
 pub const DEFAULT_TABLE_SIZE: u32 = 4096;
@@ -81,71 +80,54 @@ impl TransferTexture {
         Ok(())
     }
 
+    /// Staging for [`Self::cmd_update`]: a slot the table's size per frame in flight.
+    pub fn staging_ring(&self, ctx: &Context, frames_in_flight: u32) -> Result<StagingRing> {
+        let bytes = self.table_bytes_len();
+        StagingRing::new(ctx, bytes, frames_in_flight, "transfer table")
+    }
+
     /// Records the replacement of the table's contents by `tf` into `cmd`, a host's frame,
-    /// through slot `frame_index` of `staging`: the copy waits for earlier frames' reads of
-    /// the table, and later reads (this frame's renderers) wait for the copy. Renderers made
-    /// with this table use `tf`'s opacity unit from their next `prepare` on: update, then
-    /// prepare, then draw.
+    /// through slot `frame_index` of `staging` (from [`Self::staging_ring`]): the copy waits
+    /// for earlier frames' reads of the table, and later reads (this frame's renderers) wait
+    /// for the copy. Renderers made with this table use `tf`'s opacity unit from their next
+    /// `prepare` on: update, then prepare, then draw.
     ///
     /// # Safety
-    /// `cmd` is recording on the table's device outside a rendering scope, on the queue the
-    /// frames that read the table go to; the frame that last used slot `frame_index` has
-    /// completed; the table and `staging` outlive the commands.
+    /// As [`StagingRing::cmd_upload`]: `cmd` is recording outside a rendering scope on the
+    /// queue the table's readers use, the frame that last used the slot has completed, and the
+    /// table and `staging` outlive the commands.
     pub unsafe fn cmd_update(
         &mut self,
         cmd: vk::CommandBuffer,
-        staging: &mut UpdateStaging,
+        staging: &mut StagingRing,
         frame_index: usize,
         tf: &TransferFunction,
     ) -> Result<()> {
         let bytes = self.table_bytes(tf);
-        let slots = staging.slots.len();
-        let slot = staging.slots.get_mut(frame_index).ok_or_else(|| {
-            Error::invalid(format!(
-                "frame index {frame_index} is not below the staging ring's {slots} slots"
-            ))
-        })?;
-        slot.write(&bytes)?;
-        let device = staging.ctx.device();
-        let image = self.image.raw();
-        let region = vk::BufferImageCopy::default()
-            .image_subresource(
-                vk::ImageSubresourceLayers::default()
-                    .aspect_mask(vk::ImageAspectFlags::COLOR)
-                    .layer_count(1),
-            )
-            .image_extent(self.image.extent());
-        // SAFETY: upheld by the caller.
+        // SAFETY: forwarded from the caller.
         unsafe {
-            cmd_image_barriers(
-                device,
-                cmd,
-                &[image_barrier(
-                    image,
-                    Access::ShaderSampled,
-                    Access::TransferWrite,
-                )],
-            );
-            device.cmd_copy_buffer_to_image(
-                cmd,
-                slot.raw(),
-                image,
-                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                &[region],
-            );
-            cmd_image_barriers(
-                device,
-                cmd,
-                &[image_barrier(
-                    image,
-                    Access::TransferWrite,
-                    Access::ShaderSampled,
-                )],
-            );
+            staging.cmd_upload(cmd, frame_index, &self.image, |slot| {
+                slot.get_mut(..bytes.len())
+                    .ok_or_else(|| Error::invalid("the staging slot is smaller than the table"))?
+                    .copy_from_slice(&bytes);
+                Ok(())
+            })?;
         }
         self.opacity_unit
             .store(tf.opacity_unit().to_bits(), Ordering::Relaxed);
         Ok(())
+    }
+
+    fn texel_bytes(&self) -> u64 {
+        if self.image.format() == vk::Format::R32G32B32A32_SFLOAT {
+            16
+        } else {
+            8
+        }
+    }
+
+    fn table_bytes_len(&self) -> u64 {
+        u64::from(self.size) * self.texel_bytes()
     }
 
     /// The table's texels for `tf`, as the image stores them.
@@ -167,12 +149,7 @@ impl TransferTexture {
 
     fn write(&mut self, ctx: &Context, tf: &TransferFunction, from: Access) -> Result<()> {
         let bytes = self.table_bytes(tf);
-        let texel_bytes = if self.image.format() == vk::Format::R32G32B32A32_SFLOAT {
-            16
-        } else {
-            8
-        };
-        let layout = RowLayout::of_image(&self.image, texel_bytes);
+        let layout = RowLayout::of_image(&self.image, self.texel_bytes());
         upload_rows(
             ctx,
             &self.image,
@@ -208,41 +185,6 @@ impl TransferTexture {
     /// The opacity unit as renderers follow it across updates.
     pub(crate) fn shared_opacity_unit(&self) -> Arc<AtomicU64> {
         Arc::clone(&self.opacity_unit)
-    }
-}
-
-/// Host-visible staging for transfer-table updates recorded into a host's frames
-/// ([`TransferTexture::cmd_update`]): one slot per frame in flight, so an update never
-/// overwrites what a pending frame's copy still reads.
-pub struct UpdateStaging {
-    ctx: Context,
-    slots: Vec<Buffer>,
-}
-
-impl UpdateStaging {
-    /// `frames_in_flight` slots, each large enough for `table`.
-    pub fn new(ctx: &Context, table: &TransferTexture, frames_in_flight: u32) -> Result<Self> {
-        let texel_bytes: u64 = if table.image.format() == vk::Format::R32G32B32A32_SFLOAT {
-            16
-        } else {
-            8
-        };
-        let slots = (0..frames_in_flight.max(1))
-            .map(|frame| {
-                Buffer::new(
-                    ctx,
-                    BufferDesc::upload(
-                        u64::from(table.size) * texel_bytes,
-                        vk::BufferUsageFlags::TRANSFER_SRC,
-                    ),
-                    &format!("transfer table staging, frame {frame}"),
-                )
-            })
-            .collect::<Result<_>>()?;
-        Ok(Self {
-            ctx: ctx.clone(),
-            slots,
-        })
     }
 }
 

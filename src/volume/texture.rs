@@ -11,9 +11,10 @@ use glam::DVec3;
 
 use super::{Volume, VoxelData};
 use crate::error::{Error, Result};
-use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
-use crate::vulkan::staging::{download_rows, upload_rows, RowLayout, DEFAULT_STAGING_BUDGET};
-use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::staging::{
+    download_rows, upload_rows, RowLayout, StagingRing, DEFAULT_STAGING_BUDGET,
+};
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 /// How far above the low end's texel value (relative to it, or absolute below 1) the step of a
 /// `lo = hi` window sits: far above f32 rounding and UNORM conversion error (about 2^-24),
@@ -60,34 +61,6 @@ impl Default for UploadOptions {
         Self {
             staging_budget: DEFAULT_STAGING_BUDGET,
         }
-    }
-}
-
-/// Host-visible staging for volume updates recorded into a host's frames
-/// ([`VolumeTexture::cmd_update`]): one whole-volume slot per frame in flight, so an update
-/// never overwrites what a pending frame's copy still reads (it costs `frames_in_flight`
-/// times the volume's size in host-visible memory).
-pub struct VolumeStaging {
-    ctx: Context,
-    slots: Vec<Buffer>,
-}
-
-impl VolumeStaging {
-    /// `frames_in_flight` slots, each the size of `texture`'s voxels.
-    pub fn new(ctx: &Context, texture: &VolumeTexture, frames_in_flight: u32) -> Result<Self> {
-        let slots = (0..frames_in_flight.max(1))
-            .map(|frame| {
-                Buffer::new(
-                    ctx,
-                    BufferDesc::upload(texture.gpu_bytes(), vk::BufferUsageFlags::TRANSFER_SRC),
-                    &format!("volume staging, frame {frame}"),
-                )
-            })
-            .collect::<Result<_>>()?;
-        Ok(Self {
-            ctx: ctx.clone(),
-            slots,
-        })
     }
 }
 
@@ -150,19 +123,19 @@ impl VolumeTexture {
     }
 
     /// Records the replacement of the voxels by `volume`'s into `cmd`, a host's frame, through
-    /// slot `frame_index` of `staging`: for a volume that changes over time. The copy waits for
+    /// slot `frame_index` of `staging` (from [`Self::staging_ring`]): for a volume that changes over time. The copy waits for
     /// earlier frames' reads of the volume, and later reads wait for the copy. `volume` must
     /// have this texture's dims, voxel type and window (renderers keep the window's mapping
     /// and the box from when they were made); anything else needs a new texture and renderer.
     ///
     /// # Safety
-    /// `cmd` is recording on the texture's device outside a rendering scope, on the queue the
-    /// frames that read the volume go to; the frame that last used slot `frame_index` has
-    /// completed; the texture and `staging` outlive the commands.
+    /// As [`StagingRing::cmd_upload`]: `cmd` is recording outside a rendering scope on the
+    /// queue the volume's readers use, the frame that last used the slot has completed, and
+    /// the texture and `staging` outlive the commands.
     pub unsafe fn cmd_update(
         &mut self,
         cmd: vk::CommandBuffer,
-        staging: &mut VolumeStaging,
+        staging: &mut StagingRing,
         frame_index: usize,
         volume: &Volume,
     ) -> Result<()> {
@@ -181,59 +154,27 @@ impl VolumeTexture {
                 self.window
             )));
         }
-        let slots = staging.slots.len();
-        let slot = staging.slots.get_mut(frame_index).ok_or_else(|| {
-            Error::invalid(format!(
-                "frame index {frame_index} is not below the staging ring's {slots} slots"
-            ))
-        })?;
-        let mapped = slot.mapped_mut()?;
         let source = volume.data().as_bytes();
-        let bytes = mapped
-            .get_mut(..source.len())
-            .ok_or_else(|| Error::invalid("the staging slot is smaller than the volume"))?;
-        bytes.copy_from_slice(source);
-        if matches!(volume.data(), VoxelData::I16(_)) {
-            flip_sign_bits(bytes);
-        }
-        let device = staging.ctx.device();
-        let image = self.image.raw();
-        let region = vk::BufferImageCopy::default()
-            .image_subresource(
-                vk::ImageSubresourceLayers::default()
-                    .aspect_mask(vk::ImageAspectFlags::COLOR)
-                    .layer_count(1),
-            )
-            .image_extent(self.image.extent());
-        // SAFETY: upheld by the caller.
+        let biased = matches!(volume.data(), VoxelData::I16(_));
+        // SAFETY: forwarded from the caller.
         unsafe {
-            cmd_image_barriers(
-                device,
-                cmd,
-                &[image_barrier(
-                    image,
-                    Access::ShaderSampled,
-                    Access::TransferWrite,
-                )],
-            );
-            device.cmd_copy_buffer_to_image(
-                cmd,
-                slot.raw(),
-                image,
-                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                &[region],
-            );
-            cmd_image_barriers(
-                device,
-                cmd,
-                &[image_barrier(
-                    image,
-                    Access::TransferWrite,
-                    Access::ShaderSampled,
-                )],
-            );
+            staging.cmd_upload(cmd, frame_index, &self.image, |slot| {
+                let bytes = slot
+                    .get_mut(..source.len())
+                    .ok_or_else(|| Error::invalid("the staging slot is smaller than the volume"))?;
+                bytes.copy_from_slice(source);
+                if biased {
+                    flip_sign_bits(bytes);
+                }
+                Ok(())
+            })
         }
-        Ok(())
+    }
+
+    /// Staging for [`Self::cmd_update`]: one whole-volume slot per frame in flight, in
+    /// host-visible memory (`frames_in_flight` times the volume's size).
+    pub fn staging_ring(&self, ctx: &Context, frames_in_flight: u32) -> Result<StagingRing> {
+        StagingRing::new(ctx, self.gpu_bytes(), frames_in_flight, "volume")
     }
 
     /// Reads the voxels back, in the type they were uploaded from (for tests and checks).

@@ -214,3 +214,87 @@ pub fn download_rows(
     }
     Ok(())
 }
+
+/// Host-visible staging for uploads recorded into a host's frames: one slot per frame in
+/// flight, so an upload never overwrites what a pending frame's copy still reads.
+pub struct StagingRing {
+    ctx: Context,
+    slots: Vec<Buffer>,
+}
+
+impl StagingRing {
+    /// `frames_in_flight` slots of `slot_bytes` each.
+    pub fn new(ctx: &Context, slot_bytes: u64, frames_in_flight: u32, name: &str) -> Result<Self> {
+        let slots = (0..frames_in_flight.max(1))
+            .map(|frame| {
+                Buffer::new(
+                    ctx,
+                    BufferDesc::upload(slot_bytes, vk::BufferUsageFlags::TRANSFER_SRC),
+                    &format!("{name} staging, frame {frame}"),
+                )
+            })
+            .collect::<Result<_>>()?;
+        Ok(Self {
+            ctx: ctx.clone(),
+            slots,
+        })
+    }
+
+    /// Fills slot `frame` with `fill` (given the slot's mapped bytes) and records its copy into
+    /// the whole of `image`, tightly packed: the copy waits for earlier reads of the image as
+    /// [`Access::ShaderSampled`], and leaves it so for later ones.
+    ///
+    /// # Safety
+    /// `cmd` is recording on the ring's device outside a rendering scope, on the queue the
+    /// image's readers use; the frame that last used slot `frame` has completed; the image
+    /// and the ring outlive the commands.
+    pub(crate) unsafe fn cmd_upload(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        frame: usize,
+        image: &Image,
+        fill: impl FnOnce(&mut [u8]) -> Result<()>,
+    ) -> Result<()> {
+        let slots = self.slots.len();
+        let slot = self.slots.get_mut(frame).ok_or_else(|| {
+            Error::invalid(format!(
+                "frame index {frame} is not below the staging ring's {slots} slots"
+            ))
+        })?;
+        fill(slot.mapped_mut()?)?;
+        let device = self.ctx.device();
+        let raw = image.raw();
+        let region = vk::BufferImageCopy::default()
+            .image_subresource(COLOR_LAYERS)
+            .image_extent(image.extent());
+        // SAFETY: upheld by the caller.
+        unsafe {
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    raw,
+                    Access::ShaderSampled,
+                    Access::TransferWrite,
+                )],
+            );
+            device.cmd_copy_buffer_to_image(
+                cmd,
+                slot.raw(),
+                raw,
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &[region],
+            );
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    raw,
+                    Access::TransferWrite,
+                    Access::ShaderSampled,
+                )],
+            );
+        }
+        Ok(())
+    }
+}

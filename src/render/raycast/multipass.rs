@@ -24,7 +24,9 @@ use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, composite_blend};
 use crate::render::geometry::RenderGeometry;
 use crate::render::offscreen::{end_pass, PassMarks};
-use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetDesc, TargetView};
+use crate::render::renderer::{
+    FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
+};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
@@ -72,7 +74,7 @@ pub struct MultipassRaycaster {
     _sampler: Sampler,
     geometry: RenderGeometry,
     target: TargetDesc,
-    pass_counts: Vec<Option<u32>>,
+    pass_counts: FramePlans<u32>,
 }
 
 impl MultipassRaycaster {
@@ -158,7 +160,7 @@ impl MultipassRaycaster {
             _sampler: sampler,
             geometry: RenderGeometry::new(volume, transfer),
             target: *target,
-            pass_counts: vec![None; target.frames_in_flight as usize],
+            pass_counts: FramePlans::new(target, "MultipassRaycaster"),
         })
     }
 
@@ -266,7 +268,7 @@ impl Renderer for MultipassRaycaster {
         let diagonal = 2.0 * self.geometry.half_extent.length();
         let span = f64::from(self.steps_per_pass) * settings.ray_step(self.geometry.half_extent)?;
         let passes = (diagonal / span).ceil().clamp(1.0, 1e6) as u32;
-        self.pass_counts[frame_index] = Some(passes);
+        self.pass_counts.set(frame_index, passes)?;
         Ok(FramePlan {
             slices: None,
             passes: Some(passes),
@@ -282,19 +284,12 @@ impl Renderer for MultipassRaycaster {
         target_view: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
-        target_view.check(&self.target)?;
-        let passes = self
-            .pass_counts
-            .get(frame_index)
-            .copied()
-            .flatten()
-            .ok_or_else(|| {
-                Error::invalid("MultipassRaycaster::prepare was not called for this frame")
-            })?;
-        self.bindings.bind_depth(frame_index, target_view.depth)?;
+        let passes = self.pass_counts.prepared(frame_index)?;
+        let sets = [self
+            .bindings
+            .enter_frame(frame_index, target_view, &self.target)?];
         let (extent, target) = (target_view.extent, target_view.view);
         let device = self.ctx.device();
-        let sets = [self.bindings.set(frame_index)?];
         let depth_aspect = vk::ImageAspectFlags::DEPTH;
         // Between marching and check passes: the accumulation changes hands, depth stays.
         let between_passes = |from, to| {

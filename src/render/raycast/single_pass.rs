@@ -12,13 +12,15 @@
 use ash::vk;
 
 use super::{uniform_bytes, CastOptions, UNIFORM_BYTES};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::{Compositing, Gradients, Method};
 use crate::render::bindings::SharedBindings;
 use crate::render::composite::{cmd_enter_target, composite_blend};
 use crate::render::geometry::RenderGeometry;
 use crate::render::offscreen::{end_pass, PassMarks};
-use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetDesc, TargetView};
+use crate::render::renderer::{
+    FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
+};
 use crate::render::skipping::{BrickGrid, DEFAULT_BRICK_SIZE};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
@@ -43,7 +45,7 @@ pub struct Raycaster {
     pipeline: Pipeline,
     bricks: Option<BrickGrid>,
     geometry: RenderGeometry,
-    prepared: Vec<bool>,
+    prepared: FramePlans<()>,
 }
 
 impl Raycaster {
@@ -111,7 +113,7 @@ impl Raycaster {
             pipeline,
             bricks,
             geometry: RenderGeometry::new(volume, transfer),
-            prepared: vec![false; target.frames_in_flight as usize],
+            prepared: FramePlans::new(target, "Raycaster"),
         })
     }
 
@@ -143,7 +145,7 @@ impl Renderer for Raycaster {
         let bricks = self.bricks.as_ref().map(|b| (b.grid(), b.brick_size()));
         let bytes = uniform_bytes((&self.geometry, &self.target), &self.options, frame, bricks)?;
         self.bindings.write_uniforms(frame_index, &bytes)?;
-        self.prepared[frame_index] = true;
+        self.prepared.set(frame_index, ())?;
         Ok(FramePlan::default())
     }
 
@@ -155,14 +157,10 @@ impl Renderer for Raycaster {
         target: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
-        target.check(&self.target)?;
-        if !self.prepared.get(frame_index).copied().unwrap_or(false) {
-            return Err(Error::invalid(
-                "Raycaster::prepare was not called for this frame",
-            ));
-        }
-        self.bindings.bind_depth(frame_index, target.depth)?;
-        let set = self.bindings.set(frame_index)?;
+        self.prepared.prepared(frame_index)?;
+        let set = self
+            .bindings
+            .enter_frame(frame_index, target, &self.target)?;
         let device = self.ctx.device();
         // SAFETY: upheld by the caller.
         unsafe {

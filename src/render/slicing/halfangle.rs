@@ -30,7 +30,7 @@ use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
 use crate::render::offscreen::{end_pass, PassMarks};
 use crate::render::renderer::{
-    camera_reach, FramePlan, FrameSettings, Renderer, TargetDesc, TargetView,
+    camera_reach, FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
 use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
@@ -115,7 +115,7 @@ pub struct HalfAngle {
     light_extent: vk::Extent2D,
     _light_sampler: Sampler,
     geometry: RenderGeometry,
-    plans: Vec<Option<HalfAnglePlan>>,
+    plans: FramePlans<HalfAnglePlan>,
 }
 
 impl HalfAngle {
@@ -204,13 +204,13 @@ impl HalfAngle {
             light_extent,
             _light_sampler: light_sampler,
             geometry: RenderGeometry::new(volume, transfer),
-            plans: vec![None; target.frames_in_flight as usize],
+            plans: FramePlans::new(target, "HalfAngle"),
         })
     }
 
     /// Frame `frame_index`'s slices, axis and eye order, once prepared.
     pub fn plan(&self, frame_index: usize) -> Option<HalfAnglePlan> {
-        self.plans.get(frame_index).copied().flatten()
+        self.plans.get(frame_index)
     }
 
     /// The light buffer's size.
@@ -263,11 +263,14 @@ impl Renderer for HalfAngle {
         ];
         self.bindings
             .write_uniforms(frame_index, &uniforms.to_bytes())?;
-        self.plans[frame_index] = Some(HalfAnglePlan {
-            slices,
-            axis,
-            order,
-        });
+        self.plans.set(
+            frame_index,
+            HalfAnglePlan {
+                slices,
+                axis,
+                order,
+            },
+        )?;
         Ok(FramePlan {
             slices: Some(slices.count),
             passes: None,
@@ -283,13 +286,11 @@ impl Renderer for HalfAngle {
         target: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
-        target.check(&self.target)?;
-        let plan = self
-            .plan(frame_index)
-            .ok_or_else(|| Error::invalid("HalfAngle::prepare was not called for this frame"))?;
-        self.bindings.bind_depth(frame_index, target.depth)?;
+        let plan = self.plans.prepared(frame_index)?;
+        let sets = [self
+            .bindings
+            .enter_frame(frame_index, target, &self.target)?];
         let device = self.ctx.device();
-        let sets = [self.bindings.set(frame_index)?];
         let extent = target.extent;
         let (eye_image, eye_view) = (self.eye.image(), self.eye.view());
         let light = self.light_buffer.raw();

@@ -19,14 +19,16 @@
 use ash::vk;
 
 use super::{FrameUniforms, SlicePlan, SliceView};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::{Compositing, Gradients, Method, ShadingModel};
 use crate::render::bindings::SharedBindings;
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
 use crate::render::offscreen::{end_pass, PassMarks};
-use crate::render::renderer::{FramePlan, FrameSettings, Renderer, TargetDesc, TargetView};
+use crate::render::renderer::{
+    FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
+};
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
@@ -67,7 +69,7 @@ pub struct Slice3d {
     blending: Blending,
     shading: Option<ShadingModel>,
     geometry: RenderGeometry,
-    plans: Vec<Option<SlicePlan>>,
+    plans: FramePlans<SlicePlan>,
 }
 
 impl Slice3d {
@@ -180,13 +182,13 @@ impl Slice3d {
             blending,
             shading: shading.map(|(m, _)| m),
             geometry: RenderGeometry::new(volume, transfer),
-            plans: vec![None; target.frames_in_flight as usize],
+            plans: FramePlans::new(target, "Slice3d"),
         })
     }
 
     /// Frame `frame_index`'s slices, once prepared.
     pub fn plan(&self, frame_index: usize) -> Option<SlicePlan> {
-        self.plans.get(frame_index).copied().flatten()
+        self.plans.get(frame_index)
     }
 
     /// The gradient volume, when shading uses precomputed gradients.
@@ -227,7 +229,7 @@ impl Renderer for Slice3d {
         uniforms.counts = [plan.count, back_to_front, coverage, 0];
         self.bindings
             .write_uniforms(frame_index, &uniforms.to_bytes())?;
-        self.plans[frame_index] = Some(plan);
+        self.plans.set(frame_index, plan)?;
         Ok(FramePlan {
             slices: Some(plan.count),
             passes: None,
@@ -241,13 +243,11 @@ impl Renderer for Slice3d {
         target: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
-        target.check(&self.target)?;
-        let plan = self
-            .plan(frame_index)
-            .ok_or_else(|| Error::invalid("Slice3d::prepare was not called for this frame"))?;
-        self.bindings.bind_depth(frame_index, target.depth)?;
+        let plan = self.plans.prepared(frame_index)?;
+        let sets = [self
+            .bindings
+            .enter_frame(frame_index, target, &self.target)?];
         let device = self.ctx.device();
-        let sets = [self.bindings.set(frame_index)?];
         let extent = target.extent;
         // SAFETY: upheld by the caller; the intermediate images are this slicer's own.
         unsafe {
