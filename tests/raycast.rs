@@ -504,44 +504,31 @@ fn brick_flags_follow_the_transfer_function() {
             extra <= gpu.len() / 20,
             "too conservative: {extra} extra bricks"
         );
-        // A function that is transparent everywhere: every brick empty; an opaque one: none.
-        for (rows, expect_visible) in [
-            (
-                vec![[0.0, 1.0, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 1.0, 0.0]],
-                false,
-            ),
-            (
-                vec![[0.0, 1.0, 1.0, 1.0, 0.5], [1.0, 1.0, 1.0, 1.0, 0.5]],
-                true,
-            ),
-        ] {
-            let changed = TransferFunction::from_rows(&rows, 1.0 / 256.0).expect("tf");
-            ml.table.update(ctx, &changed).expect("update");
-            caster.transfer_changed().expect("recompute");
-            let flags = caster
-                .bricks()
-                .expect("skipping on")
-                .visible()
-                .expect("flags");
-            assert!(
-                flags.iter().all(|&v| v == expect_visible),
-                "after the update every brick is {expect_visible}"
-            );
-        }
-        // The same, recorded into one frame as a host does: the table's update, then the flags.
+        // A function that is transparent everywhere: every brick empty; an opaque one: none;
+        // updated and recomputed headless, and recorded into one frame as a host does.
         let mut staging = ml.table.staging_ring(ctx, 1).expect("staging");
-        for (alpha, expect_visible) in [(0.0, false), (0.5, true), (0.0, false)] {
+        for (recorded, alpha, expect_visible) in [
+            (false, 0.0, false),
+            (false, 0.5, true),
+            (true, 0.0, false),
+            (true, 0.5, true),
+        ] {
             let rows = [[0.0, 1.0, 1.0, 1.0, alpha], [1.0, 1.0, 1.0, 1.0, alpha]];
             let changed = TransferFunction::from_rows(&rows, 1.0 / 256.0).expect("tf");
-            ctx.submit_and_wait(|cmd| {
-                // SAFETY: recording; the slot is free; everything outlives the wait.
-                unsafe {
-                    ml.table.cmd_update(cmd, &mut staging, 0, &changed)?;
-                    caster.cmd_transfer_changed(cmd);
-                }
-                Ok(())
-            })
-            .expect("recorded update");
+            if recorded {
+                ctx.submit_and_wait(|cmd| {
+                    // SAFETY: recording; the slot is free; everything outlives the wait.
+                    unsafe {
+                        ml.table.cmd_update(cmd, &mut staging, 0, &changed)?;
+                        caster.cmd_transfer_changed(cmd);
+                    }
+                    Ok(())
+                })
+                .expect("recorded update");
+            } else {
+                ml.table.update(ctx, &changed).expect("update");
+                caster.transfer_changed().expect("recompute");
+            }
             let flags = caster
                 .bricks()
                 .expect("skipping on")
@@ -549,7 +536,7 @@ fn brick_flags_follow_the_transfer_function() {
                 .expect("flags");
             assert!(
                 flags.iter().all(|&v| v == expect_visible),
-                "after the recorded update every brick is {expect_visible}"
+                "after the update (recorded: {recorded}) every brick is {expect_visible}"
             );
         }
     });
