@@ -1,23 +1,13 @@
 #!/usr/bin/env bash
-# The test command (README.md): installs what the suite needs when it is missing (Debian 12,
-# as root or with sudo), then checks formatting and lints, that the library builds without the
-# command line's crates, and that its docs build without warnings, and runs the whole suite with
-# the Vulkan validation layer on (any validation error fails the test that caused it).
+# The test command (README.md): installs what the suite needs when it is missing (.ci/setup.sh;
+# Debian 12, as root or with sudo), then checks formatting and lints, that the library builds
+# without the command line's crates and documents without warnings, that a crate depending on
+# it builds with docs/EMBEDDING.md's snippet, and runs the whole suite with the Vulkan
+# validation layer on (any validation error fails the test that caused it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(mesa-vulkan-drivers libvulkan1 vulkan-validationlayers libshaderc-dev glslang-dev spirv-tools g++)
-missing=()
-for p in "${packages[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if [ ${#missing[@]} -gt 0 ]; then
-  echo "installing: ${missing[*]}"
-  as_root=()
-  [ "$(id -u)" -eq 0 ] || as_root=(sudo)
-  "${as_root[@]}" apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive "${as_root[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
-fi
+bash .ci/setup.sh
 
 # Headless: lavapipe needs no display; the loader's info chatter is noise in test logs.
 export VK_LOADER_DEBUG="${VK_LOADER_DEBUG:-error}"
@@ -39,5 +29,6 @@ if [ -n "$cli_only" ]; then
   exit 1
 fi
 RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --lib --locked
+bash .ci/dependent.sh
 
 cargo test --locked
