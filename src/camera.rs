@@ -1,7 +1,8 @@
-//! The look-at camera of docs/MODEL.md §4: ray generation for the CPU reference and the matching Vulkan
-//! view-projection for the rasterising renderers. Both put row 0 at the top of the image.
+//! The look-at camera of docs/MODEL.md §4: ray generation for the CPU reference, and the view
+//! matrix that `view::View::of_camera` makes the renderers' matrices from. Row 0 is at the top
+//! of the image.
 
-use glam::{DMat4, DVec3, DVec4, Mat4};
+use glam::{DMat4, DVec3, DVec4};
 
 use crate::error::{Error, Result};
 
@@ -130,57 +131,6 @@ impl Camera {
             DVec4::new(-right.dot(e), -up.dot(e), -forward.dot(e), 1.0),
         )
     }
-
-    /// Vulkan clip-space projection of camera coordinates (forward = +z, depth in `[0, 1]`
-    /// between `near` and `far`, NDC y pointing down so row 0 is the top, as docs/MODEL.md §4 has it).
-    pub fn projection_matrix(&self, near: f64, far: f64) -> DMat4 {
-        match self.projection {
-            Projection::Perspective { fov_y } => {
-                let tan = (fov_y.to_radians() * 0.5).tan();
-                let depth_scale = far / (far - near);
-                DMat4::from_cols(
-                    DVec4::new(1.0 / (tan * self.aspect()), 0.0, 0.0, 0.0),
-                    DVec4::new(0.0, -1.0 / tan, 0.0, 0.0),
-                    DVec4::new(0.0, 0.0, depth_scale, 1.0),
-                    DVec4::new(0.0, 0.0, -near * depth_scale, 0.0),
-                )
-            }
-            Projection::Orthographic { height } => {
-                let half_h = height * 0.5;
-                DMat4::from_cols(
-                    DVec4::new(1.0 / (half_h * self.aspect()), 0.0, 0.0, 0.0),
-                    DVec4::new(0.0, -1.0 / half_h, 0.0, 0.0),
-                    DVec4::new(0.0, 0.0, 1.0 / (far - near), 0.0),
-                    DVec4::new(0.0, 0.0, -near / (far - near), 1.0),
-                )
-            }
-        }
-    }
-
-    /// Near and far depths that enclose a box of half-extent `half` from this camera: the near
-    /// plane sits just in front of the eye so a camera inside the box still sees it.
-    pub fn depth_range(&self, half: DVec3) -> (f64, f64) {
-        let forward = self.frame().forward;
-        let far = box_corners(half)
-            .iter()
-            .map(|c| (*c - self.eye).dot(forward))
-            .fold(0.0f64, f64::max);
-        // Nothing depth-tests, so a generous far plane costs nothing; a tight one (1% beyond the
-        // farthest corner) was seen to clip the last slices near that corner on lavapipe.
-        let far = far.max(1e-3) * 2.0 + 1e-3;
-        let near = if self.is_orthographic() {
-            0.0
-        } else {
-            far * 1e-6
-        };
-        (near, far)
-    }
-
-    /// The single-precision clip-from-world matrix the GPU uses, for a box of half-extent `half`.
-    pub fn clip_from_world(&self, half: DVec3) -> Mat4 {
-        let (near, far) = self.depth_range(half);
-        (self.projection_matrix(near, far) * self.view_matrix()).as_mat4()
-    }
 }
 
 /// The eight corners of the box `[-half, half]`; corner `i` has `+half` on axis `a` where bit `a` of `i` is set.
@@ -214,4 +164,92 @@ pub fn intersect_box(ray: &Ray, half: DVec3) -> Option<(f64, f64)> {
         t1 = t1.min(a.max(b));
     }
     (t0 < t1).then_some((t0, t1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn camera(projection: Projection, up: DVec3) -> Camera {
+        Camera {
+            eye: DVec3::new(0.0, 0.0, 2.0),
+            target: DVec3::ZERO,
+            up,
+            projection,
+            width: 4,
+            height: 2,
+        }
+    }
+
+    #[test]
+    fn rays_by_hand_on_a_non_square_image() {
+        // f = -z, r = +x, u = +y; pixel (0, 0) of 4x2 sits at NDC (-0.75, 0.5).
+        let persp = camera(Projection::Perspective { fov_y: 90.0 }, DVec3::Y);
+        let frame = persp.frame();
+        assert!(frame.forward.abs_diff_eq(-DVec3::Z, 1e-15));
+        assert!(frame.right.abs_diff_eq(DVec3::X, 1e-15));
+        assert!(frame.up.abs_diff_eq(DVec3::Y, 1e-15));
+        // tan(45 deg) = 1 and aspect 2: x = -0.75 * 2, y = 0.5.
+        let ray = persp.ray(0, 0);
+        assert_eq!(ray.origin, persp.eye);
+        let expected = DVec3::new(-1.5, 0.5, -1.0) / 3.5f64.sqrt();
+        assert!(ray.direction.abs_diff_eq(expected, 1e-15), "{ray:?}");
+        // The last pixel mirrors it.
+        let last = persp.ray(3, 1);
+        let mirrored = DVec3::new(1.5, -0.5, -1.0) / 3.5f64.sqrt();
+        assert!(last.direction.abs_diff_eq(mirrored, 1e-15));
+        // Orthographic, height 2: origins spread over the image plane, one direction.
+        let ortho = camera(Projection::Orthographic { height: 2.0 }, DVec3::Y);
+        let ray = ortho.ray(0, 0);
+        assert!(ray.origin.abs_diff_eq(DVec3::new(-1.5, 0.5, 2.0), 1e-15));
+        assert!(ray.direction.abs_diff_eq(-DVec3::Z, 1e-15));
+    }
+
+    #[test]
+    fn an_up_vector_near_the_view_direction_still_gives_an_orthonormal_frame() {
+        let near = camera(
+            Projection::Perspective { fov_y: 30.0 },
+            DVec3::new(0.0, 1e-6, -1.0),
+        );
+        near.validate().expect("nearly parallel is still a frame");
+        let Frame { right, up, forward } = near.frame();
+        assert!(right.abs_diff_eq(DVec3::X, 1e-9) && up.abs_diff_eq(DVec3::Y, 1e-9));
+        for (a, b) in [(right, up), (up, forward), (forward, right)] {
+            assert!(a.dot(b).abs() < 1e-12);
+        }
+        let parallel = camera(Projection::Perspective { fov_y: 30.0 }, -DVec3::Z);
+        assert!(parallel.validate().is_err());
+    }
+
+    #[test]
+    fn the_cameras_clip_matrix_puts_each_ray_on_its_pixel() {
+        for projection in [
+            Projection::Perspective { fov_y: 40.0 },
+            Projection::Orthographic { height: 1.5 },
+        ] {
+            let cam = Camera {
+                eye: DVec3::new(1.2, 0.6, 1.9),
+                target: DVec3::new(0.1, 0.0, -0.1),
+                up: DVec3::Y,
+                projection,
+                width: 7,
+                height: 5,
+            };
+            let clip = crate::view::View::of_camera(&cam, 10.0).clip_from_box();
+            for (px, py) in [(0, 0), (6, 4), (3, 1)] {
+                let ray = cam.ray(px, py);
+                let p = ray.origin + 1.7 * ray.direction;
+                let c = clip * p.extend(1.0);
+                let ndc = (c.x / c.w, c.y / c.w);
+                // Vulkan NDC: y down, so row 0 is at the top as in docs/MODEL.md §4.
+                let expected = (
+                    2.0 * (f64::from(px) + 0.5) / 7.0 - 1.0,
+                    2.0 * (f64::from(py) + 0.5) / 5.0 - 1.0,
+                );
+                assert!((ndc.0 - expected.0).abs() < 1e-5, "{projection:?} {ndc:?}");
+                assert!((ndc.1 - expected.1).abs() < 1e-5, "{projection:?} {ndc:?}");
+                assert!(c.z / c.w >= 0.0 && c.z / c.w <= 1.0);
+            }
+        }
+    }
 }

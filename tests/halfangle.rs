@@ -238,7 +238,7 @@ fn half_angle_shadows_match_the_reference() {
 
 /// The pixel where box-space point `p` appears.
 fn pixel_of(camera: &Camera, p: DVec3) -> (u32, u32) {
-    let clip = camera.clip_from_world(DVec3::splat(0.5)).as_dmat4() * p.extend(1.0);
+    let clip = dvr::view::View::of_camera(camera, 10.0).clip_from_box() * p.extend(1.0);
     let ndc = clip.truncate() / clip.w;
     let x = ((ndc.x + 1.0) * 0.5 * f64::from(camera.width)) as u32;
     let y = ((ndc.y + 1.0) * 0.5 * f64::from(camera.height)) as u32;

@@ -136,3 +136,64 @@ pub fn optical_depth_per_unit(alpha: f64) -> f64 {
 pub fn opacity_of_depth(tau: f64) -> f64 {
     -(-tau).exp_m1()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tf(rows: &[[f64; 5]]) -> TransferFunction {
+        TransferFunction::from_rows(rows, 1.0 / 256.0).expect("tf")
+    }
+
+    fn close(a: [f64; 4], b: [f64; 4]) -> bool {
+        a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-12)
+    }
+
+    #[test]
+    fn evaluate_by_hand() {
+        let f = tf(&[
+            [0.2, 0.1, 0.2, 0.3, 0.4],
+            [0.6, 0.5, 0.6, 0.7, 0.8],
+            [0.6, 1.0, 1.0, 1.0, 1.0],
+            [0.9, 0.0, 0.0, 0.0, 0.0],
+        ]);
+        // Clamped to the end points outside them.
+        assert!(close(f.evaluate(0.0), [0.1, 0.2, 0.3, 0.4]));
+        assert!(close(f.evaluate(-3.0), [0.1, 0.2, 0.3, 0.4]));
+        assert!(close(f.evaluate(1.0), [0.0; 4]));
+        // At the points and half-way between them.
+        assert!(close(f.evaluate(0.2), [0.1, 0.2, 0.3, 0.4]));
+        assert!(close(f.evaluate(0.4), [0.3, 0.4, 0.5, 0.6]));
+        assert!(close(f.evaluate(0.3), [0.2, 0.3, 0.4, 0.5]));
+        // A repeated x is a step: the later point's values from there on.
+        assert!(close(f.evaluate(0.6), [1.0; 4]));
+        assert!(close(f.evaluate(0.75), [0.5; 4]));
+        // NaN evaluates as the first point, like the window's low end.
+        assert!(close(f.evaluate(f64::NAN), [0.1, 0.2, 0.3, 0.4]));
+    }
+
+    #[test]
+    fn one_point_is_constant_and_extinction_follows_opacity() {
+        let f = tf(&[[0.5, 0.25, 0.5, 0.75, 0.5]]);
+        for s in [0.0, 0.5, 1.0] {
+            assert!(close(f.evaluate(s), [0.25, 0.5, 0.75, 0.5]));
+        }
+        // kappa = -ln(1 - a) / unit: a = 0.5 per 1/256 is ln 2 * 256.
+        assert!((f.extinction(0.3) - std::f64::consts::LN_2 * 256.0).abs() < 1e-9);
+        let opaque = tf(&[[0.0, 1.0, 1.0, 1.0, 1.0]]);
+        assert_eq!(opaque.extinction(0.5), f64::INFINITY);
+    }
+
+    #[test]
+    fn max_opacity_sees_peaks_between_the_ends() {
+        let f = tf(&[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.5, 1.0, 1.0, 1.0, 0.9],
+            [1.0, 0.0, 0.0, 0.0, 0.1],
+        ]);
+        assert!((f.max_opacity(0.25, 0.75) - 0.9).abs() < 1e-12);
+        assert!((f.max_opacity(0.75, 0.25) - 0.9).abs() < 1e-12);
+        assert!((f.max_opacity(0.0, 0.25) - 0.45).abs() < 1e-12);
+        assert!((f.max_opacity(0.9, 1.0) - 0.26).abs() < 1e-12);
+    }
+}
