@@ -55,6 +55,15 @@ pub enum Error {
     /// A file could not be read or parsed; the message names the file.
     #[error("{}: {message}", one_line(path))]
     File { path: PathBuf, message: String },
+    /// Two images differ by more than a comparison's bounds (`testing::check_images`); the
+    /// actual, expected and difference images were written to `files`.
+    #[error("{name}: {summary} exceeds {bounds}; wrote {}", files.iter().map(|f| one_line(f)).collect::<Vec<_>>().join(", "))]
+    ImagesDiffer {
+        name: String,
+        summary: String,
+        bounds: String,
+        files: Vec<PathBuf>,
+    },
     /// An image could not be encoded or written.
     #[error("{}: {message}", one_line(path))]
     Output { path: PathBuf, message: String },

@@ -8,10 +8,13 @@
 //! - [`vulkan`]: thin Vulkan plumbing (context, memory, images, barriers, pipelines). The
 //!   context is either created by the library or borrowed from a host engine.
 //! - [`volume`], [`transfer`]: data on the CPU and its GPU textures.
-//! - [`render`]: one renderer method per module, recording into any command buffer.
+//! - [`render`]: the [`render::Renderer`] contract, one method per module, recording into a
+//!   host's frame (docs/EMBEDDING.md).
 //! - [`model`]: the optical model's vocabulary (compositing, classification, sampling,
 //!   shading, shadow light, methods), shared by the scene parser, renderers and reference.
 //! - [`camera`], [`scene`], [`output`]: the contract's camera, scene file and image encodings.
+//! - [`view`], [`opaque`]: a host's matrices as box-space rays; opaque quads (docs/MODEL.md §9).
+//! - [`testing`]: headless image tests: load PNG/EXR, compare as the Vulkan CTS does.
 //! - `bench` (with the default `cli` feature): experiments behind `dvr bench` and `dvr sweep`.
 //!
 //! Features: `cli` (default) builds the `dvr` binary and the `bench` module, with the crates
@@ -30,6 +33,7 @@ pub mod reference;
 pub mod render;
 pub mod scene;
 pub mod target;
+pub mod testing;
 pub mod transfer;
 pub mod view;
 pub mod volume;

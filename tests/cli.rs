@@ -334,3 +334,106 @@ fn the_example_demo_scene_is_the_built_in_one() {
         assert!(loaded.warnings.is_empty(), "{scene}: {:?}", loaded.warnings);
     }
 }
+
+/// `dvr compare`: one line of numbers; exit 0 within the bounds given (or with none), 1 beyond
+/// them, 2 on bad input; `--diff` written whenever asked for.
+#[test]
+fn compare_prints_one_line_and_exits_by_the_bounds() {
+    let dir = scratch_dir("cli", "compare");
+    std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
+    for (out, extra) in [("a", vec![]), ("b", vec!["--step", "0.015625"])] {
+        let mut args = vec!["render", "scene.toml", "-o"];
+        let png = format!("{out}.png");
+        let exr = format!("{out}.exr");
+        args.extend([png.as_str(), "--exr", exr.as_str()]);
+        args.extend(extra);
+        assert_clean_success(&run_dvr(&args, &dir));
+    }
+    let line = |output: &Output| String::from_utf8_lossy(&output.stdout).trim().to_owned();
+    let code = |output: &Output| output.status.code();
+    // Identical: PSNR inf, nothing fails.
+    let same = run_dvr(&["compare", "a.exr", "a.exr", "--max-abs", "0"], &dir);
+    assert_eq!(code(&same), Some(0), "{}", line(&same));
+    assert_eq!(
+        line(&same),
+        "rmse=0.000000e0 max_abs=0.000000e0 psnr=inf failing=0/1920"
+    );
+    // A coarser step: some difference; no bound given is exit 0, and --diff is written.
+    let loose = run_dvr(&["compare", "b.exr", "a.exr", "--diff", "d.png"], &dir);
+    assert_eq!(code(&loose), Some(0));
+    let summary = line(&loose);
+    let fields: Vec<&str> = summary.split(' ').collect();
+    assert_eq!(fields.len(), 4, "{summary}");
+    let rmse: f64 = fields[0].trim_start_matches("rmse=").parse().expect("rmse");
+    assert!(rmse > 0.0);
+    assert!(dir.join("d.png").exists());
+    // Bounds: RMSE just below what it is fails, just above passes; a threshold below the
+    // largest difference fails unless the fraction allows the failing pixels.
+    let below = format!("{}", rmse * 0.9);
+    let above = format!("{}", rmse * 1.1);
+    assert_eq!(
+        code(&run_dvr(
+            &["compare", "b.exr", "a.exr", "--rmse", &below],
+            &dir
+        )),
+        Some(1)
+    );
+    assert_eq!(
+        code(&run_dvr(
+            &["compare", "b.exr", "a.exr", "--rmse", &above],
+            &dir
+        )),
+        Some(0)
+    );
+    assert_eq!(
+        code(&run_dvr(
+            &["compare", "b.exr", "a.exr", "--max-abs", "1e-9"],
+            &dir
+        )),
+        Some(1)
+    );
+    let all = [
+        "compare",
+        "b.exr",
+        "a.exr",
+        "--max-abs",
+        "1e-9",
+        "--fail-fraction",
+        "1",
+    ];
+    assert_eq!(code(&run_dvr(&all, &dir)), Some(0));
+    // PNG against EXR, in either order (RGB only: the PNG has no alpha).
+    assert_eq!(
+        code(&run_dvr(
+            &["compare", "a.png", "a.exr", "--max-abs", "0.0025"],
+            &dir
+        )),
+        Some(0)
+    );
+    assert_eq!(
+        code(&run_dvr(
+            &["compare", "a.exr", "a.png", "--max-abs", "0.0025"],
+            &dir
+        )),
+        Some(0)
+    );
+    // Bad input: exit 2 with one line on stderr.
+    std::fs::write(dir.join("junk.png"), b"not a png").expect("junk");
+    let small = run_dvr(
+        &["render", "scene.toml", "-o", "small.png", "--width", "8"],
+        &dir,
+    );
+    assert_clean_success(&small);
+    for args in [
+        vec!["compare", "absent.png", "a.png"],
+        vec!["compare", "junk.png", "a.png"],
+        vec!["compare", "small.png", "a.png"],
+        vec!["compare", "a.png", "a.png", "--rmse", "-1"],
+        vec!["compare", "a.png", "a.png", "--fail-fraction", "2"],
+    ] {
+        let output = run_dvr(&args, &dir);
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(code(&output), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
+    }
+}

@@ -3,6 +3,7 @@
 use serde::Serialize;
 
 use crate::output::FloatImage;
+use crate::testing::{compare, CompareBounds, FailBudget};
 
 /// Minimum, median and maximum of a series of measurements.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -65,28 +66,17 @@ impl ImageError {
     /// Compares `image` with `reference` (same size), RGB only. A NaN counts as an infinite
     /// difference.
     pub fn between(image: &FloatImage, reference: &FloatImage) -> crate::Result<Self> {
-        if (image.width, image.height) != (reference.width, reference.height) {
-            return Err(crate::Error::invalid(format!(
-                "cannot compare a {}x{} image with a {}x{} reference",
-                image.width, image.height, reference.width, reference.height
-            )));
-        }
-        let mut sum = 0.0;
-        let mut max_abs = 0.0f64;
-        for (a, b) in image.pixels.iter().zip(&reference.pixels) {
-            for c in 0..3 {
-                let d = (f64::from(a[c]) - f64::from(b[c])).abs();
-                let d = if d.is_nan() { f64::INFINITY } else { d };
-                sum += d * d;
-                max_abs = max_abs.max(d);
-            }
-        }
-        let count = (image.pixels.len() * 3).max(1) as f64;
-        let rmse = (sum / count).sqrt();
+        let everything = CompareBounds {
+            threshold: [f64::INFINITY; 4],
+            failing: FailBudget::Count(0),
+            rmse: None,
+            alpha: false,
+        };
+        let c = compare(image, reference, &everything)?;
         Ok(Self {
-            rmse,
-            max_abs,
-            psnr_db: psnr(rmse),
+            rmse: c.rmse,
+            max_abs: c.max_abs,
+            psnr_db: psnr(c.rmse),
         })
     }
 }

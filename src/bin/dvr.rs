@@ -8,6 +8,7 @@ use clap::{Args, Parser, Subcommand};
 use dvr::output::PngAlpha;
 use dvr::render::{render_scene, Rendered};
 use dvr::scene::{Overrides, Scene};
+use dvr::testing::{difference_image, load_image, CompareBounds, FailBudget};
 use dvr::volume::texture::TexelEncoding;
 use dvr::vulkan::{Context, ContextDesc};
 use dvr::Result;
@@ -37,6 +38,27 @@ enum Command {
         output: PathBuf,
         #[command(flatten)]
         flags: RenderFlags,
+    },
+    /// Compare two images (PNG or EXR): print `rmse=R max_abs=M psnr=P failing=K/N`; exit 1
+    /// when a bound given is exceeded.
+    Compare {
+        /// The image under test.
+        actual: PathBuf,
+        /// The image it should match.
+        expected: PathBuf,
+        /// A pixel fails when a channel differs by more than this (fractions of 1).
+        #[arg(long)]
+        max_abs: Option<f64>,
+        /// Exit 1 when the RMSE over all pixels exceeds this.
+        #[arg(long)]
+        rmse: Option<f64>,
+        /// Exit 1 when more than this fraction of the pixels fail (default 0 with --max-abs).
+        #[arg(long)]
+        fail_fraction: Option<f64>,
+        /// Write the difference image here (scaled so 1 is --max-abs, else the largest
+        /// difference).
+        #[arg(long)]
+        diff: Option<PathBuf>,
     },
     /// Describe a volume file: dims, spacing, type, value range, histogram, GPU memory.
     Info {
@@ -163,7 +185,8 @@ fn main() -> ExitCode {
         }
     };
     match run(cli.command) {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(Outcome::Done) => ExitCode::SUCCESS,
+        Ok(Outcome::BoundExceeded) => ExitCode::from(1),
         Err(error) => {
             eprintln!("dvr: {error}");
             ExitCode::from(2)
@@ -171,7 +194,67 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(command: Command) -> Result<()> {
+/// How a command ended, when it did not fail: exit 0, or 1 for a compare bound exceeded.
+enum Outcome {
+    Done,
+    BoundExceeded,
+}
+
+/// `dvr compare`: values as fractions of 1, RGB plus alpha where both images have it.
+fn compare(
+    actual: &Path,
+    expected: &Path,
+    (max_abs, rmse, fail_fraction): (Option<f64>, Option<f64>, Option<f64>),
+    diff: Option<&Path>,
+) -> Result<Outcome> {
+    for (flag, value, most) in [
+        ("--max-abs", max_abs, f64::INFINITY),
+        ("--rmse", rmse, f64::INFINITY),
+        ("--fail-fraction", fail_fraction, 1.0),
+    ] {
+        if let Some(v) = value.filter(|v| !(*v >= 0.0 && *v <= most)) {
+            return Err(dvr::Error::invalid(format!(
+                "{flag} {v} must be a number in [0, {most}]"
+            )));
+        }
+    }
+    let a = load_image(actual)?;
+    let b = load_image(expected)?;
+    let bounds = CompareBounds {
+        threshold: [max_abs.unwrap_or(f64::INFINITY); 4],
+        failing: FailBudget::Fraction(fail_fraction.unwrap_or(0.0)),
+        rmse: None,
+        alpha: a.has_alpha && b.has_alpha,
+    };
+    let comparison = dvr::testing::compare(&a.image, &b.image, &bounds).map_err(|e| {
+        dvr::Error::invalid(format!(
+            "{} and {}: {e}",
+            actual.display(),
+            expected.display()
+        ))
+    })?;
+    if let Some(path) = diff {
+        let scale = match max_abs {
+            Some(m) if m > 0.0 => 1.0 / m,
+            _ if comparison.max_abs > 0.0 && comparison.max_abs.is_finite() => {
+                1.0 / comparison.max_abs
+            }
+            _ => 1.0,
+        };
+        difference_image(&a.image, &b.image, scale).write_png(path, PngAlpha::Opaque)?;
+    }
+    println!("{}", comparison.summary());
+    let too_many = comparison.failing > bounds.failing.allowed(comparison.pixels);
+    let too_far = rmse.is_some_and(|limit| comparison.rmse > limit);
+    Ok(if too_many || too_far {
+        Outcome::BoundExceeded
+    } else {
+        Outcome::Done
+    })
+}
+
+fn run(command: Command) -> Result<Outcome> {
+    let done = |()| Outcome::Done;
     match command {
         Command::Render {
             scene,
@@ -185,14 +268,29 @@ fn run(command: Command) -> Result<()> {
                 other => dvr::Error::file(&scene, other),
             };
             loaded.apply(&flags.overrides()).map_err(name_scene)?;
-            render_to_files(&loaded, &output, &flags).map_err(name_scene)
+            render_to_files(&loaded, &output, &flags)
+                .map_err(name_scene)
+                .map(done)
         }
         Command::Demo { output, flags } => {
             let mut scene = Scene::demo()?;
             scene.apply(&flags.overrides())?;
-            render_to_files(&scene, &output, &flags)
+            render_to_files(&scene, &output, &flags).map(done)
         }
-        Command::Info { file } => info(&file),
+        Command::Info { file } => info(&file).map(done),
+        Command::Compare {
+            actual,
+            expected,
+            max_abs,
+            rmse,
+            fail_fraction,
+            diff,
+        } => compare(
+            &actual,
+            &expected,
+            (max_abs, rmse, fail_fraction),
+            diff.as_deref(),
+        ),
         Command::Bench {
             scene,
             fill_rate,
@@ -217,7 +315,7 @@ fn run(command: Command) -> Result<()> {
                 exr: flags.exr.clone(),
             };
             print!("{}", dvr::bench::bench_command(&args)?);
-            Ok(())
+            Ok(Outcome::Done)
         }
         Command::Sweep {
             scene,
@@ -236,7 +334,7 @@ fn run(command: Command) -> Result<()> {
                 overrides: flags.overrides(),
             };
             print!("{}", dvr::bench::sweep_command(&args)?);
-            Ok(())
+            Ok(Outcome::Done)
         }
     }
 }

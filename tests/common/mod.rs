@@ -11,6 +11,7 @@ use std::{
 
 use dvr::camera::{Camera, Projection};
 use dvr::output::FloatImage;
+use dvr::testing::{check_images, compare, CompareBounds, FailBudget};
 use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
@@ -66,20 +67,12 @@ pub fn output_dir() -> PathBuf {
     dir
 }
 
-/// Errors of `actual` against `expected` over RGB(A).
-#[derive(Clone, Copy, Debug)]
-pub struct ImageError {
-    pub max_abs: f64,
-    pub rmse: f64,
-    /// Pixels with a channel off by more than the comparison's per-channel threshold.
-    pub failing_pixels: usize,
-    /// RMSE over the pixels within the threshold: what the bounded count of failing pixels
-    /// (edges that rasterisation may put on either side) leaves out.
-    pub rmse_passing: f64,
-}
+/// What a comparison measured (`dvr::testing::Comparison`).
+pub type ImageError = dvr::testing::Comparison;
 
-/// Bounds of a comparison in the manner of the Vulkan CTS: a per-channel threshold, a bounded
-/// count of pixels over it, and an RMSE bound on the pixels within it.
+/// Bounds of a comparison in the manner of the Vulkan CTS: one threshold for every channel, a
+/// bounded count of pixels over it, and an RMSE bound on the pixels within it; the tests' short
+/// form of `dvr::testing::CompareBounds`.
 #[derive(Clone, Copy, Debug)]
 pub struct Bounds {
     pub threshold: f64,
@@ -89,94 +82,43 @@ pub struct Bounds {
     pub alpha: bool,
 }
 
-pub fn measure(actual: &FloatImage, expected: &FloatImage, bounds: &Bounds) -> ImageError {
-    assert_eq!(
-        (actual.width, actual.height),
-        (expected.width, expected.height)
-    );
-    let channels = if bounds.alpha { 4 } else { 3 };
-    let mut sum = 0.0;
-    let mut passing_sum = 0.0;
-    let mut max_abs = 0.0f64;
-    let mut failing = 0;
-    for (a, e) in actual.pixels.iter().zip(&expected.pixels) {
-        let squares: Vec<f64> = (0..channels)
-            .map(|c| {
-                let d = (f64::from(a[c]) - f64::from(e[c])).abs();
-                if d.is_nan() {
-                    f64::INFINITY
-                } else {
-                    d
-                }
-            })
-            .inspect(|d| max_abs = max_abs.max(*d))
-            .map(|d| d * d)
-            .collect();
-        let pixel = squares.iter().sum::<f64>();
-        sum += pixel;
-        if squares.iter().any(|sq| sq.sqrt() > bounds.threshold) {
-            failing += 1;
-        } else {
-            passing_sum += pixel;
+impl Bounds {
+    pub fn compare_bounds(&self) -> CompareBounds {
+        CompareBounds {
+            threshold: [self.threshold; 4],
+            failing: FailBudget::Count(self.max_failing_pixels),
+            rmse: Some(self.rmse),
+            alpha: self.alpha,
         }
-    }
-    let passing = (actual.pixels.len() - failing).max(1);
-    ImageError {
-        max_abs,
-        rmse: (sum / (actual.pixels.len() * channels) as f64).sqrt(),
-        failing_pixels: failing,
-        rmse_passing: (passing_sum / (passing * channels) as f64).sqrt(),
     }
 }
 
-/// Compares and, on failure, writes `name-actual.png`, `name-expected.png` and `name-diff.png`
-/// (the absolute difference, scaled by 1 / threshold) before panicking with the numbers.
+pub fn measure(actual: &FloatImage, expected: &FloatImage, bounds: &Bounds) -> ImageError {
+    compare(actual, expected, &bounds.compare_bounds()).expect("images of one size")
+}
+
+/// Compares (`dvr::testing::check_images`) and, on failure, panics with the numbers after
+/// writing `name-actual.png`, `name-expected.png` and `name-diff.png` (the difference scaled
+/// by 1 / threshold) to the test output directory.
 pub fn assert_images_close(
     name: &str,
     actual: &FloatImage,
     expected: &FloatImage,
     bounds: &Bounds,
 ) -> ImageError {
-    let error = measure(actual, expected, bounds);
-    println!("{name}: {error:?} (bounds {bounds:?})");
-    let ok = error.failing_pixels <= bounds.max_failing_pixels && error.rmse_passing <= bounds.rmse;
-    if !ok {
-        let dir = output_dir();
-        let diff = FloatImage {
-            width: actual.width,
-            height: actual.height,
-            pixels: actual
-                .pixels
-                .iter()
-                .zip(&expected.pixels)
-                .map(|(a, e)| {
-                    let d = |c: usize| ((a[c] - e[c]).abs() as f64 / bounds.threshold) as f32;
-                    [d(0), d(1), d(2), 1.0]
-                })
-                .collect(),
-        };
-        let opaque = |image: &FloatImage| FloatImage {
-            pixels: image
-                .pixels
-                .iter()
-                .map(|p| [p[0], p[1], p[2], 1.0])
-                .collect(),
-            ..image.clone()
-        };
-        for (suffix, image) in [
-            ("actual", opaque(actual)),
-            ("expected", opaque(expected)),
-            ("diff", diff),
-        ] {
-            let path = dir.join(format!("{name}-{suffix}.png"));
-            image
-                .write_png(&path, dvr::output::PngAlpha::Coverage)
-                .expect("write failure image");
-            eprintln!("wrote {}", path.display());
+    match check_images(
+        name,
+        actual,
+        expected,
+        &bounds.compare_bounds(),
+        &output_dir(),
+    ) {
+        Ok(comparison) => {
+            println!("{name}: {comparison:?} (bounds {bounds:?})");
+            comparison
         }
-        panic!("{name}: {error:?} exceeds {bounds:?}");
+        Err(error) => panic!("{error}"),
     }
-    error
 }
 
 /// A volume, its texture and a transfer table, uploaded for a test.

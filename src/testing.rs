@@ -1,0 +1,344 @@
+//! Headless image tests, for users as for our own suite: load the PNG or EXR a render wrote,
+//! compare two images the way the Vulkan CTS's `tcuImageCompare` does (a threshold per
+//! channel, a bounded count or fraction of pixels over it, RMSE, max and PSNR reported), and on
+//! failure write the actual, expected and difference images beside each other.
+//!
+//! ```no_run
+//! use dvr::testing::{check_images, load_image, CompareBounds};
+//! # fn main() -> dvr::Result<()> {
+//! let actual = load_image("out.exr".as_ref())?.image;
+//! let expected = load_image("golden.exr".as_ref())?.image;
+//! let bounds = CompareBounds::uniform(2e-3).with_rmse(5e-4).with_failing_fraction(1e-3);
+//! check_images("my-tf", &actual, &expected, &bounds, "target/image-failures".as_ref())?;
+//! # Ok(())
+//! # }
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+use crate::output::{FloatImage, PngAlpha};
+
+/// An image read from a file: its pixels as fractions of 1 (8-bit values over 255, 16-bit
+/// over 65535, float as stored), and whether the file has an alpha channel (1 where not).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoadedImage {
+    pub image: FloatImage,
+    pub has_alpha: bool,
+}
+
+/// Reads a PNG (8 or 16 bits, grey or colour, with or without alpha) or an OpenEXR file.
+pub fn load_image(path: &Path) -> Result<LoadedImage> {
+    let decoded = image::ImageReader::open(path)
+        .map_err(|e| Error::file(path, format!("cannot open the image: {e}")))?
+        .with_guessed_format()
+        .map_err(|e| Error::file(path, format!("cannot read the image: {e}")))?
+        .decode()
+        .map_err(|e| Error::file(path, format!("cannot decode the image: {e}")))?;
+    let has_alpha = decoded.color().has_alpha();
+    let rgba = decoded.to_rgba32f();
+    let (width, height) = rgba.dimensions();
+    let pixels = rgba.pixels().map(|p| p.0).collect();
+    Ok(LoadedImage {
+        image: FloatImage {
+            width,
+            height,
+            pixels,
+        },
+        has_alpha,
+    })
+}
+
+/// How many pixels may exceed the per-channel threshold.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FailBudget {
+    /// At most this many pixels.
+    Count(usize),
+    /// At most this fraction of the pixels (rounded down).
+    Fraction(f64),
+}
+
+impl FailBudget {
+    /// The number of failing pixels allowed among `pixels`.
+    pub fn allowed(self, pixels: usize) -> usize {
+        match self {
+            Self::Count(n) => n,
+            Self::Fraction(f) => (f.clamp(0.0, 1.0) * pixels as f64).floor() as usize,
+        }
+    }
+}
+
+/// The bounds of a comparison.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CompareBounds {
+    /// The largest absolute difference per channel (r, g, b, a) with which a pixel passes.
+    pub threshold: [f64; 4],
+    /// How many pixels may fail (exceed the threshold on some channel).
+    pub failing: FailBudget,
+    /// The largest RMSE over the passing pixels; `None`: not bounded.
+    pub rmse: Option<f64>,
+    /// Compare alpha as well as RGB.
+    pub alpha: bool,
+}
+
+impl CompareBounds {
+    /// `threshold` on every channel, alpha included, no failing pixel, RMSE not bounded.
+    pub fn uniform(threshold: f64) -> Self {
+        Self {
+            threshold: [threshold; 4],
+            failing: FailBudget::Count(0),
+            rmse: None,
+            alpha: true,
+        }
+    }
+
+    pub fn with_rmse(self, rmse: f64) -> Self {
+        Self {
+            rmse: Some(rmse),
+            ..self
+        }
+    }
+
+    pub fn with_failing_pixels(self, count: usize) -> Self {
+        Self {
+            failing: FailBudget::Count(count),
+            ..self
+        }
+    }
+
+    pub fn with_failing_fraction(self, fraction: f64) -> Self {
+        Self {
+            failing: FailBudget::Fraction(fraction),
+            ..self
+        }
+    }
+
+    /// RGB only.
+    pub fn without_alpha(self) -> Self {
+        Self {
+            alpha: false,
+            ..self
+        }
+    }
+}
+
+/// What a comparison measured, over the compared channels.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Comparison {
+    pub max_abs: f64,
+    /// Over every pixel.
+    pub rmse: f64,
+    /// Over the pixels within the threshold (what the failing budget leaves out).
+    pub rmse_passing: f64,
+    /// Peak signal-to-noise ratio with peak 1, in dB (infinite for identical images).
+    pub psnr: f64,
+    /// Pixels over the threshold on some channel.
+    pub failing: usize,
+    pub pixels: usize,
+}
+
+impl Comparison {
+    /// Whether this meets `bounds`.
+    pub fn within(&self, bounds: &CompareBounds) -> bool {
+        self.failing <= bounds.failing.allowed(self.pixels)
+            && bounds.rmse.map_or(true, |limit| self.rmse_passing <= limit)
+    }
+
+    /// `rmse=R max_abs=M psnr=P failing=K/N`, the line `dvr compare` prints.
+    pub fn summary(&self) -> String {
+        let psnr = if self.psnr.is_infinite() {
+            "inf".to_owned()
+        } else {
+            format!("{:.2}", self.psnr)
+        };
+        format!(
+            "rmse={:.6e} max_abs={:.6e} psnr={psnr} failing={}/{}",
+            self.rmse, self.max_abs, self.failing, self.pixels
+        )
+    }
+}
+
+/// Compares `actual` with `expected` (the same size) under `bounds`.
+pub fn compare(
+    actual: &FloatImage,
+    expected: &FloatImage,
+    bounds: &CompareBounds,
+) -> Result<Comparison> {
+    if (actual.width, actual.height) != (expected.width, expected.height)
+        || actual.pixels.len() != expected.pixels.len()
+    {
+        return Err(Error::invalid(format!(
+            "the images differ in size: {}x{} and {}x{}",
+            actual.width, actual.height, expected.width, expected.height
+        )));
+    }
+    let channels = if bounds.alpha { 4 } else { 3 };
+    let (mut sum, mut passing_sum, mut max_abs) = (0.0f64, 0.0f64, 0.0f64);
+    let mut failing = 0;
+    for (a, e) in actual.pixels.iter().zip(&expected.pixels) {
+        let mut pixel = 0.0;
+        let mut fails = false;
+        for c in 0..channels {
+            let d = (f64::from(a[c]) - f64::from(e[c])).abs();
+            // NaN against anything is as far off as can be.
+            let d = if d.is_nan() { f64::INFINITY } else { d };
+            max_abs = max_abs.max(d);
+            pixel += d * d;
+            fails |= d > bounds.threshold[c];
+        }
+        sum += pixel;
+        if fails {
+            failing += 1;
+        } else {
+            passing_sum += pixel;
+        }
+    }
+    let pixels = actual.pixels.len();
+    let mean = |total: f64, count: usize| total / (count.max(1) * channels) as f64;
+    let mse = mean(sum, pixels);
+    Ok(Comparison {
+        max_abs,
+        rmse: mse.sqrt(),
+        rmse_passing: mean(passing_sum, pixels - failing).sqrt(),
+        psnr: -10.0 * mse.log10(),
+        failing,
+        pixels,
+    })
+}
+
+/// `|actual - expected|` per channel times `scale` (so that 1 is where `1 / scale` is), alpha 1.
+pub fn difference_image(actual: &FloatImage, expected: &FloatImage, scale: f64) -> FloatImage {
+    FloatImage {
+        width: actual.width,
+        height: actual.height,
+        pixels: actual
+            .pixels
+            .iter()
+            .zip(&expected.pixels)
+            .map(|(a, e)| {
+                let d = |c: usize| (f64::from((a[c] - e[c]).abs()) * scale) as f32;
+                [d(0), d(1), d(2), 1.0]
+            })
+            .collect(),
+    }
+}
+
+/// Compares, and on failure writes `NAME-actual.png`, `NAME-expected.png` (opaque RGB) and
+/// `NAME-diff.png` (the difference scaled so that 1 is the largest threshold) into `dir`, and
+/// returns [`Error::ImagesDiffer`] naming them.
+pub fn check_images(
+    name: &str,
+    actual: &FloatImage,
+    expected: &FloatImage,
+    bounds: &CompareBounds,
+    dir: &Path,
+) -> Result<Comparison> {
+    let comparison = compare(actual, expected, bounds)?;
+    if comparison.within(bounds) {
+        return Ok(comparison);
+    }
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Error::file(dir, format!("cannot create the directory: {e}")))?;
+    let largest = bounds.threshold.iter().copied().fold(0.0, f64::max);
+    let scale = if largest > 0.0 { 1.0 / largest } else { 1.0 };
+    let mut files = Vec::new();
+    for (suffix, image) in [
+        ("actual", actual.clone()),
+        ("expected", expected.clone()),
+        ("diff", difference_image(actual, expected, scale)),
+    ] {
+        let path = dir.join(format!("{name}-{suffix}.png"));
+        image.write_png(&path, PngAlpha::Opaque)?;
+        files.push(path);
+    }
+    Err(Error::ImagesDiffer {
+        name: name.to_owned(),
+        summary: comparison.summary(),
+        bounds: format!("{bounds:?}"),
+        files,
+    })
+}
+
+/// The files [`check_images`] writes for `name` into `dir`.
+pub fn failure_files(name: &str, dir: &Path) -> [PathBuf; 3] {
+    ["actual", "expected", "diff"].map(|suffix| dir.join(format!("{name}-{suffix}.png")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn image(values: &[[f32; 4]]) -> FloatImage {
+        FloatImage {
+            width: values.len() as u32,
+            height: 1,
+            pixels: values.to_vec(),
+        }
+    }
+
+    #[test]
+    fn numbers_by_hand() {
+        let expected = image(&[[0.0; 4], [0.5; 4], [1.0; 4], [0.25; 4]]);
+        let mut actual = expected.clone();
+        actual.pixels[1][0] = 0.6; // 0.1 off in red
+        actual.pixels[3][3] = 0.0; // 0.25 off in alpha
+        let bounds = CompareBounds::uniform(0.2);
+        let c = compare(&actual, &expected, &bounds).expect("same size");
+        assert_eq!(c.failing, 1);
+        assert!((c.max_abs - 0.25).abs() < 1e-7);
+        let mse = (0.1f64.powi(2) + 0.25f64.powi(2)) / 16.0;
+        assert!((c.rmse - mse.sqrt()).abs() < 1e-7);
+        assert!((c.rmse_passing - (0.1f64.powi(2) / 12.0).sqrt()).abs() < 1e-7);
+        assert!((c.psnr + 10.0 * mse.log10()).abs() < 1e-4);
+        assert!(!c.within(&bounds));
+        assert!(c.within(&bounds.with_failing_pixels(1)));
+        assert!(c.within(&bounds.with_failing_fraction(0.25)));
+        assert!(!c.within(&bounds.with_failing_fraction(0.2)));
+        assert!(!c.within(&bounds.with_failing_pixels(1).with_rmse(0.01)));
+        // Without alpha the alpha error is not seen.
+        let rgb = compare(&actual, &expected, &bounds.without_alpha()).expect("same size");
+        assert_eq!(rgb.failing, 0);
+        let same = compare(&expected, &expected, &bounds).expect("same size");
+        assert_eq!(same.psnr, f64::INFINITY);
+        assert_eq!(
+            same.summary(),
+            "rmse=0.000000e0 max_abs=0.000000e0 psnr=inf failing=0/4"
+        );
+        assert!(compare(&expected, &image(&[[0.0; 4]]), &bounds).is_err());
+        let mut nan = expected.clone();
+        nan.pixels[0][1] = f32::NAN;
+        assert_eq!(compare(&nan, &expected, &bounds).expect("sizes").failing, 1);
+    }
+
+    #[test]
+    fn failures_write_the_three_images_and_loading_reads_them_back() {
+        let dir = std::env::temp_dir().join(format!("dvr-testing-{}", std::process::id()));
+        let expected = image(&[[0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 1.0, 1.0]]);
+        let actual = image(&[[0.0, 0.0, 0.0, 1.0], [0.0, 1.0, 1.0, 1.0]]);
+        let error = check_images(
+            "case",
+            &actual,
+            &expected,
+            &CompareBounds::uniform(0.1),
+            &dir,
+        )
+        .expect_err("one pixel is off by 1");
+        assert!(matches!(error, Error::ImagesDiffer { .. }), "{error}");
+        for path in failure_files("case", &dir) {
+            let loaded = load_image(&path).expect("written");
+            assert!(!loaded.has_alpha);
+            assert_eq!((loaded.image.width, loaded.image.height), (2, 1));
+        }
+        let diff = load_image(&failure_files("case", &dir)[2]).expect("diff");
+        // Red is off by 1, ten times the threshold: clamped to 1 in the PNG.
+        assert_eq!(diff.image.pixels[1], [1.0, 0.0, 0.0, 1.0]);
+        let exr = dir.join("float.exr");
+        let hdr = image(&[[2.5, -0.5, 0.25, 0.5]]);
+        hdr.write_exr(&exr).expect("exr");
+        let loaded = load_image(&exr).expect("exr back");
+        assert!(loaded.has_alpha);
+        assert_eq!(loaded.image, hdr);
+        assert!(load_image(&dir.join("absent.png")).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
