@@ -837,7 +837,7 @@ impl MeshPipeline {
                 fragment_tests,
                 vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_WRITE
                     | vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_READ,
-                vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+                vk::ImageLayout::DEPTH_STENCIL_ATTACHMENT_OPTIMAL,
             ),
         );
         let [r, g, b] = background.map(|c| c as f32);
@@ -853,7 +853,7 @@ impl MeshPipeline {
             })];
         let depth = vk::RenderingAttachmentInfo::default()
             .image_view(slot.depth.view)
-            .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+            .image_layout(vk::ImageLayout::DEPTH_STENCIL_ATTACHMENT_OPTIMAL)
             .load_op(vk::AttachmentLoadOp::CLEAR)
             .store_op(vk::AttachmentStoreOp::STORE)
             .clear_value(vk::ClearValue {
@@ -907,7 +907,7 @@ impl MeshPipeline {
             (
                 fragment_tests,
                 vk::AccessFlags2::DEPTH_STENCIL_ATTACHMENT_WRITE,
-                vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL,
+                vk::ImageLayout::DEPTH_STENCIL_ATTACHMENT_OPTIMAL,
             ),
             (
                 vk::PipelineStageFlags2::FRAGMENT_SHADER,

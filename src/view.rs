@@ -7,7 +7,8 @@
 //! `(x, y)` is the line where clip `x - x w = 0` and `y - y w = 0`, which in box space is the
 //! intersection of two planes; its direction, the cross product of their normals, is affine
 //! in `(x, y)`. A perspective view's rays meet at the eye (where clip `x = y = w = 0`);
-//! an orthographic view's rays are parallel and start on the eye plane of the view matrix.
+//! an orthographic view's rays are parallel and start on its near plane (clip `z = 0`, or
+//! `z = w` reversed), which for a scene camera is the image plane through the eye.
 //! Opacity units stay in box units whatever the model matrix's scale, because the rays are
 //! box-space lines.
 
@@ -100,7 +101,8 @@ impl View {
 /// The box-space ray of every pixel of one view: pixel `(px, py)` (row 0 at the top) has
 /// `x = 2 (px + 0.5) / W - 1`, `y = 1 - 2 (py + 0.5) / H`, and
 /// - perspective: origin `eye`, direction `normalize(forward + x right + y up)`;
-/// - orthographic: origin `eye + x right + y up`, direction `forward` (unit).
+/// - orthographic: origin `eye + x right + y up` on the near plane, direction `forward`
+///   (unit).
 ///
 /// For a [`Camera`] this is docs/MODEL.md §4 exactly: `right` and `up` are its frame scaled by
 /// the view's half-extents.
@@ -111,6 +113,9 @@ pub struct ViewRays {
     pub forward: DVec3,
     pub right: DVec3,
     pub up: DVec3,
+    /// The unit normal of the plane orthographic rays start on (through `eye`; never
+    /// perpendicular to `forward`); the axis for perspective views.
+    pub start_normal: DVec3,
     pub width: u32,
     pub height: u32,
 }
@@ -174,20 +179,31 @@ impl ViewRays {
                 forward,
                 right,
                 up,
+                start_normal: forward.normalize(),
                 width,
                 height,
             });
         }
-        // Orthographic: rays start on the view matrix's eye plane (view-space z = 0).
-        let eye_plane = (view.view * view.model).row(2);
-        let origin = |x: f64, y: f64| solve([r0 - x * r3, r1 + y * r3, eye_plane]);
+        // Orthographic: rays start on the near plane (`ahead` above keeps it from being
+        // parallel to them).
+        let near = match view.depth {
+            DepthDirection::Standard => r2,
+            DepthDirection::Reversed => r2 - r3,
+        };
+        let origin = |x: f64, y: f64| solve([r0 - x * r3, r1 + y * r3, near]);
         let centre = origin(0.0, 0.0)?;
+        let normal = xyz(near).normalize();
         Ok(Self {
             perspective,
             eye: centre,
             forward: forward.normalize(),
             right: origin(1.0, 0.0)? - centre,
             up: origin(0.0, 1.0)? - centre,
+            start_normal: if normal.dot(forward) < 0.0 {
+                -normal
+            } else {
+                normal
+            },
             width,
             height,
         })
@@ -243,6 +259,7 @@ impl Camera {
             forward,
             right: right * half_width,
             up: up * half_height,
+            start_normal: forward,
             width: self.width,
             height: self.height,
         }
@@ -316,6 +333,39 @@ mod tests {
             };
             assert_same_rays(&host.rays(32, 32)?, &cam);
         }
+        Ok(())
+    }
+
+    #[test]
+    fn orthographic_rays_start_on_the_hosts_near_plane() -> Result<()> {
+        // A right-handed host with its near plane 10 behind the eye: what lies between that
+        // plane and the eye is seen too, so rays start there.
+        use glam::dcamera::rh::{proj::vulkan, view::look_at_mat4};
+        let (eye, target) = (DVec3::new(0.3, 0.2, 2.0), DVec3::ZERO);
+        let forward = (target - eye).normalize();
+        let view = View {
+            view: look_at_mat4(eye, target, DVec3::Y),
+            projection: vulkan::orthographic(-0.8, 0.8, -0.6, 0.6, -10.0, 10.0),
+            model: DMat4::IDENTITY,
+            depth: DepthDirection::Standard,
+        };
+        let rays = view.rays(16, 12)?;
+        assert!(!rays.perspective);
+        assert!(rays.forward.abs_diff_eq(forward, 1e-12));
+        assert!(
+            rays.eye.abs_diff_eq(eye - 10.0 * forward, 1e-9),
+            "{:?}",
+            rays.eye
+        );
+        assert!(rays.start_normal.abs_diff_eq(forward, 1e-12));
+        // Corner rays are offset across the view's half-width and half-height.
+        let ray = rays.ray(15, 0);
+        let offset = ray.origin - rays.eye;
+        assert!(offset.dot(forward).abs() < 1e-9);
+        assert!(
+            (offset.length() - (0.75f64.hypot(0.55))).abs() < 1e-9,
+            "{offset:?}"
+        );
         Ok(())
     }
 

@@ -527,7 +527,8 @@ fn brick_flags_follow_the_transfer_function() {
                 .expect("recorded update");
             } else {
                 ml.table.update(ctx, &changed).expect("update");
-                caster.transfer_changed().expect("recompute");
+                // SAFETY: the table and volume outlive the call.
+                unsafe { caster.transfer_changed() }.expect("recompute");
             }
             let flags = caster
                 .bricks()
@@ -698,5 +699,95 @@ fn the_multipass_caster_matches_the_single_pass_caster() {
             &expected,
             &bounds(2e-3, 2e-4),
         );
+    });
+}
+
+/// A volume that changes over time, updated in a host's frame: the renderer's empty-space grid
+/// and precomputed gradients follow the new voxels (`cmd_volume_changed`), so the image is the
+/// reference's of the new volume, not a mix with the old one's skipped bricks and gradients.
+#[test]
+fn recorded_volume_updates_reach_skipping_and_gradients() {
+    with_context(|ctx| {
+        let n = 32u32;
+        let ball = |centre: DVec3| -> Volume {
+            let data = (0..n * n * n)
+                .map(|index| {
+                    let (i, j, k) = (index % n, (index / n) % n, index / (n * n));
+                    let p = (DVec3::new(f64::from(i), f64::from(j), f64::from(k)) + 0.5)
+                        / f64::from(n)
+                        - 0.5;
+                    (1.0 - (p - centre).length() / 0.3).max(0.0) as f32
+                })
+                .collect();
+            Volume::new([n; 3], [1.0; 3], VoxelData::F32(data))
+                .and_then(|v| v.with_window([0.0, 1.0]))
+                .expect("volume")
+        };
+        let first = ball(DVec3::new(-0.2, 0.0, 0.0));
+        let second = ball(DVec3::new(0.2, 0.1, 0.0));
+        let tf = TransferFunction::from_rows(
+            &[
+                [0.0, 1.0, 1.0, 1.0, 0.0],
+                [0.2, 1.0, 0.7, 0.3, 0.0],
+                [1.0, 0.3, 0.6, 1.0, 0.1],
+            ],
+            1.0 / 256.0,
+        )
+        .expect("tf");
+        let mut textures = setup(ctx, first, &tf);
+        let model = ShadingModel {
+            ambient: 0.3,
+            diffuse: 0.6,
+            specular: 0.3,
+            shininess: 20.0,
+            towards_light: None,
+        };
+        let options = CastOptions {
+            compositing: Compositing::Under,
+            framebuffer: TargetFormat::Rgba32F,
+            shading: Some((model, Gradients::Precomputed)),
+            empty_space_skipping: true,
+        };
+        let camera = look_at(
+            [0.6, 0.4, 1.8],
+            [0.0; 3],
+            Projection::Perspective { fov_y: 35.0 },
+            48,
+        );
+        let target = RenderTarget::new(ctx, 48, 48, TargetFormat::Rgba32F).expect("target");
+        let mut caster = Raycaster::new(
+            ctx,
+            (&textures.texture, &textures.table),
+            options,
+            &target.desc(),
+        )
+        .expect("caster");
+        let settings = FrameSettings::new(&camera, Sampling::Step(1.0 / 256.0));
+        caster.prepare(0, &settings).expect("prepare");
+        // SAFETY: the textures outlive the call; the target matches the renderer.
+        unsafe { render_frame(ctx, &caster, &target, BACKGROUND) }.expect("first frame");
+        let mut staging = textures.texture.staging_ring(ctx, 1).expect("staging");
+        ctx.submit_and_wait(|cmd| {
+            // SAFETY: recording; the slot is free; everything outlives the wait.
+            unsafe {
+                textures.texture.cmd_update(cmd, &mut staging, 0, &second)?;
+                caster.cmd_volume_changed(cmd);
+            }
+            Ok(())
+        })
+        .expect("recorded update");
+        caster.prepare(0, &settings).expect("prepare");
+        // SAFETY: as above.
+        let image = unsafe { render_frame(ctx, &caster, &target, BACKGROUND) }
+            .expect("second frame")
+            .image;
+        textures.volume = second;
+        let c = Cast {
+            shading: Some((model, Gradients::Precomputed)),
+            ..Cast::plain(Compositing::Under, 1.0 / 256.0)
+        };
+        let expected = reference(&textures, &tf, &camera, c);
+        // The precomputed-gradient caster's bound on a smooth ball (rc-shaded-precomputed).
+        assert_images_close("rc-volume-update", &image, &expected, &bounds(1e-3, 5e-5));
     });
 }

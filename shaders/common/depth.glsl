@@ -12,7 +12,8 @@ float opaque_distance_of(sampler2D depth, mat4 box_from_clip, vec4 info, vec2 fr
     }
     float d = texelFetch(depth, ivec2(frag), 0).r;
     vec4 h = box_from_clip * vec4(frag * info.yz * 2.0 - 1.0, d, 1.0);
-    if (abs(h.w) < 1.0e-30) {
+    // A surface in front has h.w = 1 / clip w > 0; 0 is a point at infinity.
+    if (h.w <= 1.0e-30) {
         return NO_SURFACE;
     }
     return dot(h.xyz / h.w - origin, dir);

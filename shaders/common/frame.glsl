@@ -20,6 +20,7 @@ layout(set = 0, binding = 0, std140) uniform Frame {
                        // in half-angle slicing)
     mat4 box_from_clip;  // the inverse of clip_from_world, for the host's depth
     vec4 depth;          // x: 1 if the host's depth is bound; yz: 1 / the target's size
+    vec4 start_plane;    // xyz: normal of the plane orthographic rays start on (through eye)
 } frame;
 
 layout(set = 0, binding = 1) uniform sampler3D volume;

@@ -82,9 +82,11 @@ void main() {
         origin = eye;
         t_sample = length(world - eye);
     } else {
-        // Orthographic rays run along the camera's view direction, whatever the slicing axis.
+        // Orthographic rays run along the camera's view direction, whatever the slicing axis,
+        // from the plane through the eye that they start on (the host's near plane).
         dir = frame.view_forward.xyz;
-        t_sample = dot(world - eye, dir);
+        vec3 n = frame.start_plane.xyz;
+        t_sample = dot(world - eye, n) / dot(dir, n);
         origin = world - t_sample * dir;
     }
 #endif

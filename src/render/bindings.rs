@@ -13,8 +13,6 @@
 //! a uniform buffer of its own, so preparing frame `i + 1` never overwrites what frame `i`,
 //! still on the GPU, reads.
 
-use std::cell::Cell;
-
 use ash::vk;
 
 use super::renderer::{DepthView, TargetDesc, TargetView};
@@ -38,8 +36,6 @@ pub(crate) const DEPTH: u32 = 9;
 pub(crate) struct SharedBindings {
     sets: Vec<DescriptorSet>,
     uniforms: Vec<Buffer>,
-    /// The depth view each set holds now.
-    depth_views: Vec<Cell<vk::ImageView>>,
     depth_sampler: Sampler,
     no_depth: Image,
     pub(crate) gradients: Option<GradientVolume>,
@@ -106,7 +102,6 @@ impl SharedBindings {
             .then(|| GradientVolume::compute(ctx, volume))
             .transpose()?;
         let shared = Self {
-            depth_views: sets.iter().map(|_| Cell::new(no_depth.view())).collect(),
             sets,
             uniforms,
             depth_sampler,
@@ -117,6 +112,17 @@ impl SharedBindings {
             shared.write_image(GRADIENTS, g.image().view(), g.sampler().raw(), sampled);
         }
         Ok(shared)
+    }
+
+    /// Records the gradients' recomputation, when there are precomputed gradients.
+    ///
+    /// # Safety
+    /// As [`GradientVolume::cmd_recompute`].
+    pub(crate) unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
+        if let Some(gradients) = &self.gradients {
+            // SAFETY: forwarded from the caller.
+            unsafe { gradients.cmd_recompute(cmd) };
+        }
     }
 
     /// The sets' layout (they are all alike).
@@ -179,10 +185,11 @@ impl SharedBindings {
         self.set(frame)
     }
 
-    /// Points frame `frame`'s depth binding at the host's depth (or the stand-in), rewriting
-    /// the set only when the view changed. Called while recording frame `frame`, whose set no
-    /// pending command buffer uses (the host waited for the frame's previous use).
-    pub(crate) fn bind_depth(&self, frame: usize, depth: Option<DepthView>) -> Result<()> {
+    /// Points frame `frame`'s depth binding at the host's depth (or the stand-in). Rewritten
+    /// on every frame, not cached by handle: a host may destroy a view and get the same handle
+    /// value back for a new one. Called while recording frame `frame`, whose set no pending
+    /// command buffer uses (the host waited for the frame's previous use).
+    fn bind_depth(&self, frame: usize, depth: Option<DepthView>) -> Result<()> {
         let set = self
             .sets
             .get(frame)
@@ -194,9 +201,7 @@ impl SharedBindings {
             ),
             |d| (d.view, d.layout),
         );
-        if self.depth_views[frame].replace(view) != view {
-            set.write_image(DEPTH, view, self.depth_sampler.raw(), layout);
-        }
+        set.write_image(DEPTH, view, self.depth_sampler.raw(), layout);
         Ok(())
     }
 }

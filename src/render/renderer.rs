@@ -116,10 +116,10 @@ impl TargetDesc {
     }
 }
 
-/// The host's depth image for one frame: a view of its depth aspect, in
-/// `DEPTH_STENCIL_READ_ONLY_OPTIMAL` (or `DEPTH_READ_ONLY_OPTIMAL`, given as `layout`), its
-/// writes made visible to fragment-shader sampled reads, as the host's projection wrote it
-/// (reversed-Z and an infinite far plane included).
+/// The host's depth image for one frame: a view of its depth aspect, the colour's extent, in
+/// `layout` (`DEPTH_STENCIL_READ_ONLY_OPTIMAL`, or `DEPTH_READ_ONLY_OPTIMAL`,
+/// `READ_ONLY_OPTIMAL`, `GENERAL`), its writes made visible to fragment-shader sampled reads,
+/// as the host's projection wrote it (reversed-Z and an infinite far plane included).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct DepthView {
     pub view: vk::ImageView,
@@ -157,6 +157,18 @@ impl TargetView {
             return Err(Error::invalid(
                 "the target's depth must be given exactly when the description has a depth format",
             ));
+        }
+        let readable = [
+            vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
+            vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
+            vk::ImageLayout::READ_ONLY_OPTIMAL,
+            vk::ImageLayout::GENERAL,
+        ];
+        if let Some(depth) = self.depth.filter(|d| !readable.contains(&d.layout)) {
+            return Err(Error::invalid(format!(
+                "the host's depth is in {:?}; the renderers sample it in a read-only depth layout ({readable:?})",
+                depth.layout
+            )));
         }
         Ok(())
     }
@@ -287,10 +299,14 @@ pub trait Renderer: Send {
     /// when given. docs/EMBEDDING.md states what is expected on entry and left on exit.
     ///
     /// # Safety
-    /// `cmd` must be recording on this renderer's device, outside a rendering scope; the
-    /// volume and transfer table the renderer was made with must still be alive and in
-    /// `ShaderSampled`; `target`'s images must be in the states [`TargetView`] and
-    /// [`DepthView`] say and stay alive until the commands complete.
+    /// - `cmd` is recording on this renderer's device, outside a rendering scope, and is
+    ///   submitted to the context's queue (the renderer's own images are ordered between frames
+    ///   by barriers on that one queue).
+    /// - The previous submission that used `frame_index` has completed (this frame's
+    ///   descriptor set is rewritten).
+    /// - The volume and transfer table the renderer was made with are in `ShaderSampled` and
+    ///   stay alive until the commands complete; so do `target`'s images, which are in the
+    ///   states [`TargetView`] and [`DepthView`] say, the depth image of the colour's extent.
     unsafe fn cmd_draw(
         &self,
         cmd: vk::CommandBuffer,
@@ -300,8 +316,14 @@ pub trait Renderer: Send {
     ) -> Result<()>;
 
     /// Recomputes what depends on the transfer function (such as empty-space flags) after the
-    /// table this renderer was made with was updated, and waits for it (the headless path).
-    fn transfer_changed(&mut self) -> Result<()> {
+    /// table this renderer was made with was updated, submitting to the context's queue and
+    /// waiting (the headless path).
+    ///
+    /// # Safety
+    /// The volume and transfer table the renderer was made with must still be alive (the
+    /// renderer reads their views), and no other thread may submit to the context's queue
+    /// meanwhile.
+    unsafe fn transfer_changed(&mut self) -> Result<()> {
         Ok(())
     }
 
@@ -310,11 +332,20 @@ pub trait Renderer: Send {
     /// [`Self::cmd_draw`].
     ///
     /// # Safety
-    /// `cmd` must be recording on this renderer's device, outside a rendering scope; the
-    /// renderer's textures must outlive the commands.
+    /// As [`Self::cmd_draw`]'s first and third points: `cmd` records outside a rendering scope
+    /// for the context's queue, and the renderer's textures outlive the commands.
     unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
         let _ = cmd;
     }
+
+    /// Records the recomputation of what the renderer derived from the voxels (precomputed
+    /// gradients, the empty-space grid) into `cmd`, a host's frame, after the volume's
+    /// [`crate::volume::texture::VolumeTexture::cmd_update`] and before this frame's
+    /// [`Self::cmd_draw`].
+    ///
+    /// # Safety
+    /// As [`Self::cmd_transfer_changed`].
+    unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer);
 }
 
 #[cfg(test)]

@@ -39,6 +39,9 @@ pub struct BrickGrid {
     set: DescriptorSet,
     bins_pipeline: Pipeline,
     bricks_pipeline: Pipeline,
+    minmax_set: DescriptorSet,
+    minmax_pipeline: Pipeline,
+    minmax_push: Vec<u8>,
 }
 
 impl BrickGrid {
@@ -91,22 +94,6 @@ impl BrickGrid {
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
-        ctx.submit_and_wait(|cmd| {
-            // SAFETY: `cmd` is recording; everything bound lives until the wait ends.
-            unsafe {
-                minmax_pipeline.bind(cmd, &[minmax_set.raw()]);
-                minmax_pipeline.push_constants(cmd, &push);
-                let (gx, gy) = groups_for(ctx, count);
-                ctx.device().cmd_dispatch(cmd, gx, gy, 1);
-                cmd_memory_barrier(
-                    ctx.device(),
-                    cmd,
-                    Access::ComputeStorageWrite,
-                    Access::ComputeStorageWrite,
-                );
-            }
-            Ok(())
-        })?;
         let set = DescriptorSet::new(
             ctx,
             &[
@@ -144,14 +131,34 @@ impl BrickGrid {
             bins,
             flags,
             set,
+            minmax_set,
+            minmax_pipeline,
+            minmax_push: push,
         };
-        grid_object.update_visibility()?;
+        ctx.submit_and_wait(|cmd| {
+            // SAFETY: `cmd` is recording; the volume and table are borrowed and everything
+            // else is ours until the wait ends.
+            unsafe {
+                grid_object.cmd_volume_changed(cmd);
+                cmd_memory_barrier(
+                    ctx.device(),
+                    cmd,
+                    Access::ComputeStorageWrite,
+                    Access::HostRead,
+                );
+            }
+            Ok(())
+        })?;
         Ok(grid_object)
     }
 
     /// Recomputes the flags after the transfer table this grid was made with changed, and
     /// waits for them.
-    pub fn update_visibility(&self) -> Result<()> {
+    ///
+    /// # Safety
+    /// The volume and transfer table the grid was made with must still be alive (it reads
+    /// their views), and no other thread may submit to the context's queue meanwhile.
+    pub unsafe fn update_visibility(&self) -> Result<()> {
         self.ctx.submit_and_wait(|cmd| {
             // SAFETY: `cmd` is recording outside a rendering scope; everything bound lives
             // until the wait ends.
@@ -166,6 +173,36 @@ impl BrickGrid {
             }
             Ok(())
         })
+    }
+
+    /// Records the recomputation of the min-max grid from the volume's voxels and then of the
+    /// flags into `cmd` (a host's frame, after a `VolumeTexture::cmd_update`).
+    ///
+    /// # Safety
+    /// As [`Self::cmd_update_visibility`], after the volume's update instead of the table's.
+    pub unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
+        let device = self.ctx.device();
+        // SAFETY: upheld by the caller.
+        unsafe {
+            // The last visibility pass read the min-max grid: let it finish.
+            cmd_memory_barrier(
+                device,
+                cmd,
+                Access::ComputeStorageWrite,
+                Access::ComputeStorageWrite,
+            );
+            self.minmax_pipeline.bind(cmd, &[self.minmax_set.raw()]);
+            self.minmax_pipeline.push_constants(cmd, &self.minmax_push);
+            let (gx, gy) = groups_for(&self.ctx, self.brick_count());
+            device.cmd_dispatch(cmd, gx, gy, 1);
+            cmd_memory_barrier(
+                device,
+                cmd,
+                Access::ComputeStorageWrite,
+                Access::ComputeStorageWrite,
+            );
+            self.cmd_update_visibility(cmd);
+        }
     }
 
     /// Records the flags' recomputation into `cmd` (a host's frame), after earlier frames'

@@ -13,10 +13,16 @@ use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 const FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
 
-/// Gradients of a volume on the GPU.
+/// Gradients of a volume on the GPU, and the compute pass that makes them (kept, so that they
+/// can be recomputed when the voxels change).
 pub struct GradientVolume {
+    ctx: Context,
     image: Image,
     sampler: Sampler,
+    set: DescriptorSet,
+    pipeline: Pipeline,
+    push: Vec<u8>,
+    dims: [u32; 3],
 }
 
 impl GradientVolume {
@@ -69,42 +75,58 @@ impl GradientVolume {
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
-        ctx.submit_and_wait(|cmd| {
-            // SAFETY: `cmd` is recording; everything bound lives until the wait ends.
-            unsafe {
-                cmd_image_barriers(
-                    ctx.device(),
-                    cmd,
-                    &[image_barrier(
-                        image.raw(),
-                        Access::Nothing,
-                        Access::ComputeStorageWrite,
-                    )],
-                );
-                pipeline.bind(cmd, &[set.raw()]);
-                pipeline.push_constants(cmd, &push);
-                ctx.device().cmd_dispatch(
-                    cmd,
-                    dims[0].div_ceil(4),
-                    dims[1].div_ceil(4),
-                    dims[2].div_ceil(4),
-                );
-                cmd_image_barriers(
-                    ctx.device(),
-                    cmd,
-                    &[image_barrier(
-                        image.raw(),
-                        Access::ComputeStorageWrite,
-                        Access::ShaderSampled,
-                    )],
-                );
-            }
-            Ok(())
-        })?;
-        Ok(Self {
+        let gradients = Self {
+            ctx: ctx.clone(),
             image,
             sampler: Sampler::linear_clamp(ctx, "gradient sampler")?,
-        })
+            set,
+            pipeline,
+            push,
+            dims,
+        };
+        ctx.submit_and_wait(|cmd| {
+            // SAFETY: `cmd` is recording; the volume is borrowed and everything else is ours
+            // until the wait ends.
+            unsafe { gradients.cmd_recompute(cmd) };
+            Ok(())
+        })?;
+        Ok(gradients)
+    }
+
+    /// Records the gradients' recomputation from the volume's voxels into `cmd` (after a
+    /// [`VolumeTexture::cmd_update`], before the frame's draws): earlier reads of the
+    /// gradients finish first, later ones wait for the new ones.
+    ///
+    /// # Safety
+    /// `cmd` is recording on this volume's device outside a rendering scope; the volume it was
+    /// computed from and this gradient volume outlive the commands.
+    pub unsafe fn cmd_recompute(&self, cmd: vk::CommandBuffer) {
+        let device = self.ctx.device();
+        let [x, y, z] = self.dims.map(|d| d.div_ceil(4));
+        // SAFETY: upheld by the caller.
+        unsafe {
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    self.image.raw(),
+                    Access::Reused,
+                    Access::ComputeStorageWrite,
+                )],
+            );
+            self.pipeline.bind(cmd, &[self.set.raw()]);
+            self.pipeline.push_constants(cmd, &self.push);
+            device.cmd_dispatch(cmd, x, y, z);
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier(
+                    self.image.raw(),
+                    Access::ComputeStorageWrite,
+                    Access::ShaderSampled,
+                )],
+            );
+        }
     }
 
     pub fn image(&self) -> &Image {

@@ -80,7 +80,7 @@ pub fn access_info(access: Access) -> (vk::PipelineStageFlags2, vk::AccessFlags2
         Access::DepthAttachment => (
             S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
             A::DEPTH_STENCIL_ATTACHMENT_READ | A::DEPTH_STENCIL_ATTACHMENT_WRITE,
-            L::DEPTH_ATTACHMENT_OPTIMAL,
+            L::DEPTH_STENCIL_ATTACHMENT_OPTIMAL,
         ),
         Access::DepthSampled => (
             S::FRAGMENT_SHADER,

@@ -34,8 +34,10 @@ pub struct HostHandles {
     pub enabled_features: DeviceFeatures,
     /// A queue family with graphics and compute.
     pub queue_family_index: u32,
-    /// A queue of that family. The library submits to it only from its one-shot helpers, and
-    /// the host must not submit to it from another thread at the same time.
+    /// A queue of that family, the one the host submits the renderers' frames to. The library
+    /// submits to it itself (and waits) only from its one-shot helpers: uploads, headless
+    /// updates, read-backs, and a renderer's drop waits for it; during those the host must not
+    /// submit to it from another thread.
     pub queue: vk::Queue,
     /// The host's allocator, if it has one to share; otherwise the library makes its own.
     pub allocator: Option<Arc<Mutex<Allocator>>>,
@@ -71,6 +73,19 @@ impl Context {
             )));
         }
         host.enabled_features.check_required()?;
+        // SAFETY: as above.
+        let families = unsafe {
+            host.instance
+                .get_physical_device_queue_family_properties(host.physical_device)
+        };
+        let needed = vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE;
+        let family = families.get(host.queue_family_index as usize);
+        if !family.is_some_and(|f| f.queue_flags.contains(needed)) {
+            return Err(Error::NoSuitableDevice(format!(
+                "queue family {} of the host's device lacks graphics and compute",
+                host.queue_family_index
+            )));
+        }
         Self::assemble(Assembly {
             entry: host.entry,
             instance: host.instance,

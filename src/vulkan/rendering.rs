@@ -17,7 +17,8 @@ pub enum Load {
 }
 
 /// Begins a rendering scope over `extent` with `colors` (in `COLOR_ATTACHMENT_OPTIMAL`) and
-/// optionally a depth view (in `DEPTH_ATTACHMENT_OPTIMAL`; `Some(clear)` clears it, `None`
+/// optionally a depth view (in `DEPTH_STENCIL_ATTACHMENT_OPTIMAL`, valid without
+/// `separateDepthStencilLayouts`; `Some(clear)` clears it, `None`
 /// keeps it), and sets the viewport and scissor to the whole extent.
 ///
 /// # Safety
@@ -51,7 +52,7 @@ pub unsafe fn cmd_begin_rendering(
     let depth_attachment = depth.map(|(view, clear)| {
         vk::RenderingAttachmentInfo::default()
             .image_view(view)
-            .image_layout(vk::ImageLayout::DEPTH_ATTACHMENT_OPTIMAL)
+            .image_layout(vk::ImageLayout::DEPTH_STENCIL_ATTACHMENT_OPTIMAL)
             .load_op(if clear.is_some() {
                 vk::AttachmentLoadOp::CLEAR
             } else {

@@ -9,7 +9,7 @@
 //! 4. between marching passes, a check pass marks in the depth buffer the rays whose opacity
 //!    passed the early-termination threshold or that left the box, so that the next marching
 //!    pass skips them by the early depth test;
-//! 5. a last pass adds the background.
+//! 5. a last pass composites the accumulation over the target (x-ray: multiplies it).
 //!
 //! Emission-absorption and x-ray only (MIP/MinIP cast in one pass with `raycast`); shading as
 //! in the single-pass caster; no empty-space skipping.
@@ -100,6 +100,17 @@ impl MultipassRaycaster {
             return Err(Error::invalid(
                 "raycast-multipass needs at least one step per pass",
             ));
+        }
+        let blendable =
+            vk::FormatFeatureFlags::COLOR_ATTACHMENT_BLEND | vk::FormatFeatureFlags::SAMPLED_IMAGE;
+        if !ctx
+            .format_features(options.framebuffer.vk())
+            .contains(blendable)
+        {
+            return Err(Error::FormatUnsupported {
+                format: options.framebuffer.vk(),
+                feature: "blending and sampling as the accumulation image",
+            });
         }
         let depth_features = ctx.format_features(DEPTH_FORMAT);
         if !depth_features.contains(vk::FormatFeatureFlags::DEPTH_STENCIL_ATTACHMENT) {
@@ -253,6 +264,11 @@ impl Renderer for MultipassRaycaster {
 
     fn target(&self) -> &TargetDesc {
         &self.target
+    }
+
+    unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.bindings.cmd_volume_changed(cmd) };
     }
 
     /// Writes the frame's uniforms and decides the number of marching passes (enough for the

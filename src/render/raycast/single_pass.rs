@@ -181,10 +181,21 @@ impl Renderer for Raycaster {
     }
 
     /// Recomputes the brick flags.
-    fn transfer_changed(&mut self) -> Result<()> {
+    unsafe fn transfer_changed(&mut self) -> Result<()> {
         match &self.bricks {
-            Some(grid) => grid.update_visibility(),
+            // SAFETY: forwarded from the caller.
+            Some(grid) => unsafe { grid.update_visibility() },
             None => Ok(()),
+        }
+    }
+
+    unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            self.bindings.cmd_volume_changed(cmd);
+            if let Some(grid) = &self.bricks {
+                grid.cmd_volume_changed(cmd);
+            }
         }
     }
 

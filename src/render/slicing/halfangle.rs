@@ -130,6 +130,12 @@ impl HalfAngle {
         (light, light_extent): (ShadowLight, vk::Extent2D),
     ) -> Result<Self> {
         target.validate(ctx)?;
+        TargetDesc {
+            extent: light_extent,
+            ..*target
+        }
+        .validate(ctx)
+        .map_err(|e| Error::invalid(format!("the light buffer: {e}")))?;
         let needed = vk::FormatFeatureFlags::COLOR_ATTACHMENT_BLEND
             | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
         if !ctx.format_features(LIGHT_FORMAT).contains(needed) {
@@ -226,6 +232,11 @@ impl Renderer for HalfAngle {
 
     fn target(&self) -> &TargetDesc {
         &self.target
+    }
+
+    unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.bindings.cmd_volume_changed(cmd) };
     }
 
     /// Chooses the half-angle axis and order, plans the slices (all of the box: slices behind

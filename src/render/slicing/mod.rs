@@ -118,7 +118,7 @@ impl SliceView {
     }
 }
 
-/// The uniform block of `shaders/common/frame.glsl` (std140, 416 bytes).
+/// The uniform block of `shaders/common/frame.glsl` (std140, 432 bytes).
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct FrameUniforms {
     pub(crate) clip_from_world: [f32; 16],
@@ -138,10 +138,11 @@ pub(crate) struct FrameUniforms {
     pub(crate) view_forward: [f32; 4],
     pub(crate) box_from_clip: [f32; 16],
     pub(crate) depth: [f32; 4],
+    pub(crate) start_plane: [f32; 4],
 }
 
 impl FrameUniforms {
-    pub(crate) const BYTES: u64 = 416;
+    pub(crate) const BYTES: u64 = 432;
 
     /// Everything but the counts and the light of shadows: slices along `axis` as `plan`
     /// says, seen by `view`, `depth` saying whether the host's depth is bound (`x`) and one
@@ -189,6 +190,7 @@ impl FrameUniforms {
             light_dir: [0.0; 4],
             light_color: [0.0; 4],
             view_forward: v4(rays.axis(), 0.0),
+            start_plane: v4(rays.start_normal, 0.0),
         }
     }
 
@@ -230,7 +232,7 @@ impl FrameUniforms {
             self.view_forward,
         ]));
         bytes.extend(self.box_from_clip.iter().flat_map(|v| v.to_le_bytes()));
-        bytes.extend(floats(&[self.depth]));
+        bytes.extend(floats(&[self.depth, self.start_plane]));
         bytes
     }
 }

@@ -210,6 +210,11 @@ impl Renderer for Slice3d {
         &self.target
     }
 
+    unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.bindings.cmd_volume_changed(cmd) };
+    }
+
     /// Computes the frame's slice plan and writes its uniforms.
     fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
         let view = SliceView::new(&frame.view, self.target.extent)?;
