@@ -93,7 +93,7 @@ impl TransferTexture {
     /// `prepare` on: update, then prepare, then draw.
     ///
     /// # Safety
-    /// As [`StagingRing::cmd_upload`]: `cmd` is recording outside a rendering scope on the
+    /// `cmd` is recording outside a rendering scope on the
     /// queue the table's readers use, the frame that last used the slot has completed, and the
     /// table and `staging` outlive the commands.
     pub unsafe fn cmd_update(

@@ -129,7 +129,7 @@ impl VolumeTexture {
     /// and the box from when they were made); anything else needs a new texture and renderer.
     ///
     /// # Safety
-    /// As [`StagingRing::cmd_upload`]: `cmd` is recording outside a rendering scope on the
+    /// `cmd` is recording outside a rendering scope on the
     /// queue the volume's readers use, the frame that last used the slot has completed, and
     /// the texture and `staging` outlive the commands.
     pub unsafe fn cmd_update(
