@@ -15,7 +15,7 @@ use crate::model::{Compositing, ShadingModel, ShadowLight};
 use crate::opaque::{nearest_hit, OpaqueQuad};
 use crate::output::FloatImage;
 use crate::transfer::{opacity_of_depth, optical_depth_per_unit, TransferFunction};
-use crate::volume::Volume;
+use crate::volume::{Volume, WeightPrecision};
 
 /// The largest image side the reference renders (matches the scene file's limit).
 pub const MAX_IMAGE_SIDE: u32 = 16384;
@@ -27,14 +27,73 @@ pub const MAX_SEGMENTS_PER_RAY: f64 = (1u64 << 24) as f64;
 /// docs/MODEL.md §5's gradient of `s` at texture coordinate `t`: central differences one voxel either
 /// side in texture space, divided by the physical distance between them.
 pub fn gradient(volume: &Volume, t: DVec3) -> DVec3 {
+    gradient_with(volume, t, None)
+}
+
+/// [`gradient`] with the device filtering `precision` of [`Volume::sample_with`].
+pub fn gradient_with(volume: &Volume, t: DVec3, precision: Option<WeightPrecision>) -> DVec3 {
     let dims = volume.dims();
     let spacing = volume.spacing();
     let axis = |a: usize| {
         let mut offset = DVec3::ZERO;
         offset[a] = 1.0 / f64::from(dims[a]);
-        (volume.sample(t + offset) - volume.sample(t - offset)) / (2.0 * spacing[a])
+        (volume.sample_with(t + offset, precision) - volume.sample_with(t - offset, precision))
+            / (2.0 * spacing[a])
     };
     DVec3::new(axis(0), axis(1), axis(2))
+}
+
+/// [`gradient`] as a precomputed gradient volume gives it: central differences at the voxel
+/// centres, interpolated trilinearly (with the weights rounded as `precision` says), as
+/// `shaders/gradient/gradient.comp` stores them and a sampler reads them back.
+pub fn precomputed_gradient(
+    volume: &Volume,
+    t: DVec3,
+    precision: Option<WeightPrecision>,
+) -> DVec3 {
+    let dims = volume.dims();
+    let mut base = [0u32; 3];
+    let mut next = [0u32; 3];
+    let mut frac = [0.0f64; 3];
+    for axis in 0..3 {
+        let n = dims[axis];
+        let x = (t[axis] * f64::from(n) - 0.5).clamp(0.0, f64::from(n - 1));
+        let i = (x.floor() as u32).min(n - 1);
+        base[axis] = i;
+        next[axis] = (i + 1).min(n - 1);
+        frac[axis] = precision.map_or(x - f64::from(i), |p| p.round(x - f64::from(i)));
+    }
+    let at = |i: u32, j: u32, k: u32| {
+        let centre = DVec3::new(
+            (f64::from(i) + 0.5) / f64::from(dims[0]),
+            (f64::from(j) + 0.5) / f64::from(dims[1]),
+            (f64::from(k) + 0.5) / f64::from(dims[2]),
+        );
+        gradient_with(volume, centre, precision)
+    };
+    let lerp = |a: DVec3, b: DVec3, w: f64| a + (b - a) * w;
+    let [i0, j0, k0] = base;
+    let [i1, j1, k1] = next;
+    let [fx, fy, fz] = frac;
+    let c00 = lerp(at(i0, j0, k0), at(i1, j0, k0), fx);
+    let c10 = lerp(at(i0, j1, k0), at(i1, j1, k0), fx);
+    let c01 = lerp(at(i0, j0, k1), at(i1, j0, k1), fx);
+    let c11 = lerp(at(i0, j1, k1), at(i1, j1, k1), fx);
+    lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz)
+}
+
+/// The transfer function at `s`: itself, or as a table of `table` entries filtered with
+/// `precision` (see [`ReferenceOptions::table_size`]).
+fn classify(
+    tf: &TransferFunction,
+    s: f64,
+    table: Option<u32>,
+    precision: Option<WeightPrecision>,
+) -> [f64; 4] {
+    match table {
+        Some(entries) => tf.evaluate_table(s, entries, precision),
+        None => tf.evaluate(s),
+    }
 }
 
 /// Parameters of a reference render.
@@ -52,6 +111,15 @@ pub struct ReferenceOptions {
     /// Opaque quads (docs/MODEL.md §9): each ray stops at the nearest it meets, whose colour
     /// stands in for the background there.
     pub opaque: Vec<OpaqueQuad>,
+    /// Filtering as a device of this precision filters (`None`: exact): not the model, but
+    /// what a device's documented precision may make of it (`testing`'s error budget).
+    pub weight_precision: Option<WeightPrecision>,
+    /// Classify through a lookup table of this many entries as the GPU does (`None`: the
+    /// transfer function itself): again what a renderer's approximation makes of the model.
+    pub table_size: Option<u32>,
+    /// Shade with gradients as a precomputed gradient volume gives them
+    /// ([`precomputed_gradient`]) instead of at the sample.
+    pub precomputed_gradients: bool,
 }
 
 impl Default for ReferenceOptions {
@@ -63,6 +131,9 @@ impl Default for ReferenceOptions {
             shading: None,
             shadow: None,
             opaque: Vec::new(),
+            weight_precision: None,
+            table_size: None,
+            precomputed_gradients: false,
         }
     }
 }
@@ -165,6 +236,9 @@ pub fn trace_ray(
         step: options.step,
         shading: options.shading,
         shadow: options.shadow,
+        precision: options.weight_precision,
+        table: options.table_size,
+        precomputed_gradients: options.precomputed_gradients,
     };
     match compositing {
         Compositing::Under | Compositing::Over => {
@@ -177,7 +251,7 @@ pub fn trace_ray(
         }
         Compositing::Mip | Compositing::MinIp => {
             let s = march.extreme(compositing == Compositing::Mip);
-            let [r, g, b, a] = tf.evaluate(s);
+            let [r, g, b, a] = classify(tf, s, options.table_size, options.weight_precision);
             with_alpha(a * DVec3::new(r, g, b) + (1.0 - a) * background, a)
         }
     }
@@ -193,14 +267,27 @@ struct March<'a> {
     step: f64,
     shading: Option<ShadingModel>,
     shadow: Option<ShadowLight>,
+    precision: Option<WeightPrecision>,
+    table: Option<u32>,
+    precomputed_gradients: bool,
 }
 
 impl March<'_> {
+    /// The gradient at texture coordinate `t`, as this march's options say.
+    fn gradient(&self, t: DVec3) -> DVec3 {
+        if self.precomputed_gradients {
+            precomputed_gradient(self.volume, t, self.precision)
+        } else {
+            gradient_with(self.volume, t, self.precision)
+        }
+    }
+
     /// Scalar at distance `t` along the ray.
     #[inline]
     fn sample(&self, t: f64) -> f64 {
         let p = self.ray.origin + t * self.ray.direction;
-        self.volume.sample((p + self.half) / (2.0 * self.half))
+        self.volume
+            .sample_with((p + self.half) / (2.0 * self.half), self.precision)
     }
 
     /// Number of segments; the last one ends exactly at `t1`.
@@ -236,7 +323,7 @@ impl March<'_> {
                 continue;
             }
             let middle = 0.5 * (start + end);
-            let [r, g, b, a] = tf.evaluate(self.sample(middle));
+            let [r, g, b, a] = classify(tf, self.sample(middle), self.table, self.precision);
             if a <= 0.0 {
                 continue;
             }
@@ -250,10 +337,10 @@ impl March<'_> {
                 let shading = self
                     .shading
                     .as_ref()
-                    .map(|m| (m, gradient(self.volume, t), towards_eye));
+                    .map(|m| (m, self.gradient(t), towards_eye));
                 rgb = light.light(rgb, arriving, shading);
             } else if let Some(model) = &self.shading {
-                rgb = model.shade(rgb, gradient(self.volume, t), towards_eye);
+                rgb = model.shade(rgb, self.gradient(t), towards_eye);
             }
             // a = 1 gives depth = inf: opacity 1 and exp(-inf) = 0, no NaN.
             let depth = optical_depth_per_unit(a) / unit * length;
@@ -290,6 +377,9 @@ impl March<'_> {
             step: self.step,
             shading: None,
             shadow: None,
+            precision: self.precision,
+            table: self.table,
+            precomputed_gradients: self.precomputed_gradients,
         };
         (-march.optical_depth(tf)).exp()
     }
@@ -304,7 +394,13 @@ impl March<'_> {
             if length <= 0.0 {
                 continue;
             }
-            depth += tf.extinction(self.sample(0.5 * (start + end))) * length;
+            let [_, _, _, a] = classify(
+                tf,
+                self.sample(0.5 * (start + end)),
+                self.table,
+                self.precision,
+            );
+            depth += optical_depth_per_unit(a) / tf.opacity_unit() * length;
             if depth == f64::INFINITY {
                 break;
             }
@@ -358,6 +454,9 @@ mod tests {
             shading: None,
             shadow: None,
             opaque: Vec::new(),
+            weight_precision: None,
+            table_size: None,
+            precomputed_gradients: false,
         }
     }
 
@@ -589,6 +688,9 @@ mod tests {
             shading: None,
             shadow: None,
             opaque: Vec::new(),
+            weight_precision: None,
+            table_size: None,
+            precomputed_gradients: false,
         };
         assert!(render_reference(&volume, &tf, &camera, Compositing::Under, &bad_bg).is_err());
         let bad_camera = Camera {

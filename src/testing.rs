@@ -259,9 +259,305 @@ pub fn check_images(
     })
 }
 
+/// Each pixel's largest value over its 3x3 neighbourhood, per channel.
+fn dilate(image: &FloatImage) -> FloatImage {
+    let (w, h) = (image.width as i64, image.height as i64);
+    let at = |x: i64, y: i64| image.pixels[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
+    let pixels = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let mut best = [0.0f32; 4];
+            for (dx, dy) in (-1..=1).flat_map(|dx| (-1..=1).map(move |dy| (dx, dy))) {
+                let p = at(x + dx, y + dy);
+                for c in 0..4 {
+                    best[c] = best[c].max(p[c]);
+                }
+            }
+            best
+        })
+        .collect();
+    FloatImage {
+        pixels,
+        ..image.clone()
+    }
+}
+
 /// The files [`check_images`] writes for `name` into `dir`.
 pub fn failure_files(name: &str, dir: &Path) -> [PathBuf; 3] {
     ["actual", "expected", "diff"].map(|suffix| dir.join(format!("{name}-{suffix}.png")))
+}
+
+/// What a GPU method may differ from the CPU reference by on one scene, term by term: the
+/// approximations the method is documented to make (docs/MODEL.md, "Where we chose") and the
+/// precision the device reports, each evaluated on the scene itself.
+///
+/// Terms that vary over the image are measured by rendering the reference again with the
+/// approximation emulated, and taking the difference from the exact reference:
+/// - `sampling`: the reference at the method's own step (segments sampled at their midpoints,
+///   as the methods do), against its fine step; doubled, as slicing's segments are aligned to
+///   planes rather than to each ray's entry;
+/// - `filtering`: trilinear weights rounded to the device's `subTexelPrecisionBits`, by
+///   truncation and to the nearest (whichever is further), for the volume and the transfer
+///   table;
+/// - `table`: classification through the 4096-entry table, colour and optical depth
+///   interpolated between entries;
+/// - `gradients` (with `shading.gradients = "precomputed"`): gradients at voxel centres,
+///   interpolated, as the gradient volume gives them.
+///
+/// Terms the same for every pixel: early termination (ray casters: the rest of the ray,
+/// `(1 - threshold)` of the brightest colour plus background), framebuffer rounding (half a
+/// unit in the last place of the brightest value per blend into it), and f32 arithmetic.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ErrorBudget {
+    /// The varying terms' sum per pixel and channel.
+    pub per_pixel: FloatImage,
+    /// The varying terms' largest values, by name.
+    pub varying: Vec<(&'static str, f64)>,
+    /// The uniform terms, by name.
+    pub uniform: Vec<(&'static str, f64)>,
+}
+
+impl ErrorBudget {
+    /// The allowed difference at pixel `index`, channel `c`.
+    pub fn allowed(&self, index: usize, c: usize) -> f64 {
+        let uniform: f64 = self.uniform.iter().map(|(_, v)| v).sum();
+        let varying = self.per_pixel.pixels.get(index).map_or(0.0, |p| p[c]);
+        f64::from(varying) + uniform
+    }
+
+    /// The pixels of `actual` whose difference from `reference` exceeds the budget on some
+    /// channel (NaN always does).
+    pub fn failing_pixels(&self, actual: &FloatImage, reference: &FloatImage) -> usize {
+        actual
+            .pixels
+            .iter()
+            .zip(&reference.pixels)
+            .enumerate()
+            .filter(|(index, (a, e))| {
+                (0..4).any(|c| {
+                    let d = (f64::from(a[c]) - f64::from(e[c])).abs();
+                    d.is_nan() || d > self.allowed(*index, c)
+                })
+            })
+            .count()
+    }
+}
+
+/// A GPU render of a scene checked against the CPU reference.
+#[derive(Clone, Debug)]
+pub struct ReferenceCheck {
+    pub rendered: crate::render::Rendered,
+    pub reference: FloatImage,
+    pub budget: ErrorBudget,
+    /// RMSE, max, PSNR of the render against the reference; `failing` counts the pixels
+    /// over the budget.
+    pub comparison: Comparison,
+}
+
+/// Renders `scene` with its (GPU) method, renders the CPU reference, derives the method's
+/// [`ErrorBudget`] on this scene and device, and compares. Pixels over the budget fail; 0.1 %
+/// of them may (as `render.tolerance` counts, the sampling term being an estimate), or four
+/// per `[[opaque]]` quad where that is more (edges that rasterisation puts on the other side). On failure the actual, expected and difference images (the difference over the
+/// budget) go to `dir` as in [`check_images`] and the error is [`Error::ImagesDiffer`].
+pub fn check_against_reference(
+    ctx: &crate::vulkan::Context,
+    scene: &crate::scene::Scene,
+    volume: &crate::volume::Volume,
+    name: &str,
+    dir: &Path,
+) -> Result<ReferenceCheck> {
+    use crate::model::Method;
+    use crate::reference::render_reference;
+    use crate::render::{reference_options, render_scene};
+    use crate::volume::{WeightPrecision, WeightRounding};
+
+    if !scene.render.method.runs_on_gpu() {
+        return Err(Error::invalid(
+            "check_against_reference checks a GPU method against the reference",
+        ));
+    }
+    let rendered = render_scene(Some(ctx), scene, volume)?;
+    let exact_options = reference_options(scene, volume);
+    let reference_with = |options: &crate::reference::ReferenceOptions| {
+        render_reference(
+            volume,
+            &scene.transfer,
+            &scene.camera,
+            scene.render.compositing,
+            options,
+        )
+    };
+    let exact = reference_with(&exact_options)?;
+    let bits = ctx.limits().sub_texel_precision_bits;
+    let mut varying_images: Vec<(&'static str, FloatImage, f64)> = Vec::new();
+    // The discretisation error at the method's step h, by halving: E(h) ~ 4/3 |R(h) - R(h/2)|
+    // for a second-order rule. The render is off the integral by E(h), the reference (whose
+    // step is at most h) by at most as much again, and slicing's plane-aligned segments by
+    // about as much as a ray's own: 4 |R(h) - R(h/2)|, widened to the pixel's neighbours,
+    // where the estimate may vanish by chance.
+    let method_step = scene.render.sampling.step(volume.half_extent());
+    let at_step = |step: f64| {
+        reference_with(&crate::reference::ReferenceOptions {
+            step,
+            ..exact_options.clone()
+        })
+    };
+    let (coarse, fine) = (at_step(method_step)?, at_step(0.5 * method_step)?);
+    let halving = FloatImage {
+        pixels: coarse
+            .pixels
+            .iter()
+            .zip(&fine.pixels)
+            .map(|(c, f)| std::array::from_fn(|k| 4.0 * (c[k] - f[k]).abs()))
+            .collect(),
+        ..coarse.clone()
+    };
+    let neighbourhood = dilate(&halving);
+    varying_images.push((
+        "sampling",
+        FloatImage {
+            pixels: exact
+                .pixels
+                .iter()
+                .zip(&neighbourhood.pixels)
+                .map(|(e, d)| std::array::from_fn(|k| e[k] + d[k]))
+                .collect(),
+            ..exact.clone()
+        },
+        1.0,
+    ));
+    let precomputed = scene
+        .shading
+        .as_ref()
+        .is_some_and(|s| s.gradients == crate::model::Gradients::Precomputed);
+    for rounding in [WeightRounding::Truncate, WeightRounding::Nearest] {
+        let filtered = reference_with(&crate::reference::ReferenceOptions {
+            weight_precision: Some(WeightPrecision { bits, rounding }),
+            table_size: Some(crate::transfer::texture::DEFAULT_TABLE_SIZE),
+            precomputed_gradients: precomputed,
+            ..exact_options.clone()
+        })?;
+        varying_images.push(("filtering and table", filtered, 1.0));
+    }
+    let mut per_pixel = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
+    let mut varying: Vec<(&'static str, f64)> = Vec::new();
+    // The two roundings are alternatives: take the further one, then add the other terms.
+    let mut filtering = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
+    for (term, image, factor) in &varying_images {
+        let target = if *term == "sampling" {
+            &mut per_pixel
+        } else {
+            &mut filtering
+        };
+        let mut largest = 0.0f64;
+        for ((slot, e), a) in target
+            .pixels
+            .iter_mut()
+            .zip(&exact.pixels)
+            .zip(&image.pixels)
+        {
+            for c in 0..4 {
+                let d = f64::from((a[c] - e[c]).abs()) * factor;
+                largest = largest.max(d);
+                if *term == "sampling" {
+                    slot[c] += d as f32;
+                } else {
+                    slot[c] = slot[c].max(d as f32);
+                }
+            }
+        }
+        match varying.iter_mut().find(|(n, _)| n == term) {
+            Some((_, v)) => *v = v.max(largest),
+            None => varying.push((term, largest)),
+        }
+    }
+    for (slot, f) in per_pixel.pixels.iter_mut().zip(&filtering.pixels) {
+        for c in 0..4 {
+            slot[c] += f[c];
+        }
+    }
+    let brightest_colour = scene
+        .transfer
+        .points()
+        .iter()
+        .flat_map(|p| p.rgba[..3].to_vec())
+        .fold(0.0, f64::max);
+    let brightest_behind = scene
+        .opaque
+        .iter()
+        .flat_map(|q| q.color)
+        .chain(scene.render.background)
+        .fold(0.0, f64::max);
+    let brightest = (brightest_colour + brightest_behind).max(1.0);
+    let mut uniform = Vec::new();
+    let caster = matches!(rendered.method, Method::Raycast | Method::RaycastMultipass);
+    let terminates = scene.render.compositing.is_emission_absorption()
+        || scene.render.compositing == crate::model::Compositing::XRay;
+    if caster && terminates && scene.render.early_termination < 1.0 {
+        uniform.push((
+            "early termination",
+            (1.0 - scene.render.early_termination) * brightest,
+        ));
+    }
+    let half_ulp = match scene.render.framebuffer {
+        crate::target::TargetFormat::Rgba32F => 2.0f64.powi(-24),
+        crate::target::TargetFormat::Rgba16F => 2.0f64.powi(-11),
+        crate::target::TargetFormat::Rgba8 => 0.5 / 255.0,
+    };
+    let blends = f64::from(rendered.slices.unwrap_or(1) + 1);
+    uniform.push(("framebuffer rounding", blends * half_ulp * brightest));
+    uniform.push(("f32 arithmetic", 1e-5 * brightest));
+    let budget = ErrorBudget {
+        per_pixel,
+        varying,
+        uniform,
+    };
+    let image = &rendered.image;
+    let plain = compare(image, &exact, &CompareBounds::uniform(f64::INFINITY))?;
+    let failing = budget.failing_pixels(image, &exact);
+    let comparison = Comparison { failing, ..plain };
+    // As `render.tolerance` counts (docs/MODEL.md §8): 99.9 % of the pixels, and four pixels per
+    // opaque quad for edges that rasterisation puts on the other side.
+    let allowed = (comparison.pixels / 1000).max(4 * scene.opaque.len());
+    if failing > allowed {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Error::file(dir, format!("cannot create the directory: {e}")))?;
+        let over_budget = FloatImage {
+            pixels: image
+                .pixels
+                .iter()
+                .zip(&exact.pixels)
+                .enumerate()
+                .map(|(index, (a, e))| {
+                    let d = |c: usize| {
+                        (f64::from((a[c] - e[c]).abs()) / budget.allowed(index, c).max(1e-12))
+                            as f32
+                    };
+                    [d(0), d(1), d(2), 1.0]
+                })
+                .collect(),
+            ..image.clone()
+        };
+        let files = failure_files(name, dir);
+        for (path, picture) in files.iter().zip([image, &exact, &over_budget]) {
+            picture.write_png(path, PngAlpha::Opaque)?;
+        }
+        return Err(Error::ImagesDiffer {
+            name: name.to_owned(),
+            summary: comparison.summary(),
+            bounds: format!(
+                "the error budget {:?} + {:?} ({allowed} pixels may exceed it)",
+                budget.varying, budget.uniform
+            ),
+            files: files.to_vec(),
+        });
+    }
+    Ok(ReferenceCheck {
+        rendered,
+        reference: exact,
+        budget,
+        comparison,
+    })
 }
 
 #[cfg(test)]

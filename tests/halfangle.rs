@@ -132,6 +132,9 @@ fn reference(volume: &Volume, tf: &TransferFunction, case: &Case) -> FloatImage 
         shading: case.shading,
         shadow: Some(case.light),
         opaque: Vec::new(),
+        weight_precision: None,
+        table_size: None,
+        precomputed_gradients: false,
     };
     render_reference(volume, tf, &case.camera, Compositing::Under, &options).expect("reference")
 }

@@ -82,6 +82,9 @@ fn reference(setup: &Setup, tf: &TransferFunction, camera: &Camera, c: Cast) -> 
         shading: c.shading.map(|(model, _)| model),
         shadow: None,
         opaque: Vec::new(),
+        weight_precision: None,
+        table_size: None,
+        precomputed_gradients: false,
     };
     render_reference(&setup.volume, tf, camera, c.compositing, &options).expect("reference")
 }

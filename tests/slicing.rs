@@ -399,6 +399,9 @@ fn reference_case(
         shading: None,
         shadow: None,
         opaque: Vec::new(),
+        weight_precision: None,
+        table_size: None,
+        precomputed_gradients: false,
     };
     let expected =
         render_reference(&setup.volume, tf, &cam, compositing, &options).expect("reference");
@@ -603,6 +606,9 @@ fn shaded_slicing_matches_the_reference() {
                 shading: Some(model),
                 shadow: None,
                 opaque: Vec::new(),
+                weight_precision: None,
+                table_size: None,
+                precomputed_gradients: false,
             },
         )
         .expect("reference");

@@ -69,23 +69,31 @@ pub fn reference_step(scene: &Scene, volume: &Volume) -> f64 {
         .min(quarter_voxel)
 }
 
+/// The reference's options for `scene`: its background, shading, shadows and opaque quads, at
+/// [`reference_step`], exact (no device precision, no table).
+pub fn reference_options(scene: &Scene, volume: &Volume) -> ReferenceOptions {
+    ReferenceOptions {
+        step: reference_step(scene, volume),
+        background: scene.render.background,
+        shading: scene.shading.as_ref().map(ShadingModel::from),
+        shadow: scene.shadow.as_ref().and_then(Shadow::light),
+        opaque: scene.opaque.clone(),
+        weight_precision: None,
+        table_size: None,
+        precomputed_gradients: false,
+    }
+}
+
 /// Renders `scene` (whose volume is `volume`) with its method. `ctx` is needed for GPU methods.
 pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Result<Rendered> {
     let method = scene.render.method;
     if method == Method::Reference {
-        let options = ReferenceOptions {
-            step: reference_step(scene, volume),
-            background: scene.render.background,
-            shading: scene.shading.as_ref().map(ShadingModel::from),
-            shadow: scene.shadow.as_ref().and_then(Shadow::light),
-            opaque: scene.opaque.clone(),
-        };
         let image = render_reference(
             volume,
             &scene.transfer,
             &scene.camera,
             scene.render.compositing,
-            &options,
+            &reference_options(scene, volume),
         )?;
         return Ok(Rendered {
             image,

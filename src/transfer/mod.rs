@@ -109,6 +109,33 @@ impl TransferFunction {
         std::array::from_fn(|c| p0.rgba[c] + (p1.rgba[c] - p0.rgba[c]) * w)
     }
 
+    /// RGBA at `s` as a lookup table of `entries` entries gives it on the GPU
+    /// (`texture::table_entries`): colour and optical depth `-ln(1 - a)` interpolated linearly
+    /// between entries at `i / (entries - 1)`, the weight rounded as `precision` says. Not the
+    /// model: what the table makes of it (`testing`'s error budget).
+    pub fn evaluate_table(
+        &self,
+        s: f64,
+        entries: u32,
+        precision: Option<crate::volume::WeightPrecision>,
+    ) -> [f64; 4] {
+        let last = f64::from(entries.max(2) - 1);
+        let x = if s.is_nan() {
+            0.0
+        } else {
+            s.clamp(0.0, 1.0) * last
+        };
+        let i = x.floor().min(last - 1.0);
+        let w = precision.map_or(x - i, |p| p.round(x - i));
+        let entry = |x: f64| {
+            let [r, g, b, a] = self.evaluate(x / last);
+            [r, g, b, optical_depth_per_unit(a).min(1e30)]
+        };
+        let (lo, hi) = (entry(i), entry(i + 1.0));
+        let [r, g, b, depth] = std::array::from_fn(|c| lo[c] + (hi[c] - lo[c]) * w);
+        [r, g, b, opacity_of_depth(depth)]
+    }
+
     /// Extinction `kappa(s) = -ln(1 - a(s)) / opacity_unit` (infinite where `a = 1`).
     pub fn extinction(&self, s: f64) -> f64 {
         optical_depth_per_unit(self.evaluate(s)[3]) / self.opacity_unit

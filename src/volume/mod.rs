@@ -83,6 +83,33 @@ impl VoxelData {
     }
 }
 
+/// How a device rounds the fractional texel position that weights trilinear filtering: to a
+/// multiple of `2^-bits` (`VkPhysicalDeviceLimits::subTexelPrecisionBits`), truncating or to
+/// the nearest (the specification allows either).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WeightPrecision {
+    pub bits: u32,
+    pub rounding: WeightRounding,
+}
+
+/// See [`WeightPrecision`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightRounding {
+    Truncate,
+    Nearest,
+}
+
+impl WeightPrecision {
+    /// `fraction` in `[0, 1]` rounded to this precision.
+    pub fn round(self, fraction: f64) -> f64 {
+        let steps = f64::from(1u32 << self.bits.min(30));
+        match self.rounding {
+            WeightRounding::Truncate => (fraction * steps).floor() / steps,
+            WeightRounding::Nearest => (fraction * steps).round() / steps,
+        }
+    }
+}
+
 /// A volume: dims, spacing, voxels and the window `[lo, hi]` that maps raw values to `s`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Volume {
@@ -203,9 +230,15 @@ impl Volume {
     }
 
     /// Trilinear reconstruction of `s` at texture coordinate `t` in `[0,1]^3`, clamp-to-edge,
-    /// voxel centres at `(i + 0.5) / n` (docs/MODEL.md §1). Interpolates raw values, then windows, as
-    /// the GPU does (the window is affine, the clamp is applied after filtering).
+    /// voxel centres at `(i + 0.5) / n` (docs/MODEL.md §1). Interpolates raw values, then
+    /// windows, as the GPU does (the window is affine, the clamp is applied after filtering).
     pub fn sample(&self, t: DVec3) -> f64 {
+        self.sample_with(t, None)
+    }
+
+    /// [`Self::sample`] with the trilinear weights rounded as a device with `precision` rounds
+    /// them (`None`: exact), to see what a device's filtering precision changes.
+    pub fn sample_with(&self, t: DVec3, precision: Option<WeightPrecision>) -> f64 {
         let dims = self.dims;
         let mut base = [0u32; 3];
         let mut next = [0u32; 3];
@@ -216,7 +249,7 @@ impl Volume {
             let i = (x.floor() as u32).min(n - 1);
             base[axis] = i;
             next[axis] = (i + 1).min(n - 1);
-            frac[axis] = x - f64::from(i);
+            frac[axis] = precision.map_or(x - f64::from(i), |p| p.round(x - f64::from(i)));
         }
         let [nx, ny, _] = dims;
         let raw = |i: u32, j: u32, k: u32| {

@@ -1,0 +1,142 @@
+//! `dvr::testing::check_against_reference`: every method on scenes of each kind stays within
+//! the error budget derived from its documented approximations and the device's reported
+//! precision, and the budget is tight enough to catch an error of a few times its size.
+
+mod common;
+
+use common::{context, output_dir};
+use dvr::model::Method;
+use dvr::scene::{Overrides, Scene};
+use dvr::testing::check_against_reference;
+use std::path::Path;
+
+const SPHERE: &str = r#"
+[volume]
+synthetic = "sphere"
+size = [32, 32, 32]
+
+[transfer]
+points = [[0.0, 0.2, 0.4, 1.0, 0.0], [0.3, 0.2, 0.6, 1.0, 0.02], [1.0, 1.0, 0.8, 0.3, 0.08]]
+
+[camera]
+eye = [0.9, 0.5, 1.7]
+fov_y = 36.0
+width = 40
+height = 32
+
+[render]
+step = 0.00390625
+background = [0.1, 0.1, 0.15]
+framebuffer = "rgba32f"
+"#;
+
+const ML: &str = r#"
+[volume]
+synthetic = "marschner-lobb"
+size = [41, 41, 41]
+
+[transfer]
+points = [[0.0, 0, 0, 0, 0.0], [0.45, 0.2, 0.3, 0.8, 0.0], [0.5, 1.0, 0.6, 0.1, 0.08], [0.55, 1.0, 0.8, 0.4, 0.0], [1.0, 0, 0, 0, 0.0]]
+
+[camera]
+eye = [1.4, 0.9, 1.7]
+fov_y = 32.0
+width = 40
+height = 40
+
+[render]
+step = 0.00390625
+framebuffer = "rgba32f"
+"#;
+
+/// `scene` with `flags` applied as the command line would.
+fn with(mut scene: Scene, flags: Overrides) -> Scene {
+    scene.apply(&flags).expect("flags");
+    scene
+}
+
+fn scene(text: &str, method: Method, extra: &str) -> Scene {
+    let mut scene = Scene::parse(
+        &format!("{text}\n{extra}"),
+        Path::new("."),
+        Path::new("check.toml"),
+    )
+    .expect("scene");
+    scene.render.method = method;
+    scene
+}
+
+#[test]
+fn every_method_stays_within_its_derived_error_budget() {
+    let ctx = context();
+    let quads = "[[opaque]]\ncorners = [[-0.8, -0.2, 0.0], [0.8, -0.2, 0.0], [0.8, 0.2, 0.0], [-0.8, 0.2, 0.0]]\ncolor = [0.1, 0.8, 0.2]\n";
+    let cases: Vec<(&str, Scene)> = vec![
+        ("sphere-slice3d", scene(SPHERE, Method::Slice3d, "")),
+        (
+            "sphere-raycast-terminated",
+            scene(SPHERE, Method::Raycast, ""),
+        ),
+        (
+            "sphere-multipass",
+            scene(SPHERE, Method::RaycastMultipass, ""),
+        ),
+        (
+            "sphere-raycast-mip",
+            with(
+                scene(SPHERE, Method::Raycast, ""),
+                Overrides {
+                    compositing: Some("mip".into()),
+                    ..Overrides::default()
+                },
+            ),
+        ),
+        (
+            "sphere-slice3d-quads",
+            scene(&format!("{SPHERE}\n{quads}"), Method::Slice3d, ""),
+        ),
+        ("ml-slice3d", scene(ML, Method::Slice3d, "")),
+        (
+            "ml-raycast-shaded",
+            scene(
+                ML,
+                Method::Raycast,
+                "[shading]\ngradients = \"precomputed\"\n",
+            ),
+        ),
+        (
+            "sphere-slice3d-rgba16f",
+            with(
+                scene(SPHERE, Method::Slice3d, ""),
+                Overrides {
+                    framebuffer: Some("rgba16f".into()),
+                    ..Overrides::default()
+                },
+            ),
+        ),
+    ];
+    for (name, scene) in cases {
+        let volume = scene.load_volume().expect("volume");
+        let check = check_against_reference(&ctx, &scene, &volume, name, &output_dir())
+            .unwrap_or_else(|e| panic!("{e}"));
+        let largest_allowed = (0..check.budget.per_pixel.pixels.len())
+            .flat_map(|i| (0..4).map(move |c| (i, c)))
+            .map(|(i, c)| check.budget.allowed(i, c))
+            .fold(0.0, f64::max);
+        println!(
+            "{name}: {} within budget (largest allowed {largest_allowed:.2e}; {:?} + {:?})",
+            check.comparison.summary(),
+            check.budget.varying,
+            check.budget.uniform
+        );
+        // Tight enough to matter: a pixel off by three times what it may be off by fails.
+        let mut wrong = check.rendered.image.clone();
+        let (index, channel) = (wrong.pixels.len() / 2, 1);
+        wrong.pixels[index][channel] += (3.0 * check.budget.allowed(index, channel)) as f32 + 1e-6;
+        assert!(
+            check.budget.failing_pixels(&wrong, &check.reference) >= 1,
+            "{name}: a pixel three budgets off passes"
+        );
+    }
+    ctx.wait_idle().expect("idle");
+    assert_eq!(ctx.validation_errors(), 0);
+}
