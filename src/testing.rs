@@ -164,9 +164,27 @@ pub fn compare(
     expected: &FloatImage,
     bounds: &CompareBounds,
 ) -> Result<Comparison> {
-    if (actual.width, actual.height) != (expected.width, expected.height)
-        || actual.pixels.len() != expected.pixels.len()
-    {
+    compare_within(actual, expected, bounds, None)
+}
+
+/// [`compare`] with a per-pixel `allowance` (RGBA, the images' size) added to the threshold:
+/// a pixel fails where a channel differs by more than `threshold + allowance` (an
+/// [`ErrorBudget`]'s varying terms, for example).
+pub fn compare_within(
+    actual: &FloatImage,
+    expected: &FloatImage,
+    bounds: &CompareBounds,
+    allowance: Option<&FloatImage>,
+) -> Result<Comparison> {
+    let sizes_differ = |a: &FloatImage, b: &FloatImage| {
+        (a.width, a.height) != (b.width, b.height) || a.pixels.len() != b.pixels.len()
+    };
+    if allowance.is_some_and(|a| sizes_differ(a, expected)) {
+        return Err(Error::invalid(
+            "the allowance differs in size from the images",
+        ));
+    }
+    if sizes_differ(actual, expected) {
         return Err(Error::invalid(format!(
             "the images differ in size: {}x{} and {}x{}",
             actual.width, actual.height, expected.width, expected.height
@@ -175,7 +193,7 @@ pub fn compare(
     let channels = if bounds.alpha { 4 } else { 3 };
     let (mut sum, mut passing_sum, mut max_abs) = (0.0f64, 0.0f64, 0.0f64);
     let mut failing = 0;
-    for (a, e) in actual.pixels.iter().zip(&expected.pixels) {
+    for (index, (a, e)) in actual.pixels.iter().zip(&expected.pixels).enumerate() {
         let mut pixel = 0.0;
         let mut fails = false;
         for c in 0..channels {
@@ -184,7 +202,8 @@ pub fn compare(
             let d = if d.is_nan() { f64::INFINITY } else { d };
             max_abs = max_abs.max(d);
             pixel += d * d;
-            fails |= d > bounds.threshold[c];
+            let extra = allowance.map_or(0.0, |image| f64::from(image.pixels[index][c]));
+            fails |= d > bounds.threshold[c] + extra;
         }
         sum += pixel;
         if fails {
@@ -233,7 +252,19 @@ pub fn check_images(
     bounds: &CompareBounds,
     dir: &Path,
 ) -> Result<Comparison> {
-    let comparison = compare(actual, expected, bounds)?;
+    check_images_within(name, actual, expected, bounds, None, dir)
+}
+
+/// [`check_images`] with [`compare_within`]'s per-pixel allowance.
+pub fn check_images_within(
+    name: &str,
+    actual: &FloatImage,
+    expected: &FloatImage,
+    bounds: &CompareBounds,
+    allowance: Option<&FloatImage>,
+    dir: &Path,
+) -> Result<Comparison> {
+    let comparison = compare_within(actual, expected, bounds, allowance)?;
     if comparison.within(bounds) {
         return Ok(comparison);
     }
@@ -343,6 +374,54 @@ impl ErrorBudget {
     }
 }
 
+/// What the device's reported filtering precision and the GPU's lookup tables may make of the
+/// reference `exact` (rendered with `options`), per pixel: the reference again with trilinear
+/// weights rounded to `subTexelPrecisionBits` (truncated, and to the nearest: the larger
+/// difference counts), classification through the 4096-entry table, and, with
+/// `precomputed_gradients`, gradients interpolated from voxel centres. On a device that
+/// filters in float (lavapipe) the render is closer than this; on one with 8-bit weights it
+/// may need all of it.
+pub fn device_allowance(
+    ctx: &crate::vulkan::Context,
+    (volume, tf, camera): (
+        &crate::volume::Volume,
+        &crate::transfer::TransferFunction,
+        &crate::camera::Camera,
+    ),
+    compositing: crate::model::Compositing,
+    (options, exact): (&crate::reference::ReferenceOptions, &FloatImage),
+    precomputed_gradients: bool,
+) -> Result<FloatImage> {
+    use crate::volume::{WeightPrecision, WeightRounding};
+    let bits = ctx.limits().sub_texel_precision_bits;
+    let mut allowance = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
+    for rounding in [WeightRounding::Truncate, WeightRounding::Nearest] {
+        let emulated = crate::reference::render_reference(
+            volume,
+            tf,
+            camera,
+            compositing,
+            &crate::reference::ReferenceOptions {
+                weight_precision: Some(WeightPrecision { bits, rounding }),
+                table_size: Some(crate::transfer::texture::DEFAULT_TABLE_SIZE),
+                precomputed_gradients,
+                ..options.clone()
+            },
+        )?;
+        for ((slot, e), a) in allowance
+            .pixels
+            .iter_mut()
+            .zip(&exact.pixels)
+            .zip(&emulated.pixels)
+        {
+            for c in 0..4 {
+                slot[c] = slot[c].max((a[c] - e[c]).abs());
+            }
+        }
+    }
+    Ok(allowance)
+}
+
 /// A GPU render of a scene checked against the CPU reference.
 #[derive(Clone, Debug)]
 pub struct ReferenceCheck {
@@ -369,7 +448,6 @@ pub fn check_against_reference(
     use crate::model::Method;
     use crate::reference::render_reference;
     use crate::render::{reference_options, render_scene};
-    use crate::volume::{WeightPrecision, WeightRounding};
 
     if !scene.render.method.runs_on_gpu() {
         return Err(Error::invalid(
@@ -388,8 +466,6 @@ pub fn check_against_reference(
         )
     };
     let exact = reference_with(&exact_options)?;
-    let bits = ctx.limits().sub_texel_precision_bits;
-    let mut varying_images: Vec<(&'static str, FloatImage, f64)> = Vec::new();
     // The discretisation error at the method's step h, by halving: E(h) ~ 4/3 |R(h) - R(h/2)|
     // for a second-order rule. The render is off the integral by E(h), the reference (whose
     // step is at most h) by at most as much again, and slicing's plane-aligned segments by
@@ -412,69 +488,29 @@ pub fn check_against_reference(
             .collect(),
         ..coarse.clone()
     };
-    let neighbourhood = dilate(&halving);
-    varying_images.push((
-        "sampling",
-        FloatImage {
-            pixels: exact
-                .pixels
-                .iter()
-                .zip(&neighbourhood.pixels)
-                .map(|(e, d)| std::array::from_fn(|k| e[k] + d[k]))
-                .collect(),
-            ..exact.clone()
-        },
-        1.0,
-    ));
+    let sampling = dilate(&halving);
     let precomputed = scene
         .shading
         .as_ref()
         .is_some_and(|s| s.gradients == crate::model::Gradients::Precomputed);
-    for rounding in [WeightRounding::Truncate, WeightRounding::Nearest] {
-        let filtered = reference_with(&crate::reference::ReferenceOptions {
-            weight_precision: Some(WeightPrecision { bits, rounding }),
-            table_size: Some(crate::transfer::texture::DEFAULT_TABLE_SIZE),
-            precomputed_gradients: precomputed,
-            ..exact_options.clone()
-        })?;
-        varying_images.push(("filtering and table", filtered, 1.0));
-    }
+    let filtering = device_allowance(
+        ctx,
+        (volume, &scene.transfer, &scene.camera),
+        scene.render.compositing,
+        (&exact_options, &exact),
+        precomputed,
+    )?;
     let mut per_pixel = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
     let mut varying: Vec<(&'static str, f64)> = Vec::new();
-    // The two roundings are alternatives: take the further one, then add the other terms.
-    let mut filtering = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
-    for (term, image, factor) in &varying_images {
-        let target = if *term == "sampling" {
-            &mut per_pixel
-        } else {
-            &mut filtering
-        };
+    for (term, image) in [("sampling", &sampling), ("filtering and table", &filtering)] {
         let mut largest = 0.0f64;
-        for ((slot, e), a) in target
-            .pixels
-            .iter_mut()
-            .zip(&exact.pixels)
-            .zip(&image.pixels)
-        {
+        for (slot, d) in per_pixel.pixels.iter_mut().zip(&image.pixels) {
             for c in 0..4 {
-                let d = f64::from((a[c] - e[c]).abs()) * factor;
-                largest = largest.max(d);
-                if *term == "sampling" {
-                    slot[c] += d as f32;
-                } else {
-                    slot[c] = slot[c].max(d as f32);
-                }
+                slot[c] += d[c];
+                largest = largest.max(f64::from(d[c]));
             }
         }
-        match varying.iter_mut().find(|(n, _)| n == term) {
-            Some((_, v)) => *v = v.max(largest),
-            None => varying.push((term, largest)),
-        }
-    }
-    for (slot, f) in per_pixel.pixels.iter_mut().zip(&filtering.pixels) {
-        for c in 0..4 {
-            slot[c] += f[c];
-        }
+        varying.push((term, largest));
     }
     let brightest_colour = scene
         .transfer

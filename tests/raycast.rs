@@ -4,7 +4,8 @@
 mod common;
 
 use common::{
-    assert_images_close, look_at, measure, ml_tf, setup, with_context, Bounds, ImageError, Setup,
+    assert_close_to_reference, assert_images_close, look_at, measure, ml_tf, setup, with_context,
+    Bounds, ImageError, Setup,
 };
 use dvr::camera::{intersect_box, Camera, Projection};
 use dvr::model::Compositing;
@@ -76,7 +77,18 @@ fn cast(ctx: &Context, setup: &Setup, camera: Camera, c: Cast) -> FloatImage {
 }
 
 fn reference(setup: &Setup, tf: &TransferFunction, camera: &Camera, c: Cast) -> FloatImage {
-    let options = ReferenceOptions {
+    render_reference(
+        &setup.volume,
+        tf,
+        camera,
+        c.compositing,
+        &reference_options(c),
+    )
+    .expect("reference")
+}
+
+fn reference_options(c: Cast) -> ReferenceOptions {
+    ReferenceOptions {
         step: 1.0 / 1024.0,
         background: BACKGROUND,
         shading: c.shading.map(|(model, _)| model),
@@ -85,8 +97,7 @@ fn reference(setup: &Setup, tf: &TransferFunction, camera: &Camera, c: Cast) -> 
         weight_precision: None,
         table_size: None,
         precomputed_gradients: false,
-    };
-    render_reference(&setup.volume, tf, camera, c.compositing, &options).expect("reference")
+    }
 }
 
 fn bounds(threshold: f64, rmse: f64) -> Bounds {
@@ -239,7 +250,15 @@ fn compare(
 ) -> ImageError {
     let image = cast(ctx, setup, cam, c);
     let expected = reference(setup, tf, &cam, c);
-    assert_images_close(label, &image, &expected, &b)
+    let precomputed = matches!(c.shading, Some((_, Gradients::Precomputed)));
+    assert_close_to_reference(
+        ctx,
+        label,
+        (&image, &expected),
+        (&setup.volume, tf, &cam, c.compositing),
+        (&reference_options(c), precomputed),
+        &b,
+    )
 }
 
 #[test]

@@ -2,7 +2,9 @@
 
 mod common;
 
-use common::{assert_images_close, ml_tf, setup, with_context, Bounds, Setup};
+use common::{
+    assert_close_to_reference, assert_images_close, ml_tf, setup, with_context, Bounds, Setup,
+};
 use dvr::camera::{intersect_box, Camera, Projection};
 use dvr::model::Compositing;
 use dvr::model::Gradients;
@@ -405,7 +407,14 @@ fn reference_case(
     };
     let expected =
         render_reference(&setup.volume, tf, &cam, compositing, &options).expect("reference");
-    assert_images_close(name, &image, &expected, &bounds)
+    assert_close_to_reference(
+        ctx,
+        name,
+        (&image, &expected),
+        (&setup.volume, tf, &cam, compositing),
+        (&options, false),
+        &bounds,
+    )
 }
 
 fn sphere_tf() -> TransferFunction {
@@ -595,23 +604,18 @@ fn shaded_slicing_matches_the_reference() {
             towards_light: Some(DVec3::new(0.3, 1.0, 0.5).normalize()),
         };
         let step = 1.0 / 256.0;
-        let expected = render_reference(
-            &setup.volume,
-            &tf,
-            &cam,
-            Compositing::Under,
-            &ReferenceOptions {
-                step: 1.0 / 1024.0,
-                background: BACKGROUND,
-                shading: Some(model),
-                shadow: None,
-                opaque: Vec::new(),
-                weight_precision: None,
-                table_size: None,
-                precomputed_gradients: false,
-            },
-        )
-        .expect("reference");
+        let options = ReferenceOptions {
+            step: 1.0 / 1024.0,
+            background: BACKGROUND,
+            shading: Some(model),
+            shadow: None,
+            opaque: Vec::new(),
+            weight_precision: None,
+            table_size: None,
+            precomputed_gradients: false,
+        };
+        let expected = render_reference(&setup.volume, &tf, &cam, Compositing::Under, &options)
+            .expect("reference");
         for (label, gradients, b) in [
             ("slice-shaded-fly", Gradients::OnTheFly, (2e-4, 2e-5)),
             (
@@ -632,10 +636,12 @@ fn shaded_slicing_matches_the_reference() {
                 ),
                 Some((model, gradients)),
             );
-            assert_images_close(
+            assert_close_to_reference(
+                ctx,
                 label,
-                &image,
-                &expected,
+                (&image, &expected),
+                (&setup.volume, &tf, &cam, Compositing::Under),
+                (&options, gradients == Gradients::Precomputed),
                 &Bounds {
                     threshold: b.0,
                     max_failing_pixels: 0,

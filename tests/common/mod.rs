@@ -10,8 +10,12 @@ use std::{
 };
 
 use dvr::camera::{Camera, Projection};
+use dvr::model::Compositing;
 use dvr::output::FloatImage;
-use dvr::testing::{check_images, compare, CompareBounds, FailBudget};
+use dvr::reference::ReferenceOptions;
+use dvr::testing::{
+    check_images, check_images_within, compare, device_allowance, CompareBounds, FailBudget,
+};
 use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
@@ -115,6 +119,48 @@ pub fn assert_images_close(
     ) {
         Ok(comparison) => {
             println!("{name}: {comparison:?} (bounds {bounds:?})");
+            comparison
+        }
+        Err(error) => panic!("{error}"),
+    }
+}
+
+/// [`assert_images_close`] against the CPU reference `expected` (rendered with `options`), the
+/// bounds widened per pixel by what the device's reported filtering precision and the GPU's
+/// tables may change (`dvr::testing::device_allowance`): the tests' bounds stand for the
+/// method's own error, measured where filtering is exact (lavapipe), and the allowance for a
+/// device with 8-bit sub-texel weights.
+pub fn assert_close_to_reference(
+    ctx: &Context,
+    name: &str,
+    (actual, expected): (&FloatImage, &FloatImage),
+    (volume, tf, camera, compositing): (&Volume, &TransferFunction, &Camera, Compositing),
+    (options, precomputed_gradients): (&ReferenceOptions, bool),
+    bounds: &Bounds,
+) -> ImageError {
+    let allowance = device_allowance(
+        ctx,
+        (volume, tf, camera),
+        compositing,
+        (options, expected),
+        precomputed_gradients,
+    )
+    .expect("device allowance");
+    match check_images_within(
+        name,
+        actual,
+        expected,
+        &bounds.compare_bounds(),
+        Some(&allowance),
+        &output_dir(),
+    ) {
+        Ok(comparison) => {
+            let widest = allowance
+                .pixels
+                .iter()
+                .flatten()
+                .fold(0.0f32, |m, v| m.max(*v));
+            println!("{name}: {comparison:?} (bounds {bounds:?} + the device's allowance, up to {widest:.2e})");
             comparison
         }
         Err(error) => panic!("{error}"),
