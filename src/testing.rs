@@ -376,9 +376,11 @@ impl ErrorBudget {
 
 /// What the device's reported filtering precision and the GPU's lookup tables may make of the
 /// reference `exact` (rendered with `options`), per pixel: the reference again with trilinear
-/// weights rounded to `subTexelPrecisionBits` (truncated, and to the nearest: the larger
-/// difference counts), classification through the 4096-entry table, and, with
-/// `precomputed_gradients`, gradients interpolated from voxel centres. On a device that
+/// weights rounded to `subTexelPrecisionBits` (truncated, to the nearest, and to the nearest
+/// with an 8-bit volume's filtered value in 8 bits: the largest difference counts),
+/// classification through the 4096-entry table, and, with `precomputed_gradients`, gradients
+/// interpolated from voxel centres. (`mipmapPrecisionBits` does not enter: every texture has
+/// one level.) On a device that
 /// filters in float (lavapipe) the render is closer than this; on one with 8-bit weights it
 /// may need all of it.
 pub fn device_allowance(
@@ -395,14 +397,25 @@ pub fn device_allowance(
     use crate::volume::{WeightPrecision, WeightRounding};
     let bits = ctx.limits().sub_texel_precision_bits;
     let mut allowance = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
-    for rounding in [WeightRounding::Truncate, WeightRounding::Nearest] {
+    // An 8-bit volume's filtered value may itself come back in 8 bits (the format's
+    // precision); for other voxel types the flag changes nothing.
+    let roundings = [
+        (WeightRounding::Truncate, false),
+        (WeightRounding::Nearest, false),
+        (WeightRounding::Nearest, true),
+    ];
+    for (rounding, eight_bit_results) in roundings {
         let emulated = crate::reference::render_reference(
             volume,
             tf,
             camera,
             compositing,
             &crate::reference::ReferenceOptions {
-                weight_precision: Some(WeightPrecision { bits, rounding }),
+                weight_precision: Some(WeightPrecision {
+                    bits,
+                    rounding,
+                    eight_bit_results,
+                }),
                 table_size: Some(crate::transfer::texture::DEFAULT_TABLE_SIZE),
                 precomputed_gradients,
                 ..options.clone()

@@ -114,6 +114,30 @@ fn every_method_stays_within_its_derived_error_budget() {
             ),
         ),
     ];
+    // An 8-bit volume (whose filtered values a device may return in 8 bits): a ball in u8.
+    let dir = common::scratch_dir("reference_check", "u8");
+    let n = 24u32;
+    let voxels: Vec<u8> = (0..n * n * n)
+        .map(|index| {
+            let (i, j, k) = (index % n, (index / n) % n, index / (n * n));
+            let p = [i, j, k].map(|v| (f64::from(v) + 0.5) / f64::from(n) - 0.5);
+            let r = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+            (255.0 * (1.0 - r / 0.5).max(0.0)).round() as u8
+        })
+        .collect();
+    std::fs::write(dir.join("ball.raw"), voxels).expect("raw");
+    std::fs::write(
+        dir.join("ball.json"),
+        r#"{"dims": [24, 24, 24], "dtype": "u8"}"#,
+    )
+    .expect("sidecar");
+    let u8_scene = SPHERE.replace(
+        "synthetic = \"sphere\"\nsize = [32, 32, 32]",
+        &format!("path = {:?}", dir.join("ball.raw").display().to_string()),
+    );
+    assert_ne!(u8_scene, SPHERE);
+    let mut cases = cases;
+    cases.push(("u8-ball-raycast", scene(&u8_scene, Method::Raycast, "")));
     for (name, scene) in cases {
         let volume = scene.load_volume().expect("volume");
         let check = check_against_reference(&ctx, &scene, &volume, name, &output_dir())

@@ -90,6 +90,9 @@ impl VoxelData {
 pub struct WeightPrecision {
     pub bits: u32,
     pub rounding: WeightRounding,
+    /// Whether filtering an 8-bit (UNORM8) volume returns an 8-bit result, as some devices
+    /// (lavapipe among them) do: the filtered raw value rounded to an integer.
+    pub eight_bit_results: bool,
 }
 
 /// See [`WeightPrecision`].
@@ -265,6 +268,10 @@ impl Volume {
         let c01 = lerp(raw(i0, j0, k1), raw(i1, j0, k1), fx);
         let c11 = lerp(raw(i0, j1, k1), raw(i1, j1, k1), fx);
         let value = lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+        let value = match (&self.data, precision) {
+            (VoxelData::U8(_), Some(p)) if p.eight_bit_results => value.round(),
+            _ => value,
+        };
         self.normalise(value)
     }
 }
