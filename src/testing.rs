@@ -63,7 +63,10 @@ impl FailBudget {
     pub fn allowed(self, pixels: usize) -> usize {
         match self {
             Self::Count(n) => n,
-            Self::Fraction(f) => (f.clamp(0.0, 1.0) * pixels as f64).floor() as usize,
+            // A hair over, so that 0.29 of 100 allows 29 rather than 28.999999999999996.
+            Self::Fraction(f) => {
+                (f.clamp(0.0, 1.0) * pixels as f64 * (1.0 + 1e-12)).floor() as usize
+            }
         }
     }
 }
@@ -146,10 +149,12 @@ impl Comparison {
 
     /// `rmse=R max_abs=M psnr=P failing=K/N`, the line `dvr compare` prints.
     pub fn summary(&self) -> String {
-        let psnr = if self.psnr.is_infinite() {
-            "inf".to_owned()
-        } else {
+        let psnr = if self.psnr.is_finite() {
             format!("{:.2}", self.psnr)
+        } else if self.psnr > 0.0 {
+            "inf".to_owned() // identical
+        } else {
+            "-inf".to_owned() // NaN or infinite differences
         };
         format!(
             "rmse={:.6e} max_abs={:.6e} psnr={psnr} failing={}/{}",
@@ -197,12 +202,18 @@ pub fn compare_within(
         let mut pixel = 0.0;
         let mut fails = false;
         for c in 0..channels {
-            let d = (f64::from(a[c]) - f64::from(e[c])).abs();
+            let d = if a[c] == e[c] {
+                0.0 // equal infinities too
+            } else {
+                (f64::from(a[c]) - f64::from(e[c])).abs()
+            };
             // NaN against anything is as far off as can be.
             let d = if d.is_nan() { f64::INFINITY } else { d };
             max_abs = max_abs.max(d);
             pixel += d * d;
-            let extra = allowance.map_or(0.0, |image| f64::from(image.pixels[index][c]));
+            let extra = allowance
+                .map_or(0.0, |image| f64::from(image.pixels[index][c]))
+                .max(0.0); // a NaN allowance allows nothing
             fails |= d > bounds.threshold[c] + extra;
         }
         sum += pixel;
@@ -219,15 +230,29 @@ pub fn compare_within(
         max_abs,
         rmse: mse.sqrt(),
         rmse_passing: mean(passing_sum, pixels - failing).sqrt(),
-        psnr: -10.0 * mse.log10(),
+        psnr: if mse.is_nan() {
+            f64::NEG_INFINITY
+        } else {
+            -10.0 * mse.log10()
+        },
         failing,
         pixels,
     })
 }
 
-/// `|actual - expected|` per channel times `scale` (so that 1 is where `1 / scale` is), alpha 1.
-pub fn difference_image(actual: &FloatImage, expected: &FloatImage, scale: f64) -> FloatImage {
-    FloatImage {
+/// `|actual - expected|` per channel times `scale` (so that 1 is where `1 / scale` is), alpha 1;
+/// NaN differences are infinite (white once encoded). The images must be of one size.
+pub fn difference_image(
+    actual: &FloatImage,
+    expected: &FloatImage,
+    scale: f64,
+) -> Result<FloatImage> {
+    if (actual.width, actual.height) != (expected.width, expected.height)
+        || actual.pixels.len() != expected.pixels.len()
+    {
+        return Err(Error::invalid("the images differ in size"));
+    }
+    Ok(FloatImage {
         width: actual.width,
         height: actual.height,
         pixels: actual
@@ -235,11 +260,18 @@ pub fn difference_image(actual: &FloatImage, expected: &FloatImage, scale: f64) 
             .iter()
             .zip(&expected.pixels)
             .map(|(a, e)| {
-                let d = |c: usize| (f64::from((a[c] - e[c]).abs()) * scale) as f32;
+                let d = |c: usize| {
+                    let d = f64::from((a[c] - e[c]).abs());
+                    if d.is_nan() {
+                        f32::INFINITY
+                    } else {
+                        (d * scale) as f32
+                    }
+                };
                 [d(0), d(1), d(2), 1.0]
             })
             .collect(),
-    }
+    })
 }
 
 /// Compares, and on failure writes `NAME-actual.png`, `NAME-expected.png` (opaque RGB) and
@@ -270,13 +302,18 @@ pub fn check_images_within(
     }
     std::fs::create_dir_all(dir)
         .map_err(|e| Error::file(dir, format!("cannot create the directory: {e}")))?;
-    let largest = bounds.threshold.iter().copied().fold(0.0, f64::max);
+    let largest = bounds
+        .threshold
+        .iter()
+        .copied()
+        .filter(|t| t.is_finite())
+        .fold(0.0, f64::max);
     let scale = if largest > 0.0 { 1.0 / largest } else { 1.0 };
     let mut files = Vec::new();
     for (suffix, image) in [
         ("actual", actual.clone()),
         ("expected", expected.clone()),
-        ("diff", difference_image(actual, expected, scale)),
+        ("diff", difference_image(actual, expected, scale)?),
     ] {
         let path = dir.join(format!("{name}-{suffix}.png"));
         image.write_png(&path, PngAlpha::Opaque)?;
@@ -322,22 +359,20 @@ pub fn failure_files(name: &str, dir: &Path) -> [PathBuf; 3] {
 /// approximations the method is documented to make (docs/MODEL.md, "Where we chose") and the
 /// precision the device reports, each evaluated on the scene itself.
 ///
-/// Terms that vary over the image are measured by rendering the reference again with the
-/// approximation emulated, and taking the difference from the exact reference:
-/// - `sampling`: the reference at the method's own step (segments sampled at their midpoints,
-///   as the methods do), against its fine step; doubled, as slicing's segments are aligned to
-///   planes rather than to each ray's entry;
-/// - `filtering`: trilinear weights rounded to the device's `subTexelPrecisionBits`, by
-///   truncation and to the nearest (whichever is further), for the volume and the transfer
-///   table;
-/// - `table`: classification through the 4096-entry table, colour and optical depth
-///   interpolated between entries;
-/// - `gradients` (with `shading.gradients = "precomputed"`): gradients at voxel centres,
-///   interpolated, as the gradient volume gives them.
+/// Per pixel:
+/// - `sampling`: the discretisation error at the method's step `h`, estimated by halving on the
+///   reference, `4 |R(h) - R(h/2)|` widened to the pixel's neighbours (the render's own error,
+///   the reference's, and slicing's plane-aligned segments);
+/// - `filtering and table`: [`device_allowance`]: trilinear weights rounded to the device's
+///   `subTexelPrecisionBits`, an 8-bit volume's filtered value in 8 bits, classification
+///   through the 4096-entry table, and precomputed gradients interpolated from voxel centres,
+///   all emulated in the reference;
+/// - `early termination` (ray casters, where the reference's opacity reaches the threshold):
+///   `(1 - threshold)` of the brightest colour plus what lies behind;
+/// - `framebuffer rounding`: `3 sqrt(n)` half-units in the last place of the pixel's value
+///   (rgba8: of 1) for `n` blends into the framebuffer.
 ///
-/// Terms the same for every pixel: early termination (ray casters: the rest of the ray,
-/// `(1 - threshold)` of the brightest colour plus background), framebuffer rounding (half a
-/// unit in the last place of the brightest value per blend into it), and f32 arithmetic.
+/// For every pixel: f32 arithmetic.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ErrorBudget {
     /// The varying terms' sum per pixel and channel.
@@ -352,13 +387,24 @@ impl ErrorBudget {
     /// The allowed difference at pixel `index`, channel `c`.
     pub fn allowed(&self, index: usize, c: usize) -> f64 {
         let uniform: f64 = self.uniform.iter().map(|(_, v)| v).sum();
-        let varying = self.per_pixel.pixels.get(index).map_or(0.0, |p| p[c]);
-        f64::from(varying) + uniform
+        let varying = self
+            .per_pixel
+            .pixels
+            .get(index)
+            .and_then(|p| p.get(c))
+            .copied()
+            .unwrap_or(0.0);
+        f64::from(if varying.is_nan() { 0.0 } else { varying }) + uniform
     }
 
     /// The pixels of `actual` whose difference from `reference` exceeds the budget on some
     /// channel (NaN always does).
+    /// Images of another size than the budget's fail everywhere.
     pub fn failing_pixels(&self, actual: &FloatImage, reference: &FloatImage) -> usize {
+        let size = self.per_pixel.pixels.len();
+        if actual.pixels.len() != size || reference.pixels.len() != size {
+            return size.max(actual.pixels.len());
+        }
         actual
             .pixels
             .iter()
@@ -375,14 +421,13 @@ impl ErrorBudget {
 }
 
 /// What the device's reported filtering precision and the GPU's lookup tables may make of the
-/// reference `exact` (rendered with `options`), per pixel: the reference again with trilinear
-/// weights rounded to `subTexelPrecisionBits` (truncated, to the nearest, and to the nearest
-/// with an 8-bit volume's filtered value in 8 bits: the largest difference counts),
-/// classification through the 4096-entry table, and, with `precomputed_gradients`, gradients
-/// interpolated from voxel centres. (`mipmapPrecisionBits` does not enter: every texture has
-/// one level.) On a device that
-/// filters in float (lavapipe) the render is closer than this; on one with 8-bit weights it
-/// may need all of it.
+/// reference `exact` (rendered with `options`), per pixel: the largest difference from it of
+/// the reference again with trilinear weights truncated or rounded to `subTexelPrecisionBits`
+/// and, for an 8-bit volume, each filtering stage in 8 bits (truncated or rounded, as
+/// fixed-point UNORM8 filtering gives it: lavapipe does); with classification through the
+/// 4096-entry table; and, with `precomputed_gradients`, gradients interpolated from voxel
+/// centres. (`mipmapPrecisionBits` does not enter: every texture has one level.) Not
+/// modelled: a table or gradient volume stored in 16-bit floats by a device (ours are 32-bit).
 pub fn device_allowance(
     ctx: &crate::vulkan::Context,
     (volume, tf, camera): (
@@ -397,14 +442,22 @@ pub fn device_allowance(
     use crate::volume::{WeightPrecision, WeightRounding};
     let bits = ctx.limits().sub_texel_precision_bits;
     let mut allowance = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
-    // An 8-bit volume's filtered value may itself come back in 8 bits (the format's
-    // precision); for other voxel types the flag changes nothing.
-    let roundings = [
-        (WeightRounding::Truncate, false),
-        (WeightRounding::Nearest, false),
-        (WeightRounding::Nearest, true),
-    ];
-    for (rounding, eight_bit_results) in roundings {
+    // An 8-bit volume may also be filtered in 8 bits (the format's precision).
+    let eight_bit = matches!(volume.data(), crate::volume::VoxelData::U8(_));
+    let ways = [WeightRounding::Truncate, WeightRounding::Nearest];
+    let stages: &[Option<WeightRounding>] = if eight_bit {
+        &[
+            None,
+            Some(WeightRounding::Truncate),
+            Some(WeightRounding::Nearest),
+        ]
+    } else {
+        &[None]
+    };
+    let roundings = ways
+        .into_iter()
+        .flat_map(|w| stages.iter().map(move |&s| (w, s)));
+    for (rounding, eight_bit_stages) in roundings {
         let emulated = crate::reference::render_reference(
             volume,
             tf,
@@ -414,7 +467,7 @@ pub fn device_allowance(
                 weight_precision: Some(WeightPrecision {
                     bits,
                     rounding,
-                    eight_bit_results,
+                    eight_bit_stages,
                 }),
                 table_size: Some(crate::transfer::texture::DEFAULT_TABLE_SIZE),
                 precomputed_gradients,
@@ -442,14 +495,15 @@ pub struct ReferenceCheck {
     pub reference: FloatImage,
     pub budget: ErrorBudget,
     /// RMSE, max, PSNR of the render against the reference; `failing` counts the pixels
-    /// over the budget.
+    /// over the budget (and `rmse_passing` is over every pixel).
     pub comparison: Comparison,
 }
 
 /// Renders `scene` with its (GPU) method, renders the CPU reference, derives the method's
 /// [`ErrorBudget`] on this scene and device, and compares. Pixels over the budget fail; 0.1 %
-/// of them may (as `render.tolerance` counts, the sampling term being an estimate), or four
-/// per `[[opaque]]` quad where that is more (edges that rasterisation puts on the other side). On failure the actual, expected and difference images (the difference over the
+/// of them may (as SPEC §8's `render.tolerance` counts; the sampling term is an estimate), or
+/// four per `[[opaque]]` quad where that is more (edges rasterisation puts on the other side).
+/// Shadowed and jittered scenes are refused: the budget has no term for them. On failure the actual, expected and difference images (the difference over the
 /// budget) go to `dir` as in [`check_images`] and the error is [`Error::ImagesDiffer`].
 pub fn check_against_reference(
     ctx: &crate::vulkan::Context,
@@ -467,6 +521,12 @@ pub fn check_against_reference(
             "check_against_reference checks a GPU method against the reference",
         ));
     }
+    // What the budget does not model is refused rather than checked loosely.
+    if scene.shadow.is_some() || scene.render.jitter {
+        return Err(Error::invalid(
+            "check_against_reference has no error budget for shadows (the light buffer) or jittered rays",
+        ));
+    }
     let rendered = render_scene(Some(ctx), scene, volume)?;
     let exact_options = reference_options(scene, volume);
     let reference_with = |options: &crate::reference::ReferenceOptions| {
@@ -478,7 +538,13 @@ pub fn check_against_reference(
             options,
         )
     };
-    let exact = reference_with(&exact_options)?;
+    let mut exact = reference_with(&exact_options)?;
+    if scene.render.framebuffer == crate::target::TargetFormat::Rgba8 {
+        // An 8-bit target holds [0, 1].
+        for p in &mut exact.pixels {
+            *p = p.map(|v| v.clamp(0.0, 1.0));
+        }
+    }
     // The discretisation error at the method's step h, by halving: E(h) ~ 4/3 |R(h) - R(h/2)|
     // for a second-order rule. The render is off the integral by E(h), the reference (whose
     // step is at most h) by at most as much again, and slicing's plane-aligned segments by
@@ -491,7 +557,12 @@ pub fn check_against_reference(
             ..exact_options.clone()
         })
     };
-    let (coarse, fine) = (at_step(method_step)?, at_step(0.5 * method_step)?);
+    let coarse = if method_step == exact_options.step {
+        exact.clone()
+    } else {
+        at_step(method_step)?
+    };
+    let fine = at_step(0.5 * method_step)?;
     let halving = FloatImage {
         pixels: coarse
             .pixels
@@ -515,6 +586,9 @@ pub fn check_against_reference(
     )?;
     let mut per_pixel = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
     let mut varying: Vec<(&'static str, f64)> = Vec::new();
+    // Where the device rounds is not where the emulation does, sample by sample: the
+    // emulated difference is widened to the pixel's neighbours as the sampling term is.
+    let filtering = dilate(&filtering);
     for (term, image) in [("sampling", &sampling), ("filtering and table", &filtering)] {
         let mut largest = 0.0f64;
         for (slot, d) in per_pixel.pixels.iter_mut().zip(&image.pixels) {
@@ -538,24 +612,47 @@ pub fn check_against_reference(
         .chain(scene.render.background)
         .fold(0.0, f64::max);
     let brightest = (brightest_colour + brightest_behind).max(1.0);
-    let mut uniform = Vec::new();
     let caster = matches!(rendered.method, Method::Raycast | Method::RaycastMultipass);
     let terminates = scene.render.compositing.is_emission_absorption()
         || scene.render.compositing == crate::model::Compositing::XRay;
-    if caster && terminates && scene.render.early_termination < 1.0 {
-        uniform.push((
-            "early termination",
-            (1.0 - scene.render.early_termination) * brightest,
-        ));
-    }
-    let half_ulp = match scene.render.framebuffer {
-        crate::target::TargetFormat::Rgba32F => 2.0f64.powi(-24),
-        crate::target::TargetFormat::Rgba16F => 2.0f64.powi(-11),
-        crate::target::TargetFormat::Rgba8 => 0.5 / 255.0,
+    let threshold = scene.render.early_termination;
+    // A ray stops early only where its opacity reaches the threshold; it then drops the rest
+    // of the ray, at most (1 - threshold) of the brightest colour plus what is behind.
+    let termination = if caster && terminates && threshold < 1.0 {
+        (1.0 - threshold) * brightest
+    } else {
+        0.0
+    };
+    // Each blend into the framebuffer rounds to half a unit in the last place of the value
+    // (float formats: relative; rgba8: absolute). The rounding errors of many blends are
+    // independent in sign: three standard deviations of their sum, 3 sqrt(n) of them.
+    let (half_ulp, relative) = match scene.render.framebuffer {
+        crate::target::TargetFormat::Rgba32F => (2.0f64.powi(-24), true),
+        crate::target::TargetFormat::Rgba16F => (2.0f64.powi(-11), true),
+        crate::target::TargetFormat::Rgba8 => (0.5 / 255.0, false),
     };
     let blends = f64::from(rendered.slices.unwrap_or(1) + 1);
-    uniform.push(("framebuffer rounding", blends * half_ulp * brightest));
-    uniform.push(("f32 arithmetic", 1e-5 * brightest));
+    let rounding_scale = 3.0 * blends.sqrt() * half_ulp;
+    let (mut largest_termination, mut largest_rounding) = (0.0f64, 0.0f64);
+    for (slot, e) in per_pixel.pixels.iter_mut().zip(&exact.pixels) {
+        // Where the render's opacity, within what the other terms allow it, may reach it.
+        let stops = termination > 0.0 && f64::from(e[3] + slot[3]) + 1e-3 >= threshold;
+        let term = if stops { termination } else { 0.0 };
+        largest_termination = largest_termination.max(term);
+        for c in 0..4 {
+            let value = if relative {
+                f64::from(e[c].abs()).max(2.0f64.powi(-14))
+            } else {
+                1.0
+            };
+            let rounding = rounding_scale * value;
+            largest_rounding = largest_rounding.max(rounding);
+            slot[c] += (term + rounding) as f32;
+        }
+    }
+    varying.push(("early termination", largest_termination));
+    varying.push(("framebuffer rounding", largest_rounding));
+    let uniform = vec![("f32 arithmetic", 1e-5 * brightest)];
     let budget = ErrorBudget {
         per_pixel,
         varying,
@@ -565,8 +662,8 @@ pub fn check_against_reference(
     let plain = compare(image, &exact, &CompareBounds::uniform(f64::INFINITY))?;
     let failing = budget.failing_pixels(image, &exact);
     let comparison = Comparison { failing, ..plain };
-    // As `render.tolerance` counts (docs/MODEL.md §8): 99.9 % of the pixels, and four pixels per
-    // opaque quad for edges that rasterisation puts on the other side.
+    // As SPEC §8's `render.tolerance` counts: 99.9 % of the pixels, and four pixels per opaque
+    // quad for edges that rasterisation puts on the other side.
     let allowed = (comparison.pixels / 1000).max(4 * scene.opaque.len());
     if failing > allowed {
         std::fs::create_dir_all(dir)

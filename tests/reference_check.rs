@@ -41,8 +41,8 @@ points = [[0.0, 0, 0, 0, 0.0], [0.45, 0.2, 0.3, 0.8, 0.0], [0.5, 1.0, 0.6, 0.1, 
 [camera]
 eye = [1.4, 0.9, 1.7]
 fov_y = 32.0
-width = 40
-height = 40
+width = 64
+height = 64
 
 [render]
 step = 0.00390625
@@ -138,27 +138,69 @@ fn every_method_stays_within_its_derived_error_budget() {
     assert_ne!(u8_scene, SPHERE);
     let mut cases = cases;
     cases.push(("u8-ball-raycast", scene(&u8_scene, Method::Raycast, "")));
+    cases.push(("u8-ball-slice3d", scene(&u8_scene, Method::Slice3d, "")));
     for (name, scene) in cases {
         let volume = scene.load_volume().expect("volume");
         let check = check_against_reference(&ctx, &scene, &volume, name, &output_dir())
             .unwrap_or_else(|e| panic!("{e}"));
-        let largest_allowed = (0..check.budget.per_pixel.pixels.len())
+        let allowed: Vec<f64> = (0..check.budget.per_pixel.pixels.len())
             .flat_map(|i| (0..4).map(move |c| (i, c)))
             .map(|(i, c)| check.budget.allowed(i, c))
-            .fold(0.0, f64::max);
+            .collect();
+        let largest_allowed = allowed.iter().copied().fold(0.0, f64::max);
+        let mean_allowed = allowed.iter().sum::<f64>() / allowed.len() as f64;
         println!(
-            "{name}: {} within budget (largest allowed {largest_allowed:.2e}; {:?} + {:?})",
+            "{name}: {} within budget (allowed: mean {mean_allowed:.2e}, largest {largest_allowed:.2e}; {:?} + {:?})",
             check.comparison.summary(),
             check.budget.varying,
             check.budget.uniform
         );
-        // Tight enough to matter: a pixel off by three times what it may be off by fails.
+        // Tight enough to matter: on average a channel may be off by under 1 % of full
+        // scale, and nowhere by 10 % ...
+        assert!(
+            mean_allowed < 0.01 && largest_allowed < 0.1,
+            "{name}: a budget of {mean_allowed:.3} on average, {largest_allowed:.3} at most, checks little"
+        );
+        // ... and a pixel off by three times what it may be off by fails.
         let mut wrong = check.rendered.image.clone();
         let (index, channel) = (wrong.pixels.len() / 2, 1);
         wrong.pixels[index][channel] += (3.0 * check.budget.allowed(index, channel)) as f32 + 1e-6;
         assert!(
             check.budget.failing_pixels(&wrong, &check.reference) >= 1,
             "{name}: a pixel three budgets off passes"
+        );
+    }
+    ctx.wait_idle().expect("idle");
+    assert_eq!(ctx.validation_errors(), 0);
+}
+
+/// A real defect, not an injected one: the same method at four times its step (sixteen times
+/// a second-order rule's error) fails the budget derived for the step it claims.
+#[test]
+fn a_coarser_step_than_claimed_fails_the_budget() {
+    let ctx = context();
+    for (name, text) in [("sphere", SPHERE), ("ml", ML)] {
+        let honest = scene(text, Method::Raycast, "");
+        let volume = honest.load_volume().expect("volume");
+        let check = check_against_reference(&ctx, &honest, &volume, name, &output_dir())
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let step = honest.render.sampling.step(volume.half_extent());
+        let coarse = with(
+            honest,
+            Overrides {
+                step: Some(4.0 * step),
+                ..Overrides::default()
+            },
+        );
+        let rendered = dvr::render::render_scene(Some(&ctx), &coarse, &volume).expect("render");
+        let failing = check
+            .budget
+            .failing_pixels(&rendered.image, &check.reference);
+        let pixels = check.reference.pixels.len();
+        println!("{name}: at 4x the step {failing}/{pixels} pixels over the budget");
+        assert!(
+            failing * 100 > pixels,
+            "{name}: only {failing}/{pixels} pixels over the budget at 4x the step"
         );
     }
     ctx.wait_idle().expect("idle");

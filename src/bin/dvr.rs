@@ -218,6 +218,11 @@ fn compare(
             )));
         }
     }
+    if fail_fraction.is_some() && max_abs.is_none() {
+        eprintln!(
+            "dvr: warning: --fail-fraction without --max-abs bounds nothing (no pixel fails)"
+        );
+    }
     let a = load_image(actual)?;
     let b = load_image(expected)?;
     let bounds = CompareBounds {
@@ -235,13 +240,13 @@ fn compare(
     })?;
     if let Some(path) = diff {
         let scale = match max_abs {
-            Some(m) if m > 0.0 => 1.0 / m,
+            Some(m) if m > 0.0 && m.is_finite() => 1.0 / m,
             _ if comparison.max_abs > 0.0 && comparison.max_abs.is_finite() => {
                 1.0 / comparison.max_abs
             }
             _ => 1.0,
         };
-        difference_image(&a.image, &b.image, scale).write_png(path, PngAlpha::Opaque)?;
+        difference_image(&a.image, &b.image, scale)?.write_png(path, PngAlpha::Opaque)?;
     }
     println!("{}", comparison.summary());
     let too_many = comparison.failing > bounds.failing.allowed(comparison.pixels);

@@ -132,7 +132,9 @@ impl TransferFunction {
             [r, g, b, optical_depth_per_unit(a).min(1e30)]
         };
         let (lo, hi) = (entry(i), entry(i + 1.0));
-        let [r, g, b, depth] = std::array::from_fn(|c| lo[c] + (hi[c] - lo[c]) * w);
+        // The weighted sum, not `lo + (hi - lo) * w`: with a 1e30 (opaque) entry the
+        // difference form cancels to 0 at w = 1 instead of giving `hi`.
+        let [r, g, b, depth] = std::array::from_fn(|c| lo[c] * (1.0 - w) + hi[c] * w);
         [r, g, b, opacity_of_depth(depth)]
     }
 

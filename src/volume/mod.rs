@@ -90,9 +90,10 @@ impl VoxelData {
 pub struct WeightPrecision {
     pub bits: u32,
     pub rounding: WeightRounding,
-    /// Whether filtering an 8-bit (UNORM8) volume returns an 8-bit result, as some devices
-    /// (lavapipe among them) do: the filtered raw value rounded to an integer.
-    pub eight_bit_results: bool,
+    /// Whether filtering an 8-bit (UNORM8) volume works in 8 bits, as some devices (lavapipe
+    /// among them) do, and how: each interpolation stage's raw value truncated or rounded to
+    /// an integer. No effect on other voxel types.
+    pub eight_bit_stages: Option<WeightRounding>,
 }
 
 /// See [`WeightPrecision`].
@@ -259,7 +260,22 @@ impl Volume {
             self.data
                 .value((k as usize * ny as usize + j as usize) * nx as usize + i as usize)
         };
-        let lerp = |a: f64, b: f64, w: f64| a + (b - a) * w;
+        // An 8-bit result per filtering stage, as a device filtering UNORM8 in 8-bit fixed
+        // point gives it (llvmpipe: each lerp truncated to an integer).
+        let stage = |value: f64| match (&self.data, precision) {
+            (
+                VoxelData::U8(_),
+                Some(WeightPrecision {
+                    eight_bit_stages: Some(rounding),
+                    ..
+                }),
+            ) => match rounding {
+                WeightRounding::Truncate => value.floor(),
+                WeightRounding::Nearest => value.round(),
+            },
+            _ => value,
+        };
+        let lerp = |a: f64, b: f64, w: f64| stage(a + (b - a) * w);
         let [i0, j0, k0] = base;
         let [i1, j1, k1] = next;
         let [fx, fy, fz] = frac;
@@ -268,10 +284,6 @@ impl Volume {
         let c01 = lerp(raw(i0, j0, k1), raw(i1, j0, k1), fx);
         let c11 = lerp(raw(i0, j1, k1), raw(i1, j1, k1), fx);
         let value = lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
-        let value = match (&self.data, precision) {
-            (VoxelData::U8(_), Some(p)) if p.eight_bit_results => value.round(),
-            _ => value,
-        };
         self.normalise(value)
     }
 }
@@ -341,4 +353,43 @@ pub fn open_with_warnings(path: &std::path::Path) -> Result<(Volume, Vec<String>
 /// [`load`]'s volume alone; the warnings are dropped (see [`open_with_warnings`]).
 pub fn open(path: &std::path::Path) -> Result<Volume> {
     load(path).map(|loaded| loaded.volume)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two u8 voxels along x, 0 and 255, window [0, 255], and a point whose weight between
+    /// them, `x = 2 t - 0.5 = 0.25 + 1/1024`, lies between two 8-bit steps.
+    fn two_voxels() -> (Volume, DVec3) {
+        let volume = Volume::new([2, 1, 1], [1.0; 3], VoxelData::U8(vec![0, 255]))
+            .and_then(|v| v.with_window([0.0, 255.0]))
+            .expect("volume");
+        (volume, DVec3::new((0.75 + 1.0 / 1024.0) / 2.0, 0.5, 0.5))
+    }
+
+    /// The raw value there with 8-bit weights.
+    fn quarter(weights: WeightRounding, stages: Option<WeightRounding>) -> f64 {
+        let (volume, t) = two_voxels();
+        let precision = WeightPrecision {
+            bits: 8,
+            rounding: weights,
+            eight_bit_stages: stages,
+        };
+        volume.sample_with(t, Some(precision)) * 255.0
+    }
+
+    #[test]
+    fn eight_bit_filtering_rounds_weights_then_each_stage() {
+        use WeightRounding::{Nearest, Truncate};
+        // Weight 0.25 + 1/1024: 64/256 truncated, 64/256 to the nearest (64.25 steps).
+        assert!((quarter(Truncate, None) - 63.75).abs() < 1e-9);
+        assert!((quarter(Nearest, None) - 63.75).abs() < 1e-9);
+        // 63.75 in 8 bits: 63 truncated, 64 to the nearest.
+        assert!((quarter(Truncate, Some(Truncate)) - 63.0).abs() < 1e-9);
+        assert!((quarter(Truncate, Some(Nearest)) - 64.0).abs() < 1e-9);
+        // Exact weights and no 8-bit stages: the trilinear value itself.
+        let (volume, t) = two_voxels();
+        assert!((volume.sample(t) * 255.0 - 255.0 * (0.25 + 1.0 / 1024.0)).abs() < 1e-9);
+    }
 }

@@ -146,11 +146,23 @@ pub fn assert_close_to_reference(
         precomputed_gradients,
     )
     .expect("device allowance");
+    // The RMSE bound widens as the per-pixel one does: by the allowance's RMS.
+    let channels = if bounds.alpha { 4 } else { 3 };
+    let mean_square = allowance
+        .pixels
+        .iter()
+        .flat_map(|p| p[..channels].iter().map(|v| f64::from(*v).powi(2)))
+        .sum::<f64>()
+        / (allowance.pixels.len() * channels).max(1) as f64;
+    let widened = CompareBounds {
+        rmse: Some((bounds.rmse.powi(2) + mean_square).sqrt()),
+        ..bounds.compare_bounds()
+    };
     match check_images_within(
         name,
         actual,
         expected,
-        &bounds.compare_bounds(),
+        &widened,
         Some(&allowance),
         &output_dir(),
     ) {
