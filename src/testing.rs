@@ -363,12 +363,12 @@ pub fn failure_files(name: &str, dir: &Path) -> [PathBuf; 3] {
 /// - `sampling`: the discretisation error at the method's step `h`, estimated by halving on the
 ///   reference, `4 |R(h) - R(h/2)|` widened to the pixel's neighbours (the render's own error,
 ///   the reference's, and slicing's plane-aligned segments);
-/// - `filtering and table`: [`device_allowance`]: trilinear weights rounded to the device's
-///   `subTexelPrecisionBits`, an 8-bit volume's filtered value in 8 bits, classification
+/// - `filtering and table`: [`device_allowance`] (trilinear weights rounded to the device's
+///   `subTexelPrecisionBits`, an 8-bit volume's filtering stages in 8 bits, classification
 ///   through the 4096-entry table, and precomputed gradients interpolated from voxel centres,
-///   all emulated in the reference;
-/// - `early termination` (ray casters, where the reference's opacity reaches the threshold):
-///   `(1 - threshold)` of the brightest colour plus what lies behind;
+///   all emulated in the reference), widened to the pixel's neighbours;
+/// - `early termination` (ray casters, where the pixel's opacity, within the terms above, may
+///   reach the threshold): `(1 - threshold)` of the brightest colour plus what lies behind;
 /// - `framebuffer rounding`: `3 sqrt(n)` half-units in the last place of the pixel's value
 ///   (rgba8: of 1) for `n` blends into the framebuffer.
 ///
