@@ -224,12 +224,46 @@ pub struct Scene {
     pub base_dir: PathBuf,
 }
 
+/// The most bytes a scene file may have: scenes are a few KiB of TOML, and a limit keeps a
+/// wrong path (a device, a volume) from being read into memory.
+pub const MAX_SCENE_BYTES: u64 = 16 << 20;
+
+/// A scene file's text: a regular file (never a device or FIFO, which are not opened) of at
+/// most [`MAX_SCENE_BYTES`].
+fn read_scene_text(path: &Path) -> Result<String> {
+    use std::io::Read;
+    let refuse = |why: String| Error::file(path, format!("cannot read the scene file: {why}"));
+    let meta = std::fs::metadata(path).map_err(|e| refuse(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(refuse("not a regular file".into()));
+    }
+    let too_big = || {
+        refuse(format!(
+            "larger than the {} MiB a scene file may be",
+            MAX_SCENE_BYTES >> 20
+        ))
+    };
+    if meta.len() > MAX_SCENE_BYTES {
+        return Err(too_big());
+    }
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .map_err(|e| refuse(e.to_string()))?
+        .take(MAX_SCENE_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| refuse(e.to_string()))?;
+    // It may have grown since the metadata was read.
+    if text.len() as u64 > MAX_SCENE_BYTES {
+        return Err(too_big());
+    }
+    Ok(text)
+}
+
 impl Scene {
     /// Reads and parses the scene file at `path`; relative paths in it resolve against its
     /// directory.
     pub fn load(path: &Path) -> Result<Scene> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::file(path, format!("cannot read the scene file: {e}")))?;
+        let text = read_scene_text(path)?;
         let base_dir = match path.parent() {
             Some(dir) if !dir.as_os_str().is_empty() => dir.to_path_buf(),
             _ => PathBuf::from("."),

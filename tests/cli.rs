@@ -437,3 +437,65 @@ fn compare_prints_one_line_and_exits_by_the_bounds() {
         assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
     }
 }
+
+/// One line on stderr and exit 2, never a panic, naming `named`.
+fn assert_refused(output: &Output, case: &str, named: &str) {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{case}: {stderr}");
+    let lines: Vec<&str> = stderr.lines().filter(|l| !l.is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{case}: expected one line, got {stderr}");
+    assert!(lines[0].contains(named), "{case}: {}", lines[0]);
+    println!("{case}: {}", lines[0]);
+}
+
+#[test]
+fn scene_paths_that_are_not_small_regular_files_are_refused_unread() {
+    let dir = scratch_dir("cli", "scene-files");
+    // A device that never ends, a directory, and a FIFO nobody writes (reading would block).
+    let fifo = dir.join("scene.fifo");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .expect("mkfifo");
+    assert!(made.success());
+    let fifo = fifo.display().to_string();
+    let dir_path = dir.display().to_string();
+    for path in ["/dev/zero", dir_path.as_str(), fifo.as_str()] {
+        let output = run_dvr(&["render", path, "-o", "out.png"], &dir);
+        assert_refused(&output, path, "not a regular file");
+    }
+    // Over the limit: refused from its size, with the limit named.
+    let big = dir.join("big.toml");
+    let padding = "# padding\n".repeat((16 << 20) / 10 + 1);
+    std::fs::write(&big, format!("{SCENE}{padding}")).expect("big scene");
+    let output = run_dvr(&["render", "big.toml", "-o", "out.png"], &dir);
+    assert_refused(&output, "big.toml", "16 MiB");
+}
+
+#[test]
+fn unknown_environment_values_and_repeated_sweep_keys_are_errors() {
+    let dir = scratch_dir("cli", "env-and-vary");
+    std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_dvr"))
+        .args(["render", "scene.toml", "-o", "out.png"])
+        .current_dir(&dir)
+        .env("DVR_VALIDATION", "bogus")
+        .output()
+        .expect("run dvr");
+    assert_refused(&output, "DVR_VALIDATION=bogus", "DVR_VALIDATION");
+    assert!(!dir.join("out.png").exists());
+    let output = run_dvr(
+        &[
+            "sweep",
+            "scene.toml",
+            "--vary",
+            "step=0.01",
+            "--vary",
+            "step=0.02",
+            "--out",
+            "sweep",
+        ],
+        &dir,
+    );
+    assert_refused(&output, "--vary step twice", "given twice");
+}

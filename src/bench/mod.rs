@@ -66,7 +66,7 @@ pub struct SweepArgs {
 }
 
 fn context() -> Result<Context> {
-    Context::new(&ContextDesc::default())
+    Context::new(&ContextDesc::from_env()?)
 }
 
 /// Errors name the scene file unless they already name a file of their own.
@@ -261,11 +261,7 @@ fn table_command(args: &BenchArgs) -> Result<String> {
 
 /// Runs `dvr sweep`; returns what goes to stdout.
 pub fn sweep_command(args: &SweepArgs) -> Result<String> {
-    let axes = args
-        .vary
-        .iter()
-        .map(|spec| Axis::parse(spec))
-        .collect::<Result<Vec<_>>>()?;
+    let axes = Axis::parse_all(&args.vary)?;
     let scene = load_scene(&args.scene, &args.overrides)?;
     let name = naming(&args.scene);
     let options = SweepOptions {

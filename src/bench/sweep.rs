@@ -69,6 +69,22 @@ impl Axis {
         }
         Ok(Self { key, values })
     }
+
+    /// Parses every `--vary`; a key given twice is an error (its columns would disagree).
+    pub fn parse_all<S: AsRef<str>>(specs: &[S]) -> Result<Vec<Self>> {
+        let mut axes: Vec<Self> = Vec::with_capacity(specs.len());
+        for spec in specs {
+            let axis = Self::parse(spec.as_ref())?;
+            if axes.iter().any(|a| a.key == axis.key) {
+                return Err(Error::invalid(format!(
+                    "--vary {}: given twice (list every value in one --vary {}=A,B,...)",
+                    axis.key, axis.key
+                )));
+            }
+            axes.push(axis);
+        }
+        Ok(axes)
+    }
 }
 
 /// Every combination of `axes`, the first axis varying slowest; one empty combination when
@@ -497,6 +513,12 @@ mod tests {
         assert!(Axis::parse("step").is_err());
         assert!(Axis::parse("step=").is_err());
         assert_eq!(Axis::parse("early-termination=1")?.key, "early_termination");
+        assert_eq!(Axis::parse_all(&["step=0.1", "method=raycast"])?.len(), 2);
+        let twice = Axis::parse_all(&["step=0.1", "early_termination=1", "step=0.2"]);
+        assert!(twice.is_err_and(|e| e.to_string().contains("step: given twice")));
+        assert!(
+            Axis::parse_all(&["step=0.1", "early-termination=1", "early_termination=0.9"]).is_err()
+        );
         Ok(())
     }
 

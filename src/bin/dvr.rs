@@ -353,7 +353,7 @@ fn render_to_files(scene: &Scene, png: &Path, flags: &RenderFlags) -> Result<()>
         eprintln!("dvr: warning: {warning}");
     }
     let ctx = if scene.render.method.runs_on_gpu() {
-        Some(Context::new(&ContextDesc::default())?)
+        Some(Context::new(&ContextDesc::from_env()?)?)
     } else {
         None
     };

@@ -32,7 +32,7 @@ pub use super::physical_device::OptionalFeatures;
 #[derive(Clone, Debug)]
 pub struct ContextDesc {
     /// Validation layer policy. Default: `IfAvailable` in debug builds, `Off` in release; the
-    /// environment variable `DVR_VALIDATION` (`0`, `1`, `required`) overrides it.
+    /// environment variable `DVR_VALIDATION` overrides it ([`ContextDesc::from_env`]).
     pub validation: Validation,
     /// Also enable the layer's synchronization validation (only with validation on).
     pub synchronization_validation: bool,
@@ -41,23 +41,55 @@ pub struct ContextDesc {
 }
 
 impl Default for ContextDesc {
+    /// [`ContextDesc::from_env`], an invalid variable ignored (the build's default stands).
     fn default() -> Self {
-        let validation = match std::env::var("DVR_VALIDATION").as_deref() {
-            Ok("0") | Ok("off") => Validation::Off,
-            Ok("required") => Validation::Required,
-            Ok(_) => Validation::IfAvailable,
-            Err(_) if cfg!(debug_assertions) => Validation::IfAvailable,
-            Err(_) => Validation::Off,
-        };
-        Self {
-            validation,
+        Self::from_env().unwrap_or_else(|_| Self {
+            validation: Self::build_default_validation(),
             synchronization_validation: true,
-            device_filter: std::env::var("DVR_DEVICE").ok().filter(|s| !s.is_empty()),
-        }
+            device_filter: None,
+        })
     }
 }
 
 impl ContextDesc {
+    /// The description the environment asks for: `DVR_VALIDATION` = `0`/`off`, `1`/`on` or
+    /// `required` (unset or empty: on in debug builds where the layer is installed, off in
+    /// release), `DVR_DEVICE` = a substring of the device's name. Any other
+    /// `DVR_VALIDATION`, or a `DVR_DEVICE` that is not UTF-8, is an error.
+    pub fn from_env() -> Result<Self> {
+        let var = |name: &str| match std::env::var(name) {
+            Ok(value) => Ok(Some(value).filter(|v| !v.is_empty())),
+            Err(std::env::VarError::NotPresent) => Ok(None),
+            Err(std::env::VarError::NotUnicode(_)) => {
+                Err(Error::invalid(format!("{name} is not valid UTF-8")))
+            }
+        };
+        let validation = match var("DVR_VALIDATION")?.as_deref() {
+            None => Self::build_default_validation(),
+            Some("0" | "off") => Validation::Off,
+            Some("1" | "on") => Validation::IfAvailable,
+            Some("required") => Validation::Required,
+            Some(other) => {
+                return Err(Error::invalid(format!(
+                    "DVR_VALIDATION={other:?}: expected 0, off, 1, on or required"
+                )))
+            }
+        };
+        Ok(Self {
+            validation,
+            synchronization_validation: true,
+            device_filter: var("DVR_DEVICE")?,
+        })
+    }
+
+    fn build_default_validation() -> Validation {
+        if cfg!(debug_assertions) {
+            Validation::IfAvailable
+        } else {
+            Validation::Off
+        }
+    }
+
     /// Validation required, with synchronization validation: what tests use.
     pub fn for_tests() -> Self {
         Self {
