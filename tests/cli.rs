@@ -499,3 +499,46 @@ fn unknown_environment_values_and_repeated_sweep_keys_are_errors() {
     );
     assert_refused(&output, "--vary step twice", "given twice");
 }
+
+#[test]
+fn closed_and_full_output_streams_end_quietly_not_in_a_panic() {
+    use std::process::{Command, Stdio};
+    let dir = scratch_dir("cli", "streams");
+    std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
+    let dvr = |args: &[&str]| {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_dvr"));
+        command
+            .args(args)
+            .current_dir(&dir)
+            .env("DVR_VALIDATION", "required");
+        command
+    };
+    let full = || {
+        std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .expect("/dev/full")
+    };
+    let bench = ["bench", "scene.toml", "--frames", "2", "--warmup", "0"];
+    // `dvr bench S | head -0`: the reader is gone before the table is written.
+    let mut child = dvr(&bench)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    drop(child.stdout.take());
+    let output = child.wait_with_output().expect("wait");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(0), "closed pipe: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    // `dvr bench S > /dev/full`: an error, in one line.
+    let output = dvr(&bench).stdout(full()).output().expect("run");
+    assert_refused(&output, "stdout full", "cannot write to standard output");
+    // stderr full: the render still succeeds, its lines dropped.
+    let output = dvr(&["render", "scene.toml", "-o", "out.png"])
+        .stderr(full())
+        .output()
+        .expect("run");
+    assert_eq!(output.status.code(), Some(0));
+    assert!(dir.join("out.png").is_file());
+}

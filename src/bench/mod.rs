@@ -28,6 +28,16 @@ use crate::scene::{Overrides, Scene};
 use crate::target::TargetFormat;
 use crate::vulkan::{Context, ContextDesc};
 use fill_rate::{format_results, run_fill_rate, FillRateOptions};
+
+// Progress and warnings on stderr never panic: a closed or full stderr drops the line.
+macro_rules! eprintln {
+    ($($arg:tt)*) => { stderr_line(format_args!($($arg)*)) };
+}
+
+fn stderr_line(line: std::fmt::Arguments) {
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr(), "{line}");
+}
 use harness::{bench_scene, BenchOptions};
 use sweep::{run_sweep, Axis, SweepOptions};
 use table::{format_table, run_table, table_json, TableOptions};

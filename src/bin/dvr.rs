@@ -172,6 +172,31 @@ impl RenderFlags {
     }
 }
 
+// stderr lines that cannot be written (a closed or full stderr) are dropped rather than
+// panicking, as the std macro of this name does.
+macro_rules! eprintln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
+/// Writes `text` to stdout: a closed pipe (`dvr bench S | head -1`) ends the output quietly,
+/// any other write error (a full disk) is an error.
+fn write_stdout(text: &str) -> Result<()> {
+    use std::io::Write as _;
+    let mut stdout = std::io::stdout().lock();
+    match stdout
+        .write_all(text.as_bytes())
+        .and_then(|()| stdout.flush())
+    {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(dvr::Error::invalid(format!(
+            "cannot write to standard output: {e}"
+        ))),
+        _ => Ok(()),
+    }
+}
+
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -248,7 +273,7 @@ fn compare(
         };
         difference_image(&a.image, &b.image, scale)?.write_png(path, PngAlpha::Opaque)?;
     }
-    println!("{}", comparison.summary());
+    write_stdout(&format!("{}\n", comparison.summary()))?;
     let too_many = comparison.failing > bounds.failing.allowed(comparison.pixels);
     let too_far = rmse.is_some_and(|limit| comparison.rmse > limit);
     Ok(if too_many || too_far {
@@ -319,7 +344,7 @@ fn run(command: Command) -> Result<Outcome> {
                 overrides: flags.overrides(),
                 exr: flags.exr.clone(),
             };
-            print!("{}", dvr::bench::bench_command(&args)?);
+            write_stdout(&dvr::bench::bench_command(&args)?)?;
             Ok(Outcome::Done)
         }
         Command::Sweep {
@@ -338,7 +363,7 @@ fn run(command: Command) -> Result<Outcome> {
                 warmup,
                 overrides: flags.overrides(),
             };
-            print!("{}", dvr::bench::sweep_command(&args)?);
+            write_stdout(&dvr::bench::sweep_command(&args)?)?;
             Ok(Outcome::Done)
         }
     }
