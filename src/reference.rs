@@ -52,17 +52,6 @@ pub fn precomputed_gradient(
     precision: Option<WeightPrecision>,
 ) -> DVec3 {
     let dims = volume.dims();
-    let mut base = [0u32; 3];
-    let mut next = [0u32; 3];
-    let mut frac = [0.0f64; 3];
-    for axis in 0..3 {
-        let n = dims[axis];
-        let x = (t[axis] * f64::from(n) - 0.5).clamp(0.0, f64::from(n - 1));
-        let i = (x.floor() as u32).min(n - 1);
-        base[axis] = i;
-        next[axis] = (i + 1).min(n - 1);
-        frac[axis] = precision.map_or(x - f64::from(i), |p| p.round(x - f64::from(i)));
-    }
     let at = |i: u32, j: u32, k: u32| {
         let centre = DVec3::new(
             (f64::from(i) + 0.5) / f64::from(dims[0]),
@@ -71,15 +60,7 @@ pub fn precomputed_gradient(
         );
         gradient_with(volume, centre, precision)
     };
-    let lerp = |a: DVec3, b: DVec3, w: f64| a + (b - a) * w;
-    let [i0, j0, k0] = base;
-    let [i1, j1, k1] = next;
-    let [fx, fy, fz] = frac;
-    let c00 = lerp(at(i0, j0, k0), at(i1, j0, k0), fx);
-    let c10 = lerp(at(i0, j1, k0), at(i1, j1, k0), fx);
-    let c01 = lerp(at(i0, j0, k1), at(i1, j0, k1), fx);
-    let c11 = lerp(at(i0, j1, k1), at(i1, j1, k1), fx);
-    lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz)
+    crate::volume::trilinear(dims, t, precision, at, |a, b, w| a + (b - a) * w)
 }
 
 /// The transfer function at `s`: itself, or as a table of `table` entries filtered with

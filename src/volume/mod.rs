@@ -243,19 +243,7 @@ impl Volume {
     /// [`Self::sample`] with the trilinear weights rounded as a device with `precision` rounds
     /// them (`None`: exact), to see what a device's filtering precision changes.
     pub fn sample_with(&self, t: DVec3, precision: Option<WeightPrecision>) -> f64 {
-        let dims = self.dims;
-        let mut base = [0u32; 3];
-        let mut next = [0u32; 3];
-        let mut frac = [0.0f64; 3];
-        for axis in 0..3 {
-            let n = dims[axis];
-            let x = (t[axis] * f64::from(n) - 0.5).clamp(0.0, f64::from(n - 1));
-            let i = (x.floor() as u32).min(n - 1);
-            base[axis] = i;
-            next[axis] = (i + 1).min(n - 1);
-            frac[axis] = precision.map_or(x - f64::from(i), |p| p.round(x - f64::from(i)));
-        }
-        let [nx, ny, _] = dims;
+        let [nx, ny, _] = self.dims;
         let raw = |i: u32, j: u32, k: u32| {
             self.data
                 .value((k as usize * ny as usize + j as usize) * nx as usize + i as usize)
@@ -275,17 +263,42 @@ impl Volume {
             },
             _ => value,
         };
-        let lerp = |a: f64, b: f64, w: f64| stage(a + (b - a) * w);
-        let [i0, j0, k0] = base;
-        let [i1, j1, k1] = next;
-        let [fx, fy, fz] = frac;
-        let c00 = lerp(raw(i0, j0, k0), raw(i1, j0, k0), fx);
-        let c10 = lerp(raw(i0, j1, k0), raw(i1, j1, k0), fx);
-        let c01 = lerp(raw(i0, j0, k1), raw(i1, j0, k1), fx);
-        let c11 = lerp(raw(i0, j1, k1), raw(i1, j1, k1), fx);
-        let value = lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz);
+        let value = trilinear(self.dims, t, precision, raw, |a, b, w| {
+            stage(a + (b - a) * w)
+        });
         self.normalise(value)
     }
+}
+
+/// Trilinear interpolation on a grid of `dims` at texture coordinate `t` in `[0,1]^3`,
+/// clamp-to-edge, voxel centres at `(i + 0.5) / n`, the weights rounded as `precision` says:
+/// `at` gives a voxel's value, `lerp` blends two (x, then y, then z).
+pub(crate) fn trilinear<T: Copy>(
+    dims: [u32; 3],
+    t: DVec3,
+    precision: Option<WeightPrecision>,
+    at: impl Fn(u32, u32, u32) -> T,
+    lerp: impl Fn(T, T, f64) -> T,
+) -> T {
+    let mut base = [0u32; 3];
+    let mut next = [0u32; 3];
+    let mut frac = [0.0f64; 3];
+    for axis in 0..3 {
+        let n = dims[axis];
+        let x = (t[axis] * f64::from(n) - 0.5).clamp(0.0, f64::from(n - 1));
+        let i = (x.floor() as u32).min(n - 1);
+        base[axis] = i;
+        next[axis] = (i + 1).min(n - 1);
+        frac[axis] = precision.map_or(x - f64::from(i), |p| p.round(x - f64::from(i)));
+    }
+    let [i0, j0, k0] = base;
+    let [i1, j1, k1] = next;
+    let [fx, fy, fz] = frac;
+    let c00 = lerp(at(i0, j0, k0), at(i1, j0, k0), fx);
+    let c10 = lerp(at(i0, j1, k0), at(i1, j1, k0), fx);
+    let c01 = lerp(at(i0, j0, k1), at(i1, j0, k1), fx);
+    let c11 = lerp(at(i0, j1, k1), at(i1, j1, k1), fx);
+    lerp(lerp(c00, c10, fy), lerp(c01, c11, fy), fz)
 }
 
 /// A volume read from a file, with what the reading has to say about it.
