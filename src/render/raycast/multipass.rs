@@ -319,6 +319,25 @@ impl Renderer for MultipassRaycaster {
                 ),
             ]
         };
+        // One pass: render into `colours` (and depth) with `pipeline`, `vertices` vertices.
+        let pass = |colours: &[(vk::ImageView, Load)],
+                    depth: Option<(vk::ImageView, Option<f32>)>,
+                    (pipeline, push): (&Pipeline, Option<&[u8]>),
+                    vertices: u32,
+                    name: &'static str| {
+            // SAFETY: upheld by the caller of `cmd_draw`; the views are this caster's own or
+            // the target it was given.
+            unsafe {
+                cmd_begin_rendering(device, cmd, extent, colours, depth);
+                pipeline.bind(cmd, &sets);
+                if let Some(bytes) = push {
+                    pipeline.push_constants(cmd, bytes);
+                }
+                device.cmd_draw(cmd, vertices, 1, 0, 0);
+                device.cmd_end_rendering(cmd);
+                end_pass(marks, cmd, name);
+            }
+        };
         // SAFETY: upheld by the caller; every image but `target` is this caster's own.
         unsafe {
             cmd_enter_target(device, cmd, target_view);
@@ -342,17 +361,14 @@ impl Renderer for MultipassRaycaster {
                     ),
                 ],
             );
-            cmd_begin_rendering(
-                device,
-                cmd,
-                extent,
-                &[(self.entry.view(), Load::Clear([0.0; 4]))],
+            let clear = Load::Clear([0.0; 4]);
+            pass(
+                &[(self.entry.view(), clear)],
                 None,
+                (&self.passes.entry, None),
+                36,
+                "entry",
             );
-            self.passes.entry.bind(cmd, &sets);
-            device.cmd_draw(cmd, 36, 1, 0, 0);
-            device.cmd_end_rendering(cmd);
-            end_pass(marks, cmd, "entry");
             cmd_image_barriers(
                 device,
                 cmd,
@@ -362,18 +378,13 @@ impl Renderer for MultipassRaycaster {
                     Access::FragmentSampled,
                 )],
             );
-            let clear = Load::Clear([0.0; 4]);
-            cmd_begin_rendering(
-                device,
-                cmd,
-                extent,
+            pass(
                 &[(self.rays.view(), clear), (self.starts.view(), clear)],
                 None,
+                (&self.passes.rays, None),
+                36,
+                "rays",
             );
-            self.passes.rays.bind(cmd, &sets);
-            device.cmd_draw(cmd, 36, 1, 0, 0);
-            device.cmd_end_rendering(cmd);
-            end_pass(marks, cmd, "rays");
             cmd_image_barriers(
                 device,
                 cmd,
@@ -390,52 +401,46 @@ impl Renderer for MultipassRaycaster {
                     ),
                 ],
             );
-            for pass in 0..passes {
-                let push = [pass, self.steps_per_pass];
+            for index in 0..passes {
+                let push = [index, self.steps_per_pass];
                 let push: Vec<u8> = push.iter().flat_map(|v| v.to_le_bytes()).collect();
-                let first = pass == 0;
-                let load = if first {
-                    Load::Clear([0.0; 4])
-                } else {
-                    Load::Keep
-                };
-                cmd_begin_rendering(
-                    device,
-                    cmd,
-                    extent,
+                let first = index == 0;
+                let load = if first { clear } else { Load::Keep };
+                pass(
                     &[(self.accumulated.view(), load)],
                     Some((self.depth.view(), first.then_some(1.0))),
+                    (&self.passes.march, Some(&push)),
+                    3,
+                    "march",
                 );
-                self.passes.march.bind(cmd, &sets);
-                self.passes.march.push_constants(cmd, &push);
-                device.cmd_draw(cmd, 3, 1, 0, 0);
-                device.cmd_end_rendering(cmd);
-                end_pass(marks, cmd, "march");
                 cmd_image_barriers(
                     device,
                     cmd,
                     &between_passes(Access::ColorAttachment, Access::FragmentSampled),
                 );
-                if pass + 1 == passes {
+                if index + 1 == passes {
                     break;
                 }
-                cmd_begin_rendering(device, cmd, extent, &[], Some((self.depth.view(), None)));
-                self.passes.check.bind(cmd, &sets);
-                self.passes.check.push_constants(cmd, &push);
-                device.cmd_draw(cmd, 3, 1, 0, 0);
-                device.cmd_end_rendering(cmd);
-                end_pass(marks, cmd, "check");
+                pass(
+                    &[],
+                    Some((self.depth.view(), None)),
+                    (&self.passes.check, Some(&push)),
+                    3,
+                    "check",
+                );
                 cmd_image_barriers(
                     device,
                     cmd,
                     &between_passes(Access::FragmentSampled, Access::ColorAttachment),
                 );
             }
-            cmd_begin_rendering(device, cmd, extent, &[(target, Load::Keep)], None);
-            self.passes.resolve.bind(cmd, &sets);
-            device.cmd_draw(cmd, 3, 1, 0, 0);
-            device.cmd_end_rendering(cmd);
-            end_pass(marks, cmd, "resolve");
+            pass(
+                &[(target, Load::Keep)],
+                None,
+                (&self.passes.resolve, None),
+                3,
+                "resolve",
+            );
         }
         Ok(())
     }
