@@ -8,11 +8,13 @@
 //! composites over the engine's colour and stops at its depth. Two frames are in flight, and
 //! half-way the transfer function changes, recorded into the frame like everything else.
 //!
-//!     cargo run --release --example embed -- OUT.png [--frames N] [--tf-every K]
+//!     cargo run --release --example embed -- OUT.png [--frames N] [--tf-every K] [--scene S]
 //!
 //! writes the last frame (after the change) to OUT.png; it matches `dvr render` of the scene.
 //! With `--tf-every K` the function alternates every K frames and a line per 100 frames
-//! reports resident memory, the allocator's bytes and the CPU time of recording the volume.
+//! reports resident memory, the allocator's bytes and the CPU time of recording the volume
+//! (tests/resources.rs holds the allocator flat). `--scene` renders another scene file (any
+//! method) in the same engine.
 
 use std::ffi::{c_void, CStr};
 use std::path::Path;
@@ -66,6 +68,18 @@ pub struct Output {
     pub validation_errors: u64,
     /// One line per 100 frames with `--tf-every`.
     pub report: Vec<String>,
+    /// Memory after every 100th frame with `--tf-every`.
+    pub memory: Vec<MemorySample>,
+}
+
+/// The engine's memory after a frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MemorySample {
+    pub frame: usize,
+    pub resident_kib: u64,
+    /// Bytes and blocks of the host's allocator, which dvr allocates from.
+    pub allocated_bytes: u64,
+    pub blocks: usize,
 }
 
 /// How to run.
@@ -96,7 +110,7 @@ unsafe extern "system" fn on_message(
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "usage: embed OUT.png [--frames N] [--tf-every K]";
+    let usage = "usage: embed OUT.png [--frames N] [--tf-every K] [--scene S]";
     let Some(out) = args.first().filter(|a| !a.starts_with("--")) else {
         eprintln!("{usage}");
         return ExitCode::from(2);
@@ -105,19 +119,24 @@ fn main() -> ExitCode {
         frames: 8,
         tf_every: None,
     };
+    let mut scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenes/embed.toml");
     let mut rest = args[1..].iter();
     while let Some(flag) = rest.next() {
-        let value = rest.next().and_then(|v| v.parse::<usize>().ok());
-        match (flag.as_str(), value) {
+        let Some(value) = rest.next() else {
+            eprintln!("{usage}");
+            return ExitCode::from(2);
+        };
+        let count = value.parse::<usize>().ok();
+        match (flag.as_str(), count) {
             ("--frames", Some(n)) if n >= 2 => options.frames = n,
             ("--tf-every", Some(k)) if k >= 1 => options.tf_every = Some(k),
+            ("--scene", _) => scene = value.into(),
             _ => {
                 eprintln!("{usage}");
                 return ExitCode::from(2);
             }
         }
     }
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenes/embed.toml");
     match run(&scene, &options) {
         Ok(output) => {
             for line in &output.report {
@@ -395,6 +414,7 @@ impl Engine<'_> {
             });
         }
         let mut report = Vec::new();
+        let mut memory = Vec::new();
         let mut record_us = Vec::new();
         let outcome = (|| -> Fallible<()> {
             for frame in 0..options.frames {
@@ -457,20 +477,22 @@ impl Engine<'_> {
                     .queue_submit2(queue, &[submit], slot.fence)
                     .map_err(vk_err("vkQueueSubmit2"))?;
                 if options.tf_every.is_some() && (frame + 1) % 100 == 0 {
+                    let allocator = self.allocator.lock().map(|a| a.generate_report());
+                    let sample = MemorySample {
+                        frame: frame + 1,
+                        resident_kib: resident_kib(),
+                        allocated_bytes: allocator.as_ref().map_or(0, |r| r.total_allocated_bytes),
+                        blocks: allocator.as_ref().map_or(0, |r| r.blocks.len()),
+                    };
                     report.push(format!(
                         "frame {}: rss {} KiB, host allocator {} KiB in {} blocks, record {:.1} us median",
-                        frame + 1,
-                        resident_kib(),
-                        self.allocator
-                            .lock()
-                            .map(|a| a.generate_report().total_allocated_bytes / 1024)
-                            .unwrap_or(0),
-                        self.allocator
-                            .lock()
-                            .map(|a| a.generate_report().blocks.len())
-                            .unwrap_or(0),
+                        sample.frame,
+                        sample.resident_kib,
+                        sample.allocated_bytes / 1024,
+                        sample.blocks,
                         median(&mut record_us),
                     ));
+                    memory.push(sample);
                 }
             }
             Ok(())
@@ -502,6 +524,7 @@ impl Engine<'_> {
             rgb,
             validation_errors: 0,
             report,
+            memory,
         })
     }
 

@@ -21,7 +21,8 @@ use crate::model::{
 use crate::opaque::OpaqueQuad;
 use crate::transfer::{TransferFunction, DEFAULT_OPACITY_UNIT};
 use crate::volume::synthetic::{Synthetic, MAX_VOXELS};
-use crate::volume::Volume;
+use crate::volume::{Probe, Volume};
+use crate::vulkan::Context;
 
 /// The largest image side a scene or flag may ask for.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
@@ -347,6 +348,39 @@ impl Scene {
     /// Reads or generates the scene's volume, with the scene's window applied.
     pub fn load_volume(&self) -> Result<Volume> {
         self.load_volume_with_warnings().map(|(volume, _)| volume)
+    }
+
+    /// What the scene's volume will be, from its file's header or its synthetic size, without
+    /// reading or generating it.
+    pub fn probe_volume(&self) -> Result<Probe> {
+        match &self.volume {
+            VolumeSource::File(path) => crate::volume::probe(path),
+            VolumeSource::Synthetic { size, .. } => Ok(Probe {
+                dims: *size,
+                stored: crate::volume::raw::SampleType::F32,
+                scaling: None,
+                files: Vec::new(),
+            }),
+        }
+    }
+
+    /// [`Self::load_volume_with_warnings`], after refusing from the header alone (or the
+    /// synthetic size) a volume that `ctx`'s device cannot hold: larger than
+    /// `maxImageDimension3D` or its memory. Nothing is read or generated before that check.
+    pub fn load_volume_for(&self, ctx: Option<&Context>) -> Result<(Volume, Vec<String>)> {
+        if let Some(ctx) = ctx {
+            let probe = self.probe_volume()?;
+            crate::volume::texture::check_device_can_hold(
+                ctx,
+                probe.dims,
+                &probe.smallest_encoding(),
+            )
+            .map_err(|e| match &self.volume {
+                VolumeSource::File(path) => Error::file(path, e),
+                VolumeSource::Synthetic { .. } => e,
+            })?;
+        }
+        self.load_volume_with_warnings()
     }
 
     /// [`Self::load_volume`], with what the reader warns about (4-D files, non-finite voxels,

@@ -6,28 +6,9 @@ mod common;
 use std::path::PathBuf;
 use std::process::Output;
 
-use common::{run_dvr, scratch_dir};
+use common::{assert_refused, run_dvr, scratch_dir};
 
-const SCENE: &str = r#"
-[volume]
-synthetic = "sphere"
-size = [32, 32, 32]
-
-[transfer]
-points = [[0.0, 0,0,0, 0.0], [0.5, 1.0,0.5,0.2, 0.05], [1.0, 1,1,1, 0.3]]
-
-[camera]
-eye = [1.2, 0.8, 1.9]
-width = 48
-height = 40
-
-[render]
-method = "slice3d"
-compositing = "under"
-step = 0.0078125
-background = [0.1, 0.1, 0.2]
-framebuffer = "rgba32f"
-"#;
+use common::SPHERE_SCENE as SCENE;
 
 fn assert_clean_success(output: &Output) {
     let stderr = String::from_utf8_lossy(&output.stderr);
@@ -439,14 +420,6 @@ fn compare_prints_one_line_and_exits_by_the_bounds() {
 }
 
 /// One line on stderr and exit 2, never a panic, naming `named`.
-fn assert_refused(output: &Output, case: &str, named: &str) {
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(2), "{case}: {stderr}");
-    let lines: Vec<&str> = stderr.lines().filter(|l| !l.is_empty()).collect();
-    assert_eq!(lines.len(), 1, "{case}: expected one line, got {stderr}");
-    assert!(lines[0].contains(named), "{case}: {}", lines[0]);
-    println!("{case}: {}", lines[0]);
-}
 
 #[test]
 fn scene_paths_that_are_not_small_regular_files_are_refused_unread() {

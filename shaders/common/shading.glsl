@@ -5,6 +5,13 @@ vec3 half_vector(vec3 l, vec3 v) {
     return len > 1.0e-6 ? sum / len : vec3(0.0);
 }
 
+// |n.h|^p, and 1 for p = 0 (pow(0, 0) is undefined). Both sides are computed and one is
+// selected: a branch on the uniform p alone is what lavapipe recompiles per draw.
+float specular_term(vec3 n, vec3 h, float p) {
+    float powered = pow(max(abs(dot(n, h)), 1.0e-30), p);
+    return p > 0.0 ? powered : 1.0;
+}
+
 // Blinn-Phong of docs/MODEL.md §5: c' = c (ka + kd |n.l|) + ks |n.h|^p, two-sided, n = -g / |g|;
 // unshaded where |g| < 1e-6. k = (ka, kd, ks, p); l towards the light, v towards the eye.
 vec3 blinn_phong(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k) {
@@ -14,7 +21,7 @@ vec3 blinn_phong(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k) {
     }
     vec3 n = -g / magnitude;
     vec3 h = half_vector(l, v);
-    float specular = k.w > 0.0 ? pow(max(abs(dot(n, h)), 1.0e-30), k.w) : 1.0;
+    float specular = specular_term(n, h, k.w);
     return c * (k.x + k.y * abs(dot(n, l))) + k.z * specular;
 }
 
@@ -27,7 +34,7 @@ vec3 blinn_phong_lit(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k, vec3 li, float ambi
     }
     vec3 n = -g / magnitude;
     vec3 h = half_vector(l, v);
-    float specular = k.w > 0.0 ? pow(max(abs(dot(n, h)), 1.0e-30), k.w) : 1.0;
+    float specular = specular_term(n, h, k.w);
     return c * (k.x + k.y * abs(dot(n, l)) * li) + k.z * specular * li;
 }
 

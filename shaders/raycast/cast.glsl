@@ -1,4 +1,9 @@
-// Per-frame parameters of the ray casters. Mirrors `render::raycast::CastUniforms`.
+// What the pipeline composites, fixed when it is built (`CastOptions::mode_constant`):
+// 0 emission-absorption, 1 x-ray, 2 MIP, 3 MinIP. No branch in these shaders tests a uniform
+// alone (docs/PERFORMANCE.md, "Uniform branches"): per-frame flags select between values.
+layout(constant_id = 0) const uint MODE = 0u;
+
+// Per-frame parameters of the ray casters, written by `render::raycast::uniform_bytes`.
 layout(set = 0, binding = 0, std140) uniform Cast {
     vec4 eye;          // xyz: eye (box space); w: 1 perspective, 0 orthographic
     vec4 right;        // xyz: the ray's change from the image's centre to its right edge
@@ -12,7 +17,7 @@ layout(set = 0, binding = 0, std140) uniform Cast {
     vec4 light;        // xyz: towards the light; w: 1 for that light, 0 for a headlight
     vec4 voxel;        // xyz: one voxel in texture space (1 / dims); w: brick size in voxels
     vec4 spacing;      // xyz: twice the voxel spacing (central-difference denominators)
-    uvec4 counts;      // x: mode (0 emission, 1 x-ray, 2 MIP, 3 MinIP); y: jitter seed; zw: image size
+    uvec4 counts;      // x: unused; y: jitter seed; zw: image size
     uvec4 bricks;      // xyz: brick grid
     mat4 clip_from_world;
     mat4 box_from_clip;  // its inverse, for the host's depth
@@ -57,13 +62,13 @@ void camera_ray(vec2 pixel, out vec3 origin, out vec3 dir) {
     float x = 2.0 * pixel.x / size.x - 1.0;
     float y = 1.0 - 2.0 * pixel.y / size.y;
     vec3 offset = x * rc.right.xyz + y * rc.up.xyz;
-    if (rc.eye.w > 0.5) {
-        origin = rc.eye.xyz;
-        dir = normalize(rc.forward.xyz + offset);
-    } else {
-        origin = rc.eye.xyz + offset;
-        dir = rc.forward.xyz;
-    }
+    bool perspective = rc.eye.w > 0.5;
+    vec3 eye = rc.eye.xyz;
+    vec3 beside_eye = eye + offset;
+    vec3 through_pixel = normalize(rc.forward.xyz + offset);
+    vec3 forward = rc.forward.xyz;
+    origin = perspective ? eye : beside_eye;
+    dir = perspective ? through_pixel : forward;
 }
 
 // A reproducible value in [0, 1) per pixel and seed (PCG hash).

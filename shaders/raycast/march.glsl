@@ -10,11 +10,23 @@ vec3 shade(vec3 c, vec3 t, vec3 towards_eye) {
 #else
     vec3 g = central_gradient(t, rc.voxel.xyz, rc.spacing.xyz);
 #endif
-    vec3 l = rc.light.w > 0.5 ? rc.light.xyz : towards_eye;
+    vec3 light = rc.light.xyz;
+    vec3 l = rc.light.w > 0.5 ? light : towards_eye;
     return blinn_phong(c, g, l, towards_eye, rc.shading);
 #else
     return c;
 #endif
+}
+
+// Whether MODE is x-ray, as a switch: the reflection the tests use (spirq) evaluates no
+// comparison of specialization constants.
+bool is_xray() {
+    switch (MODE) {
+    case 1u:
+        return true;
+    default:
+        return false;
+    }
 }
 
 float boundary(uint k, float t0, float t1, float step, float j) {
@@ -102,16 +114,20 @@ float march_extremum(vec3 origin, vec3 dir, float t0, float t1, float j, bool ma
     return best;
 }
 
-// docs/MODEL.md §3's pixel for `mode`, from the ray's span, premultiplied for compositing over
+// docs/MODEL.md §3's pixel for `MODE`, from the ray's span, premultiplied for compositing over
 // the target: (C, 1 - T), x-ray (0, 1 - T) to multiply it, MIP/MinIP (A_m c, A_m).
 vec4 resolve_pixel(vec3 origin, vec3 dir, float t0, float t1, float j) {
-    uint mode = rc.counts.x;
-    if (mode >= 2u) {
-        float s = march_extremum(origin, dir, t0, t1, j, mode == 2u);
+    switch (MODE) {
+    case 2u:
+    case 3u: {
+        float s = march_extremum(origin, dir, t0, t1, j, MODE == 2u);
         vec4 tf = classify(s);
         float a = 1.0 - exp(-tf.a);
         return vec4(a * tf.rgb, a);
     }
-    vec4 ct = march_emission(origin, dir, t0, t1, j, mode == 1u);
-    return vec4(ct.rgb, 1.0 - ct.a);
+    default: {
+        vec4 ct = march_emission(origin, dir, t0, t1, j, is_xray());
+        return vec4(ct.rgb, 1.0 - ct.a);
+    }
+    }
 }

@@ -45,7 +45,9 @@ layout(location = 1) out vec4 start_out;
 
 // The view direction at box-space point p: from the eye, or the view direction itself.
 vec3 view_direction(vec3 p) {
-    return rc.eye.w > 0.5 ? p - rc.eye.xyz : rc.forward.xyz;
+    vec3 from_eye = p - rc.eye.xyz;
+    vec3 forward = rc.forward.xyz;
+    return rc.eye.w > 0.5 ? from_eye : forward;
 }
 
 void main() {
@@ -83,7 +85,7 @@ void main() {
         discard;
     }
     vec3 origin = texelFetch(start_texture, pixel, 0).xyz;
-    bool xray = rc.counts.x == 1u;
+    bool xray = is_xray();
     vec4 ct = march_emission(origin, ray.xyz, t0, t1, 1.0, xray);
     float alpha = 1.0 - ct.a;
     color = xray ? vec4(0.0, 0.0, 0.0, alpha) : vec4(ct.rgb, alpha);

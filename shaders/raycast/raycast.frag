@@ -26,6 +26,7 @@ void main() {
         color = vec4(0.0); // nothing over the target
         return;
     }
-    float j = rc.background.w > 0.5 ? 1.0 - jitter_of(uvec2(gl_FragCoord.xy), rc.counts.y) : 1.0;
+    float jittered = 1.0 - jitter_of(uvec2(gl_FragCoord.xy), rc.counts.y);
+    float j = rc.background.w > 0.5 ? jittered : 1.0;
     color = resolve_pixel(origin, dir, range.x, range.y, j);
 }

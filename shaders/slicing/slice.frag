@@ -57,7 +57,8 @@ vec3 shade(vec3 c, vec3 p, vec3 towards_eye, float depth_per_unit) {
     return c * (frame.light_color.w + li);
 #endif
 #elif defined(SHADING)
-    vec3 l = frame.light.w > 0.5 ? frame.light.xyz : towards_eye;
+    vec3 light = frame.light.xyz;
+    vec3 l = frame.light.w > 0.5 ? light : towards_eye;
     return blinn_phong(c, gradient_at(t), l, towards_eye, frame.shading);
 #else
     return c;
@@ -76,19 +77,22 @@ void main() {
     t_sample = 4.0;
     origin = world - t_sample * dir;
 #else
+    // Both rays are built and the camera's kind selects one: a branch on a uniform alone is
+    // what lavapipe recompiles per draw (docs/PERFORMANCE.md, "Uniform branches").
     vec3 eye = frame.eye.xyz;
-    if (frame.eye.w > 0.5) {
-        dir = normalize(world - eye);
-        origin = eye;
-        t_sample = length(world - eye);
-    } else {
-        // Orthographic rays run along the camera's view direction, whatever the slicing axis,
-        // from the plane through the eye that they start on (the host's near plane).
-        dir = frame.view_forward.xyz;
-        vec3 n = frame.start_plane.xyz;
-        t_sample = dot(world - eye, n) / dot(dir, n);
-        origin = world - t_sample * dir;
-    }
+    bool perspective = frame.eye.w > 0.5;
+    vec3 from_eye = world - eye;
+    // Orthographic rays run along the camera's view direction, whatever the slicing axis,
+    // from the plane through the eye that they start on (the host's near plane).
+    vec3 along_view = frame.view_forward.xyz;
+    vec3 n = frame.start_plane.xyz;
+    float t_orthographic = dot(from_eye, n) / dot(along_view, n);
+    vec3 start_orthographic = world - t_orthographic * along_view;
+    vec3 towards_world = normalize(from_eye);
+    float t_perspective = length(from_eye);
+    dir = perspective ? towards_world : along_view;
+    origin = perspective ? eye : start_orthographic;
+    t_sample = perspective ? t_perspective : t_orthographic;
 #endif
     float spacing = frame.forward.w / max(abs(dot(dir, axis)), 1.0e-6);
     vec2 range = box_range(origin, dir, frame.half_extent.xyz);

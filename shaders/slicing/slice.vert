@@ -61,7 +61,8 @@ vec3 cut_path(vec3 n, float plane, uint path, uint v0) {
 void main() {
     uint count = frame.counts.x;
     uint k = uint(gl_InstanceIndex);
-    uint slice = frame.counts.y != 0u ? count - 1u - k : k;
+    uint reversed = count - 1u - k;
+    uint slice = frame.counts.y != 0u ? reversed : k;
     float depth = frame.half_extent.w + float(slice) * frame.forward.w;
     vec3 n = frame.forward.xyz;
     float plane = dot(n, frame.eye.xyz) + depth;

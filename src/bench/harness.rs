@@ -12,6 +12,7 @@ use serde::Serialize;
 use serde_json::{json, Value};
 
 use super::fill_rate::{rate, BlendMode, FillRate, FillShader};
+use super::memory::{process_status_kib, MemoryTrend, MemoryUse};
 use super::stats::{finite, median_count, Summary};
 use crate::camera::Camera;
 use crate::error::{Error, Result};
@@ -103,6 +104,8 @@ pub struct SceneBench {
     pub slices: Option<u32>,
     /// For slicing: the fragment rate against the roofline.
     pub efficiency: Option<Efficiency>,
+    /// Memory after the first measured frame and after the last.
+    pub memory: MemoryTrend,
 }
 
 impl SceneBench {
@@ -191,6 +194,7 @@ impl SceneBench {
                 "fragments_per_s": e.fragments_per_s,
                 "efficiency": e.efficiency,
             })),
+            "memory": self.memory,
             "per_frame": per_frame,
         })
     }
@@ -236,6 +240,11 @@ impl SceneBench {
             self.slices
                 .map_or(String::new(), |s| format!("   slices {s}"))
         ));
+        text.push_str(&format!(
+            "  {:<12} {}\n",
+            "memory",
+            self.memory.summary_text()
+        ));
         if let Some(e) = &self.efficiency {
             text.push_str(&format!(
                 "  {:<12} {:.3} = {:.1} / {:.1} M fragments/s (roofline: fetch, {} blend, {} layers)\n",
@@ -251,20 +260,35 @@ impl SceneBench {
     }
 }
 
+/// Measured frames and the memory they left behind.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MeasuredFrames {
+    pub frames: Vec<FrameReport>,
+    pub memory: MemoryTrend,
+}
+
 /// Renders `options.warmup` frames, then `options.frames` measured ones with the camera
-/// turned by `k * orbit_deg` for frame `k`.
+/// turned by `k * orbit_deg` for frame `k`, sampling memory after the first and the last.
 pub fn bench_frames(
     renderer: &mut SceneRenderer,
     options: &BenchOptions,
-) -> Result<Vec<FrameReport>> {
+) -> Result<MeasuredFrames> {
     options.validate()?;
     let camera = renderer.scene().camera;
     for _ in 0..options.warmup {
         renderer.render(&camera)?;
     }
-    (0..options.frames)
-        .map(|k| renderer.render(&orbit_camera(&camera, f64::from(k) * options.orbit_deg)))
-        .collect()
+    let mut measured = MeasuredFrames::default();
+    for k in 0..options.frames {
+        let orbit = orbit_camera(&camera, f64::from(k) * options.orbit_deg);
+        measured.frames.push(renderer.render(&orbit)?);
+        if k == 0 {
+            measured.memory.first = MemoryUse::now(renderer.context());
+        }
+    }
+    measured.memory.last = MemoryUse::now(renderer.context());
+    measured.memory.peak_resident_kib = process_status_kib("VmHWM");
+    Ok(measured)
 }
 
 /// Summarises measured frames of `renderer`.
@@ -272,7 +296,7 @@ pub fn summarise(
     ctx: &Context,
     renderer: &SceneRenderer,
     options: &BenchOptions,
-    frames: Vec<FrameReport>,
+    MeasuredFrames { frames, memory }: MeasuredFrames,
 ) -> SceneBench {
     let scene = renderer.scene();
     let times = |f: fn(&FrameReport) -> f64| Summary::of(&frames.iter().map(f).collect::<Vec<_>>());
@@ -297,6 +321,7 @@ pub fn summarise(
         slices,
         efficiency: None,
         frames,
+        memory,
     }
 }
 

@@ -10,12 +10,14 @@
 //! - [`sweep`]: `dvr sweep SCENE.toml --vary KEY=V1,V2 --out DIR`, with the error against
 //!   the CPU reference, CSV, JSON and [`plots`];
 //! - [`table`]: `dvr bench --table`, the course's fps table;
+//! - [`memory`]: resident memory and the allocator's usage over the measured frames;
 //! - [`stats`]: min/median/max summaries and image errors.
 //!
 //! No timing is asserted anywhere: numbers depend on the machine.
 
 pub mod fill_rate;
 pub mod harness;
+pub mod memory;
 pub mod plots;
 pub mod stats;
 pub mod sweep;
@@ -24,6 +26,7 @@ pub mod table;
 use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
+use crate::output::file::{FileFormat, Outputs};
 use crate::scene::{Overrides, Scene};
 use crate::target::TargetFormat;
 use crate::vulkan::{Context, ContextDesc};
@@ -136,17 +139,32 @@ fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
         orbit_deg: args.orbit.unwrap_or(0.0),
     };
     options.validate()?;
-    let volume = scene.load_volume()?;
+    // The EXR's destination is checked (and its temporary file made) before any work.
+    let inputs = scene_inputs(path, &scene)?;
+    let exr = args
+        .exr
+        .as_deref()
+        .map(|exr| Outputs::prepare(&[(exr, FileFormat::Exr)], &inputs))
+        .transpose()?;
     let ctx = context()?;
+    let (volume, _) = scene.load_volume_for(Some(&ctx))?;
     let (bench, image) = bench_scene(&ctx, &scene, &volume, &options).map_err(&name)?;
-    if let Some(exr) = &args.exr {
-        image.write_exr(exr)?;
+    if let Some(exr) = exr {
+        let bytes = image.encode_exr().map_err(Error::invalid)?;
+        exr.commit(&[bytes])?;
     }
     let mut out = bench.summary_text();
     if args.json {
         out.push_str(&json_line(&bench.to_json()));
     }
     Ok(out)
+}
+
+/// The files a render of `scene` (loaded from `path`) reads, which no output may overwrite.
+pub fn scene_inputs(path: &Path, scene: &Scene) -> Result<Vec<PathBuf>> {
+    let mut inputs = vec![path.to_path_buf()];
+    inputs.extend(scene.probe_volume()?.files);
+    Ok(inputs)
 }
 
 fn reject_scene_flags(o: &Overrides, what: &str) -> Result<()> {
@@ -285,8 +303,8 @@ pub fn sweep_command(args: &SweepArgs) -> Result<String> {
         progress: true,
     };
     options.bench.validate()?;
-    let volume = scene.load_volume()?;
     let ctx = context()?;
+    let (volume, _) = scene.load_volume_for(Some(&ctx))?;
     let result = run_sweep(&ctx, &scene, &volume, &options).map_err(&name)?;
     let mut out =
         String::from("  #  label            gpu ms    rmse        max       psnr dB   samples\n");

@@ -168,7 +168,7 @@ pub fn run_table(
     options.bench.validate()?;
     let mut cells = Vec::new();
     for (name, scene) in datasets(options)? {
-        let volume = scene.load_volume()?;
+        let (volume, _) = scene.load_volume_for(Some(ctx))?;
         for (preset, _, _) in PRESETS {
             let mut scene = scene.clone();
             if let Some(overrides) = preset_overrides(preset) {

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use dvr::output::file::{FileFormat, Outputs};
 use dvr::output::PngAlpha;
 use dvr::render::{render_scene, Rendered};
 use dvr::scene::{Overrides, Scene};
@@ -26,7 +27,8 @@ enum Command {
     Render {
         /// The scene (TOML, docs/MODEL.md §8).
         scene: PathBuf,
-        /// Output PNG (8-bit linear RGB, the render over its background; see --png-alpha).
+        /// Output PNG (8-bit linear RGB, the render over its background; see --png-alpha); `-`
+        /// for standard output. Written whole or not at all.
         #[arg(short, long)]
         output: PathBuf,
         #[command(flatten)]
@@ -198,6 +200,13 @@ fn write_stdout(text: &str) -> Result<()> {
 }
 
 fn main() -> ExitCode {
+    // A file-size limit (RLIMIT_FSIZE) makes a write fail with EFBIG, which is reported and
+    // cleaned up like any other write error, rather than killing the process mid-file.
+    #[cfg(unix)]
+    // SAFETY: ignoring a signal has no preconditions; no handler runs.
+    unsafe {
+        libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
+    }
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(error) if !error.use_stderr() => error.exit(), // --help, --version
@@ -248,6 +257,10 @@ fn compare(
             "dvr: warning: --fail-fraction without --max-abs bounds nothing (no pixel fails)"
         );
     }
+    // The difference image may overwrite neither input, and is checked before either is read.
+    let diff_output = diff
+        .map(|path| Outputs::prepare(&[(path, FileFormat::Png)], &[actual, expected]))
+        .transpose()?;
     let a = load_image(actual)?;
     let b = load_image(expected)?;
     let bounds = CompareBounds {
@@ -263,7 +276,7 @@ fn compare(
             expected.display()
         ))
     })?;
-    if let Some(path) = diff {
+    if let Some(output) = diff_output {
         let scale = match max_abs {
             Some(m) if m > 0.0 && m.is_finite() => 1.0 / m,
             _ if comparison.max_abs > 0.0 && comparison.max_abs.is_finite() => {
@@ -271,7 +284,10 @@ fn compare(
             }
             _ => 1.0,
         };
-        difference_image(&a.image, &b.image, scale)?.write_png(path, PngAlpha::Opaque)?;
+        let png = difference_image(&a.image, &b.image, scale)?
+            .encode_png(PngAlpha::Opaque)
+            .map_err(dvr::Error::invalid)?;
+        output.commit(&[png])?;
     }
     write_stdout(&format!("{}\n", comparison.summary()))?;
     let too_many = comparison.failing > bounds.failing.allowed(comparison.pixels);
@@ -298,14 +314,14 @@ fn run(command: Command) -> Result<Outcome> {
                 other => dvr::Error::file(&scene, other),
             };
             loaded.apply(&flags.overrides()).map_err(name_scene)?;
-            render_to_files(&loaded, &output, &flags)
+            render_to_files(&loaded, Some(&scene), &output, &flags)
                 .map_err(name_scene)
                 .map(done)
         }
         Command::Demo { output, flags } => {
             let mut scene = Scene::demo()?;
             scene.apply(&flags.overrides())?;
-            render_to_files(&scene, &output, &flags).map(done)
+            render_to_files(&scene, None, &output, &flags).map(done)
         }
         Command::Info { file } => info(&file).map(done),
         Command::Compare {
@@ -369,19 +385,34 @@ fn run(command: Command) -> Result<Outcome> {
     }
 }
 
-fn render_to_files(scene: &Scene, png: &Path, flags: &RenderFlags) -> Result<()> {
+/// Renders `scene` (read from `scene_path`) to the PNG `png` and the EXR of `--exr`. Every
+/// output is checked, and its temporary file made, before the volume is read; both are
+/// encoded before either is written, and each is written whole or not at all.
+fn render_to_files(
+    scene: &Scene,
+    scene_path: Option<&Path>,
+    png: &Path,
+    flags: &RenderFlags,
+) -> Result<()> {
     for warning in &scene.warnings {
         eprintln!("dvr: warning: {warning}");
     }
-    let (volume, warnings) = scene.load_volume_with_warnings()?;
-    for warning in &warnings {
-        eprintln!("dvr: warning: {warning}");
+    let mut inputs = scene.probe_volume()?.files;
+    inputs.extend(scene_path.map(Path::to_path_buf));
+    let mut requests = vec![(png, FileFormat::Png)];
+    if let Some(exr) = &flags.exr {
+        requests.push((exr.as_path(), FileFormat::Exr));
     }
+    let outputs = Outputs::prepare(&requests, &inputs)?;
     let ctx = if scene.render.method.runs_on_gpu() {
         Some(Context::new(&ContextDesc::from_env()?)?)
     } else {
         None
     };
+    let (volume, warnings) = scene.load_volume_for(ctx.as_ref())?;
+    for warning in &warnings {
+        eprintln!("dvr: warning: {warning}");
+    }
     let started = std::time::Instant::now();
     let rendered = render_scene(ctx.as_ref(), scene, &volume)?;
     for warning in &rendered.warnings {
@@ -393,15 +424,30 @@ fn render_to_files(scene: &Scene, png: &Path, flags: &RenderFlags) -> Result<()>
     } else {
         PngAlpha::Opaque
     };
-    rendered.image.write_png(png, alpha)?;
+    let encoding_error = |path: &Path| {
+        let path = path.to_path_buf();
+        move |message| dvr::Error::Output { path, message }
+    };
+    let mut contents = vec![rendered
+        .image
+        .encode_png(alpha)
+        .map_err(encoding_error(png))?];
     if let Some(exr) = &flags.exr {
-        rendered.image.write_exr(exr)?;
+        contents.push(rendered.image.encode_exr().map_err(encoding_error(exr))?);
     }
-    report(scene, &rendered, ctx.as_ref(), wall_ms, png);
+    let destination = outputs.files()[0].describe();
+    outputs.commit(&contents)?;
+    report(scene, &rendered, ctx.as_ref(), wall_ms, &destination);
     Ok(())
 }
 
-fn report(scene: &Scene, rendered: &Rendered, ctx: Option<&Context>, wall_ms: f64, png: &Path) {
+fn report(
+    scene: &Scene,
+    rendered: &Rendered,
+    ctx: Option<&Context>,
+    wall_ms: f64,
+    destination: &str,
+) {
     let device = ctx.map_or_else(|| "CPU".to_string(), Context::device_name);
     let mut line = format!(
         "dvr: {} {}x{} {} {} on {device}",
@@ -417,7 +463,7 @@ fn report(scene: &Scene, rendered: &Rendered, ctx: Option<&Context>, wall_ms: f6
     if let Some(gpu_ms) = rendered.gpu_ms {
         line.push_str(&format!(", GPU {gpu_ms:.2} ms"));
     }
-    line.push_str(&format!(", total {wall_ms:.0} ms -> {}", png.display()));
+    line.push_str(&format!(", total {wall_ms:.0} ms -> {destination}"));
     eprintln!("{line}");
 }
 

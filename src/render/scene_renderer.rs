@@ -141,6 +141,11 @@ impl SceneRenderer {
         })
     }
 
+    /// The context it renders with.
+    pub fn context(&self) -> &Context {
+        &self.ctx
+    }
+
     /// The last frame's image.
     pub fn read_image(&self) -> Result<FloatImage> {
         self.target.read_back(&self.ctx, Access::ColorAttachment)

@@ -317,6 +317,46 @@ pub struct Loaded {
     pub scaling: Option<(f64, f64)>,
 }
 
+/// What a volume file's header says, read without its data: enough to refuse a volume a
+/// device cannot hold before reading gigabytes, and to know every file reading it opens.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Probe {
+    pub dims: [u32; 3],
+    /// The sample type the file stores.
+    pub stored: raw::SampleType,
+    /// `(slope, inter)` the reader will apply, where set.
+    pub scaling: Option<(f64, f64)>,
+    /// The files reading opens: the header, and a detached data file or sidecar.
+    pub files: Vec<std::path::PathBuf>,
+}
+
+impl Probe {
+    /// The smallest GPU encoding the volume can get (docs/FORMATS.md's mapping: integers with
+    /// integral scaling may narrow to the range of their values, which only reading tells),
+    /// so a volume refused by it is refused whatever its values.
+    pub fn smallest_encoding(&self) -> texture::TexelEncoding {
+        use raw::SampleType as S;
+        let (slope, inter) = self.scaling.unwrap_or((1.0, 0.0));
+        let integral = slope.fract() == 0.0 && inter.fract() == 0.0;
+        let smallest = match self.stored {
+            S::U8 if integral => VoxelData::U8(Vec::new()),
+            S::U16 | S::I16 | S::I8 | S::U32 | S::I32 if integral => VoxelData::U16(Vec::new()),
+            _ => VoxelData::F32(Vec::new()),
+        };
+        texture::TexelEncoding::of(&smallest)
+    }
+}
+
+/// Reads the header of a volume file by its extension (see [`load`]), not its data.
+pub fn probe(path: &std::path::Path) -> Result<Probe> {
+    match Format::of(path) {
+        Some(Format::Raw) => raw::probe(path),
+        Some(Format::Nifti) => nifti::probe(path),
+        Some(Format::Nrrd) => nrrd::probe(path),
+        None => Err(unknown_format(path)),
+    }
+}
+
 /// The volume formats, by file name.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
@@ -351,11 +391,15 @@ pub fn load(path: &std::path::Path) -> Result<Loaded> {
         Some(Format::Raw) => raw::read(path),
         Some(Format::Nifti) => nifti::read(path),
         Some(Format::Nrrd) => nrrd::read(path),
-        None => Err(Error::file(
-            path,
-            "unknown volume format (expected .raw with a .json sidecar, .nii, .nii.gz, .nrrd or .nhdr)",
-        )),
+        None => Err(unknown_format(path)),
     }
+}
+
+fn unknown_format(path: &std::path::Path) -> Error {
+    Error::file(
+        path,
+        "unknown volume format (expected .raw with a .json sidecar, .nii, .nii.gz, .nrrd or .nhdr)",
+    )
 }
 
 /// [`load`], keeping the volume and its warnings (print them: `dvr: warning: {w}`).

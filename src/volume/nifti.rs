@@ -375,6 +375,31 @@ pub fn read(path: &Path) -> Result<Loaded> {
     read_from(std::io::BufReader::new(file), len, path)
 }
 
+/// The header of a `.nii` or `.nii.gz` file (decompressing only its first 348 bytes),
+/// checked as reading checks it, without the data.
+pub fn probe(path: &Path) -> Result<super::Probe> {
+    regular_file_len(path)?;
+    let file =
+        std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let mut reader = std::io::BufReader::new(file);
+    let gzip = is_gzip(&mut reader).map_err(|e| io_error(path, &e, false))?;
+    let mut head = [0u8; HEADER_SIZE];
+    let got = if gzip {
+        read_full(&mut MultiGzDecoder::new(reader), &mut head)
+    } else {
+        read_full(&mut reader, &mut head)
+    }
+    .map_err(|e| io_error(path, &e, gzip))?;
+    let header = Header::parse(&head[..got]).map_err(|m| Error::file(path, m))?;
+    let plan = Plan::of(&header, path, &mut Vec::new())?;
+    Ok(super::Probe {
+        dims: plan.dims,
+        stored: plan.sample,
+        scaling: plan.scaling,
+        files: vec![path.to_path_buf()],
+    })
+}
+
 /// Reads a NIfTI-1 file from memory (plain or gzip); `name` is the file name errors and
 /// warnings carry. The parser behind [`read`], for tests and fuzzing.
 pub fn from_bytes(bytes: &[u8], name: &Path) -> Result<Loaded> {

@@ -545,6 +545,44 @@ pub fn read(path: &Path) -> Result<Loaded> {
     )
 }
 
+/// The header of a `.nrrd` or `.nhdr` file, checked as reading checks it, and the detached
+/// data file it names (which must be a regular file), without reading the data.
+pub fn probe(path: &Path) -> Result<super::Probe> {
+    regular_file_len(path)?;
+    let file =
+        std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let (lines, _) = read_header_lines(&mut std::io::BufReader::new(file), path)?;
+    let header = parse_header(&lines).map_err(|m| Error::file(path, m))?;
+    let plan = Plan::of(&header, path, &mut Vec::new())?;
+    let mut files = vec![path.to_path_buf()];
+    if let Some(name) = header.data_file.as_deref() {
+        let data_path = detached_path(path, name)?;
+        regular_file_len(&data_path)?;
+        files.push(data_path);
+    }
+    Ok(super::Probe {
+        dims: plan.dims,
+        stored: header.sample,
+        scaling: None,
+        files,
+    })
+}
+
+/// The path of the detached data file `name` a header at `path` gives; lists and patterns of
+/// several files are refused.
+fn detached_path(path: &Path, name: &str) -> Result<PathBuf> {
+    if name == "LIST" || name.contains('%') {
+        return Err(Error::file(
+            path,
+            format!(
+                "data file {:?}: data split over several files is not supported",
+                truncate(name)
+            ),
+        ));
+    }
+    Ok(path.parent().unwrap_or(Path::new("")).join(name))
+}
+
 /// Reads a NRRD file with attached data from memory; `name` is the file name errors and
 /// warnings carry. A detached `data file` is refused. The parser behind [`read`], for tests
 /// and fuzzing.
@@ -622,15 +660,7 @@ fn read_from<R: BufRead + Seek>(
             read_data(reader, len, path, &header, &plan)?
         }
         Some(name) => {
-            if name == "LIST" || name.contains('%') {
-                return Err(Error::file(
-                    path,
-                    format!(
-                        "data file {:?}: data split over several files is not supported",
-                        truncate(name)
-                    ),
-                ));
-            }
+            detached_path(path, name)?;
             let Some(base) = detached_base else {
                 return Err(Error::file(
                     path,

@@ -107,6 +107,20 @@ pub fn load(raw: &Path) -> Result<Volume> {
     read(raw).map(|loaded| loaded.volume)
 }
 
+/// The sidecar's layout and the data file's size, checked, without reading the data.
+pub fn probe(raw: &Path) -> Result<super::Probe> {
+    let actual = regular_file_len(raw)?;
+    let json_path = sidecar_path(raw);
+    let layout = parse_sidecar(&read_sidecar(&json_path)?, &json_path)?;
+    check_raw_size(actual, &layout, raw)?;
+    Ok(super::Probe {
+        dims: layout.dims,
+        stored: layout.sample,
+        scaling: None,
+        files: vec![raw.to_path_buf(), json_path],
+    })
+}
+
 /// Reads `raw` and its sidecar, with the warnings the reading produced.
 pub fn read(raw: &Path) -> Result<Loaded> {
     let actual = regular_file_len(raw)?;

@@ -28,6 +28,11 @@ pub struct GraphicsDesc<'a> {
     pub blend: vk::PipelineColorBlendAttachmentState,
     pub cull_mode: vk::CullModeFlags,
     pub depth: Option<DepthDesc>,
+    /// The fragment shader's specialization constants, `constant_id` 0, 1, .. in order (32
+    /// bits each). Choices fixed for a pipeline's life belong here, not in a uniform that a
+    /// branch tests: lavapipe 22.3 inlines such uniforms and recompiles the shader on every
+    /// draw without freeing the old one (docs/PERFORMANCE.md, "Uniform branches").
+    pub fragment_constants: &'a [u32],
 }
 
 /// A depth attachment: its format, and how fragments test and write it.
@@ -58,6 +63,7 @@ impl<'a> GraphicsDesc<'a> {
             blend,
             cull_mode: vk::CullModeFlags::NONE,
             depth: None,
+            fragment_constants: &[],
         }
     }
 }
@@ -117,6 +123,23 @@ impl Pipeline {
         };
         let vertex = ShaderModule::new(ctx, desc.vertex_shader)?;
         let fragment = ShaderModule::new(ctx, desc.fragment_shader)?;
+        let constant_entries: Vec<vk::SpecializationMapEntry> = (0u32..)
+            .zip(desc.fragment_constants)
+            .map(|(id, _)| {
+                vk::SpecializationMapEntry::default()
+                    .constant_id(id)
+                    .offset(id * 4)
+                    .size(4)
+            })
+            .collect();
+        let constant_bytes: Vec<u8> = desc
+            .fragment_constants
+            .iter()
+            .flat_map(|c| c.to_ne_bytes())
+            .collect();
+        let specialization = vk::SpecializationInfo::default()
+            .map_entries(&constant_entries)
+            .data(&constant_bytes);
         let stages = [
             vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::VERTEX)
@@ -125,7 +148,8 @@ impl Pipeline {
             vk::PipelineShaderStageCreateInfo::default()
                 .stage(vk::ShaderStageFlags::FRAGMENT)
                 .module(fragment.raw)
-                .name(MAIN),
+                .name(MAIN)
+                .specialization_info(&specialization),
         ];
         let vertex_input = vk::PipelineVertexInputStateCreateInfo::default();
         let input_assembly =

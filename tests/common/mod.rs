@@ -237,6 +237,101 @@ pub fn run_dvr(args: &[&str], dir: &Path) -> Output {
         .expect("run dvr")
 }
 
+/// A small sphere scene the command-line tests render (slice3d, under, rgba32f, 48x40).
+pub const SPHERE_SCENE: &str = r#"
+[volume]
+synthetic = "sphere"
+size = [32, 32, 32]
+
+[transfer]
+points = [[0.0, 0,0,0, 0.0], [0.5, 1.0,0.5,0.2, 0.05], [1.0, 1,1,1, 0.3]]
+
+[camera]
+eye = [1.2, 0.8, 1.9]
+width = 48
+height = 40
+
+[render]
+method = "slice3d"
+compositing = "under"
+step = 0.0078125
+background = [0.1, 0.1, 0.2]
+framebuffer = "rgba32f"
+"#;
+
+/// Exit 2 with one line on stderr that contains `says` (and so no render was reported).
+#[cfg(feature = "cli")]
+pub fn assert_refused(output: &Output, case: &str, says: &str) {
+    let text = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(2), "{case}: {text}");
+    let lines: Vec<&str> = text.lines().filter(|l| !l.is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{case}: expected one line, got {text}");
+    assert!(
+        lines[0].contains(says),
+        "{case}: {} (expected {says:?})",
+        lines[0]
+    );
+    println!("{case}: exit 2, {}", lines[0]);
+}
+
+/// A way to make a spawned `dvr`'s writes fail that works as root and needs no special
+/// filesystem.
+#[cfg(feature = "cli")]
+#[derive(Clone, Copy, Debug)]
+pub enum WriteFault {
+    /// `RLIMIT_FSIZE` in the child: a write beyond this many bytes of a file fails (EFBIG).
+    FileSizeLimit(u64),
+    /// Standard output is `/dev/full` (ENOSPC on every write).
+    FullStdout,
+}
+
+/// [`run_dvr`] with `fault` forced on the child.
+#[cfg(all(feature = "cli", unix))]
+pub fn run_dvr_with_fault(args: &[&str], dir: &Path, fault: WriteFault) -> Output {
+    use std::os::unix::process::CommandExt as _;
+    let mut command = Command::new(env!("CARGO_BIN_EXE_dvr"));
+    command
+        .args(args)
+        .current_dir(dir)
+        .env("DVR_VALIDATION", "required");
+    match fault {
+        WriteFault::FileSizeLimit(bytes) => {
+            // SAFETY: the closure runs in the child between fork and exec and only calls
+            // setrlimit, which is async-signal-safe.
+            unsafe {
+                command.pre_exec(move || {
+                    let limit = libc::rlimit {
+                        rlim_cur: bytes as libc::rlim_t,
+                        rlim_max: bytes as libc::rlim_t,
+                    };
+                    if libc::setrlimit(libc::RLIMIT_FSIZE, &limit) == 0 {
+                        Ok(())
+                    } else {
+                        Err(std::io::Error::last_os_error())
+                    }
+                });
+            }
+        }
+        WriteFault::FullStdout => {
+            let full = std::fs::OpenOptions::new()
+                .write(true)
+                .open("/dev/full")
+                .expect("/dev/full");
+            command.stdout(full);
+        }
+    }
+    command.output().expect("run dvr")
+}
+
+/// Temporary files an output left in `dir` (dvr's are `.dvr-*.part`).
+pub fn leftover_temporaries(dir: &std::path::Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .expect("read dir")
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|name| name.ends_with(".part"))
+        .collect()
+}
+
 /// An empty directory for one test's files, under `CARGO_TARGET_TMPDIR/group/name`.
 pub fn scratch_dir(group: &str, name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))

@@ -34,6 +34,20 @@ pub struct CastOptions {
     pub empty_space_skipping: bool,
 }
 
+impl CastOptions {
+    /// The fragment shaders' `MODE` specialization constant (`shaders/raycast/cast.glsl`): a
+    /// constant, not a uniform, so the march is compiled for one mode (and lavapipe does not
+    /// recompile it per draw).
+    pub(crate) fn mode_constant(&self) -> u32 {
+        match self.compositing {
+            Compositing::Under | Compositing::Over => 0,
+            Compositing::XRay => 1,
+            Compositing::Mip => 2,
+            Compositing::MinIp => 3,
+        }
+    }
+}
+
 /// Bytes of the uniform block of `shaders/raycast/cast.glsl` (std140).
 pub(crate) const UNIFORM_BYTES: u64 = 14 * 16 + 2 * 64;
 
@@ -63,12 +77,6 @@ pub(crate) fn uniform_bytes(
             m.towards_light.map_or([0.0; 4], |l| v3(l, 1.0)),
         ),
         None => ([1.0, 0.0, 0.0, 1.0], [0.0; 4]),
-    };
-    let mode = match options.compositing {
-        Compositing::Under | Compositing::Over => 0u32,
-        Compositing::XRay => 1,
-        Compositing::Mip => 2,
-        Compositing::MinIp => 3,
     };
     let (grid, brick_size) = bricks.unwrap_or(([1; 3], DEFAULT_BRICK_SIZE));
     let twice_spacing = geometry.spacing.map(|s| (2.0 * s) as f32);
@@ -101,7 +109,7 @@ pub(crate) fn uniform_bytes(
         [twice_spacing[0], twice_spacing[1], twice_spacing[2], 0.0],
     ];
     let counts = [
-        mode,
+        0,
         settings.jitter_seed.unwrap_or(0),
         target.extent.width,
         target.extent.height,

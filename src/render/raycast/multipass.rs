@@ -189,12 +189,14 @@ impl MultipassRaycaster {
         let target = [target.color_format];
         let frag = "raycast/multipass.frag";
         let variant = |name: &str| format!("{frag}#{name}");
+        let mode = [options.mode_constant()];
         let build = |vertex: &str, fragment: String, formats: &[vk::Format], blend, depth| {
             Pipeline::graphics(
                 ctx,
                 &GraphicsDesc {
                     push_constant_bytes: 8,
                     depth,
+                    fragment_constants: &mode,
                     ..GraphicsDesc::new(vertex, &fragment, &layouts, formats, blend)
                 },
             )

@@ -96,13 +96,16 @@ impl Raycaster {
         // One fragment per pixel: its blend is the composite onto the target.
         let pipeline = Pipeline::graphics(
             ctx,
-            &GraphicsDesc::new(
-                "common/fullscreen.vert",
-                &fragment,
-                &layouts,
-                &formats,
-                composite_blend(options.compositing),
-            ),
+            &GraphicsDesc {
+                fragment_constants: &[options.mode_constant()],
+                ..GraphicsDesc::new(
+                    "common/fullscreen.vert",
+                    &fragment,
+                    &layouts,
+                    &formats,
+                    composite_blend(options.compositing),
+                )
+            },
         )?;
         Ok(Self {
             _idle: IdleOnDrop(ctx.clone()),

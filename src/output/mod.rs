@@ -1,9 +1,14 @@
 //! Rendered images on the host and their encodings (docs/MODEL.md §7): PNG as 8-bit linear
 //! RGB, the pixel as rendered over its background, `round(clamp(x, 0, 1) * 255)`, with no
 //! gAMA, sRGB or iCCP chunk, and optionally the coverage `1 - T` as alpha ([`PngAlpha`]); EXR
-//! as 32-bit float linear RGBA, unclamped, alpha = `1 - T`.
+//! as 32-bit float linear RGBA, unclamped, alpha = `1 - T`. Files are written whole or not at
+//! all ([`mod@file`]).
+
+pub mod file;
 
 use std::path::Path;
+
+use file::{write_file, FileFormat};
 
 use crate::error::{Error, Result};
 
@@ -58,28 +63,34 @@ impl FloatImage {
         Ok(png)
     }
 
-    /// Writes the PNG of [`Self::encode_png`].
-    pub fn write_png(&self, path: &Path, alpha: PngAlpha) -> Result<()> {
-        let output_error = |message: String| Error::Output {
-            path: path.to_path_buf(),
-            message,
-        };
-        let png = self.encode_png(alpha).map_err(output_error)?;
-        std::fs::write(path, png).map_err(|e| output_error(e.to_string()))
+    /// The OpenEXR file's bytes: 32-bit float linear RGBA.
+    pub fn encode_exr(&self) -> std::result::Result<Vec<u8>, String> {
+        let floats = self.pixels.iter().flatten().copied().collect();
+        let image = image::Rgba32FImage::from_raw(self.width, self.height, floats)
+            .ok_or_else(|| "pixel count does not match the size".to_owned())?;
+        let mut exr = std::io::Cursor::new(Vec::new());
+        image::DynamicImage::ImageRgba32F(image)
+            .write_to(&mut exr, image::ImageFormat::OpenExr)
+            .map_err(|e| e.to_string())?;
+        Ok(exr.into_inner())
     }
 
-    /// Writes a 32-bit float linear RGBA OpenEXR file.
-    pub fn write_exr(&self, path: &Path) -> Result<()> {
-        let floats = self.pixels.iter().flatten().copied().collect();
-        let output_error = |message: String| Error::Output {
+    /// Writes the PNG of [`Self::encode_png`] whole or not at all.
+    pub fn write_png(&self, path: &Path, alpha: PngAlpha) -> Result<()> {
+        let png = self.encode_png(alpha).map_err(|message| Error::Output {
             path: path.to_path_buf(),
             message,
-        };
-        let image = image::Rgba32FImage::from_raw(self.width, self.height, floats)
-            .ok_or_else(|| output_error("pixel count does not match the size".into()))?;
-        image::DynamicImage::ImageRgba32F(image)
-            .save_with_format(path, image::ImageFormat::OpenExr)
-            .map_err(|e| output_error(e.to_string()))
+        })?;
+        write_file(path, FileFormat::Png, png)
+    }
+
+    /// Writes the EXR of [`Self::encode_exr`] whole or not at all.
+    pub fn write_exr(&self, path: &Path) -> Result<()> {
+        let exr = self.encode_exr().map_err(|message| Error::Output {
+            path: path.to_path_buf(),
+            message,
+        })?;
+        write_file(path, FileFormat::Exr, exr)
     }
 }
 
