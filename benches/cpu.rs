@@ -156,6 +156,7 @@ fn recording(c: &mut Criterion) {
         format,
         &target.desc(),
         None,
+        None,
     )
     .expect("slicer");
     slicer
@@ -175,6 +176,7 @@ fn recording(c: &mut Criterion) {
         framebuffer: format,
         shading: None,
         empty_space_skipping: true,
+        classified: None,
     };
     let mut caster =
         Raycaster::new(&ctx, (&texture, &table), options, &target.desc()).expect("ray caster");

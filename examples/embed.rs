@@ -72,6 +72,22 @@ pub struct Output {
     pub memory: Vec<MemorySample>,
 }
 
+impl Output {
+    /// The last frame as a float image (opaque, as fractions of 1).
+    pub fn image(&self) -> dvr::output::FloatImage {
+        dvr::output::FloatImage {
+            width: self.width,
+            height: self.height,
+            pixels: self
+                .rgb
+                .chunks_exact(3)
+                .map(|p| [p[0], p[1], p[2]].map(|c| f32::from(c) / 255.0))
+                .map(|[r, g, b]| [r, g, b, 1.0])
+                .collect(),
+        }
+    }
+}
+
 /// The engine's memory after a frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct MemorySample {

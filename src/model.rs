@@ -114,6 +114,48 @@ impl Classification {
 
 named_enum!(Classification, "classification");
 
+/// The format pre-interpolative classification stores its classified voxels in
+/// (`transfer.classified_format`): premultiplied RGBA per voxel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum ClassifiedFormat {
+    /// Half floats, 8 bytes a voxel: colours above 1 and small opacities kept.
+    #[default]
+    Rgba16f,
+    /// 8-bit UNORM, 4 bytes a voxel: half the memory and bandwidth, colours clamped to 1
+    /// (refused where the transfer function has brighter ones) and opacities in steps of 1/255.
+    Rgba8,
+}
+
+impl ClassifiedFormat {
+    pub const ALL: [ClassifiedFormat; 2] = [Self::Rgba16f, Self::Rgba8];
+
+    /// The name a scene file uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rgba16f => "rgba16f",
+            Self::Rgba8 => "rgba8",
+        }
+    }
+
+    /// Bytes per voxel.
+    pub fn bytes(self) -> u64 {
+        match self {
+            Self::Rgba16f => 8,
+            Self::Rgba8 => 4,
+        }
+    }
+
+    /// A value as this format stores it (round to nearest; 8-bit values clamped to [0, 1]).
+    pub fn store(self, x: f64) -> f64 {
+        match self {
+            Self::Rgba16f => f64::from(half::f16::from_f64(x)),
+            Self::Rgba8 => (x.clamp(0.0, 1.0) * 255.0).round() / 255.0,
+        }
+    }
+}
+
+named_enum!(ClassifiedFormat, "classified format");
+
 /// docs/MODEL.md §8's default sampling distance, in box units.
 pub const DEFAULT_STEP: f64 = 1.0 / 256.0;
 

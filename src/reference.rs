@@ -11,7 +11,7 @@ use rayon::prelude::*;
 
 use crate::camera::{intersect_box, Camera, Ray};
 use crate::error::{Error, Result};
-use crate::model::{Compositing, ShadingModel, ShadowLight};
+use crate::model::{ClassifiedFormat, Compositing, ShadingModel, ShadowLight};
 use crate::opaque::{nearest_hit, OpaqueQuad};
 use crate::output::FloatImage;
 use crate::transfer::{opacity_of_depth, optical_depth_per_unit, TransferFunction};
@@ -77,6 +77,52 @@ fn classify(
     }
 }
 
+/// Pre-interpolative classification (docs/MODEL.md §3): every voxel's windowed value through
+/// the transfer function (or its table), premultiplied `(a r, a g, a b, a)` and, for a
+/// device's variant, rounded as `stored` keeps it; the four channels are reconstructed
+/// trilinearly at `t`, and the sample is `(rgb / a, a)` (0 where `a = 0`).
+fn classify_pre(
+    volume: &Volume,
+    tf: &TransferFunction,
+    t: DVec3,
+    (table, precision): (Option<u32>, Option<WeightPrecision>),
+    stored: Option<ClassifiedFormat>,
+) -> [f64; 4] {
+    let [nx, ny, _] = volume.dims().map(|n| n as usize);
+    // An 8-bit classified volume is stored, and may be filtered stage by stage, in 8 bits
+    // (fixed-point UNORM8, rounded or truncated as `precision` says, as for 8-bit volumes).
+    let eight_bit = precision
+        .and_then(|p| p.eight_bit_stages)
+        .filter(|_| stored == Some(ClassifiedFormat::Rgba8));
+    let quantise = |x: f64| match eight_bit {
+        Some(crate::volume::WeightRounding::Truncate) => {
+            (x.clamp(0.0, 1.0) * 255.0).floor() / 255.0
+        }
+        Some(crate::volume::WeightRounding::Nearest) => (x.clamp(0.0, 1.0) * 255.0).round() / 255.0,
+        None => x,
+    };
+    let at = |i: u32, j: u32, k: u32| {
+        let index = i as usize + nx * (j as usize + ny * k as usize);
+        let s = volume.normalise(volume.data().value(index));
+        let [r, g, b, a] = classify(tf, s, table, precision);
+        let premultiplied = [a * r, a * g, a * b, a];
+        match (stored, eight_bit) {
+            (Some(_), Some(_)) => premultiplied.map(quantise),
+            (Some(format), None) => premultiplied.map(|x| format.store(x)),
+            (None, _) => premultiplied,
+        }
+    };
+    let lerp = |x: [f64; 4], y: [f64; 4], w: f64| {
+        std::array::from_fn(|c| quantise(x[c] + (y[c] - x[c]) * w))
+    };
+    let [r, g, b, a] = crate::volume::trilinear(volume.dims(), t, precision, at, lerp);
+    if a > 0.0 {
+        [r / a, g / a, b / a, a.min(1.0)]
+    } else {
+        [0.0; 4]
+    }
+}
+
 /// Parameters of a reference render.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ReferenceOptions {
@@ -101,6 +147,10 @@ pub struct ReferenceOptions {
     /// Shade with gradients as a precomputed gradient volume gives them
     /// ([`precomputed_gradient`]) instead of at the sample.
     pub precomputed_gradients: bool,
+    /// Pre-interpolative classification (docs/MODEL.md §3) instead of post: `Some(None)`
+    /// exactly, `Some(Some(format))` with the classified voxels rounded as `format` stores
+    /// them (a device's variant). MIP and MinIP refuse it.
+    pub pre_classified: Option<Option<ClassifiedFormat>>,
 }
 
 impl Default for ReferenceOptions {
@@ -115,6 +165,7 @@ impl Default for ReferenceOptions {
             weight_precision: None,
             table_size: None,
             precomputed_gradients: false,
+            pre_classified: None,
         }
     }
 }
@@ -148,6 +199,9 @@ pub fn render_reference(
 ) -> Result<FloatImage> {
     options.validate()?;
     camera.validate()?;
+    if options.pre_classified.is_some() && compositing.is_extremum() {
+        return Err(pre_with_extremum(compositing));
+    }
     if camera.width > MAX_IMAGE_SIDE || camera.height > MAX_IMAGE_SIDE {
         return Err(Error::invalid(format!(
             "image size {}x{} exceeds {MAX_IMAGE_SIDE} on a side",
@@ -174,6 +228,14 @@ pub fn render_reference(
             }
         });
     Ok(image)
+}
+
+/// The error for pre-interpolative classification with MIP or MinIP.
+pub fn pre_with_extremum(compositing: Compositing) -> Error {
+    Error::invalid(format!(
+        "classification = \"pre\" cannot composite {}: classified voxels keep no scalar to take the extremum of (use post)",
+        compositing.name()
+    ))
 }
 
 /// One pixel: RGBA of `ray` through the volume's box, alpha `1 - T` (for MIP/MinIP, `a(s)`);
@@ -220,6 +282,7 @@ pub fn trace_ray(
         precision: options.weight_precision,
         table: options.table_size,
         precomputed_gradients: options.precomputed_gradients,
+        pre_classified: options.pre_classified,
     };
     match compositing {
         Compositing::Under | Compositing::Over => {
@@ -251,9 +314,29 @@ struct March<'a> {
     precision: Option<WeightPrecision>,
     table: Option<u32>,
     precomputed_gradients: bool,
+    pre_classified: Option<Option<ClassifiedFormat>>,
 }
 
 impl March<'_> {
+    /// The sample at distance `t` along the ray through the transfer function: after
+    /// interpolation, or reconstructed from the classified voxels.
+    fn classify_at(&self, tf: &TransferFunction, t: f64) -> [f64; 4] {
+        match self.pre_classified {
+            None => classify(tf, self.sample(t), self.table, self.precision),
+            Some(stored) => {
+                let p = self.ray.origin + t * self.ray.direction;
+                let texture = (p + self.half) / (2.0 * self.half);
+                classify_pre(
+                    self.volume,
+                    tf,
+                    texture,
+                    (self.table, self.precision),
+                    stored,
+                )
+            }
+        }
+    }
+
     /// The gradient at texture coordinate `t`, as this march's options say.
     fn gradient(&self, t: DVec3) -> DVec3 {
         if self.precomputed_gradients {
@@ -304,7 +387,7 @@ impl March<'_> {
                 continue;
             }
             let middle = 0.5 * (start + end);
-            let [r, g, b, a] = classify(tf, self.sample(middle), self.table, self.precision);
+            let [r, g, b, a] = self.classify_at(tf, middle);
             if a <= 0.0 {
                 continue;
             }
@@ -361,6 +444,7 @@ impl March<'_> {
             precision: self.precision,
             table: self.table,
             precomputed_gradients: self.precomputed_gradients,
+            pre_classified: self.pre_classified,
         };
         (-march.optical_depth(tf)).exp()
     }
@@ -375,12 +459,7 @@ impl March<'_> {
             if length <= 0.0 {
                 continue;
             }
-            let [_, _, _, a] = classify(
-                tf,
-                self.sample(0.5 * (start + end)),
-                self.table,
-                self.precision,
-            );
+            let [_, _, _, a] = self.classify_at(tf, 0.5 * (start + end));
             depth += optical_depth_per_unit(a) / tf.opacity_unit() * length;
             if depth == f64::INFINITY {
                 break;
@@ -438,6 +517,7 @@ mod tests {
             weight_precision: None,
             table_size: None,
             precomputed_gradients: false,
+            pre_classified: None,
         }
     }
 
@@ -672,6 +752,7 @@ mod tests {
             weight_precision: None,
             table_size: None,
             precomputed_gradients: false,
+            pre_classified: None,
         };
         assert!(render_reference(&volume, &tf, &camera, Compositing::Under, &bad_bg).is_err());
         let bad_camera = Camera {

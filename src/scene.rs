@@ -16,7 +16,8 @@ use serde::Deserialize;
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
 use crate::model::{
-    named_enum, Classification, Compositing, Gradients, Method, Sampling, ShadingModel, ShadowLight,
+    named_enum, Classification, ClassifiedFormat, Compositing, Gradients, Method, Sampling,
+    ShadingModel, ShadowLight,
 };
 use crate::opaque::OpaqueQuad;
 use crate::transfer::{TransferFunction, DEFAULT_OPACITY_UNIT};
@@ -211,6 +212,8 @@ pub struct Scene {
     pub window: Option<[f64; 2]>,
     pub transfer: TransferFunction,
     pub classification: Classification,
+    /// `transfer.classified_format`: where pre-interpolative classification stores voxels.
+    pub classified_format: ClassifiedFormat,
     pub camera: Camera,
     pub render: RenderSettings,
     /// `None` when the file has no `[shading]` table.
@@ -350,6 +353,70 @@ impl Scene {
         self.load_volume_with_warnings().map(|(volume, _)| volume)
     }
 
+    /// One line per setting the scene's method will not honour, so none is dropped without a
+    /// word (`dvr render`, `bench` and `sweep` print them as warnings): pre-integration (not
+    /// built yet: post renders, the integral it approximates), a classified format without
+    /// pre-interpolative classification, and the ray casters' early termination and jitter
+    /// on methods that have neither. A setting counts as given when it differs from its
+    /// default.
+    pub fn unused_settings(&self) -> Vec<String> {
+        let method = self.render.method;
+        let mut unused = Vec::new();
+        if self.classification == Classification::PreIntegrated {
+            unused.push(format!(
+                "transfer.classification = \"preintegrated\" is not implemented yet: {method} renders post-interpolative classification, the integral pre-integration approximates"
+            ));
+        }
+        if self.classified_format != ClassifiedFormat::default()
+            && self.classification != Classification::Pre
+        {
+            unused.push(format!(
+                "transfer.classified_format = \"{}\" is used only with classification = \"pre\"",
+                self.classified_format.name()
+            ));
+        }
+        let slicer = matches!(
+            method,
+            Method::Slice3d | Method::Slice2d | Method::HalfAngle
+        );
+        if slicer && self.render.early_termination != DEFAULT_EARLY_TERMINATION {
+            unused.push(format!(
+                "render.early_termination is a ray caster's setting: {method} composites every slice"
+            ));
+        }
+        if self.render.jitter && (slicer || method == Method::RaycastMultipass) {
+            unused.push(format!(
+                "render.jitter is the single-pass ray caster's setting: {method} does not jitter"
+            ));
+        }
+        unused
+    }
+
+    /// The classified volume's format where the scene classifies before interpolation
+    /// (`transfer.classification = "pre"`, docs/MODEL.md §3); `None` otherwise. Refused: pre
+    /// with MIP or MinIP (no scalar is left to take the extremum of), and an `rgba8` classified
+    /// volume for a transfer function with colours above 1 (it would clamp them).
+    pub fn pre_classification(&self) -> Result<Option<ClassifiedFormat>> {
+        if self.classification != Classification::Pre {
+            return Ok(None);
+        }
+        if self.render.compositing.is_extremum() {
+            return Err(crate::reference::pre_with_extremum(self.render.compositing));
+        }
+        let brightest = self
+            .transfer
+            .points()
+            .iter()
+            .flat_map(|p| [p.rgba[0], p.rgba[1], p.rgba[2]])
+            .fold(0.0f64, f64::max);
+        if self.classified_format == ClassifiedFormat::Rgba8 && brightest > 1.0 {
+            return Err(Error::invalid(format!(
+                "transfer.classified_format = \"rgba8\" cannot hold the transfer function's colour {brightest} (above 1): use rgba16f"
+            )));
+        }
+        Ok(Some(self.classified_format))
+    }
+
     /// What the scene's volume will be, from its file's header or its synthetic size, without
     /// reading or generating it.
     pub fn probe_volume(&self) -> Result<Probe> {
@@ -447,6 +514,7 @@ struct RawTransfer {
     points: Option<Vec<Vec<f64>>>,
     opacity_unit: Option<f64>,
     classification: Option<String>,
+    classified_format: Option<String>,
 }
 
 #[derive(Deserialize, Default)]
@@ -581,7 +649,7 @@ type Check<T> = std::result::Result<T, String>;
 
 fn build(raw: RawScene, base_dir: &Path, warnings: &mut Vec<String>) -> Check<Scene> {
     let (volume, window) = build_volume(raw.volume, base_dir, warnings)?;
-    let (transfer, classification) = build_transfer(raw.transfer)?;
+    let (transfer, classification, classified_format) = build_transfer(raw.transfer)?;
     let camera = build_camera(raw.camera, warnings)?;
     let render = build_render(raw.render)?;
     let mut shading = raw.shading.map(build_shading).transpose()?;
@@ -601,6 +669,7 @@ fn build(raw: RawScene, base_dir: &Path, warnings: &mut Vec<String>) -> Check<Sc
         window,
         transfer,
         classification,
+        classified_format,
         camera,
         render,
         shading,
@@ -697,7 +766,9 @@ fn check_size(size: &[i64]) -> Check<[u32; 3]> {
     Ok(dims)
 }
 
-fn build_transfer(raw: Option<RawTransfer>) -> Check<(TransferFunction, Classification)> {
+fn build_transfer(
+    raw: Option<RawTransfer>,
+) -> Check<(TransferFunction, Classification, ClassifiedFormat)> {
     const NEED_POINTS: &str = "transfer.points is required: a list of [x, r, g, b, a] rows";
     let raw = raw.ok_or_else(|| format!("missing [transfer] table; {NEED_POINTS}"))?;
     let rows = raw.points.ok_or_else(|| NEED_POINTS.to_owned())?;
@@ -748,9 +819,13 @@ fn build_transfer(raw: Option<RawTransfer>) -> Check<(TransferFunction, Classifi
         Some(name) => parse_named("transfer.classification", &name)?,
         None => Classification::Post,
     };
+    let classified_format = match raw.classified_format {
+        Some(name) => parse_named("transfer.classified_format", &name)?,
+        None => ClassifiedFormat::default(),
+    };
     // The checks above cover TransferFunction's; this maps any it adds later.
     let tf = TransferFunction::from_rows(&points, unit).map_err(|e| format!("transfer: {e}"))?;
-    Ok((tf, classification))
+    Ok((tf, classification, classified_format))
 }
 
 fn build_camera(raw: Option<RawCamera>, warnings: &mut Vec<String>) -> Check<Camera> {

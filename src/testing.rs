@@ -425,9 +425,12 @@ impl ErrorBudget {
 /// the reference again with trilinear weights truncated or rounded to `subTexelPrecisionBits`
 /// and, for an 8-bit volume, each filtering stage in 8 bits (truncated or rounded, as
 /// fixed-point UNORM8 filtering gives it: lavapipe does); with classification through the
-/// 4096-entry table; and, with `precomputed_gradients`, gradients interpolated from voxel
-/// centres. (`mipmapPrecisionBits` does not enter: every texture has one level.) Not
-/// modelled: a table or gradient volume stored in 16-bit floats by a device (ours are 32-bit).
+/// 4096-entry table (an 8-bit classified volume likewise, stored and filtered in 8 bits); and,
+/// with `precomputed_gradients`, gradients interpolated from voxel
+/// centres. (`mipmapPrecisionBits` does not enter: every texture has one level.) Under
+/// pre-interpolative classification `options.pre_classified` says how the classified voxels
+/// are stored. Not modelled: a table or gradient volume stored in 16-bit floats by a device
+/// (ours are 32-bit).
 pub fn device_allowance(
     ctx: &crate::vulkan::Context,
     (volume, tf, camera): (
@@ -443,7 +446,8 @@ pub fn device_allowance(
     let bits = ctx.limits().sub_texel_precision_bits;
     let mut allowance = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
     // An 8-bit volume may also be filtered in 8 bits (the format's precision).
-    let eight_bit = matches!(volume.data(), crate::volume::VoxelData::U8(_));
+    let eight_bit = matches!(volume.data(), crate::volume::VoxelData::U8(_))
+        || options.pre_classified == Some(Some(crate::model::ClassifiedFormat::Rgba8));
     let ways = [WeightRounding::Truncate, WeightRounding::Nearest];
     let stages: &[Option<WeightRounding>] = if eight_bit {
         &[
@@ -577,11 +581,16 @@ pub fn check_against_reference(
         .shading
         .as_ref()
         .is_some_and(|s| s.gradients == crate::model::Gradients::Precomputed);
+    // The device's variants store classified voxels as the scene's format does.
+    let device_options = crate::reference::ReferenceOptions {
+        pre_classified: scene.pre_classification()?.map(Some),
+        ..exact_options.clone()
+    };
     let filtering = device_allowance(
         ctx,
         (volume, &scene.transfer, &scene.camera),
         scene.render.compositing,
-        (&exact_options, &exact),
+        (&device_options, &exact),
         precomputed,
     )?;
     let mut per_pixel = FloatImage::filled(exact.width, exact.height, [0.0; 4]);

@@ -515,3 +515,64 @@ fn closed_and_full_output_streams_end_quietly_not_in_a_panic() {
     assert_eq!(output.status.code(), Some(0));
     assert!(dir.join("out.png").is_file());
 }
+
+/// A setting the chosen method does not honour is never dropped without a word: `dvr render`,
+/// `bench` and `sweep` each say so on stderr, and still render.
+#[test]
+fn settings_a_method_does_not_use_are_named_in_a_warning() {
+    let dir = scratch_dir("cli", "unused-settings");
+    let cases = [
+        (
+            SCENE.replace("[camera]", "classification = \"preintegrated\"\n\n[camera]"),
+            &["--method", "raycast"][..],
+            "\"preintegrated\" is not implemented yet",
+        ),
+        (
+            SCENE.replace("[camera]", "classified_format = \"rgba8\"\n\n[camera]"),
+            &[],
+            "used only with classification = \"pre\"",
+        ),
+        (
+            SCENE.to_string(),
+            &["--early-termination", "0.5"],
+            "render.early_termination",
+        ),
+        (
+            SCENE.to_string(),
+            &["--jitter", "true", "--method", "raycast-multipass"],
+            "raycast-multipass does not jitter",
+        ),
+    ];
+    for (index, (text, flags, says)) in cases.iter().enumerate() {
+        let scene = format!("scene{index}.toml");
+        std::fs::write(dir.join(&scene), text).expect("scene");
+        let out = format!("out{index}.png");
+        let commands: [Vec<&str>; 3] = [
+            ["render", scene.as_str(), "-o", out.as_str()].to_vec(),
+            ["bench", scene.as_str(), "--frames", "1", "--warmup", "0"].to_vec(),
+            [
+                "sweep",
+                scene.as_str(),
+                "--vary",
+                "step=0.02",
+                "--out",
+                "sweep",
+                "--frames",
+                "1",
+            ]
+            .to_vec(),
+        ];
+        for mut args in commands {
+            args.extend_from_slice(flags);
+            let output = run_dvr(&args, &dir);
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            assert!(output.status.success(), "{args:?}: {stderr}");
+            assert!(
+                stderr
+                    .lines()
+                    .any(|l| l.starts_with("dvr: warning: ") && l.contains(says)),
+                "{args:?}: no warning that says {says:?}: {stderr}"
+            );
+        }
+    }
+}

@@ -147,6 +147,7 @@ fn a_host_lends_its_device_and_keeps_it() {
                 TargetFormat::Rgba16F,
                 &target.desc(),
                 None,
+                None,
             )
             .expect("slicer");
             slicer
@@ -223,16 +224,7 @@ fn the_example_host_matches_dvr_render_and_the_reference() {
     let mut reference_scene = scene.clone();
     reference_scene.render.method = dvr::model::Method::Reference;
     let reference = dvr::render::render_scene(None, &reference_scene, &volume).expect("reference");
-    let host = dvr::output::FloatImage {
-        width: output.width,
-        height: output.height,
-        pixels: output
-            .rgb
-            .chunks_exact(3)
-            .map(|p| [p[0], p[1], p[2]].map(|c| f32::from(c) / 255.0))
-            .map(|[r, g, b]| [r, g, b, 1.0])
-            .collect(),
-    };
+    let host = output.image();
     let eight_bit = |image: &dvr::output::FloatImage| dvr::output::FloatImage {
         pixels: image
             .pixels
@@ -314,6 +306,7 @@ fn a_host_depth_write_without_the_contracts_barrier_is_a_reported_hazard() {
         framebuffer: TargetFormat::Rgba16F,
         shading: None,
         empty_space_skipping: false,
+        classified: None,
     };
     let mut caster =
         Raycaster::new(&ctx, (&setup.texture, &setup.table), options, &desc).expect("caster");

@@ -110,6 +110,7 @@ fn render(
         &target.desc(),
         shading,
         (case.light, extent),
+        None,
     )
     .expect("halfangle");
     slicer
@@ -135,6 +136,7 @@ fn reference(volume: &Volume, tf: &TransferFunction, case: &Case) -> FloatImage 
         weight_precision: None,
         table_size: None,
         precomputed_gradients: false,
+        pre_classified: None,
     };
     render_reference(volume, tf, &case.camera, Compositing::Under, &options).expect("reference")
 }

@@ -55,6 +55,7 @@ fn render_shaded(
         format,
         &target.desc(),
         shading,
+        None,
     )
     .expect("slicer");
     slicer
@@ -404,6 +405,7 @@ fn reference_case(
         weight_precision: None,
         table_size: None,
         precomputed_gradients: false,
+        pre_classified: None,
     };
     let expected =
         render_reference(&setup.volume, tf, &cam, compositing, &options).expect("reference");
@@ -613,6 +615,7 @@ fn shaded_slicing_matches_the_reference() {
             weight_precision: None,
             table_size: None,
             precomputed_gradients: false,
+            pre_classified: None,
         };
         let expected = render_reference(&setup.volume, &tf, &cam, Compositing::Under, &options)
             .expect("reference");

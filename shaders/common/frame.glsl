@@ -66,3 +66,5 @@ vec4 classify(float s) {
     float n = frame.params.w;
     return textureLod(transfer, (s * (n - 1.0) + 0.5) / n, 0.0);
 }
+
+#include "classified.glsl"

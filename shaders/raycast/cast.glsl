@@ -79,3 +79,5 @@ float jitter_of(uvec2 pixel, uint seed) {
     v = (v >> 22u) ^ v;
     return float(v >> 8u) / 16777216.0;
 }
+
+#include "../common/classified.glsl"

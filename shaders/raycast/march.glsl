@@ -79,7 +79,7 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
         }
 #endif
         vec3 t = to_texture(p);
-        vec4 tf = classify(scalar_at_texture(t));
+        vec4 tf = transfer_of(scalar_at_texture(t), t);
         float tau = tf.a * (end - start) * unit_inv;
         if (tau > 0.0) {
             float alpha = opacity_of_depth(tau);

@@ -106,7 +106,7 @@ void main() {
 #if defined(SCALAR)
     color = vec4(s, s, s, float(frame.counts.z));
 #else
-    vec4 tf = classify(s);
+    vec4 tf = transfer_of(s, to_texture(world));
     float tau = tf.a * segment_length(t_sample, spacing, range) * frame.params.z;
     float alpha = opacity_of_depth(tau);
 #if defined(LIGHT_PASS)

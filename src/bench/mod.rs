@@ -93,7 +93,7 @@ fn naming(scene: &Path) -> impl Fn(Error) -> Error + '_ {
 fn load_scene(path: &Path, overrides: &Overrides) -> Result<Scene> {
     let mut scene = Scene::load(path)?;
     scene.apply(overrides).map_err(naming(path))?;
-    for warning in &scene.warnings {
+    for warning in scene.warnings.iter().chain(&scene.unused_settings()) {
         eprintln!("dvr: warning: {warning}");
     }
     Ok(scene)

@@ -394,7 +394,7 @@ fn render_to_files(
     png: &Path,
     flags: &RenderFlags,
 ) -> Result<()> {
-    for warning in &scene.warnings {
+    for warning in scene.warnings.iter().chain(&scene.unused_settings()) {
         eprintln!("dvr: warning: {warning}");
     }
     let mut inputs = scene.probe_volume()?.files;
@@ -492,11 +492,23 @@ fn info(file: &Path) -> Result<()> {
     let _ = writeln!(out, "spacing  {:?}", volume.spacing());
     let _ = writeln!(out, "type     {} ({stored})", data.type_name());
     let _ = writeln!(out, "range    [{lo}, {hi}]");
+    let mib = |bytes: u64| bytes as f64 / (1 << 20) as f64;
+    let voxels = u64::from(nx) * u64::from(ny) * u64::from(nz);
     let _ = writeln!(
         out,
         "gpu      {:.1} MiB ({:?})",
-        gpu_bytes as f64 / (1 << 20) as f64,
+        mib(gpu_bytes),
         encoding.format
+    );
+    // What the optional derived volumes add (docs/MODEL.md §3, §5).
+    let classified = dvr::model::ClassifiedFormat::ALL
+        .map(|f| format!("{} {:.1} MiB", f.name(), mib(voxels * f.bytes())))
+        .join(", ");
+    let _ = writeln!(out, "         + classified (pre): {classified}");
+    let _ = writeln!(
+        out,
+        "         + precomputed gradients: {:.1} MiB",
+        mib(voxels * 8)
     );
     const BINS: usize = 16;
     let mut bins = [0u64; BINS];

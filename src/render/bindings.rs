@@ -8,6 +8,7 @@
 //! | 2 | the transfer table, a `sampler1D` |
 //! | 4 | precomputed gradients, a `sampler3D` (only when shading uses them) |
 //! | 9 | the host's depth, a `sampler2D` (a 1x1 stand-in when the host gives none) |
+//! | 10 | the classified volume of pre-interpolative classification, a `sampler3D` (a 1x1x1 stand-in under post) |
 //!
 //! Bindings 3 and 5 to 8 are each method's own. Each frame in flight has a set of its own and
 //! a uniform buffer of its own, so preparing frame `i + 1` never overwrites what frame `i`,
@@ -17,7 +18,8 @@ use ash::vk;
 
 use super::renderer::{DepthView, TargetDesc, TargetView};
 use crate::error::{Error, Result};
-use crate::model::Gradients;
+use crate::model::{ClassifiedFormat, Gradients};
+use crate::transfer::classified::ClassifiedVolume;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
@@ -30,6 +32,15 @@ pub(crate) const VOLUME: u32 = 1;
 pub(crate) const TRANSFER: u32 = 2;
 pub(crate) const GRADIENTS: u32 = 4;
 pub(crate) const DEPTH: u32 = 9;
+pub(crate) const CLASSIFIED: u32 = 10;
+
+/// What a renderer derives from the volume and table besides sampling them: precomputed
+/// gradients for shading, and the classified volume of pre-interpolative classification.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct Derived {
+    pub gradients: Option<Gradients>,
+    pub classified: Option<ClassifiedFormat>,
+}
 
 /// A renderer's descriptor sets (one per frame in flight) with the shared bindings written,
 /// their uniform buffers, and the gradient volume when shading asks for precomputed gradients.
@@ -38,33 +49,64 @@ pub(crate) struct SharedBindings {
     uniforms: Vec<Buffer>,
     depth_sampler: Sampler,
     no_depth: Image,
+    /// Bound at [`CLASSIFIED`] when there is no classified volume.
+    _no_classified: Option<Image>,
     pub(crate) gradients: Option<GradientVolume>,
+    pub(crate) classified: Option<ClassifiedVolume>,
 }
 
 impl SharedBindings {
+    /// The fragment shaders' specialization constants for `mode` (the ray casters' `MODE`,
+    /// 0 for the slicers) under these bindings: `[mode, pre-classified]`.
+    pub(crate) fn fragment_constants(&self, mode: u32) -> [u32; 2] {
+        [mode, u32::from(self.classified.is_some())]
+    }
+
     /// Creates `frames` sets with the shared bindings and the method's `own` (binding, kind)
-    /// pairs, host-visible uniform buffers of `uniform_bytes`, and (for `Some(Precomputed)`)
-    /// the gradient volume at binding 4. The method writes its own bindings.
+    /// pairs, host-visible uniform buffers of `uniform_bytes`, the gradient volume at binding
+    /// 4 for precomputed gradients and the classified volume at binding 10 for
+    /// pre-interpolative classification. The method writes its own bindings.
     pub(crate) fn new(
         ctx: &Context,
         (volume, transfer): (&VolumeTexture, &TransferTexture),
         uniform_bytes: u64,
-        gradients: Option<Gradients>,
+        derived: Derived,
         own: &[(u32, BindingKind)],
         (frames, name): (u32, &str),
     ) -> Result<Self> {
-        let precomputed = gradients == Some(Gradients::Precomputed);
+        let precomputed = derived.gradients == Some(Gradients::Precomputed);
         let mut bindings = vec![
             (UNIFORMS, BindingKind::Uniform),
             (VOLUME, BindingKind::Sampled),
             (TRANSFER, BindingKind::Sampled),
             (DEPTH, BindingKind::Sampled),
+            (CLASSIFIED, BindingKind::Sampled),
         ];
         if precomputed {
             bindings.push((GRADIENTS, BindingKind::Sampled));
         }
         bindings.extend_from_slice(own);
-        let no_depth = stand_in_depth(ctx)?;
+        let no_depth = stand_in(
+            ctx,
+            ImageDesc::new_2d(vk::Format::R32_SFLOAT, [1, 1]),
+            "no host depth",
+        )?;
+        let classified = derived
+            .classified
+            .map(|format| ClassifiedVolume::compute(ctx, (volume, transfer), format))
+            .transpose()?;
+        let (no_classified, (classified_view, classified_sampler)) = match &classified {
+            Some(c) => (None, (c.image().view(), c.sampler().raw())),
+            None => {
+                let image = stand_in(
+                    ctx,
+                    ImageDesc::new_3d(ClassifiedFormat::Rgba16f.vk(), [1, 1, 1]),
+                    "no classified volume",
+                )?;
+                let binding = (image.view(), volume.sampler().raw());
+                (Some(image), binding)
+            }
+        };
         let depth_sampler = Sampler::nearest_clamp(ctx, "host depth sampler")?;
         let sampled = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
         let mut sets = Vec::new();
@@ -95,6 +137,7 @@ impl SharedBindings {
                 sampled,
             );
             set.write_image(DEPTH, no_depth.view(), depth_sampler.raw(), sampled);
+            set.write_image(CLASSIFIED, classified_view, classified_sampler, sampled);
             sets.push(set);
             uniforms.push(buffer);
         }
@@ -106,7 +149,9 @@ impl SharedBindings {
             uniforms,
             depth_sampler,
             no_depth,
+            _no_classified: no_classified,
             gradients,
+            classified,
         };
         if let Some(g) = &shared.gradients {
             shared.write_image(GRADIENTS, g.image().view(), g.sampler().raw(), sampled);
@@ -114,14 +159,40 @@ impl SharedBindings {
         Ok(shared)
     }
 
-    /// Records the gradients' recomputation, when there are precomputed gradients.
+    /// Records the recomputation of the gradients and the classified volume, where there are.
     ///
     /// # Safety
     /// As [`GradientVolume::cmd_recompute`].
     pub(crate) unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
-        if let Some(gradients) = &self.gradients {
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            if let Some(gradients) = &self.gradients {
+                gradients.cmd_recompute(cmd);
+            }
+            self.cmd_transfer_changed(cmd);
+        }
+    }
+
+    /// Records the reclassification, under pre-interpolative classification.
+    ///
+    /// # Safety
+    /// As [`ClassifiedVolume::cmd_reclassify`].
+    pub(crate) unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
+        if let Some(classified) = &self.classified {
             // SAFETY: forwarded from the caller.
-            unsafe { gradients.cmd_recompute(cmd) };
+            unsafe { classified.cmd_reclassify(cmd) };
+        }
+    }
+
+    /// Reclassifies and waits, under pre-interpolative classification.
+    ///
+    /// # Safety
+    /// As [`ClassifiedVolume::reclassify`].
+    pub(crate) unsafe fn transfer_changed(&self) -> Result<()> {
+        match &self.classified {
+            // SAFETY: forwarded from the caller.
+            Some(classified) => unsafe { classified.reclassify() },
+            None => Ok(()),
         }
     }
 
@@ -206,14 +277,14 @@ impl SharedBindings {
     }
 }
 
-/// A 1x1 float image in `SHADER_READ_ONLY_OPTIMAL` for the depth binding when the host gives
-/// no depth (the shaders then never read it, but every binding must hold a valid image).
-fn stand_in_depth(ctx: &Context) -> Result<Image> {
+/// A cleared image of `desc` in `SHADER_READ_ONLY_OPTIMAL` for a binding with nothing to bind
+/// (no host depth, no classified volume): the shaders never read it then, but every binding
+/// must hold a valid image.
+fn stand_in(ctx: &Context, desc: ImageDesc, name: &str) -> Result<Image> {
     let image = Image::new(
         ctx,
-        ImageDesc::new_2d(vk::Format::R32_SFLOAT, [1, 1])
-            .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST),
-        "no host depth",
+        desc.usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST),
+        name,
     )?;
     ctx.submit_and_wait(|cmd| {
         let device = ctx.device();

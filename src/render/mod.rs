@@ -28,7 +28,7 @@ pub use renderer::{
 };
 
 use crate::error::{Error, Result};
-use crate::model::{Gradients, Method, ShadingModel};
+use crate::model::{Classification, Gradients, Method, ShadingModel};
 use crate::output::FloatImage;
 use crate::reference::{render_reference, ReferenceOptions};
 use crate::scene::{Scene, Shadow};
@@ -81,6 +81,7 @@ pub fn reference_options(scene: &Scene, volume: &Volume) -> ReferenceOptions {
         weight_precision: None,
         table_size: None,
         precomputed_gradients: false,
+        pre_classified: (scene.classification == Classification::Pre).then_some(None),
     }
 }
 

@@ -182,11 +182,13 @@ pub fn build_renderer(
     target: &TargetDesc,
 ) -> Result<(Box<dyn Renderer>, Option<String>)> {
     let format = scene.render.framebuffer;
+    let classified = scene.pre_classification()?;
     let cast_options = CastOptions {
         compositing: scene.render.compositing,
         framebuffer: format,
         shading: shading_of(scene),
         empty_space_skipping: scene.render.empty_space_skipping,
+        classified,
     };
     let shadow = scene.shadow.as_ref().and_then(|s| s.light());
     let (method, warning) = resolve_method(
@@ -211,6 +213,7 @@ pub fn build_renderer(
                 target,
                 shading_of(scene),
                 (light, light_extent),
+                classified,
             )?)
         }
         (Method::Raycast, _) => Box::new(Raycaster::new(ctx, textures, cast_options, target)?),
@@ -228,6 +231,7 @@ pub fn build_renderer(
             format,
             target,
             shading_of(scene),
+            classified,
         )?),
         (other, _) => {
             return Err(Error::invalid(format!(

@@ -1,6 +1,7 @@
 //! The 1D transfer function of docs/MODEL.md §2: piecewise-linear RGBA over control points, where `a` is
 //! the opacity of a slab `opacity_unit` thick. The GPU lookup table lives in [`texture`].
 
+pub mod classified;
 pub mod texture;
 
 use crate::error::{Error, Result};

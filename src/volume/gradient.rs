@@ -6,23 +6,18 @@ use ash::vk;
 
 use super::texture::VolumeTexture;
 use crate::error::{Error, Result};
-use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::pipeline::Pipeline;
-use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::voxel_pass::VoxelPass;
+use crate::vulkan::{Context, Image, ImageDesc, Sampler};
 
 const FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
 
 /// Gradients of a volume on the GPU, and the compute pass that makes them (kept, so that they
 /// can be recomputed when the voxels change).
 pub struct GradientVolume {
-    ctx: Context,
     image: Image,
     sampler: Sampler,
-    set: DescriptorSet,
-    pipeline: Pipeline,
-    push: Vec<u8>,
-    dims: [u32; 3],
+    pass: VoxelPass,
 }
 
 impl GradientVolume {
@@ -61,7 +56,6 @@ impl GradientVolume {
             vk::Sampler::null(),
             vk::ImageLayout::GENERAL,
         );
-        let pipeline = Pipeline::compute(ctx, "gradient/gradient.comp", &[set.layout()], 32)?;
         let [t0, k] = volume.scalar_mapping();
         // Spacing relative to the largest keeps the gradients' magnitude near that of voxel
         // differences (half floats overflow at 65504, e.g. for micrometre spacing in metres);
@@ -76,20 +70,12 @@ impl GradientVolume {
             .flat_map(|v| v.to_le_bytes())
             .collect();
         let gradients = Self {
-            ctx: ctx.clone(),
+            pass: VoxelPass::new(ctx, "gradient/gradient.comp", set, push, dims)?,
             image,
             sampler: Sampler::linear_clamp(ctx, "gradient sampler")?,
-            set,
-            pipeline,
-            push,
-            dims,
         };
-        ctx.submit_and_wait(|cmd| {
-            // SAFETY: `cmd` is recording; the volume is borrowed and everything else is ours
-            // until the wait ends.
-            unsafe { gradients.cmd_recompute(cmd) };
-            Ok(())
-        })?;
+        // SAFETY: the volume is borrowed and everything else is ours until the wait ends.
+        unsafe { gradients.pass.run(&gradients.image)? };
         Ok(gradients)
     }
 
@@ -101,32 +87,8 @@ impl GradientVolume {
     /// `cmd` is recording on this volume's device outside a rendering scope; the volume it was
     /// computed from and this gradient volume outlive the commands.
     pub unsafe fn cmd_recompute(&self, cmd: vk::CommandBuffer) {
-        let device = self.ctx.device();
-        let [x, y, z] = self.dims.map(|d| d.div_ceil(4));
         // SAFETY: upheld by the caller.
-        unsafe {
-            cmd_image_barriers(
-                device,
-                cmd,
-                &[image_barrier(
-                    self.image.raw(),
-                    Access::Reused,
-                    Access::ComputeStorageWrite,
-                )],
-            );
-            self.pipeline.bind(cmd, &[self.set.raw()]);
-            self.pipeline.push_constants(cmd, &self.push);
-            device.cmd_dispatch(cmd, x, y, z);
-            cmd_image_barriers(
-                device,
-                cmd,
-                &[image_barrier(
-                    self.image.raw(),
-                    Access::ComputeStorageWrite,
-                    Access::ShaderSampled,
-                )],
-            );
-        }
+        unsafe { self.pass.cmd_run(cmd, &self.image) };
     }
 
     pub fn image(&self) -> &Image {

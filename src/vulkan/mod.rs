@@ -36,6 +36,7 @@ pub mod rendering;
 pub mod sampler;
 pub mod shaders;
 pub mod staging;
+pub mod voxel_pass;
 
 pub use barrier::Access;
 pub use buffer::{Buffer, BufferDesc};

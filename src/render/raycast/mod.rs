@@ -17,7 +17,7 @@ use super::geometry::RenderGeometry;
 use super::renderer::{FrameSettings, TargetDesc};
 use super::skipping::DEFAULT_BRICK_SIZE;
 use crate::error::{Error, Result};
-use crate::model::{Compositing, Gradients, ShadingModel};
+use crate::model::{ClassifiedFormat, Compositing, Gradients, ShadingModel};
 use crate::target::TargetFormat;
 
 /// What a ray caster is built for.
@@ -32,6 +32,9 @@ pub struct CastOptions {
     /// Skip empty bricks (emission-absorption and x-ray only: an extremum can lie in a
     /// transparent brick, so MIP/MinIP never skip).
     pub empty_space_skipping: bool,
+    /// Pre-interpolative classification into a classified volume of this format
+    /// (docs/MODEL.md §3); `None`: classify after interpolation.
+    pub classified: Option<ClassifiedFormat>,
 }
 
 impl CastOptions {
@@ -54,6 +57,14 @@ pub(crate) const UNIFORM_BYTES: u64 = 14 * 16 + 2 * 64;
 /// The uniform block of `shaders/raycast/cast.glsl` ([`UNIFORM_BYTES`]) for one frame of a
 /// ray caster built with `options` for `geometry` and `target`; `bricks` is the brick grid and
 /// brick size when skipping.
+/// What the caster derives besides sampling: gradients for shading, the classified volume.
+pub(crate) fn derived(options: &CastOptions) -> crate::render::bindings::Derived {
+    crate::render::bindings::Derived {
+        gradients: options.shading.map(|(_, g)| g),
+        classified: options.classified,
+    }
+}
+
 pub(crate) fn uniform_bytes(
     (geometry, target): (&RenderGeometry, &TargetDesc),
     options: &CastOptions,

@@ -16,7 +16,7 @@
 
 use ash::vk;
 
-use super::{uniform_bytes, CastOptions, UNIFORM_BYTES};
+use super::{derived, uniform_bytes, CastOptions, UNIFORM_BYTES};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method};
 use crate::render::bindings::SharedBindings;
@@ -131,7 +131,7 @@ impl MultipassRaycaster {
             ctx,
             (volume, transfer),
             UNIFORM_BYTES,
-            gradients,
+            derived(&options),
             &own,
             (target.frames_in_flight, "raycast-multipass"),
         )?;
@@ -155,7 +155,7 @@ impl MultipassRaycaster {
         for ((binding, _), image) in own.iter().zip(images) {
             bindings.write_image(*binding, image.view(), sampler.raw(), read);
         }
-        let passes = Self::pipelines(ctx, bindings.layout(), &options, target, gradients)?;
+        let passes = Self::pipelines(ctx, &bindings, &options, target, gradients)?;
         Ok(Self {
             _idle: IdleOnDrop(ctx.clone()),
             ctx: ctx.clone(),
@@ -177,26 +177,26 @@ impl MultipassRaycaster {
 
     fn pipelines(
         ctx: &Context,
-        layout: vk::DescriptorSetLayout,
+        bindings: &SharedBindings,
         options: &CastOptions,
         target: &TargetDesc,
         gradients: Option<Gradients>,
     ) -> Result<Passes> {
-        let layouts = [layout];
+        let layouts = [bindings.layout()];
         let positions = [POSITION_FORMAT];
         let ray_outputs = [POSITION_FORMAT, POSITION_FORMAT];
         let accumulation = [options.framebuffer.vk()];
         let target = [target.color_format];
         let frag = "raycast/multipass.frag";
         let variant = |name: &str| format!("{frag}#{name}");
-        let mode = [options.mode_constant()];
+        let constants = bindings.fragment_constants(options.mode_constant());
         let build = |vertex: &str, fragment: String, formats: &[vk::Format], blend, depth| {
             Pipeline::graphics(
                 ctx,
                 &GraphicsDesc {
                     push_constant_bytes: 8,
                     depth,
-                    fragment_constants: &mode,
+                    fragment_constants: &constants,
                     ..GraphicsDesc::new(vertex, &fragment, &layouts, formats, blend)
                 },
             )
@@ -271,6 +271,17 @@ impl Renderer for MultipassRaycaster {
     unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
         // SAFETY: forwarded from the caller.
         unsafe { self.bindings.cmd_volume_changed(cmd) };
+    }
+
+    /// Reclassifies, under pre-interpolative classification.
+    unsafe fn transfer_changed(&mut self) -> Result<()> {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.bindings.transfer_changed() }
+    }
+
+    unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.bindings.cmd_transfer_changed(cmd) };
     }
 
     /// Writes the frame's uniforms and decides the number of marching passes (enough for the

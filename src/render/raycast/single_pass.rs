@@ -11,7 +11,7 @@
 
 use ash::vk;
 
-use super::{uniform_bytes, CastOptions, UNIFORM_BYTES};
+use super::{derived, uniform_bytes, CastOptions, UNIFORM_BYTES};
 use crate::error::Result;
 use crate::model::{Compositing, Gradients, Method};
 use crate::render::bindings::SharedBindings;
@@ -56,6 +56,9 @@ impl Raycaster {
         target: &TargetDesc,
     ) -> Result<Self> {
         target.validate(ctx)?;
+        if options.classified.is_some() && options.compositing.is_extremum() {
+            return Err(crate::reference::pre_with_extremum(options.compositing));
+        }
         let skipping = options.empty_space_skipping
             && matches!(
                 options.compositing,
@@ -71,7 +74,7 @@ impl Raycaster {
             ctx,
             (volume, transfer),
             UNIFORM_BYTES,
-            gradients,
+            derived(&options),
             own,
             (target.frames_in_flight, "raycast"),
         )?;
@@ -97,7 +100,7 @@ impl Raycaster {
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsDesc {
-                fragment_constants: &[options.mode_constant()],
+                fragment_constants: &bindings.fragment_constants(options.mode_constant()),
                 ..GraphicsDesc::new(
                     "common/fullscreen.vert",
                     &fragment,
@@ -183,12 +186,15 @@ impl Renderer for Raycaster {
         Ok(())
     }
 
-    /// Recomputes the brick flags.
+    /// Reclassifies (pre-interpolative classification) and recomputes the brick flags.
     unsafe fn transfer_changed(&mut self) -> Result<()> {
-        match &self.bricks {
-            // SAFETY: forwarded from the caller.
-            Some(grid) => unsafe { grid.update_visibility() },
-            None => Ok(()),
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            self.bindings.transfer_changed()?;
+            match &self.bricks {
+                Some(grid) => grid.update_visibility(),
+                None => Ok(()),
+            }
         }
     }
 
@@ -203,9 +209,12 @@ impl Renderer for Raycaster {
     }
 
     unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
-        if let Some(grid) = &self.bricks {
-            // SAFETY: forwarded from the caller.
-            unsafe { grid.cmd_update_visibility(cmd) };
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            self.bindings.cmd_transfer_changed(cmd);
+            if let Some(grid) = &self.bricks {
+                grid.cmd_update_visibility(cmd);
+            }
         }
     }
 }

@@ -23,8 +23,8 @@ use glam::DVec3;
 use super::{FrameUniforms, SlicePlan, SliceView};
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
-use crate::model::{Compositing, Gradients, Method, ShadingModel, ShadowLight};
-use crate::render::bindings::SharedBindings;
+use crate::model::{ClassifiedFormat, Compositing, Gradients, Method, ShadingModel, ShadowLight};
+use crate::render::bindings::{Derived, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
@@ -128,6 +128,7 @@ impl HalfAngle {
         target: &TargetDesc,
         shading: Option<(ShadingModel, Gradients)>,
         (light, light_extent): (ShadowLight, vk::Extent2D),
+        classified: Option<ClassifiedFormat>,
     ) -> Result<Self> {
         target.validate(ctx)?;
         TargetDesc {
@@ -155,7 +156,10 @@ impl HalfAngle {
             ctx,
             (volume, transfer),
             FrameUniforms::BYTES,
-            gradients,
+            Derived {
+                gradients,
+                classified,
+            },
             &[(LIGHT_BINDING, BindingKind::Sampled)],
             (target.frames_in_flight, "halfangle"),
         )?;
@@ -174,11 +178,13 @@ impl HalfAngle {
         let layouts = [bindings.layout()];
         let eye_formats = [framebuffer.vk()];
         let light_formats = [LIGHT_FORMAT];
+        let constants = bindings.fragment_constants(0);
         let fan = |vertex, fragment, formats, blend| {
             Pipeline::graphics(
                 ctx,
                 &GraphicsDesc {
                     topology: vk::PrimitiveTopology::TRIANGLE_FAN,
+                    fragment_constants: &constants,
                     ..GraphicsDesc::new(vertex, fragment, &layouts, formats, blend)
                 },
             )
@@ -237,6 +243,17 @@ impl Renderer for HalfAngle {
     unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
         // SAFETY: forwarded from the caller.
         unsafe { self.bindings.cmd_volume_changed(cmd) };
+    }
+
+    /// Reclassifies, under pre-interpolative classification.
+    unsafe fn transfer_changed(&mut self) -> Result<()> {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.bindings.transfer_changed() }
+    }
+
+    unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.bindings.cmd_transfer_changed(cmd) };
     }
 
     /// Chooses the half-angle axis and order, plans the slices (all of the box: slices behind

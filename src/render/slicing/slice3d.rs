@@ -20,8 +20,8 @@ use ash::vk;
 
 use super::{FrameUniforms, SlicePlan, SliceView};
 use crate::error::Result;
-use crate::model::{Compositing, Gradients, Method, ShadingModel};
-use crate::render::bindings::SharedBindings;
+use crate::model::{ClassifiedFormat, Compositing, Gradients, Method, ShadingModel};
+use crate::render::bindings::{Derived, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
@@ -83,9 +83,13 @@ impl Slice3d {
         framebuffer: TargetFormat,
         target: &TargetDesc,
         shading: Option<(ShadingModel, Gradients)>,
+        classified: Option<ClassifiedFormat>,
     ) -> Result<Self> {
         target.validate(ctx)?;
         let is_extremum = compositing.is_extremum();
+        if classified.is_some() && is_extremum {
+            return Err(crate::reference::pre_with_extremum(compositing));
+        }
         // Shading applies to emission; MIP/MinIP and x-ray have no colour to shade.
         let shading = shading.filter(|_| compositing.is_emission_absorption());
         let gradients = shading.map(|(_, g)| g);
@@ -98,17 +102,22 @@ impl Slice3d {
             ctx,
             (volume, transfer),
             FrameUniforms::BYTES,
-            gradients,
+            Derived {
+                gradients,
+                classified,
+            },
             own,
             (target.frames_in_flight, "slice3d"),
         )?;
         let layouts = [bindings.layout()];
+        let constants = bindings.fragment_constants(0);
         let graphics = |vertex_shader, fragment_shader, topology, format, blend| {
             let formats = [format];
             Pipeline::graphics(
                 ctx,
                 &GraphicsDesc {
                     topology,
+                    fragment_constants: &constants,
                     ..GraphicsDesc::new(vertex_shader, fragment_shader, &layouts, &formats, blend)
                 },
             )
@@ -213,6 +222,17 @@ impl Renderer for Slice3d {
     unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
         // SAFETY: forwarded from the caller.
         unsafe { self.bindings.cmd_volume_changed(cmd) };
+    }
+
+    /// Reclassifies, under pre-interpolative classification.
+    unsafe fn transfer_changed(&mut self) -> Result<()> {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.bindings.transfer_changed() }
+    }
+
+    unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.bindings.cmd_transfer_changed(cmd) };
     }
 
     /// Computes the frame's slice plan and writes its uniforms.

@@ -1,0 +1,141 @@
+//! The classified volume of pre-interpolative classification (docs/MODEL.md §3): every voxel's
+//! windowed scalar through the transfer table, premultiplied `(a r, a g, a b, a)`, in an RGBA
+//! 3D image (RGBA16F, 8 bytes a voxel, or RGBA8, 4) that the renderers interpolate instead
+//! of classifying after interpolation. A compute shader makes it on the GPU, and again
+//! whenever the transfer function or the voxels change.
+
+use ash::vk;
+
+use super::texture::TransferTexture;
+use crate::error::{Error, Result};
+use crate::model::ClassifiedFormat;
+use crate::volume::texture::VolumeTexture;
+use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::voxel_pass::VoxelPass;
+use crate::vulkan::{Context, Image, ImageDesc, Sampler};
+
+impl ClassifiedFormat {
+    /// The image format.
+    pub fn vk(self) -> vk::Format {
+        match self {
+            Self::Rgba16f => vk::Format::R16G16B16A16_SFLOAT,
+            Self::Rgba8 => vk::Format::R8G8B8A8_UNORM,
+        }
+    }
+}
+
+/// A volume's voxels classified through a transfer table, and the compute pass that makes
+/// them (kept, to reclassify).
+pub struct ClassifiedVolume {
+    image: Image,
+    sampler: Sampler,
+    pass: VoxelPass,
+    dims: [u32; 3],
+    format: ClassifiedFormat,
+}
+
+impl ClassifiedVolume {
+    /// Classifies `volume` (with its window) through `transfer` into `format`, submitting
+    /// and waiting.
+    pub fn compute(
+        ctx: &Context,
+        (volume, transfer): (&VolumeTexture, &TransferTexture),
+        format: ClassifiedFormat,
+    ) -> Result<Self> {
+        let needed = vk::FormatFeatureFlags::STORAGE_IMAGE
+            | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
+        if !ctx.format_features(format.vk()).contains(needed) {
+            return Err(Error::FormatUnsupported {
+                format: format.vk(),
+                feature: "storage and linear filtering for a classified volume",
+            });
+        }
+        let dims = volume.dims();
+        let image = Image::new(
+            ctx,
+            ImageDesc::new_3d(format.vk(), dims)
+                .usage(vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::SAMPLED),
+            "classified volume",
+        )?;
+        let set = DescriptorSet::new(
+            ctx,
+            &[
+                BindingKind::Sampled,
+                BindingKind::Sampled,
+                BindingKind::StorageImage,
+            ],
+            vk::ShaderStageFlags::COMPUTE,
+            "classified volume",
+        )?;
+        let sampled = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
+        set.write_image(0, volume.image().view(), volume.sampler().raw(), sampled);
+        set.write_image(
+            1,
+            transfer.image().view(),
+            transfer.sampler().raw(),
+            sampled,
+        );
+        set.write_image(
+            2,
+            image.view(),
+            vk::Sampler::null(),
+            vk::ImageLayout::GENERAL,
+        );
+        let [t0, k] = volume.scalar_mapping();
+        let push: Vec<u8> = [t0, k, transfer.size() as f32, 0.0]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let shader = format!("classify/classify.comp#{}", format.name());
+        let classified = Self {
+            pass: VoxelPass::new(ctx, &shader, set, push, dims)?,
+            image,
+            sampler: Sampler::linear_clamp(ctx, "classified volume sampler")?,
+            dims,
+            format,
+        };
+        // SAFETY: the volume and table are borrowed and everything else is ours until the
+        // wait ends.
+        unsafe { classified.pass.run(&classified.image)? };
+        Ok(classified)
+    }
+
+    /// Records the classification into `cmd` (after the table's or the volume's update,
+    /// before the frame's draws): earlier reads of the classified volume finish first, later
+    /// ones wait for the new voxels.
+    ///
+    /// # Safety
+    /// `cmd` is recording on this volume's device outside a rendering scope; the volume and
+    /// table it was made from and this classified volume outlive the commands.
+    pub unsafe fn cmd_reclassify(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: upheld by the caller.
+        unsafe { self.pass.cmd_run(cmd, &self.image) };
+    }
+
+    /// Classifies again and waits (the headless path after a table update).
+    ///
+    /// # Safety
+    /// The volume and table it was made from are alive, and no other thread submits to the
+    /// context's queue meanwhile.
+    pub unsafe fn reclassify(&self) -> Result<()> {
+        // SAFETY: upheld by the caller.
+        unsafe { self.pass.run(&self.image) }
+    }
+
+    pub fn image(&self) -> &Image {
+        &self.image
+    }
+
+    pub fn sampler(&self) -> &Sampler {
+        &self.sampler
+    }
+
+    pub fn format(&self) -> ClassifiedFormat {
+        self.format
+    }
+
+    /// Bytes of device memory the classified voxels take.
+    pub fn gpu_bytes(&self) -> u64 {
+        self.dims.iter().map(|&d| u64::from(d)).product::<u64>() * self.format.bytes()
+    }
+}
