@@ -177,6 +177,7 @@ fn recording(c: &mut Criterion) {
         shading: None,
         empty_space_skipping: true,
         classified: None,
+        preintegration: None,
     };
     let mut caster =
         Raycaster::new(&ctx, (&texture, &table), options, &target.desc()).expect("ray caster");

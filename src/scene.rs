@@ -202,6 +202,8 @@ pub struct Overrides {
     pub early_termination: Option<f64>,
     pub empty_space_skipping: Option<bool>,
     pub jitter: Option<bool>,
+    /// `transfer.classification`.
+    pub classification: Option<String>,
 }
 
 /// A validated scene.
@@ -307,6 +309,10 @@ impl Scene {
         // it was.
         let mut next = self.render.clone();
         let mut camera = self.camera;
+        let classification = match &o.classification {
+            Some(name) => parse_named("--classification", name).map_err(Error::Invalid)?,
+            None => self.classification,
+        };
         if let Some(method) = &o.method {
             next.method = Method::parse_for("--method", method)?;
         }
@@ -345,6 +351,7 @@ impl Scene {
         camera.validate()?;
         self.render = next;
         self.camera = camera;
+        self.classification = classification;
         Ok(())
     }
 
@@ -354,18 +361,28 @@ impl Scene {
     }
 
     /// One line per setting the scene's method will not honour, so none is dropped without a
-    /// word (`dvr render`, `bench` and `sweep` print them as warnings): pre-integration (not
-    /// built yet: post renders, the integral it approximates), a classified format without
+    /// word (`dvr render`, `bench` and `sweep` print them as warnings): pre-integration on a
+    /// slicer (not built there yet: post renders, the integral it approximates) or with an
+    /// extremum (which has no segments), a classified format without
     /// pre-interpolative classification, and the ray casters' early termination and jitter
     /// on methods that have neither. A setting counts as given when it differs from its
     /// default.
     pub fn unused_settings(&self) -> Vec<String> {
         let method = self.render.method;
         let mut unused = Vec::new();
+        let casts = matches!(method, Method::Raycast | Method::RaycastMultipass);
         if self.classification == Classification::PreIntegrated {
-            unused.push(format!(
-                "transfer.classification = \"preintegrated\" is not implemented yet: {method} renders post-interpolative classification, the integral pre-integration approximates"
-            ));
+            let compositing = self.render.compositing;
+            if compositing.is_extremum() {
+                unused.push(format!(
+                    "transfer.classification = \"preintegrated\": {} has no segments to integrate and classifies the extremum as post",
+                    compositing.name()
+                ));
+            } else if !casts && method != Method::Reference {
+                unused.push(format!(
+                    "transfer.classification = \"preintegrated\" is built for the ray casters: {method} renders post-interpolative classification, the integral pre-integration approximates"
+                ));
+            }
         }
         if self.classified_format != ClassifiedFormat::default()
             && self.classification != Classification::Pre

@@ -251,8 +251,9 @@ fn pre_with_an_extremum_and_rgba8_with_bright_colours_are_refused() {
 mod embed;
 
 /// The example host changes the transfer function half-way, recorded into its frame: under
-/// pre that must reclassify, so its last frame matches `dvr render` of the scene (whose
-/// function it ends on), not of the one it started with.
+/// pre that must reclassify (and under pre-integration rebuild the table), so its last frame
+/// matches `dvr render` of the scene (whose function it ends on), not of the one it started
+/// with.
 #[test]
 fn a_transfer_change_in_a_hosts_frame_reclassifies() {
     let dir = scratch_dir("classification", "embedded");
@@ -261,12 +262,19 @@ fn a_transfer_change_in_a_hosts_frame_reclassifies() {
     )
     .expect("embed.toml");
     let ctx = context();
-    for method in ["slice3d", "raycast"] {
+    for (classification, method) in [
+        ("pre", "slice3d"),
+        ("pre", "raycast"),
+        ("preintegrated", "raycast"),
+    ] {
         let text = base
-            .replace("[transfer]", "[transfer]\nclassification = \"pre\"")
+            .replace(
+                "[transfer]",
+                &format!("[transfer]\nclassification = \"{classification}\""),
+            )
             .replace("method = \"slice3d\"", &format!("method = \"{method}\""));
-        assert!(text.contains("classification = \"pre\""));
-        let path = dir.join(format!("{method}.toml"));
+        assert!(text.contains(&format!("classification = \"{classification}\"")));
+        let path = dir.join(format!("{classification}-{method}.toml"));
         std::fs::write(&path, &text).expect("scene");
         let output = embed::run(
             &path,
@@ -287,7 +295,10 @@ fn a_transfer_change_in_a_hosts_frame_reclassifies() {
             &CompareBounds::uniform(f64::INFINITY).without_alpha(),
         )
         .expect("compare");
-        println!("{method}: host against dvr render {}", comparison.summary());
+        println!(
+            "{classification}, {method}: host against dvr render {}",
+            comparison.summary()
+        );
         // Both round to 8 bits (as tests/embedding.rs); the first function's colours swap
         // red, green and blue, far over this.
         assert!(
@@ -295,6 +306,102 @@ fn a_transfer_change_in_a_hosts_frame_reclassifies() {
             "{method}: {}",
             comparison.summary()
         );
+    }
+    ctx.wait_idle().expect("idle");
+    assert_eq!(ctx.validation_errors(), 0);
+}
+
+/// A thin shell: a smooth radial field through a transfer function with a narrow peak at
+/// s = 0.5 (a hundredth of the range wide), where sampling at coarse steps misses the peak.
+const SHELL: &str = r#"
+[volume]
+synthetic = "sphere"
+size = [64, 64, 64]
+
+[transfer]
+points = [[0.0, 0, 0, 0, 0.0], [0.49, 1.0, 0.6, 0.2, 0.0], [0.5, 1.0, 0.6, 0.2, 0.6], [0.51, 0.2, 0.5, 1.0, 0.0], [1.0, 0, 0, 0, 0.0]]
+classification = "preintegrated"
+
+[camera]
+eye = [1.2, 0.8, 1.9]
+width = 48
+height = 48
+
+[render]
+method = "raycast"
+step = 0.03125
+background = [0.05, 0.05, 0.1]
+framebuffer = "rgba32f"
+"#;
+
+/// Pre-integration's point (Engel, Kraus and Ertl 2001): at a step of 1/32 of the box the
+/// shell's peak falls between samples, so post misses most of it while the table integrates
+/// every segment exactly; the error against the integral (the post reference at 1/1024) is
+/// at least 4 times lower, for both ray casters, emission and x-ray, shaded or not. At a fine
+/// step both converge, and pre-integration is no further from the integral than post.
+#[test]
+fn preintegration_at_a_coarse_step_is_far_closer_to_the_integral_than_post() {
+    let ctx = context();
+    let rgba = CompareBounds::uniform(f64::INFINITY);
+    let shaded = format!("{SHELL}\n[shading]\n");
+    let xray = SHELL.replace(
+        "method = \"raycast\"",
+        "method = \"raycast\"\ncompositing = \"xray\"",
+    );
+    for (name, text, method, gain) in [
+        ("raycast", SHELL.to_owned(), Method::Raycast, 4.0),
+        ("multipass", SHELL.to_owned(), Method::RaycastMultipass, 4.0),
+        ("raycast-xray", xray, Method::Raycast, 4.0),
+        ("raycast-shaded", shaded, Method::Raycast, 4.0),
+        (
+            "raycast-fine",
+            SHELL.replace("step = 0.03125", "step = 0.00390625"),
+            Method::Raycast,
+            0.0,
+        ),
+    ] {
+        let preintegrated = scene(&text, method);
+        let volume = preintegrated.load_volume().expect("volume");
+        let mut integral = preintegrated.clone();
+        integral.classification = Classification::Post;
+        integral.render.method = Method::Reference;
+        integral.render.sampling = dvr::model::Sampling::Step(1.0 / 1024.0);
+        let exact = render_scene(None, &integral, &volume)
+            .expect("reference")
+            .image;
+        let error = |classification: Classification| {
+            let mut scene = preintegrated.clone();
+            scene.classification = classification;
+            let image = render_scene(Some(&ctx), &scene, &volume)
+                .expect("render")
+                .image;
+            compare(&image, &exact, &rgba).expect("compare")
+        };
+        let (pre, post) = (
+            error(Classification::PreIntegrated),
+            error(Classification::Post),
+        );
+        println!(
+            "{name}: preintegrated {} / post {} (ratio {:.1})",
+            pre.summary(),
+            post.summary(),
+            post.rmse / pre.rmse
+        );
+        if gain > 0.0 {
+            assert!(
+                post.rmse >= gain * pre.rmse,
+                "{name}: {} against {}",
+                pre.summary(),
+                post.summary()
+            );
+        } else {
+            assert!(
+                pre.rmse <= 1.5 * post.rmse + 1e-4,
+                "{name}: {} against {}",
+                pre.summary(),
+                post.summary()
+            );
+        }
     }
     ctx.wait_idle().expect("idle");
     assert_eq!(ctx.validation_errors(), 0);

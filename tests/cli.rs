@@ -524,8 +524,8 @@ fn settings_a_method_does_not_use_are_named_in_a_warning() {
     let cases = [
         (
             SCENE.replace("[camera]", "classification = \"preintegrated\"\n\n[camera]"),
-            &["--method", "raycast"][..],
-            "\"preintegrated\" is not implemented yet",
+            &["--method", "slice3d"][..],
+            "\"preintegrated\" is built for the ray casters",
         ),
         (
             SCENE.replace("[camera]", "classified_format = \"rgba8\"\n\n[camera]"),

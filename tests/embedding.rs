@@ -307,6 +307,7 @@ fn a_host_depth_write_without_the_contracts_barrier_is_a_reported_hazard() {
         shading: None,
         empty_space_skipping: false,
         classified: None,
+        preintegration: None,
     };
     let mut caster =
         Raycaster::new(&ctx, (&setup.texture, &setup.table), options, &desc).expect("caster");

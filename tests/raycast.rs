@@ -56,6 +56,7 @@ fn cast(ctx: &Context, setup: &Setup, camera: Camera, c: Cast) -> FloatImage {
         shading: c.shading,
         empty_space_skipping: c.skipping,
         classified: None,
+        preintegration: None,
     };
     let target =
         RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
@@ -476,6 +477,7 @@ fn brick_flags_follow_the_transfer_function() {
             shading: None,
             empty_space_skipping: true,
             classified: None,
+            preintegration: None,
         };
         let target = RenderTarget::new(ctx, 8, 8, TargetFormat::Rgba32F).expect("target");
         let mut caster =
@@ -641,6 +643,7 @@ fn cast_multipass(
         shading: c.shading,
         empty_space_skipping: false,
         classified: None,
+        preintegration: None,
     };
     let target =
         RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
@@ -774,6 +777,7 @@ fn recorded_volume_updates_reach_skipping_and_gradients() {
             shading: Some((model, Gradients::Precomputed)),
             empty_space_skipping: true,
             classified: None,
+            preintegration: None,
         };
         let camera = look_at(
             [0.6, 0.4, 1.8],

@@ -16,7 +16,8 @@ layout(set = 0, binding = 0, std140) uniform Cast {
     vec4 shading;      // ka, kd, ks, shininess
     vec4 light;        // xyz: towards the light; w: 1 for that light, 0 for a headlight
     vec4 voxel;        // xyz: one voxel in texture space (1 / dims); w: brick size in voxels
-    vec4 spacing;      // xyz: twice the voxel spacing (central-difference denominators)
+    vec4 spacing;      // xyz: twice the voxel spacing (central-difference denominators); w: the
+                       // pre-integration table's segment length
     uvec4 counts;      // x: unused; y: jitter seed; zw: image size
     uvec4 bricks;      // xyz: brick grid
     mat4 clip_from_world;
@@ -81,3 +82,8 @@ float jitter_of(uvec2 pixel, uint seed) {
 }
 
 #include "../common/classified.glsl"
+
+// Pre-integrated classification (docs/MODEL.md §3), chosen when the pipeline is built.
+layout(constant_id = 2) const bool PREINTEGRATED = false;
+// (C premultiplied, optical depth) of a segment of length rc.spacing.w from s_f (x) to s_b (y).
+layout(set = 0, binding = 11) uniform sampler2D preintegration;

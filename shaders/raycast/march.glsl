@@ -29,6 +29,30 @@ bool is_xray() {
     }
 }
 
+// The segment of length `length` from scalar `front` to `back`: (premultiplied colour,
+// opacity). The table's depth scales with the length exactly (s runs linearly along it); its
+// colour keeps its ratio to the opacity, exact at the table's own length.
+vec4 preintegrated_segment(float front, float back, float length) {
+    float n = float(textureSize(preintegration, 0).x);
+    vec4 entry = textureLod(preintegration, (vec2(front, back) * (n - 1.0) + 0.5) / n, 0.0);
+    float alpha = opacity_of_depth(entry.a * length / rc.spacing.w);
+    float table_alpha = opacity_of_depth(entry.a);
+    vec3 colour = table_alpha > 0.0 ? entry.rgb * (alpha / table_alpha) : vec3(0.0);
+    return vec4(colour, alpha);
+}
+
+// A premultiplied colour c of opacity alpha, shaded: the diffuse factor scales c, the
+// highlight is added with the opacity's weight (as it is for an unpremultiplied colour).
+vec3 shade_premultiplied(vec3 c, float alpha, vec3 t, vec3 towards_eye) {
+#ifdef SHADING
+    vec3 highlight = shade(vec3(0.0), t, towards_eye);
+    vec3 lit = shade(vec3(1.0), t, towards_eye);
+    return c * (lit - highlight) + alpha * highlight;
+#else
+    return c;
+#endif
+}
+
 float boundary(uint k, float t0, float t1, float step, float j) {
     return k == 0u ? t0 : min(t0 + (float(k) - 1.0 + j) * step, t1);
 }
@@ -61,6 +85,9 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
     float transmittance = 1.0;
     uint k = 0u;
     float start = t0;
+    // Pre-integration reads the scalar at each segment's ends: the back of one is the front
+    // of the next.
+    float front = PREINTEGRATED ? scalar_at_texture(to_texture(origin + t0 * dir)) : 0.0;
     while (start < t1) {
         float end = boundary(k + 1u, t0, t1, step, j);
         float middle = 0.5 * (start + end);
@@ -75,16 +102,29 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
             uint next = max(k + 1u, uint(max(ceil(m), 0.0)));
             k = next;
             start = boundary(k, t0, t1, step, j);
+            if (PREINTEGRATED) {
+                front = scalar_at_texture(to_texture(origin + start * dir));
+            }
             continue;
         }
 #endif
         vec3 t = to_texture(p);
-        vec4 tf = transfer_of(scalar_at_texture(t), t);
-        float tau = tf.a * (end - start) * unit_inv;
-        if (tau > 0.0) {
-            float alpha = opacity_of_depth(tau);
+        vec3 c;
+        float alpha;
+        if (PREINTEGRATED) {
+            float back = scalar_at_texture(to_texture(origin + end * dir));
+            vec4 segment = preintegrated_segment(front, back, end - start);
+            front = back;
+            c = segment.rgb;
+            alpha = segment.a;
+        } else {
+            vec4 tf = transfer_of(scalar_at_texture(t), t);
+            alpha = opacity_of_depth(tf.a * (end - start) * unit_inv);
+            c = alpha * tf.rgb;
+        }
+        if (alpha > 0.0) {
             if (!xray) {
-                colour += transmittance * alpha * shade(tf.rgb, t, -dir);
+                colour += transmittance * shade_premultiplied(c, alpha, t, -dir);
             }
             transmittance *= 1.0 - alpha;
             if (1.0 - transmittance >= threshold) {

@@ -176,6 +176,7 @@ fn reject_scene_flags(o: &Overrides, what: &str) -> Result<()> {
         ("--early-termination", o.early_termination.is_some()),
         ("--empty-space-skipping", o.empty_space_skipping.is_some()),
         ("--jitter", o.jitter.is_some()),
+        ("--classification", o.classification.is_some()),
     ];
     match given.iter().find(|(_, on)| *on) {
         Some((flag, _)) => Err(Error::invalid(format!("{flag} does not apply to {what}"))),

@@ -26,7 +26,7 @@ use crate::volume::Volume;
 use crate::vulkan::Context;
 
 /// The keys `--vary` accepts (a `-` may stand for `_`).
-pub const SWEEP_KEYS: [&str; 10] = [
+pub const SWEEP_KEYS: [&str; 11] = [
     "step",
     "slices",
     "method",
@@ -37,6 +37,7 @@ pub const SWEEP_KEYS: [&str; 10] = [
     "jitter",
     "width",
     "height",
+    "classification",
 ];
 
 /// One `--vary KEY=V1,V2,...`.
@@ -132,6 +133,7 @@ pub fn overrides_for(combo: &[(String, String)]) -> Result<Overrides> {
             "jitter" => o.jitter = Some(parse_value(key, value)?),
             "width" => o.width = Some(parse_value(key, value)?),
             "height" => o.height = Some(parse_value(key, value)?),
+            "classification" => o.classification = Some(value.clone()),
             other => return Err(Error::invalid(format!("--vary: unknown key {other:?}"))),
         }
     }

@@ -155,6 +155,9 @@ struct RenderFlags {
     /// Jitter ray starts (seeded by render.jitter_seed): true | false.
     #[arg(long)]
     jitter: Option<bool>,
+    /// post | pre | preintegrated (transfer.classification).
+    #[arg(long)]
+    classification: Option<String>,
 }
 
 impl RenderFlags {
@@ -170,6 +173,7 @@ impl RenderFlags {
             early_termination: self.early_termination,
             empty_space_skipping: self.empty_space_skipping,
             jitter: self.jitter,
+            classification: self.classification.clone(),
         }
     }
 }

@@ -9,6 +9,7 @@
 //! | 4 | precomputed gradients, a `sampler3D` (only when shading uses them) |
 //! | 9 | the host's depth, a `sampler2D` (a 1x1 stand-in when the host gives none) |
 //! | 10 | the classified volume of pre-interpolative classification, a `sampler3D` (a 1x1x1 stand-in under post) |
+//! | 11 | the pre-integration table, a `sampler2D` (the depth stand-in when not pre-integrating) |
 //!
 //! Bindings 3 and 5 to 8 are each method's own. Each frame in flight has a set of its own and
 //! a uniform buffer of its own, so preparing frame `i + 1` never overwrites what frame `i`,
@@ -20,6 +21,7 @@ use super::renderer::{DepthView, TargetDesc, TargetView};
 use crate::error::{Error, Result};
 use crate::model::{ClassifiedFormat, Gradients};
 use crate::transfer::classified::ClassifiedVolume;
+use crate::transfer::preintegrated::PreintegrationTable;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
@@ -33,13 +35,16 @@ pub(crate) const TRANSFER: u32 = 2;
 pub(crate) const GRADIENTS: u32 = 4;
 pub(crate) const DEPTH: u32 = 9;
 pub(crate) const CLASSIFIED: u32 = 10;
+pub(crate) const PREINTEGRATION: u32 = 11;
 
 /// What a renderer derives from the volume and table besides sampling them: precomputed
-/// gradients for shading, and the classified volume of pre-interpolative classification.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+/// gradients for shading, the classified volume of pre-interpolative classification, and the
+/// pre-integration table for segments of this length (box units).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct Derived {
     pub gradients: Option<Gradients>,
     pub classified: Option<ClassifiedFormat>,
+    pub preintegration: Option<f64>,
 }
 
 /// A renderer's descriptor sets (one per frame in flight) with the shared bindings written,
@@ -53,13 +58,18 @@ pub(crate) struct SharedBindings {
     _no_classified: Option<Image>,
     pub(crate) gradients: Option<GradientVolume>,
     pub(crate) classified: Option<ClassifiedVolume>,
+    pub(crate) preintegration: Option<PreintegrationTable>,
 }
 
 impl SharedBindings {
     /// The fragment shaders' specialization constants for `mode` (the ray casters' `MODE`,
-    /// 0 for the slicers) under these bindings: `[mode, pre-classified]`.
-    pub(crate) fn fragment_constants(&self, mode: u32) -> [u32; 2] {
-        [mode, u32::from(self.classified.is_some())]
+    /// 0 for the slicers) under these bindings: `[mode, pre-classified, pre-integrated]`.
+    pub(crate) fn fragment_constants(&self, mode: u32) -> [u32; 3] {
+        [
+            mode,
+            u32::from(self.classified.is_some()),
+            u32::from(self.preintegration.is_some()),
+        ]
     }
 
     /// Creates `frames` sets with the shared bindings and the method's `own` (binding, kind)
@@ -81,6 +91,7 @@ impl SharedBindings {
             (TRANSFER, BindingKind::Sampled),
             (DEPTH, BindingKind::Sampled),
             (CLASSIFIED, BindingKind::Sampled),
+            (PREINTEGRATION, BindingKind::Sampled),
         ];
         if precomputed {
             bindings.push((GRADIENTS, BindingKind::Sampled));
@@ -108,6 +119,15 @@ impl SharedBindings {
             }
         };
         let depth_sampler = Sampler::nearest_clamp(ctx, "host depth sampler")?;
+        let preintegration = derived
+            .preintegration
+            .map(|length| PreintegrationTable::compute(ctx, transfer, length))
+            .transpose()?;
+        let (table_view, table_sampler) = preintegration
+            .as_ref()
+            .map_or((no_depth.view(), depth_sampler.raw()), |t| {
+                (t.image().view(), t.sampler().raw())
+            });
         let sampled = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
         let mut sets = Vec::new();
         let mut uniforms = Vec::new();
@@ -138,6 +158,7 @@ impl SharedBindings {
             );
             set.write_image(DEPTH, no_depth.view(), depth_sampler.raw(), sampled);
             set.write_image(CLASSIFIED, classified_view, classified_sampler, sampled);
+            set.write_image(PREINTEGRATION, table_view, table_sampler, sampled);
             sets.push(set);
             uniforms.push(buffer);
         }
@@ -152,6 +173,7 @@ impl SharedBindings {
             _no_classified: no_classified,
             gradients,
             classified,
+            preintegration,
         };
         if let Some(g) = &shared.gradients {
             shared.write_image(GRADIENTS, g.image().view(), g.sampler().raw(), sampled);
@@ -173,26 +195,37 @@ impl SharedBindings {
         }
     }
 
-    /// Records the reclassification, under pre-interpolative classification.
+    /// Records the reclassification or the pre-integration table's rebuild, where there is
+    /// one.
     ///
     /// # Safety
     /// As [`ClassifiedVolume::cmd_reclassify`].
     pub(crate) unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
-        if let Some(classified) = &self.classified {
-            // SAFETY: forwarded from the caller.
-            unsafe { classified.cmd_reclassify(cmd) };
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            if let Some(classified) = &self.classified {
+                classified.cmd_reclassify(cmd);
+            }
+            if let Some(table) = &self.preintegration {
+                table.cmd_rebuild(cmd);
+            }
         }
     }
 
-    /// Reclassifies and waits, under pre-interpolative classification.
+    /// [`Self::cmd_transfer_changed`], submitted and waited for.
     ///
     /// # Safety
     /// As [`ClassifiedVolume::reclassify`].
     pub(crate) unsafe fn transfer_changed(&self) -> Result<()> {
-        match &self.classified {
-            // SAFETY: forwarded from the caller.
-            Some(classified) => unsafe { classified.reclassify() },
-            None => Ok(()),
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            if let Some(classified) = &self.classified {
+                classified.reclassify()?;
+            }
+            match &self.preintegration {
+                Some(table) => table.rebuild(),
+                None => Ok(()),
+            }
         }
     }
 

@@ -12,7 +12,7 @@ use super::shading_of;
 use super::slicing::{HalfAngle, Slice3d};
 use crate::camera::{intersect_box, Camera};
 use crate::error::{Error, Result};
-use crate::model::{Compositing, Method};
+use crate::model::{Classification, Compositing, Method};
 use crate::output::FloatImage;
 use crate::scene::Scene;
 use crate::target::RenderTarget;
@@ -189,6 +189,7 @@ pub fn build_renderer(
         shading: shading_of(scene),
         empty_space_skipping: scene.render.empty_space_skipping,
         classified,
+        preintegration: preintegration_length(scene, textures.0),
     };
     let shadow = scene.shadow.as_ref().and_then(|s| s.light());
     let (method, warning) = resolve_method(
@@ -240,6 +241,15 @@ pub fn build_renderer(
         }
     };
     Ok((renderer, warning))
+}
+
+/// The ray casters' pre-integration table length for `scene`: its step, where it asks for
+/// pre-integrated classification of an emission-absorption or x-ray integral (an extremum
+/// has no segments to integrate: it classifies as post).
+fn preintegration_length(scene: &Scene, volume: &VolumeTexture) -> Option<f64> {
+    (scene.classification == Classification::PreIntegrated
+        && !scene.render.compositing.is_extremum())
+    .then(|| scene.render.sampling.step(volume.half_extent()))
 }
 
 /// The method that renders a scene, and a warning when it is not the one the scene names.

@@ -7,11 +7,10 @@
 use ash::vk;
 
 use super::texture::TransferTexture;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::model::ClassifiedFormat;
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::voxel_pass::VoxelPass;
+use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
 
 impl ClassifiedFormat {
@@ -27,9 +26,9 @@ impl ClassifiedFormat {
 /// A volume's voxels classified through a transfer table, and the compute pass that makes
 /// them (kept, to reclassify).
 pub struct ClassifiedVolume {
-    image: Image,
-    sampler: Sampler,
     pass: VoxelPass,
+    push: Vec<u8>,
+    sampler: Sampler,
     dims: [u32; 3],
     format: ClassifiedFormat,
 }
@@ -42,61 +41,37 @@ impl ClassifiedVolume {
         (volume, transfer): (&VolumeTexture, &TransferTexture),
         format: ClassifiedFormat,
     ) -> Result<Self> {
-        let needed = vk::FormatFeatureFlags::STORAGE_IMAGE
-            | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
-        if !ctx.format_features(format.vk()).contains(needed) {
-            return Err(Error::FormatUnsupported {
-                format: format.vk(),
-                feature: "storage and linear filtering for a classified volume",
-            });
-        }
         let dims = volume.dims();
-        let image = Image::new(
-            ctx,
-            ImageDesc::new_3d(format.vk(), dims)
-                .usage(vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::SAMPLED),
-            "classified volume",
-        )?;
-        let set = DescriptorSet::new(
-            ctx,
-            &[
-                BindingKind::Sampled,
-                BindingKind::Sampled,
-                BindingKind::StorageImage,
-            ],
-            vk::ShaderStageFlags::COMPUTE,
-            "classified volume",
-        )?;
-        let sampled = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
-        set.write_image(0, volume.image().view(), volume.sampler().raw(), sampled);
-        set.write_image(
-            1,
-            transfer.image().view(),
-            transfer.sampler().raw(),
-            sampled,
-        );
-        set.write_image(
-            2,
-            image.view(),
-            vk::Sampler::null(),
-            vk::ImageLayout::GENERAL,
-        );
         let [t0, k] = volume.scalar_mapping();
         let push: Vec<u8> = [t0, k, transfer.size() as f32, 0.0]
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
         let shader = format!("classify/classify.comp#{}", format.name());
+        let pass = VoxelPass::new(
+            ctx,
+            &VoxelPassDesc {
+                shader: &shader,
+                local_size: [4, 4, 4],
+                inputs: &[
+                    (volume.image().view(), volume.sampler().raw()),
+                    (transfer.image().view(), transfer.sampler().raw()),
+                ],
+                output: ImageDesc::new_3d(format.vk(), dims),
+                push_bytes: 16,
+                name: "classified volume",
+            },
+        )?;
         let classified = Self {
-            pass: VoxelPass::new(ctx, &shader, set, push, dims)?,
-            image,
+            pass,
+            push,
             sampler: Sampler::linear_clamp(ctx, "classified volume sampler")?,
             dims,
             format,
         };
         // SAFETY: the volume and table are borrowed and everything else is ours until the
         // wait ends.
-        unsafe { classified.pass.run(&classified.image)? };
+        unsafe { classified.pass.run(&classified.push)? };
         Ok(classified)
     }
 
@@ -109,7 +84,7 @@ impl ClassifiedVolume {
     /// table it was made from and this classified volume outlive the commands.
     pub unsafe fn cmd_reclassify(&self, cmd: vk::CommandBuffer) {
         // SAFETY: upheld by the caller.
-        unsafe { self.pass.cmd_run(cmd, &self.image) };
+        unsafe { self.pass.cmd_run(cmd, &self.push) };
     }
 
     /// Classifies again and waits (the headless path after a table update).
@@ -119,11 +94,11 @@ impl ClassifiedVolume {
     /// context's queue meanwhile.
     pub unsafe fn reclassify(&self) -> Result<()> {
         // SAFETY: upheld by the caller.
-        unsafe { self.pass.run(&self.image) }
+        unsafe { self.pass.run(&self.push) }
     }
 
     pub fn image(&self) -> &Image {
-        &self.image
+        self.pass.image()
     }
 
     pub fn sampler(&self) -> &Sampler {

@@ -2,6 +2,7 @@
 //! the opacity of a slab `opacity_unit` thick. The GPU lookup table lives in [`texture`].
 
 pub mod classified;
+pub mod preintegrated;
 pub mod texture;
 
 use crate::error::{Error, Result};

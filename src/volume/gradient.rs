@@ -5,9 +5,8 @@
 use ash::vk;
 
 use super::texture::VolumeTexture;
-use crate::error::{Error, Result};
-use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::voxel_pass::VoxelPass;
+use crate::error::Result;
+use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
 
 const FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
@@ -15,47 +14,14 @@ const FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
 /// Gradients of a volume on the GPU, and the compute pass that makes them (kept, so that they
 /// can be recomputed when the voxels change).
 pub struct GradientVolume {
-    image: Image,
-    sampler: Sampler,
     pass: VoxelPass,
+    push: Vec<u8>,
+    sampler: Sampler,
 }
 
 impl GradientVolume {
     /// Computes the gradients of `volume` (with its window).
     pub fn compute(ctx: &Context, volume: &VolumeTexture) -> Result<Self> {
-        let needed = vk::FormatFeatureFlags::STORAGE_IMAGE
-            | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
-        if !ctx.format_features(FORMAT).contains(needed) {
-            return Err(Error::FormatUnsupported {
-                format: FORMAT,
-                feature: "storage and linear filtering for a gradient volume",
-            });
-        }
-        let dims = volume.dims();
-        let image = Image::new(
-            ctx,
-            ImageDesc::new_3d(FORMAT, dims)
-                .usage(vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::SAMPLED),
-            "gradient volume",
-        )?;
-        let set = DescriptorSet::new(
-            ctx,
-            &[BindingKind::Sampled, BindingKind::StorageImage],
-            vk::ShaderStageFlags::COMPUTE,
-            "gradient volume",
-        )?;
-        set.write_image(
-            0,
-            volume.image().view(),
-            volume.sampler().raw(),
-            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-        );
-        set.write_image(
-            1,
-            image.view(),
-            vk::Sampler::null(),
-            vk::ImageLayout::GENERAL,
-        );
         let [t0, k] = volume.scalar_mapping();
         // Spacing relative to the largest keeps the gradients' magnitude near that of voxel
         // differences (half floats overflow at 65504, e.g. for micrometre spacing in metres);
@@ -69,13 +35,24 @@ impl GradientVolume {
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
+        let pass = VoxelPass::new(
+            ctx,
+            &VoxelPassDesc {
+                shader: "gradient/gradient.comp",
+                local_size: [4, 4, 4],
+                inputs: &[(volume.image().view(), volume.sampler().raw())],
+                output: ImageDesc::new_3d(FORMAT, volume.dims()),
+                push_bytes: 32,
+                name: "gradient volume",
+            },
+        )?;
         let gradients = Self {
-            pass: VoxelPass::new(ctx, "gradient/gradient.comp", set, push, dims)?,
-            image,
+            pass,
+            push,
             sampler: Sampler::linear_clamp(ctx, "gradient sampler")?,
         };
         // SAFETY: the volume is borrowed and everything else is ours until the wait ends.
-        unsafe { gradients.pass.run(&gradients.image)? };
+        unsafe { gradients.pass.run(&gradients.push)? };
         Ok(gradients)
     }
 
@@ -88,11 +65,11 @@ impl GradientVolume {
     /// computed from and this gradient volume outlive the commands.
     pub unsafe fn cmd_recompute(&self, cmd: vk::CommandBuffer) {
         // SAFETY: upheld by the caller.
-        unsafe { self.pass.cmd_run(cmd, &self.image) };
+        unsafe { self.pass.cmd_run(cmd, &self.push) };
     }
 
     pub fn image(&self) -> &Image {
-        &self.image
+        self.pass.image()
     }
 
     pub fn sampler(&self) -> &Sampler {
@@ -101,7 +78,7 @@ impl GradientVolume {
 
     /// Bytes of device memory the gradients take.
     pub fn gpu_bytes(&self) -> u64 {
-        let e = self.image.extent();
+        let e = self.pass.image().extent();
         u64::from(e.width) * u64::from(e.height) * u64::from(e.depth) * 8
     }
 }

@@ -1,73 +1,121 @@
-//! A compute pass that writes every voxel of a 3D storage image from other bindings (the
-//! gradient volume, the classified volume): one invocation per voxel in 4x4x4 workgroups, with
-//! the barriers that let it run inside a host's frame.
+//! A compute pass that writes every texel of an image it owns from the images it samples (the
+//! gradient volume, the classified volume, the pre-integration table): one invocation per
+//! texel, with the barriers that let it run inside a host's frame.
 
 use ash::vk;
 
 use super::barrier::{cmd_image_barriers, image_barrier};
-use super::descriptor::DescriptorSet;
+use super::descriptor::{BindingKind, DescriptorSet};
 use super::pipeline::Pipeline;
-use super::{Access, Context, Image};
-use crate::error::Result;
+use super::{Access, Context, Image, ImageDesc};
+use crate::error::{Error, Result};
 
-/// The pipeline, its set and push constants, and the image it writes.
+/// What a voxel pass is.
+#[derive(Clone, Copy, Debug)]
+pub struct VoxelPassDesc<'a> {
+    /// The compute shader and its workgroup size.
+    pub shader: &'a str,
+    pub local_size: [u32; 3],
+    /// The images it samples, at bindings 0, 1, ..; the image it writes is the next binding.
+    pub inputs: &'a [(vk::ImageView, vk::Sampler)],
+    /// The image it writes (storage and sampled usage are added); its format must allow
+    /// storage and linear filtering.
+    pub output: ImageDesc,
+    pub push_bytes: u32,
+    /// What the image is, for its name and messages.
+    pub name: &'static str,
+}
+
+/// The pipeline, its set, and the image it writes.
 pub struct VoxelPass {
     ctx: Context,
     pipeline: Pipeline,
     set: DescriptorSet,
-    push: Vec<u8>,
-    dims: [u32; 3],
+    image: Image,
+    groups: [u32; 3],
 }
 
 impl VoxelPass {
-    /// `shader` (4x4x4 workgroups) with `set` and `push` (the pipeline's push constants)
-    /// writes an image of `dims` voxels.
-    pub fn new(
-        ctx: &Context,
-        shader: &str,
-        set: DescriptorSet,
-        push: Vec<u8>,
-        dims: [u32; 3],
-    ) -> Result<Self> {
-        let push_bytes = u32::try_from(push.len()).unwrap_or(u32::MAX);
-        let pipeline = Pipeline::compute(ctx, shader, &[set.layout()], push_bytes)?;
+    pub fn new(ctx: &Context, desc: &VoxelPassDesc<'_>) -> Result<Self> {
+        let format = desc.output.format;
+        let needed = vk::FormatFeatureFlags::STORAGE_IMAGE
+            | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR;
+        if !ctx.format_features(format).contains(needed) {
+            return Err(Error::FormatUnsupported {
+                format,
+                feature: "storage and linear filtering (for a derived volume or table)",
+            });
+        }
+        let image = Image::new(
+            ctx,
+            desc.output
+                .usage(vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::SAMPLED),
+            desc.name,
+        )?;
+        let mut kinds = vec![BindingKind::Sampled; desc.inputs.len()];
+        kinds.push(BindingKind::StorageImage);
+        let set = DescriptorSet::new(ctx, &kinds, vk::ShaderStageFlags::COMPUTE, desc.name)?;
+        for (binding, &(view, sampler)) in (0u32..).zip(desc.inputs) {
+            set.write_image(
+                binding,
+                view,
+                sampler,
+                vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+            );
+        }
+        let output_binding = u32::try_from(desc.inputs.len()).unwrap_or(u32::MAX);
+        set.write_image(
+            output_binding,
+            image.view(),
+            vk::Sampler::null(),
+            vk::ImageLayout::GENERAL,
+        );
+        let pipeline = Pipeline::compute(ctx, desc.shader, &[set.layout()], desc.push_bytes)?;
+        let e = desc.output.extent;
+        let dims = [e.width, e.height, e.depth];
         Ok(Self {
             ctx: ctx.clone(),
             pipeline,
             set,
-            push,
-            dims,
+            image,
+            groups: std::array::from_fn(|i| dims[i].div_ceil(desc.local_size[i].max(1))),
         })
     }
 
-    /// Records the pass writing `image` into `cmd`: earlier reads of the image finish first,
-    /// later sampling waits for the new voxels.
+    /// The image the pass writes.
+    pub fn image(&self) -> &Image {
+        &self.image
+    }
+
+    /// Records the pass with `push` into `cmd`: earlier reads of the image finish first, later
+    /// sampling waits for the new texels.
     ///
     /// # Safety
-    /// `cmd` is recording on this pass's device outside a rendering scope; `image` is the one
-    /// the set writes, and it and everything the set reads outlive the commands.
-    pub unsafe fn cmd_run(&self, cmd: vk::CommandBuffer, image: &Image) {
+    /// `cmd` is recording on this pass's device outside a rendering scope; the images the pass
+    /// samples and the pass itself outlive the commands.
+    pub unsafe fn cmd_run(&self, cmd: vk::CommandBuffer, push: &[u8]) {
         let device = self.ctx.device();
-        let [x, y, z] = self.dims.map(|d| d.div_ceil(4));
+        let [x, y, z] = self.groups;
+        let image = self.image.raw();
         // SAFETY: upheld by the caller.
         unsafe {
             cmd_image_barriers(
                 device,
                 cmd,
                 &[image_barrier(
-                    image.raw(),
+                    image,
                     Access::Reused,
                     Access::ComputeStorageWrite,
                 )],
             );
             self.pipeline.bind(cmd, &[self.set.raw()]);
-            self.pipeline.push_constants(cmd, &self.push);
+            self.pipeline.push_constants(cmd, push);
             device.cmd_dispatch(cmd, x, y, z);
             cmd_image_barriers(
                 device,
                 cmd,
                 &[image_barrier(
-                    image.raw(),
+                    image,
                     Access::ComputeStorageWrite,
                     Access::ShaderSampled,
                 )],
@@ -75,14 +123,15 @@ impl VoxelPass {
         }
     }
 
-    /// Runs the pass writing `image`, submitting to the context's queue and waiting.
+    /// Runs the pass with `push`, submitting to the context's queue and waiting.
     ///
     /// # Safety
-    /// As [`Self::cmd_run`], and no other thread submits to the queue meanwhile.
-    pub unsafe fn run(&self, image: &Image) -> Result<()> {
+    /// The images the pass samples are alive, and no other thread submits to the queue
+    /// meanwhile.
+    pub unsafe fn run(&self, push: &[u8]) -> Result<()> {
         self.ctx.submit_and_wait(|cmd| {
             // SAFETY: upheld by the caller; the wait ends before anything is freed.
-            unsafe { self.cmd_run(cmd, image) };
+            unsafe { self.cmd_run(cmd, push) };
             Ok(())
         })
     }

@@ -35,6 +35,10 @@ pub struct CastOptions {
     /// Pre-interpolative classification into a classified volume of this format
     /// (docs/MODEL.md §3); `None`: classify after interpolation.
     pub classified: Option<ClassifiedFormat>,
+    /// Pre-integrated classification (docs/MODEL.md §3) with a table for segments of this
+    /// length (box units; other lengths scale its depth exactly and its colour with the
+    /// opacity); emission-absorption and x-ray only. `None`: classify each sample.
+    pub preintegration: Option<f64>,
 }
 
 impl CastOptions {
@@ -62,6 +66,7 @@ pub(crate) fn derived(options: &CastOptions) -> crate::render::bindings::Derived
     crate::render::bindings::Derived {
         gradients: options.shading.map(|(_, g)| g),
         classified: options.classified,
+        preintegration: options.preintegration,
     }
 }
 
@@ -117,7 +122,12 @@ pub(crate) fn uniform_bytes(
             1.0 / geometry.dims[2] as f32,
             brick_size as f32,
         ],
-        [twice_spacing[0], twice_spacing[1], twice_spacing[2], 0.0],
+        [
+            twice_spacing[0],
+            twice_spacing[1],
+            twice_spacing[2],
+            options.preintegration.unwrap_or(0.0) as f32,
+        ],
     ];
     let counts = [
         0,

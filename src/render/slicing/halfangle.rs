@@ -159,6 +159,7 @@ impl HalfAngle {
             Derived {
                 gradients,
                 classified,
+                preintegration: None,
             },
             &[(LIGHT_BINDING, BindingKind::Sampled)],
             (target.frames_in_flight, "halfangle"),

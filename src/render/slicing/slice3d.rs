@@ -105,6 +105,7 @@ impl Slice3d {
             Derived {
                 gradients,
                 classified,
+                preintegration: None,
             },
             own,
             (target.frames_in_flight, "slice3d"),

@@ -1,0 +1,116 @@
+//! The pre-integration table of pre-integrated classification (Engel, Kraus and Ertl 2001;
+//! docs/MODEL.md §3): over (scalar at a segment's front, scalar at its back), the exact colour
+//! and optical depth of a segment of one length along which the scalar runs linearly, through
+//! the transfer table. A compute shader builds it (RGBA32F, 256x256) with sub-steps finer than
+//! the transfer table's entries, again whenever the transfer function changes.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::texture::TransferTexture;
+use crate::error::{Error, Result};
+use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
+use crate::vulkan::{Context, Image, ImageDesc, Sampler};
+
+const FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
+
+/// Entries along each scalar axis.
+pub const TABLE_SIZE: u32 = 256;
+
+/// The table for segments of `length` (box units), and the pass that builds it.
+pub struct PreintegrationTable {
+    pass: VoxelPass,
+    sampler: Sampler,
+    length: f64,
+    transfer_size: u32,
+    /// The transfer table's opacity unit, which follows its updates.
+    opacity_unit: Arc<AtomicU64>,
+}
+
+impl PreintegrationTable {
+    /// Builds the table of `transfer` for segments of `length` box units, submitting and
+    /// waiting.
+    pub fn compute(ctx: &Context, transfer: &TransferTexture, length: f64) -> Result<Self> {
+        if !(length > 0.0 && length.is_finite()) {
+            return Err(Error::invalid(format!(
+                "a pre-integration table's segment length {length} must be positive and finite"
+            )));
+        }
+        let pass = VoxelPass::new(
+            ctx,
+            &VoxelPassDesc {
+                shader: "classify/preintegrate.comp",
+                local_size: [8, 8, 1],
+                inputs: &[(transfer.image().view(), transfer.sampler().raw())],
+                output: ImageDesc::new_2d(FORMAT, [TABLE_SIZE, TABLE_SIZE]),
+                push_bytes: 16,
+                name: "pre-integration table",
+            },
+        )?;
+        let table = Self {
+            pass,
+            sampler: Sampler::linear_clamp(ctx, "pre-integration sampler")?,
+            length,
+            transfer_size: transfer.size(),
+            opacity_unit: transfer.shared_opacity_unit(),
+        };
+        // SAFETY: the table is borrowed and everything else is ours until the wait ends.
+        unsafe { table.pass.run(&table.push())? };
+        Ok(table)
+    }
+
+    /// The pass's push constants for the transfer table's opacity unit now.
+    fn push(&self) -> Vec<u8> {
+        let unit = f64::from_bits(self.opacity_unit.load(Ordering::Relaxed));
+        [
+            (self.length / unit) as f32,
+            self.transfer_size as f32,
+            self.transfer_size as f32,
+            0.0,
+        ]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect()
+    }
+
+    /// Records the table's rebuild into `cmd` (after the transfer table's update, before the
+    /// frame's draws).
+    ///
+    /// # Safety
+    /// `cmd` is recording on this table's device outside a rendering scope; the transfer table
+    /// it was made from and this table outlive the commands.
+    pub unsafe fn cmd_rebuild(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: upheld by the caller.
+        unsafe { self.pass.cmd_run(cmd, &self.push()) };
+    }
+
+    /// Rebuilds and waits (the headless path after a table update).
+    ///
+    /// # Safety
+    /// The transfer table is alive, and no other thread submits to the context's queue
+    /// meanwhile.
+    pub unsafe fn rebuild(&self) -> Result<()> {
+        // SAFETY: upheld by the caller.
+        unsafe { self.pass.run(&self.push()) }
+    }
+
+    pub fn image(&self) -> &Image {
+        self.pass.image()
+    }
+
+    pub fn sampler(&self) -> &Sampler {
+        &self.sampler
+    }
+
+    /// The segment length (box units) the table holds.
+    pub fn length(&self) -> f64 {
+        self.length
+    }
+
+    /// Bytes of device memory the table takes.
+    pub fn gpu_bytes(&self) -> u64 {
+        u64::from(TABLE_SIZE * TABLE_SIZE) * 16
+    }
+}
