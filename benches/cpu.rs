@@ -156,7 +156,7 @@ fn recording(c: &mut Criterion) {
         format,
         &target.desc(),
         None,
-        None,
+        dvr::render::Classify::Post,
     )
     .expect("slicer");
     slicer
@@ -176,8 +176,7 @@ fn recording(c: &mut Criterion) {
         framebuffer: format,
         shading: None,
         empty_space_skipping: true,
-        classified: None,
-        preintegration: None,
+        classify: dvr::render::Classify::Post,
     };
     let mut caster =
         Raycaster::new(&ctx, (&texture, &table), options, &target.desc()).expect("ray caster");

@@ -361,16 +361,19 @@ impl Scene {
     }
 
     /// One line per setting the scene's method will not honour, so none is dropped without a
-    /// word (`dvr render`, `bench` and `sweep` print them as warnings): pre-integration on a
-    /// slicer (not built there yet: post renders, the integral it approximates) or with an
-    /// extremum (which has no segments), a classified format without
+    /// word (`dvr render`, `bench` and `sweep` print them as warnings): pre-integration with
+    /// shadows (not built for half-angle slicing yet: post renders, the integral it
+    /// approximates) or with an extremum (which has no segments), a classified format without
     /// pre-interpolative classification, and the ray casters' early termination and jitter
     /// on methods that have neither. A setting counts as given when it differs from its
     /// default.
     pub fn unused_settings(&self) -> Vec<String> {
         let method = self.render.method;
         let mut unused = Vec::new();
-        let casts = matches!(method, Method::Raycast | Method::RaycastMultipass);
+        let integrates = matches!(
+            method,
+            Method::Raycast | Method::RaycastMultipass | Method::Slice3d | Method::Slice2d
+        ) && self.shadow.is_none();
         if self.classification == Classification::PreIntegrated {
             let compositing = self.render.compositing;
             if compositing.is_extremum() {
@@ -378,9 +381,9 @@ impl Scene {
                     "transfer.classification = \"preintegrated\": {} has no segments to integrate and classifies the extremum as post",
                     compositing.name()
                 ));
-            } else if !casts && method != Method::Reference {
+            } else if !integrates && method != Method::Reference {
                 unused.push(format!(
-                    "transfer.classification = \"preintegrated\" is built for the ray casters: {method} renders post-interpolative classification, the integral pre-integration approximates"
+                    "transfer.classification = \"preintegrated\" is not built for half-angle slicing yet: {method} with shadows renders post-interpolative classification, the integral pre-integration approximates"
                 ));
             }
         }

@@ -337,13 +337,22 @@ framebuffer = "rgba32f"
 /// Pre-integration's point (Engel, Kraus and Ertl 2001): at a step of 1/32 of the box the
 /// shell's peak falls between samples, so post misses most of it while the table integrates
 /// every segment exactly; the error against the integral (the post reference at 1/1024) is
-/// at least 4 times lower, for both ray casters, emission and x-ray, shaded or not. At a fine
+/// at least 4 times lower, for both ray casters and slice3d, under and over, perspective and
+/// orthographic, emission and x-ray, shaded or not. At a fine
 /// step both converge, and pre-integration is no further from the integral than post.
 #[test]
 fn preintegration_at_a_coarse_step_is_far_closer_to_the_integral_than_post() {
     let ctx = context();
     let rgba = CompareBounds::uniform(f64::INFINITY);
     let shaded = format!("{SHELL}\n[shading]\n");
+    let over = SHELL.replace(
+        "method = \"raycast\"",
+        "method = \"raycast\"\ncompositing = \"over\"",
+    );
+    let ortho = SHELL.replace(
+        "[camera]",
+        "[camera]\nprojection = \"orthographic\"\northo_height = 1.4",
+    );
     let xray = SHELL.replace(
         "method = \"raycast\"",
         "method = \"raycast\"\ncompositing = \"xray\"",
@@ -351,6 +360,9 @@ fn preintegration_at_a_coarse_step_is_far_closer_to_the_integral_than_post() {
     for (name, text, method, gain) in [
         ("raycast", SHELL.to_owned(), Method::Raycast, 4.0),
         ("multipass", SHELL.to_owned(), Method::RaycastMultipass, 4.0),
+        ("slice3d", SHELL.to_owned(), Method::Slice3d, 4.0),
+        ("slice3d-over", over.clone(), Method::Slice3d, 4.0),
+        ("slice3d-ortho", ortho, Method::Slice3d, 4.0),
         ("raycast-xray", xray, Method::Raycast, 4.0),
         ("raycast-shaded", shaded, Method::Raycast, 4.0),
         (

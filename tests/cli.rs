@@ -523,9 +523,10 @@ fn settings_a_method_does_not_use_are_named_in_a_warning() {
     let dir = scratch_dir("cli", "unused-settings");
     let cases = [
         (
-            SCENE.replace("[camera]", "classification = \"preintegrated\"\n\n[camera]"),
+            SCENE.replace("[camera]", "classification = \"preintegrated\"\n\n[camera]")
+                + "\n[shadow]\nlight_dir = [0.0, -1.0, 0.0]\n",
             &["--method", "slice3d"][..],
-            "\"preintegrated\" is built for the ray casters",
+            "\"preintegrated\" is not built for half-angle slicing yet",
         ),
         (
             SCENE.replace("[camera]", "classified_format = \"rgba8\"\n\n[camera]"),

@@ -147,7 +147,7 @@ fn a_host_lends_its_device_and_keeps_it() {
                 TargetFormat::Rgba16F,
                 &target.desc(),
                 None,
-                None,
+                dvr::render::Classify::Post,
             )
             .expect("slicer");
             slicer
@@ -306,8 +306,7 @@ fn a_host_depth_write_without_the_contracts_barrier_is_a_reported_hazard() {
         framebuffer: TargetFormat::Rgba16F,
         shading: None,
         empty_space_skipping: false,
-        classified: None,
-        preintegration: None,
+        classify: dvr::render::Classify::Post,
     };
     let mut caster =
         Raycaster::new(&ctx, (&setup.texture, &setup.table), options, &desc).expect("caster");

@@ -110,7 +110,7 @@ fn render(
         &target.desc(),
         shading,
         (case.light, extent),
-        None,
+        dvr::render::Classify::Post,
     )
     .expect("halfangle");
     slicer

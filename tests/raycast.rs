@@ -55,8 +55,7 @@ fn cast(ctx: &Context, setup: &Setup, camera: Camera, c: Cast) -> FloatImage {
         framebuffer: TargetFormat::Rgba32F,
         shading: c.shading,
         empty_space_skipping: c.skipping,
-        classified: None,
-        preintegration: None,
+        classify: dvr::render::Classify::Post,
     };
     let target =
         RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
@@ -476,8 +475,7 @@ fn brick_flags_follow_the_transfer_function() {
             framebuffer: TargetFormat::Rgba32F,
             shading: None,
             empty_space_skipping: true,
-            classified: None,
-            preintegration: None,
+            classify: dvr::render::Classify::Post,
         };
         let target = RenderTarget::new(ctx, 8, 8, TargetFormat::Rgba32F).expect("target");
         let mut caster =
@@ -642,8 +640,7 @@ fn cast_multipass(
         framebuffer: TargetFormat::Rgba32F,
         shading: c.shading,
         empty_space_skipping: false,
-        classified: None,
-        preintegration: None,
+        classify: dvr::render::Classify::Post,
     };
     let target =
         RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
@@ -776,8 +773,7 @@ fn recorded_volume_updates_reach_skipping_and_gradients() {
             framebuffer: TargetFormat::Rgba32F,
             shading: Some((model, Gradients::Precomputed)),
             empty_space_skipping: true,
-            classified: None,
-            preintegration: None,
+            classify: dvr::render::Classify::Post,
         };
         let camera = look_at(
             [0.6, 0.4, 1.8],

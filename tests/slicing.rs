@@ -55,7 +55,7 @@ fn render_shaded(
         format,
         &target.desc(),
         shading,
-        None,
+        dvr::render::Classify::Post,
     )
     .expect("slicer");
     slicer

@@ -12,7 +12,8 @@ layout(set = 0, binding = 0, std140) uniform Frame {
     vec4 shading;      // ka, kd, ks, shininess
     vec4 light;        // xyz: towards the light; w: 1 for that light, 0 for a headlight
     vec4 voxel;        // xyz: one voxel in texture space (1 / dims)
-    vec4 spacing;      // xyz: twice the voxel spacing (central-difference denominators)
+    vec4 spacing;      // xyz: twice the voxel spacing (central-difference denominators); w: the
+                       // pre-integration table's segment length
     mat4 light_clip_from_world; // half-angle slicing: the light's view of the box
     vec4 light_dir;    // xyz: from the light into the scene (unit)
     vec4 light_color;  // rgb: the light's colour; w: the unshadowed (ambient) share

@@ -12,6 +12,13 @@ float specular_term(vec3 n, vec3 h, float p) {
     return p > 0.0 ? powered : 1.0;
 }
 
+// A premultiplied colour c of opacity alpha shaded as an unpremultiplied one is: the diffuse
+// factor (lit - highlight, from shading white and black) scales c, the highlight is added
+// weighted by the opacity.
+vec3 shade_premultiplied(vec3 c, float alpha, vec3 lit, vec3 highlight) {
+    return c * (lit - highlight) + alpha * highlight;
+}
+
 // Blinn-Phong of docs/MODEL.md §5: c' = c (ka + kd |n.l|) + ks |n.h|^p, two-sided, n = -g / |g|;
 // unshaded where |g| < 1e-6. k = (ka, kd, ks, p); l towards the light, v towards the eye.
 vec3 blinn_phong(vec3 c, vec3 g, vec3 l, vec3 v, vec4 k) {

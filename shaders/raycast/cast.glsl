@@ -82,8 +82,3 @@ float jitter_of(uvec2 pixel, uint seed) {
 }
 
 #include "../common/classified.glsl"
-
-// Pre-integrated classification (docs/MODEL.md §3), chosen when the pipeline is built.
-layout(constant_id = 2) const bool PREINTEGRATED = false;
-// (C premultiplied, optical depth) of a segment of length rc.spacing.w from s_f (x) to s_b (y).
-layout(set = 0, binding = 11) uniform sampler2D preintegration;

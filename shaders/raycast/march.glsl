@@ -1,3 +1,5 @@
+#include "../common/preintegrated.glsl"
+
 // Marching one ray through [t0, t1]: segment k spans [B(k), B(k + 1)] with B(0) = t0 and
 // B(k) = t0 + (k - 1 + j) step (j in (0, 1] the jitter), clipped at t1, so the segments cover
 // the span exactly; each is sampled at its midpoint with the opacity of its own length.
@@ -29,25 +31,11 @@ bool is_xray() {
     }
 }
 
-// The segment of length `length` from scalar `front` to `back`: (premultiplied colour,
-// opacity). The table's depth scales with the length exactly (s runs linearly along it); its
-// colour keeps its ratio to the opacity, exact at the table's own length.
-vec4 preintegrated_segment(float front, float back, float length) {
-    float n = float(textureSize(preintegration, 0).x);
-    vec4 entry = textureLod(preintegration, (vec2(front, back) * (n - 1.0) + 0.5) / n, 0.0);
-    float alpha = opacity_of_depth(entry.a * length / rc.spacing.w);
-    float table_alpha = opacity_of_depth(entry.a);
-    vec3 colour = table_alpha > 0.0 ? entry.rgb * (alpha / table_alpha) : vec3(0.0);
-    return vec4(colour, alpha);
-}
-
-// A premultiplied colour c of opacity alpha, shaded: the diffuse factor scales c, the
-// highlight is added with the opacity's weight (as it is for an unpremultiplied colour).
-vec3 shade_premultiplied(vec3 c, float alpha, vec3 t, vec3 towards_eye) {
+// The premultiplied colour c of opacity alpha at texture coordinate t, shaded.
+vec3 shade_segment(vec3 c, float alpha, vec3 t, vec3 towards_eye) {
 #ifdef SHADING
-    vec3 highlight = shade(vec3(0.0), t, towards_eye);
-    vec3 lit = shade(vec3(1.0), t, towards_eye);
-    return c * (lit - highlight) + alpha * highlight;
+    return shade_premultiplied(c, alpha, shade(vec3(1.0), t, towards_eye),
+                               shade(vec3(0.0), t, towards_eye));
 #else
     return c;
 #endif
@@ -113,7 +101,7 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
         float alpha;
         if (PREINTEGRATED) {
             float back = scalar_at_texture(to_texture(origin + end * dir));
-            vec4 segment = preintegrated_segment(front, back, end - start);
+            vec4 segment = preintegrated_segment(front, back, end - start, rc.spacing.w);
             front = back;
             c = segment.rgb;
             alpha = segment.a;
@@ -124,7 +112,7 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
         }
         if (alpha > 0.0) {
             if (!xray) {
-                colour += transmittance * shade_premultiplied(c, alpha, t, -dir);
+                colour += transmittance * shade_segment(c, alpha, t, -dir);
             }
             transmittance *= 1.0 - alpha;
             if (1.0 - transmittance >= threshold) {

@@ -16,6 +16,7 @@
 #include "../common/frame.glsl"
 #include "../common/optics.glsl"
 #include "../common/shading.glsl"
+#include "../common/preintegrated.glsl"
 
 layout(location = 0) in vec3 world;
 layout(location = 0) out vec4 color;
@@ -106,6 +107,22 @@ void main() {
 #if defined(SCALAR)
     color = vec4(s, s, s, float(frame.counts.z));
 #else
+#if defined(EMISSION) && !defined(SHADOWS)
+    if (PREINTEGRATED) {
+        // The segment from this slice to the next along the ray (from the ray's entry for
+        // the first, to its exit for the last): the segments tile the span.
+        float t_front = t_sample - spacing < range.x ? range.x : t_sample;
+        float t_back = min(t_sample + spacing, range.y);
+        vec4 segment = preintegrated_segment(scalar_at(origin + t_front * dir),
+                                             scalar_at(origin + t_back * dir),
+                                             t_back - t_front, frame.spacing.w);
+        vec3 middle = origin + 0.5 * (t_front + t_back) * dir;
+        vec3 lit = shade(vec3(1.0), middle, -dir, 0.0);
+        vec3 highlight = shade(vec3(0.0), middle, -dir, 0.0);
+        color = vec4(shade_premultiplied(segment.rgb, segment.a, lit, highlight), segment.a);
+        return;
+    }
+#endif
     vec4 tf = transfer_of(s, to_texture(world));
     float tau = tf.a * segment_length(t_sample, spacing, range) * frame.params.z;
     float alpha = opacity_of_depth(tau);

@@ -18,6 +18,7 @@
 use ash::vk;
 
 use super::renderer::{DepthView, TargetDesc, TargetView};
+use super::Classify;
 use crate::error::{Error, Result};
 use crate::model::{ClassifiedFormat, Gradients};
 use crate::transfer::classified::ClassifiedVolume;
@@ -43,8 +44,7 @@ pub(crate) const PREINTEGRATION: u32 = 11;
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct Derived {
     pub gradients: Option<Gradients>,
-    pub classified: Option<ClassifiedFormat>,
-    pub preintegration: Option<f64>,
+    pub classify: Classify,
 }
 
 /// A renderer's descriptor sets (one per frame in flight) with the shared bindings written,
@@ -103,7 +103,8 @@ impl SharedBindings {
             "no host depth",
         )?;
         let classified = derived
-            .classified
+            .classify
+            .classified()
             .map(|format| ClassifiedVolume::compute(ctx, (volume, transfer), format))
             .transpose()?;
         let (no_classified, (classified_view, classified_sampler)) = match &classified {
@@ -120,7 +121,8 @@ impl SharedBindings {
         };
         let depth_sampler = Sampler::nearest_clamp(ctx, "host depth sampler")?;
         let preintegration = derived
-            .preintegration
+            .classify
+            .preintegration()
             .map(|length| PreintegrationTable::compute(ctx, transfer, length))
             .transpose()?;
         let (table_view, table_sampler) = preintegration

@@ -28,7 +28,9 @@ pub use renderer::{
 };
 
 use crate::error::{Error, Result};
-use crate::model::{Classification, Gradients, Method, ShadingModel};
+use crate::model::{
+    Classification, ClassifiedFormat, Compositing, Gradients, Method, ShadingModel,
+};
 use crate::output::FloatImage;
 use crate::reference::{render_reference, ReferenceOptions};
 use crate::scene::{Scene, Shadow};
@@ -56,6 +58,51 @@ pub(crate) fn shading_of(scene: &Scene) -> Option<(ShadingModel, Gradients)> {
         .shading
         .as_ref()
         .map(|s| (ShadingModel::from(s), s.gradients))
+}
+
+/// How a renderer classifies its samples (docs/MODEL.md §3).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum Classify {
+    /// The scalar interpolated, then classified through the transfer table.
+    #[default]
+    Post,
+    /// The voxels classified into a classified volume of this format, which is interpolated.
+    Pre(ClassifiedFormat),
+    /// Segments looked up in a pre-integration table for segments of `segment` box units
+    /// (other lengths scale its depth exactly, its colour with the opacity).
+    PreIntegrated { segment: f64 },
+}
+
+impl Classify {
+    /// The classified volume's format, under [`Classify::Pre`].
+    pub fn classified(self) -> Option<ClassifiedFormat> {
+        match self {
+            Self::Pre(format) => Some(format),
+            _ => None,
+        }
+    }
+
+    /// The pre-integration table's segment length, under [`Classify::PreIntegrated`].
+    pub fn preintegration(self) -> Option<f64> {
+        match self {
+            Self::PreIntegrated { segment } => Some(segment),
+            _ => None,
+        }
+    }
+
+    /// Refuses what `compositing` cannot do: an extremum has no segments to pre-integrate and
+    /// keeps no scalar once classified before interpolation.
+    pub(crate) fn check(self, compositing: Compositing) -> Result<()> {
+        match self {
+            Self::Post => Ok(()),
+            _ if !compositing.is_extremum() => Ok(()),
+            Self::Pre(_) => Err(crate::reference::pre_with_extremum(compositing)),
+            Self::PreIntegrated { .. } => Err(Error::invalid(format!(
+                "pre-integration has no segments to integrate under {}: classify post",
+                compositing.name()
+            ))),
+        }
+    }
 }
 
 /// The reference's segment length for a scene: its step, but no longer than a quarter voxel of

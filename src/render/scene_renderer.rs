@@ -14,6 +14,7 @@ use crate::camera::{intersect_box, Camera};
 use crate::error::{Error, Result};
 use crate::model::{Classification, Compositing, Method};
 use crate::output::FloatImage;
+use crate::render::Classify;
 use crate::scene::Scene;
 use crate::target::RenderTarget;
 use crate::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
@@ -182,14 +183,13 @@ pub fn build_renderer(
     target: &TargetDesc,
 ) -> Result<(Box<dyn Renderer>, Option<String>)> {
     let format = scene.render.framebuffer;
-    let classified = scene.pre_classification()?;
+    let classify = scene_classify(scene, textures.0)?;
     let cast_options = CastOptions {
         compositing: scene.render.compositing,
         framebuffer: format,
         shading: shading_of(scene),
         empty_space_skipping: scene.render.empty_space_skipping,
-        classified,
-        preintegration: preintegration_length(scene, textures.0),
+        classify,
     };
     let shadow = scene.shadow.as_ref().and_then(|s| s.light());
     let (method, warning) = resolve_method(
@@ -214,7 +214,7 @@ pub fn build_renderer(
                 target,
                 shading_of(scene),
                 (light, light_extent),
-                classified,
+                classify.classified().map_or(Classify::Post, Classify::Pre),
             )?)
         }
         (Method::Raycast, _) => Box::new(Raycaster::new(ctx, textures, cast_options, target)?),
@@ -232,7 +232,7 @@ pub fn build_renderer(
             format,
             target,
             shading_of(scene),
-            classified,
+            classify,
         )?),
         (other, _) => {
             return Err(Error::invalid(format!(
@@ -243,13 +243,22 @@ pub fn build_renderer(
     Ok((renderer, warning))
 }
 
-/// The ray casters' pre-integration table length for `scene`: its step, where it asks for
-/// pre-integrated classification of an emission-absorption or x-ray integral (an extremum
-/// has no segments to integrate: it classifies as post).
-fn preintegration_length(scene: &Scene, volume: &VolumeTexture) -> Option<f64> {
-    (scene.classification == Classification::PreIntegrated
-        && !scene.render.compositing.is_extremum())
-    .then(|| scene.render.sampling.step(volume.half_extent()))
+/// How `scene` classifies: pre with its classified format (checked), pre-integration with a
+/// table for its step where the integral has segments (an extremum classifies post), else post.
+fn scene_classify(scene: &Scene, volume: &VolumeTexture) -> Result<Classify> {
+    if let Some(format) = scene.pre_classification()? {
+        return Ok(Classify::Pre(format));
+    }
+    let segments = !scene.render.compositing.is_extremum();
+    Ok(
+        if scene.classification == Classification::PreIntegrated && segments {
+            Classify::PreIntegrated {
+                segment: scene.render.sampling.step(volume.half_extent()),
+            }
+        } else {
+            Classify::Post
+        },
+    )
 }
 
 /// The method that renders a scene, and a warning when it is not the one the scene names.

@@ -16,8 +16,9 @@ pub use single_pass::Raycaster;
 use super::geometry::RenderGeometry;
 use super::renderer::{FrameSettings, TargetDesc};
 use super::skipping::DEFAULT_BRICK_SIZE;
+use super::Classify;
 use crate::error::{Error, Result};
-use crate::model::{ClassifiedFormat, Compositing, Gradients, ShadingModel};
+use crate::model::{Compositing, Gradients, ShadingModel};
 use crate::target::TargetFormat;
 
 /// What a ray caster is built for.
@@ -32,13 +33,9 @@ pub struct CastOptions {
     /// Skip empty bricks (emission-absorption and x-ray only: an extremum can lie in a
     /// transparent brick, so MIP/MinIP never skip).
     pub empty_space_skipping: bool,
-    /// Pre-interpolative classification into a classified volume of this format
-    /// (docs/MODEL.md §3); `None`: classify after interpolation.
-    pub classified: Option<ClassifiedFormat>,
-    /// Pre-integrated classification (docs/MODEL.md §3) with a table for segments of this
-    /// length (box units; other lengths scale its depth exactly and its colour with the
-    /// opacity); emission-absorption and x-ray only. `None`: classify each sample.
-    pub preintegration: Option<f64>,
+    /// How samples are classified (docs/MODEL.md §3); pre and pre-integration refuse MIP and
+    /// MinIP.
+    pub classify: Classify,
 }
 
 impl CastOptions {
@@ -65,8 +62,7 @@ pub(crate) const UNIFORM_BYTES: u64 = 14 * 16 + 2 * 64;
 pub(crate) fn derived(options: &CastOptions) -> crate::render::bindings::Derived {
     crate::render::bindings::Derived {
         gradients: options.shading.map(|(_, g)| g),
-        classified: options.classified,
-        preintegration: options.preintegration,
+        classify: options.classify,
     }
 }
 
@@ -126,7 +122,7 @@ pub(crate) fn uniform_bytes(
             twice_spacing[0],
             twice_spacing[1],
             twice_spacing[2],
-            options.preintegration.unwrap_or(0.0) as f32,
+            options.classify.preintegration().unwrap_or(0.0) as f32,
         ],
     ];
     let counts = [

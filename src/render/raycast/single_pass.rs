@@ -56,9 +56,7 @@ impl Raycaster {
         target: &TargetDesc,
     ) -> Result<Self> {
         target.validate(ctx)?;
-        if options.classified.is_some() && options.compositing.is_extremum() {
-            return Err(crate::reference::pre_with_extremum(options.compositing));
-        }
+        options.classify.check(options.compositing)?;
         let skipping = options.empty_space_skipping
             && matches!(
                 options.compositing,

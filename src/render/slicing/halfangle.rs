@@ -23,7 +23,7 @@ use glam::DVec3;
 use super::{FrameUniforms, SlicePlan, SliceView};
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
-use crate::model::{ClassifiedFormat, Compositing, Gradients, Method, ShadingModel, ShadowLight};
+use crate::model::{Compositing, Gradients, Method, ShadingModel, ShadowLight};
 use crate::render::bindings::{Derived, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
@@ -32,6 +32,7 @@ use crate::render::offscreen::{end_pass, PassMarks};
 use crate::render::renderer::{
     camera_reach, FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
+use crate::render::Classify;
 use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
 use crate::view::View;
@@ -128,9 +129,14 @@ impl HalfAngle {
         target: &TargetDesc,
         shading: Option<(ShadingModel, Gradients)>,
         (light, light_extent): (ShadowLight, vk::Extent2D),
-        classified: Option<ClassifiedFormat>,
+        classify: Classify,
     ) -> Result<Self> {
         target.validate(ctx)?;
+        if let Classify::PreIntegrated { .. } = classify {
+            return Err(Error::invalid(
+                "halfangle does not pre-integrate yet: classify post or pre",
+            ));
+        }
         TargetDesc {
             extent: light_extent,
             ..*target
@@ -158,8 +164,7 @@ impl HalfAngle {
             FrameUniforms::BYTES,
             Derived {
                 gradients,
-                classified,
-                preintegration: None,
+                classify,
             },
             &[(LIGHT_BINDING, BindingKind::Sampled)],
             (target.frames_in_flight, "halfangle"),

@@ -20,7 +20,7 @@ use ash::vk;
 
 use super::{FrameUniforms, SlicePlan, SliceView};
 use crate::error::Result;
-use crate::model::{ClassifiedFormat, Compositing, Gradients, Method, ShadingModel};
+use crate::model::{Compositing, Gradients, Method, ShadingModel};
 use crate::render::bindings::{Derived, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
@@ -29,6 +29,7 @@ use crate::render::offscreen::{end_pass, PassMarks};
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
+use crate::render::Classify;
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
@@ -68,6 +69,7 @@ pub struct Slice3d {
     slices: Pipeline,
     blending: Blending,
     shading: Option<ShadingModel>,
+    classify: Classify,
     geometry: RenderGeometry,
     plans: FramePlans<SlicePlan>,
 }
@@ -83,13 +85,11 @@ impl Slice3d {
         framebuffer: TargetFormat,
         target: &TargetDesc,
         shading: Option<(ShadingModel, Gradients)>,
-        classified: Option<ClassifiedFormat>,
+        classify: Classify,
     ) -> Result<Self> {
         target.validate(ctx)?;
         let is_extremum = compositing.is_extremum();
-        if classified.is_some() && is_extremum {
-            return Err(crate::reference::pre_with_extremum(compositing));
-        }
+        classify.check(compositing)?;
         // Shading applies to emission; MIP/MinIP and x-ray have no colour to shade.
         let shading = shading.filter(|_| compositing.is_emission_absorption());
         let gradients = shading.map(|(_, g)| g);
@@ -104,8 +104,7 @@ impl Slice3d {
             FrameUniforms::BYTES,
             Derived {
                 gradients,
-                classified,
-                preintegration: None,
+                classify,
             },
             own,
             (target.frames_in_flight, "slice3d"),
@@ -193,6 +192,7 @@ impl Slice3d {
             shading: shading.map(|(m, _)| m),
             geometry: RenderGeometry::new(volume, transfer),
             plans: FramePlans::new(target, "Slice3d"),
+            classify,
         })
     }
 
@@ -253,6 +253,8 @@ impl Renderer for Slice3d {
             self.target.depth_uniform(),
         );
         uniforms.counts = [plan.count, back_to_front, coverage, 0];
+        // The pre-integration table's segment length (shaders/slicing/slice.frag).
+        uniforms.spacing[3] = self.classify.preintegration().unwrap_or(0.0) as f32;
         self.bindings
             .write_uniforms(frame_index, &uniforms.to_bytes())?;
         self.plans.set(frame_index, plan)?;
