@@ -27,7 +27,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::output::file::{FileFormat, Outputs};
-use crate::scene::{Overrides, Scene};
+use crate::scene::{Overrides, Scene, OVERRIDE_KEYS};
 use crate::target::TargetFormat;
 use crate::vulkan::{Context, ContextDesc};
 use fill_rate::{format_results, run_fill_rate, FillRateOptions};
@@ -168,18 +168,14 @@ pub fn scene_inputs(path: &Path, scene: &Scene) -> Result<Vec<PathBuf>> {
 }
 
 fn reject_scene_flags(o: &Overrides, what: &str) -> Result<()> {
-    let given = [
-        ("--method", o.method.is_some()),
-        ("--compositing", o.compositing.is_some()),
-        ("--step", o.step.is_some()),
-        ("--slices", o.slices.is_some()),
-        ("--early-termination", o.early_termination.is_some()),
-        ("--empty-space-skipping", o.empty_space_skipping.is_some()),
-        ("--jitter", o.jitter.is_some()),
-        ("--classification", o.classification.is_some()),
-    ];
-    match given.iter().find(|(_, on)| *on) {
-        Some((flag, _)) => Err(Error::invalid(format!("{flag} does not apply to {what}"))),
+    match OVERRIDE_KEYS
+        .iter()
+        .find(|key| key.scene_only && (key.given)(o))
+    {
+        Some(key) => Err(Error::invalid(format!(
+            "{} does not apply to {what}",
+            key.flag
+        ))),
         None => Ok(()),
     }
 }

@@ -21,24 +21,9 @@ use crate::model::Sampling;
 use crate::output::FloatImage;
 use crate::render::render_scene;
 use crate::render::scene_renderer::SceneRenderer;
-use crate::scene::{Overrides, Scene};
+use crate::scene::{override_key, Overrides, Scene, OVERRIDE_KEYS};
 use crate::volume::Volume;
 use crate::vulkan::Context;
-
-/// The keys `--vary` accepts (a `-` may stand for `_`).
-pub const SWEEP_KEYS: [&str; 11] = [
-    "step",
-    "slices",
-    "method",
-    "framebuffer",
-    "compositing",
-    "early_termination",
-    "empty_space_skipping",
-    "jitter",
-    "width",
-    "height",
-    "classification",
-];
 
 /// One `--vary KEY=V1,V2,...`.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -54,10 +39,10 @@ impl Axis {
             Error::invalid(format!("--vary {spec:?}: expected KEY=VALUE[,VALUE...]"))
         })?;
         let key = key.trim().replace('-', "_");
-        if !SWEEP_KEYS.contains(&key.as_str()) {
+        if override_key(&key).is_none() {
             return Err(Error::invalid(format!(
                 "--vary: unknown key {key:?} (expected one of: {})",
-                SWEEP_KEYS.join(", ")
+                OVERRIDE_KEYS.map(|k| k.name).join(", ")
             )));
         }
         let values: Vec<String> = values
@@ -105,12 +90,6 @@ pub fn combinations(axes: &[Axis]) -> Vec<Vec<(String, String)>> {
     })
 }
 
-fn parse_value<T: std::str::FromStr>(key: &str, value: &str) -> Result<T> {
-    value
-        .parse()
-        .map_err(|_| Error::invalid(format!("--vary {key}: cannot parse {value:?}")))
-}
-
 /// The overrides of one combination. A `method` value may be a method name or a preset of the
 /// course's table (`slicing`, `rc`, `rc-alpha`, `rc-beta`); explicit keys win over a preset.
 pub fn overrides_for(combo: &[(String, String)]) -> Result<Overrides> {
@@ -121,21 +100,10 @@ pub fn overrides_for(combo: &[(String, String)]) -> Result<Overrides> {
             ..Overrides::default()
         });
     }
-    for (key, value) in combo {
-        match key.as_str() {
-            "method" => {}
-            "step" => o.step = Some(parse_value(key, value)?),
-            "slices" => o.slices = Some(parse_value(key, value)?),
-            "framebuffer" => o.framebuffer = Some(value.clone()),
-            "compositing" => o.compositing = Some(value.clone()),
-            "early_termination" => o.early_termination = Some(parse_value(key, value)?),
-            "empty_space_skipping" => o.empty_space_skipping = Some(parse_value(key, value)?),
-            "jitter" => o.jitter = Some(parse_value(key, value)?),
-            "width" => o.width = Some(parse_value(key, value)?),
-            "height" => o.height = Some(parse_value(key, value)?),
-            "classification" => o.classification = Some(value.clone()),
-            other => return Err(Error::invalid(format!("--vary: unknown key {other:?}"))),
-        }
+    for (key, value) in combo.iter().filter(|(k, _)| k != "method") {
+        let entry = override_key(key)
+            .ok_or_else(|| Error::invalid(format!("--vary: unknown key {key:?}")))?;
+        (entry.set)(&mut o, value).map_err(|e| Error::invalid(format!("--vary {e}")))?;
     }
     Ok(o)
 }

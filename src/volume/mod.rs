@@ -5,6 +5,7 @@ pub mod gradient;
 pub mod nifti;
 pub mod nrrd;
 pub mod raw;
+pub mod samples;
 pub mod synthetic;
 pub mod texture;
 

@@ -13,7 +13,7 @@ use std::path::Path;
 
 use flate2::read::MultiGzDecoder;
 
-use super::raw::{
+use super::samples::{
     drain_gzip_tail, gzip_bound, io_error, is_gzip, read_samples, regular_file_len, seek_to, skip,
     to_voxels, voxel_bytes, ReadError, SampleType,
 };

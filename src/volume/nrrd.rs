@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 use flate2::read::MultiGzDecoder;
 
-use super::raw::{
+use super::samples::{
     drain_gzip_tail, gzip_bound, io_error, read_samples, regular_file_len, seek_to, skip,
     skip_lines, to_voxels, voxel_bytes, ReadError, SampleType, Samples,
 };

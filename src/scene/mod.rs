@@ -1,0 +1,403 @@
+//! The TOML scene file of docs/MODEL.md §8 and the command-line overrides on top of it.
+//!
+//! Parsing is two-stage: serde reads the text into loosely typed `Raw*` structs (every key
+//! optional, numbers as TOML gives them), then [`Scene::parse`] validates each key by hand.
+//! The second stage is what lets every error name its key and say what would fix it
+//! ("camera.width must be between 1 and 16384, got 0") instead of a generic serde message.
+//! Unknown keys are not errors: `serde_ignored` reports them and they become
+//! [`Scene::warnings`], so a typo is visible without breaking an older or newer scene file.
+//!
+//! - [`overrides`]: the command-line overrides and the one table of their keys;
+//! - `schema`: stage one, what serde reads, and toml's errors in one line;
+//! - `validate`: stage two, every key checked into a [`Scene`];
+//! - [`demo`]: the built-in demo scene.
+
+pub mod demo;
+pub mod overrides;
+mod schema;
+#[cfg(test)]
+mod tests;
+mod validate;
+
+use std::path::{Path, PathBuf};
+
+use glam::DVec3;
+
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+use crate::model::{
+    named_enum, Classification, ClassifiedFormat, Compositing, Gradients, Method, Sampling,
+    ShadingModel, ShadowLight,
+};
+use crate::opaque::OpaqueQuad;
+use crate::transfer::TransferFunction;
+use crate::volume::synthetic::Synthetic;
+use crate::volume::{Probe, Volume};
+use crate::vulkan::Context;
+pub use demo::DEMO_SCENE;
+pub use overrides::{override_key, OverrideKey, Overrides, OVERRIDE_KEYS};
+use schema::{describe_toml_error, key_path, RawScene};
+use validate::build;
+
+/// The largest image side a scene or flag may ask for.
+pub const MAX_IMAGE_SIDE: u32 = 16384;
+/// The largest synthetic volume side.
+pub const MAX_SYNTHETIC_SIDE: u32 = 4096;
+/// The smallest sampling distance, in box units: below it a ray needs hundreds of thousands of
+/// samples, which is a typo rather than a setting.
+pub const MIN_STEP: f64 = 1e-5;
+/// The largest slice count.
+pub const MAX_SLICES: u32 = 100_000;
+/// Default opacity at which ray casters stop a ray.
+pub const DEFAULT_EARLY_TERMINATION: f64 = 0.99;
+
+/// Where the volume comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum VolumeSource {
+    /// A file, already resolved against the scene file's directory.
+    File(PathBuf),
+    /// A generated volume (docs/MODEL.md §1).
+    Synthetic { kind: Synthetic, size: [u32; 3] },
+}
+
+/// The colour format of the offscreen framebuffer compositing happens in (the render
+/// target's format; default rgba32f).
+pub use crate::target::TargetFormat as FramebufferFormat;
+
+named_enum!(FramebufferFormat, "framebuffer format");
+
+/// The `[render]` table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderSettings {
+    pub method: Method,
+    pub compositing: Compositing,
+    pub sampling: Sampling,
+    pub background: [f64; 3],
+    pub framebuffer: FramebufferFormat,
+    /// Rays stop once their opacity reaches this (ray casters); 1 turns termination off.
+    pub early_termination: f64,
+    /// Skip bricks that are empty under the transfer function (ray casters).
+    pub empty_space_skipping: bool,
+    /// Jitter ray starts by a seeded fraction of a step (ray casters).
+    pub jitter: bool,
+    /// Seed of the jitter pattern.
+    pub jitter_seed: u32,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self {
+            method: Method::default(),
+            compositing: Compositing::Under,
+            sampling: Sampling::default(),
+            background: [0.0; 3],
+            framebuffer: FramebufferFormat::default(),
+            early_termination: DEFAULT_EARLY_TERMINATION,
+            empty_space_skipping: true,
+            jitter: false,
+            jitter_seed: 0,
+        }
+    }
+}
+
+/// Blinn-Phong coefficients (docs/MODEL.md §5).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shading {
+    pub ambient: f64,
+    pub diffuse: f64,
+    pub specular: f64,
+    pub shininess: f64,
+    /// Where gradients come from.
+    pub gradients: Gradients,
+    /// `shading.light_dir`: from the light into the scene (box space), like
+    /// `shadow.light_dir`, so the light lies towards `-light_dir`; not necessarily of unit
+    /// length. `None`: a headlight, towards the eye (or the `[shadow]` light when there is one).
+    pub light_dir: Option<[f64; 3]>,
+}
+
+impl Default for Shading {
+    fn default() -> Self {
+        Self {
+            ambient: 0.3,
+            diffuse: 0.7,
+            specular: 0.2,
+            shininess: 32.0,
+            gradients: Gradients::default(),
+            light_dir: None,
+        }
+    }
+}
+
+/// A directional light with shadows (docs/MODEL.md §6).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Shadow {
+    /// From the light into the scene; not necessarily of unit length.
+    pub light_dir: [f64; 3],
+    pub light_color: [f64; 3],
+    /// The unshadowed share of the light.
+    pub ambient: f64,
+    /// `shadow.light_resolution`: the light buffer's size; `None`: the image's.
+    pub light_resolution: Option<[u32; 2]>,
+}
+
+impl From<&Shading> for ShadingModel {
+    fn from(s: &Shading) -> Self {
+        Self {
+            ambient: s.ambient,
+            diffuse: s.diffuse,
+            specular: s.specular,
+            shininess: s.shininess,
+            // `light_dir` points from the light into the scene (docs/MODEL.md §5).
+            towards_light: s.light_dir.map(|d| -DVec3::from_array(d).normalize()),
+        }
+    }
+}
+
+impl Shadow {
+    /// The light of docs/MODEL.md §6; `None` for a zero direction (which parsing refuses).
+    pub fn light(&self) -> Option<ShadowLight> {
+        let dir = DVec3::from_array(self.light_dir);
+        (dir.length() > 0.0).then(|| ShadowLight {
+            light_dir: dir.normalize(),
+            color: DVec3::from_array(self.light_color),
+            ambient: self.ambient,
+        })
+    }
+}
+
+/// A validated scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Scene {
+    pub volume: VolumeSource,
+    /// `volume.window`: the raw range mapped to `[0, 1]`; `None` means the data's min and max.
+    pub window: Option<[f64; 2]>,
+    pub transfer: TransferFunction,
+    pub classification: Classification,
+    /// `transfer.classified_format`: where pre-interpolative classification stores voxels.
+    pub classified_format: ClassifiedFormat,
+    pub camera: Camera,
+    pub render: RenderSettings,
+    /// `None` when the file has no `[shading]` table.
+    pub shading: Option<Shading>,
+    /// `None` when the file has no `[shadow]` table.
+    pub shadow: Option<Shadow>,
+    /// The `[[opaque]]` quads (docs/MODEL.md §9), in the file's order.
+    pub opaque: Vec<OpaqueQuad>,
+    /// One line per thing in the file that was ignored (unknown keys and the like).
+    pub warnings: Vec<String>,
+    /// The directory relative paths were resolved against.
+    pub base_dir: PathBuf,
+}
+
+/// The most bytes a scene file may have: scenes are a few KiB of TOML, and a limit keeps a
+/// wrong path (a device, a volume) from being read into memory.
+pub const MAX_SCENE_BYTES: u64 = 16 << 20;
+
+/// A scene file's text: a regular file (never a device or FIFO, which are not opened) of at
+/// most [`MAX_SCENE_BYTES`].
+fn read_scene_text(path: &Path) -> Result<String> {
+    use std::io::Read;
+    let refuse = |why: String| Error::file(path, format!("cannot read the scene file: {why}"));
+    let meta = std::fs::metadata(path).map_err(|e| refuse(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(refuse("not a regular file".into()));
+    }
+    let too_big = || {
+        refuse(format!(
+            "larger than the {} MiB a scene file may be",
+            MAX_SCENE_BYTES >> 20
+        ))
+    };
+    if meta.len() > MAX_SCENE_BYTES {
+        return Err(too_big());
+    }
+    let mut text = String::new();
+    std::fs::File::open(path)
+        .map_err(|e| refuse(e.to_string()))?
+        .take(MAX_SCENE_BYTES + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| refuse(e.to_string()))?;
+    // It may have grown since the metadata was read.
+    if text.len() as u64 > MAX_SCENE_BYTES {
+        return Err(too_big());
+    }
+    Ok(text)
+}
+
+impl Scene {
+    /// Reads and parses the scene file at `path`; relative paths in it resolve against its
+    /// directory.
+    pub fn load(path: &Path) -> Result<Scene> {
+        let text = read_scene_text(path)?;
+        let base_dir = match path.parent() {
+            Some(dir) if !dir.as_os_str().is_empty() => dir.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        Self::parse(&text, &base_dir, path)
+    }
+
+    /// Parses scene text. `base_dir` resolves relative paths; `origin` is the file named in
+    /// errors.
+    pub fn parse(text: &str, base_dir: &Path, origin: &Path) -> Result<Scene> {
+        let mut unknown = Vec::new();
+        let raw: RawScene = serde_ignored::deserialize(toml::Deserializer::new(text), |path| {
+            unknown.push(key_path(&path));
+        })
+        .map_err(|e| Error::file(origin, describe_toml_error(&e, text)))?;
+        let mut warnings = unknown
+            .into_iter()
+            .map(|key| format!("unknown key `{key}` (ignored)"))
+            .collect();
+        build(raw, base_dir, &mut warnings)
+            .map(|mut scene| {
+                scene.warnings = warnings;
+                scene
+            })
+            .map_err(|message| Error::file(origin, message))
+    }
+
+    /// Reads or generates the scene's volume, with the scene's window applied.
+    pub fn load_volume(&self) -> Result<Volume> {
+        self.load_volume_with_warnings().map(|(volume, _)| volume)
+    }
+
+    /// One line per setting the scene's method will not honour, so none is dropped without a
+    /// word (`dvr render`, `bench` and `sweep` print them as warnings): pre-integration with
+    /// shadows (not built for half-angle slicing yet: post renders, the integral it
+    /// approximates) or with an extremum (which has no segments), a classified format without
+    /// pre-interpolative classification, and the ray casters' early termination and jitter
+    /// on methods that have neither. A setting counts as given when it differs from its
+    /// default.
+    pub fn unused_settings(&self) -> Vec<String> {
+        let method = self.render.method;
+        let mut unused = Vec::new();
+        let integrates = matches!(
+            method,
+            Method::Raycast | Method::RaycastMultipass | Method::Slice3d | Method::Slice2d
+        ) && self.shadow.is_none();
+        if self.classification == Classification::PreIntegrated {
+            let compositing = self.render.compositing;
+            if compositing.is_extremum() {
+                unused.push(format!(
+                    "transfer.classification = \"preintegrated\": {} has no segments to integrate and classifies the extremum as post",
+                    compositing.name()
+                ));
+            } else if !integrates && method != Method::Reference {
+                unused.push(format!(
+                    "transfer.classification = \"preintegrated\" is not built for half-angle slicing yet: {method} with shadows renders post-interpolative classification, the integral pre-integration approximates"
+                ));
+            }
+        }
+        if self.classified_format != ClassifiedFormat::default()
+            && self.classification != Classification::Pre
+        {
+            unused.push(format!(
+                "transfer.classified_format = \"{}\" is used only with classification = \"pre\"",
+                self.classified_format.name()
+            ));
+        }
+        let slicer = matches!(
+            method,
+            Method::Slice3d | Method::Slice2d | Method::HalfAngle
+        );
+        if slicer && self.render.early_termination != DEFAULT_EARLY_TERMINATION {
+            unused.push(format!(
+                "render.early_termination is a ray caster's setting: {method} composites every slice"
+            ));
+        }
+        if self.render.jitter && (slicer || method == Method::RaycastMultipass) {
+            unused.push(format!(
+                "render.jitter is the single-pass ray caster's setting: {method} does not jitter"
+            ));
+        }
+        unused
+    }
+
+    /// The classified volume's format where the scene classifies before interpolation
+    /// (`transfer.classification = "pre"`, docs/MODEL.md §3); `None` otherwise. Refused: pre
+    /// with MIP or MinIP (no scalar is left to take the extremum of), and an `rgba8` classified
+    /// volume for a transfer function with colours above 1 (it would clamp them).
+    pub fn pre_classification(&self) -> Result<Option<ClassifiedFormat>> {
+        if self.classification != Classification::Pre {
+            return Ok(None);
+        }
+        if self.render.compositing.is_extremum() {
+            return Err(crate::reference::pre_with_extremum(self.render.compositing));
+        }
+        let brightest = self
+            .transfer
+            .points()
+            .iter()
+            .flat_map(|p| [p.rgba[0], p.rgba[1], p.rgba[2]])
+            .fold(0.0f64, f64::max);
+        if self.classified_format == ClassifiedFormat::Rgba8 && brightest > 1.0 {
+            return Err(Error::invalid(format!(
+                "transfer.classified_format = \"rgba8\" cannot hold the transfer function's colour {brightest} (above 1): use rgba16f"
+            )));
+        }
+        Ok(Some(self.classified_format))
+    }
+
+    /// What the scene's volume will be, from its file's header or its synthetic size, without
+    /// reading or generating it.
+    pub fn probe_volume(&self) -> Result<Probe> {
+        match &self.volume {
+            VolumeSource::File(path) => crate::volume::probe(path),
+            VolumeSource::Synthetic { size, .. } => Ok(Probe {
+                dims: *size,
+                stored: crate::volume::raw::SampleType::F32,
+                scaling: None,
+                files: Vec::new(),
+            }),
+        }
+    }
+
+    /// [`Self::load_volume_with_warnings`], after refusing from the header alone (or the
+    /// synthetic size) a volume that `ctx`'s device cannot hold: larger than
+    /// `maxImageDimension3D` or its memory. Nothing is read or generated before that check.
+    pub fn load_volume_for(&self, ctx: Option<&Context>) -> Result<(Volume, Vec<String>)> {
+        if let Some(ctx) = ctx {
+            let probe = self.probe_volume()?;
+            crate::volume::texture::check_device_can_hold(
+                ctx,
+                probe.dims,
+                &probe.smallest_encoding(),
+            )
+            .map_err(|e| match &self.volume {
+                VolumeSource::File(path) => Error::file(path, e),
+                VolumeSource::Synthetic { .. } => e,
+            })?;
+        }
+        self.load_volume_with_warnings()
+    }
+
+    /// [`Self::load_volume`], with what the reader warns about (4-D files, non-finite voxels,
+    /// precision lost in conversion); each warning names the file.
+    pub fn load_volume_with_warnings(&self) -> Result<(Volume, Vec<String>)> {
+        let (volume, warnings) = match &self.volume {
+            VolumeSource::File(path) => crate::volume::open_with_warnings(path)?,
+            VolumeSource::Synthetic { kind, size } => (
+                crate::volume::synthetic::generate(*kind, *size)?,
+                Vec::new(),
+            ),
+        };
+        let volume = match self.window {
+            Some(window) => volume.with_window(window)?,
+            None => volume,
+        };
+        Ok((volume, warnings))
+    }
+
+    /// The built-in demo ([`DEMO_SCENE`]): a 64³ Marschner-Lobb volume seen at an oblique angle,
+    /// 512x512, slice3d, under, step 1/256. Relative paths resolve against `.`.
+    ///
+    /// It goes through the same parser as a file, so it cannot drift out of what files accept;
+    /// the error case is therefore unreachable in practice (a unit test parses it).
+    pub fn demo() -> Result<Scene> {
+        Self::parse(
+            DEMO_SCENE,
+            Path::new("."),
+            Path::new("<built-in demo scene>"),
+        )
+    }
+}
