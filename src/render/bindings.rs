@@ -47,6 +47,30 @@ pub(crate) struct Derived {
     pub classify: Classify,
 }
 
+/// The [`crate::render::Renderer`] methods that forward voxel and transfer-function changes to
+/// a renderer's `bindings` (its gradient volume, classified volume and pre-integration table),
+/// for the renderers that derive nothing else.
+macro_rules! forward_derived_updates {
+    () => {
+        unsafe fn cmd_volume_changed(&self, cmd: ash::vk::CommandBuffer) {
+            // SAFETY: forwarded from the caller.
+            unsafe { self.bindings.cmd_volume_changed(cmd) };
+        }
+
+        /// Reclassifies, or rebuilds the pre-integration table, where there is one.
+        unsafe fn transfer_changed(&mut self) -> $crate::error::Result<()> {
+            // SAFETY: forwarded from the caller.
+            unsafe { self.bindings.transfer_changed() }
+        }
+
+        unsafe fn cmd_transfer_changed(&self, cmd: ash::vk::CommandBuffer) {
+            // SAFETY: forwarded from the caller.
+            unsafe { self.bindings.cmd_transfer_changed(cmd) };
+        }
+    };
+}
+pub(crate) use forward_derived_updates;
+
 /// A renderer's descriptor sets (one per frame in flight) with the shared bindings written,
 /// their uniform buffers, and the gradient volume when shading asks for precomputed gradients.
 pub(crate) struct SharedBindings {

@@ -19,7 +19,7 @@ use ash::vk;
 use super::{derived, uniform_bytes, CastOptions, UNIFORM_BYTES};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method};
-use crate::render::bindings::SharedBindings;
+use crate::render::bindings::{forward_derived_updates, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, composite_blend};
 use crate::render::geometry::RenderGeometry;
@@ -268,21 +268,7 @@ impl Renderer for MultipassRaycaster {
         &self.target
     }
 
-    unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.bindings.cmd_volume_changed(cmd) };
-    }
-
-    /// Reclassifies, under pre-interpolative classification.
-    unsafe fn transfer_changed(&mut self) -> Result<()> {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.bindings.transfer_changed() }
-    }
-
-    unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.bindings.cmd_transfer_changed(cmd) };
-    }
+    forward_derived_updates!();
 
     /// Writes the frame's uniforms and decides the number of marching passes (enough for the
     /// longest path through the box, its diagonal).

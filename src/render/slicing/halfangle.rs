@@ -24,7 +24,7 @@ use super::{FrameUniforms, SlicePlan, SliceView};
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method, ShadingModel, ShadowLight};
-use crate::render::bindings::{Derived, SharedBindings};
+use crate::render::bindings::{forward_derived_updates, Derived, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
@@ -246,21 +246,7 @@ impl Renderer for HalfAngle {
         &self.target
     }
 
-    unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.bindings.cmd_volume_changed(cmd) };
-    }
-
-    /// Reclassifies, under pre-interpolative classification.
-    unsafe fn transfer_changed(&mut self) -> Result<()> {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.bindings.transfer_changed() }
-    }
-
-    unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.bindings.cmd_transfer_changed(cmd) };
-    }
+    forward_derived_updates!();
 
     /// Chooses the half-angle axis and order, plans the slices (all of the box: slices behind
     /// the eye still shadow those in front) and writes the frame's uniforms.

@@ -21,7 +21,7 @@ use ash::vk;
 use super::{FrameUniforms, SlicePlan, SliceView};
 use crate::error::Result;
 use crate::model::{Compositing, Gradients, Method, ShadingModel};
-use crate::render::bindings::{Derived, SharedBindings};
+use crate::render::bindings::{forward_derived_updates, Derived, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
@@ -220,21 +220,7 @@ impl Renderer for Slice3d {
         &self.target
     }
 
-    unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.bindings.cmd_volume_changed(cmd) };
-    }
-
-    /// Reclassifies, under pre-interpolative classification.
-    unsafe fn transfer_changed(&mut self) -> Result<()> {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.bindings.transfer_changed() }
-    }
-
-    unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
-        // SAFETY: forwarded from the caller.
-        unsafe { self.bindings.cmd_transfer_changed(cmd) };
-    }
+    forward_derived_updates!();
 
     /// Computes the frame's slice plan and writes its uniforms.
     fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
