@@ -2,7 +2,7 @@
 //! matrix that `view::View::of_camera` makes the renderers' matrices from. Row 0 is at the top
 //! of the image.
 
-use glam::{DMat4, DVec3, DVec4};
+use glam::{DMat4, DQuat, DVec3, DVec4};
 
 use crate::error::{Error, Result};
 
@@ -42,6 +42,17 @@ pub struct Frame {
 }
 
 impl Camera {
+    /// The camera turned by `degrees` about its up vector through its target: the eye moves,
+    /// the target and up stay (`--azimuth`, `dvr bench --orbit`).
+    pub fn orbited(&self, degrees: f64) -> Camera {
+        let axis = self.up.try_normalize().unwrap_or(DVec3::Y);
+        let rotation = DQuat::from_axis_angle(axis, degrees.to_radians());
+        Camera {
+            eye: self.target + rotation * (self.eye - self.target),
+            ..*self
+        }
+    }
+
     /// Checks that the frame is well defined and the projection parameters are sane.
     pub fn validate(&self) -> Result<()> {
         let finite = [self.eye, self.target, self.up]

@@ -528,3 +528,68 @@ fn bench_reports_the_method_that_renders() {
     assert!(json["efficiency"].is_null(), "{json}");
     assert!(json["slices"].as_u64().is_some_and(|s| s > 0), "{json}");
 }
+
+/// `--azimuth` turns the camera as `orbit` does, for `render` and as a sweep axis: the render
+/// at 90 degrees is the scene's own render from the turned eye, and a sweep over it writes a
+/// row per angle with the angle in its `vary_azimuth` column.
+#[test]
+fn azimuth_turns_the_camera_in_render_and_sweep() {
+    let dir = scratch_dir("bench", "azimuth");
+    write_scene(&dir);
+    let scene = Scene::parse(SCENE, Path::new("."), Path::new("scene.toml")).expect("scene");
+    let turned = orbit_camera(&scene.camera, 90.0);
+    let eye = format!(
+        "eye = [{}, {}, {}]",
+        turned.eye.x, turned.eye.y, turned.eye.z
+    );
+    let moved = SCENE.replace("eye = [1.2, 0.8, 1.9]", &eye);
+    assert_ne!(moved, SCENE);
+    std::fs::write(dir.join("moved.toml"), moved).expect("scene");
+    let by_flag = run_dvr(
+        &["render", "scene.toml", "-o", "flag.png", "--azimuth", "90"],
+        &dir,
+    );
+    assert_clean_success(&by_flag);
+    let by_eye = run_dvr(&["render", "moved.toml", "-o", "eye.png"], &dir);
+    assert_clean_success(&by_eye);
+    let load = |name: &str| {
+        dvr::testing::load_image(&dir.join(name))
+            .expect("png")
+            .image
+    };
+    let same = dvr::testing::compare(
+        &load("flag.png"),
+        &load("eye.png"),
+        &dvr::testing::CompareBounds::uniform(1.5 / 255.0),
+    )
+    .expect("compare");
+    assert_eq!(same.failing, 0, "{}", same.summary());
+    let sweep = run_dvr(
+        &[
+            "sweep",
+            "scene.toml",
+            "--vary",
+            "azimuth=0,45,90",
+            "--out",
+            "sweep",
+            "--frames",
+            "1",
+            "--warmup",
+            "0",
+        ],
+        &dir,
+    );
+    assert_clean_success(&sweep);
+    let csv = std::fs::read_to_string(dir.join("sweep/results.csv")).expect("csv");
+    let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+    let column = header
+        .iter()
+        .position(|h| *h == "vary_azimuth")
+        .expect("vary_azimuth");
+    let angles: Vec<&str> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(column).expect("cell"))
+        .collect();
+    assert_eq!(angles, ["0", "45", "90"]);
+}

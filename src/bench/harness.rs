@@ -7,7 +7,6 @@
 //! `background`; raycast: `raycast`; raycast-multipass: `entry`, `rays`, `march`, `check`,
 //! `resolve`), and each pass's median over the frames is reported.
 
-use glam::{DQuat, DVec3};
 use serde::Serialize;
 use serde_json::{json, Value};
 
@@ -58,12 +57,7 @@ impl BenchOptions {
 /// `camera` turned by `degrees` about its up vector through its target (the eye moves, the
 /// target and up stay).
 pub fn orbit_camera(camera: &Camera, degrees: f64) -> Camera {
-    let axis = camera.up.try_normalize().unwrap_or(DVec3::Y);
-    let rotation = DQuat::from_axis_angle(axis, degrees.to_radians());
-    Camera {
-        eye: camera.target + rotation * (camera.eye - camera.target),
-        ..*camera
-    }
+    camera.orbited(degrees)
 }
 
 /// The slicing bench's efficiency: its fragment rate over the roofline's for the same format,

@@ -158,6 +158,9 @@ struct RenderFlags {
     /// post | pre | preintegrated (transfer.classification).
     #[arg(long)]
     classification: Option<String>,
+    /// Turn the camera by this many degrees about its up vector through its target.
+    #[arg(long, allow_negative_numbers = true)]
+    azimuth: Option<f64>,
 }
 
 impl RenderFlags {
@@ -174,6 +177,7 @@ impl RenderFlags {
             empty_space_skipping: self.empty_space_skipping,
             jitter: self.jitter,
             classification: self.classification.clone(),
+            azimuth: self.azimuth,
         }
     }
 }

@@ -21,6 +21,8 @@ pub struct Overrides {
     pub jitter: Option<bool>,
     /// `transfer.classification`.
     pub classification: Option<String>,
+    /// Degrees the camera turns about its up vector through its target (`--azimuth`).
+    pub azimuth: Option<f64>,
 }
 
 /// One key the command line may override: its name (`--vary NAME=..`, the scene key's last
@@ -53,7 +55,7 @@ fn parsed<T: std::str::FromStr>(name: &str, value: &str) -> Result<T> {
 
 /// Every key the command line overrides, in the order `--help` lists them. Which methods use
 /// which is docs/MODEL.md §8's table; [`Scene::unused_settings`] warns where one does not.
-pub const OVERRIDE_KEYS: [OverrideKey; 11] = [
+pub const OVERRIDE_KEYS: [OverrideKey; 12] = [
     OverrideKey {
         name: "method",
         flag: "--method",
@@ -164,6 +166,16 @@ pub const OVERRIDE_KEYS: [OverrideKey; 11] = [
         given: |o| o.classification.is_some(),
         scene_only: true,
     },
+    OverrideKey {
+        name: "azimuth",
+        flag: "--azimuth",
+        set: |o, v| {
+            o.azimuth = Some(parsed("azimuth", v)?);
+            Ok(())
+        },
+        given: |o| o.azimuth.is_some(),
+        scene_only: true,
+    },
 ];
 
 /// The key called `name` (a `-` may stand for `_`).
@@ -223,6 +235,14 @@ impl Scene {
         if let Some(height) = o.height {
             camera.height = check_count("--height", i64::from(height), MAX_IMAGE_SIDE)
                 .map_err(Error::Invalid)?;
+        }
+        if let Some(degrees) = o.azimuth {
+            if !degrees.is_finite() {
+                return Err(Error::invalid(format!(
+                    "--azimuth {degrees} must be a finite number of degrees"
+                )));
+            }
+            camera = camera.orbited(degrees);
         }
         camera.validate()?;
         self.render = next;
