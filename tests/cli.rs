@@ -538,6 +538,22 @@ fn settings_a_method_does_not_use_are_named_in_a_warning() {
             &["--early-termination", "0.5"],
             "render.early_termination",
         ),
+        // Given in the file, even at its default value.
+        (
+            SCENE.replace("[render]", "[render]\nearly_termination = 0.99"),
+            &[],
+            "render.early_termination",
+        ),
+        (
+            SCENE.to_string(),
+            &[
+                "--empty-space-skipping",
+                "false",
+                "--method",
+                "raycast-multipass",
+            ],
+            "render.empty_space_skipping",
+        ),
         (
             SCENE.to_string(),
             &["--jitter", "true", "--method", "raycast-multipass"],

@@ -82,6 +82,10 @@ pub struct RenderSettings {
     pub jitter: bool,
     /// Seed of the jitter pattern.
     pub jitter_seed: u32,
+    /// The ray casters' keys the file or the command line gave (`early_termination`,
+    /// `empty_space_skipping`), so that [`Scene::unused_settings`] names them on a method
+    /// that does not use them even where they repeat the default.
+    pub given: Vec<&'static str>,
 }
 
 impl Default for RenderSettings {
@@ -96,6 +100,7 @@ impl Default for RenderSettings {
             empty_space_skipping: true,
             jitter: false,
             jitter_seed: 0,
+            given: Vec::new(),
         }
     }
 }
@@ -265,9 +270,9 @@ impl Scene {
     /// word (`dvr render`, `bench` and `sweep` print them as warnings): pre-integration with
     /// shadows (not built for half-angle slicing yet: post renders, the integral it
     /// approximates) or with an extremum (which has no segments), a classified format without
-    /// pre-interpolative classification, and the ray casters' early termination and jitter
-    /// on methods that have neither. A setting counts as given when it differs from its
-    /// default.
+    /// pre-interpolative classification, and the ray casters' early termination, skipping and
+    /// jitter on methods that have none (given in the file or on the command line; jitter,
+    /// when on).
     pub fn unused_settings(&self) -> Vec<String> {
         let method = self.render.method;
         let mut unused = Vec::new();
@@ -300,9 +305,15 @@ impl Scene {
             method,
             Method::Slice3d | Method::Slice2d | Method::HalfAngle
         );
-        if slicer && self.render.early_termination != DEFAULT_EARLY_TERMINATION {
+        let given = |key: &str| self.render.given.contains(&key);
+        if slicer && given("early_termination") {
             unused.push(format!(
                 "render.early_termination is a ray caster's setting: {method} composites every slice"
+            ));
+        }
+        if given("empty_space_skipping") && method != Method::Raycast {
+            unused.push(format!(
+                "render.empty_space_skipping is the single-pass ray caster's setting: {method} does not skip"
             ));
         }
         if self.render.jitter && (slicer || method == Method::RaycastMultipass) {

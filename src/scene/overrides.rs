@@ -225,6 +225,14 @@ impl Scene {
         if let Some(on) = o.empty_space_skipping {
             next.empty_space_skipping = on;
         }
+        for (key, present) in [
+            ("early_termination", o.early_termination.is_some()),
+            ("empty_space_skipping", o.empty_space_skipping.is_some()),
+        ] {
+            if present && !next.given.contains(&key) {
+                next.given.push(key);
+            }
+        }
         if let Some(on) = o.jitter {
             next.jitter = on;
         }

@@ -266,7 +266,15 @@ fn build_render(raw: Option<RawRender>) -> Check<RenderSettings> {
         (None, Some(slices)) => Sampling::Slices(check_count("render.slices", slices, MAX_SLICES)?),
         (None, None) => defaults.sampling,
     };
+    let given = [
+        ("early_termination", raw.early_termination.is_some()),
+        ("empty_space_skipping", raw.empty_space_skipping.is_some()),
+    ]
+    .into_iter()
+    .filter_map(|(key, present)| present.then_some(key))
+    .collect();
     Ok(RenderSettings {
+        given,
         method: match raw.method {
             Some(method) => parse_named("render.method", method.trim())?,
             None => defaults.method,
