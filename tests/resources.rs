@@ -58,6 +58,15 @@ fn case(method: &str, compositing: &str, extra: &str) -> (String, String) {
     (name, text)
 }
 
+/// `case` classified as `kind` (`pre`, `preintegrated`), named for it.
+fn classified((name, text): (String, String), kind: &str) -> (String, String) {
+    let key = format!("[transfer]\nclassification = \"{kind}\"\n");
+    (
+        format!("{name}-{kind}"),
+        text.replacen("[transfer]\n", &key, 1),
+    )
+}
+
 /// Every method and compositing mode, and the options that build more per frame: shading
 /// with either gradient, skipping, opaque quads, shadows.
 fn cases() -> Vec<(String, String)> {
@@ -79,6 +88,12 @@ fn cases() -> Vec<(String, String)> {
     ));
     cases.push(case("slice3d", "under", &format!("[shading]\n{OPAQUE}")));
     cases.push(case("halfangle", "under", SHADOW));
+    // The classified volume and the pre-integration table.
+    for method in ["slice3d", "raycast", "raycast-multipass"] {
+        for kind in ["pre", "preintegrated"] {
+            cases.push(classified(case(method, "under", ""), kind));
+        }
+    }
     cases
 }
 
@@ -139,6 +154,8 @@ fn a_host_engines_frames_in_flight_leave_its_allocator_as_the_first() {
         case("raycast", "minip", &opaque),
         case("raycast-multipass", "xray", &opaque),
         case("halfangle", "under", SHADOW),
+        classified(case("raycast", "under", &opaque), "pre"),
+        classified(case("slice3d", "under", &opaque), "preintegrated"),
     ] {
         let output = embed::run(
             &write_scene(&dir, &case),
