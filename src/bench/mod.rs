@@ -140,14 +140,15 @@ fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
     };
     options.validate()?;
     // The EXR's destination is checked (and its temporary file made) before any work.
-    let inputs = scene_inputs(path, &scene)?;
+    let probe = scene.probe_volume()?;
+    let inputs = Scene::input_files(Some(path), &probe);
     let exr = args
         .exr
         .as_deref()
         .map(|exr| Outputs::prepare(&[(exr, FileFormat::Exr)], &inputs))
         .transpose()?;
     let ctx = context()?;
-    let (volume, _) = scene.load_volume_for(Some(&ctx))?;
+    let (volume, _) = scene.load_probed_volume(Some(&ctx), &probe)?;
     let (bench, image) = bench_scene(&ctx, &scene, &volume, &options).map_err(&name)?;
     if let Some(exr) = exr {
         let bytes = image.encode_exr().map_err(Error::invalid)?;
@@ -158,13 +159,6 @@ fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
         out.push_str(&json_line(&bench.to_json()));
     }
     Ok(out)
-}
-
-/// The files a render of `scene` (loaded from `path`) reads, which no output may overwrite.
-pub fn scene_inputs(path: &Path, scene: &Scene) -> Result<Vec<PathBuf>> {
-    let mut inputs = vec![path.to_path_buf()];
-    inputs.extend(scene.probe_volume()?.files);
-    Ok(inputs)
 }
 
 fn reject_scene_flags(o: &Overrides, what: &str) -> Result<()> {

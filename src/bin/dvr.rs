@@ -405,8 +405,8 @@ fn render_to_files(
     for warning in scene.warnings.iter().chain(&scene.unused_settings()) {
         eprintln!("dvr: warning: {warning}");
     }
-    let mut inputs = scene.probe_volume()?.files;
-    inputs.extend(scene_path.map(Path::to_path_buf));
+    let probe = scene.probe_volume()?;
+    let inputs = Scene::input_files(scene_path, &probe);
     let mut requests = vec![(png, FileFormat::Png)];
     if let Some(exr) = &flags.exr {
         requests.push((exr.as_path(), FileFormat::Exr));
@@ -417,7 +417,7 @@ fn render_to_files(
     } else {
         None
     };
-    let (volume, warnings) = scene.load_volume_for(ctx.as_ref())?;
+    let (volume, warnings) = scene.load_probed_volume(ctx.as_ref(), &probe)?;
     for warning in &warnings {
         eprintln!("dvr: warning: {warning}");
     }

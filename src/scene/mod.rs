@@ -367,8 +367,20 @@ impl Scene {
     /// synthetic size) a volume that `ctx`'s device cannot hold: larger than
     /// `maxImageDimension3D` or its memory. Nothing is read or generated before that check.
     pub fn load_volume_for(&self, ctx: Option<&Context>) -> Result<(Volume, Vec<String>)> {
+        match ctx {
+            Some(_) => self.load_probed_volume(ctx, &self.probe_volume()?),
+            None => self.load_volume_with_warnings(),
+        }
+    }
+
+    /// [`Self::load_volume_for`] with the scene's [`Self::probe_volume`] already read (a
+    /// command that also needs its files reads the header once).
+    pub fn load_probed_volume(
+        &self,
+        ctx: Option<&Context>,
+        probe: &Probe,
+    ) -> Result<(Volume, Vec<String>)> {
         if let Some(ctx) = ctx {
-            let probe = self.probe_volume()?;
             crate::volume::texture::check_device_can_hold(
                 ctx,
                 probe.dims,
@@ -380,6 +392,16 @@ impl Scene {
             })?;
         }
         self.load_volume_with_warnings()
+    }
+
+    /// The files a render of this scene reads, which no output may overwrite: the scene file
+    /// itself (`scene_path`, none for the built-in demo) and the volume's files in `probe`.
+    pub fn input_files(scene_path: Option<&Path>, probe: &Probe) -> Vec<PathBuf> {
+        scene_path
+            .map(Path::to_path_buf)
+            .into_iter()
+            .chain(probe.files.iter().cloned())
+            .collect()
     }
 
     /// [`Self::load_volume`], with what the reader warns about (4-D files, non-finite voxels,
