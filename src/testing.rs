@@ -492,6 +492,24 @@ pub fn device_allowance(
     Ok(allowance)
 }
 
+/// The longest distance between a method's samples along the scene camera's rays: its step,
+/// or for object-aligned slicing the step over the smallest cosine between a ray (the corner
+/// and central ones) and the stack's axis.
+fn longest_sample_spacing(scene: &crate::scene::Scene, half: glam::DVec3) -> f64 {
+    let step = scene.render.sampling.step(half);
+    if scene.render.method != crate::model::Method::Slice2d {
+        return step;
+    }
+    let camera = &scene.camera;
+    let axis = crate::render::slicing::stack_axis(camera.frame().forward);
+    let (w, h) = (camera.width - 1, camera.height - 1);
+    let smallest_cosine = [(0, 0), (w, 0), (0, h), (w, h), (w / 2, h / 2)]
+        .into_iter()
+        .map(|(x, y)| camera.ray(x, y).direction.normalize()[axis].abs())
+        .fold(1.0f64, f64::min);
+    step / smallest_cosine.max(1e-3)
+}
+
 /// A GPU render of a scene checked against the CPU reference.
 #[derive(Clone, Debug)]
 pub struct ReferenceCheck {
@@ -554,7 +572,7 @@ pub fn check_against_reference(
     // step is at most h) by at most as much again, and slicing's plane-aligned segments by
     // about as much as a ray's own: 4 |R(h) - R(h/2)|, widened to the pixel's neighbours,
     // where the estimate may vanish by chance.
-    let method_step = scene.render.sampling.step(volume.half_extent());
+    let method_step = longest_sample_spacing(scene, volume.half_extent());
     let at_step = |step: f64| {
         reference_with(&crate::reference::ReferenceOptions {
             step,

@@ -280,7 +280,7 @@ fn every_gpu_method_renders_through_the_command_line() {
             "slice3d",
             "without the [shadow] light",
         ),
-        ("scene.toml", "slice2d", "slice3d", "slice2d"),
+        ("shadow.toml", "slice2d", "halfangle", "casts no shadows"),
     ] {
         let mut args = vec!["render", scene, "-o", "out.png", "--method"];
         args.extend(method.split(' '));

@@ -1,4 +1,4 @@
-// Per-frame parameters shared by the slicing passes. Mirrors `render::slice3d::FrameUniforms`.
+// Per-frame parameters shared by the slicing passes. Mirrors `render::slicing::FrameUniforms`.
 layout(set = 0, binding = 0, std140) uniform Frame {
     mat4 clip_from_world;
     vec4 eye;          // xyz: eye (box space); w: 1 for perspective, 0 for orthographic
@@ -20,8 +20,16 @@ layout(set = 0, binding = 0, std140) uniform Frame {
     vec4 view_forward; // xyz: the camera's view direction f (the slicing axis differs from it
                        // in half-angle slicing)
     mat4 box_from_clip;  // the inverse of clip_from_world, for the host's depth
-    vec4 depth;          // x: 1 if the host's depth is bound; yz: 1 / the target's size
+    vec4 depth;          // x: 1 if the host's depth is bound; yz: 1 / the target's size;
+                         // w: the clip depth of the view's near plane (0, or 1 reversed)
     vec4 start_plane;    // xyz: normal of the plane orthographic rays start on (through eye)
+    // Object-aligned slicing (slice2d; forward.xyz is then +-the stack's axis):
+    vec4 stack_u;        // xyz: the axis of a layer's texture u; w: the stack's layer count
+    vec4 stack_v;        // xyz: the axis of a layer's texture v; w: 1 to correct opacity for
+                         // the ray's length between slices, 0 to use the slice spacing
+    vec4 stack_layers;   // x: layer coordinate of the first plane along the axis; y: layers
+                         // from one plane to the next; z: how far sideways a ray runs from
+                         // one plane to the next (box units), at most
 } frame;
 
 layout(set = 0, binding = 1) uniform sampler3D volume;
@@ -40,6 +48,13 @@ layout(set = 0, binding = 9) uniform sampler2D host_depth;
 // opaque scene.
 float opaque_distance(vec2 frag, vec3 origin, vec3 dir) {
     return opaque_distance_of(host_depth, frame.box_from_clip, frame.depth, frag, origin, dir);
+}
+
+// Where the ray origin + t dir (dir of unit length) through fragment `frag` crosses the view's
+// near plane: nothing nearer is rasterised.
+float near_distance(vec2 frag, vec3 origin, vec3 dir) {
+    vec4 h = frame.box_from_clip * vec4(frag * frame.depth.yz * 2.0 - 1.0, frame.depth.w, 1.0);
+    return dot(h.xyz / h.w - origin, dir);
 }
 
 // Whether box-space point p is inside the volume's box [-h, h].

@@ -6,9 +6,11 @@ float opacity_of_depth(float tau) {
 
 // The length of ray a slice sample at t_sample stands for, with the neighbouring slices'
 // samples at t_sample -+ spacing: half-way to each, or up to the box's boundary (range) where
-// a neighbour falls outside it.
-float segment_length(float t_sample, float spacing, vec2 range) {
-    float start = (t_sample - spacing < range.x) ? range.x : t_sample - 0.5 * spacing;
+// a neighbour falls outside it. `first` is the nearest t a drawn sample can have (the entry, or
+// the near plane where that clips samples inside the box): a sample with no drawn neighbour
+// before it stands for the stretch from the entry.
+float segment_length(float t_sample, float spacing, vec2 range, float first) {
+    float start = (t_sample - spacing < first) ? range.x : t_sample - 0.5 * spacing;
     float end = (t_sample + spacing > range.y) ? range.y : t_sample + 0.5 * spacing;
     return max(end - start, 0.0);
 }

@@ -4,6 +4,12 @@
 // divided by the cosine between the fragment's ray and the view direction, and it is clipped
 // to the box: the first sample inside the box along a ray covers from the ray's entry (or the
 // eye), the last up to its exit, so a constant volume integrates exactly.
+//
+// The stack_ variants are object-aligned slicing's (docs/MODEL.md §4): the sample is read from
+// a slice stack, a 2D array whose layers are the volume's slices across the planes' axis,
+// bilinearly within a layer and, for a plane between two layers, the two layers' samples
+// interpolated (stack_layers.y below 1). Its ray length between planes grows as 1 / cos of the
+// ray's angle to the axis; stack_v.w = 0 leaves that correction out.
 //! variant emission EMISSION
 //! variant emission_shaded EMISSION SHADING
 //! variant emission_shaded_gradients EMISSION SHADING GRADIENT_VOLUME
@@ -12,6 +18,10 @@
 //! variant shadowed_shaded_gradients EMISSION SHADOWS SHADING GRADIENT_VOLUME
 //! variant light LIGHT_PASS
 //! variant scalar SCALAR
+//! variant stack_emission EMISSION STACKS
+//! variant stack_emission_shaded EMISSION SHADING STACKS
+//! variant stack_emission_shaded_gradients EMISSION SHADING GRADIENT_VOLUME STACKS
+//! variant stack_scalar SCALAR STACKS
 
 #include "../common/frame.glsl"
 #include "../common/optics.glsl"
@@ -20,6 +30,48 @@
 
 layout(location = 0) in vec3 world;
 layout(location = 0) out vec4 color;
+
+#ifdef STACKS
+layout(location = 1) flat in float layer;
+// The frame's stack (the one across the planes' axis): scalars, or classified voxels under
+// pre-interpolative classification.
+layout(set = 0, binding = 12) uniform sampler2DArray stack;
+
+// The stack's texel at layer coordinate l and in-plane texture coordinate uv: bilinear in the
+// layers on either side, and linear between them (one layer where l is whole). Layers clamp
+// at the stack's ends, as the 3D texture clamps to its edge.
+vec4 stack_texel(float l, vec2 uv) {
+    float below = floor(l);
+    vec4 lower = textureLod(stack, vec3(uv, below), 0.0);
+    float weight = l - below;
+    if (weight == 0.0) {
+        return lower;
+    }
+    return mix(lower, textureLod(stack, vec3(uv, below + 1.0), 0.0), weight);
+}
+
+// The stack's texel at box-space point p.
+vec4 stack_at(vec3 p) {
+    vec3 t = to_texture(p);
+    vec2 uv = vec2(dot(t, frame.stack_u.xyz), dot(t, frame.stack_v.xyz));
+    float l = dot(t, abs(frame.forward.xyz)) * frame.stack_u.w - 0.5;
+    return stack_texel(l, uv);
+}
+
+// The normalised scalar s of a scalar stack's texel.
+float stack_scalar(vec4 texel) {
+    return clamp((texel.r - frame.params.x) * frame.params.y, 0.0, 1.0);
+}
+#endif
+
+// The normalised scalar s at box-space point p, from the slicer's own source.
+float sample_scalar(vec3 p) {
+#ifdef STACKS
+    return stack_scalar(stack_at(p));
+#else
+    return scalar_at(p);
+#endif
+}
 
 vec3 gradient_at(vec3 t) {
 #ifdef GRADIENT_VOLUME
@@ -67,7 +119,15 @@ vec3 shade(vec3 c, vec3 p, vec3 towards_eye, float depth_per_unit) {
 }
 
 void main() {
+#ifdef STACKS
+    // This plane's layer coordinate is exact (flat): whole where it is one of the volume's
+    // slices.
+    vec3 t_world = to_texture(world);
+    vec4 texel = stack_texel(layer, vec2(dot(t_world, frame.stack_u.xyz), dot(t_world, frame.stack_v.xyz)));
+    float s = stack_scalar(texel);
+#else
     float s = scalar_at(world);
+#endif
     vec3 axis = frame.forward.xyz;
     vec3 dir;
     vec3 origin;
@@ -95,11 +155,38 @@ void main() {
     origin = perspective ? eye : start_orthographic;
     t_sample = perspective ? t_perspective : t_orthographic;
 #endif
-    float spacing = frame.forward.w / max(abs(dot(dir, axis)), 1.0e-6);
+    float cosine = max(abs(dot(dir, axis)), 1.0e-6);
+    float spacing = frame.forward.w / cosine;
+#ifdef STACKS
+    // The length a sample stands for, scaled back to the slice spacing when uncorrected.
+    float length_scale = mix(cosine, 1.0, frame.stack_v.w);
+#else
+    float length_scale = 1.0;
+#endif
     vec2 range = box_range(origin, dir, frame.half_extent.xyz);
 #if !defined(LIGHT_PASS)
-    // The eye's ray stops at the host's opaque scene; the light's passes through it.
+    // The eye's ray stops at the host's opaque scene; the light's passes through it. Samples
+    // nearer than the near plane are clipped away: the first one drawn stands for the stretch
+    // from the entry.
     range.y = min(range.y, opaque_distance(gl_FragCoord.xy, origin, dir));
+    float first = max(range.x, near_distance(gl_FragCoord.xy, origin, dir));
+#else
+    float first = range.x;
+#endif
+    vec3 at = world;
+#ifdef STACKS
+    // A ray that passes through the box between two planes without crossing either inside it
+    // (grazing an edge or corner): the plane whose slab holds the stretch's middle stands for
+    // the whole stretch, sampled there. The slabs tile the box, so exactly one plane does; the
+    // quads are grown (stack_layers.z) so that it reaches the ray.
+    float middle = 0.5 * (range.x + range.y);
+    bool outside = t_sample < range.x || t_sample > range.y;
+    if (outside && range.x < range.y && abs(middle - t_sample) <= 0.5 * spacing) {
+        t_sample = middle;
+        at = origin + t_sample * dir;
+        texel = stack_at(at);
+        s = stack_scalar(texel);
+    }
 #endif
     if (t_sample < range.x || t_sample > range.y) {
         discard; // in the proxy's margin, behind the eye or the opaque scene: stands for nothing
@@ -111,11 +198,12 @@ void main() {
     if (PREINTEGRATED) {
         // The segment from this slice to the next along the ray (from the ray's entry for
         // the first, to its exit for the last): the segments tile the span.
-        float t_front = t_sample - spacing < range.x ? range.x : t_sample;
+        float t_front = t_sample - spacing < first ? range.x : t_sample;
         float t_back = min(t_sample + spacing, range.y);
-        vec4 segment = preintegrated_segment(scalar_at(origin + t_front * dir),
-                                             scalar_at(origin + t_back * dir),
-                                             t_back - t_front, frame.spacing.w);
+        vec4 segment = preintegrated_segment(sample_scalar(origin + t_front * dir),
+                                             sample_scalar(origin + t_back * dir),
+                                             (t_back - t_front) * length_scale,
+                                             frame.spacing.w);
         vec3 middle = origin + 0.5 * (t_front + t_back) * dir;
         vec3 lit = shade(vec3(1.0), middle, -dir, 0.0);
         vec3 highlight = shade(vec3(0.0), middle, -dir, 0.0);
@@ -123,13 +211,17 @@ void main() {
         return;
     }
 #endif
+#ifdef STACKS
+    vec4 tf = PRE_CLASSIFIED ? transfer_of_premultiplied(texel) : classify(s);
+#else
     vec4 tf = transfer_of(s, to_texture(world));
-    float tau = tf.a * segment_length(t_sample, spacing, range) * frame.params.z;
+#endif
+    float tau = tf.a * segment_length(t_sample, spacing, range, first) * length_scale * frame.params.z;
     float alpha = opacity_of_depth(tau);
 #if defined(LIGHT_PASS)
     color = vec4(0.0, 0.0, 0.0, alpha); // attenuation only
 #else
-    color = vec4(shade(tf.rgb, world, -dir, tf.a) * alpha, alpha);
+    color = vec4(shade(tf.rgb, at, -dir, tf.a) * alpha, alpha);
 #endif
 #endif
 }

@@ -9,12 +9,21 @@
 // edge between paths if the plane crosses it, else repeat the previous vertex (a degenerate
 // triangle). Walking paths and dashed edges in this order yields the convex polygon in order.
 
+//
+// Object-aligned slicing (STACK_PASS) draws instead planes perpendicular to one principal axis,
+// each the box's cross-section, a rectangle (docs/MODEL.md §4).
+
 //! variant view VIEW_PASS
 //! variant light LIGHT_PASS
+//! variant stack STACK_PASS
 
 #include "../common/frame.glsl"
 
 layout(location = 0) out vec3 world;
+#ifdef STACK_PASS
+// The plane's layer coordinate in its stack (between two layers where it lies between them).
+layout(location = 1) flat out float layer;
+#endif
 
 // Corner `bits` of the proxy box: +h on axis a where bit a is set. The proxy is the volume's
 // box grown by a small fraction of a pixel (`background.w`) so that rasterisation, which snaps
@@ -58,6 +67,42 @@ vec3 cut_path(vec3 n, float plane, uint path, uint v0) {
     return p;
 }
 
+#ifdef STACK_PASS
+void main() {
+    uint count = frame.counts.x;
+    uint k = uint(gl_InstanceIndex);
+    // Front to back: the planes ahead of the eye along the view's axis nearest first, then
+    // those behind it (seen only by rays that turn back along the axis) nearest first. A
+    // pixel's ray crosses only one of the two groups, so each is in its visibility order.
+    uint ordered = frame.counts.y != 0u ? count - 1u - k : k;
+    uint behind = frame.counts.w;
+    uint ahead = count - behind;
+    uint by_depth = ordered < ahead ? behind + ordered : behind - 1u - (ordered - ahead);
+    vec3 n = frame.forward.xyz;
+    vec3 axis = abs(n);
+    // Plane i along the axis in ascending coordinate: the slabs of width forward.w that tile
+    // the box from -h, each plane at its slab's centre.
+    uint i = dot(n, axis) > 0.0 ? by_depth : count - 1u - by_depth;
+    float h = dot(frame.half_extent.xyz, axis);
+    float along = -h + (float(i) + 0.5) * frame.forward.w;
+    layer = frame.stack_layers.x + float(i) * frame.stack_layers.y;
+    // The cross-section grown by the proxy margin, as a fan of four corners (vertices 4 and 5
+    // repeat the last: degenerate triangles, so both slicers draw 6-vertex fans).
+    uint v = min(uint(gl_VertexIndex), 3u);
+    float su = (v == 1u || v == 2u) ? 1.0 : -1.0;
+    float sv = v >= 2u ? 1.0 : -1.0;
+    vec3 u_axis = frame.stack_u.xyz;
+    vec3 v_axis = frame.stack_v.xyz;
+    // Grown further by how far a ray runs sideways between two planes (stack_layers.z), so
+    // that the plane before a grazing ray's entry reaches it (shaders/slicing/slice.frag).
+    float margin = frame.background.w + frame.stack_layers.z;
+    float hu = dot(frame.half_extent.xyz, u_axis) + margin;
+    float hv = dot(frame.half_extent.xyz, v_axis) + margin;
+    vec3 p = along * axis + su * hu * u_axis + sv * hv * v_axis;
+    world = p;
+    gl_Position = frame.clip_from_world * vec4(p, 1.0);
+}
+#else
 void main() {
     uint count = frame.counts.x;
     uint k = uint(gl_InstanceIndex);
@@ -93,3 +138,4 @@ void main() {
     gl_Position = frame.clip_from_world * vec4(p, 1.0);
 #endif
 }
+#endif

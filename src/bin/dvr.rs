@@ -127,7 +127,8 @@ struct RenderFlags {
     /// background: render over black for premultiplied colour).
     #[arg(long)]
     png_alpha: bool,
-    /// Rendering method: slice3d | raycast | raycast-multipass | reference.
+    /// Rendering method: slice3d | slice2d | halfangle | raycast | raycast-multipass |
+    /// reference.
     #[arg(long)]
     method: Option<String>,
     /// under | over | mip | minip | xray.
@@ -161,6 +162,9 @@ struct RenderFlags {
     /// Turn the camera by this many degrees about its up vector through its target.
     #[arg(long, allow_negative_numbers = true)]
     azimuth: Option<f64>,
+    /// slice2d: correct opacity for the ray's length between slices: true | false.
+    #[arg(long)]
+    slice2d_correction: Option<bool>,
 }
 
 impl RenderFlags {
@@ -178,6 +182,7 @@ impl RenderFlags {
             jitter: self.jitter,
             classification: self.classification.clone(),
             azimuth: self.azimuth,
+            slice2d_correction: self.slice2d_correction,
         }
     }
 }

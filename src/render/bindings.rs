@@ -11,7 +11,7 @@
 //! | 10 | the classified volume of pre-interpolative classification, a `sampler3D` (a 1x1x1 stand-in under post) |
 //! | 11 | the pre-integration table, a `sampler2D` (the depth stand-in when not pre-integrating) |
 //!
-//! Bindings 3 and 5 to 8 are each method's own. Each frame in flight has a set of its own and
+//! Bindings 3, 5 to 8 and 12 are each method's own. Each frame in flight has a set of its own and
 //! a uniform buffer of its own, so preparing frame `i + 1` never overwrites what frame `i`,
 //! still on the GPU, reads.
 
@@ -294,6 +294,28 @@ impl SharedBindings {
         }
     }
 
+    /// Points `binding` of frame `frame`'s set at `view` (in `SHADER_READ_ONLY_OPTIMAL`),
+    /// under the conditions of [`Self::enter_frame`].
+    pub(crate) fn write_frame_image(
+        &self,
+        frame: usize,
+        binding: u32,
+        view: vk::ImageView,
+        sampler: vk::Sampler,
+    ) -> Result<()> {
+        let set = self
+            .sets
+            .get(frame)
+            .ok_or_else(|| self.frame_error(frame))?;
+        set.write_image(
+            binding,
+            view,
+            sampler,
+            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+        );
+        Ok(())
+    }
+
     /// Points `binding` of every frame's set at `buffer`.
     pub(crate) fn write_buffer(&self, binding: u32, buffer: &Buffer) {
         for set in &self.sets {
@@ -414,6 +436,8 @@ mod tests {
             "slicing/slice.vert#view",
             "slicing/slice.frag#emission",
             "slicing/slice.frag#shadowed_shaded_gradients",
+            "slicing/slice.vert#stack",
+            "slicing/slice.frag#stack_emission_shaded",
         ] {
             assert_eq!(
                 uniform_block_bytes(name) as u64,

@@ -358,6 +358,7 @@ mod tests {
     #[test]
     fn renderers_are_send() {
         is_send::<crate::render::slicing::Slice3d>();
+        is_send::<crate::render::slicing::Slice2d>();
         is_send::<crate::render::slicing::HalfAngle>();
         is_send::<crate::render::raycast::Raycaster>();
         is_send::<crate::render::raycast::MultipassRaycaster>();

@@ -9,7 +9,7 @@ use super::opaque_scene::{OpaqueScene, DEPTH_FORMAT as OPAQUE_DEPTH_FORMAT};
 use super::raycast::{CastOptions, MultipassRaycaster, Raycaster, DEFAULT_STEPS_PER_PASS};
 use super::renderer::{camera_reach, FrameSettings, Renderer, TargetDesc};
 use super::shading_of;
-use super::slicing::{HalfAngle, Slice3d};
+use super::slicing::{HalfAngle, Slice2d, Slice3d};
 use crate::camera::{intersect_box, Camera};
 use crate::error::{Error, Result};
 use crate::model::{Classification, Compositing, Method};
@@ -225,6 +225,19 @@ pub fn build_renderer(
             target,
             DEFAULT_STEPS_PER_PASS,
         )?),
+        (Method::Slice2d, _) => {
+            let mut slicer = Slice2d::new(
+                ctx,
+                textures,
+                scene.render.compositing,
+                format,
+                target,
+                shading_of(scene),
+                classify,
+            )?;
+            slicer.set_correction(scene.render.slice2d_correction);
+            Box::new(slicer)
+        }
         (Method::Slice3d, _) => Box::new(Slice3d::new(
             ctx,
             textures,
@@ -267,21 +280,14 @@ fn scene_classify(scene: &Scene, volume: &VolumeTexture) -> Result<Classify> {
 ///   error.
 /// - Shadows light emission-absorption only: with `mip`, `minip` or `xray` the light is left
 ///   out (as the reference does), with a warning.
-/// - Ray casters cast no shadows yet: a `[shadow]` scene renders with `halfangle`, with a
-///   warning, rather than not at all.
-/// - `slice2d` (object-aligned stacks) is not implemented yet: it renders with `slice3d`.
+/// - Ray casters and object-aligned slicing cast no shadows: a `[shadow]` scene renders with
+///   `halfangle`, with a warning, rather than not at all.
 pub fn resolve_method(
     method: Method,
     shadows: bool,
     compositing: Compositing,
 ) -> Result<(Method, Option<String>)> {
-    let (method, mut warning) = match method {
-        Method::Slice2d => (
-            Method::Slice3d,
-            Some("method slice2d (object-aligned stacks) is not implemented yet; rendering with slice3d".into()),
-        ),
-        other => (other, None),
-    };
+    let mut warning = None;
     let lit = shadows && compositing.is_emission_absorption();
     if shadows && !lit {
         warning = Some(format!(
@@ -296,9 +302,9 @@ pub fn resolve_method(
             ))
         }
         (Method::Slice3d | Method::HalfAngle, false) => Method::Slice3d,
-        (Method::Raycast | Method::RaycastMultipass, true) => {
+        (Method::Raycast | Method::RaycastMultipass | Method::Slice2d, true) => {
             warning = Some(format!(
-                "method {method} casts no shadows yet; rendering the [shadow] scene with halfangle"
+                "method {method} casts no shadows; rendering the [shadow] scene with halfangle"
             ));
             Method::HalfAngle
         }

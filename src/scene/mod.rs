@@ -82,8 +82,11 @@ pub struct RenderSettings {
     pub jitter: bool,
     /// Seed of the jitter pattern.
     pub jitter_seed: u32,
-    /// The ray casters' keys the file or the command line gave (`early_termination`,
-    /// `empty_space_skipping`), so that [`Scene::unused_settings`] names them on a method
+    /// Object-aligned slicing corrects each sample's opacity for the ray's length between
+    /// slices (`render.slice2d_correction`, default on; off to measure what it corrects).
+    pub slice2d_correction: bool,
+    /// The method-specific keys the file or the command line gave (`early_termination`,
+    /// `empty_space_skipping`, `slice2d_correction`), so that [`Scene::unused_settings`] names them on a method
     /// that does not use them even where they repeat the default.
     pub given: Vec<&'static str>,
 }
@@ -100,6 +103,7 @@ impl Default for RenderSettings {
             empty_space_skipping: true,
             jitter: false,
             jitter_seed: 0,
+            slice2d_correction: true,
             given: Vec::new(),
         }
     }
@@ -314,6 +318,11 @@ impl Scene {
         if given("empty_space_skipping") && method != Method::Raycast {
             unused.push(format!(
                 "render.empty_space_skipping is the single-pass ray caster's setting: {method} does not skip"
+            ));
+        }
+        if given("slice2d_correction") && method != Method::Slice2d {
+            unused.push(format!(
+                "render.slice2d_correction is object-aligned slicing's setting: {method} samples at one spacing along every ray"
             ));
         }
         if self.render.jitter && (slicer || method == Method::RaycastMultipass) {

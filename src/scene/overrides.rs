@@ -23,6 +23,7 @@ pub struct Overrides {
     pub classification: Option<String>,
     /// Degrees the camera turns about its up vector through its target (`--azimuth`).
     pub azimuth: Option<f64>,
+    pub slice2d_correction: Option<bool>,
 }
 
 /// One key the command line may override: its name (`--vary NAME=..`, the scene key's last
@@ -55,7 +56,7 @@ fn parsed<T: std::str::FromStr>(name: &str, value: &str) -> Result<T> {
 
 /// Every key the command line overrides, in the order `--help` lists them. Which methods use
 /// which is docs/MODEL.md §8's table; [`Scene::unused_settings`] warns where one does not.
-pub const OVERRIDE_KEYS: [OverrideKey; 12] = [
+pub const OVERRIDE_KEYS: [OverrideKey; 13] = [
     OverrideKey {
         name: "method",
         flag: "--method",
@@ -134,6 +135,16 @@ pub const OVERRIDE_KEYS: [OverrideKey; 12] = [
             Ok(())
         },
         given: |o| o.jitter.is_some(),
+        scene_only: true,
+    },
+    OverrideKey {
+        name: "slice2d_correction",
+        flag: "--slice2d-correction",
+        set: |o, v| {
+            o.slice2d_correction = Some(parsed("slice2d_correction", v)?);
+            Ok(())
+        },
+        given: |o| o.slice2d_correction.is_some(),
         scene_only: true,
     },
     OverrideKey {
@@ -225,9 +236,13 @@ impl Scene {
         if let Some(on) = o.empty_space_skipping {
             next.empty_space_skipping = on;
         }
+        if let Some(on) = o.slice2d_correction {
+            next.slice2d_correction = on;
+        }
         for (key, present) in [
             ("early_termination", o.early_termination.is_some()),
             ("empty_space_skipping", o.empty_space_skipping.is_some()),
+            ("slice2d_correction", o.slice2d_correction.is_some()),
         ] {
             if present && !next.given.contains(&key) {
                 next.given.push(key);

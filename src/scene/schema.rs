@@ -60,6 +60,7 @@ pub(super) struct RawRender {
     pub(super) empty_space_skipping: Option<bool>,
     pub(super) jitter: Option<bool>,
     pub(super) jitter_seed: Option<i64>,
+    pub(super) slice2d_correction: Option<bool>,
 }
 
 #[derive(Deserialize)]

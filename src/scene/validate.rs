@@ -269,6 +269,7 @@ fn build_render(raw: Option<RawRender>) -> Check<RenderSettings> {
     let given = [
         ("early_termination", raw.early_termination.is_some()),
         ("empty_space_skipping", raw.empty_space_skipping.is_some()),
+        ("slice2d_correction", raw.slice2d_correction.is_some()),
     ]
     .into_iter()
     .filter_map(|(key, present)| present.then_some(key))
@@ -300,6 +301,9 @@ fn build_render(raw: Option<RawRender>) -> Check<RenderSettings> {
             .empty_space_skipping
             .unwrap_or(defaults.empty_space_skipping),
         jitter: raw.jitter.unwrap_or(defaults.jitter),
+        slice2d_correction: raw
+            .slice2d_correction
+            .unwrap_or(defaults.slice2d_correction),
         jitter_seed: match raw.jitter_seed {
             Some(seed) => u32::try_from(seed).map_err(|_| {
                 format!(

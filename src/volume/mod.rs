@@ -6,6 +6,7 @@ pub mod nifti;
 pub mod nrrd;
 pub mod raw;
 pub mod samples;
+pub mod stacks;
 pub mod synthetic;
 pub mod texture;
 

@@ -14,6 +14,10 @@ pub struct ImageDesc {
     pub image_type: vk::ImageType,
     pub format: vk::Format,
     pub extent: vk::Extent3D,
+    /// Array layers: 1 but for 2D arrays.
+    pub layers: u32,
+    /// Whether it is a 2D array (viewed as `TYPE_2D_ARRAY`, even with one layer).
+    pub array: bool,
     pub usage: vk::ImageUsageFlags,
 }
 
@@ -30,6 +34,15 @@ impl ImageDesc {
         Self::new(vk::ImageType::TYPE_3D, format, extent)
     }
 
+    /// `layers` 2D images of one size, sampled as one `sampler2DArray`.
+    pub fn new_2d_array(format: vk::Format, [width, height]: [u32; 2], layers: u32) -> Self {
+        Self {
+            layers: layers.max(1),
+            array: true,
+            ..Self::new(vk::ImageType::TYPE_2D, format, [width, height, 1])
+        }
+    }
+
     fn new(image_type: vk::ImageType, format: vk::Format, [w, h, d]: [u32; 3]) -> Self {
         Self {
             image_type,
@@ -39,6 +52,8 @@ impl ImageDesc {
                 height: h,
                 depth: d,
             },
+            layers: 1,
+            array: false,
             usage: vk::ImageUsageFlags::empty(),
         }
     }
@@ -62,18 +77,20 @@ impl ImageDesc {
         match self.image_type {
             vk::ImageType::TYPE_1D => vk::ImageViewType::TYPE_1D,
             vk::ImageType::TYPE_3D => vk::ImageViewType::TYPE_3D,
+            _ if self.array => vk::ImageViewType::TYPE_2D_ARRAY,
             _ => vk::ImageViewType::TYPE_2D,
         }
     }
 }
 
-/// The one colour subresource every image of the library has (one mip, one layer).
+/// The colour subresources of every image of the library: its one mip, all its layers (one
+/// but for the 2D arrays of slice stacks).
 pub const COLOR_RANGE: vk::ImageSubresourceRange = vk::ImageSubresourceRange {
     aspect_mask: vk::ImageAspectFlags::COLOR,
     base_mip_level: 0,
     level_count: 1,
     base_array_layer: 0,
-    layer_count: 1,
+    layer_count: vk::REMAINING_ARRAY_LAYERS,
 };
 
 /// The colour layers of mip 0, for copies.
@@ -101,7 +118,7 @@ impl Image {
             .format(desc.format)
             .extent(desc.extent)
             .mip_levels(1)
-            .array_layers(1)
+            .array_layers(desc.layers)
             .samples(vk::SampleCountFlags::TYPE_1)
             .tiling(vk::ImageTiling::OPTIMAL)
             .usage(desc.usage)

@@ -72,7 +72,8 @@ impl VoxelPass {
         );
         let pipeline = Pipeline::compute(ctx, desc.shader, &[set.layout()], desc.push_bytes)?;
         let e = desc.output.extent;
-        let dims = [e.width, e.height, e.depth];
+        // A 2D array's layers are its third dimension (one invocation per texel of each).
+        let dims = [e.width, e.height, e.depth.max(desc.output.layers)];
         Ok(Self {
             ctx: ctx.clone(),
             pipeline,

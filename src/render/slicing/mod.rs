@@ -2,15 +2,19 @@
 //! (`shaders/slicing/slice.vert`), composited by fixed-function blending.
 //!
 //! - [`Slice3d`]: view-aligned 3D-texture slicing;
+//! - [`Slice2d`]: object-aligned slicing through three stacks of 2D slices;
 //! - [`HalfAngle`]: half-angle slicing with volumetric shadows.
 //!
 //! What both share lives here: where a frame's planes lie ([`SlicePlan`]) and the uniform
 //! block of `shaders/common/frame.glsl` (`FrameUniforms`).
 
 mod halfangle;
+mod passes;
+mod slice2d;
 mod slice3d;
 
 pub use halfangle::{half_angle, light_camera, EyeOrder, HalfAngle, HalfAnglePlan};
+pub use slice2d::{stack_axis, Slice2d, StackPlan};
 pub use slice3d::Slice3d;
 
 use ash::vk;
@@ -20,7 +24,7 @@ use super::geometry::RenderGeometry;
 use crate::camera::box_corners;
 use crate::error::{Error, Result};
 use crate::model::{Sampling, ShadingModel};
-use crate::view::{View, ViewRays};
+use crate::view::{DepthDirection, View, ViewRays};
 
 /// The most slices one draw makes; more is a mistake in the scene rather than a request.
 pub const MAX_SLICES: u32 = 1 << 20;
@@ -102,11 +106,13 @@ fn proxy_margin(rays: &ViewRays, half: DVec3) -> f64 {
     0.05 * rays.pixel_footprint(far)
 }
 
-/// One view as the slicing shaders see it: its box-space rays and its clip-from-box matrix.
+/// One view as the slicing shaders see it: its box-space rays, its clip-from-box matrix, and
+/// the clip depth of its near plane.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct SliceView {
     pub(crate) rays: ViewRays,
     pub(crate) clip_from_box: DMat4,
+    pub(crate) near_depth: f32,
 }
 
 impl SliceView {
@@ -114,11 +120,15 @@ impl SliceView {
         Ok(Self {
             rays: view.rays(extent.width, extent.height)?,
             clip_from_box: view.clip_from_box(),
+            near_depth: match view.depth {
+                DepthDirection::Standard => 0.0,
+                DepthDirection::Reversed => 1.0,
+            },
         })
     }
 }
 
-/// The uniform block of `shaders/common/frame.glsl` (std140, 432 bytes).
+/// The uniform block of `shaders/common/frame.glsl` (std140, 480 bytes).
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct FrameUniforms {
     pub(crate) clip_from_world: [f32; 16],
@@ -139,14 +149,17 @@ pub(crate) struct FrameUniforms {
     pub(crate) box_from_clip: [f32; 16],
     pub(crate) depth: [f32; 4],
     pub(crate) start_plane: [f32; 4],
+    pub(crate) stack_u: [f32; 4],
+    pub(crate) stack_v: [f32; 4],
+    pub(crate) stack_layers: [f32; 4],
 }
 
 impl FrameUniforms {
-    pub(crate) const BYTES: u64 = 432;
+    pub(crate) const BYTES: u64 = 480;
 
     /// Everything but the counts and the light of shadows: slices along `axis` as `plan`
     /// says, seen by `view`, `depth` saying whether the host's depth is bound (`x`) and one
-    /// over the target's size (`yz`).
+    /// over the target's size (`yz`); its `w` becomes the view's near-plane depth.
     pub(crate) fn new(
         geometry: &RenderGeometry,
         view: &SliceView,
@@ -161,7 +174,7 @@ impl FrameUniforms {
         Self {
             clip_from_world: view.clip_from_box.as_mat4().to_cols_array(),
             box_from_clip: view.clip_from_box.inverse().as_mat4().to_cols_array(),
-            depth,
+            depth: [depth[0], depth[1], depth[2], view.near_depth],
             eye: v4(rays.eye, perspective),
             forward: v4(axis, plan.spacing),
             half_extent: v4(geometry.half_extent, plan.first_depth),
@@ -191,6 +204,9 @@ impl FrameUniforms {
             light_color: [0.0; 4],
             view_forward: v4(rays.axis(), 0.0),
             start_plane: v4(rays.start_normal, 0.0),
+            stack_u: [0.0; 4],
+            stack_v: [0.0; 4],
+            stack_layers: [0.0; 4],
         }
     }
 
@@ -232,7 +248,13 @@ impl FrameUniforms {
             self.view_forward,
         ]));
         bytes.extend(self.box_from_clip.iter().flat_map(|v| v.to_le_bytes()));
-        bytes.extend(floats(&[self.depth, self.start_plane]));
+        bytes.extend(floats(&[
+            self.depth,
+            self.start_plane,
+            self.stack_u,
+            self.stack_v,
+            self.stack_layers,
+        ]));
         bytes
     }
 }

@@ -1,0 +1,250 @@
+//! What the two plain slicers ([`super::Slice3d`], [`super::Slice2d`]) share once their planes
+//! are placed: the slice pipeline, and where its fragments blend.
+//!
+//! Fixed-function blending composites, in the order the planes are drawn:
+//! - `under`: front to back into an accumulation image, then composited over the target;
+//! - `over`: back to front, straight onto the target when it has the framebuffer format
+//!   (else through an accumulation image);
+//! - `xray`: attenuation of the target, in any order (straight, or as `over`);
+//! - `mip` / `minip`: the extremum of `s` with `VK_BLEND_OP_MAX` / `MIN` into an intermediate
+//!   image of the framebuffer format, then a resolve pass that classifies it and blends it
+//!   over the target.
+
+use ash::vk;
+
+use crate::error::Result;
+use crate::model::{Compositing, Gradients};
+use crate::render::bindings::SharedBindings;
+use crate::render::blend;
+use crate::render::composite::{cmd_enter_target, Accumulation};
+use crate::render::offscreen::{end_pass, PassMarks};
+use crate::render::renderer::{TargetDesc, TargetView};
+use crate::target::{RenderTarget, TargetFormat};
+use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::descriptor::BindingKind;
+use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
+use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::{Access, Context, Sampler};
+
+/// Binding of the MIP/MinIP intermediate image, read by the resolve pass.
+const EXTREMUM_BINDING: u32 = 3;
+
+/// Where the slices blend.
+enum Blending {
+    /// Straight onto the host's target.
+    Direct,
+    /// Into an accumulation image, then composited.
+    Accumulated(Accumulation),
+    /// The extremum of `s` into an intermediate, then resolved over the target.
+    Extremum {
+        intermediate: RenderTarget,
+        _sampler: Sampler,
+        resolve: Pipeline,
+    },
+}
+
+/// The shaders of a slicer: its vertex shader (variant) and the prefix of its
+/// `slicing/slice.frag` variants (`""` or `"stack_"`).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SliceShaders {
+    pub vertex: &'static str,
+    pub fragment_prefix: &'static str,
+}
+
+/// The slice pipeline and its blending, for one compositing mode and target.
+pub(crate) struct SlicePasses {
+    ctx: Context,
+    compositing: Compositing,
+    slices: Pipeline,
+    blending: Blending,
+}
+
+impl SlicePasses {
+    /// The bindings of the slicers' own that `compositing` needs (the intermediate of an
+    /// extremum), to declare with the shared ones.
+    pub(crate) fn own_bindings(compositing: Compositing) -> &'static [(u32, BindingKind)] {
+        if compositing.is_extremum() {
+            &[(EXTREMUM_BINDING, BindingKind::Sampled)]
+        } else {
+            &[]
+        }
+    }
+
+    /// Builds what `compositing` needs, and nothing else: an accumulation image only for
+    /// `under` (or a target of another format than `framebuffer`), the intermediate and the
+    /// resolve pass only for `mip` / `minip`. `gradients` are shading's, `None` unshaded.
+    pub(crate) fn new(
+        ctx: &Context,
+        bindings: &SharedBindings,
+        (compositing, framebuffer): (Compositing, TargetFormat),
+        target: &TargetDesc,
+        gradients: Option<Gradients>,
+        (shaders, name): (SliceShaders, &str),
+    ) -> Result<Self> {
+        let is_extremum = compositing.is_extremum();
+        let layouts = [bindings.layout()];
+        let constants = bindings.fragment_constants(0);
+        let graphics = |vertex_shader, fragment_shader: &str, topology, format, blend| {
+            let formats = [format];
+            Pipeline::graphics(
+                ctx,
+                &GraphicsDesc {
+                    topology,
+                    fragment_constants: &constants,
+                    ..GraphicsDesc::new(vertex_shader, fragment_shader, &layouts, &formats, blend)
+                },
+            )
+        };
+        let direct = matches!(compositing, Compositing::Over | Compositing::XRay)
+            && framebuffer.vk() == target.color_format;
+        let blending = if is_extremum {
+            let intermediate =
+                RenderTarget::new(ctx, target.extent.width, target.extent.height, framebuffer)?;
+            let sampler = Sampler::nearest_clamp(ctx, &format!("{name} extremum sampler"))?;
+            bindings.write_image(
+                EXTREMUM_BINDING,
+                intermediate.image().view(),
+                sampler.raw(),
+                vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+            );
+            let resolve = graphics(
+                "common/fullscreen.vert",
+                "slicing/resolve_extremum.frag",
+                vk::PrimitiveTopology::TRIANGLE_LIST,
+                target.color_format,
+                blend::over(),
+            )?;
+            Blending::Extremum {
+                intermediate,
+                _sampler: sampler,
+                resolve,
+            }
+        } else if direct {
+            Blending::Direct
+        } else {
+            Blending::Accumulated(Accumulation::new(
+                ctx,
+                framebuffer,
+                target,
+                compositing,
+                name,
+            )?)
+        };
+        let slice_blend = match compositing {
+            Compositing::Under => blend::under(),
+            Compositing::Over => blend::over(),
+            Compositing::XRay => blend::attenuate(),
+            Compositing::Mip => blend::extremum(vk::BlendOp::MAX),
+            Compositing::MinIp => blend::extremum(vk::BlendOp::MIN),
+        };
+        let variant = match (is_extremum, gradients) {
+            (true, _) => "scalar",
+            (false, None) => "emission",
+            (false, Some(Gradients::OnTheFly)) => "emission_shaded",
+            (false, Some(Gradients::Precomputed)) => "emission_shaded_gradients",
+        };
+        let fragment = format!("slicing/slice.frag#{}{variant}", shaders.fragment_prefix);
+        let slice_format = match blending {
+            Blending::Direct => target.color_format,
+            _ => framebuffer.vk(),
+        };
+        let slices = graphics(
+            shaders.vertex,
+            &fragment,
+            vk::PrimitiveTopology::TRIANGLE_FAN,
+            slice_format,
+            slice_blend,
+        )?;
+        Ok(Self {
+            ctx: ctx.clone(),
+            compositing,
+            slices,
+            blending,
+        })
+    }
+
+    pub(crate) fn compositing(&self) -> Compositing {
+        self.compositing
+    }
+
+    /// `counts` of `shaders/common/frame.glsl` for `count` planes: whether they are drawn
+    /// back to front, and the coverage a scalar pass writes; `w` is the slicer's.
+    pub(crate) fn counts(&self, count: u32, w: u32) -> [u32; 4] {
+        let back_to_front = u32::from(self.compositing == Compositing::Over);
+        let coverage = u32::from(self.compositing != Compositing::MinIp);
+        [count, back_to_front, coverage, w]
+    }
+
+    /// Records `count` planes (6-vertex fans, one instance each) blended onto `target`, with
+    /// the frame's descriptor `sets`.
+    ///
+    /// # Safety
+    /// As [`crate::render::Renderer::cmd_draw`]; `sets` are the frame's, prepared.
+    pub(crate) unsafe fn cmd_draw(
+        &self,
+        cmd: vk::CommandBuffer,
+        sets: &[vk::DescriptorSet],
+        target: &TargetView,
+        marks: Option<&PassMarks>,
+        count: u32,
+    ) {
+        let device = self.ctx.device();
+        let extent = target.extent;
+        // SAFETY: upheld by the caller; the intermediate images are this slicer's own.
+        unsafe {
+            cmd_enter_target(device, cmd, target);
+            let slices = |view: vk::ImageView, load: Load| {
+                cmd_begin_rendering(device, cmd, extent, &[(view, load)], None);
+                self.slices.bind(cmd, sets);
+                device.cmd_draw(cmd, 6, count, 0, 0);
+                device.cmd_end_rendering(cmd);
+                end_pass(marks, cmd, "slices");
+            };
+            match &self.blending {
+                Blending::Direct => slices(target.view, Load::Keep),
+                Blending::Accumulated(accumulation) => {
+                    accumulation.cmd_begin(device, cmd);
+                    slices(accumulation.view(), Load::Clear([0.0; 4]));
+                    accumulation.cmd_composite(device, cmd, target);
+                    end_pass(marks, cmd, "composite");
+                }
+                Blending::Extremum {
+                    intermediate,
+                    resolve,
+                    ..
+                } => {
+                    let image = intermediate.image().raw();
+                    let clear = if self.compositing == Compositing::MinIp {
+                        [1.0; 4]
+                    } else {
+                        [0.0; 4]
+                    };
+                    cmd_image_barriers(
+                        device,
+                        cmd,
+                        &[image_barrier(
+                            image,
+                            Access::Reused,
+                            Access::ColorAttachment,
+                        )],
+                    );
+                    slices(intermediate.image().view(), Load::Clear(clear));
+                    cmd_image_barriers(
+                        device,
+                        cmd,
+                        &[image_barrier(
+                            image,
+                            Access::ColorAttachment,
+                            Access::FragmentSampled,
+                        )],
+                    );
+                    cmd_begin_rendering(device, cmd, extent, &[(target.view, Load::Keep)], None);
+                    resolve.bind(cmd, sets);
+                    device.cmd_draw(cmd, 3, 1, 0, 0);
+                    device.cmd_end_rendering(cmd);
+                    end_pass(marks, cmd, "resolve");
+                }
+            }
+        }
+    }
+}

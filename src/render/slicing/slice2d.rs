@@ -1,0 +1,373 @@
+//! Object-aligned 2D-texture slicing (`method = "slice2d"`, docs/MODEL.md §4).
+//!
+//! The volume as three stacks of 2D slices ([`SliceStacks`]), one per principal axis. Each
+//! frame draws the stack whose axis is nearest the view direction (at a tie, the lower axis: x
+//! before y before z), as quads perpendicular to that axis, `step` apart (or `slices` across
+//! the box), in visibility order, with slice3d's blending. A plane at one of the
+//! volume's slices reads that layer bilinearly; one between two (a step finer than the voxel
+//! spacing) interpolates the two layers' bilinear samples, which together is trilinear
+//! reconstruction on the plane; a coarser step passes over slices.
+//!
+//! The distance between samples along a ray is the step over the cosine of the ray's angle to
+//! the axis, which changes with the view (the "inconsistent sampling rate"): the fragment
+//! shader corrects opacity for it unless [`Slice2d::set_correction`] turns that off. The first
+//! and last sample of a ray are clipped to the box, as in slice3d.
+
+use ash::vk;
+use glam::DVec3;
+
+use super::passes::{SlicePasses, SliceShaders};
+use super::{FrameUniforms, SlicePlan, SliceView};
+use crate::error::Result;
+use crate::model::{Compositing, Gradients, Method, Sampling, ShadingModel};
+use crate::render::bindings::{Derived, SharedBindings};
+use crate::render::geometry::RenderGeometry;
+use crate::render::offscreen::PassMarks;
+use crate::render::renderer::{
+    FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
+};
+use crate::render::Classify;
+use crate::target::TargetFormat;
+use crate::transfer::texture::TransferTexture;
+use crate::view::ViewRays;
+use crate::volume::gradient::GradientVolume;
+use crate::volume::stacks::SliceStacks;
+use crate::volume::texture::VolumeTexture;
+use crate::vulkan::context::IdleOnDrop;
+use crate::vulkan::descriptor::BindingKind;
+use crate::vulkan::Context;
+
+/// Binding of the frame's stack (`shaders/slicing/slice.frag`), rewritten each frame.
+const STACK_BINDING: u32 = 12;
+
+/// How near two components of the view direction must be to count as a tie (relative): far
+/// above the rounding of a direction built from angles, far below any turn one can see.
+const TIE: f64 = 1e-9;
+
+/// The stack a view direction draws: the axis (0, 1, 2 for x, y, z) of the direction's
+/// largest component, the lower axis where two tie (exactly 45°).
+pub fn stack_axis(forward: DVec3) -> usize {
+    let a = forward.abs().to_array();
+    let beats = |i: usize, j: usize| a[i] >= a[j] * (1.0 - TIE);
+    if beats(0, 1) && beats(0, 2) {
+        0
+    } else if beats(1, 2) {
+        1
+    } else {
+        2
+    }
+}
+
+/// Where one frame's planes lie: the stack, the planes along its axis (depths from the eye
+/// along `±axis`, the sign of the view direction's component), how many of them lie behind
+/// the eye, and the layers from one plane to the next.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StackPlan {
+    pub axis: usize,
+    pub slices: SlicePlan,
+    /// Planes behind the eye along the axis (perspective views from inside the box's slab):
+    /// only rays turning back along the axis see them, after the ones ahead.
+    pub behind: u32,
+    /// Layers from one plane to the next: 1 at the volume's own spacing, below 1 for
+    /// intermediate planes, above for a coarser step.
+    pub layer_step: f64,
+    /// How far sideways (box units) the view's most oblique ray runs from one plane to the
+    /// next: the quads are grown by that, so that a ray grazing the box between two planes
+    /// meets the one before its entry.
+    pub sideways: f64,
+}
+
+impl StackPlan {
+    /// The planes of `sampling` for `rays`, through a `dims` volume of box half-extent `half`.
+    pub fn new(rays: &ViewRays, dims: [u32; 3], half: DVec3, sampling: Sampling) -> Result<Self> {
+        let forward = rays.axis();
+        let axis = stack_axis(forward);
+        let mut normal = DVec3::ZERO;
+        normal[axis] = forward[axis].signum();
+        let slices = SlicePlan::along(normal, rays.eye, half, sampling, false)?;
+        let behind = if rays.perspective && slices.first_depth < 0.0 {
+            (-slices.first_depth / slices.spacing)
+                .ceil()
+                .min(f64::from(slices.count)) as u32
+        } else {
+            0
+        };
+        let voxel = 2.0 * half[axis] / f64::from(dims[axis].max(1));
+        let ratio = slices.spacing / voxel;
+        // A step that is the voxel spacing up to rounding draws exactly the volume's slices.
+        let whole = ratio.round();
+        let layer_step = if (ratio - whole).abs() <= TIE * ratio {
+            whole
+        } else {
+            ratio
+        };
+        // The smallest cosine between a ray and the axis is a corner ray's (perspective).
+        let corners = if rays.perspective {
+            [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
+                .map(|(x, y)| rays.forward + x * rays.right + y * rays.up)
+        } else {
+            [rays.forward; 4]
+        };
+        let cosine = corners
+            .iter()
+            .map(|d| d.normalize()[axis].abs())
+            .fold(1.0f64, f64::min);
+        // Beyond 16 (rays within 3.6° of the planes) the quads would only grow uselessly.
+        let tangent = ((1.0 - cosine * cosine).max(0.0).sqrt() / cosine.max(1e-6)).min(16.0);
+        Ok(Self {
+            axis,
+            slices,
+            behind,
+            layer_step,
+            sideways: slices.spacing * tangent,
+        })
+    }
+
+    /// The normal of the planes, `±` the stack's axis along the view.
+    pub fn normal(&self, rays: &ViewRays) -> DVec3 {
+        let mut normal = DVec3::ZERO;
+        normal[self.axis] = rays.axis()[self.axis].signum();
+        normal
+    }
+}
+
+/// The in-plane axes of the stack across `axis`: its layers' texture u and v.
+fn in_plane_axes(axis: usize) -> (DVec3, DVec3) {
+    match axis {
+        0 => (DVec3::Y, DVec3::Z),
+        1 => (DVec3::X, DVec3::Z),
+        _ => (DVec3::X, DVec3::Y),
+    }
+}
+
+/// The object-aligned slicer for one volume, transfer table, compositing mode and target.
+pub struct Slice2d {
+    // First, so it drops first: waits for frames in flight before anything below is freed.
+    _idle: IdleOnDrop,
+    ctx: Context,
+    target: TargetDesc,
+    bindings: SharedBindings,
+    passes: SlicePasses,
+    stacks: SliceStacks,
+    correction: bool,
+    shading: Option<ShadingModel>,
+    classify: Classify,
+    geometry: RenderGeometry,
+    plans: FramePlans<StackPlan>,
+}
+
+impl Slice2d {
+    /// Builds the three stacks (of the scalars, or under [`Classify::Pre`] of the classified
+    /// voxels) and what `compositing` needs, as [`super::Slice3d::new`]. Opacity is corrected for
+    /// the ray's length between planes until [`Self::set_correction`] says otherwise.
+    pub fn new(
+        ctx: &Context,
+        (volume, transfer): (&VolumeTexture, &TransferTexture),
+        compositing: Compositing,
+        framebuffer: TargetFormat,
+        target: &TargetDesc,
+        shading: Option<(ShadingModel, Gradients)>,
+        classify: Classify,
+    ) -> Result<Self> {
+        target.validate(ctx)?;
+        classify.check(compositing)?;
+        // Shading applies to emission; MIP/MinIP and x-ray have no colour to shade.
+        let shading = shading.filter(|_| compositing.is_emission_absorption());
+        let gradients = shading.map(|(_, g)| g);
+        let mut own = vec![(STACK_BINDING, BindingKind::Sampled)];
+        own.extend_from_slice(SlicePasses::own_bindings(compositing));
+        let bindings = SharedBindings::new(
+            ctx,
+            (volume, transfer),
+            FrameUniforms::BYTES,
+            Derived {
+                gradients,
+                classify,
+            },
+            &own,
+            (target.frames_in_flight, "slice2d"),
+        )?;
+        let source = match &bindings.classified {
+            Some(classified) => (classified.image(), classified.sampler().raw()),
+            None => (volume.image(), volume.sampler().raw()),
+        };
+        let stacks = SliceStacks::build(ctx, source, volume.dims())?;
+        // Every frame's set holds a stack from the start; prepare picks the frame's.
+        bindings.write_image(
+            STACK_BINDING,
+            stacks.stack(2).view(),
+            stacks.sampler().raw(),
+            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+        );
+        let shaders = SliceShaders {
+            vertex: "slicing/slice.vert#stack",
+            fragment_prefix: "stack_",
+        };
+        let passes = SlicePasses::new(
+            ctx,
+            &bindings,
+            (compositing, framebuffer),
+            target,
+            gradients,
+            (shaders, "slice2d"),
+        )?;
+        Ok(Self {
+            _idle: IdleOnDrop(ctx.clone()),
+            ctx: ctx.clone(),
+            target: *target,
+            bindings,
+            passes,
+            stacks,
+            correction: true,
+            shading: shading.map(|(m, _)| m),
+            geometry: RenderGeometry::new(volume, transfer),
+            plans: FramePlans::new(target, "Slice2d"),
+            classify,
+        })
+    }
+
+    /// Whether frames prepared from now on correct each sample's opacity for the length of
+    /// ray between planes (on by default). Off, every sample stands for the slice spacing, as
+    /// if each ray were along the axis: the error the correction removes, to measure.
+    pub fn set_correction(&mut self, on: bool) {
+        self.correction = on;
+    }
+
+    /// Frame `frame_index`'s planes, once prepared.
+    pub fn plan(&self, frame_index: usize) -> Option<StackPlan> {
+        self.plans.get(frame_index)
+    }
+
+    /// The three stacks (their memory: [`SliceStacks::gpu_bytes`]).
+    pub fn stacks(&self) -> &SliceStacks {
+        &self.stacks
+    }
+
+    /// The gradient volume, when shading uses precomputed gradients.
+    pub fn gradients(&self) -> Option<&GradientVolume> {
+        self.bindings.gradients.as_ref()
+    }
+
+    pub fn compositing(&self) -> Compositing {
+        self.passes.compositing()
+    }
+
+    /// Whether the stacks hold classified voxels, refilled when the transfer function changes.
+    fn stacks_follow_transfer(&self) -> bool {
+        self.bindings.classified.is_some()
+    }
+}
+
+impl Renderer for Slice2d {
+    fn method(&self) -> Method {
+        Method::Slice2d
+    }
+
+    fn target(&self) -> &TargetDesc {
+        &self.target
+    }
+
+    /// Picks the stack, places the planes and writes the frame's uniforms.
+    fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+        let view = SliceView::new(&frame.view, self.target.extent)?;
+        let geometry = &self.geometry;
+        let plan = StackPlan::new(
+            &view.rays,
+            geometry.dims,
+            geometry.half_extent,
+            frame.sampling,
+        )?;
+        let mut uniforms = FrameUniforms::new(
+            geometry,
+            &view,
+            (plan.normal(&view.rays), plan.slices),
+            self.shading.as_ref(),
+            self.target.depth_uniform(),
+        );
+        uniforms.counts = self.passes.counts(plan.slices.count, plan.behind);
+        let (u, v) = in_plane_axes(plan.axis);
+        let layers = geometry.dims[plan.axis] as f32;
+        uniforms.stack_u = [u.x as f32, u.y as f32, u.z as f32, layers];
+        uniforms.stack_v = [
+            v.x as f32,
+            v.y as f32,
+            v.z as f32,
+            f32::from(u8::from(self.correction)),
+        ];
+        let first_layer = 0.5 * plan.layer_step - 0.5;
+        uniforms.stack_layers = [
+            first_layer as f32,
+            plan.layer_step as f32,
+            plan.sideways as f32,
+            0.0,
+        ];
+        // The pre-integration table's segment length (shaders/slicing/slice.frag).
+        uniforms.spacing[3] = self.classify.preintegration().unwrap_or(0.0) as f32;
+        self.bindings
+            .write_uniforms(frame_index, &uniforms.to_bytes())?;
+        self.plans.set(frame_index, plan)?;
+        Ok(FramePlan {
+            slices: Some(plan.slices.count),
+            passes: None,
+        })
+    }
+
+    unsafe fn cmd_draw(
+        &self,
+        cmd: vk::CommandBuffer,
+        frame_index: usize,
+        target: &TargetView,
+        marks: Option<&PassMarks>,
+    ) -> Result<()> {
+        let plan = self.plans.prepared(frame_index)?;
+        let sets = [self
+            .bindings
+            .enter_frame(frame_index, target, &self.target)?];
+        self.bindings.write_frame_image(
+            frame_index,
+            STACK_BINDING,
+            self.stacks.stack(plan.axis).view(),
+            self.stacks.sampler().raw(),
+        )?;
+        // SAFETY: upheld by the caller.
+        unsafe {
+            self.passes
+                .cmd_draw(cmd, &sets, target, marks, plan.slices.count)
+        };
+        Ok(())
+    }
+
+    /// Recomputes the gradients and the classified volume, where there are, then refills the
+    /// stacks.
+    unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            self.bindings.cmd_volume_changed(cmd);
+            self.stacks.cmd_rebuild(cmd);
+        }
+    }
+
+    /// Reclassifies and refills the stacks (pre), or rebuilds the pre-integration table.
+    unsafe fn transfer_changed(&mut self) -> Result<()> {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.bindings.transfer_changed()? };
+        if self.stacks_follow_transfer() {
+            self.ctx.submit_and_wait(|cmd| {
+                // SAFETY: the classified volume and the stacks are ours; the wait ends first.
+                unsafe { self.stacks.cmd_rebuild(cmd) };
+                Ok(())
+            })?;
+        }
+        Ok(())
+    }
+
+    unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
+        // SAFETY: forwarded from the caller.
+        unsafe {
+            self.bindings.cmd_transfer_changed(cmd);
+            if self.stacks_follow_transfer() {
+                self.stacks.cmd_rebuild(cmd);
+            }
+        }
+    }
+}
