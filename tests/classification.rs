@@ -8,7 +8,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{context, output_dir, scratch_dir};
+use common::{assert_no_further, context, output_dir, scratch_dir};
 use dvr::model::{Classification, Compositing, Method};
 use dvr::render::{reference_options, render_scene};
 use dvr::scene::Scene;
@@ -109,6 +109,7 @@ fn the_slicers_render_pre_as_close_to_its_reference_as_post_to_its() {
     for (name, text, method) in [
         ("slice3d", fine(&soft), Method::Slice3d),
         ("slice3d-ortho", fine(&ortho), Method::Slice3d),
+        ("slice2d", fine(&soft), Method::Slice2d),
         ("halfangle", fine(&shadowed), Method::HalfAngle),
     ] {
         let pre = scene(&text, method);
@@ -122,18 +123,7 @@ fn the_slicers_render_pre_as_close_to_its_reference_as_post_to_its() {
             compare(&gpu, &reference(&scene, classification), &rgba).expect("compare")
         };
         let (under_pre, under_post) = (error(Classification::Pre), error(Classification::Post));
-        println!(
-            "{name}: pre {} / post {}",
-            under_pre.summary(),
-            under_post.summary()
-        );
-        assert!(
-            under_pre.rmse <= 1.5 * under_post.rmse + 1e-4
-                && under_pre.max_abs <= 1.5 * under_post.max_abs + 1e-3,
-            "{name}: pre {} against post {}",
-            under_pre.summary(),
-            under_post.summary()
-        );
+        assert_no_further(name, ("pre", &under_pre), ("post", &under_post), (1.5, 1.5));
     }
     ctx.wait_idle().expect("idle");
     assert_eq!(ctx.validation_errors(), 0);
@@ -187,7 +177,7 @@ fn a_sharp_transfer_function_renders_differently_pre_and_post_a_constant_one_the
     let same = compare(&pre, &post, &rgba).expect("compare");
     assert!(same.max_abs < 1e-12, "reference: {}", same.summary());
     let volume = flat.load_volume().expect("volume");
-    for method in [Method::Slice3d, Method::Raycast] {
+    for method in [Method::Slice3d, Method::Slice2d, Method::Raycast] {
         let mut gpu = flat.clone();
         gpu.render.method = method;
         let pre = render_scene(Some(&ctx), &gpu, &volume).expect("pre").image;
@@ -363,6 +353,7 @@ fn preintegration_at_a_coarse_step_is_far_closer_to_the_integral_than_post() {
         ("slice3d", SHELL.to_owned(), Method::Slice3d, 4.0),
         ("slice3d-over", over.clone(), Method::Slice3d, 4.0),
         ("slice3d-ortho", ortho, Method::Slice3d, 4.0),
+        ("slice2d", SHELL.to_owned(), Method::Slice2d, 4.0),
         ("raycast-xray", xray, Method::Raycast, 4.0),
         ("raycast-shaded", shaded, Method::Raycast, 4.0),
         (

@@ -88,8 +88,10 @@ fn cases() -> Vec<(String, String)> {
     ));
     cases.push(case("slice3d", "under", &format!("[shading]\n{OPAQUE}")));
     cases.push(case("halfangle", "under", SHADOW));
+    cases.push(case("slice2d", "over", &format!("[shading]\n{OPAQUE}")));
+    cases.push(case("slice2d", "mip", ""));
     // The classified volume and the pre-integration table.
-    for method in ["slice3d", "raycast", "raycast-multipass"] {
+    for method in ["slice3d", "slice2d", "raycast", "raycast-multipass"] {
         for kind in ["pre", "preintegrated"] {
             cases.push(classified(case(method, "under", ""), kind));
         }
@@ -156,6 +158,7 @@ fn a_host_engines_frames_in_flight_leave_its_allocator_as_the_first() {
         case("halfangle", "under", SHADOW),
         classified(case("raycast", "under", &opaque), "pre"),
         classified(case("slice3d", "under", &opaque), "preintegrated"),
+        classified(case("slice2d", "under", &opaque), "pre"),
     ] {
         let output = embed::run(
             &write_scene(&dir, &case),

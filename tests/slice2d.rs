@@ -8,7 +8,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{context, output_dir, setup, SPHERE_SCENE};
+use common::{assert_no_further, context, output_dir, setup, SPHERE_SCENE};
 use dvr::camera::Camera;
 use dvr::model::{ClassifiedFormat, Compositing, Method, Sampling};
 use dvr::output::FloatImage;
@@ -88,17 +88,11 @@ fn slice2d_is_as_close_to_the_reference_as_slice3d_and_exact_on_a_constant_volum
             error(Method::Slice2d, step),
             error(Method::Slice3d, step / cosine),
         );
-        println!(
-            "{name}: slice2d {} / slice3d {}",
-            slice2d.summary(),
-            slice3d.summary()
-        );
-        assert!(
-            slice2d.rmse <= 1.5 * slice3d.rmse + 1e-4
-                && slice2d.max_abs <= 2.5 * slice3d.max_abs + 1e-3,
-            "{name}: slice2d {} against slice3d {}",
-            slice2d.summary(),
-            slice3d.summary()
+        assert_no_further(
+            name,
+            ("slice2d", &slice2d),
+            ("slice3d", &slice3d),
+            (1.5, 2.5),
         );
     }
     // The sphere's transfer function at s = 1: 0.3 an opacity unit.
@@ -294,6 +288,19 @@ fn the_stack_follows_the_view_and_ties_go_to_the_lower_axis() {
     assert_eq!(
         (plan.axis, plan.slices.count, plan.layer_step),
         (1, 128, 0.25)
+    );
+    // Every second slice: the planes on layers 0, 2, 4, .. (half a voxel back from the slab
+    // centres, which lie between slices).
+    slicer
+        .prepare(
+            0,
+            &FrameSettings::new(&looking_down, Sampling::Step(1.0 / 16.0)),
+        )
+        .expect("prepare");
+    let plan = slicer.plan(0).expect("plan");
+    assert_eq!(
+        (plan.slices.count, plan.layer_step, plan.shift),
+        (16, 2.0, -1.0 / 64.0)
     );
     ctx.wait_idle().expect("idle");
     assert_eq!(ctx.validation_errors(), 0);

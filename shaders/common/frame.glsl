@@ -29,7 +29,8 @@ layout(set = 0, binding = 0, std140) uniform Frame {
                          // the ray's length between slices, 0 to use the slice spacing
     vec4 stack_layers;   // x: layer coordinate of the first plane along the axis; y: layers
                          // from one plane to the next; z: how far sideways a ray runs from
-                         // one plane to the next (box units), at most
+                         // one plane to the next (box units), at most; w: the planes' shift
+                         // along the axis from the slab centres (box units)
 } frame;
 
 layout(set = 0, binding = 1) uniform sampler3D volume;

@@ -81,10 +81,10 @@ void main() {
     vec3 n = frame.forward.xyz;
     vec3 axis = abs(n);
     // Plane i along the axis in ascending coordinate: the slabs of width forward.w that tile
-    // the box from -h, each plane at its slab's centre.
+    // the box from -h, each plane at its slab's centre, moved by stack_layers.w.
     uint i = dot(n, axis) > 0.0 ? by_depth : count - 1u - by_depth;
     float h = dot(frame.half_extent.xyz, axis);
-    float along = -h + (float(i) + 0.5) * frame.forward.w;
+    float along = -h + (float(i) + 0.5) * frame.forward.w + frame.stack_layers.w;
     layer = frame.stack_layers.x + float(i) * frame.stack_layers.y;
     // The cross-section grown by the proxy margin, as a fan of four corners (vertices 4 and 5
     // repeat the last: degenerate triangles, so both slicers draw 6-vertex fans).

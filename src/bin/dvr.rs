@@ -523,6 +523,19 @@ fn info(file: &Path) -> Result<()> {
         "         + precomputed gradients: {:.1} MiB",
         mib(voxels * 8)
     );
+    let _ = writeln!(
+        out,
+        "         + slice2d stacks: {:.1} MiB (three copies; under pre, of the classified volume: {})",
+        mib(3 * gpu_bytes),
+        dvr::model::ClassifiedFormat::ALL
+            .map(|f| format!("{} {:.1} MiB", f.name(), mib(3 * voxels * f.bytes())))
+            .join(", ")
+    );
+    let _ = writeln!(
+        out,
+        "         + pre-integration table: {:.1} MiB",
+        mib(dvr::transfer::preintegrated::TABLE_BYTES)
+    );
     const BINS: usize = 16;
     let mut bins = [0u64; BINS];
     for i in 0..data.len() {

@@ -48,24 +48,27 @@ pub(crate) struct Derived {
 }
 
 /// The [`crate::render::Renderer`] methods that forward voxel and transfer-function changes to
-/// a renderer's `bindings` (its gradient volume, classified volume and pre-integration table),
-/// for the renderers that derive nothing else.
+/// a renderer's `bindings` (its gradient volume, classified volume and pre-integration table;
+/// or the field path given), for the renderers that derive nothing else.
 macro_rules! forward_derived_updates {
     () => {
+        $crate::render::bindings::forward_derived_updates!(bindings);
+    };
+    ($($field:ident).+) => {
         unsafe fn cmd_volume_changed(&self, cmd: ash::vk::CommandBuffer) {
             // SAFETY: forwarded from the caller.
-            unsafe { self.bindings.cmd_volume_changed(cmd) };
+            unsafe { self.$($field).+.cmd_volume_changed(cmd) };
         }
 
         /// Reclassifies, or rebuilds the pre-integration table, where there is one.
         unsafe fn transfer_changed(&mut self) -> $crate::error::Result<()> {
             // SAFETY: forwarded from the caller.
-            unsafe { self.bindings.transfer_changed() }
+            unsafe { self.$($field).+.transfer_changed() }
         }
 
         unsafe fn cmd_transfer_changed(&self, cmd: ash::vk::CommandBuffer) {
             // SAFETY: forwarded from the caller.
-            unsafe { self.bindings.cmd_transfer_changed(cmd) };
+            unsafe { self.$($field).+.cmd_transfer_changed(cmd) };
         }
     };
 }

@@ -16,7 +16,7 @@ use crate::model::{Classification, Compositing, Method};
 use crate::output::FloatImage;
 use crate::render::Classify;
 use crate::scene::Scene;
-use crate::target::RenderTarget;
+use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
 use crate::view::{DepthDirection, View};
 use crate::volume::texture::{UploadOptions, VolumeTexture};
@@ -225,28 +225,9 @@ pub fn build_renderer(
             target,
             DEFAULT_STEPS_PER_PASS,
         )?),
-        (Method::Slice2d, _) => {
-            let mut slicer = Slice2d::new(
-                ctx,
-                textures,
-                scene.render.compositing,
-                format,
-                target,
-                shading_of(scene),
-                classify,
-            )?;
-            slicer.set_correction(scene.render.slice2d_correction);
-            Box::new(slicer)
+        (Method::Slice2d | Method::Slice3d, _) => {
+            plain_slicer(ctx, (scene, method), textures, target, classify)?
         }
-        (Method::Slice3d, _) => Box::new(Slice3d::new(
-            ctx,
-            textures,
-            scene.render.compositing,
-            format,
-            target,
-            shading_of(scene),
-            classify,
-        )?),
         (other, _) => {
             return Err(Error::invalid(format!(
                 "method {other} has no GPU renderer"
@@ -254,6 +235,57 @@ pub fn build_renderer(
         }
     };
     Ok((renderer, warning))
+}
+
+/// The constructor whose signature both plain slicers share.
+type PlainSlicerNew<T> = fn(
+    &Context,
+    (&VolumeTexture, &TransferTexture),
+    Compositing,
+    TargetFormat,
+    &TargetDesc,
+    Option<(crate::model::ShadingModel, crate::model::Gradients)>,
+    Classify,
+) -> Result<T>;
+
+/// The slicer of `method`, `slice2d` or `slice3d`, for the scene's compositing and shading.
+fn plain_slicer(
+    ctx: &Context,
+    (scene, method): (&Scene, Method),
+    textures: (&VolumeTexture, &TransferTexture),
+    target: &TargetDesc,
+    classify: Classify,
+) -> Result<Box<dyn Renderer>> {
+    fn build<T>(
+        new: PlainSlicerNew<T>,
+        ctx: &Context,
+        (scene, textures): (&Scene, (&VolumeTexture, &TransferTexture)),
+        (target, classify): (&TargetDesc, Classify),
+    ) -> Result<T> {
+        let render = &scene.render;
+        let (compositing, format) = (render.compositing, render.framebuffer);
+        new(
+            ctx,
+            textures,
+            compositing,
+            format,
+            target,
+            shading_of(scene),
+            classify,
+        )
+    }
+    Ok(if method == Method::Slice2d {
+        let mut slicer = build(Slice2d::new, ctx, (scene, textures), (target, classify))?;
+        slicer.set_correction(scene.render.slice2d_correction);
+        Box::new(slicer)
+    } else {
+        Box::new(build(
+            Slice3d::new,
+            ctx,
+            (scene, textures),
+            (target, classify),
+        )?)
+    })
 }
 
 /// How `scene` classifies: pre with its classified format (checked), pre-integration with a

@@ -19,6 +19,9 @@ const FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 /// Entries along each scalar axis.
 pub const TABLE_SIZE: u32 = 256;
 
+/// Bytes of device memory the table takes (RGBA32F).
+pub const TABLE_BYTES: u64 = TABLE_SIZE as u64 * TABLE_SIZE as u64 * 16;
+
 /// The table for segments of `length` (box units), and the pass that builds it.
 pub struct PreintegrationTable {
     pass: VoxelPass,
@@ -111,6 +114,6 @@ impl PreintegrationTable {
 
     /// Bytes of device memory the table takes.
     pub fn gpu_bytes(&self) -> u64 {
-        u64::from(TABLE_SIZE * TABLE_SIZE) * 16
+        TABLE_BYTES
     }
 }

@@ -101,6 +101,28 @@ pub fn measure(actual: &FloatImage, expected: &FloatImage, bounds: &Bounds) -> I
     compare(actual, expected, &bounds.compare_bounds()).expect("images of one size")
 }
 
+/// Prints and asserts that `ours` ("label" against the same reference) is no further from it
+/// than `factors` (RMSE, largest difference) times `theirs`, plus 1e-4 and 1e-3 for noise.
+pub fn assert_no_further(
+    name: &str,
+    (label, ours): (&str, &dvr::testing::Comparison),
+    (their_label, theirs): (&str, &dvr::testing::Comparison),
+    (rmse_factor, max_factor): (f64, f64),
+) {
+    println!(
+        "{name}: {label} {} / {their_label} {}",
+        ours.summary(),
+        theirs.summary()
+    );
+    assert!(
+        ours.rmse <= rmse_factor * theirs.rmse + 1e-4
+            && ours.max_abs <= max_factor * theirs.max_abs + 1e-3,
+        "{name}: {label} {} against {their_label} {}",
+        ours.summary(),
+        theirs.summary()
+    );
+}
+
 /// Compares (`dvr::testing::check_images`) and, on failure, panics with the numbers after
 /// writing `name-actual.png`, `name-expected.png` and `name-diff.png` (the difference scaled
 /// by 1 / threshold) to the test output directory.

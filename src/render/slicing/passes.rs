@@ -1,5 +1,6 @@
-//! What the two plain slicers ([`super::Slice3d`], [`super::Slice2d`]) share once their planes
-//! are placed: the slice pipeline, and where its fragments blend.
+//! What the two plain slicers ([`super::Slice3d`], [`super::Slice2d`]) share: their bindings,
+//! shading and classification ([`SlicerCore`]), and once their planes are placed, the slice
+//! pipeline and where its fragments blend ([`SlicePasses`]).
 //!
 //! Fixed-function blending composites, in the order the planes are drawn:
 //! - `under`: front to back into an accumulation image, then composited over the target;
@@ -12,14 +13,19 @@
 
 use ash::vk;
 
+use super::{FrameUniforms, SlicePlan, SliceView};
 use crate::error::Result;
-use crate::model::{Compositing, Gradients};
-use crate::render::bindings::SharedBindings;
+use crate::model::{Compositing, Gradients, ShadingModel};
+use crate::render::bindings::{Derived, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
+use crate::render::geometry::RenderGeometry;
 use crate::render::offscreen::{end_pass, PassMarks};
-use crate::render::renderer::{TargetDesc, TargetView};
+use crate::render::renderer::{FramePlan, FramePlans, TargetDesc, TargetView};
+use crate::render::Classify;
 use crate::target::{RenderTarget, TargetFormat};
+use crate::transfer::texture::TransferTexture;
+use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
@@ -49,6 +55,124 @@ enum Blending {
 pub(crate) struct SliceShaders {
     pub vertex: &'static str,
     pub fragment_prefix: &'static str,
+}
+
+/// A plain slicer's bindings, passes, shading and classification for one volume, transfer
+/// table, compositing mode and target.
+pub(crate) struct SlicerCore {
+    pub(crate) target: TargetDesc,
+    pub(crate) bindings: SharedBindings,
+    pub(crate) passes: SlicePasses,
+    pub(crate) shading: Option<ShadingModel>,
+    pub(crate) classify: Classify,
+    pub(crate) geometry: RenderGeometry,
+}
+
+impl SlicerCore {
+    /// Checks the target and the classification against `compositing`, then builds the
+    /// bindings (with the slicer's `own`, and an extremum's) and the passes of `shaders`.
+    /// Shading applies to emission; MIP/MinIP and x-ray have no colour to shade.
+    pub(crate) fn new(
+        ctx: &Context,
+        (volume, transfer): (&VolumeTexture, &TransferTexture),
+        (compositing, framebuffer): (Compositing, TargetFormat),
+        (target, shading, classify): (&TargetDesc, Option<(ShadingModel, Gradients)>, Classify),
+        (own, shaders, name): (&[(u32, BindingKind)], SliceShaders, &str),
+    ) -> Result<Self> {
+        target.validate(ctx)?;
+        classify.check(compositing)?;
+        let shading = shading.filter(|_| compositing.is_emission_absorption());
+        let gradients = shading.map(|(_, g)| g);
+        let mut bindings_own = own.to_vec();
+        bindings_own.extend_from_slice(SlicePasses::own_bindings(compositing));
+        let bindings = SharedBindings::new(
+            ctx,
+            (volume, transfer),
+            FrameUniforms::BYTES,
+            Derived {
+                gradients,
+                classify,
+            },
+            &bindings_own,
+            (target.frames_in_flight, name),
+        )?;
+        let passes = SlicePasses::new(
+            ctx,
+            &bindings,
+            (compositing, framebuffer),
+            target,
+            gradients,
+            (shaders, name),
+        )?;
+        Ok(Self {
+            target: *target,
+            bindings,
+            passes,
+            shading: shading.map(|(m, _)| m),
+            classify,
+            geometry: RenderGeometry::new(volume, transfer),
+        })
+    }
+
+    /// The uniforms of planes along `axis` as `plan` says, seen by `view`, with the slicer's
+    /// `counts.w` (all but what the slicer adds of its own).
+    pub(crate) fn uniforms(
+        &self,
+        view: &SliceView,
+        (axis, plan): (glam::DVec3, SlicePlan),
+        counts_w: u32,
+    ) -> FrameUniforms {
+        let mut uniforms = FrameUniforms::new(
+            &self.geometry,
+            view,
+            (axis, plan),
+            self.shading.as_ref(),
+            self.target.depth_uniform(),
+        );
+        uniforms.counts = self.passes.counts(plan.count, counts_w);
+        // The pre-integration table's segment length (shaders/slicing/slice.frag).
+        uniforms.spacing[3] = self.classify.preintegration().unwrap_or(0.0) as f32;
+        uniforms
+    }
+
+    /// Writes frame `frame_index`'s `uniforms` and keeps its `plan` of `count` planes.
+    pub(crate) fn commit_frame<P: Copy>(
+        &mut self,
+        (plans, plan): (&mut FramePlans<P>, P),
+        frame_index: usize,
+        uniforms: &FrameUniforms,
+        count: u32,
+    ) -> Result<FramePlan> {
+        self.bindings
+            .write_uniforms(frame_index, &uniforms.to_bytes())?;
+        plans.set(frame_index, plan)?;
+        Ok(FramePlan {
+            slices: Some(count),
+            passes: None,
+        })
+    }
+
+    /// Records frame `frame_index`'s `count` planes onto `target`; `bind` first points the
+    /// frame's set at what the slicer chose for it.
+    ///
+    /// # Safety
+    /// As [`crate::render::Renderer::cmd_draw`].
+    pub(crate) unsafe fn cmd_draw(
+        &self,
+        cmd: vk::CommandBuffer,
+        (frame_index, count): (usize, u32),
+        target: &TargetView,
+        marks: Option<&PassMarks>,
+        bind: impl FnOnce(&SharedBindings) -> Result<()>,
+    ) -> Result<()> {
+        let sets = [self
+            .bindings
+            .enter_frame(frame_index, target, &self.target)?];
+        bind(&self.bindings)?;
+        // SAFETY: upheld by the caller.
+        unsafe { self.passes.cmd_draw(cmd, &sets, target, marks, count) };
+        Ok(())
+    }
 }
 
 /// The slice pipeline and its blending, for one compositing mode and target.

@@ -16,12 +16,10 @@
 use ash::vk;
 use glam::DVec3;
 
-use super::passes::{SlicePasses, SliceShaders};
-use super::{FrameUniforms, SlicePlan, SliceView};
+use super::passes::{SliceShaders, SlicerCore};
+use super::{SlicePlan, SliceView};
 use crate::error::Result;
 use crate::model::{Compositing, Gradients, Method, Sampling, ShadingModel};
-use crate::render::bindings::{Derived, SharedBindings};
-use crate::render::geometry::RenderGeometry;
 use crate::render::offscreen::PassMarks;
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
@@ -71,6 +69,11 @@ pub struct StackPlan {
     /// Layers from one plane to the next: 1 at the volume's own spacing, below 1 for
     /// intermediate planes, above for a coarser step.
     pub layer_step: f64,
+    /// The planes' offset along the axis (box units) from the centres of the slabs of
+    /// thickness `step` that tile the box: 0, or half a voxel back where an even whole
+    /// number of voxel spacings would put the centres between slices. The slabs, shifted,
+    /// still cover the box.
+    pub shift: f64,
     /// How far sideways (box units) the view's most oblique ray runs from one plane to the
     /// next: the quads are grown by that, so that a ray grazing the box between two planes
     /// meets the one before its entry.
@@ -84,22 +87,28 @@ impl StackPlan {
         let axis = stack_axis(forward);
         let mut normal = DVec3::ZERO;
         normal[axis] = forward[axis].signum();
-        let slices = SlicePlan::along(normal, rays.eye, half, sampling, false)?;
+        let mut slices = SlicePlan::along(normal, rays.eye, half, sampling, false)?;
+        let voxel = 2.0 * half[axis] / f64::from(dims[axis].max(1));
+        let ratio = slices.spacing / voxel;
+        // A step that is a whole number of voxel spacings (up to rounding) draws the volume's
+        // own slices: every one, or every second, third, ... (a coarser step skips slices).
+        let whole = ratio.round();
+        let (layer_step, shift_layers) = if whole >= 1.0 && (ratio - whole).abs() <= TIE * ratio {
+            // Slab centres fall on half layers for an even step: moved back half a voxel.
+            let centred = 0.5 * whole - 0.5;
+            (whole, centred.floor() - centred)
+        } else {
+            (ratio, 0.0)
+        };
+        let shift = shift_layers * voxel;
+        // Depths along the normal: the shift moves every plane by it along the axis.
+        slices.first_depth += normal[axis] * shift;
         let behind = if rays.perspective && slices.first_depth < 0.0 {
             (-slices.first_depth / slices.spacing)
                 .ceil()
                 .min(f64::from(slices.count)) as u32
         } else {
             0
-        };
-        let voxel = 2.0 * half[axis] / f64::from(dims[axis].max(1));
-        let ratio = slices.spacing / voxel;
-        // A step that is the voxel spacing up to rounding draws exactly the volume's slices.
-        let whole = ratio.round();
-        let layer_step = if (ratio - whole).abs() <= TIE * ratio {
-            whole
-        } else {
-            ratio
         };
         // The smallest cosine between a ray and the axis is a corner ray's (perspective).
         let corners = if rays.perspective {
@@ -119,6 +128,7 @@ impl StackPlan {
             slices,
             behind,
             layer_step,
+            shift,
             sideways: slices.spacing * tangent,
         })
     }
@@ -145,21 +155,16 @@ pub struct Slice2d {
     // First, so it drops first: waits for frames in flight before anything below is freed.
     _idle: IdleOnDrop,
     ctx: Context,
-    target: TargetDesc,
-    bindings: SharedBindings,
-    passes: SlicePasses,
+    core: SlicerCore,
     stacks: SliceStacks,
     correction: bool,
-    shading: Option<ShadingModel>,
-    classify: Classify,
-    geometry: RenderGeometry,
     plans: FramePlans<StackPlan>,
 }
 
 impl Slice2d {
     /// Builds the three stacks (of the scalars, or under [`Classify::Pre`] of the classified
-    /// voxels) and what `compositing` needs, as [`super::Slice3d::new`]. Opacity is corrected for
-    /// the ray's length between planes until [`Self::set_correction`] says otherwise.
+    /// voxels) and what `compositing` needs, as [`super::Slice3d::new`]. Opacity is corrected
+    /// for the ray's length between planes until [`Self::set_correction`] says otherwise.
     pub fn new(
         ctx: &Context,
         (volume, transfer): (&VolumeTexture, &TransferTexture),
@@ -169,60 +174,36 @@ impl Slice2d {
         shading: Option<(ShadingModel, Gradients)>,
         classify: Classify,
     ) -> Result<Self> {
-        target.validate(ctx)?;
-        classify.check(compositing)?;
-        // Shading applies to emission; MIP/MinIP and x-ray have no colour to shade.
-        let shading = shading.filter(|_| compositing.is_emission_absorption());
-        let gradients = shading.map(|(_, g)| g);
-        let mut own = vec![(STACK_BINDING, BindingKind::Sampled)];
-        own.extend_from_slice(SlicePasses::own_bindings(compositing));
-        let bindings = SharedBindings::new(
+        let shaders = SliceShaders {
+            vertex: "slicing/slice.vert#stack",
+            fragment_prefix: "stack_",
+        };
+        let core = SlicerCore::new(
             ctx,
             (volume, transfer),
-            FrameUniforms::BYTES,
-            Derived {
-                gradients,
-                classify,
-            },
-            &own,
-            (target.frames_in_flight, "slice2d"),
+            (compositing, framebuffer),
+            (target, shading, classify),
+            (&[(STACK_BINDING, BindingKind::Sampled)], shaders, "slice2d"),
         )?;
-        let source = match &bindings.classified {
+        let source = match &core.bindings.classified {
             Some(classified) => (classified.image(), classified.sampler().raw()),
             None => (volume.image(), volume.sampler().raw()),
         };
         let stacks = SliceStacks::build(ctx, source, volume.dims())?;
-        // Every frame's set holds a stack from the start; prepare picks the frame's.
-        bindings.write_image(
+        // Every frame's set holds a stack from the start; each frame binds its own.
+        core.bindings.write_image(
             STACK_BINDING,
             stacks.stack(2).view(),
             stacks.sampler().raw(),
             vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
         );
-        let shaders = SliceShaders {
-            vertex: "slicing/slice.vert#stack",
-            fragment_prefix: "stack_",
-        };
-        let passes = SlicePasses::new(
-            ctx,
-            &bindings,
-            (compositing, framebuffer),
-            target,
-            gradients,
-            (shaders, "slice2d"),
-        )?;
         Ok(Self {
             _idle: IdleOnDrop(ctx.clone()),
             ctx: ctx.clone(),
-            target: *target,
-            bindings,
-            passes,
+            core,
             stacks,
             correction: true,
-            shading: shading.map(|(m, _)| m),
-            geometry: RenderGeometry::new(volume, transfer),
             plans: FramePlans::new(target, "Slice2d"),
-            classify,
         })
     }
 
@@ -245,16 +226,16 @@ impl Slice2d {
 
     /// The gradient volume, when shading uses precomputed gradients.
     pub fn gradients(&self) -> Option<&GradientVolume> {
-        self.bindings.gradients.as_ref()
+        self.core.bindings.gradients.as_ref()
     }
 
     pub fn compositing(&self) -> Compositing {
-        self.passes.compositing()
+        self.core.passes.compositing()
     }
 
     /// Whether the stacks hold classified voxels, refilled when the transfer function changes.
     fn stacks_follow_transfer(&self) -> bool {
-        self.bindings.classified.is_some()
+        self.core.bindings.classified.is_some()
     }
 }
 
@@ -264,27 +245,22 @@ impl Renderer for Slice2d {
     }
 
     fn target(&self) -> &TargetDesc {
-        &self.target
+        &self.core.target
     }
 
     /// Picks the stack, places the planes and writes the frame's uniforms.
     fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
-        let view = SliceView::new(&frame.view, self.target.extent)?;
-        let geometry = &self.geometry;
+        let view = SliceView::new(&frame.view, self.core.target.extent)?;
+        let geometry = &self.core.geometry;
         let plan = StackPlan::new(
             &view.rays,
             geometry.dims,
             geometry.half_extent,
             frame.sampling,
         )?;
-        let mut uniforms = FrameUniforms::new(
-            geometry,
-            &view,
-            (plan.normal(&view.rays), plan.slices),
-            self.shading.as_ref(),
-            self.target.depth_uniform(),
-        );
-        uniforms.counts = self.passes.counts(plan.slices.count, plan.behind);
+        let mut uniforms =
+            self.core
+                .uniforms(&view, (plan.normal(&view.rays), plan.slices), plan.behind);
         let (u, v) = in_plane_axes(plan.axis);
         let layers = geometry.dims[plan.axis] as f32;
         uniforms.stack_u = [u.x as f32, u.y as f32, u.z as f32, layers];
@@ -294,22 +270,20 @@ impl Renderer for Slice2d {
             v.z as f32,
             f32::from(u8::from(self.correction)),
         ];
-        let first_layer = 0.5 * plan.layer_step - 0.5;
+        let voxel = 2.0 * geometry.half_extent[plan.axis] / f64::from(geometry.dims[plan.axis]);
+        let first_layer = 0.5 * plan.layer_step - 0.5 + plan.shift / voxel;
         uniforms.stack_layers = [
             first_layer as f32,
             plan.layer_step as f32,
             plan.sideways as f32,
-            0.0,
+            plan.shift as f32,
         ];
-        // The pre-integration table's segment length (shaders/slicing/slice.frag).
-        uniforms.spacing[3] = self.classify.preintegration().unwrap_or(0.0) as f32;
-        self.bindings
-            .write_uniforms(frame_index, &uniforms.to_bytes())?;
-        self.plans.set(frame_index, plan)?;
-        Ok(FramePlan {
-            slices: Some(plan.slices.count),
-            passes: None,
-        })
+        self.core.commit_frame(
+            (&mut self.plans, plan),
+            frame_index,
+            &uniforms,
+            plan.slices.count,
+        )
     }
 
     unsafe fn cmd_draw(
@@ -320,21 +294,16 @@ impl Renderer for Slice2d {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         let plan = self.plans.prepared(frame_index)?;
-        let sets = [self
-            .bindings
-            .enter_frame(frame_index, target, &self.target)?];
-        self.bindings.write_frame_image(
-            frame_index,
-            STACK_BINDING,
-            self.stacks.stack(plan.axis).view(),
-            self.stacks.sampler().raw(),
-        )?;
+        let stack = self.stacks.stack(plan.axis).view();
+        let sampler = self.stacks.sampler().raw();
+        let bind = |bindings: &crate::render::bindings::SharedBindings| {
+            bindings.write_frame_image(frame_index, STACK_BINDING, stack, sampler)
+        };
         // SAFETY: upheld by the caller.
         unsafe {
-            self.passes
-                .cmd_draw(cmd, &sets, target, marks, plan.slices.count)
-        };
-        Ok(())
+            self.core
+                .cmd_draw(cmd, (frame_index, plan.slices.count), target, marks, bind)
+        }
     }
 
     /// Recomputes the gradients and the classified volume, where there are, then refills the
@@ -342,7 +311,7 @@ impl Renderer for Slice2d {
     unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
         // SAFETY: forwarded from the caller.
         unsafe {
-            self.bindings.cmd_volume_changed(cmd);
+            self.core.bindings.cmd_volume_changed(cmd);
             self.stacks.cmd_rebuild(cmd);
         }
     }
@@ -350,7 +319,7 @@ impl Renderer for Slice2d {
     /// Reclassifies and refills the stacks (pre), or rebuilds the pre-integration table.
     unsafe fn transfer_changed(&mut self) -> Result<()> {
         // SAFETY: forwarded from the caller.
-        unsafe { self.bindings.transfer_changed()? };
+        unsafe { self.core.bindings.transfer_changed()? };
         if self.stacks_follow_transfer() {
             self.ctx.submit_and_wait(|cmd| {
                 // SAFETY: the classified volume and the stacks are ours; the wait ends first.
@@ -364,7 +333,7 @@ impl Renderer for Slice2d {
     unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
         // SAFETY: forwarded from the caller.
         unsafe {
-            self.bindings.cmd_transfer_changed(cmd);
+            self.core.bindings.cmd_transfer_changed(cmd);
             if self.stacks_follow_transfer() {
                 self.stacks.cmd_rebuild(cmd);
             }

@@ -11,12 +11,11 @@
 
 use ash::vk;
 
-use super::passes::{SlicePasses, SliceShaders};
-use super::{FrameUniforms, SlicePlan, SliceView};
+use super::passes::{SliceShaders, SlicerCore};
+use super::{SlicePlan, SliceView};
 use crate::error::Result;
 use crate::model::{Compositing, Gradients, Method, ShadingModel};
-use crate::render::bindings::{forward_derived_updates, Derived, SharedBindings};
-use crate::render::geometry::RenderGeometry;
+use crate::render::bindings::forward_derived_updates;
 use crate::render::offscreen::PassMarks;
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
@@ -33,12 +32,7 @@ use crate::vulkan::Context;
 pub struct Slice3d {
     // First, so it drops first: waits for frames in flight before anything below is freed.
     _idle: IdleOnDrop,
-    target: TargetDesc,
-    bindings: SharedBindings,
-    passes: SlicePasses,
-    shading: Option<ShadingModel>,
-    classify: Classify,
-    geometry: RenderGeometry,
+    core: SlicerCore,
     plans: FramePlans<SlicePlan>,
 }
 
@@ -48,50 +42,27 @@ impl Slice3d {
     /// resolve pass only for `mip` / `minip`.
     pub fn new(
         ctx: &Context,
-        (volume, transfer): (&VolumeTexture, &TransferTexture),
+        textures: (&VolumeTexture, &TransferTexture),
         compositing: Compositing,
         framebuffer: TargetFormat,
         target: &TargetDesc,
         shading: Option<(ShadingModel, Gradients)>,
         classify: Classify,
     ) -> Result<Self> {
-        target.validate(ctx)?;
-        classify.check(compositing)?;
-        // Shading applies to emission; MIP/MinIP and x-ray have no colour to shade.
-        let shading = shading.filter(|_| compositing.is_emission_absorption());
-        let gradients = shading.map(|(_, g)| g);
-        let bindings = SharedBindings::new(
-            ctx,
-            (volume, transfer),
-            FrameUniforms::BYTES,
-            Derived {
-                gradients,
-                classify,
-            },
-            SlicePasses::own_bindings(compositing),
-            (target.frames_in_flight, "slice3d"),
-        )?;
         let shaders = SliceShaders {
             vertex: "slicing/slice.vert#view",
             fragment_prefix: "",
         };
-        let passes = SlicePasses::new(
-            ctx,
-            &bindings,
-            (compositing, framebuffer),
-            target,
-            gradients,
-            (shaders, "slice3d"),
-        )?;
         Ok(Self {
             _idle: IdleOnDrop(ctx.clone()),
-            target: *target,
-            bindings,
-            passes,
-            shading: shading.map(|(m, _)| m),
-            geometry: RenderGeometry::new(volume, transfer),
+            core: SlicerCore::new(
+                ctx,
+                textures,
+                (compositing, framebuffer),
+                (target, shading, classify),
+                (&[], shaders, "slice3d"),
+            )?,
             plans: FramePlans::new(target, "Slice3d"),
-            classify,
         })
     }
 
@@ -102,11 +73,11 @@ impl Slice3d {
 
     /// The gradient volume, when shading uses precomputed gradients.
     pub fn gradients(&self) -> Option<&GradientVolume> {
-        self.bindings.gradients.as_ref()
+        self.core.bindings.gradients.as_ref()
     }
 
     pub fn compositing(&self) -> Compositing {
-        self.passes.compositing()
+        self.core.passes.compositing()
     }
 }
 
@@ -116,32 +87,18 @@ impl Renderer for Slice3d {
     }
 
     fn target(&self) -> &TargetDesc {
-        &self.target
+        &self.core.target
     }
 
-    forward_derived_updates!();
+    forward_derived_updates!(core.bindings);
 
     /// Computes the frame's slice plan and writes its uniforms.
     fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
-        let view = SliceView::new(&frame.view, self.target.extent)?;
-        let plan = SlicePlan::new(&view.rays, self.geometry.half_extent, frame.sampling)?;
-        let mut uniforms = FrameUniforms::new(
-            &self.geometry,
-            &view,
-            (view.rays.axis(), plan),
-            self.shading.as_ref(),
-            self.target.depth_uniform(),
-        );
-        uniforms.counts = self.passes.counts(plan.count, 0);
-        // The pre-integration table's segment length (shaders/slicing/slice.frag).
-        uniforms.spacing[3] = self.classify.preintegration().unwrap_or(0.0) as f32;
-        self.bindings
-            .write_uniforms(frame_index, &uniforms.to_bytes())?;
-        self.plans.set(frame_index, plan)?;
-        Ok(FramePlan {
-            slices: Some(plan.count),
-            passes: None,
-        })
+        let view = SliceView::new(&frame.view, self.core.target.extent)?;
+        let plan = SlicePlan::new(&view.rays, self.core.geometry.half_extent, frame.sampling)?;
+        let uniforms = self.core.uniforms(&view, (view.rays.axis(), plan), 0);
+        self.core
+            .commit_frame((&mut self.plans, plan), frame_index, &uniforms, plan.count)
     }
 
     unsafe fn cmd_draw(
@@ -152,11 +109,10 @@ impl Renderer for Slice3d {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         let plan = self.plans.prepared(frame_index)?;
-        let sets = [self
-            .bindings
-            .enter_frame(frame_index, target, &self.target)?];
         // SAFETY: upheld by the caller.
-        unsafe { self.passes.cmd_draw(cmd, &sets, target, marks, plan.count) };
-        Ok(())
+        unsafe {
+            self.core
+                .cmd_draw(cmd, (frame_index, plan.count), target, marks, |_| Ok(()))
+        }
     }
 }
