@@ -540,7 +540,7 @@ fn settings_a_method_does_not_use_are_named_in_a_warning() {
         ),
         // Given in the file, even at its default value.
         (
-            SCENE.replace("[render]", "[render]\nearly_termination = 0.99"),
+            SCENE.replace("[render]", "[render]\nearly_termination = 0.998"),
             &[],
             "render.early_termination",
         ),

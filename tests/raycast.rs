@@ -818,3 +818,53 @@ fn recorded_volume_updates_reach_skipping_and_gradients() {
         assert_images_close("rc-volume-update", &image, &expected, &bounds(1e-3, 5e-5));
     });
 }
+
+/// The default termination threshold (the scene gives none) changes no channel by more than
+/// half an 8-bit step against the same rays run to their end, on a scene where rays do stop:
+/// both ray casters.
+#[test]
+fn the_default_termination_stays_within_half_an_eight_bit_step() {
+    with_context(|ctx| {
+        // Ten times the sphere scene's opacity: the core is opaque, so rays stop.
+        let text = common::SPHERE_SCENE
+            .replace("[1.0, 1,1,1, 0.3]", "[1.0, 1,1,1, 1.0]")
+            .replace("0.05]", "0.5]");
+        let mut scene = dvr::scene::Scene::parse(
+            &text,
+            std::path::Path::new("."),
+            std::path::Path::new("t.toml"),
+        )
+        .expect("scene");
+        let threshold = scene.render.early_termination;
+        assert_eq!(threshold, 1.0 - 1.0 / 510.0);
+        let volume = scene.load_volume().expect("volume");
+        for method in [
+            dvr::model::Method::Raycast,
+            dvr::model::Method::RaycastMultipass,
+        ] {
+            scene.render.method = method;
+            scene.render.early_termination = threshold;
+            let stopped = dvr::render::render_scene(Some(ctx), &scene, &volume)
+                .expect("render")
+                .image;
+            scene.render.early_termination = 1.0;
+            let full = dvr::render::render_scene(Some(ctx), &scene, &volume)
+                .expect("render")
+                .image;
+            // (1 - threshold) times the brightest behind (1 here), plus f32 accumulation.
+            let bound = (1.0 - threshold) + 1e-5;
+            let e = dvr::testing::compare(
+                &stopped,
+                &full,
+                &dvr::testing::CompareBounds::uniform(bound),
+            )
+            .expect("compare");
+            println!(
+                "{method}: default termination against none: {}",
+                e.summary()
+            );
+            assert_eq!(e.failing, 0, "{method}: {}", e.summary());
+            assert!(e.max_abs > 0.0, "{method}: some rays must have stopped");
+        }
+    });
+}

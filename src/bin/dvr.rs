@@ -147,7 +147,8 @@ struct RenderFlags {
     width: Option<u32>,
     #[arg(long)]
     height: Option<u32>,
-    /// Opacity at which ray casters stop a ray (1 turns it off; default 0.99).
+    /// Opacity at which ray casters stop a ray (1 turns it off; by default what it drops
+    /// stays within 1/510: 0.998 for colours up to 1).
     #[arg(long)]
     early_termination: Option<f64>,
     /// Skip bricks that are empty under the transfer function: true | false.

@@ -48,8 +48,31 @@ pub const MAX_SYNTHETIC_SIDE: u32 = 4096;
 pub const MIN_STEP: f64 = 1e-5;
 /// The largest slice count.
 pub const MAX_SLICES: u32 = 100_000;
-/// Default opacity at which ray casters stop a ray.
-pub const DEFAULT_EARLY_TERMINATION: f64 = 0.99;
+/// The error a ray caster's early termination may leave by default: half an 8-bit step.
+pub const TERMINATION_ERROR: f64 = 1.0 / 510.0;
+/// Default opacity at which ray casters stop a ray where no colour exceeds 1
+/// ([`default_early_termination`] for a scene's own).
+pub const DEFAULT_EARLY_TERMINATION: f64 = 1.0 - TERMINATION_ERROR;
+
+/// The opacity at which a ray may stop without changing any channel by more than
+/// [`TERMINATION_ERROR`]: a ray stopped at opacity `a` leaves out at most `1 - a` times the
+/// brightest of what lies behind (the transfer function's colours, the background and the
+/// opaque quads' colours, each weighted by its share of the remaining transmittance, which
+/// sum to 1), and `1 - a` of alpha.
+pub fn default_early_termination(
+    transfer: &TransferFunction,
+    background: [f64; 3],
+    opaque: &[OpaqueQuad],
+) -> f64 {
+    let brightest = transfer
+        .points()
+        .iter()
+        .flat_map(|p| p.rgba[..3].to_vec())
+        .chain(background)
+        .chain(opaque.iter().flat_map(|q| q.color))
+        .fold(1.0f64, f64::max);
+    1.0 - TERMINATION_ERROR / brightest
+}
 
 /// Where the volume comes from.
 #[derive(Clone, Debug, PartialEq)]

@@ -502,3 +502,20 @@ fn slice2d_correction_is_named_on_other_methods() -> Result<()> {
     );
     Ok(())
 }
+
+/// Without `render.early_termination`, a ray may stop where what it drops stays within half
+/// an 8-bit step of the brightest thing behind it; given, the key wins.
+#[test]
+fn the_default_termination_drops_at_most_half_an_eight_bit_step() -> Result<()> {
+    let plain = parse(MINIMAL)?;
+    assert_eq!(plain.render.early_termination, 1.0 - 1.0 / 510.0);
+    let bright = parse(&MINIMAL.replace("[1.0, 1, 1, 1, 0.1]", "[1.0, 4, 1, 1, 0.1]"))?;
+    assert_eq!(bright.render.early_termination, 1.0 - 1.0 / 2040.0);
+    let behind = parse(&format!(
+        "{MINIMAL}[render]\nbackground = [0.5, 2.0, 0.5]\n"
+    ))?;
+    assert_eq!(behind.render.early_termination, 1.0 - 1.0 / 1020.0);
+    let given = parse(&format!("{MINIMAL}[render]\nearly_termination = 0.9\n"))?;
+    assert_eq!(given.render.early_termination, 0.9);
+    Ok(())
+}

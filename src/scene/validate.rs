@@ -18,7 +18,7 @@ pub(super) fn build(raw: RawScene, base_dir: &Path, warnings: &mut Vec<String>) 
     let (volume, window) = build_volume(raw.volume, base_dir, warnings)?;
     let (transfer, classification, classified_format) = build_transfer(raw.transfer)?;
     let camera = build_camera(raw.camera, warnings)?;
-    let render = build_render(raw.render)?;
+    let mut render = build_render(raw.render)?;
     let mut shading = raw.shading.map(build_shading).transpose()?;
     let shadow = raw.shadow.map(build_shadow).transpose()?;
     if let (Some(shading), Some(shadow)) = (&mut shading, &shadow) {
@@ -31,6 +31,10 @@ pub(super) fn build(raw: RawScene, base_dir: &Path, warnings: &mut Vec<String>) 
         .enumerate()
         .map(|(index, quad)| build_opaque(index, quad))
         .collect::<Check<Vec<_>>>()?;
+    if !render.given.contains(&"early_termination") {
+        render.early_termination =
+            super::default_early_termination(&transfer, render.background, &opaque);
+    }
     Ok(Scene {
         volume,
         window,
