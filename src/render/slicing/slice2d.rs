@@ -62,6 +62,8 @@ pub fn stack_axis(forward: DVec3) -> usize {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StackPlan {
     pub axis: usize,
+    /// The planes' normal: `±` the axis, along the view.
+    pub normal: DVec3,
     pub slices: SlicePlan,
     /// Planes behind the eye along the axis (perspective views from inside the box's slab):
     /// only rays turning back along the axis see them, after the ones ahead.
@@ -76,7 +78,7 @@ pub struct StackPlan {
     pub shift: f64,
     /// How far sideways (box units) the view's most oblique ray runs from one plane to the
     /// next: the quads are grown by that, so that a ray grazing the box between two planes
-    /// meets the one before its entry.
+    /// meets the plane whose slab holds the middle of its stretch in the box.
     pub sideways: f64,
 }
 
@@ -125,19 +127,13 @@ impl StackPlan {
         let tangent = ((1.0 - cosine * cosine).max(0.0).sqrt() / cosine.max(1e-6)).min(16.0);
         Ok(Self {
             axis,
+            normal,
             slices,
             behind,
             layer_step,
             shift,
             sideways: slices.spacing * tangent,
         })
-    }
-
-    /// The normal of the planes, `±` the stack's axis along the view.
-    pub fn normal(&self, rays: &ViewRays) -> DVec3 {
-        let mut normal = DVec3::ZERO;
-        normal[self.axis] = rays.axis()[self.axis].signum();
-        normal
     }
 }
 
@@ -258,9 +254,9 @@ impl Renderer for Slice2d {
             geometry.half_extent,
             frame.sampling,
         )?;
-        let mut uniforms =
-            self.core
-                .uniforms(&view, (plan.normal(&view.rays), plan.slices), plan.behind);
+        let mut uniforms = self
+            .core
+            .uniforms(&view, (plan.normal, plan.slices), plan.behind);
         let (u, v) = in_plane_axes(plan.axis);
         let layers = geometry.dims[plan.axis] as f32;
         uniforms.stack_u = [u.x as f32, u.y as f32, u.z as f32, layers];
