@@ -50,12 +50,16 @@ vec4 stack_texel(float l, vec2 uv) {
     return mix(lower, textureLod(stack, vec3(uv, below + 1.0), 0.0), weight);
 }
 
+// A layer's texture coordinate of texture coordinate t.
+vec2 stack_uv(vec3 t) {
+    return vec2(dot(t, frame.stack_u.xyz), dot(t, frame.stack_v.xyz));
+}
+
 // The stack's texel at box-space point p.
 vec4 stack_at(vec3 p) {
     vec3 t = to_texture(p);
-    vec2 uv = vec2(dot(t, frame.stack_u.xyz), dot(t, frame.stack_v.xyz));
     float l = dot(t, abs(frame.forward.xyz)) * frame.stack_u.w - 0.5;
-    return stack_texel(l, uv);
+    return stack_texel(l, stack_uv(t));
 }
 
 // The normalised scalar s of a scalar stack's texel.
@@ -122,8 +126,7 @@ void main() {
 #ifdef STACKS
     // This plane's layer coordinate is exact (flat): whole where it is one of the volume's
     // slices.
-    vec3 t_world = to_texture(world);
-    vec4 texel = stack_texel(layer, vec2(dot(t_world, frame.stack_u.xyz), dot(t_world, frame.stack_v.xyz)));
+    vec4 texel = stack_texel(layer, stack_uv(to_texture(world)));
     float s = stack_scalar(texel);
 #else
     float s = scalar_at(world);

@@ -297,25 +297,20 @@ impl SharedBindings {
         }
     }
 
-    /// Points `binding` of frame `frame`'s set at `view` (in `SHADER_READ_ONLY_OPTIMAL`),
-    /// under the conditions of [`Self::enter_frame`].
+    /// Points `binding` of frame `frame`'s set at `view` in `layout`, under the conditions of
+    /// [`Self::enter_frame`].
     pub(crate) fn write_frame_image(
         &self,
         frame: usize,
         binding: u32,
-        view: vk::ImageView,
-        sampler: vk::Sampler,
+        (view, sampler): (vk::ImageView, vk::Sampler),
+        layout: vk::ImageLayout,
     ) -> Result<()> {
         let set = self
             .sets
             .get(frame)
             .ok_or_else(|| self.frame_error(frame))?;
-        set.write_image(
-            binding,
-            view,
-            sampler,
-            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-        );
+        set.write_image(binding, view, sampler, layout);
         Ok(())
     }
 
@@ -345,10 +340,6 @@ impl SharedBindings {
     /// value back for a new one. Called while recording frame `frame`, whose set no pending
     /// command buffer uses (the host waited for the frame's previous use).
     fn bind_depth(&self, frame: usize, depth: Option<DepthView>) -> Result<()> {
-        let set = self
-            .sets
-            .get(frame)
-            .ok_or_else(|| self.frame_error(frame))?;
         let (view, layout) = depth.map_or(
             (
                 self.no_depth.view(),
@@ -356,8 +347,7 @@ impl SharedBindings {
             ),
             |d| (d.view, d.layout),
         );
-        set.write_image(DEPTH, view, self.depth_sampler.raw(), layout);
-        Ok(())
+        self.write_frame_image(frame, DEPTH, (view, self.depth_sampler.raw()), layout)
     }
 }
 

@@ -50,6 +50,7 @@ pub fn stack_shape(dims: [u32; 3], axis: usize) -> ([u32; 2], u32) {
 
 /// The three stacks and the passes that fill them (kept, to refill them).
 pub struct SliceStacks {
+    ctx: Context,
     passes: [VoxelPass; 3],
     sampler: Sampler,
     bytes: u64,
@@ -96,16 +97,26 @@ impl SliceStacks {
         });
         let [x, y, z] = passes;
         let stacks = Self {
+            ctx: ctx.clone(),
             passes: [x?, y?, z?],
             sampler: Sampler::linear_clamp(ctx, "slice stack sampler")?,
             bytes,
         };
-        ctx.submit_and_wait(|cmd| {
-            // SAFETY: the source is borrowed and the stacks are ours until the wait ends.
-            unsafe { stacks.cmd_rebuild(cmd) };
-            Ok(())
-        })?;
+        // SAFETY: the source is borrowed and the stacks are ours.
+        unsafe { stacks.rebuild()? };
         Ok(stacks)
+    }
+
+    /// [`Self::cmd_rebuild`], submitted to the context's queue and waited for.
+    ///
+    /// # Safety
+    /// The source is alive, and no other thread submits to the queue meanwhile.
+    pub unsafe fn rebuild(&self) -> Result<()> {
+        self.ctx.submit_and_wait(|cmd| {
+            // SAFETY: upheld by the caller; the wait ends before anything is freed.
+            unsafe { self.cmd_rebuild(cmd) };
+            Ok(())
+        })
     }
 
     /// Records the copy of the source's texels into the three stacks (after the source

@@ -150,7 +150,6 @@ fn in_plane_axes(axis: usize) -> (DVec3, DVec3) {
 pub struct Slice2d {
     // First, so it drops first: waits for frames in flight before anything below is freed.
     _idle: IdleOnDrop,
-    ctx: Context,
     core: SlicerCore,
     stacks: SliceStacks,
     correction: bool,
@@ -195,7 +194,6 @@ impl Slice2d {
         );
         Ok(Self {
             _idle: IdleOnDrop(ctx.clone()),
-            ctx: ctx.clone(),
             core,
             stacks,
             correction: true,
@@ -293,7 +291,12 @@ impl Renderer for Slice2d {
         let stack = self.stacks.stack(plan.axis).view();
         let sampler = self.stacks.sampler().raw();
         let bind = |bindings: &crate::render::bindings::SharedBindings| {
-            bindings.write_frame_image(frame_index, STACK_BINDING, stack, sampler)
+            bindings.write_frame_image(
+                frame_index,
+                STACK_BINDING,
+                (stack, sampler),
+                vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+            )
         };
         // SAFETY: upheld by the caller.
         unsafe {
@@ -317,11 +320,8 @@ impl Renderer for Slice2d {
         // SAFETY: forwarded from the caller.
         unsafe { self.core.bindings.transfer_changed()? };
         if self.stacks_follow_transfer() {
-            self.ctx.submit_and_wait(|cmd| {
-                // SAFETY: the classified volume and the stacks are ours; the wait ends first.
-                unsafe { self.stacks.cmd_rebuild(cmd) };
-                Ok(())
-            })?;
+            // SAFETY: the classified volume and the stacks are ours.
+            unsafe { self.stacks.rebuild()? };
         }
         Ok(())
     }
