@@ -40,6 +40,16 @@ impl TargetFormat {
         }
     }
 
+    /// Half a unit in the last place a blend into this format rounds to, and whether it is
+    /// relative to the value (floats) or absolute (rgba8, of 1).
+    pub fn half_ulp(self) -> (f64, bool) {
+        match self {
+            Self::Rgba32F => (2.0f64.powi(-24), true),
+            Self::Rgba16F => (2.0f64.powi(-11), true),
+            Self::Rgba8 => (0.5 / 255.0, false),
+        }
+    }
+
     /// The scene-file name (`rgba8`, `rgba16f`, `rgba32f`).
     pub fn name(self) -> &'static str {
         match self {

@@ -27,8 +27,18 @@ pub struct LoadedImage {
     pub has_alpha: bool,
 }
 
-/// Reads a PNG (8 or 16 bits, grey or colour, with or without alpha) or an OpenEXR file.
+/// Reads a PNG (8 or 16 bits, grey or colour, with or without alpha), an OpenEXR file, or a
+/// portable float map (`.pfm`, grey `Pf` or colour `PF`: how a peer's float readback, such as
+/// `benches/vtk_compare.py`'s, reaches `dvr compare`).
 pub fn load_image(path: &Path) -> Result<LoadedImage> {
+    if path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("pfm"))
+    {
+        let bytes = std::fs::read(path)
+            .map_err(|e| Error::file(path, format!("cannot open the image: {e}")))?;
+        return decode_pfm(&bytes).map_err(|why| Error::file(path, format!("not a PFM: {why}")));
+    }
     let decoded = image::ImageReader::open(path)
         .map_err(|e| Error::file(path, format!("cannot open the image: {e}")))?
         .with_guessed_format()
@@ -46,6 +56,80 @@ pub fn load_image(path: &Path) -> Result<LoadedImage> {
             pixels,
         },
         has_alpha,
+    })
+}
+
+/// A portable float map: `PF` (RGB) or `Pf` (grey), width and height, a scale whose sign is
+/// the byte order (negative: little-endian), then rows of f32 from the bottom row up.
+fn decode_pfm(bytes: &[u8]) -> std::result::Result<LoadedImage, String> {
+    // The header is three whitespace-separated tokens after the magic, then one whitespace byte.
+    let mut fields = Vec::new();
+    let mut at = 0;
+    while fields.len() < 4 {
+        while bytes.get(at).is_some_and(u8::is_ascii_whitespace) {
+            at += 1;
+        }
+        let start = at;
+        while bytes.get(at).is_some_and(|b| !b.is_ascii_whitespace()) {
+            at += 1;
+        }
+        if start == at {
+            return Err("the header ends early".into());
+        }
+        fields.push(String::from_utf8_lossy(&bytes[start..at]).into_owned());
+    }
+    let channels = match fields[0].as_str() {
+        "PF" => 3,
+        "Pf" => 1,
+        other => return Err(format!("magic `{other}` is neither PF nor Pf")),
+    };
+    let size = |text: &str| match text.parse::<u32>() {
+        Ok(n) if (1..=crate::scene::MAX_IMAGE_SIDE).contains(&n) => Ok(n),
+        _ => Err(format!(
+            "size `{text}` is not in [1, {}]",
+            crate::scene::MAX_IMAGE_SIDE
+        )),
+    };
+    let (width, height) = (size(&fields[1])?, size(&fields[2])?);
+    let scale: f64 = fields[3]
+        .parse()
+        .map_err(|_| format!("scale `{}` is not a number", fields[3]))?;
+    let data = bytes.get(at + 1..).unwrap_or(&[]);
+    let values = width as usize * height as usize * channels;
+    if data.len() != values * 4 {
+        return Err(format!(
+            "{width}x{height}x{channels} needs {} bytes of samples, the file has {}",
+            values * 4,
+            data.len()
+        ));
+    }
+    let sample = |i: usize| {
+        let b: [u8; 4] = data[4 * i..4 * i + 4].try_into().expect("4 bytes");
+        if scale < 0.0 {
+            f32::from_le_bytes(b)
+        } else {
+            f32::from_be_bytes(b)
+        }
+    };
+    let mut pixels = Vec::with_capacity(width as usize * height as usize);
+    for row in (0..height as usize).rev() {
+        for column in 0..width as usize {
+            let first = (row * width as usize + column) * channels;
+            let rgb = if channels == 3 {
+                [sample(first), sample(first + 1), sample(first + 2)]
+            } else {
+                [sample(first); 3]
+            };
+            pixels.push([rgb[0], rgb[1], rgb[2], 1.0]);
+        }
+    }
+    Ok(LoadedImage {
+        image: FloatImage {
+            width,
+            height,
+            pixels,
+        },
+        has_alpha: false,
     })
 }
 
@@ -365,7 +449,7 @@ pub fn failure_files(name: &str, dir: &Path) -> [PathBuf; 3] {
 ///   the reference's, and slicing's plane-aligned segments);
 /// - `filtering and table`: [`device_allowance`] (trilinear weights rounded to the device's
 ///   `subTexelPrecisionBits`, an 8-bit volume's filtering stages in 8 bits, classification
-///   through the 4096-entry table, and precomputed gradients interpolated from voxel centres,
+///   through the transfer table, and precomputed gradients interpolated from voxel centres,
 ///   all emulated in the reference), widened to the pixel's neighbours;
 /// - `early termination` (ray casters, where the pixel's opacity, within the terms above, may
 ///   reach the threshold): `(1 - threshold)` of the brightest colour plus what lies behind;
@@ -425,7 +509,7 @@ impl ErrorBudget {
 /// the reference again with trilinear weights truncated or rounded to `subTexelPrecisionBits`
 /// and, for an 8-bit volume, each filtering stage in 8 bits (truncated or rounded, as
 /// fixed-point UNORM8 filtering gives it: lavapipe does); with classification through the
-/// 4096-entry table (an 8-bit classified volume likewise, stored and filtered in 8 bits); and,
+/// transfer table (an 8-bit classified volume likewise, stored and filtered in 8 bits); and,
 /// with `precomputed_gradients`, gradients interpolated from voxel
 /// centres. (`mipmapPrecisionBits` does not enter: every texture has one level.) Under
 /// pre-interpolative classification `options.pre_classified` says how the classified voxels
@@ -473,7 +557,7 @@ pub fn device_allowance(
                     rounding,
                     eight_bit_stages,
                 }),
-                table_size: Some(crate::transfer::texture::DEFAULT_TABLE_SIZE),
+                table_size: Some(crate::transfer::texture::table_size_for(ctx)),
                 precomputed_gradients,
                 ..options.clone()
             },
@@ -653,11 +737,7 @@ pub fn check_against_reference(
     // Each blend into the framebuffer rounds to half a unit in the last place of the value
     // (float formats: relative; rgba8: absolute). The rounding errors of many blends are
     // independent in sign: three standard deviations of their sum, 3 sqrt(n) of them.
-    let (half_ulp, relative) = match scene.render.framebuffer {
-        crate::target::TargetFormat::Rgba32F => (2.0f64.powi(-24), true),
-        crate::target::TargetFormat::Rgba16F => (2.0f64.powi(-11), true),
-        crate::target::TargetFormat::Rgba8 => (0.5 / 255.0, false),
-    };
+    let (half_ulp, relative) = scene.render.framebuffer.half_ulp();
     let blends = f64::from(rendered.slices.unwrap_or(1) + 1);
     let rounding_scale = 3.0 * blends.sqrt() * half_ulp;
     let (mut largest_termination, mut largest_rounding) = (0.0f64, 0.0f64);
@@ -743,6 +823,32 @@ mod tests {
             height: 1,
             pixels: values.to_vec(),
         }
+    }
+
+    #[test]
+    fn a_pfm_reads_bottom_row_first_in_its_byte_order() {
+        // 2x2 colour, little-endian: bottom row (0, 1) then top row (2, 3) by red.
+        let mut file = b"PF\n2 2\n-1.0\n".to_vec();
+        for red in [0.0f32, 1.0, 2.0, 3.0] {
+            for v in [red, 0.5, 0.25] {
+                file.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let loaded = decode_pfm(&file).expect("valid");
+        let reds: Vec<f32> = loaded.image.pixels.iter().map(|p| p[0]).collect();
+        assert_eq!(reds, [2.0, 3.0, 0.0, 1.0]);
+        assert_eq!(loaded.image.pixels[0], [2.0, 0.5, 0.25, 1.0]);
+        let mut big_endian = b"Pf 1 1 1\n".to_vec();
+        big_endian.extend_from_slice(&0.75f32.to_be_bytes());
+        assert_eq!(
+            decode_pfm(&big_endian).expect("grey").image.pixels[0],
+            [0.75, 0.75, 0.75, 1.0]
+        );
+        assert!(decode_pfm(b"PF 2 2 -1\n1234")
+            .unwrap_err()
+            .contains("needs 48 bytes"));
+        assert!(decode_pfm(b"P6 2 2 -1\n").unwrap_err().contains("magic"));
+        assert!(decode_pfm(b"PF 0 2 -1\n").unwrap_err().contains("size"));
     }
 
     #[test]

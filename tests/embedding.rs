@@ -15,7 +15,7 @@ use dvr::render::offscreen::render_frame;
 use dvr::render::slicing::Slice3d;
 use dvr::render::{FrameSettings, Renderer, TargetView};
 use dvr::target::{RenderTarget, TargetFormat};
-use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use dvr::transfer::texture::{table_size_for, TransferTexture};
 use dvr::transfer::TransferFunction;
 use dvr::volume::synthetic::{generate, Synthetic};
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
@@ -138,7 +138,7 @@ fn a_host_lends_its_device_and_keeps_it() {
             .expect("tf");
             let texture =
                 VolumeTexture::upload(&ctx, &volume, UploadOptions::default()).expect("upload");
-            let table = TransferTexture::new(&ctx, &tf, DEFAULT_TABLE_SIZE).expect("table");
+            let table = TransferTexture::new(&ctx, &tf, table_size_for(&ctx)).expect("table");
             let target = RenderTarget::new(&ctx, 32, 32, TargetFormat::Rgba16F).expect("target");
             let mut slicer = Slice3d::new(
                 &ctx,

@@ -17,7 +17,7 @@ use dvr::render::offscreen::render_frame;
 use dvr::render::slicing::{half_angle, EyeOrder, HalfAngle};
 use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
-use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use dvr::transfer::texture::{table_size_for, TransferTexture};
 use dvr::transfer::TransferFunction;
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
 use dvr::volume::{Volume, VoxelData};
@@ -96,7 +96,7 @@ fn render(
     step: f64,
 ) -> (FloatImage, EyeOrder) {
     let texture = VolumeTexture::upload(ctx, volume, UploadOptions::default()).expect("upload");
-    let table = TransferTexture::new(ctx, tf, DEFAULT_TABLE_SIZE).expect("table");
+    let table = TransferTexture::new(ctx, tf, table_size_for(ctx)).expect("table");
     let extent = vk::Extent2D {
         width: case.light_extent,
         height: case.light_extent,

@@ -529,6 +529,52 @@ fn brick_flags_follow_the_transfer_function() {
             extra <= gpu.len() / 20,
             "too conservative: {extra} extra bricks"
         );
+        // Each brick holds its Chebyshev distance to the nearest visible one, by brute force.
+        let grid = caster.bricks().expect("skipping on").grid();
+        let distances = caster
+            .bricks()
+            .expect("skipping on")
+            .distances()
+            .expect("distances");
+        let at = |i: u32, j: u32, k: u32| (i + grid[0] * (j + grid[1] * k)) as usize;
+        let mut expected = Vec::new();
+        for k in 0..grid[2] {
+            for j in 0..grid[1] {
+                for i in 0..grid[0] {
+                    let mut nearest = 65535u32;
+                    for (c, &v) in gpu.iter().enumerate() {
+                        let c = c as u32;
+                        let (ci, cj, ck) =
+                            (c % grid[0], c / grid[0] % grid[1], c / (grid[0] * grid[1]));
+                        if v {
+                            nearest =
+                                nearest.min(i.abs_diff(ci).max(j.abs_diff(cj)).max(k.abs_diff(ck)));
+                        }
+                    }
+                    expected.push(nearest);
+                }
+            }
+        }
+        assert_eq!(distances.len(), expected.len());
+        let wrong = (0..expected.len())
+            .filter(|&n| distances[n] != expected[n])
+            .count();
+        assert_eq!(
+            wrong,
+            0,
+            "{wrong} bricks' distances differ from the brute-force transform (first: brick {:?})",
+            (0..expected.len()).find(|&n| distances[n] != expected[n])
+        );
+        let farthest = expected
+            .iter()
+            .copied()
+            .filter(|&d| d < 65535)
+            .max()
+            .unwrap_or(0);
+        println!(
+            "empty-space distances up to {farthest} bricks (grid {grid:?}, corner {})",
+            distances[at(0, 0, 0)]
+        );
         // A function that is transparent everywhere: every brick empty; an opaque one: none;
         // updated and recomputed headless, and recorded into one frame as a host does.
         let mut staging = ml.table.staging_ring(ctx, 1).expect("staging");

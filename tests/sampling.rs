@@ -7,7 +7,7 @@ mod common;
 use ash::vk;
 use common::{with_context, Rng};
 use dvr::probe::{sample_table, sample_volume};
-use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use dvr::transfer::texture::{table_size_for, TransferTexture};
 use dvr::transfer::TransferFunction;
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
 use dvr::volume::{Volume, VoxelData};
@@ -165,7 +165,7 @@ fn the_transfer_table_matches_the_piecewise_linear_function() {
             1.0 / 256.0,
         )
         .expect("valid TF");
-        let mut table = TransferTexture::new(ctx, &tf, DEFAULT_TABLE_SIZE).expect("table");
+        let mut table = TransferTexture::new(ctx, &tf, table_size_for(ctx)).expect("table");
         let n = table.size();
         let lookups: Vec<f64> = (0..=20_000).map(|i| f64::from(i) / 20_000.0).collect();
         let coordinates: Vec<f32> = lookups
@@ -173,12 +173,15 @@ fn the_transfer_table_matches_the_piecewise_linear_function() {
             .map(|s| ((s * f64::from(n - 1) + 0.5) / f64::from(n)) as f32)
             .collect();
         // Bound: interpolating the table is exact on linear pieces; in a table cell holding a
-        // control point the error is at most |slope jump| * h / 4 (h = 1/(N-1)), plus filter
-        // weight quantisation of the cell's change. The steepest piece here has slope 98 (0.6 to
-        // 0.61), so 98 * 2.4e-4 / 4 = 6e-3 on colour; 1e-2 bounds it with the quantisation. In
-        // cells next to a = 1 the stored optical depth is huge, so alpha is only checked away
-        // from those cells.
+        // control point the error is at most |slope jump| * h / 4 (h = 1/(N-1)), plus the filter
+        // weights' rounding to subTexelPrecisionBits of the cell's change (slope * h). The
+        // steepest piece here has slope 98 (0.6 to 0.61): below half an 8-bit step with 16384
+        // entries. In cells next to a = 1 the stored optical depth is huge, so alpha is only
+        // checked away from those cells.
         let h = 1.0 / f64::from(n - 1);
+        let weight_step = 0.5f64.powi(ctx.limits().sub_texel_precision_bits as i32);
+        let bound = 98.0 * h * (0.25 + weight_step) + 1e-6;
+        println!("table of {n} entries: bound {bound:.3e}");
         // Then an update without touching anything else: the same function with colours swapped.
         let swapped: Vec<[f64; 5]> = tf
             .points()
@@ -207,8 +210,8 @@ fn the_transfer_table_matches_the_piecewise_linear_function() {
             println!(
                 "{label}: max |rgb error| {worst_rgb:.3e}, max |alpha error| {worst_alpha:.3e}"
             );
-            assert!(worst_rgb <= 1.0e-2, "{label}: rgb error {worst_rgb}");
-            assert!(worst_alpha <= 1.0e-2, "{label}: alpha error {worst_alpha}");
+            assert!(worst_rgb <= bound, "{label}: rgb error {worst_rgb}");
+            assert!(worst_alpha <= bound, "{label}: alpha error {worst_alpha}");
             // Opaque stays opaque: a = 1 is stored as an optical depth that saturates.
             let last = gpu.last().expect("samples");
             assert!(

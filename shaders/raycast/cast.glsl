@@ -28,7 +28,7 @@ layout(set = 0, binding = 0, std140) uniform Cast {
 layout(set = 0, binding = 1) uniform sampler3D volume;
 layout(set = 0, binding = 2) uniform sampler1D transfer;
 #ifdef SKIPPING
-layout(set = 0, binding = 3, std430) readonly buffer Flags { uint brick_visible[]; };
+layout(set = 0, binding = 3, std430) readonly buffer Distances { uint brick_distance[]; };
 #endif
 #ifdef GRADIENT_VOLUME
 layout(set = 0, binding = 4) uniform sampler3D gradients;

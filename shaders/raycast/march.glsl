@@ -46,16 +46,21 @@ float boundary(uint k, float t0, float t1, float step, float j) {
 }
 
 #ifdef SKIPPING
-// Where the ray leaves the brick holding point p.
+// Where the ray leaves the brick holding point p, or for an empty brick at distance d from the
+// nearest visible one (skipping.rs), the cube of 2d - 1 empty bricks around it.
 float brick_exit(vec3 origin, vec3 dir, vec3 p, out bool visible) {
     vec3 voxels = vec3(textureSize(volume, 0));
     float size = rc.voxel.w;
     uvec3 grid = rc.bricks.xyz;
     uvec3 brick = min(uvec3(clamp(to_texture(p), 0.0, 1.0) * voxels / size), grid - 1u);
-    visible = brick_visible[brick.x + grid.x * (brick.y + grid.y * brick.z)] != 0u;
+    uint distance = brick_distance[brick.x + grid.x * (brick.y + grid.y * brick.z)];
+    visible = distance == 0u;
+    uvec3 reach = uvec3(max(distance, 1u) - 1u);
+    uvec3 first = brick - min(brick, reach);
+    uvec3 last = min(brick + reach + 1u, grid);
     vec3 h = rc.half_extent.xyz;
-    vec3 lo = (min(vec3(brick) * size / voxels, 1.0) * 2.0 - 1.0) * h;
-    vec3 hi = (min(vec3(brick + 1u) * size / voxels, 1.0) * 2.0 - 1.0) * h;
+    vec3 lo = (min(vec3(first) * size / voxels, 1.0) * 2.0 - 1.0) * h;
+    vec3 hi = (min(vec3(last) * size / voxels, 1.0) * 2.0 - 1.0) * h;
     vec3 safe = mix(dir, vec3(1.0e-30), equal(dir, vec3(0.0)));
     vec3 a = (lo - origin) / safe;
     vec3 b = (hi - origin) / safe;
@@ -76,24 +81,33 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
     // Pre-integration reads the scalar at each segment's ends: the back of one is the front
     // of the next.
     float front = PREINTEGRATED ? scalar_at_texture(to_texture(origin + t0 * dir)) : 0.0;
+#ifdef SKIPPING
+    // Where the visible brick holding the last looked-up midpoint ends: the segments whose
+    // midpoints lie before it are in that brick, so the grid is read once per brick crossed,
+    // not once per sample.
+    float brick_end = -1.0;
+#endif
     while (start < t1) {
         float end = boundary(k + 1u, t0, t1, step, j);
         float middle = 0.5 * (start + end);
         vec3 p = origin + middle * dir;
 #ifdef SKIPPING
-        bool visible;
-        float exit_t = brick_exit(origin, dir, p, visible);
-        if (!visible) {
-            // Every sample in an empty brick contributes nothing: resume at the first segment
-            // whose midpoint lies beyond the brick (a hair early, never late).
-            float m = (exit_t - 1.0e-6 - t0) / step + 0.5 - j;
-            uint next = max(k + 1u, uint(max(ceil(m), 0.0)));
-            k = next;
-            start = boundary(k, t0, t1, step, j);
-            if (PREINTEGRATED) {
-                front = scalar_at_texture(to_texture(origin + start * dir));
+        if (middle >= brick_end) {
+            bool visible;
+            float exit_t = brick_exit(origin, dir, p, visible);
+            if (!visible) {
+                // Every sample in empty bricks contributes nothing: resume at the first
+                // segment whose midpoint lies beyond them (a hair early, never late).
+                float m = (exit_t - 1.0e-6 - t0) / step + 0.5 - j;
+                uint next = max(k + 1u, uint(max(ceil(m), 0.0)));
+                k = next;
+                start = boundary(k, t0, t1, step, j);
+                if (PREINTEGRATED) {
+                    front = scalar_at_texture(to_texture(origin + start * dir));
+                }
+                continue;
             }
-            continue;
+            brick_end = exit_t;
         }
 #endif
         vec3 t = to_texture(p);

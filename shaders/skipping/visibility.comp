@@ -1,12 +1,16 @@
 #version 460
 // Whether each brick is visible under the transfer function: some opacity in the brick's
-// scalar range is above zero. Run whenever the transfer function changes.
+// scalar range is above zero. Run whenever the transfer function changes; distance.comp then
+// turns the flags (0 visible, FAR empty) into each brick's distance to a visible one.
 //! variant bins BINS
 //! variant bricks BRICKS
 
 layout(local_size_x = 64) in;
 
 const uint BIN_COUNT = 256u;
+// An empty brick before distance.comp measures how far it is from a visible one: above any
+// grid's extent (16384 voxels in bricks of at least 1).
+const uint FAR = 65535u;
 
 layout(set = 0, binding = 0) uniform sampler1D transfer;
 layout(set = 0, binding = 1, std430) buffer Bins { float bins[]; };
@@ -44,10 +48,10 @@ void main() {
     float hi = clamp(max(range.x, range.y), 0.0, 1.0);
     uint first = min(uint(floor(lo * float(BIN_COUNT))), BIN_COUNT - 1u);
     uint last = min(uint(floor(hi * float(BIN_COUNT))), BIN_COUNT - 1u);
-    uint visible = 0u;
+    bool visible = false;
     for (uint b = first; b <= last; ++b) {
-        visible |= bins[b] > 0.0 ? 1u : 0u;
+        visible = visible || bins[b] > 0.0;
     }
-    flags[index] = visible;
+    flags[index] = visible ? 0u : FAR;
 #endif
 }

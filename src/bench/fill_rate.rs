@@ -15,7 +15,7 @@ use crate::render::blend;
 use crate::render::offscreen::time_frame;
 use crate::render::renderer::TargetView;
 use crate::target::{RenderTarget, TargetFormat};
-use crate::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use crate::transfer::texture::{table_size_for, TransferTexture};
 use crate::transfer::TransferFunction;
 use crate::volume::synthetic::{generate, Synthetic};
 use crate::volume::texture::{UploadOptions, VolumeTexture};
@@ -202,7 +202,7 @@ impl FillRate {
             &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.8, 0.6, 0.05]],
             1.0 / 256.0,
         )?;
-        let table = TransferTexture::new(ctx, &tf, DEFAULT_TABLE_SIZE)?;
+        let table = TransferTexture::new(ctx, &tf, table_size_for(ctx))?;
         let set = DescriptorSet::new(
             ctx,
             &[BindingKind::Sampled, BindingKind::Sampled],

@@ -99,6 +99,30 @@ fn load_scene(path: &Path, overrides: &Overrides) -> Result<Scene> {
     Ok(scene)
 }
 
+/// Where `render.tolerance`'s calibrations are cached: `$DVR_CACHE_DIR`, else `dvr/` in the
+/// user's cache directory (`$XDG_CACHE_HOME`, `~/.cache`, ...); `None` where there is none.
+pub fn calibration_cache_dir() -> Option<PathBuf> {
+    match std::env::var_os("DVR_CACHE_DIR") {
+        Some(dir) if !dir.is_empty() => Some(PathBuf::from(dir)),
+        _ => dirs::cache_dir().map(|dir| dir.join("dvr")),
+    }
+}
+
+/// Applies the scene's `render.tolerance` (when it has one), saying on stderr what it chose.
+fn choose_for_tolerance(
+    ctx: &Context,
+    scene: &mut Scene,
+    volume: &crate::volume::Volume,
+) -> Result<()> {
+    let cache = calibration_cache_dir();
+    if let Some(choice) =
+        crate::render::tolerance::apply_tolerance(Some(ctx), scene, volume, cache.as_deref())?
+    {
+        eprintln!("dvr: {}", choice.summary());
+    }
+    Ok(())
+}
+
 fn json_line(value: &serde_json::Value) -> String {
     format!("{value}\n")
 }
@@ -125,7 +149,7 @@ fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
     if args.layers.is_some() {
         return Err(Error::invalid("--layers belongs to --fill-rate"));
     }
-    let scene = load_scene(path, &args.overrides)?;
+    let mut scene = load_scene(path, &args.overrides)?;
     let name = naming(path);
     if !scene.render.method.runs_on_gpu() {
         return Err(name(Error::invalid(
@@ -149,6 +173,7 @@ fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
         .transpose()?;
     let ctx = context()?;
     let (volume, _) = scene.load_probed_volume(Some(&ctx), &probe)?;
+    choose_for_tolerance(&ctx, &mut scene, &volume).map_err(&name)?;
     let (bench, image) = bench_scene(&ctx, &scene, &volume, &options).map_err(&name)?;
     if let Some(exr) = exr {
         let bytes = image.encode_exr().map_err(Error::invalid)?;

@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand};
 use dvr::output::file::{FileFormat, Outputs};
 use dvr::output::PngAlpha;
+use dvr::render::tolerance::{apply_tolerance, ToleranceChoice};
 use dvr::render::{render_scene, Rendered};
 use dvr::scene::{Overrides, Scene};
 use dvr::testing::{difference_image, load_image, CompareBounds, FailBudget};
@@ -166,6 +167,14 @@ struct RenderFlags {
     /// slice2d: correct opacity for the ray's length between slices: true | false.
     #[arg(long)]
     slice2d_correction: Option<bool>,
+    /// The error accepted on every channel of 99.9 % of the pixels (render.tolerance): the
+    /// step, early termination, skipping and framebuffer not given are chosen to keep it.
+    #[arg(long)]
+    tolerance: Option<f64>,
+    /// Also write what was rendered and chosen (method, settings, a tolerance's choice, GPU
+    /// time) as JSON.
+    #[arg(long)]
+    report: Option<PathBuf>,
 }
 
 impl RenderFlags {
@@ -184,6 +193,7 @@ impl RenderFlags {
             classification: self.classification.clone(),
             azimuth: self.azimuth,
             slice2d_correction: self.slice2d_correction,
+            tolerance: self.tolerance,
         }
     }
 }
@@ -417,6 +427,9 @@ fn render_to_files(
     if let Some(exr) = &flags.exr {
         requests.push((exr.as_path(), FileFormat::Exr));
     }
+    if let Some(report) = &flags.report {
+        requests.push((report.as_path(), FileFormat::Json));
+    }
     let outputs = Outputs::prepare(&requests, &inputs)?;
     let ctx = if scene.render.method.runs_on_gpu() {
         Some(Context::new(&ContextDesc::from_env()?)?)
@@ -427,6 +440,23 @@ fn render_to_files(
     for warning in &warnings {
         eprintln!("dvr: warning: {warning}");
     }
+    let mut scene = scene.clone();
+    let choice = apply_tolerance(
+        ctx.as_ref(),
+        &mut scene,
+        &volume,
+        dvr::bench::calibration_cache_dir().as_deref(),
+    )?;
+    if let Some(choice) = &choice {
+        eprintln!("dvr: {}", choice.summary());
+        if !choice.reached {
+            eprintln!(
+                "dvr: warning: render.tolerance {} is not reached: the finest step tried leaves an estimated {:.2e}",
+                choice.tolerance, choice.estimated_error
+            );
+        }
+    }
+    let scene = &scene;
     let started = std::time::Instant::now();
     let rendered = render_scene(ctx.as_ref(), scene, &volume)?;
     for warning in &rendered.warnings {
@@ -449,10 +479,42 @@ fn render_to_files(
     if let Some(exr) = &flags.exr {
         contents.push(rendered.image.encode_exr().map_err(encoding_error(exr))?);
     }
+    if flags.report.is_some() {
+        contents.push(
+            format!(
+                "{}\n",
+                report_json(scene, &rendered, choice.as_ref(), volume.half_extent())
+            )
+            .into_bytes(),
+        );
+    }
     let destination = outputs.files()[0].describe();
     outputs.commit(&contents)?;
     report(scene, &rendered, ctx.as_ref(), wall_ms, &destination);
     Ok(())
+}
+
+/// `--report`: what was rendered, with which settings, and what a tolerance chose.
+fn report_json(
+    scene: &Scene,
+    rendered: &Rendered,
+    choice: Option<&ToleranceChoice>,
+    half: glam::DVec3,
+) -> serde_json::Value {
+    let r = &scene.render;
+    serde_json::json!({
+        "method": rendered.method.name(),
+        "width": scene.camera.width,
+        "height": scene.camera.height,
+        "compositing": r.compositing.name(),
+        "framebuffer": r.framebuffer.name(),
+        "step": r.sampling.step(half),
+        "slices": rendered.slices,
+        "early_termination": r.early_termination,
+        "empty_space_skipping": r.empty_space_skipping,
+        "gpu_ms": rendered.gpu_ms,
+        "tolerance": choice,
+    })
 }
 
 fn report(

@@ -21,6 +21,8 @@ use crate::error::{Error, Result};
 pub enum FileFormat {
     Png,
     Exr,
+    /// A report (`dvr render --report`).
+    Json,
 }
 
 impl FileFormat {
@@ -28,6 +30,7 @@ impl FileFormat {
         match self {
             Self::Png => "PNG",
             Self::Exr => "EXR",
+            Self::Json => "JSON",
         }
     }
 
@@ -36,6 +39,7 @@ impl FileFormat {
         match self {
             Self::Png => "a PNG",
             Self::Exr => "an EXR",
+            Self::Json => "a JSON",
         }
     }
 
@@ -44,6 +48,7 @@ impl FileFormat {
         match self {
             Self::Png => "png",
             Self::Exr => "exr",
+            Self::Json => "json",
         }
     }
 }

@@ -22,6 +22,7 @@ pub mod renderer;
 pub mod scene_renderer;
 pub mod skipping;
 pub mod slicing;
+pub mod tolerance;
 
 pub use renderer::{
     camera_reach, DepthView, FramePlan, FrameSettings, Renderer, TargetDesc, TargetView,

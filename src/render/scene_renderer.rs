@@ -17,7 +17,7 @@ use crate::output::FloatImage;
 use crate::render::Classify;
 use crate::scene::Scene;
 use crate::target::{RenderTarget, TargetFormat};
-use crate::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use crate::transfer::texture::{table_size_for, TransferTexture};
 use crate::view::{DepthDirection, View};
 use crate::volume::texture::{UploadOptions, VolumeTexture};
 use crate::volume::Volume;
@@ -58,7 +58,7 @@ impl SceneRenderer {
             ));
         }
         let texture = VolumeTexture::upload(ctx, volume, UploadOptions::default())?;
-        let table = TransferTexture::new(ctx, &scene.transfer, DEFAULT_TABLE_SIZE)?;
+        let table = TransferTexture::new(ctx, &scene.transfer, table_size_for(ctx))?;
         let camera = scene.camera;
         let format = scene.render.framebuffer;
         let target = RenderTarget::new(ctx, camera.width, camera.height, format)?;

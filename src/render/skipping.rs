@@ -2,7 +2,9 @@
 //! trilinear samples on brick borders are covered), computed on upload, and a per-brick
 //! "visible under this transfer function" flag, recomputed on the GPU whenever the transfer
 //! function changes. A brick is empty when the function's largest opacity over the brick's
-//! scalar range is zero; ray casters jump over empty bricks.
+//! scalar range is zero. Each brick then holds its Chebyshev distance, in bricks, to the
+//! nearest visible one (0 for a visible brick; docs/MODEL.md "Empty-space skipping"): a ray in
+//! an empty brick at distance `d` jumps out of the cube of `2d - 1` empty bricks around it.
 
 use ash::vk;
 
@@ -23,7 +25,7 @@ fn groups_for(ctx: &Context, invocations: u64) -> (u32, u32) {
 }
 
 /// Voxels per brick edge.
-pub const DEFAULT_BRICK_SIZE: u32 = 8;
+pub const DEFAULT_BRICK_SIZE: u32 = 4;
 /// Scalar bins of the transfer function's opacity summary.
 const BINS: u64 = 256;
 
@@ -36,7 +38,12 @@ pub struct BrickGrid {
     minmax: Buffer,
     bins: Buffer,
     flags: Buffer,
+    /// The bricks pass's flags and the distance passes' intermediate.
+    scratch: Buffer,
     set: DescriptorSet,
+    /// Distance passes: scratch to flags, and flags to scratch.
+    distance_sets: [DescriptorSet; 2],
+    distance_pipeline: Pipeline,
     bins_pipeline: Pipeline,
     bricks_pipeline: Pipeline,
     minmax_set: DescriptorSet,
@@ -56,25 +63,41 @@ impl BrickGrid {
         let grid = volume.dims().map(|d| d.div_ceil(brick_size));
         let count = grid.iter().map(|&g| u64::from(g)).product::<u64>();
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
-        let minmax = Buffer::new(
+        let device_buffer = |size: u64, name: &str| {
+            let location = gpu_allocator::MemoryLocation::GpuOnly;
+            Buffer::new(
+                ctx,
+                BufferDesc {
+                    size,
+                    usage: storage,
+                    location,
+                },
+                name,
+            )
+        };
+        let minmax = device_buffer(count * 8, "brick min-max")?;
+        let bins = device_buffer(BINS * 4, "opacity bins")?;
+        let flags = Buffer::new(
             ctx,
-            BufferDesc {
-                size: count * 8,
-                usage: storage,
-                location: gpu_allocator::MemoryLocation::GpuOnly,
-            },
-            "brick min-max",
+            BufferDesc::readback(count * 4, storage),
+            "brick distances",
         )?;
-        let bins = Buffer::new(
-            ctx,
-            BufferDesc {
-                size: BINS * 4,
-                usage: storage,
-                location: gpu_allocator::MemoryLocation::GpuOnly,
-            },
-            "opacity bins",
-        )?;
-        let flags = Buffer::new(ctx, BufferDesc::readback(count * 4, storage), "brick flags")?;
+        let scratch = device_buffer(count * 4, "brick distance scratch")?;
+        let distance_set = |from: &Buffer, to: &Buffer| -> Result<DescriptorSet> {
+            let set = DescriptorSet::new(
+                ctx,
+                &[BindingKind::StorageBuffer, BindingKind::StorageBuffer],
+                vk::ShaderStageFlags::COMPUTE,
+                "brick distance pass",
+            )?;
+            set.write_buffer(0, from);
+            set.write_buffer(1, to);
+            Ok(set)
+        };
+        let distance_sets = [
+            distance_set(&scratch, &flags)?,
+            distance_set(&flags, &scratch)?,
+        ];
         let minmax_set = DescriptorSet::new(
             ctx,
             &[BindingKind::Sampled, BindingKind::StorageBuffer],
@@ -113,8 +136,14 @@ impl BrickGrid {
         );
         set.write_buffer(1, &bins);
         set.write_buffer(2, &minmax);
-        set.write_buffer(3, &flags);
+        set.write_buffer(3, &scratch);
         let layouts = [set.layout()];
+        let distance_pipeline = Pipeline::compute(
+            ctx,
+            "skipping/distance.comp",
+            &[distance_sets[0].layout()],
+            16,
+        )?;
         let grid_object = Self {
             ctx: ctx.clone(),
             grid,
@@ -130,7 +159,10 @@ impl BrickGrid {
             minmax,
             bins,
             flags,
+            scratch,
             set,
+            distance_sets,
+            distance_pipeline,
             minmax_set,
             minmax_pipeline,
             minmax_push: push,
@@ -244,6 +276,23 @@ impl BrickGrid {
             self.bricks_pipeline.push_constants(cmd, &push);
             let (gx, gy) = groups_for(ctx, count);
             device.cmd_dispatch(cmd, gx, gy, 1);
+            // Along x (scratch to flags), y (back) and z (to flags again).
+            for axis in 0..3u32 {
+                cmd_memory_barrier(
+                    device,
+                    cmd,
+                    Access::ComputeStorageWrite,
+                    Access::ComputeStorageWrite,
+                );
+                let set = &self.distance_sets[axis as usize % 2];
+                self.distance_pipeline.bind(cmd, &[set.raw()]);
+                let push: Vec<u8> = [self.grid[0], self.grid[1], self.grid[2], axis]
+                    .iter()
+                    .flat_map(|v| v.to_le_bytes())
+                    .collect();
+                self.distance_pipeline.push_constants(cmd, &push);
+                device.cmd_dispatch(cmd, gx, gy, 1);
+            }
             cmd_memory_barrier(
                 device,
                 cmd,
@@ -265,23 +314,30 @@ impl BrickGrid {
         self.grid.iter().map(|&g| u64::from(g)).product()
     }
 
-    /// The flags buffer (one `uint` per brick, x fastest), for binding in a renderer.
+    /// The distances buffer (one `uint` per brick, x fastest; 0 for a visible brick), for
+    /// binding in a renderer.
     pub fn flags(&self) -> &Buffer {
         &self.flags
     }
 
-    /// The flags as the GPU computed them (for tests and statistics).
-    pub fn visible(&self) -> Result<Vec<bool>> {
+    /// Each brick's Chebyshev distance, in bricks, to the nearest visible brick (0 for a
+    /// visible one; 65535 when none is), as the GPU computed them (for tests and statistics).
+    pub fn distances(&self) -> Result<Vec<u32>> {
         Ok(self
             .flags
             .mapped()?
             .chunks_exact(4)
-            .map(|c| c != [0, 0, 0, 0])
+            .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
             .collect())
+    }
+
+    /// Which bricks are visible under the transfer function.
+    pub fn visible(&self) -> Result<Vec<bool>> {
+        Ok(self.distances()?.into_iter().map(|d| d == 0).collect())
     }
 
     /// Bytes of device memory the grid takes.
     pub fn gpu_bytes(&self) -> u64 {
-        self.minmax.size() + self.bins.size() + self.flags.size()
+        self.minmax.size() + self.bins.size() + self.flags.size() + self.scratch.size()
     }
 }

@@ -54,24 +54,33 @@ pub const TERMINATION_ERROR: f64 = 1.0 / 510.0;
 /// ([`default_early_termination`] for a scene's own).
 pub const DEFAULT_EARLY_TERMINATION: f64 = 1.0 - TERMINATION_ERROR;
 
-/// The opacity at which a ray may stop without changing any channel by more than
-/// [`TERMINATION_ERROR`]: a ray stopped at opacity `a` leaves out at most `1 - a` times the
-/// brightest of what lies behind (the transfer function's colours, the background and the
-/// opaque quads' colours, each weighted by its share of the remaining transmittance, which
-/// sum to 1), and `1 - a` of alpha.
-pub fn default_early_termination(
-    transfer: &TransferFunction,
-    background: [f64; 3],
-    opaque: &[OpaqueQuad],
-) -> f64 {
-    let brightest = transfer
+/// The brightest value a ray's light can come from: the transfer function's colours, the
+/// background and the opaque quads' colours, and at least 1 (alpha).
+pub fn brightest(transfer: &TransferFunction, background: [f64; 3], opaque: &[OpaqueQuad]) -> f64 {
+    transfer
         .points()
         .iter()
         .flat_map(|p| p.rgba[..3].to_vec())
         .chain(background)
         .chain(opaque.iter().flat_map(|q| q.color))
-        .fold(1.0f64, f64::max);
-    1.0 - TERMINATION_ERROR / brightest
+        .fold(1.0f64, f64::max)
+}
+
+/// The opacity at which a ray may stop without changing any channel by more than `error`: a
+/// ray stopped at opacity `a` leaves out at most `1 - a` times the brightest of what lies
+/// behind (the transfer function's colours, the background and the opaque quads' colours, each
+/// weighted by its share of the remaining transmittance, which sum to 1), and `1 - a` of alpha.
+pub fn early_termination_within(error: f64, brightest: f64) -> f64 {
+    1.0 - error / brightest.max(1.0)
+}
+
+/// [`early_termination_within`] [`TERMINATION_ERROR`], the default.
+pub fn default_early_termination(
+    transfer: &TransferFunction,
+    background: [f64; 3],
+    opaque: &[OpaqueQuad],
+) -> f64 {
+    early_termination_within(TERMINATION_ERROR, brightest(transfer, background, opaque))
 }
 
 /// Where the volume comes from.
@@ -108,9 +117,13 @@ pub struct RenderSettings {
     /// Object-aligned slicing corrects each sample's opacity for the ray's length between
     /// slices (`render.slice2d_correction`, default on; off to measure what it corrects).
     pub slice2d_correction: bool,
-    /// The method-specific keys the file or the command line gave (`early_termination`,
-    /// `empty_space_skipping`, `slice2d_correction`), so that [`Scene::unused_settings`] names them on a method
-    /// that does not use them even where they repeat the default.
+    /// `render.tolerance` (SPEC §8): the error accepted on every channel of 99.9 % of the
+    /// pixels; `render::tolerance` chooses the speed settings the scene does not give.
+    pub tolerance: Option<f64>,
+    /// The keys the file or the command line gave among those defaults fill in
+    /// (`early_termination`, `empty_space_skipping`, `slice2d_correction`, `step` for step or
+    /// slices, `framebuffer`): [`Scene::unused_settings`] names them on a method that does not
+    /// use them even where they repeat the default, and a tolerance leaves them as given.
     pub given: Vec<&'static str>,
 }
 
@@ -127,6 +140,7 @@ impl Default for RenderSettings {
             jitter: false,
             jitter_seed: 0,
             slice2d_correction: true,
+            tolerance: None,
             given: Vec::new(),
         }
     }

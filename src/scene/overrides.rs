@@ -1,7 +1,7 @@
 //! The command-line overrides of a scene's keys, and the one table of them ([`OVERRIDE_KEYS`])
 //! that `dvr sweep --vary` and `dvr bench` read instead of each listing the keys again.
 
-use super::validate::{check_count, check_step, check_termination, parse_named};
+use super::validate::{check_count, check_step, check_termination, check_tolerance, parse_named};
 use super::{Scene, MAX_IMAGE_SIDE, MAX_SLICES};
 use crate::error::{Error, Result};
 use crate::model::{Method, Sampling};
@@ -24,6 +24,8 @@ pub struct Overrides {
     /// Degrees the camera turns about its up vector through its target (`--azimuth`).
     pub azimuth: Option<f64>,
     pub slice2d_correction: Option<bool>,
+    /// `render.tolerance`.
+    pub tolerance: Option<f64>,
 }
 
 /// One key the command line may override: its name (`--vary NAME=..`, the scene key's last
@@ -56,7 +58,7 @@ fn parsed<T: std::str::FromStr>(name: &str, value: &str) -> Result<T> {
 
 /// Every key the command line overrides, in the order `--help` lists them. Which methods use
 /// which is docs/MODEL.md §8's table; [`Scene::unused_settings`] warns where one does not.
-pub const OVERRIDE_KEYS: [OverrideKey; 13] = [
+pub const OVERRIDE_KEYS: [OverrideKey; 14] = [
     OverrideKey {
         name: "method",
         flag: "--method",
@@ -145,6 +147,16 @@ pub const OVERRIDE_KEYS: [OverrideKey; 13] = [
             Ok(())
         },
         given: |o| o.slice2d_correction.is_some(),
+        scene_only: true,
+    },
+    OverrideKey {
+        name: "tolerance",
+        flag: "--tolerance",
+        set: |o, v| {
+            o.tolerance = Some(parsed("tolerance", v)?);
+            Ok(())
+        },
+        given: |o| o.tolerance.is_some(),
         scene_only: true,
     },
     OverrideKey {
@@ -239,10 +251,16 @@ impl Scene {
         if let Some(on) = o.slice2d_correction {
             next.slice2d_correction = on;
         }
+        if let Some(tolerance) = o.tolerance {
+            next.tolerance =
+                Some(check_tolerance("--tolerance", tolerance).map_err(Error::Invalid)?);
+        }
         for (key, present) in [
             ("early_termination", o.early_termination.is_some()),
             ("empty_space_skipping", o.empty_space_skipping.is_some()),
             ("slice2d_correction", o.slice2d_correction.is_some()),
+            ("step", o.step.is_some() || o.slices.is_some()),
+            ("framebuffer", o.framebuffer.is_some()),
         ] {
             if present && !next.given.contains(&key) {
                 next.given.push(key);

@@ -61,6 +61,7 @@ pub(super) struct RawRender {
     pub(super) jitter: Option<bool>,
     pub(super) jitter_seed: Option<i64>,
     pub(super) slice2d_correction: Option<bool>,
+    pub(super) tolerance: Option<f64>,
 }
 
 #[derive(Deserialize)]

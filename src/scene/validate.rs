@@ -274,6 +274,8 @@ fn build_render(raw: Option<RawRender>) -> Check<RenderSettings> {
         ("early_termination", raw.early_termination.is_some()),
         ("empty_space_skipping", raw.empty_space_skipping.is_some()),
         ("slice2d_correction", raw.slice2d_correction.is_some()),
+        ("step", raw.step.is_some() || raw.slices.is_some()),
+        ("framebuffer", raw.framebuffer.is_some()),
     ]
     .into_iter()
     .filter_map(|(key, present)| present.then_some(key))
@@ -304,6 +306,10 @@ fn build_render(raw: Option<RawRender>) -> Check<RenderSettings> {
         empty_space_skipping: raw
             .empty_space_skipping
             .unwrap_or(defaults.empty_space_skipping),
+        tolerance: raw
+            .tolerance
+            .map(|t| check_tolerance("render.tolerance", t))
+            .transpose()?,
         jitter: raw.jitter.unwrap_or(defaults.jitter),
         slice2d_correction: raw
             .slice2d_correction
@@ -468,6 +474,17 @@ pub(super) fn check_termination(key: &str, value: f64) -> Check<f64> {
     } else {
         Err(format!(
             "{key} must lie in (0, 1] (1 turns it off), got {value}"
+        ))
+    }
+}
+
+/// A tolerance (SPEC §8): an absolute error, positive and finite.
+pub(super) fn check_tolerance(key: &str, value: f64) -> Check<f64> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(format!(
+            "{key} must be a positive, finite error (e.g. 0.002), got {value}"
         ))
     }
 }

@@ -1,8 +1,8 @@
 //! The pre-integration table of pre-integrated classification (Engel, Kraus and Ertl 2001;
 //! docs/MODEL.md §3): over (scalar at a segment's front, scalar at its back), the exact colour
 //! and optical depth of a segment of one length along which the scalar runs linearly, through
-//! the transfer table. A compute shader builds it (RGBA32F, 256x256) with sub-steps finer than
-//! the transfer table's entries, again whenever the transfer function changes.
+//! the transfer table. A compute shader builds it (RGBA32F, 256x256) with sub-steps as fine as
+//! the transfer table's entries (up to 4096 per unit of s), again whenever the transfer function changes.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -31,6 +31,11 @@ pub struct PreintegrationTable {
     /// The transfer table's opacity unit, which follows its updates.
     opacity_unit: Arc<AtomicU64>,
 }
+
+/// The most midpoint sub-steps per unit of `s` an entry integrates with: the table's entries
+/// where it has up to 4096 (finer would cost a longer rebuild on every transfer-function change
+/// for a 256x256 table that cannot hold the detail).
+const MAX_SUBSTEPS_PER_UNIT: u32 = 4096;
 
 impl PreintegrationTable {
     /// Builds the table of `transfer` for segments of `length` box units, submitting and
@@ -70,7 +75,7 @@ impl PreintegrationTable {
         [
             (self.length / unit) as f32,
             self.transfer_size as f32,
-            self.transfer_size as f32,
+            self.transfer_size.min(MAX_SUBSTEPS_PER_UNIT) as f32,
             0.0,
         ]
         .iter()

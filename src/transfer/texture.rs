@@ -17,8 +17,16 @@ use crate::error::{Error, Result};
 use crate::vulkan::staging::{upload_rows, RowLayout, StagingRing};
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
-/// Default number of table entries.
-pub const DEFAULT_TABLE_SIZE: u32 = 4096;
+/// Default number of table entries (where the device's 1D images are that long: see
+/// [`table_size_for`]). A kink of the piecewise-linear function inside a cell is off by at most
+/// its slope change times a quarter cell, so 16384 entries keep a kink of slope change 30
+/// (opacity 0 to 0.3 over 1 % of the range) within 4.6e-4.
+pub const DEFAULT_TABLE_SIZE: u32 = 16384;
+
+/// The default table size on `ctx`'s device: [`DEFAULT_TABLE_SIZE`], or its longest 1D image.
+pub fn table_size_for(ctx: &Context) -> u32 {
+    DEFAULT_TABLE_SIZE.min(ctx.limits().max_image_dimension1_d)
+}
 
 /// The optical depth stored for `a = 1`: opaque after any distance a renderer steps.
 const OPAQUE_DEPTH_F32: f32 = 1.0e30;

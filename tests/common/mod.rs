@@ -16,7 +16,7 @@ use dvr::reference::ReferenceOptions;
 use dvr::testing::{
     check_images, check_images_within, compare, device_allowance, CompareBounds, FailBudget,
 };
-use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use dvr::transfer::texture::{table_size_for, TransferTexture};
 use dvr::transfer::TransferFunction;
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
 use dvr::volume::Volume;
@@ -210,7 +210,7 @@ pub struct Setup {
 
 pub fn setup(ctx: &Context, volume: Volume, tf: &TransferFunction) -> Setup {
     let texture = VolumeTexture::upload(ctx, &volume, UploadOptions::default()).expect("upload");
-    let table = TransferTexture::new(ctx, tf, DEFAULT_TABLE_SIZE).expect("table");
+    let table = TransferTexture::new(ctx, tf, table_size_for(ctx)).expect("table");
     Setup {
         volume,
         texture,
