@@ -16,6 +16,7 @@ use dvr::output::FloatImage;
 use dvr::reference::{render_reference, ReferenceOptions};
 use dvr::render::offscreen::render_frame;
 use dvr::render::raycast::{CastOptions, MultipassRaycaster, Raycaster};
+use dvr::render::skipping::VISIBLE;
 use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::TransferFunction;
@@ -529,51 +530,61 @@ fn brick_flags_follow_the_transfer_function() {
             extra <= gpu.len() / 20,
             "too conservative: {extra} extra bricks"
         );
-        // Each brick holds its Chebyshev distance to the nearest visible one, by brute force.
+        // Each brick holds its Chebyshev distance to the nearest brick of the other kind, with
+        // VISIBLE set for a visible one, by brute force.
         let grid = caster.bricks().expect("skipping on").grid();
         let distances = caster
             .bricks()
             .expect("skipping on")
             .distances()
             .expect("distances");
-        let at = |i: u32, j: u32, k: u32| (i + grid[0] * (j + grid[1] * k)) as usize;
-        let mut expected = Vec::new();
-        for k in 0..grid[2] {
-            for j in 0..grid[1] {
-                for i in 0..grid[0] {
-                    let mut nearest = 65535u32;
-                    for (c, &v) in gpu.iter().enumerate() {
-                        let c = c as u32;
-                        let (ci, cj, ck) =
-                            (c % grid[0], c / grid[0] % grid[1], c / (grid[0] * grid[1]));
-                        if v {
-                            nearest =
-                                nearest.min(i.abs_diff(ci).max(j.abs_diff(cj)).max(k.abs_diff(ck)));
-                        }
-                    }
-                    expected.push(nearest);
+        let coordinates = |n: u32| (n % grid[0], n / grid[0] % grid[1], n / (grid[0] * grid[1]));
+        let expected: Vec<u32> = (0..gpu.len() as u32)
+            .map(|n| {
+                let (i, j, k) = coordinates(n);
+                let nearest = (0..gpu.len() as u32)
+                    .filter(|&m| gpu[m as usize] != gpu[n as usize])
+                    .map(|m| {
+                        let (a, b, c) = coordinates(m);
+                        i.abs_diff(a).max(j.abs_diff(b)).max(k.abs_diff(c))
+                    })
+                    .min()
+                    .unwrap_or(65535);
+                if gpu[n as usize] {
+                    VISIBLE | nearest
+                } else {
+                    nearest
                 }
-            }
-        }
+            })
+            .collect();
         assert_eq!(distances.len(), expected.len());
-        let wrong = (0..expected.len())
+        let wrong: Vec<usize> = (0..expected.len())
             .filter(|&n| distances[n] != expected[n])
-            .count();
-        assert_eq!(
-            wrong,
-            0,
-            "{wrong} bricks' distances differ from the brute-force transform (first: brick {:?})",
-            (0..expected.len()).find(|&n| distances[n] != expected[n])
+            .collect();
+        assert!(
+            wrong.is_empty(),
+            "{} bricks' distances differ from the brute-force transform (first: brick {:?}, {} for {})",
+            wrong.len(),
+            wrong.first(),
+            wrong.first().map_or(0, |&n| distances[n]),
+            wrong.first().map_or(0, |&n| expected[n])
         );
-        let farthest = expected
-            .iter()
-            .copied()
-            .filter(|&d| d < 65535)
-            .max()
-            .unwrap_or(0);
+        let farthest = |visible: bool| {
+            expected
+                .iter()
+                .filter(|&&d| (d & VISIBLE != 0) == visible)
+                .map(|d| d & (VISIBLE - 1))
+                .max()
+                .unwrap_or(0)
+        };
         println!(
-            "empty-space distances up to {farthest} bricks (grid {grid:?}, corner {})",
-            distances[at(0, 0, 0)]
+            "distances up to {} bricks from empty to visible, {} from visible to empty (grid {grid:?})",
+            farthest(false),
+            farthest(true)
+        );
+        assert!(
+            farthest(false) > 1 && farthest(true) > 1,
+            "the test should see cubes wider than one brick"
         );
         // A function that is transparent everywhere: every brick empty; an opaque one: none;
         // updated and recomputed headless, and recorded into one frame as a host does.

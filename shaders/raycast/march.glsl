@@ -46,25 +46,36 @@ float boundary(uint k, float t0, float t1, float step, float j) {
 }
 
 #ifdef SKIPPING
-// Where the ray leaves the brick holding point p, or for an empty brick at distance d from the
-// nearest visible one (skipping.rs), the cube of 2d - 1 empty bricks around it.
-float brick_exit(vec3 origin, vec3 dir, vec3 p, out bool visible) {
-    vec3 voxels = vec3(textureSize(volume, 0));
-    float size = rc.voxel.w;
+// Set in a visible brick's distance (skipping.rs VISIBLE).
+const uint VISIBLE_BRICK = 65536u;
+
+// What `brick_exit` needs of a ray, computed once for its march.
+struct BrickRay {
+    vec3 origin;
+    vec3 inv_dir;           // 1 / dir, a zero component taken as 1e-30
+    vec3 brick_extent;      // one brick in box units
+    vec3 inv_brick_extent;
+};
+
+BrickRay brick_ray(vec3 origin, vec3 dir) {
+    vec3 extent = 2.0 * rc.half_extent.xyz * rc.voxel.w * rc.voxel.xyz;
+    return BrickRay(origin, 1.0 / mix(dir, vec3(1.0e-30), equal(dir, vec3(0.0))), extent,
+                    1.0 / extent);
+}
+
+// Where the ray leaves the cube of bricks of one kind around point p's brick: 2d - 1 bricks on
+// a side for a brick at distance d from the nearest of the other kind (skipping.rs), all empty
+// or all visible as that brick is.
+float brick_exit(BrickRay ray, vec3 p, out bool visible) {
     uvec3 grid = rc.bricks.xyz;
-    uvec3 brick = min(uvec3(clamp(to_texture(p), 0.0, 1.0) * voxels / size), grid - 1u);
-    uint distance = brick_distance[brick.x + grid.x * (brick.y + grid.y * brick.z)];
-    visible = distance == 0u;
-    uvec3 reach = uvec3(max(distance, 1u) - 1u);
-    uvec3 first = brick - min(brick, reach);
-    uvec3 last = min(brick + reach + 1u, grid);
     vec3 h = rc.half_extent.xyz;
-    vec3 lo = (min(vec3(first) * size / voxels, 1.0) * 2.0 - 1.0) * h;
-    vec3 hi = (min(vec3(last) * size / voxels, 1.0) * 2.0 - 1.0) * h;
-    vec3 safe = mix(dir, vec3(1.0e-30), equal(dir, vec3(0.0)));
-    vec3 a = (lo - origin) / safe;
-    vec3 b = (hi - origin) / safe;
-    vec3 far_side = max(a, b);
+    uvec3 brick = min(uvec3(max((p + h) * ray.inv_brick_extent, 0.0)), grid - 1u);
+    uint packed_distance = brick_distance[brick.x + grid.x * (brick.y + grid.y * brick.z)];
+    visible = packed_distance >= VISIBLE_BRICK;
+    uvec3 reach = uvec3(max(packed_distance & (VISIBLE_BRICK - 1u), 1u) - 1u);
+    vec3 lo = min(vec3(brick - min(brick, reach)) * ray.brick_extent - h, h);
+    vec3 hi = min(vec3(min(brick + reach + 1u, grid)) * ray.brick_extent - h, h);
+    vec3 far_side = max((lo - ray.origin) * ray.inv_dir, (hi - ray.origin) * ray.inv_dir);
     return min(min(far_side.x, far_side.y), far_side.z);
 }
 #endif
@@ -82,9 +93,10 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
     // of the next.
     float front = PREINTEGRATED ? scalar_at_texture(to_texture(origin + t0 * dir)) : 0.0;
 #ifdef SKIPPING
-    // Where the visible brick holding the last looked-up midpoint ends: the segments whose
-    // midpoints lie before it are in that brick, so the grid is read once per brick crossed,
-    // not once per sample.
+    BrickRay bricks = brick_ray(origin, dir);
+    // Where the visible bricks around the last looked-up midpoint end: the segments whose
+    // midpoints lie before it are in them, so the grid is read once per cube crossed, not
+    // once per sample.
     float brick_end = -1.0;
 #endif
     while (start < t1) {
@@ -94,7 +106,7 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
 #ifdef SKIPPING
         if (middle >= brick_end) {
             bool visible;
-            float exit_t = brick_exit(origin, dir, p, visible);
+            float exit_t = brick_exit(bricks, p, visible);
             if (!visible) {
                 // Every sample in empty bricks contributes nothing: resume at the first
                 // segment whose midpoint lies beyond them (a hair early, never late).

@@ -1,21 +1,22 @@
 #version 460
 // Whether each brick is visible under the transfer function: some opacity in the brick's
 // scalar range is above zero. Run whenever the transfer function changes; distance.comp then
-// turns the flags (0 visible, FAR empty) into each brick's distance to a visible one.
+// turns the flags ((0, FAR) visible, (FAR, 0) empty) into each brick's distances to a visible
+// and to an empty one.
 //! variant bins BINS
 //! variant bricks BRICKS
 
 layout(local_size_x = 64) in;
 
 const uint BIN_COUNT = 256u;
-// An empty brick before distance.comp measures how far it is from a visible one: above any
+// "No brick of that kind yet" before distance.comp measures how far the nearest is: above any
 // grid's extent (16384 voxels in bricks of at least 1).
 const uint FAR = 65535u;
 
 layout(set = 0, binding = 0) uniform sampler1D transfer;
 layout(set = 0, binding = 1, std430) buffer Bins { float bins[]; };
 layout(set = 0, binding = 2, std430) readonly buffer MinMax { vec2 minmax[]; };
-layout(set = 0, binding = 3, std430) writeonly buffer Flags { uint flags[]; };
+layout(set = 0, binding = 3, std430) writeonly buffer Flags { uvec2 flags[]; };
 layout(push_constant) uniform Push {
     vec4 mapping;  // xy: s = (texel - x) * y (before clamping)
     uint count;    // bricks
@@ -52,6 +53,6 @@ void main() {
     for (uint b = first; b <= last; ++b) {
         visible = visible || bins[b] > 0.0;
     }
-    flags[index] = visible ? 0u : FAR;
+    flags[index] = visible ? uvec2(0u, FAR) : uvec2(FAR, 0u);
 #endif
 }

@@ -2,9 +2,10 @@
 //! trilinear samples on brick borders are covered), computed on upload, and a per-brick
 //! "visible under this transfer function" flag, recomputed on the GPU whenever the transfer
 //! function changes. A brick is empty when the function's largest opacity over the brick's
-//! scalar range is zero. Each brick then holds its Chebyshev distance, in bricks, to the
-//! nearest visible one (0 for a visible brick; docs/MODEL.md "Empty-space skipping"): a ray in
-//! an empty brick at distance `d` jumps out of the cube of `2d - 1` empty bricks around it.
+//! scalar range is zero. Each brick then holds its Chebyshev distance `d`, in bricks, to the
+//! nearest brick of the other kind (docs/MODEL.md "Empty-space skipping"), [`VISIBLE`] set for
+//! a visible one: a ray crosses the cube of `2d - 1` bricks of one kind around it on one look
+//! at the grid, jumping it when empty, sampling through it when visible.
 
 use ash::vk;
 
@@ -24,6 +25,9 @@ fn groups_for(ctx: &Context, invocations: u64) -> (u32, u32) {
     (x as u32, groups.div_ceil(x).min(u64::from(u32::MAX)) as u32)
 }
 
+/// Set in a visible brick's distance (distance.comp, march.glsl).
+pub const VISIBLE: u32 = 1 << 16;
+
 /// Voxels per brick edge.
 pub const DEFAULT_BRICK_SIZE: u32 = 4;
 /// Scalar bins of the transfer function's opacity summary.
@@ -38,12 +42,14 @@ pub struct BrickGrid {
     minmax: Buffer,
     bins: Buffer,
     flags: Buffer,
-    /// The bricks pass's flags and the distance passes' intermediate.
-    scratch: Buffer,
+    /// The bricks pass's pairs (distance to a visible brick, to an empty one) and the distance
+    /// passes' ping-pong between them.
+    pairs: [Buffer; 2],
     set: DescriptorSet,
-    /// Distance passes: scratch to flags, and flags to scratch.
+    /// Distance passes from one pair buffer to the other (and to the packed flags).
     distance_sets: [DescriptorSet; 2],
     distance_pipeline: Pipeline,
+    combine_pipeline: Pipeline,
     bins_pipeline: Pipeline,
     bricks_pipeline: Pipeline,
     minmax_set: DescriptorSet,
@@ -82,21 +88,25 @@ impl BrickGrid {
             BufferDesc::readback(count * 4, storage),
             "brick distances",
         )?;
-        let scratch = device_buffer(count * 4, "brick distance scratch")?;
+        let pairs = [
+            device_buffer(count * 8, "brick distance pairs")?,
+            device_buffer(count * 8, "brick distance pairs (other)")?,
+        ];
         let distance_set = |from: &Buffer, to: &Buffer| -> Result<DescriptorSet> {
             let set = DescriptorSet::new(
                 ctx,
-                &[BindingKind::StorageBuffer, BindingKind::StorageBuffer],
+                &[BindingKind::StorageBuffer; 3],
                 vk::ShaderStageFlags::COMPUTE,
                 "brick distance pass",
             )?;
             set.write_buffer(0, from);
             set.write_buffer(1, to);
+            set.write_buffer(2, &flags);
             Ok(set)
         };
         let distance_sets = [
-            distance_set(&scratch, &flags)?,
-            distance_set(&flags, &scratch)?,
+            distance_set(&pairs[0], &pairs[1])?,
+            distance_set(&pairs[1], &pairs[0])?,
         ];
         let minmax_set = DescriptorSet::new(
             ctx,
@@ -136,14 +146,13 @@ impl BrickGrid {
         );
         set.write_buffer(1, &bins);
         set.write_buffer(2, &minmax);
-        set.write_buffer(3, &scratch);
+        set.write_buffer(3, &pairs[0]);
         let layouts = [set.layout()];
-        let distance_pipeline = Pipeline::compute(
-            ctx,
-            "skipping/distance.comp",
-            &[distance_sets[0].layout()],
-            16,
-        )?;
+        let distance_layouts = [distance_sets[0].layout()];
+        let distance_pipeline =
+            Pipeline::compute(ctx, "skipping/distance.comp#axis", &distance_layouts, 16)?;
+        let combine_pipeline =
+            Pipeline::compute(ctx, "skipping/distance.comp#combine", &distance_layouts, 16)?;
         let grid_object = Self {
             ctx: ctx.clone(),
             grid,
@@ -159,10 +168,11 @@ impl BrickGrid {
             minmax,
             bins,
             flags,
-            scratch,
+            pairs,
             set,
             distance_sets,
             distance_pipeline,
+            combine_pipeline,
             minmax_set,
             minmax_pipeline,
             minmax_push: push,
@@ -276,21 +286,25 @@ impl BrickGrid {
             self.bricks_pipeline.push_constants(cmd, &push);
             let (gx, gy) = groups_for(ctx, count);
             device.cmd_dispatch(cmd, gx, gy, 1);
-            // Along x (scratch to flags), y (back) and z (to flags again).
-            for axis in 0..3u32 {
+            // Along x (pairs 0 to 1), y (back) and z (to 1 again), then packed from 1.
+            for pass in 0..4u32 {
                 cmd_memory_barrier(
                     device,
                     cmd,
                     Access::ComputeStorageWrite,
                     Access::ComputeStorageWrite,
                 );
-                let set = &self.distance_sets[axis as usize % 2];
-                self.distance_pipeline.bind(cmd, &[set.raw()]);
-                let push: Vec<u8> = [self.grid[0], self.grid[1], self.grid[2], axis]
+                let pipeline = if pass < 3 {
+                    &self.distance_pipeline
+                } else {
+                    &self.combine_pipeline
+                };
+                pipeline.bind(cmd, &[self.distance_sets[pass as usize % 2].raw()]);
+                let push: Vec<u8> = [self.grid[0], self.grid[1], self.grid[2], pass]
                     .iter()
                     .flat_map(|v| v.to_le_bytes())
                     .collect();
-                self.distance_pipeline.push_constants(cmd, &push);
+                pipeline.push_constants(cmd, &push);
                 device.cmd_dispatch(cmd, gx, gy, 1);
             }
             cmd_memory_barrier(
@@ -314,14 +328,15 @@ impl BrickGrid {
         self.grid.iter().map(|&g| u64::from(g)).product()
     }
 
-    /// The distances buffer (one `uint` per brick, x fastest; 0 for a visible brick), for
+    /// The distances buffer (one `uint` per brick, x fastest: [`Self::distances`]), for
     /// binding in a renderer.
     pub fn flags(&self) -> &Buffer {
         &self.flags
     }
 
-    /// Each brick's Chebyshev distance, in bricks, to the nearest visible brick (0 for a
-    /// visible one; 65535 when none is), as the GPU computed them (for tests and statistics).
+    /// Each brick's Chebyshev distance, in bricks, to the nearest brick of the other kind
+    /// (65535 when there is none), [`VISIBLE`] set for a visible brick, as the GPU computed
+    /// them (for tests and statistics).
     pub fn distances(&self) -> Result<Vec<u32>> {
         Ok(self
             .flags
@@ -333,11 +348,16 @@ impl BrickGrid {
 
     /// Which bricks are visible under the transfer function.
     pub fn visible(&self) -> Result<Vec<bool>> {
-        Ok(self.distances()?.into_iter().map(|d| d == 0).collect())
+        Ok(self
+            .distances()?
+            .into_iter()
+            .map(|d| d & VISIBLE != 0)
+            .collect())
     }
 
     /// Bytes of device memory the grid takes.
     pub fn gpu_bytes(&self) -> u64 {
-        self.minmax.size() + self.bins.size() + self.flags.size() + self.scratch.size()
+        let pairs: u64 = self.pairs.iter().map(Buffer::size).sum();
+        self.minmax.size() + self.bins.size() + self.flags.size() + pairs
     }
 }
