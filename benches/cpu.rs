@@ -12,7 +12,7 @@ use dvr::render::raycast::{CastOptions, Raycaster};
 use dvr::render::slicing::Slice3d;
 use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
-use dvr::transfer::texture::{table_entries, TransferTexture, DEFAULT_TABLE_SIZE};
+use dvr::transfer::texture::{table_entries, table_size_for, TransferTexture, DEFAULT_TABLE_SIZE};
 use dvr::transfer::TransferFunction;
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
 use dvr::volume::{Volume, VoxelData};
@@ -135,7 +135,7 @@ fn recording(c: &mut Criterion) {
         dvr::volume::synthetic::generate(dvr::volume::synthetic::Synthetic::Sphere, [64; 3])
             .expect("volume");
     let texture = VolumeTexture::upload(&ctx, &volume, UploadOptions::default()).expect("upload");
-    let table = TransferTexture::new(&ctx, &transfer(), DEFAULT_TABLE_SIZE).expect("table");
+    let table = TransferTexture::new(&ctx, &transfer(), table_size_for(&ctx)).expect("table");
     let format = TargetFormat::Rgba16F;
     let target = RenderTarget::new(&ctx, 512, 512, format).expect("target");
     let camera = Camera {

@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Time against image size and volume size, per method, with the fitted exponents.
 
-    python3 benches/scaling.py [--dvr PATH] [--frames 3] [--warmup 1] [--out DIR] [--markdown]
+    python3 benches/scaling.py [--dvr PATH] [--frames 3] [--warmup 1] [--out DIR]
+        [--methods slice3d,slice2d,raycast,raycast-multipass]
 
 Two series per method (slice3d, slice2d, raycast, raycast-multipass), each a `dvr bench` run
 of the same scene (a u8 sphere-and-shells volume written as .raw + .json, a semi-transparent
@@ -15,8 +16,8 @@ Reported per cell: the GPU time (median of `--frames` after `--warmup`), the fra
 samples `dvr bench` counts, and the allocator's device memory; a cell the device refuses (its
 memory, its image limits) is reported as refused with dvr's one-line reason. Per series the
 exponent of a least-squares fit of log time on log pixels (image series; expect 1) or on log
-side (volume series: pixels fixed, samples per ray proportional to the side, so expect 1 for
-time against samples), and the same against pixels x samples.
+side (volume series: pixels fixed, samples per ray proportional to the side, so expect 1).
+Markdown tables go to stdout, progress to stderr, every cell to DIR/scaling.json.
 
 Standard library only (numpy, when installed, only writes the volumes faster). Volumes go to
 --out (default a temporary directory); 512^3 u8 is 128 MiB.

@@ -30,7 +30,7 @@ use dvr::gpu_allocator::vulkan::{
 use dvr::gpu_allocator::MemoryLocation;
 use dvr::render::{FrameSettings, TargetDesc, TargetView};
 use dvr::scene::Scene;
-use dvr::transfer::texture::{TransferTexture, DEFAULT_TABLE_SIZE};
+use dvr::transfer::texture::{table_size_for, TransferTexture};
 use dvr::transfer::TransferFunction;
 use dvr::view::View;
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
@@ -370,7 +370,7 @@ impl Engine<'_> {
         // built for the engine's target: BGRA colour, its depth, two frames in flight.
         let texture = VolumeTexture::upload(ctx, volume, UploadOptions::default()).map_err(err)?;
         let first_tf = recoloured(&scene.transfer).map_err(err)?;
-        let mut table = TransferTexture::new(ctx, &first_tf, DEFAULT_TABLE_SIZE).map_err(err)?;
+        let mut table = TransferTexture::new(ctx, &first_tf, table_size_for(ctx)).map_err(err)?;
         let mut staging = table
             .staging_ring(ctx, FRAMES_IN_FLIGHT as u32)
             .map_err(err)?;

@@ -136,6 +136,19 @@ fn a_looser_tolerance_chooses_a_coarser_step_and_keys_given_beside_it_win() {
         assert_eq!(given.render.early_termination, 0.9);
         // What termination at 0.9 may drop is counted, so the choice says it misses.
         assert!(choice.estimated_error >= 0.1 * 0.9, "{}", choice.summary());
+        assert!(!choice.reached && choice.summary().contains("NOT within"));
+        // A ray caster with shadows renders half-angle slicing: no termination to choose, and
+        // its hundreds of blends rule out the half-float framebuffer at this tolerance.
+        let text = SCENE.replace("[render]\n", "[render]\ntolerance = 0.002\nstep = 0.01\n")
+            + "\n[shadow]\nlight_dir = [-1.0, -1.0, -1.0]\n";
+        let mut shadowed =
+            Scene::parse(&text, Path::new("."), Path::new("shadowed.toml")).expect("scene");
+        let choice = apply_tolerance(Some(ctx), &mut shadowed, &volume, Some(&cache))
+            .expect("choose")
+            .expect("a tolerance");
+        assert_eq!(choice.early_termination, None, "{}", choice.summary());
+        assert_eq!(choice.empty_space_skipping, None);
+        assert_eq!(choice.framebuffer, Some("rgba32f"));
     });
 }
 

@@ -21,8 +21,8 @@ void main() {
     float front = float(entry.x) / float(size.x - 1);
     float back = float(entry.y) / float(size.y - 1);
     float n = push.params.y;
-    // Midpoint sub-steps at least as fine as the transfer table's entries along s (between
-    // which the integrand is linear in s), and at least 16 along the segment.
+    // Midpoint sub-steps as fine as the transfer table's entries along s (between which the
+    // integrand is linear in s), up to params.z per unit of s, and at least 16 along the segment.
     int steps = max(16, int(ceil(abs(back - front) * push.params.z)));
     float units = push.params.x / float(steps);
     vec3 colour = vec3(0.0);

@@ -108,19 +108,25 @@ pub fn calibration_cache_dir() -> Option<PathBuf> {
     }
 }
 
-/// Applies the scene's `render.tolerance` (when it has one), saying on stderr what it chose.
-fn choose_for_tolerance(
-    ctx: &Context,
+/// Applies the scene's `render.tolerance` (when it has one) with the calibration cache of
+/// [`calibration_cache_dir`], saying on stderr what it chose and warning where it falls short.
+pub fn choose_for_tolerance(
+    ctx: Option<&Context>,
     scene: &mut Scene,
     volume: &crate::volume::Volume,
-) -> Result<()> {
+) -> Result<Option<crate::render::tolerance::ToleranceChoice>> {
     let cache = calibration_cache_dir();
-    if let Some(choice) =
-        crate::render::tolerance::apply_tolerance(Some(ctx), scene, volume, cache.as_deref())?
-    {
+    let choice = crate::render::tolerance::apply_tolerance(ctx, scene, volume, cache.as_deref())?;
+    if let Some(choice) = &choice {
         eprintln!("dvr: {}", choice.summary());
+        if !choice.reached {
+            eprintln!(
+                "dvr: warning: render.tolerance {} is not reached: the settings are estimated to keep {:.2e} (the finest step tried, or keys given beside it, spend more)",
+                choice.tolerance, choice.estimated_error
+            );
+        }
     }
-    Ok(())
+    Ok(choice)
 }
 
 fn json_line(value: &serde_json::Value) -> String {
@@ -173,7 +179,7 @@ fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
         .transpose()?;
     let ctx = context()?;
     let (volume, _) = scene.load_probed_volume(Some(&ctx), &probe)?;
-    choose_for_tolerance(&ctx, &mut scene, &volume).map_err(&name)?;
+    choose_for_tolerance(Some(&ctx), &mut scene, &volume).map_err(&name)?;
     let (bench, image) = bench_scene(&ctx, &scene, &volume, &options).map_err(&name)?;
     if let Some(exr) = exr {
         let bytes = image.encode_exr().map_err(Error::invalid)?;

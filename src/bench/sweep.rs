@@ -308,7 +308,7 @@ pub fn run_sweep(
                 "a sweep measures GPU methods against the reference; the reference is not one",
             ));
         }
-        super::choose_for_tolerance(ctx, &mut scene, volume)?;
+        super::choose_for_tolerance(Some(ctx), &mut scene, volume)?;
         scenes.push(scene);
     }
     let dir = &options.out_dir;

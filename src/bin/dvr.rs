@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use clap::{Args, Parser, Subcommand};
 use dvr::output::file::{FileFormat, Outputs};
 use dvr::output::PngAlpha;
-use dvr::render::tolerance::{apply_tolerance, ToleranceChoice};
+use dvr::render::tolerance::ToleranceChoice;
 use dvr::render::{render_scene, Rendered};
 use dvr::scene::{Overrides, Scene};
 use dvr::testing::{difference_image, load_image, CompareBounds, FailBudget};
@@ -441,21 +441,7 @@ fn render_to_files(
         eprintln!("dvr: warning: {warning}");
     }
     let mut scene = scene.clone();
-    let choice = apply_tolerance(
-        ctx.as_ref(),
-        &mut scene,
-        &volume,
-        dvr::bench::calibration_cache_dir().as_deref(),
-    )?;
-    if let Some(choice) = &choice {
-        eprintln!("dvr: {}", choice.summary());
-        if !choice.reached {
-            eprintln!(
-                "dvr: warning: render.tolerance {} is not reached: the finest step tried leaves an estimated {:.2e}",
-                choice.tolerance, choice.estimated_error
-            );
-        }
-    }
+    let choice = dvr::bench::choose_for_tolerance(ctx.as_ref(), &mut scene, &volume)?;
     let scene = &scene;
     let started = std::time::Instant::now();
     let rendered = render_scene(ctx.as_ref(), scene, &volume)?;

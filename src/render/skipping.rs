@@ -3,7 +3,7 @@
 //! "visible under this transfer function" flag, recomputed on the GPU whenever the transfer
 //! function changes. A brick is empty when the function's largest opacity over the brick's
 //! scalar range is zero. Each brick then holds its Chebyshev distance `d`, in bricks, to the
-//! nearest brick of the other kind (docs/MODEL.md "Empty-space skipping"), [`VISIBLE`] set for
+//! nearest brick of the other kind (docs/MODEL.md, "Where we chose"), [`VISIBLE`] set for
 //! a visible one: a ray crosses the cube of `2d - 1` bricks of one kind around it on one look
 //! at the grid, jumping it when empty, sampling through it when visible.
 

@@ -21,7 +21,7 @@
 //! - the rest, `T / 4`, a margin for the pixels of the full image that the calibration image
 //!   does not sample.
 //!
-//! Empty-space skipping is exact and always on. The calibration depends only on the scene
+//! Empty-space skipping is exact (but for docs/MODEL.md's Known difference 8) and always on. The calibration depends only on the scene
 //! (never on the keys chosen here), so its result is cached by the scene's contents, the
 //! device and this version: a cache changes how fast a choice is found, never the choice.
 
@@ -113,7 +113,9 @@ impl ToleranceChoice {
             parts.push(format!("framebuffer {format}"));
         }
         if parts.is_empty() {
-            parts.push("nothing to choose (every speed key is given)".to_owned());
+            parts.push(
+                "nothing to choose (every speed key is given, or the method is exact)".to_owned(),
+            );
         }
         format!(
             "tolerance {}: {}; estimated error {:.2e}{}",
@@ -141,7 +143,6 @@ pub fn apply_tolerance(
     let Some(tolerance) = scene.render.tolerance else {
         return Ok(None);
     };
-    let method = scene.render.method;
     let mut choice = ToleranceChoice {
         tolerance,
         step: None,
@@ -152,9 +153,15 @@ pub fn apply_tolerance(
         estimated_error: 0.0,
         reached: true,
     };
-    if !method.runs_on_gpu() {
+    if !scene.render.method.runs_on_gpu() {
         return Ok(Some(choice));
     }
+    // What renders: a ray caster or slice2d with `[shadow]` renders half-angle slicing.
+    let (method, _) = super::scene_renderer::resolve_method(
+        scene.render.method,
+        scene.shadow.is_some(),
+        scene.render.compositing,
+    )?;
     let ctx = ctx.ok_or_else(|| Error::invalid(format!("method {method} needs a GPU context")))?;
     let given = |key: &str| scene.render.given.contains(&key);
     let half = volume.half_extent();
@@ -171,7 +178,8 @@ pub fn apply_tolerance(
     let terminates = caster
         && (compositing.is_emission_absorption() || compositing == crate::model::Compositing::XRay);
     if terminates && !given("early_termination") {
-        let threshold = early_termination_within(tolerance * TERMINATION_SHARE, light);
+        let threshold =
+            early_termination_within(tolerance * TERMINATION_SHARE, light).clamp(0.5, 1.0);
         scene.render.early_termination = threshold;
         choice.early_termination = Some(threshold);
     }
@@ -211,6 +219,8 @@ pub fn apply_tolerance(
         .terms
         .push(("framebuffer rounding", rounding(scene.render.framebuffer)));
     choice.estimated_error = choice.terms.iter().map(|(_, e)| e).sum();
+    // A key given beside the tolerance may spend more than its share.
+    choice.reached = choice.reached && choice.estimated_error <= tolerance;
     Ok(Some(choice))
 }
 
@@ -223,20 +233,44 @@ struct CachedCalibration {
     sampling_error: f64,
 }
 
-/// The calibration's key: everything the calibration renders depend on.
-fn calibration_key(ctx: &Context, scene: &Scene, share: f64, size: [u32; 2]) -> String {
-    let volume_file = match &scene.volume {
-        crate::scene::VolumeSource::File(path) => std::fs::metadata(path)
-            .ok()
-            .map(|m| format!("{} bytes, modified {:?}", m.len(), m.modified().ok())),
-        crate::scene::VolumeSource::Synthetic { .. } => None,
-    };
+/// Changed whenever what a calibration measures changes (the renderers, the table, the
+/// search), so that older cache entries become misses.
+const CALIBRATION_VERSION: u32 = 1;
+
+/// The calibration's key: everything the calibration renders depend on: the scene's keys
+/// but the chosen ones, the volume as loaded (dims, extent, value range) and every file it
+/// was read from (size and modification time), the device and this version.
+fn calibration_key(
+    ctx: &Context,
+    scene: &Scene,
+    volume: &Volume,
+    share: f64,
+    size: [u32; 2],
+) -> String {
+    let files: Vec<String> = scene
+        .probe_volume()
+        .map(|probe| probe.files)
+        .unwrap_or_default()
+        .iter()
+        .map(|path| {
+            let meta = std::fs::metadata(path).ok();
+            format!(
+                "{} ({:?} bytes, modified {:?})",
+                path.display(),
+                meta.as_ref().map(std::fs::Metadata::len),
+                meta.and_then(|m| m.modified().ok())
+            )
+        })
+        .collect();
     let r = &scene.render;
     format!(
-        "dvr {} on {} | {:?} {volume_file:?} {:?} | {:?} {:?} {:?} | {:?} | {} {} {:?} {} {} {} | {:?} {:?} {:?} | share {share} at {size:?}",
+        "dvr {} calibration {CALIBRATION_VERSION} on {} | {:?} {files:?} {:?} {:?} {:?} {:?} | {:?} {:?} {:?} | {:?} | {} {} {:?} {} {} {} {} | {:?} {:?} {:?} | share {share} at {size:?}",
         env!("CARGO_PKG_VERSION"),
         ctx.device_name(),
         scene.volume,
+        volume.dims(),
+        volume.half_extent(),
+        volume.value_range(),
         scene.window,
         scene.transfer,
         scene.classification,
@@ -248,6 +282,7 @@ fn calibration_key(ctx: &Context, scene: &Scene, share: f64, size: [u32; 2]) -> 
         r.jitter,
         r.jitter_seed,
         r.slice2d_correction,
+        r.empty_space_skipping,
         scene.shading,
         scene.shadow,
         scene.opaque,
@@ -300,7 +335,7 @@ fn calibrated_step(
         .map(|a| 2.0 * half[a] / f64::from(dims[a]))
         .fold(f64::INFINITY, f64::min);
     let size = calibration_size(scene.camera.width, scene.camera.height);
-    let key = calibration_key(ctx, scene, share, size);
+    let key = calibration_key(ctx, scene, volume, share, size);
     let chosen = |exponent: i32, sampling_error: f64, cached: bool| ChosenStep {
         step: voxel * 2f64.powi(exponent),
         voxels: 2f64.powi(exponent),
@@ -325,13 +360,25 @@ fn calibrated_step(
     small.render.early_termination = 1.0;
     small.render.framebuffer = FramebufferFormat::Rgba32F;
     small.render.tolerance = None;
-    // From the coarsest step to the finest: the first within the share, else the best.
-    let mut best = (FINEST_STEP, f64::INFINITY);
-    for exponent in (FINEST_STEP..=COARSEST_STEP).rev() {
+    // From the coarsest step to the finest: the first within the share, else the best. Steps
+    // below MIN_STEP (strongly anisotropic voxels) are not tried; where even the coarsest
+    // is, MIN_STEP is.
+    let tried: Vec<i32> = (FINEST_STEP..=COARSEST_STEP)
+        .rev()
+        .filter(|&e| voxel * 2f64.powi(e) >= MIN_STEP)
+        .collect();
+    if tried.is_empty() {
+        return Ok(ChosenStep {
+            step: MIN_STEP,
+            voxels: MIN_STEP / voxel,
+            sampling_error: f64::INFINITY,
+            calibration_size: size,
+            cached: false,
+        });
+    }
+    let mut best = (tried[0], f64::INFINITY);
+    for exponent in tried {
         let step = voxel * 2f64.powi(exponent);
-        if step < MIN_STEP {
-            break;
-        }
         // The reference at a quarter of the step (and at most a quarter voxel) is within
         // about a sixteenth of the render's own sampling error of the integral.
         let reference = Scene {
