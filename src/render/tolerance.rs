@@ -381,23 +381,18 @@ fn calibrated_step(
         let step = voxel * 2f64.powi(exponent);
         // The reference at a quarter of the step (and at most a quarter voxel) is within
         // about a sixteenth of the render's own sampling error of the integral.
-        let reference = Scene {
-            render: crate::scene::RenderSettings {
-                method: Method::Reference,
-                sampling: Sampling::Step((0.25 * step).max(MIN_STEP)),
-                ..small.render.clone()
-            },
-            ..small.clone()
-        };
-        let reference = render_scene(None, &reference, volume)?.image;
         small.render.sampling = Sampling::Step(step);
+        let mut reference = small.clone();
+        reference.render.method = Method::Reference;
+        reference.render.sampling = Sampling::Step((0.25 * step).max(MIN_STEP));
+        let reference = render_scene(None, &reference, volume)?.image;
         let rendered = render_scene(Some(ctx), &small, volume)?.image;
         let error = passing_difference(&rendered, &reference);
+        // Every step tried before was over the share, so one within it is also the best.
         if error <= best.1 {
             best = (exponent, error);
         }
         if error <= share {
-            best = (exponent, error);
             break;
         }
     }
