@@ -136,6 +136,7 @@ fn bench_json_has_its_keys() {
         if method == "slice3d" {
             assert!(efficiency["efficiency"].as_f64().is_some_and(|e| e > 0.0));
             assert_eq!(efficiency["blend"], "under");
+            assert_eq!(efficiency["shader"], "fetch");
         }
     }
 }
@@ -166,9 +167,9 @@ fn fill_rate_reports_every_blend_and_shader() {
     let stdout = assert_clean_success(&output);
     let json = last_json_line(&stdout);
     let results = json["results"].as_array().expect("results");
-    assert_eq!(results.len(), 2 * 4, "{json}");
+    assert_eq!(results.len(), 3 * 4, "{json}");
     for blend in ["none", "over", "under", "max"] {
-        for shader in ["trivial", "fetch"] {
+        for shader in ["trivial", "fetch", "extremum"] {
             let result = results
                 .iter()
                 .find(|r| r["blend"] == blend && r["shader"] == shader)

@@ -20,8 +20,7 @@ layout(set = 0, binding = 0, std140) uniform Frame {
     vec4 view_forward; // xyz: the camera's view direction f (the slicing axis differs from it
                        // in half-angle slicing)
     mat4 box_from_clip;  // the inverse of clip_from_world, for the host's depth
-    vec4 depth;          // x: 1 if the host's depth is bound; yz: 1 / the target's size;
-                         // w: the clip depth of the view's near plane (0, or 1 reversed)
+    vec4 depth;          // x: 1 if the host's depth is bound; yz: 1 / the target's size
     vec4 start_plane;    // xyz: normal of the plane orthographic rays start on (through eye)
     // Object-aligned slicing (slice2d; forward.xyz is then +-the stack's axis):
     vec4 stack_u;        // xyz: the axis of a layer's texture u; w: the stack's layer count
@@ -31,6 +30,8 @@ layout(set = 0, binding = 0, std140) uniform Frame {
                          // from one plane to the next; z: how far sideways a ray runs from
                          // one plane to the next (box units), at most; w: the planes' shift
                          // along the axis from the slab centres (box units)
+    vec4 near_plane;     // the view's near plane: dot(xyz, p) + w is p's distance from it,
+                         // positive on the rasterised side
 } frame;
 
 layout(set = 0, binding = 1) uniform sampler3D volume;
@@ -51,11 +52,11 @@ float opaque_distance(vec2 frag, vec3 origin, vec3 dir) {
     return opaque_distance_of(host_depth, frame.box_from_clip, frame.depth, frag, origin, dir);
 }
 
-// Where the ray origin + t dir (dir of unit length) through fragment `frag` crosses the view's
-// near plane: nothing nearer is rasterised.
-float near_distance(vec2 frag, vec3 origin, vec3 dir) {
-    vec4 h = frame.box_from_clip * vec4(frag * frame.depth.yz * 2.0 - 1.0, frame.depth.w, 1.0);
-    return dot(h.xyz / h.w - origin, dir);
+// Where the ray origin + t dir crosses the view's near plane: nothing nearer is rasterised.
+// Every ray of the view runs from the plane's near side to its far side.
+float near_distance(vec3 origin, vec3 dir) {
+    vec4 near = frame.near_plane;
+    return -(dot(near.xyz, origin) + near.w) / max(dot(near.xyz, dir), 1.0e-30);
 }
 
 // Whether box-space point p is inside the volume's box [-h, h].

@@ -19,9 +19,9 @@ float segment_length(float t_sample, float spacing, vec2 range, float first) {
 // clamped at 0; t_enter >= t_exit when it misses.
 vec2 box_range(vec3 origin, vec3 dir, vec3 h) {
     // Replace zero components so the slab test stays finite (a tiny component acts as zero).
-    vec3 safe = mix(dir, vec3(1.0e-30), equal(dir, vec3(0.0)));
-    vec3 a = (-h - origin) / safe;
-    vec3 b = (h - origin) / safe;
+    vec3 inverse = 1.0 / mix(dir, vec3(1.0e-30), equal(dir, vec3(0.0)));
+    vec3 a = (-h - origin) * inverse;
+    vec3 b = (h - origin) * inverse;
     vec3 lo = min(a, b);
     vec3 hi = max(a, b);
     return vec2(max(max(max(lo.x, lo.y), lo.z), 0.0), min(min(hi.x, hi.y), hi.z));

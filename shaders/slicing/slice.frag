@@ -28,11 +28,18 @@
 #include "../common/shading.glsl"
 #include "../common/preintegrated.glsl"
 
+// The compositing mode (`SharedBindings::fragment_constants`): the extremum pass takes the
+// minimum of its samples for MinIP (3), the maximum otherwise.
+layout(constant_id = 0) const uint MODE = 0u;
+
 layout(location = 0) in vec3 world;
+#ifndef LIGHT_PASS
+layout(location = 1) in vec3 ray; // from the ray's origin to `world` (shaders/slicing/slice.vert)
+#endif
 layout(location = 0) out vec4 color;
 
 #ifdef STACKS
-layout(location = 1) flat in float layer;
+layout(location = 2) flat in float layer;
 // The frame's stack (the one across the planes' axis): scalars, or classified voxels under
 // pre-interpolative classification.
 layout(set = 0, binding = 12) uniform sampler2DArray stack;
@@ -143,20 +150,15 @@ void main() {
 #else
     // Both rays are built and the camera's kind selects one: a branch on a uniform alone is
     // what lavapipe recompiles per draw (docs/PERFORMANCE.md, "Uniform branches").
-    vec3 eye = frame.eye.xyz;
-    bool perspective = frame.eye.w > 0.5;
-    vec3 from_eye = world - eye;
     // Orthographic rays run along the camera's view direction, whatever the slicing axis,
     // from the plane through the eye that they start on (the host's near plane).
+    bool perspective = frame.eye.w > 0.5;
     vec3 along_view = frame.view_forward.xyz;
-    vec3 n = frame.start_plane.xyz;
-    float t_orthographic = dot(from_eye, n) / dot(along_view, n);
-    vec3 start_orthographic = world - t_orthographic * along_view;
-    vec3 towards_world = normalize(from_eye);
-    float t_perspective = length(from_eye);
-    dir = perspective ? towards_world : along_view;
-    origin = perspective ? eye : start_orthographic;
-    t_sample = perspective ? t_perspective : t_orthographic;
+    float inverse_length = inversesqrt(dot(ray, ray));
+    float t_orthographic = dot(ray, along_view);
+    t_sample = perspective ? dot(ray, ray) * inverse_length : t_orthographic;
+    dir = perspective ? ray * inverse_length : along_view;
+    origin = perspective ? frame.eye.xyz : world - t_orthographic * along_view;
 #endif
     float cosine = max(abs(dot(dir, axis)), 1.0e-6);
     float spacing = frame.forward.w / cosine;
@@ -172,7 +174,7 @@ void main() {
     // nearer than the near plane are clipped away: the first one drawn stands for the stretch
     // from the entry.
     range.y = min(range.y, opaque_distance(gl_FragCoord.xy, origin, dir));
-    float first = max(range.x, near_distance(gl_FragCoord.xy, origin, dir));
+    float first = max(range.x, near_distance(origin, dir));
 #else
     float first = range.x;
 #endif
@@ -195,7 +197,16 @@ void main() {
         discard; // in the proxy's margin, behind the eye or the opaque scene: stands for nothing
     }
 #if defined(SCALAR)
-    color = vec4(s, s, s, float(frame.counts.z));
+    // The extremum over the stretch of ray the sample stands for (segment_length's), sampled
+    // at the plane and at the stretch's far end (half-way to the next plane, or the ray's exit
+    // for the last): with the next plane's sample, the ends and midpoint of every spacing, as
+    // the ray caster samples its segments. The first sample's second point is the ray's
+    // entry instead (docs/MODEL.md §4).
+    bool first_sample = t_sample - spacing < first;
+    float t_end = t_sample + spacing > range.y ? range.y : t_sample + 0.5 * spacing;
+    float s_end = sample_scalar(origin + (first_sample ? range.x : t_end) * dir);
+    float extremum = MODE == 3u ? min(s, s_end) : max(s, s_end);
+    color = vec4(extremum, extremum, extremum, float(frame.counts.z));
 #else
 #if defined(EMISSION) && !defined(SHADOWS)
     if (PREINTEGRATED) {

@@ -20,9 +20,25 @@
 #include "../common/frame.glsl"
 
 layout(location = 0) out vec3 world;
+#ifndef LIGHT_PASS
+// The eye's ray to the vertex from its origin, the eye (perspective) or its start on the plane
+// through the eye (orthographic, docs/MODEL.md §4): affine in `world`, so interpolated exactly,
+// and one square root gives the fragment its ray (shaders/slicing/slice.frag).
+layout(location = 1) out vec3 ray;
+#endif
 #ifdef STACK_PASS
 // The plane's layer coordinate in its stack (between two layers where it lies between them).
-layout(location = 1) flat out float layer;
+layout(location = 2) flat out float layer;
+#endif
+
+#ifndef LIGHT_PASS
+vec3 ray_from_origin(vec3 p) {
+    vec3 from_eye = p - frame.eye.xyz;
+    vec3 along_view = frame.view_forward.xyz;
+    vec3 n = frame.start_plane.xyz;
+    float t_orthographic = dot(from_eye, n) / dot(along_view, n);
+    return frame.eye.w > 0.5 ? from_eye : t_orthographic * along_view;
+}
 #endif
 
 // Corner `bits` of the proxy box: +h on axis a where bit a is set. The proxy is the volume's
@@ -100,6 +116,7 @@ void main() {
     float hv = dot(frame.half_extent.xyz, v_axis) + margin;
     vec3 p = along * axis + su * hu * u_axis + sv * hv * v_axis;
     world = p;
+    ray = ray_from_origin(p);
     gl_Position = frame.clip_from_world * vec4(p, 1.0);
 }
 #else
@@ -135,6 +152,7 @@ void main() {
 #ifdef LIGHT_PASS
     gl_Position = frame.light_clip_from_world * vec4(p, 1.0);
 #else
+    ray = ray_from_origin(p);
     gl_Position = frame.clip_from_world * vec4(p, 1.0);
 #endif
 }

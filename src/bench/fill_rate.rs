@@ -19,6 +19,7 @@ use crate::transfer::texture::{table_size_for, TransferTexture};
 use crate::transfer::TransferFunction;
 use crate::volume::synthetic::{generate, Synthetic};
 use crate::volume::texture::{UploadOptions, VolumeTexture};
+use crate::volume::Volume;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
@@ -81,15 +82,29 @@ pub enum FillShader {
     Trivial,
     /// One 3D-texture fetch and one transfer-function lookup.
     Fetch,
+    /// Two 3D-texture fetches and their maximum, as a MIP or MinIP slice fragment samples its
+    /// plane and half-way to the next.
+    Extremum,
 }
 
 impl FillShader {
-    pub const ALL: [Self; 2] = [Self::Trivial, Self::Fetch];
+    pub const ALL: [Self; 3] = [Self::Trivial, Self::Fetch, Self::Extremum];
 
     pub fn name(self) -> &'static str {
         match self {
             Self::Trivial => "trivial",
             Self::Fetch => "fetch",
+            Self::Extremum => "extremum",
+        }
+    }
+
+    /// The roofline of slicing with `compositing`: what each of its fragments cannot do
+    /// without.
+    pub fn of_compositing(compositing: Compositing) -> Self {
+        if compositing.is_extremum() {
+            Self::Extremum
+        } else {
+            Self::Fetch
         }
     }
 }
@@ -147,8 +162,8 @@ impl Default for FillRateOptions {
     }
 }
 
-/// The roofline's fixed inputs: a small synthetic volume and a transfer table, bound for the
-/// `fetch` shader.
+/// The roofline's inputs: a volume (a bench's own, or a small synthetic one) and a transfer
+/// table, bound for the `fetch` and `extremum` shaders.
 pub struct FillRate {
     ctx: Context,
     // Declared before the textures it points at, so it is dropped first.
@@ -195,9 +210,18 @@ impl FillPass<'_> {
 }
 
 impl FillRate {
-    pub fn new(ctx: &Context) -> Result<Self> {
-        let volume = generate(Synthetic::MarschnerLobb, [64, 64, 64])?;
-        let volume = VolumeTexture::upload(ctx, &volume, UploadOptions::default())?;
+    /// A roofline that samples `volume`, so that its fetches meet the caches as a scene's do;
+    /// `None`: a 64³ Marschner-Lobb volume.
+    pub fn new(ctx: &Context, volume: Option<&Volume>) -> Result<Self> {
+        let synthetic;
+        let volume = match volume {
+            Some(volume) => volume,
+            None => {
+                synthetic = generate(Synthetic::MarschnerLobb, [64, 64, 64])?;
+                &synthetic
+            }
+        };
+        let volume = VolumeTexture::upload(ctx, volume, UploadOptions::default())?;
         let tf = TransferFunction::from_rows(
             &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.8, 0.6, 0.05]],
             1.0 / 256.0,
@@ -246,6 +270,11 @@ impl FillRate {
         let (fragment, set_layouts, set): (_, &[vk::DescriptorSetLayout], _) = match shader {
             FillShader::Trivial => ("bench/fill.frag#trivial", &[], None),
             FillShader::Fetch => ("bench/fill.frag#fetch", &set_layouts, Some(self.set.raw())),
+            FillShader::Extremum => (
+                "bench/fill.frag#extremum",
+                &set_layouts,
+                Some(self.set.raw()),
+            ),
         };
         let pipeline = Pipeline::graphics(
             &self.ctx,
@@ -318,7 +347,7 @@ pub fn run_fill_rate(
     options: &FillRateOptions,
     mut progress: impl FnMut(&FillRateResult),
 ) -> Result<Vec<FillRateResult>> {
-    let roofline = FillRate::new(ctx)?;
+    let roofline = FillRate::new(ctx, None)?;
     let mut results = Vec::new();
     for &format in &options.formats {
         for &shader in &options.shaders {

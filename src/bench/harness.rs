@@ -65,6 +65,7 @@ pub fn orbit_camera(camera: &Camera, degrees: f64) -> Camera {
 /// are of fragment-shader invocations as the device counts them.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Efficiency {
+    pub shader: FillShader,
     pub blend: BlendMode,
     pub roofline_layers: u32,
     pub roofline_fragments_per_s: f64,
@@ -182,6 +183,7 @@ impl SceneBench {
                 .map(|(name, s)| json!({"name": name, "gpu_ms_median": s.median, "gpu_ms_min": s.min}))
                 .collect::<Vec<_>>(),
             "efficiency": self.efficiency.as_ref().map(|e| json!({
+                "shader": e.shader.name(),
                 "blend": e.blend.name(),
                 "roofline_layers": e.roofline_layers,
                 "roofline_fragments_per_s": e.roofline_fragments_per_s,
@@ -241,11 +243,12 @@ impl SceneBench {
         ));
         if let Some(e) = &self.efficiency {
             text.push_str(&format!(
-                "  {:<12} {:.3} = {:.1} / {:.1} M fragments/s (roofline: fetch, {} blend, {} layers)\n",
+                "  {:<12} {:.3} = {:.1} / {:.1} M fragments/s (roofline: {} on the scene's volume, {} blend, {} layers)\n",
                 "efficiency",
                 e.efficiency,
                 e.fragments_per_s * 1e-6,
                 e.roofline_fragments_per_s * 1e-6,
+                e.shader.name(),
                 e.blend.name(),
                 e.roofline_layers
             ));
@@ -335,16 +338,17 @@ pub fn bench_scene(
     drop(renderer);
     // Half-angle slicing also draws into a light buffer: its fragments are not the eye's.
     if let (Some(slices), "slice3d") = (bench.slices, bench.method.as_str()) {
-        bench.efficiency = slicing_efficiency(ctx, scene, &bench, slices)?;
+        bench.efficiency = slicing_efficiency(ctx, (scene, volume), &bench, slices)?;
     }
     Ok((bench, image))
 }
 
-/// The roofline for a slicing bench: the `fetch` shader with the bench's blend state, format
-/// and size, as many layers as slices (within 16..=1024), 3 frames after 1 warm-up.
+/// The roofline for a slicing bench: the `fetch` shader (`extremum` for MIP and MinIP) on the
+/// scene's volume, with the bench's blend state, format and size, as many layers as slices
+/// (within 16..=1024), 3 frames after 1 warm-up.
 pub fn slicing_efficiency(
     ctx: &Context,
-    scene: &Scene,
+    (scene, volume): (&Scene, &Volume),
     bench: &SceneBench,
     slices: u32,
 ) -> Result<Option<Efficiency>> {
@@ -352,9 +356,10 @@ pub fn slicing_efficiency(
         return Ok(None);
     };
     let blend = BlendMode::of_compositing(scene.render.compositing);
+    let shader = FillShader::of_compositing(scene.render.compositing);
     let layers = slices.clamp(16, 1024);
-    let roofline = FillRate::new(ctx)?.measure(
-        FillShader::Fetch,
+    let roofline = FillRate::new(ctx, Some(volume))?.measure(
+        shader,
         blend,
         scene.render.framebuffer,
         (scene.camera.width, scene.camera.height),
@@ -372,6 +377,7 @@ pub fn slicing_efficiency(
         0.0
     };
     Ok(Some(Efficiency {
+        shader,
         blend,
         roofline_layers: layers,
         roofline_fragments_per_s: roofline_rate,

@@ -20,7 +20,7 @@ use ash::vk;
 use super::renderer::{DepthView, TargetDesc, TargetView};
 use super::Classify;
 use crate::error::{Error, Result};
-use crate::model::{ClassifiedFormat, Gradients};
+use crate::model::{ClassifiedFormat, Compositing, Gradients};
 use crate::transfer::classified::ClassifiedVolume;
 use crate::transfer::preintegrated::PreintegrationTable;
 use crate::transfer::texture::TransferTexture;
@@ -89,13 +89,27 @@ pub(crate) struct SharedBindings {
 }
 
 impl SharedBindings {
-    /// The fragment shaders' specialization constants for `mode` (the ray casters' `MODE`,
-    /// 0 for the slicers) under these bindings: `[mode, pre-classified, pre-integrated]`.
-    pub(crate) fn fragment_constants(&self, mode: u32) -> [u32; 3] {
+    /// The fragment shaders' specialization constants for `compositing` under these bindings,
+    /// drawing into `target`: `[mode, pre-classified, pre-integrated, host depth]`. The
+    /// `MODE` (`shaders/raycast/cast.glsl`, `shaders/slicing/slice.frag`) is 0
+    /// emission-absorption, 1 x-ray, 2 MIP, 3 MinIP: a constant, not a uniform, so a shader
+    /// is compiled for one mode (and lavapipe does not recompile it per draw).
+    pub(crate) fn fragment_constants(
+        &self,
+        compositing: Compositing,
+        target: &TargetDesc,
+    ) -> [u32; 4] {
+        let mode = match compositing {
+            Compositing::Under | Compositing::Over => 0,
+            Compositing::XRay => 1,
+            Compositing::Mip => 2,
+            Compositing::MinIp => 3,
+        };
         [
             mode,
             u32::from(self.classified.is_some()),
             u32::from(self.preintegration.is_some()),
+            u32::from(target.depth_format.is_some()),
         ]
     }
 

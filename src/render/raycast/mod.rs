@@ -38,20 +38,6 @@ pub struct CastOptions {
     pub classify: Classify,
 }
 
-impl CastOptions {
-    /// The fragment shaders' `MODE` specialization constant (`shaders/raycast/cast.glsl`): a
-    /// constant, not a uniform, so the march is compiled for one mode (and lavapipe does not
-    /// recompile it per draw).
-    pub(crate) fn mode_constant(&self) -> u32 {
-        match self.compositing {
-            Compositing::Under | Compositing::Over => 0,
-            Compositing::XRay => 1,
-            Compositing::Mip => 2,
-            Compositing::MinIp => 3,
-        }
-    }
-}
-
 /// Bytes of the uniform block of `shaders/raycast/cast.glsl` (std140).
 pub(crate) const UNIFORM_BYTES: u64 = 14 * 16 + 2 * 64;
 

@@ -186,10 +186,10 @@ impl MultipassRaycaster {
         let positions = [POSITION_FORMAT];
         let ray_outputs = [POSITION_FORMAT, POSITION_FORMAT];
         let accumulation = [options.framebuffer.vk()];
+        let constants = bindings.fragment_constants(options.compositing, target);
         let target = [target.color_format];
         let frag = "raycast/multipass.frag";
         let variant = |name: &str| format!("{frag}#{name}");
-        let constants = bindings.fragment_constants(options.mode_constant());
         let build = |vertex: &str, fragment: String, formats: &[vk::Format], blend, depth| {
             Pipeline::graphics(
                 ctx,

@@ -98,7 +98,7 @@ impl Raycaster {
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsDesc {
-                fragment_constants: &bindings.fragment_constants(options.mode_constant()),
+                fragment_constants: &bindings.fragment_constants(options.compositing, target),
                 ..GraphicsDesc::new(
                     "common/fullscreen.vert",
                     &fragment,

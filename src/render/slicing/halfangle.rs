@@ -184,7 +184,7 @@ impl HalfAngle {
         let layouts = [bindings.layout()];
         let eye_formats = [framebuffer.vk()];
         let light_formats = [LIGHT_FORMAT];
-        let constants = bindings.fragment_constants(0);
+        let constants = bindings.fragment_constants(Compositing::Over, target);
         let fan = |vertex, fragment, formats, blend| {
             Pipeline::graphics(
                 ctx,

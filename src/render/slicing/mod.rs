@@ -18,7 +18,7 @@ pub use slice2d::{stack_axis, Slice2d, StackPlan};
 pub use slice3d::Slice3d;
 
 use ash::vk;
-use glam::{DMat4, DVec3};
+use glam::{DMat4, DVec3, DVec4};
 
 use super::geometry::RenderGeometry;
 use crate::camera::box_corners;
@@ -107,28 +107,40 @@ fn proxy_margin(rays: &ViewRays, half: DVec3) -> f64 {
 }
 
 /// One view as the slicing shaders see it: its box-space rays, its clip-from-box matrix, and
-/// the clip depth of its near plane.
+/// its near plane in box space.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct SliceView {
     pub(crate) rays: ViewRays,
     pub(crate) clip_from_box: DMat4,
-    pub(crate) near_depth: f32,
+    /// The near plane as `(n, d)`, `n` of unit length: `dot(n, p) + d` is the box-space
+    /// distance of `p` from the plane, positive on the side the view rasterises.
+    pub(crate) near_plane: DVec4,
 }
 
 impl SliceView {
     pub(crate) fn new(view: &View, extent: vk::Extent2D) -> Result<Self> {
+        let clip_from_box = view.clip_from_box();
+        // Clip depth z / w lies beyond the near plane where z >= 0 (standard) or z <= w
+        // (reversed): a half-space of homogeneous box points, whatever the projection.
+        let plane = match view.depth {
+            DepthDirection::Standard => clip_from_box.row(2),
+            DepthDirection::Reversed => clip_from_box.row(3) - clip_from_box.row(2),
+        };
+        let length = plane.truncate().length();
+        if !(length.is_finite() && length > 0.0) {
+            return Err(Error::invalid(
+                "the view's projection has no near plane in box space",
+            ));
+        }
         Ok(Self {
             rays: view.rays(extent.width, extent.height)?,
-            clip_from_box: view.clip_from_box(),
-            near_depth: match view.depth {
-                DepthDirection::Standard => 0.0,
-                DepthDirection::Reversed => 1.0,
-            },
+            clip_from_box,
+            near_plane: plane / length,
         })
     }
 }
 
-/// The uniform block of `shaders/common/frame.glsl` (std140, 480 bytes).
+/// The uniform block of `shaders/common/frame.glsl` (std140, 496 bytes).
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct FrameUniforms {
     pub(crate) clip_from_world: [f32; 16],
@@ -152,14 +164,15 @@ pub(crate) struct FrameUniforms {
     pub(crate) stack_u: [f32; 4],
     pub(crate) stack_v: [f32; 4],
     pub(crate) stack_layers: [f32; 4],
+    pub(crate) near_plane: [f32; 4],
 }
 
 impl FrameUniforms {
-    pub(crate) const BYTES: u64 = 480;
+    pub(crate) const BYTES: u64 = 496;
 
     /// Everything but the counts and the light of shadows: slices along `axis` as `plan`
     /// says, seen by `view`, `depth` saying whether the host's depth is bound (`x`) and one
-    /// over the target's size (`yz`); its `w` becomes the view's near-plane depth.
+    /// over the target's size (`yz`).
     pub(crate) fn new(
         geometry: &RenderGeometry,
         view: &SliceView,
@@ -174,7 +187,7 @@ impl FrameUniforms {
         Self {
             clip_from_world: view.clip_from_box.as_mat4().to_cols_array(),
             box_from_clip: view.clip_from_box.inverse().as_mat4().to_cols_array(),
-            depth: [depth[0], depth[1], depth[2], view.near_depth],
+            depth,
             eye: v4(rays.eye, perspective),
             forward: v4(axis, plan.spacing),
             half_extent: v4(geometry.half_extent, plan.first_depth),
@@ -207,6 +220,7 @@ impl FrameUniforms {
             stack_u: [0.0; 4],
             stack_v: [0.0; 4],
             stack_layers: [0.0; 4],
+            near_plane: view.near_plane.as_vec4().to_array(),
         }
     }
 
@@ -254,6 +268,7 @@ impl FrameUniforms {
             self.stack_u,
             self.stack_v,
             self.stack_layers,
+            self.near_plane,
         ]));
         bytes
     }

@@ -207,7 +207,7 @@ impl SlicePasses {
     ) -> Result<Self> {
         let is_extremum = compositing.is_extremum();
         let layouts = [bindings.layout()];
-        let constants = bindings.fragment_constants(0);
+        let constants = bindings.fragment_constants(compositing, target);
         let graphics = |vertex_shader, fragment_shader: &str, topology, format, blend| {
             let formats = [format];
             Pipeline::graphics(
