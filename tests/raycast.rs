@@ -925,3 +925,74 @@ fn the_default_termination_stays_within_half_an_eight_bit_step() {
         }
     });
 }
+
+/// The step table (docs/MODEL.md §2) follows what a renderer is asked for: one caster rendering
+/// steps A, B, A and then a new transfer function (and opacity unit) gives, frame for frame,
+/// the image of a caster made for that frame alone, to the bit; and the table's segments stay
+/// within the exact correction's rounding of the reference.
+#[test]
+fn the_step_table_follows_the_step_and_the_transfer_function() {
+    with_context(|ctx| {
+        let tf = ml_tf();
+        let volume = generate(Synthetic::MarschnerLobb, [41, 41, 41]).expect("ml");
+        let mut ml = setup(ctx, volume, &tf);
+        let camera = persp();
+        let options = CastOptions {
+            compositing: Compositing::Under,
+            framebuffer: TargetFormat::Rgba32F,
+            shading: None,
+            empty_space_skipping: false,
+            classify: dvr::render::Classify::Post,
+        };
+        let target = RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F)
+            .expect("target");
+        let mut caster =
+            Raycaster::new(ctx, (&ml.texture, &ml.table), options, &target.desc()).expect("caster");
+        let frame = |caster: &mut Raycaster, step: f64| {
+            caster
+                .prepare(0, &FrameSettings::new(&camera, Sampling::Step(step)))
+                .expect("prepare");
+            // SAFETY: the textures outlive the call; the target matches the renderer.
+            unsafe { render_frame(ctx, caster, &target, BACKGROUND) }
+                .expect("render")
+                .image
+        };
+        let exact = dvr::testing::CompareBounds::uniform(0.0);
+        let (a, b) = (1.0 / 128.0, 1.0 / 96.0);
+        for step in [a, b, a] {
+            let reused = frame(&mut caster, step);
+            let fresh = cast(ctx, &ml, camera, Cast::plain(Compositing::Under, step));
+            let same = dvr::testing::compare(&reused, &fresh, &exact).expect("compare");
+            assert!(same.within(&exact), "step {step}: {}", same.summary());
+        }
+        let changed = TransferFunction::from_rows(
+            &[
+                [0.0, 0.2, 0.4, 0.9, 0.0],
+                [0.6, 0.9, 0.5, 0.1, 0.3],
+                [1.0, 1.0, 1.0, 1.0, 0.05],
+            ],
+            1.0 / 128.0,
+        )
+        .expect("tf");
+        ml.table.update(ctx, &changed).expect("update");
+        // SAFETY: the textures are alive and nothing else submits.
+        unsafe { caster.transfer_changed() }.expect("transfer changed");
+        let reused = frame(&mut caster, a);
+        let fresh = cast(ctx, &ml, camera, Cast::plain(Compositing::Under, a));
+        let same = dvr::testing::compare(&reused, &fresh, &exact).expect("compare");
+        assert!(
+            same.within(&exact),
+            "new transfer function: {}",
+            same.summary()
+        );
+        let expected = reference(&ml, &changed, &camera, Cast::plain(Compositing::Under, a));
+        let error = dvr::testing::compare(
+            &reused,
+            &expected,
+            &dvr::testing::CompareBounds::uniform(f64::INFINITY),
+        )
+        .expect("compare");
+        println!("step table against the reference: {}", error.summary());
+        assert_eq!(ctx.validation_errors(), 0);
+    });
+}

@@ -1,4 +1,4 @@
-// What the pipeline composites, fixed when it is built (`CastOptions::mode_constant`):
+// What the pipeline composites, fixed when it is built (`SharedBindings::fragment_constants`):
 // 0 emission-absorption, 1 x-ray, 2 MIP, 3 MinIP. No branch in these shaders tests a uniform
 // alone (docs/PERFORMANCE.md, "Uniform branches"): per-frame flags select between values.
 layout(constant_id = 0) const uint MODE = 0u;

@@ -41,6 +41,22 @@ vec3 shade_segment(vec3 c, float alpha, vec3 t, vec3 towards_eye) {
 #endif
 }
 
+#ifdef STEP_TABLE_BOUND
+// The step table (docs/MODEL.md §2, "The step table"; `transfer::step_table`), chosen when the
+// pipeline is built: the transfer table with the opacity of one step in place of the optical
+// depth. The transfer table stands in for it where the pipeline does not use it.
+layout(constant_id = 4) const bool STEP_TABLE = false;
+layout(set = 0, binding = 13) uniform sampler1D step_table;
+
+// The step table's entry at s: rgb colour, the opacity of one step.
+vec4 one_step_of(float s) {
+    float n = rc.params.w;
+    return textureLod(step_table, (s * (n - 1.0) + 0.5) / n, 0.0);
+}
+#else
+const bool STEP_TABLE = false;
+#endif
+
 float boundary(uint k, float t0, float t1, float step, float j) {
     return k == 0u ? t0 : min(t0 + (float(k) - 1.0 + j) * step, t1);
 }
@@ -80,18 +96,74 @@ float brick_exit(BrickRay ray, vec3 p, out bool visible) {
 }
 #endif
 
-// Front-to-back emission-absorption (mode 0) or attenuation only (mode 1): (C, T).
+// What a front-to-back march has gathered: colour, transmittance, whether it is opaque enough
+// to stop (early termination), and the scalar at the front of the next segment
+// (pre-integration).
+struct Gathered {
+    vec3 colour;
+    float transmittance;
+    bool opaque;
+    float front;
+};
+
+// Composites the segment [start, end] of the ray, sampled at its midpoint, onto `g`.
+// `one_step`: the segment is one step long, its opacity comes from the step table (a constant
+// at each call, so the `exp` is compiled out where it is true).
+void composite_segment(inout Gathered g, vec3 origin, vec3 dir, vec2 segment, bool one_step,
+                       bool xray) {
+    float start = segment.x;
+    float end = segment.y;
+    vec3 t = to_texture(origin + 0.5 * (start + end) * dir);
+    vec3 c;
+    float alpha;
+    if (PREINTEGRATED) {
+        float back = scalar_at_texture(to_texture(origin + end * dir));
+        vec4 pre = preintegrated_segment(g.front, back, end - start, rc.spacing.w);
+        g.front = back;
+        c = pre.rgb;
+        alpha = pre.a;
+    } else {
+#ifdef STEP_TABLE_BOUND
+        if (one_step) {
+            vec4 entry = one_step_of(scalar_at_texture(t));
+            alpha = entry.a;
+            c = alpha * entry.rgb;
+        } else
+#endif
+        {
+            vec4 tf = transfer_of(scalar_at_texture(t), t);
+            alpha = opacity_of_depth(tf.a * (end - start) * rc.params.z);
+            c = alpha * tf.rgb;
+        }
+    }
+    if (alpha > 0.0) {
+        if (!xray) {
+            g.colour += g.transmittance * shade_segment(c, alpha, t, -dir);
+        }
+        g.transmittance *= 1.0 - alpha;
+        g.opaque = 1.0 - g.transmittance >= rc.half_extent.w;
+    }
+}
+
+// Front-to-back emission-absorption (mode 0) or attenuation only (mode 1): (C, T). With the
+// step table, the first segment (a jittered part of a step) and the last (cut at the exit) are
+// composited exactly on either side of the loop, and every segment in it is one step long.
 vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xray) {
     float step = rc.forward.w;
-    float unit_inv = rc.params.z;
-    float threshold = rc.half_extent.w;
-    vec3 colour = vec3(0.0);
-    float transmittance = 1.0;
-    uint k = 0u;
-    float start = t0;
     // Pre-integration reads the scalar at each segment's ends: the back of one is the front
     // of the next.
     float front = PREINTEGRATED ? scalar_at_texture(to_texture(origin + t0 * dir)) : 0.0;
+    Gathered g = Gathered(vec3(0.0), 1.0, false, front);
+    uint k = 0u;
+    float start = t0;
+    if (STEP_TABLE) {
+        float end = boundary(1u, t0, t1, step, j);
+        composite_segment(g, origin, dir, vec2(start, end), false, xray);
+        k = 1u;
+        start = end;
+    }
+    // The loop's segments: up to the exit, or with the step table those that end before it.
+    float loop_end = STEP_TABLE ? t1 - step : t1;
 #ifdef SKIPPING
     BrickRay bricks = brick_ray(origin, dir);
     // Where the visible bricks around the last looked-up midpoint end: the segments whose
@@ -102,15 +174,13 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
     // Termination ends the loop through its condition rather than a `break` in the
     // compositing branch: one exit, which lavapipe runs faster (1.05x on the head, 1.06x on
     // the foot).
-    bool opaque = false;
-    while (start < t1 && !opaque) {
+    while (start < loop_end && !g.opaque) {
         float end = boundary(k + 1u, t0, t1, step, j);
-        float middle = 0.5 * (start + end);
-        vec3 p = origin + middle * dir;
 #ifdef SKIPPING
+        float middle = 0.5 * (start + end);
         if (middle >= brick_end) {
             bool visible;
-            float exit_t = brick_exit(bricks, p, visible);
+            float exit_t = brick_exit(bricks, origin + middle * dir, visible);
             if (!visible) {
                 // Every sample in empty bricks contributes nothing: resume at the first
                 // segment whose midpoint lies beyond them (a hair early, never late).
@@ -119,38 +189,21 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
                 k = next;
                 start = boundary(k, t0, t1, step, j);
                 if (PREINTEGRATED) {
-                    front = scalar_at_texture(to_texture(origin + start * dir));
+                    g.front = scalar_at_texture(to_texture(origin + start * dir));
                 }
                 continue;
             }
             brick_end = exit_t;
         }
 #endif
-        vec3 t = to_texture(p);
-        vec3 c;
-        float alpha;
-        if (PREINTEGRATED) {
-            float back = scalar_at_texture(to_texture(origin + end * dir));
-            vec4 segment = preintegrated_segment(front, back, end - start, rc.spacing.w);
-            front = back;
-            c = segment.rgb;
-            alpha = segment.a;
-        } else {
-            vec4 tf = transfer_of(scalar_at_texture(t), t);
-            alpha = opacity_of_depth(tf.a * (end - start) * unit_inv);
-            c = alpha * tf.rgb;
-        }
-        if (alpha > 0.0) {
-            if (!xray) {
-                colour += transmittance * shade_segment(c, alpha, t, -dir);
-            }
-            transmittance *= 1.0 - alpha;
-            opaque = 1.0 - transmittance >= threshold;
-        }
+        composite_segment(g, origin, dir, vec2(start, end), STEP_TABLE, xray);
         k += 1u;
         start = end;
     }
-    return vec4(colour, transmittance);
+    if (STEP_TABLE && start < t1 && !g.opaque) {
+        composite_segment(g, origin, dir, vec2(start, t1), false, xray);
+    }
+    return vec4(g.colour, g.transmittance);
 }
 
 // The extremum of s over the span, sampled at every segment's ends and midpoint.

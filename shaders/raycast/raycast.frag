@@ -8,6 +8,9 @@
 //! variant skip_shaded SKIPPING SHADING
 //! variant skip_shaded_gradients SKIPPING SHADING GRADIENT_VOLUME
 
+// This caster binds the step table (march.glsl).
+#define STEP_TABLE_BOUND
+
 #include "cast.glsl"
 #include "../common/optics.glsl"
 #include "../common/shading.glsl"

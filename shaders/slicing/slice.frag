@@ -22,6 +22,18 @@
 //! variant stack_emission_shaded EMISSION SHADING STACKS
 //! variant stack_emission_shaded_gradients EMISSION SHADING GRADIENT_VOLUME STACKS
 //! variant stack_scalar SCALAR STACKS
+//
+// The interior_ variants shade the fragments of a plane's interior (shaders/slicing/slice.vert,
+// docs/MODEL.md §4): both neighbouring samples along the ray are inside the box, so the sample
+// stands for exactly one spacing, and its step to the next sample comes interpolated.
+//! variant interior_emission EMISSION INTERIOR
+//! variant interior_emission_shaded EMISSION SHADING INTERIOR
+//! variant interior_emission_shaded_gradients EMISSION SHADING GRADIENT_VOLUME INTERIOR
+//! variant interior_scalar SCALAR INTERIOR
+//! variant stack_interior_emission EMISSION STACKS INTERIOR
+//! variant stack_interior_emission_shaded EMISSION SHADING STACKS INTERIOR
+//! variant stack_interior_emission_shaded_gradients EMISSION SHADING GRADIENT_VOLUME STACKS INTERIOR
+//! variant stack_interior_scalar SCALAR STACKS INTERIOR
 
 #include "../common/frame.glsl"
 #include "../common/optics.glsl"
@@ -33,8 +45,15 @@
 layout(constant_id = 0) const uint MODE = 0u;
 
 layout(location = 0) in vec3 world;
-#ifndef LIGHT_PASS
+#if defined(INTERIOR)
+layout(location = 1) in vec3 stride; // from `world` to the next sample along the ray
+#elif !defined(LIGHT_PASS)
 layout(location = 1) in vec3 ray; // from the ray's origin to `world` (shaders/slicing/slice.vert)
+#endif
+#if !defined(INTERIOR)
+// Where a plane's interior was drawn, the stencil test (early, before this shader) passes the
+// exactly clipped fragment by (passes.rs).
+layout(early_fragment_tests) in;
 #endif
 layout(location = 0) out vec4 color;
 
@@ -129,6 +148,75 @@ vec3 shade(vec3 c, vec3 p, vec3 towards_eye, float depth_per_unit) {
 #endif
 }
 
+// What a sample's fragment needs of its stretch of ray besides its own point and direction.
+struct Stretch {
+    float span;    // the ray's length it stands for (the spacing's when uncorrected)
+    float front;   // pre-integration: the scalar at the segment's front (the sample, or the entry)
+    vec3 back;     // the segment's back: the next sample, or the exit
+    float segment; // the segment's length, scaled as `span`
+    vec3 middle;   // the segment's midpoint, where pre-integration shades
+    vec3 second;   // MIP/MinIP: the stretch's far end (the entry for a ray's first sample)
+};
+
+// The fragment's output for sample s (texel: the stack's, classified under pre) at `at` on a
+// ray along `dir`, standing for `stretch`.
+vec4 sample_output(float s, vec4 texel, vec3 at, vec3 dir, Stretch stretch) {
+#if defined(SCALAR)
+    // The extremum over the stretch, sampled at the plane and at the stretch's far end: with
+    // the next plane's sample, the ends and midpoint of every spacing, as the ray caster
+    // samples its segments (docs/MODEL.md §4).
+    float s_second = sample_scalar(stretch.second);
+    float extremum = MODE == 3u ? min(s, s_second) : max(s, s_second);
+    return vec4(extremum, extremum, extremum, float(frame.counts.z));
+#else
+#if defined(EMISSION) && !defined(SHADOWS)
+    if (PREINTEGRATED) {
+        vec4 segment = preintegrated_segment(stretch.front, sample_scalar(stretch.back),
+                                             stretch.segment, frame.spacing.w);
+        vec3 lit = shade(vec3(1.0), stretch.middle, -dir, 0.0);
+        vec3 highlight = shade(vec3(0.0), stretch.middle, -dir, 0.0);
+        return vec4(shade_premultiplied(segment.rgb, segment.a, lit, highlight), segment.a);
+    }
+#endif
+#ifdef STACKS
+    vec4 tf = PRE_CLASSIFIED ? transfer_of_premultiplied(texel) : classify(s);
+#else
+    vec4 tf = transfer_of(s, to_texture(at));
+#endif
+    float alpha = opacity_of_depth(tf.a * stretch.span * frame.params.z);
+#if defined(LIGHT_PASS)
+    return vec4(0.0, 0.0, 0.0, alpha); // attenuation only
+#else
+    return vec4(shade(tf.rgb, at, -dir, tf.a) * alpha, alpha);
+#endif
+#endif
+}
+
+#ifdef INTERIOR
+void main() {
+#ifdef STACKS
+    vec4 texel = stack_texel(layer, stack_uv(to_texture(world)));
+    float s = stack_scalar(texel);
+#else
+    vec4 texel = vec4(0.0);
+    float s = scalar_at(world);
+#endif
+    // The ray's direction and spacing as the exact shader finds them, so that both give an
+    // interior sample the same stretch (orthographic rays: exactly the view direction).
+    bool perspective = frame.eye.w > 0.5;
+    vec3 dir = perspective ? stride * inversesqrt(dot(stride, stride)) : frame.view_forward.xyz;
+    float cosine = max(abs(dot(dir, frame.forward.xyz)), 1.0e-6);
+#ifdef STACKS
+    // Uncorrected, a sample stands for the planes' spacing along the axis.
+    float stretch_length = frame.forward.w / cosine * mix(cosine, 1.0, frame.stack_v.w);
+#else
+    float stretch_length = frame.forward.w / cosine;
+#endif
+    Stretch stretch = Stretch(stretch_length, s, world + stride, stretch_length,
+                              world + 0.5 * stride, world + 0.5 * stride);
+    color = sample_output(s, texel, world, dir, stretch);
+}
+#else
 void main() {
 #ifdef STACKS
     // This plane's layer coordinate is exact (flat): whole where it is one of the volume's
@@ -196,46 +284,22 @@ void main() {
     if (t_sample < range.x || t_sample > range.y) {
         discard; // in the proxy's margin, behind the eye or the opaque scene: stands for nothing
     }
-#if defined(SCALAR)
-    // The extremum over the stretch of ray the sample stands for (segment_length's), sampled
-    // at the plane and at the stretch's far end (half-way to the next plane, or the ray's exit
-    // for the last): with the next plane's sample, the ends and midpoint of every spacing, as
-    // the ray caster samples its segments. The first sample's second point is the ray's
-    // entry instead (docs/MODEL.md §4).
+    // The stretch (segment_length's), and pre-integration's segment from this sample to the
+    // next (from the ray's entry for the first, to its exit for the last): they tile the span.
     bool first_sample = t_sample - spacing < first;
     float t_end = t_sample + spacing > range.y ? range.y : t_sample + 0.5 * spacing;
-    float s_end = sample_scalar(origin + (first_sample ? range.x : t_end) * dir);
-    float extremum = MODE == 3u ? min(s, s_end) : max(s, s_end);
-    color = vec4(extremum, extremum, extremum, float(frame.counts.z));
-#else
-#if defined(EMISSION) && !defined(SHADOWS)
-    if (PREINTEGRATED) {
-        // The segment from this slice to the next along the ray (from the ray's entry for
-        // the first, to its exit for the last): the segments tile the span.
-        float t_front = t_sample - spacing < first ? range.x : t_sample;
-        float t_back = min(t_sample + spacing, range.y);
-        vec4 segment = preintegrated_segment(sample_scalar(origin + t_front * dir),
-                                             sample_scalar(origin + t_back * dir),
-                                             (t_back - t_front) * length_scale,
-                                             frame.spacing.w);
-        vec3 middle = origin + 0.5 * (t_front + t_back) * dir;
-        vec3 lit = shade(vec3(1.0), middle, -dir, 0.0);
-        vec3 highlight = shade(vec3(0.0), middle, -dir, 0.0);
-        color = vec4(shade_premultiplied(segment.rgb, segment.a, lit, highlight), segment.a);
-        return;
-    }
+    float t_front = first_sample ? range.x : t_sample;
+    float t_back = min(t_sample + spacing, range.y);
+    Stretch stretch;
+    stretch.span = segment_length(t_sample, spacing, range, first) * length_scale;
+    stretch.front = t_front == t_sample ? s : sample_scalar(origin + t_front * dir);
+    stretch.back = origin + t_back * dir;
+    stretch.segment = (t_back - t_front) * length_scale;
+    stretch.middle = origin + 0.5 * (t_front + t_back) * dir;
+    stretch.second = origin + (first_sample ? range.x : t_end) * dir;
+#ifndef STACKS
+    vec4 texel = vec4(0.0);
 #endif
-#ifdef STACKS
-    vec4 tf = PRE_CLASSIFIED ? transfer_of_premultiplied(texel) : classify(s);
-#else
-    vec4 tf = transfer_of(s, to_texture(world));
-#endif
-    float tau = tf.a * segment_length(t_sample, spacing, range, first) * length_scale * frame.params.z;
-    float alpha = opacity_of_depth(tau);
-#if defined(LIGHT_PASS)
-    color = vec4(0.0, 0.0, 0.0, alpha); // attenuation only
-#else
-    color = vec4(shade(tf.rgb, at, -dir, tf.a) * alpha, alpha);
-#endif
-#endif
+    color = sample_output(s, texel, at, dir, stretch);
 }
+#endif

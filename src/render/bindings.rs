@@ -11,7 +11,7 @@
 //! | 10 | the classified volume of pre-interpolative classification, a `sampler3D` (a 1x1x1 stand-in under post) |
 //! | 11 | the pre-integration table, a `sampler2D` (the depth stand-in when not pre-integrating) |
 //!
-//! Bindings 3, 5 to 8 and 12 are each method's own. Each frame in flight has a set of its own and
+//! Bindings 3, 5 to 8, 12 and 13 are each method's own. Each frame in flight has a set of its own and
 //! a uniform buffer of its own, so preparing frame `i + 1` never overwrites what frame `i`,
 //! still on the GPU, reads.
 

@@ -3,6 +3,7 @@
 
 pub mod classified;
 pub mod preintegrated;
+pub mod step_table;
 pub mod texture;
 
 use crate::error::{Error, Result};

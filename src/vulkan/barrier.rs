@@ -26,7 +26,7 @@ pub enum Access {
     ComputeStorageWrite,
     /// Rendered to, with blending (reads and writes the attachment).
     ColorAttachment,
-    /// Depth tested and written.
+    /// Depth or stencil tested and written.
     DepthAttachment,
     /// A depth image sampled by fragment shaders (a host's depth read by the renderers).
     DepthSampled,

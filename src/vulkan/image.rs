@@ -63,14 +63,10 @@ impl ImageDesc {
         self
     }
 
-    /// The aspect of the image's one subresource: depth for depth formats, else colour.
+    /// The aspect of the image's one subresource: depth and/or stencil for depth and stencil
+    /// formats, else colour.
     pub fn aspect(&self) -> vk::ImageAspectFlags {
-        match self.format {
-            vk::Format::D16_UNORM | vk::Format::D32_SFLOAT | vk::Format::X8_D24_UNORM_PACK32 => {
-                vk::ImageAspectFlags::DEPTH
-            }
-            _ => vk::ImageAspectFlags::COLOR,
-        }
+        format_aspect(self.format)
     }
 
     fn view_type(&self) -> vk::ImageViewType {
@@ -80,6 +76,19 @@ impl ImageDesc {
             _ if self.array => vk::ImageViewType::TYPE_2D_ARRAY,
             _ => vk::ImageViewType::TYPE_2D,
         }
+    }
+}
+
+/// The aspects of `format`: depth and/or stencil for depth and stencil formats, else colour.
+pub fn format_aspect(format: vk::Format) -> vk::ImageAspectFlags {
+    use vk::Format as F;
+    match format {
+        F::D16_UNORM | F::D32_SFLOAT | F::X8_D24_UNORM_PACK32 => vk::ImageAspectFlags::DEPTH,
+        F::S8_UINT => vk::ImageAspectFlags::STENCIL,
+        F::D16_UNORM_S8_UINT | F::D24_UNORM_S8_UINT | F::D32_SFLOAT_S8_UINT => {
+            vk::ImageAspectFlags::DEPTH | vk::ImageAspectFlags::STENCIL
+        }
+        _ => vk::ImageAspectFlags::COLOR,
     }
 }
 

@@ -28,6 +28,9 @@ pub struct GraphicsDesc<'a> {
     pub blend: vk::PipelineColorBlendAttachmentState,
     pub cull_mode: vk::CullModeFlags,
     pub depth: Option<DepthDesc>,
+    /// A stencil attachment and its test; its reference is dynamic state
+    /// (`vkCmdSetStencilReference`).
+    pub stencil: Option<StencilDesc>,
     /// The fragment shader's specialization constants, `constant_id` 0, 1, .. in order (32
     /// bits each). Choices fixed for a pipeline's life belong here, not in a uniform that a
     /// branch tests: lavapipe 22.3 inlines such uniforms and recompiles the shader on every
@@ -42,6 +45,17 @@ pub struct DepthDesc {
     pub test: bool,
     pub write: bool,
     pub compare: vk::CompareOp,
+}
+
+/// A stencil attachment: its format (a stencil-only or combined depth-stencil format), and
+/// how fragments, front- and back-facing alike, test and write it against the reference.
+#[derive(Clone, Copy, Debug)]
+pub struct StencilDesc {
+    pub format: vk::Format,
+    pub compare: vk::CompareOp,
+    /// What a fragment that passes the test writes.
+    pub pass: vk::StencilOp,
+    pub write_mask: u32,
 }
 
 impl<'a> GraphicsDesc<'a> {
@@ -63,6 +77,7 @@ impl<'a> GraphicsDesc<'a> {
             blend,
             cull_mode: vk::CullModeFlags::NONE,
             depth: None,
+            stencil: None,
             fragment_constants: &[],
         }
     }
@@ -166,7 +181,7 @@ impl Pipeline {
             .rasterization_samples(vk::SampleCountFlags::TYPE_1);
         let attachments = vec![desc.blend; desc.color_formats.len()];
         let blend = vk::PipelineColorBlendStateCreateInfo::default().attachments(&attachments);
-        let depth_stencil =
+        let mut depth_stencil =
             desc.depth
                 .map_or_else(vk::PipelineDepthStencilStateCreateInfo::default, |d| {
                     vk::PipelineDepthStencilStateCreateInfo::default()
@@ -174,11 +189,26 @@ impl Pipeline {
                         .depth_write_enable(d.write)
                         .depth_compare_op(d.compare)
                 });
-        let dynamic_states = [vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
+        let mut dynamic_states = vec![vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
+        if let Some(stencil) = desc.stencil {
+            let face = vk::StencilOpState::default()
+                .fail_op(vk::StencilOp::KEEP)
+                .pass_op(stencil.pass)
+                .depth_fail_op(vk::StencilOp::KEEP)
+                .compare_op(stencil.compare)
+                .compare_mask(u32::MAX)
+                .write_mask(stencil.write_mask);
+            depth_stencil = depth_stencil
+                .stencil_test_enable(true)
+                .front(face)
+                .back(face);
+            dynamic_states.push(vk::DynamicState::STENCIL_REFERENCE);
+        }
         let dynamic = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
         let mut rendering = vk::PipelineRenderingCreateInfo::default()
             .color_attachment_formats(desc.color_formats)
-            .depth_attachment_format(desc.depth.map_or(vk::Format::UNDEFINED, |d| d.format));
+            .depth_attachment_format(desc.depth.map_or(vk::Format::UNDEFINED, |d| d.format))
+            .stencil_attachment_format(desc.stencil.map_or(vk::Format::UNDEFINED, |s| s.format));
         let info = [vk::GraphicsPipelineCreateInfo::default()
             .stages(&stages)
             .vertex_input_state(&vertex_input)

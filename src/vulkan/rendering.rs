@@ -31,6 +31,41 @@ pub unsafe fn cmd_begin_rendering(
     colors: &[(vk::ImageView, Load)],
     depth: Option<(vk::ImageView, Option<f32>)>,
 ) {
+    // SAFETY: forwarded from the caller.
+    unsafe { begin_rendering(device, cmd, extent, colors, (depth, None)) };
+}
+
+/// [`cmd_begin_rendering`] with colours and a stencil view (in
+/// `DEPTH_STENCIL_ATTACHMENT_OPTIMAL`) cleared to `clear`, whose contents are not kept after
+/// the scope.
+///
+/// # Safety
+/// As [`cmd_begin_rendering`].
+pub unsafe fn cmd_begin_rendering_with_stencil(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    extent: vk::Extent2D,
+    colors: &[(vk::ImageView, Load)],
+    (stencil, clear): (vk::ImageView, u32),
+) {
+    // SAFETY: forwarded from the caller.
+    unsafe { begin_rendering(device, cmd, extent, colors, (None, Some((stencil, clear)))) };
+}
+
+/// A depth view and its clear value (`None`: kept).
+type DepthAttachment = Option<(vk::ImageView, Option<f32>)>;
+/// A stencil view and its clear value.
+type StencilAttachment = Option<(vk::ImageView, u32)>;
+
+/// # Safety
+/// As [`cmd_begin_rendering`].
+unsafe fn begin_rendering(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    extent: vk::Extent2D,
+    colors: &[(vk::ImageView, Load)],
+    (depth, stencil): (DepthAttachment, StencilAttachment),
+) {
     let attachments: Vec<_> = colors
         .iter()
         .map(|&(view, load)| {
@@ -73,8 +108,24 @@ pub unsafe fn cmd_begin_rendering(
         })
         .layer_count(1)
         .color_attachments(&attachments);
+    let stencil_attachment = stencil.map(|(view, clear)| {
+        vk::RenderingAttachmentInfo::default()
+            .image_view(view)
+            .image_layout(vk::ImageLayout::DEPTH_STENCIL_ATTACHMENT_OPTIMAL)
+            .load_op(vk::AttachmentLoadOp::CLEAR)
+            .store_op(vk::AttachmentStoreOp::DONT_CARE)
+            .clear_value(vk::ClearValue {
+                depth_stencil: vk::ClearDepthStencilValue {
+                    depth: 0.0,
+                    stencil: clear,
+                },
+            })
+    });
     if let Some(depth_attachment) = &depth_attachment {
         info = info.depth_attachment(depth_attachment);
+    }
+    if let Some(stencil_attachment) = &stencil_attachment {
+        info = info.stencil_attachment(stencil_attachment);
     }
     // SAFETY: upheld by the caller.
     unsafe {

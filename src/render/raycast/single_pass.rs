@@ -8,6 +8,11 @@
 //! - empty-space skipping over a brick grid ([`crate::render::skipping`]);
 //! - jittered ray starts, seeded so images are reproducible;
 //! - Blinn-Phong shading with gradients on the fly or from a precomputed gradient volume.
+//!
+//! Under post-interpolative classification (without pre-integration), emission-absorption and
+//! x-ray take the opacity of every segment but a ray's first and last, which are one step long,
+//! from the step table ([`StepTable`]), rebuilt before a frame's draw when the step over the
+//! opacity unit or the transfer function changed: no `exp` per sample.
 
 use ash::vk;
 
@@ -22,6 +27,8 @@ use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
 use crate::render::skipping::{BrickGrid, DEFAULT_BRICK_SIZE};
+use crate::render::Classify;
+use crate::transfer::step_table::StepTable;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
@@ -33,6 +40,8 @@ use crate::vulkan::Context;
 
 /// Binding of the brick flags, when skipping.
 const BRICK_FLAGS_BINDING: u32 = 3;
+/// Binding of the step table (the transfer table where there is none).
+const STEP_TABLE_BINDING: u32 = 13;
 
 /// A single-pass ray caster for one volume, transfer table, set of options and target.
 pub struct Raycaster {
@@ -44,8 +53,10 @@ pub struct Raycaster {
     bindings: SharedBindings,
     pipeline: Pipeline,
     bricks: Option<BrickGrid>,
+    step_table: Option<StepTable>,
     geometry: RenderGeometry,
-    prepared: FramePlans<()>,
+    /// Each prepared frame's step over the opacity unit, as its uniforms hold them.
+    prepared: FramePlans<f32>,
 }
 
 impl Raycaster {
@@ -63,19 +74,40 @@ impl Raycaster {
                 Compositing::Under | Compositing::Over | Compositing::XRay
             );
         let gradients = options.shading.map(|(_, g)| g);
-        let own: &[(u32, BindingKind)] = if skipping {
-            &[(BRICK_FLAGS_BINDING, BindingKind::StorageBuffer)]
-        } else {
-            &[]
-        };
+        let mut own = vec![(STEP_TABLE_BINDING, BindingKind::Sampled)];
+        if skipping {
+            own.push((BRICK_FLAGS_BINDING, BindingKind::StorageBuffer));
+        }
         let bindings = SharedBindings::new(
             ctx,
             (volume, transfer),
             UNIFORM_BYTES,
             derived(&options),
-            own,
+            &own,
             (target.frames_in_flight, "raycast"),
         )?;
+        let step_table = if options.classify == Classify::Post
+            && !options.compositing.is_extremum()
+            && ctx
+                .format_features(vk::Format::R32G32B32A32_SFLOAT)
+                .contains(
+                    vk::FormatFeatureFlags::STORAGE_IMAGE
+                        | vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR,
+                ) {
+            Some(StepTable::new(ctx, transfer)?)
+        } else {
+            None
+        };
+        let (table_view, table_sampler) = match &step_table {
+            Some(table) => (table.image().view(), table.sampler().raw()),
+            None => (transfer.image().view(), transfer.sampler().raw()),
+        };
+        bindings.write_image(
+            STEP_TABLE_BINDING,
+            table_view,
+            table_sampler,
+            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+        );
         let bricks = if skipping {
             let grid = BrickGrid::new(ctx, volume, transfer, DEFAULT_BRICK_SIZE)?;
             bindings.write_buffer(BRICK_FLAGS_BINDING, grid.flags());
@@ -95,10 +127,14 @@ impl Raycaster {
         let layouts = [bindings.layout()];
         let formats = [target.color_format];
         // One fragment per pixel: its blend is the composite onto the target.
+        let mut constants = bindings
+            .fragment_constants(options.compositing, target)
+            .to_vec();
+        constants.push(u32::from(step_table.is_some()));
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsDesc {
-                fragment_constants: &bindings.fragment_constants(options.compositing, target),
+                fragment_constants: &constants,
                 ..GraphicsDesc::new(
                     "common/fullscreen.vert",
                     &fragment,
@@ -116,6 +152,7 @@ impl Raycaster {
             bindings,
             pipeline,
             bricks,
+            step_table,
             geometry: RenderGeometry::new(volume, transfer),
             prepared: FramePlans::new(target, "Raycaster"),
         })
@@ -149,7 +186,10 @@ impl Renderer for Raycaster {
         let bricks = self.bricks.as_ref().map(|b| (b.grid(), b.brick_size()));
         let bytes = uniform_bytes((&self.geometry, &self.target), &self.options, frame, bricks)?;
         self.bindings.write_uniforms(frame_index, &bytes)?;
-        self.prepared.set(frame_index, ())?;
+        // The step table's factor, in the single precision the uniforms give the shader.
+        let step = frame.ray_step(self.geometry.half_extent)? as f32;
+        let per_unit = (1.0 / self.geometry.opacity_unit()) as f32;
+        self.prepared.set(frame_index, step * per_unit)?;
         Ok(FramePlan::default())
     }
 
@@ -161,13 +201,16 @@ impl Renderer for Raycaster {
         target: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
-        self.prepared.prepared(frame_index)?;
+        let step_per_unit = self.prepared.prepared(frame_index)?;
         let set = self
             .bindings
             .enter_frame(frame_index, target, &self.target)?;
         let device = self.ctx.device();
         // SAFETY: upheld by the caller.
         unsafe {
+            if let Some(table) = &self.step_table {
+                table.cmd_update(cmd, step_per_unit);
+            }
             cmd_enter_target(device, cmd, target);
             cmd_begin_rendering(
                 device,
@@ -186,6 +229,9 @@ impl Renderer for Raycaster {
 
     /// Reclassifies (pre-interpolative classification) and recomputes the brick flags.
     unsafe fn transfer_changed(&mut self) -> Result<()> {
+        if let Some(table) = &self.step_table {
+            table.transfer_changed();
+        }
         // SAFETY: forwarded from the caller.
         unsafe {
             self.bindings.transfer_changed()?;
@@ -207,6 +253,9 @@ impl Renderer for Raycaster {
     }
 
     unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
+        if let Some(table) = &self.step_table {
+            table.transfer_changed();
+        }
         // SAFETY: forwarded from the caller.
         unsafe {
             self.bindings.cmd_transfer_changed(cmd);

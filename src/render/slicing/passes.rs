@@ -10,6 +10,16 @@
 //! - `mip` / `minip`: the extremum of `s` with `VK_BLEND_OP_MAX` / `MIN` into an intermediate
 //!   image of the framebuffer format, then a resolve pass that classifies it and blends it
 //!   over the target.
+//!
+//! Each plane is drawn in two parts when there is no host depth (docs/MODEL.md §4, "Interior
+//! samples"; `shaders/slicing/slice.vert`): first its interior, where neither of a sample's
+//! neighbours along the ray is cut by the box, with a fragment shader that needs no clipping;
+//! then its ring, the rest of its proxy polygon in six convex pieces that overlap the interior
+//! a little, with the exactly clipped shader. Both mark the pixels they draw in a stencil image
+//! with the plane's parity (1 or 2), and the ring's early stencil test passes the pixels
+//! already marked for its plane by, so overlapping parts draw a pixel once. A pixel's mark
+//! equals the drawn plane's only where that plane drew it: its ray's planes within the box are
+//! consecutive, and each drew it.
 
 use ash::vk;
 
@@ -26,11 +36,11 @@ use crate::render::Classify;
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
 use crate::vulkan::descriptor::BindingKind;
-use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
-use crate::vulkan::rendering::{cmd_begin_rendering, Load};
-use crate::vulkan::{Access, Context, Sampler};
+use crate::vulkan::pipeline::{GraphicsDesc, Pipeline, StencilDesc};
+use crate::vulkan::rendering::{cmd_begin_rendering, cmd_begin_rendering_with_stencil, Load};
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 /// Binding of the MIP/MinIP intermediate image, read by the resolve pass.
 const EXTREMUM_BINDING: u32 = 3;
@@ -49,8 +59,9 @@ enum Blending {
     },
 }
 
-/// The shaders of a slicer: its vertex shader (variant) and the prefix of its
-/// `slicing/slice.frag` variants (`""` or `"stack_"`).
+/// The shaders of a slicer: its vertex shader (variant; `_interior` appended, the one of its
+/// planes' interiors) and the prefix of its `slicing/slice.frag` variants (`""` or `"stack_"`;
+/// `interior_` follows it for the interiors').
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct SliceShaders {
     pub vertex: &'static str,
@@ -181,7 +192,32 @@ pub(crate) struct SlicePasses {
     compositing: Compositing,
     slices: Pipeline,
     blending: Blending,
+    interiors: Option<Interiors>,
 }
+
+/// The planes' interiors' pipeline and the stencil image that marks their pixels.
+struct Interiors {
+    pipeline: Pipeline,
+    stencil: Image,
+}
+
+/// The stencil formats the interiors' marks can use, smallest first.
+const STENCIL_FORMATS: [vk::Format; 3] = [
+    vk::Format::S8_UINT,
+    vk::Format::D24_UNORM_S8_UINT,
+    vk::Format::D32_SFLOAT_S8_UINT,
+];
+
+/// What the stencil holds before a frame's first plane: no plane's mark.
+const NO_PLANE: u32 = 0;
+
+/// The mark of the pixels plane `plane` drew: its parity, never [`NO_PLANE`].
+fn plane_mark(plane: u32) -> u32 {
+    1 + (plane & 1)
+}
+
+/// The pieces of a plane's ring (`shaders/slicing/slice.vert`), one instance each.
+const RING_PIECES: u32 = 6;
 
 impl SlicePasses {
     /// The bindings of the slicers' own that `compositing` needs (the intermediate of an
@@ -208,13 +244,34 @@ impl SlicePasses {
         let is_extremum = compositing.is_extremum();
         let layouts = [bindings.layout()];
         let constants = bindings.fragment_constants(compositing, target);
-        let graphics = |vertex_shader, fragment_shader: &str, topology, format, blend| {
+        // Interiors need the rays to end at the box alone: not with a host's depth.
+        let stencil_format = STENCIL_FORMATS
+            .into_iter()
+            .find(|&f| {
+                ctx.format_features(f)
+                    .contains(vk::FormatFeatureFlags::DEPTH_STENCIL_ATTACHMENT)
+            })
+            .filter(|_| target.depth_format.is_none());
+        let stencil_test = |compare, pass, write_mask| {
+            stencil_format.map(|format| StencilDesc {
+                format,
+                compare,
+                pass,
+                write_mask,
+            })
+        };
+        let graphics = |(vertex_shader, fragment_shader): (&str, &str),
+                        topology,
+                        format,
+                        blend,
+                        stencil| {
             let formats = [format];
             Pipeline::graphics(
                 ctx,
                 &GraphicsDesc {
                     topology,
                     fragment_constants: &constants,
+                    stencil,
                     ..GraphicsDesc::new(vertex_shader, fragment_shader, &layouts, &formats, blend)
                 },
             )
@@ -232,11 +289,11 @@ impl SlicePasses {
                 vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
             );
             let resolve = graphics(
-                "common/fullscreen.vert",
-                "slicing/resolve_extremum.frag",
+                ("common/fullscreen.vert", "slicing/resolve_extremum.frag"),
                 vk::PrimitiveTopology::TRIANGLE_LIST,
                 target.color_format,
                 blend::over(),
+                None,
             )?;
             Blending::Extremum {
                 intermediate,
@@ -267,23 +324,51 @@ impl SlicePasses {
             (false, Some(Gradients::OnTheFly)) => "emission_shaded",
             (false, Some(Gradients::Precomputed)) => "emission_shaded_gradients",
         };
-        let fragment = format!("slicing/slice.frag#{}{variant}", shaders.fragment_prefix);
+        let prefix = shaders.fragment_prefix;
+        let fragment = format!("slicing/slice.frag#{prefix}{variant}");
         let slice_format = match blending {
             Blending::Direct => target.color_format,
             _ => framebuffer.vk(),
         };
+        let fan = vk::PrimitiveTopology::TRIANGLE_FAN;
+        let vertex = match stencil_format {
+            Some(_) => format!("{}_ring", shaders.vertex),
+            None => shaders.vertex.to_string(),
+        };
         let slices = graphics(
-            shaders.vertex,
-            &fragment,
-            vk::PrimitiveTopology::TRIANGLE_FAN,
+            (&vertex, &fragment),
+            fan,
             slice_format,
             slice_blend,
+            stencil_test(vk::CompareOp::NOT_EQUAL, vk::StencilOp::REPLACE, u32::MAX),
         )?;
+        let interiors = match stencil_format {
+            Some(format) => {
+                let vertex = format!("{}_interior", shaders.vertex);
+                let fragment = format!("slicing/slice.frag#{prefix}interior_{variant}");
+                let pipeline = graphics(
+                    (&vertex, &fragment),
+                    fan,
+                    slice_format,
+                    slice_blend,
+                    stencil_test(vk::CompareOp::ALWAYS, vk::StencilOp::REPLACE, u32::MAX),
+                )?;
+                let stencil = Image::new(
+                    ctx,
+                    ImageDesc::new_2d(format, [target.extent.width, target.extent.height])
+                        .usage(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT),
+                    &format!("{name} interior stencil"),
+                )?;
+                Some(Interiors { pipeline, stencil })
+            }
+            None => None,
+        };
         Ok(Self {
             ctx: ctx.clone(),
             compositing,
             slices,
             blending,
+            interiors,
         })
     }
 
@@ -318,9 +403,21 @@ impl SlicePasses {
         unsafe {
             cmd_enter_target(device, cmd, target);
             let slices = |view: vk::ImageView, load: Load| {
-                cmd_begin_rendering(device, cmd, extent, &[(view, load)], None);
-                self.slices.bind(cmd, sets);
-                device.cmd_draw(cmd, 6, count, 0, 0);
+                match &self.interiors {
+                    Some(interiors) => self.cmd_draw_with_interiors(
+                        cmd,
+                        sets,
+                        (view, load),
+                        extent,
+                        interiors,
+                        count,
+                    ),
+                    None => {
+                        cmd_begin_rendering(device, cmd, extent, &[(view, load)], None);
+                        self.slices.bind(cmd, sets);
+                        device.cmd_draw(cmd, 6, count, 0, 0);
+                    }
+                }
                 device.cmd_end_rendering(cmd);
                 end_pass(marks, cmd, "slices");
             };
@@ -368,6 +465,60 @@ impl SlicePasses {
                     device.cmd_end_rendering(cmd);
                     end_pass(marks, cmd, "resolve");
                 }
+            }
+        }
+    }
+
+    /// Begins rendering into `colour` with the interiors' stencil and records each of the
+    /// `count` planes in two draws: its interior, then its ring, both marking the pixels
+    /// they draw, the ring's passing by those marked already. Leaves the rendering scope
+    /// open.
+    ///
+    /// # Safety
+    /// As [`Self::cmd_draw`].
+    unsafe fn cmd_draw_with_interiors(
+        &self,
+        cmd: vk::CommandBuffer,
+        sets: &[vk::DescriptorSet],
+        colour: (vk::ImageView, Load),
+        extent: vk::Extent2D,
+        interiors: &Interiors,
+        count: u32,
+    ) {
+        let device = self.ctx.device();
+        let stencil = &interiors.stencil;
+        // SAFETY: upheld by the caller; the stencil image is this slicer's own, and an earlier
+        // frame's use of it is waited for.
+        unsafe {
+            cmd_image_barriers(
+                device,
+                cmd,
+                &[image_barrier_aspect(
+                    stencil.raw(),
+                    stencil.desc().aspect(),
+                    Access::Reused,
+                    Access::DepthAttachment,
+                )],
+            );
+            cmd_begin_rendering_with_stencil(
+                device,
+                cmd,
+                extent,
+                &[colour],
+                (stencil.view(), NO_PLANE),
+            );
+            // Both pipelines' layouts are the bindings' one, so the sets stay bound.
+            interiors.pipeline.bind(cmd, sets);
+            for plane in 0..count {
+                device.cmd_set_stencil_reference(
+                    cmd,
+                    vk::StencilFaceFlags::FRONT_AND_BACK,
+                    plane_mark(plane),
+                );
+                interiors.pipeline.bind(cmd, &[]);
+                device.cmd_draw(cmd, 6, 1, 0, plane);
+                self.slices.bind(cmd, &[]);
+                device.cmd_draw(cmd, 6, RING_PIECES, 0, plane * RING_PIECES);
             }
         }
     }
