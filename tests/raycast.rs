@@ -927,9 +927,8 @@ fn the_default_termination_stays_within_half_an_eight_bit_step() {
 }
 
 /// The step table (docs/MODEL.md §2) follows what a renderer is asked for: one caster rendering
-/// steps A, B, A and then a new transfer function (and opacity unit) gives, frame for frame,
-/// the image of a caster made for that frame alone, to the bit; and the table's segments stay
-/// within the exact correction's rounding of the reference.
+/// steps A, B, A and then, after a table update alone, a new transfer function (and opacity
+/// unit) gives, frame for frame, the image of a caster made for that frame alone, to the bit.
 #[test]
 fn the_step_table_follows_the_step_and_the_transfer_function() {
     with_context(|ctx| {
@@ -974,9 +973,9 @@ fn the_step_table_follows_the_step_and_the_transfer_function() {
             1.0 / 128.0,
         )
         .expect("tf");
+        // A post-classified caster without skipping needs no `transfer_changed` call
+        // (docs/EMBEDDING.md): the step table follows the table's update by itself.
         ml.table.update(ctx, &changed).expect("update");
-        // SAFETY: the textures are alive and nothing else submits.
-        unsafe { caster.transfer_changed() }.expect("transfer changed");
         let reused = frame(&mut caster, a);
         let fresh = cast(ctx, &ml, camera, Cast::plain(Compositing::Under, a));
         let same = dvr::testing::compare(&reused, &fresh, &exact).expect("compare");
@@ -985,14 +984,6 @@ fn the_step_table_follows_the_step_and_the_transfer_function() {
             "new transfer function: {}",
             same.summary()
         );
-        let expected = reference(&ml, &changed, &camera, Cast::plain(Compositing::Under, a));
-        let error = dvr::testing::compare(
-            &reused,
-            &expected,
-            &dvr::testing::CompareBounds::uniform(f64::INFINITY),
-        )
-        .expect("compare");
-        println!("step table against the reference: {}", error.summary());
         assert_eq!(ctx.validation_errors(), 0);
     });
 }

@@ -164,7 +164,8 @@ vec4 sample_output(float s, vec4 texel, vec3 at, vec3 dir, Stretch stretch) {
 #if defined(SCALAR)
     // The extremum over the stretch, sampled at the plane and at the stretch's far end: with
     // the next plane's sample, the ends and midpoint of every spacing, as the ray caster
-    // samples its segments (docs/MODEL.md §4).
+    // samples its segments, but for a ray's first stretch, whose second point is the ray's
+    // entry (and a ray with one sample, which misses its exit) (docs/MODEL.md §3).
     float s_second = sample_scalar(stretch.second);
     float extremum = MODE == 3u ? min(s, s_second) : max(s, s_second);
     return vec4(extremum, extremum, extremum, float(frame.counts.z));

@@ -153,8 +153,11 @@ void enter_box(float depth, float spacing, float growth, uint piece) {
     // Each piece grown by the margin: neighbouring pieces overlap rather than meet along
     // edges that rasterisation may leave a crack between.
     float margin = frame.background.w;
-    box_lo = interior ? lo - margin : outer_lo;
-    box_hi = interior ? hi + margin : (piece == 0u ? outer_hi : outer_lo);
+    // Without an interior the first piece is the proxy grown as much, so that every plane's
+    // ring covers the same grown box (the stencil's marks rely on a ray's planes covering it
+    // consecutively).
+    box_lo = interior ? lo - margin : outer_lo - margin;
+    box_hi = interior ? hi + margin : (piece == 0u ? outer_hi + margin : outer_lo - margin);
 #endif
 }
 

@@ -304,6 +304,9 @@ pub trait Renderer: Send {
     ///   by barriers on that one queue).
     /// - The previous submission that used `frame_index` has completed (this frame's
     ///   descriptor set is rewritten).
+    /// - Command buffers holding this renderer's frames are submitted in the order they were
+    ///   recorded, none left unsubmitted: a renderer records the rebuild of a table it derives
+    ///   (the ray caster's step table) into the first frame that needs it.
     /// - The volume and transfer table the renderer was made with are in `ShaderSampled` and
     ///   stay alive until the commands complete; so do `target`'s images, which are in the
     ///   states [`TargetView`] and [`DepthView`] say, the depth image of the colour's extent.

@@ -2,10 +2,13 @@
 //! transfer table with each entry's optical depth turned into the opacity of one segment of the
 //! frame's step, so that the segments between a ray's first and last (all exactly one step
 //! long) take their opacity from a lookup instead of an `exp`. A compute shader builds it from
-//! the transfer table, again when the transfer function or the step over the opacity unit
-//! changes (recorded by the ray caster before its frame's draw).
+//! the transfer table, again when the transfer table's contents or the step over the opacity
+//! unit changed (recorded by the ray caster before its frame's draw, so a host's
+//! `TransferTexture::cmd_update` reaches it without further calls).
 
 use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 use ash::vk;
 
@@ -21,9 +24,11 @@ pub struct StepTable {
     pass: VoxelPass,
     sampler: Sampler,
     entries: u32,
-    /// The step over the opacity unit (f32 bits, as the shaders multiply them) the table was
-    /// built for; `None` before the first build and after a transfer-function change.
-    built_for: Cell<Option<u32>>,
+    /// The transfer table's replacement count, which its updates advance.
+    transfer_generation: Arc<AtomicU64>,
+    /// The transfer table's generation and the step over the opacity unit (f32 bits, as the
+    /// shaders multiply them) that the last recorded build was for; `None` before the first.
+    built_for: Cell<Option<(u64, u32)>>,
 }
 
 impl StepTable {
@@ -44,20 +49,27 @@ impl StepTable {
             pass,
             sampler: Sampler::linear_clamp(ctx, "step table sampler")?,
             entries: transfer.size(),
+            transfer_generation: transfer.shared_generation(),
             built_for: Cell::new(None),
         })
     }
 
-    /// Records a rebuild into `cmd` if the table does not hold steps of `step_per_unit` (the
-    /// step over the opacity unit, in the shaders' single precision) of the current transfer
-    /// function.
+    /// Records a rebuild into `cmd` if the last recorded build was not of steps of
+    /// `step_per_unit` (the step over the opacity unit, in the shaders' single precision)
+    /// through the transfer table's current contents.
     ///
     /// # Safety
-    /// `cmd` is recording on this table's device outside a rendering scope and is submitted
-    /// in order with the frames that sample the table; the transfer table it was made from and
+    /// `cmd` is recording on this table's device outside a rendering scope, after the
+    /// transfer table's latest update, and command buffers recorded with this table are
+    /// submitted in the order they were recorded, none dropped unsubmitted (the last build
+    /// recorded is the one the next frame finds); the transfer table it was made from and
     /// this table outlive the commands.
     pub unsafe fn cmd_update(&self, cmd: vk::CommandBuffer, step_per_unit: f32) {
-        if self.built_for.get() == Some(step_per_unit.to_bits()) {
+        let wanted = (
+            self.transfer_generation.load(Ordering::Relaxed),
+            step_per_unit.to_bits(),
+        );
+        if self.built_for.get() == Some(wanted) {
             return;
         }
         let push: Vec<u8> = [step_per_unit, 0.0, 0.0, 0.0]
@@ -66,12 +78,7 @@ impl StepTable {
             .collect();
         // SAFETY: upheld by the caller.
         unsafe { self.pass.cmd_run(cmd, &push) };
-        self.built_for.set(Some(step_per_unit.to_bits()));
-    }
-
-    /// Marks the table stale after a transfer-function change: the next frame rebuilds it.
-    pub fn transfer_changed(&self) {
-        self.built_for.set(None);
+        self.built_for.set(Some(wanted));
     }
 
     pub fn image(&self) -> &Image {

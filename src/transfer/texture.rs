@@ -41,6 +41,9 @@ pub struct TransferTexture {
     // The opacity unit the table's optical depths refer to, as f64 bits, shared with the
     // renderers made with this table so that an update reaches their next frame.
     opacity_unit: Arc<AtomicU64>,
+    // How many times the contents were replaced, shared with the renderers that derive a
+    // table from this one on their own (the ray caster's step table).
+    generation: Arc<AtomicU64>,
 }
 
 impl TransferTexture {
@@ -72,6 +75,7 @@ impl TransferTexture {
             sampler: Sampler::linear_clamp(ctx, "transfer sampler")?,
             size,
             opacity_unit: Arc::new(AtomicU64::new(tf.opacity_unit().to_bits())),
+            generation: Arc::new(AtomicU64::new(0)),
         };
         texture.write(ctx, tf, Access::Nothing)?;
         Ok(texture)
@@ -83,9 +87,15 @@ impl TransferTexture {
     /// barrier orders the copy after their reads.
     pub fn update(&mut self, ctx: &Context, tf: &TransferFunction) -> Result<()> {
         self.write(ctx, tf, Access::ShaderSampled)?;
+        self.replaced(tf);
+        Ok(())
+    }
+
+    /// Publishes a replacement by `tf` to the renderers made with this table.
+    fn replaced(&self, tf: &TransferFunction) {
         self.opacity_unit
             .store(tf.opacity_unit().to_bits(), Ordering::Relaxed);
-        Ok(())
+        self.generation.fetch_add(1, Ordering::Relaxed);
     }
 
     /// Staging for [`Self::cmd_update`]: a slot the table's size per frame in flight.
@@ -121,8 +131,7 @@ impl TransferTexture {
                 Ok(())
             })?;
         }
-        self.opacity_unit
-            .store(tf.opacity_unit().to_bits(), Ordering::Relaxed);
+        self.replaced(tf);
         Ok(())
     }
 
@@ -191,6 +200,11 @@ impl TransferTexture {
     }
 
     /// The opacity unit as renderers follow it across updates.
+    /// The count of replacements (uploads) of the table's contents, as a shared counter.
+    pub(crate) fn shared_generation(&self) -> Arc<AtomicU64> {
+        Arc::clone(&self.generation)
+    }
+
     pub(crate) fn shared_opacity_unit(&self) -> Arc<AtomicU64> {
         Arc::clone(&self.opacity_unit)
     }

@@ -12,7 +12,8 @@
 //! Under post-interpolative classification (without pre-integration), emission-absorption and
 //! x-ray take the opacity of every segment but a ray's first and last, which are one step long,
 //! from the step table ([`StepTable`]), rebuilt before a frame's draw when the step over the
-//! opacity unit or the transfer function changed: no `exp` per sample.
+//! opacity unit or the transfer table's contents changed: no `exp` per sample. Frames are then
+//! to be submitted in the order they were recorded (what a host's frame loop does).
 
 use ash::vk;
 
@@ -229,9 +230,6 @@ impl Renderer for Raycaster {
 
     /// Reclassifies (pre-interpolative classification) and recomputes the brick flags.
     unsafe fn transfer_changed(&mut self) -> Result<()> {
-        if let Some(table) = &self.step_table {
-            table.transfer_changed();
-        }
         // SAFETY: forwarded from the caller.
         unsafe {
             self.bindings.transfer_changed()?;
@@ -253,9 +251,6 @@ impl Renderer for Raycaster {
     }
 
     unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
-        if let Some(table) = &self.step_table {
-            table.transfer_changed();
-        }
         // SAFETY: forwarded from the caller.
         unsafe {
             self.bindings.cmd_transfer_changed(cmd);
