@@ -24,8 +24,9 @@
 //! variant stack_scalar SCALAR STACKS
 //
 // The interior_ variants shade the fragments of a plane's interior (shaders/slicing/slice.vert,
-// docs/MODEL.md §4): both neighbouring samples along the ray are inside the box, so the sample
-// stands for exactly one spacing, and its step to the next sample comes interpolated.
+// docs/MODEL.md, "Interior samples"): both neighbouring samples along the ray are inside the
+// box, so the sample stands for exactly one spacing, and its step to the next sample comes
+// interpolated.
 //! variant interior_emission EMISSION INTERIOR
 //! variant interior_emission_shaded EMISSION SHADING INTERIOR
 //! variant interior_emission_shaded_gradients EMISSION SHADING GRADIENT_VOLUME INTERIOR

@@ -14,7 +14,7 @@
 // each the box's cross-section, a rectangle (docs/MODEL.md §4).
 
 //
-// Without a host depth each plane is drawn in two parts (docs/MODEL.md §4, "Interior samples";
+// Without a host depth each plane is drawn in two parts (docs/MODEL.md, "Interior samples";
 // render/slicing/passes.rs). The interior variants draw its interior: where the samples before
 // and after along the eye's ray lie inside the box too. A ray's samples there stand for exactly
 // one spacing each, so their fragments need no exact clipping. Where the next plane's sample

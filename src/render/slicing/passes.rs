@@ -11,7 +11,7 @@
 //!   image of the framebuffer format, then a resolve pass that classifies it and blends it
 //!   over the target.
 //!
-//! Each plane is drawn in two parts when there is no host depth (docs/MODEL.md §4, "Interior
+//! Each plane is drawn in two parts when there is no host depth (docs/MODEL.md, "Interior
 //! samples"; `shaders/slicing/slice.vert`): first its interior, where neither of a sample's
 //! neighbours along the ray is cut by the box, with a fragment shader that needs no clipping;
 //! then its ring, the rest of its proxy polygon in six convex pieces that overlap the interior
@@ -59,9 +59,9 @@ enum Blending {
     },
 }
 
-/// The shaders of a slicer: its vertex shader (variant; `_interior` appended, the one of its
-/// planes' interiors) and the prefix of its `slicing/slice.frag` variants (`""` or `"stack_"`;
-/// `interior_` follows it for the interiors').
+/// The shaders of a slicer: its vertex shader (variant; with `_interior` or `_ring` appended,
+/// the one of its planes' interiors or rings) and the prefix of its `slicing/slice.frag`
+/// variants (`""` or `"stack_"`; `interior_` follows it for the interiors').
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct SliceShaders {
     pub vertex: &'static str,
