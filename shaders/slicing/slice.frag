@@ -156,17 +156,17 @@ struct Stretch {
     vec3 back;     // the segment's back: the next sample, or the exit
     float segment; // the segment's length, scaled as `span`
     vec3 middle;   // the segment's midpoint, where pre-integration shades
-    vec3 second;   // MIP/MinIP: the stretch's far end (the entry for a ray's first sample)
+    vec3 second;   // MIP/MinIP: the stretch's far end
 };
 
 // The fragment's output for sample s (texel: the stack's, classified under pre) at `at` on a
 // ray along `dir`, standing for `stretch`.
 vec4 sample_output(float s, vec4 texel, vec3 at, vec3 dir, Stretch stretch) {
 #if defined(SCALAR)
-    // The extremum over the stretch, sampled at the plane and at the stretch's far end: with
-    // the next plane's sample, the ends and midpoint of every spacing, as the ray caster
-    // samples its segments, but for a ray's first stretch, whose second point is the ray's
-    // entry (and a ray with one sample, which misses its exit) (docs/MODEL.md §3).
+    // The extremum over the stretch, sampled at the plane and at the stretch's far end (the
+    // ray's exit for its last sample): with the next plane's sample, the ends and midpoint of
+    // every spacing, as the ray caster samples its segments; a ray's first sample comes with
+    // the entry's scalar folded in (docs/MODEL.md §3).
     float s_second = sample_scalar(stretch.second);
     float extremum = MODE == 3u ? min(s, s_second) : max(s, s_second);
     return vec4(extremum, extremum, extremum, float(frame.counts.z));
@@ -298,7 +298,13 @@ void main() {
     stretch.back = origin + t_back * dir;
     stretch.segment = (t_back - t_front) * length_scale;
     stretch.middle = origin + 0.5 * (t_front + t_back) * dir;
-    stretch.second = origin + (first_sample ? range.x : t_end) * dir;
+    stretch.second = origin + t_end * dir;
+#if defined(SCALAR)
+    // A ray's first sample also looks at the ray's entry (a third fetch, in the exactly
+    // clipped fragments alone where the interiors are drawn apart).
+    float s_entry = sample_scalar(origin + range.x * dir);
+    s = first_sample ? (MODE == 3u ? min(s, s_entry) : max(s, s_entry)) : s;
+#endif
 #ifndef STACKS
     vec4 texel = vec4(0.0);
 #endif
