@@ -59,11 +59,6 @@ float near_distance(vec3 origin, vec3 dir) {
     return -(dot(near.xyz, origin) + near.w) / max(dot(near.xyz, dir), 1.0e-30);
 }
 
-// Whether box-space point p is inside the volume's box [-h, h].
-bool inside_box(vec3 p) {
-    return all(lessThanEqual(abs(p), frame.half_extent.xyz));
-}
-
 // docs/MODEL.md §1's texture coordinate (p + h) / 2h of box-space point p.
 vec3 to_texture(vec3 p) {
     return p / (2.0 * frame.half_extent.xyz) + 0.5;
