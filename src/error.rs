@@ -113,8 +113,8 @@ impl Error {
     }
 }
 
-/// Attaches the name of the Vulkan operation to a `VkResult`.
-pub(crate) trait VkContext<T> {
+/// Attaches the name of the Vulkan operation to a `VkResult` (for hosts too: `dvr view` uses it).
+pub trait VkContext<T> {
     fn vk(self, operation: &'static str) -> Result<T>;
 }
 

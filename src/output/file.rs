@@ -23,6 +23,8 @@ pub enum FileFormat {
     Exr,
     /// A report (`dvr render --report`).
     Json,
+    /// A scene file (`dvr view`'s `s`).
+    Toml,
 }
 
 impl FileFormat {
@@ -31,6 +33,7 @@ impl FileFormat {
             Self::Png => "PNG",
             Self::Exr => "EXR",
             Self::Json => "JSON",
+            Self::Toml => "TOML",
         }
     }
 
@@ -40,6 +43,7 @@ impl FileFormat {
             Self::Png => "a PNG",
             Self::Exr => "an EXR",
             Self::Json => "a JSON",
+            Self::Toml => "a TOML",
         }
     }
 
@@ -49,6 +53,7 @@ impl FileFormat {
             Self::Png => "png",
             Self::Exr => "exr",
             Self::Json => "json",
+            Self::Toml => "toml",
         }
     }
 }

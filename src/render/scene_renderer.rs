@@ -100,16 +100,9 @@ impl SceneRenderer {
             ));
         }
         let render = &self.scene.render;
-        let view = View::of_camera(camera, scene_reach(camera, &self.scene));
-        let plan = self.renderer.prepare(
-            0,
-            &FrameSettings {
-                view,
-                sampling: render.sampling,
-                early_termination: render.early_termination,
-                jitter_seed: render.jitter.then_some(render.jitter_seed),
-            },
-        )?;
+        let settings = frame_settings(&self.scene, camera);
+        let view = settings.view;
+        let plan = self.renderer.prepare(0, &settings)?;
         let renderer = &*self.renderer;
         let opaque = self.opaque.as_ref();
         let background = render.background;
@@ -348,6 +341,19 @@ pub fn resolve_method(
         }
     };
     Ok((resolved, warning))
+}
+
+/// The frame `scene`'s settings ask for, seen through `camera` (the scene's or a host's, such
+/// as the viewer's orbiting one): its view reaching the box and the opaque quads, its
+/// sampling, early termination and jitter.
+pub fn frame_settings(scene: &Scene, camera: &Camera) -> FrameSettings {
+    let render = &scene.render;
+    FrameSettings {
+        view: View::of_camera(camera, scene_reach(camera, scene)),
+        sampling: render.sampling,
+        early_termination: render.early_termination,
+        jitter_seed: render.jitter.then_some(render.jitter_seed),
+    }
 }
 
 /// How far an orthographic camera's depth range must reach for `scene`: its box and its

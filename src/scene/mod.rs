@@ -18,6 +18,7 @@ mod schema;
 #[cfg(test)]
 mod tests;
 mod validate;
+mod write;
 
 use std::path::{Path, PathBuf};
 

@@ -519,3 +519,57 @@ fn the_default_termination_drops_at_most_half_an_eight_bit_step() -> Result<()> 
     assert_eq!(given.render.early_termination, 0.9);
     Ok(())
 }
+
+/// `Scene::to_toml` (what `dvr view` saves) parses back to the same scene, the volume's path
+/// made absolute, for scenes that use every table.
+#[test]
+fn a_written_scene_parses_back_to_itself() -> Result<()> {
+    let shaded_ortho = r#"
+[volume]
+synthetic = "marschner-lobb"
+size = [17, 9, 33]
+[transfer]
+points = [[0.0, 0,0,0, 0.0], [0.3, 2.5,0.8,0.1, 0.2], [1.0, 1,1,1, 0.7]]
+classification = "pre"
+classified_format = "rgba8"
+[camera]
+eye = [0.1, 0.7, 2.0]
+up = [0.0, 0.0, 1.0]
+projection = "orthographic"
+ortho_height = 1.7
+width = 31
+height = 17
+[render]
+method = "raycast"
+compositing = "over"
+slices = 77
+early_termination = 0.9
+empty_space_skipping = false
+jitter = true
+jitter_seed = 9
+tolerance = 0.01
+[shading]
+gradients = "precomputed"
+light_dir = [0.3, -1.0, 0.1]
+[[opaque]]
+corners = [[-1, -1, 0.2], [1, -1, 0.2], [1, 1, 0.2], [-1, 1, 0.2]]
+color = [0.25, 0.5, 1.0]
+"#;
+    for text in [SPEC_EXAMPLE, shaded_ortho] {
+        let scene = parse(text)?;
+        let written = scene.to_toml();
+        let again = Scene::parse(&written, Path::new("/elsewhere"), Path::new("written.toml"))?;
+        let absolute = |s: &Scene| match &s.volume {
+            VolumeSource::File(p) => VolumeSource::File(std::path::absolute(p).unwrap()),
+            other => other.clone(),
+        };
+        let comparable = |s: &Scene| Scene {
+            volume: absolute(s),
+            warnings: Vec::new(),
+            base_dir: PathBuf::new(),
+            ..s.clone()
+        };
+        assert_eq!(comparable(&again), comparable(&scene), "{written}");
+    }
+    Ok(())
+}

@@ -32,6 +32,11 @@ pub enum Access {
     DepthSampled,
     /// Read by the host after the GPU wrote it.
     HostRead,
+    /// A swapchain image just acquired, contents not needed: the transition waits for the
+    /// acquire semaphore, which the submission must wait on at `ALL_COMMANDS`.
+    Acquired,
+    /// Handed to the presentation engine (which waits on a semaphore, not a stage).
+    Present,
 }
 
 /// (stage, access, layout) of an [`Access`].
@@ -88,6 +93,8 @@ pub fn access_info(access: Access) -> (vk::PipelineStageFlags2, vk::AccessFlags2
             L::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
         ),
         Access::HostRead => (S::HOST, A::HOST_READ, L::GENERAL),
+        Access::Acquired => (S::ALL_COMMANDS, A::NONE, L::UNDEFINED),
+        Access::Present => (S::NONE, A::NONE, L::PRESENT_SRC_KHR),
     }
 }
 

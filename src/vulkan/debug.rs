@@ -26,7 +26,7 @@ impl ValidationCounter {
 }
 
 /// The create-info of the messenger that feeds `counter`; `counter` must outlive the messenger.
-pub(crate) fn messenger_info(
+pub fn messenger_info(
     counter: &ValidationCounter,
 ) -> vk::DebugUtilsMessengerCreateInfoEXT<'static> {
     vk::DebugUtilsMessengerCreateInfoEXT::default()

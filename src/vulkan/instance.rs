@@ -27,6 +27,22 @@ pub enum Validation {
     Required,
 }
 
+impl Validation {
+    /// Whether to enable the layer, given whether it is installed: `Required` without it is
+    /// an error (hosts such as `dvr view` follow the same policy).
+    pub fn enabled(self, layer_installed: bool) -> Result<bool> {
+        match self {
+            Validation::Off => Ok(false),
+            Validation::IfAvailable => Ok(layer_installed),
+            Validation::Required if layer_installed => Ok(true),
+            Validation::Required => Err(Error::Missing {
+                kind: "layer",
+                name: VALIDATION_LAYER.to_string_lossy().into_owned(),
+            }),
+        }
+    }
+}
+
 /// The debug-utils messenger the library made on its own instance, with its loader.
 pub(crate) type Messenger = (ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT);
 
@@ -72,17 +88,7 @@ pub(crate) fn create_instance(
     let has_layer = layers
         .iter()
         .any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION_LAYER));
-    let validation = match desc.validation {
-        Validation::Off => false,
-        Validation::IfAvailable => has_layer,
-        Validation::Required if has_layer => true,
-        Validation::Required => {
-            return Err(Error::Missing {
-                kind: "layer",
-                name: VALIDATION_LAYER.to_string_lossy().into_owned(),
-            })
-        }
-    };
+    let validation = desc.validation.enabled(has_layer)?;
     let debug_utils = has_debug_utils(entry);
     let layer_names: Vec<*const c_char> = if validation {
         vec![VALIDATION_LAYER.as_ptr()]

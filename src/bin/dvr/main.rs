@@ -1,5 +1,9 @@
 //! `dvr`: the command line over the library (docs/MODEL.md §8). Headless rendering of scene files to
-//! PNG/EXR, and a built-in demo.
+//! PNG/EXR, a built-in demo, benchmarks and sweeps, and (with the `viewer` feature) `dvr view`,
+//! an interactive window.
+
+#[cfg(feature = "viewer")]
+mod viewer;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -62,6 +66,37 @@ enum Command {
         /// difference).
         #[arg(long)]
         diff: Option<PathBuf>,
+    },
+    /// Open a scene in a window: orbit, pan and zoom with the mouse, switch settings with keys
+    /// (README.md), edit the scene file to see it reloaded.
+    #[cfg(feature = "viewer")]
+    View {
+        /// The scene (TOML, docs/MODEL.md §8).
+        scene: PathBuf,
+        /// The window's width instead of the camera's.
+        #[arg(long)]
+        width: Option<u32>,
+        /// The window's height instead of the camera's.
+        #[arg(long)]
+        height: Option<u32>,
+        /// How frames are presented.
+        #[arg(long, value_enum, default_value = "fifo")]
+        present: viewer::PresentChoice,
+        /// Frames recorded before waiting for the oldest.
+        #[arg(long, default_value_t = 2)]
+        frames_in_flight: u32,
+        /// Write the last frame (as `dvr render` writes its PNG) and exit.
+        #[arg(long)]
+        screenshot: Option<PathBuf>,
+        /// Frames to render before exiting (default with --screenshot: 1; else until closed).
+        #[arg(long)]
+        frames: Option<u64>,
+        /// Resize the window at a frame: FRAME:WIDTHxHEIGHT (repeatable; for tests).
+        #[arg(long, value_parser = viewer::parse_resize_at)]
+        resize_at: Vec<(u64, dvr::ash::vk::Extent2D)>,
+        /// Print frame times and resident memory every 50 frames.
+        #[arg(long)]
+        stats: bool,
     },
     /// Describe a volume file: dims, spacing, type, value range, histogram, GPU memory.
     Info {
@@ -348,6 +383,29 @@ fn run(command: Command) -> Result<Outcome> {
             render_to_files(&scene, None, &output, &flags).map(done)
         }
         Command::Info { file } => info(&file).map(done),
+        #[cfg(feature = "viewer")]
+        Command::View {
+            scene,
+            width,
+            height,
+            present,
+            frames_in_flight,
+            screenshot,
+            frames,
+            resize_at,
+            stats,
+        } => viewer::run(viewer::ViewOptions {
+            frames: frames.or(screenshot.as_ref().map(|_| 1)),
+            scene,
+            width,
+            height,
+            present,
+            frames_in_flight,
+            screenshot,
+            resize_at,
+            stats,
+        })
+        .map(done),
         Command::Compare {
             actual,
             expected,
