@@ -40,6 +40,16 @@ pub enum Error {
     /// The device cannot hold a resource (dimension limits, format support or memory budget).
     #[error("the device cannot hold {what}: {reason}")]
     DeviceLimit { what: String, reason: String },
+    /// Memory the device (or the context's budget cap) cannot give: what for, how much is
+    /// needed, how much is available.
+    #[error("{what} needs {}, {} available{}", mib(*needed), mib(*available), cap.map_or_else(String::new, |c| format!(" (the context's memory budget is {})", mib(c))))]
+    OutOfMemoryBudget {
+        what: String,
+        needed: u64,
+        available: u64,
+        /// The context's cap, when one is set.
+        cap: Option<u64>,
+    },
     /// A format lacks a capability the renderer needs.
     #[error("format {format:?} does not support {feature}")]
     FormatUnsupported {
@@ -67,6 +77,11 @@ pub enum Error {
     /// An image could not be encoded or written.
     #[error("{}: {message}", one_line(path))]
     Output { path: PathBuf, message: String },
+}
+
+/// Bytes in MiB, with a decimal.
+fn mib(bytes: u64) -> String {
+    format!("{:.1} MiB", bytes as f64 / (1u64 << 20) as f64)
 }
 
 /// A path as one line: control characters (a newline in a file name) are escaped, so every

@@ -9,6 +9,7 @@ use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::cmd_memory_barrier;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::pipeline::Pipeline;
+use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context};
 
 /// The filtered texel (`.r`, not windowed) of `volume` at each texture coordinate.
@@ -73,7 +74,7 @@ fn run_probe(
     let pipeline = Pipeline::compute(ctx, shader, &[set.layout()], 4)?;
     let mut input = Buffer::new(
         ctx,
-        BufferDesc::upload(bytes, vk::BufferUsageFlags::STORAGE_BUFFER),
+        BufferDesc::upload(bytes, vk::BufferUsageFlags::STORAGE_BUFFER).role(Role::Probe),
         "probe coordinates",
     )?;
     let input_bytes: Vec<u8> = coordinates
@@ -84,7 +85,7 @@ fn run_probe(
     input.write(&input_bytes)?;
     let output = Buffer::new(
         ctx,
-        BufferDesc::readback(bytes, vk::BufferUsageFlags::STORAGE_BUFFER),
+        BufferDesc::readback(bytes, vk::BufferUsageFlags::STORAGE_BUFFER).role(Role::Probe),
         "probe results",
     )?;
     set.write_image(0, view, sampler, vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL);

@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::output::FloatImage;
 use crate::render::{TargetDesc, TargetView};
 use crate::vulkan::staging::{download_rows, RowLayout, DEFAULT_STAGING_BUDGET};
+use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc};
 
 /// The colour formats a renderer blends into.
@@ -87,6 +88,25 @@ impl RenderTarget {
     /// A `width x height` target; checks that the format can be blended into and that the size
     /// is within the device's framebuffer limits.
     pub fn new(ctx: &Context, width: u32, height: u32, format: TargetFormat) -> Result<Self> {
+        Self::with_role(ctx, [width, height], format, Role::Target)
+    }
+
+    /// A target a method renders through on its way to the host's (an intermediate).
+    pub fn intermediate(ctx: &Context, extent: vk::Extent2D, format: TargetFormat) -> Result<Self> {
+        Self::with_role(
+            ctx,
+            [extent.width, extent.height],
+            format,
+            Role::IntermediateTarget,
+        )
+    }
+
+    fn with_role(
+        ctx: &Context,
+        [width, height]: [u32; 2],
+        format: TargetFormat,
+        role: Role,
+    ) -> Result<Self> {
         let limits = ctx.limits();
         let (max_w, max_h) = (limits.max_framebuffer_width, limits.max_framebuffer_height);
         if width == 0 || height == 0 || width > max_w || height > max_h {
@@ -104,11 +124,13 @@ impl RenderTarget {
                 feature: "blending, sampling and transfer as a render target",
             });
         }
-        let desc = ImageDesc::new_2d(format.vk(), [width, height]).usage(
-            vk::ImageUsageFlags::COLOR_ATTACHMENT
-                | vk::ImageUsageFlags::SAMPLED
-                | vk::ImageUsageFlags::TRANSFER_SRC,
-        );
+        let desc = ImageDesc::new_2d(format.vk(), [width, height])
+            .usage(
+                vk::ImageUsageFlags::COLOR_ATTACHMENT
+                    | vk::ImageUsageFlags::SAMPLED
+                    | vk::ImageUsageFlags::TRANSFER_SRC,
+            )
+            .role(role);
         Ok(Self {
             image: Image::new(ctx, desc, "render target")?,
             format,

@@ -106,9 +106,20 @@ fn bench_json_has_its_keys() {
             "height",
             "device",
             "passes",
+            "report",
         ] {
             assert!(json.get(key).is_some(), "{method}: no {key} in {json}");
         }
+        // What the scene built (issue 16): the volume among the resources, the total theirs.
+        let report = &json["report"];
+        let resources = report["resources"].as_array().expect("report.resources");
+        assert!(resources.iter().any(|r| r["name"] == "volume"), "{report}");
+        let total: u64 = resources.iter().filter_map(|r| r["bytes"].as_u64()).sum();
+        assert_eq!(report["total_bytes"].as_u64(), Some(total), "{report}");
+        assert!(!report["pipelines"]
+            .as_array()
+            .expect("pipelines")
+            .is_empty());
         assert_eq!(json["method"], method);
         // The passes split the frame: their medians add up to about the frame's.
         let passes = json["passes"].as_array().expect("passes");

@@ -593,3 +593,52 @@ fn settings_a_method_does_not_use_are_named_in_a_warning() {
         }
     }
 }
+
+/// `--report`: the render's settings, and what it built on the device in the resource
+/// vocabulary (issue 16), the total the sum of the resources.
+#[test]
+fn render_report_lists_what_the_scene_built() {
+    let dir = scratch_dir("cli", "report");
+    std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
+    let output = run_dvr(
+        &[
+            "render",
+            "scene.toml",
+            "-o",
+            "out.png",
+            "--report",
+            "out.json",
+        ],
+        &dir,
+    );
+    assert_clean_success(&output);
+    let text = std::fs::read_to_string(dir.join("out.json")).expect("report");
+    let json: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    assert_eq!(json["method"], "slice3d");
+    let resources = json["resources"].as_array().expect("resources");
+    let names: Vec<&str> = resources
+        .iter()
+        .filter_map(|r| r["name"].as_str())
+        .collect();
+    for name in ["volume", "transfer_table", "target", "uniforms"] {
+        assert!(names.contains(&name), "{name} missing from {names:?}");
+    }
+    for name in [
+        "gradient_volume",
+        "light_buffer",
+        "brick_grid",
+        "classified_volume",
+    ] {
+        assert!(
+            !names.contains(&name),
+            "{name} built for a plain scene: {names:?}"
+        );
+    }
+    let volume = resources.iter().find(|r| r["name"] == "volume").unwrap();
+    assert_eq!(volume["kind"], "image");
+    assert_eq!(volume["format"], "R32_SFLOAT");
+    assert_eq!(volume["extent"], serde_json::json!([32, 32, 32]));
+    let total: u64 = resources.iter().filter_map(|r| r["bytes"].as_u64()).sum();
+    assert_eq!(json["total_bytes"].as_u64(), Some(total));
+    assert!(!json["pipelines"].as_array().expect("pipelines").is_empty());
+}

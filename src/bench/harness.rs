@@ -101,6 +101,8 @@ pub struct SceneBench {
     pub efficiency: Option<Efficiency>,
     /// Memory after the first measured frame and after the last.
     pub memory: MemoryTrend,
+    /// What the scene built on the device (`--report`'s resources and pipelines).
+    pub report: crate::vulkan::ResourceReport,
 }
 
 impl SceneBench {
@@ -191,6 +193,7 @@ impl SceneBench {
                 "efficiency": e.efficiency,
             })),
             "memory": self.memory,
+            "report": self.report.to_json(),
             "per_frame": per_frame,
         })
     }
@@ -319,6 +322,7 @@ pub fn summarise(
         efficiency: None,
         frames,
         memory,
+        report: ctx.resources(),
     }
 }
 

@@ -28,6 +28,7 @@ use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
 
 pub(crate) const UNIFORMS: u32 = 0;
@@ -183,7 +184,8 @@ impl SharedBindings {
             )?;
             let buffer = Buffer::new(
                 ctx,
-                BufferDesc::upload(uniform_bytes, vk::BufferUsageFlags::UNIFORM_BUFFER),
+                BufferDesc::upload(uniform_bytes, vk::BufferUsageFlags::UNIFORM_BUFFER)
+                    .role(Role::Uniforms),
                 &format!("{name} uniforms, frame {frame}"),
             )?;
             set.write_buffer(UNIFORMS, &buffer);
@@ -371,7 +373,8 @@ impl SharedBindings {
 fn stand_in(ctx: &Context, desc: ImageDesc, name: &str) -> Result<Image> {
     let image = Image::new(
         ctx,
-        desc.usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST),
+        desc.usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST)
+            .role(Role::Placeholder),
         name,
     )?;
     ctx.submit_and_wait(|cmd| {

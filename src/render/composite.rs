@@ -47,7 +47,7 @@ impl Accumulation {
         compositing: Compositing,
         name: &str,
     ) -> Result<Self> {
-        let image = RenderTarget::new(ctx, target.extent.width, target.extent.height, format)?;
+        let image = RenderTarget::intermediate(ctx, target.extent, format)?;
         let set = DescriptorSet::with_bindings(
             ctx,
             &[(0, BindingKind::Sampled)],

@@ -14,6 +14,7 @@
 pub(crate) mod bindings;
 pub mod blend;
 pub(crate) mod composite;
+pub mod footprint;
 pub(crate) mod geometry;
 pub mod offscreen;
 pub mod opaque_scene;
@@ -51,6 +52,8 @@ pub struct Rendered {
     pub method: Method,
     /// What differs from what the scene asked for, one line each.
     pub warnings: Vec<String>,
+    /// What the GPU method built on the device while it rendered; `None` on the CPU.
+    pub resources: Option<crate::vulkan::ResourceReport>,
 }
 
 /// The scene's shading model and gradient source, if it asks for shading.
@@ -150,6 +153,7 @@ pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Re
             slices: None,
             method: Method::Reference,
             warnings: Vec::new(),
+            resources: None,
         });
     }
     let ctx = ctx.ok_or_else(|| Error::invalid(format!("method {method} needs a GPU context")))?;
@@ -161,5 +165,6 @@ pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Re
         slices: report.slices,
         method: renderer.method(),
         warnings: renderer.warnings().to_vec(),
+        resources: Some(ctx.resources()),
     })
 }

@@ -14,6 +14,7 @@ use crate::vulkan::barrier::{cmd_image_barriers, image_barrier_aspect};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc};
 
 /// The depth format of the headless host.
@@ -56,7 +57,8 @@ impl OpaqueScene {
             BufferDesc::upload(
                 bytes.len().max(16) as u64,
                 vk::BufferUsageFlags::STORAGE_BUFFER,
-            ),
+            )
+            .role(Role::OpaqueGeometry),
             "opaque quads",
         )?;
         buffer.write(&bytes)?;

@@ -15,6 +15,7 @@ use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::cmd_memory_barrier;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::pipeline::Pipeline;
+use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context};
 
 /// `(x, y)` group counts covering `invocations` in groups of 64 within the device's limit.
@@ -77,6 +78,7 @@ impl BrickGrid {
                     size,
                     usage: storage,
                     location,
+                    role: Role::BrickGrid,
                 },
                 name,
             )
@@ -85,7 +87,7 @@ impl BrickGrid {
         let bins = device_buffer(BINS * 4, "opacity bins")?;
         let flags = Buffer::new(
             ctx,
-            BufferDesc::readback(count * 4, storage),
+            BufferDesc::readback(count * 4, storage).role(Role::BrickGrid),
             "brick distances",
         )?;
         let pairs = [

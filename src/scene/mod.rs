@@ -428,15 +428,23 @@ impl Scene {
         probe: &Probe,
     ) -> Result<(Volume, Vec<String>)> {
         if let Some(ctx) = ctx {
-            crate::volume::texture::check_device_can_hold(
-                ctx,
-                probe.dims,
-                &probe.smallest_encoding(),
-            )
-            .map_err(|e| match &self.volume {
+            let encoding = probe.smallest_encoding();
+            let name_file = |e: Error| match &self.volume {
                 VolumeSource::File(path) => Error::file(path, e),
                 VolumeSource::Synthetic { .. } => e,
-            })?;
+            };
+            crate::volume::texture::check_device_can_hold(ctx, probe.dims, &encoding)
+                .map_err(name_file)?;
+            let footprint = crate::render::footprint::scene_footprint(
+                self,
+                probe.dims,
+                encoding.bytes,
+                crate::transfer::texture::table_size_for(ctx),
+            );
+            ctx.check_budget(
+                &format!("the scene ({})", footprint.describe()),
+                footprint.total(),
+            )?;
         }
         self.load_volume_with_warnings()
     }

@@ -11,6 +11,7 @@ use crate::error::Result;
 use crate::model::ClassifiedFormat;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
+use crate::vulkan::Role;
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
 
 impl ClassifiedFormat {
@@ -57,7 +58,7 @@ impl ClassifiedVolume {
                     (volume.image().view(), volume.sampler().raw()),
                     (transfer.image().view(), transfer.sampler().raw()),
                 ],
-                output: ImageDesc::new_3d(format.vk(), dims),
+                output: ImageDesc::new_3d(format.vk(), dims).role(Role::ClassifiedVolume),
                 push_bytes: 16,
                 name: "classified volume",
             },

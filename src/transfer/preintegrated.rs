@@ -12,6 +12,7 @@ use ash::vk;
 use super::texture::TransferTexture;
 use crate::error::{Error, Result};
 use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
+use crate::vulkan::Role;
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
 
 const FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
@@ -52,7 +53,8 @@ impl PreintegrationTable {
                 shader: "classify/preintegrate.comp",
                 local_size: [8, 8, 1],
                 inputs: &[(transfer.image().view(), transfer.sampler().raw())],
-                output: ImageDesc::new_2d(FORMAT, [TABLE_SIZE, TABLE_SIZE]),
+                output: ImageDesc::new_2d(FORMAT, [TABLE_SIZE, TABLE_SIZE])
+                    .role(Role::PreintegrationTable),
                 push_bytes: 16,
                 name: "pre-integration table",
             },

@@ -15,6 +15,7 @@ use ash::vk;
 use super::texture::TransferTexture;
 use crate::error::Result;
 use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
+use crate::vulkan::Role;
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
 
 const FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
@@ -40,7 +41,7 @@ impl StepTable {
                 shader: "classify/step_table.comp",
                 local_size: [64, 1, 1],
                 inputs: &[(transfer.image().view(), transfer.sampler().raw())],
-                output: ImageDesc::new_1d(FORMAT, transfer.size()),
+                output: ImageDesc::new_1d(FORMAT, transfer.size()).role(Role::StepTable),
                 push_bytes: 16,
                 name: "step table",
             },

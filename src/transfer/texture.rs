@@ -15,6 +15,7 @@ use ash::vk;
 use super::{optical_depth_per_unit, TransferFunction};
 use crate::error::{Error, Result};
 use crate::vulkan::staging::{upload_rows, RowLayout, StagingRing};
+use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 /// Default number of table entries (where the device's 1D images are that long: see
@@ -69,7 +70,8 @@ impl TransferTexture {
             feature: "linear filtering of a transfer table",
         })?;
         let desc = ImageDesc::new_1d(format, size)
-            .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST);
+            .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST)
+            .role(Role::TransferTable);
         let mut texture = Self {
             image: Image::new(ctx, desc, "transfer function")?,
             sampler: Sampler::linear_clamp(ctx, "transfer sampler")?,

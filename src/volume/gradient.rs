@@ -7,6 +7,7 @@ use ash::vk;
 use super::texture::VolumeTexture;
 use crate::error::Result;
 use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
+use crate::vulkan::Role;
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
 
 const FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
@@ -41,7 +42,7 @@ impl GradientVolume {
                 shader: "gradient/gradient.comp",
                 local_size: [4, 4, 4],
                 inputs: &[(volume.image().view(), volume.sampler().raw())],
-                output: ImageDesc::new_3d(FORMAT, volume.dims()),
+                output: ImageDesc::new_3d(FORMAT, volume.dims()).role(Role::GradientVolume),
                 push_bytes: 32,
                 name: "gradient volume",
             },

@@ -9,6 +9,7 @@ use ash::vk;
 
 use crate::error::{Error, Result};
 use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
+use crate::vulkan::Role;
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
 
 /// The stack format and shader variant of a source format: the same texels where the device
@@ -81,7 +82,8 @@ impl SliceStacks {
                     limits.max_image_array_layers
                 )));
             }
-            let output = ImageDesc::new_2d_array(format, [width, height], layers);
+            let output =
+                ImageDesc::new_2d_array(format, [width, height], layers).role(Role::SliceStacks);
             bytes += texel_bytes(format) * u64::from(width) * u64::from(height) * u64::from(layers);
             VoxelPass::new(
                 ctx,

@@ -14,6 +14,7 @@ use crate::error::{Error, Result};
 use crate::vulkan::staging::{
     download_rows, upload_rows, RowLayout, StagingRing, DEFAULT_STAGING_BUDGET,
 };
+use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 /// How far above the low end's texel value (relative to it, or absolute below 1) the step of a
@@ -82,11 +83,13 @@ impl VolumeTexture {
         let dims = volume.dims();
         let encoding = TexelEncoding::of(volume.data());
         check_device_can_hold(ctx, dims, &encoding)?;
-        let desc = ImageDesc::new_3d(encoding.format, dims).usage(
-            vk::ImageUsageFlags::SAMPLED
-                | vk::ImageUsageFlags::TRANSFER_DST
-                | vk::ImageUsageFlags::TRANSFER_SRC,
-        );
+        let desc = ImageDesc::new_3d(encoding.format, dims)
+            .usage(
+                vk::ImageUsageFlags::SAMPLED
+                    | vk::ImageUsageFlags::TRANSFER_DST
+                    | vk::ImageUsageFlags::TRANSFER_SRC,
+            )
+            .role(Role::Volume);
         let image = Image::new(ctx, desc, "volume")?;
         let layout = RowLayout::of_image(&image, encoding.bytes);
         let source = volume.data().as_bytes();

@@ -4,6 +4,7 @@ use ash::vk;
 use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
 use gpu_allocator::MemoryLocation;
 
+use super::ledger::{ResourceEntry, ResourceKind, Role};
 use super::Context;
 use crate::error::{Error, Result, VkContext};
 
@@ -13,15 +14,23 @@ pub struct BufferDesc {
     pub size: u64,
     pub usage: vk::BufferUsageFlags,
     pub location: MemoryLocation,
+    /// What it is for, in the resource report (default: staging).
+    pub role: Role,
 }
 
 impl BufferDesc {
+    pub fn role(mut self, role: Role) -> Self {
+        self.role = role;
+        self
+    }
+
     /// A host-visible buffer the CPU writes and the GPU reads (staging, uniforms).
     pub fn upload(size: u64, usage: vk::BufferUsageFlags) -> Self {
         Self {
             size,
             usage,
             location: MemoryLocation::CpuToGpu,
+            role: Role::Staging,
         }
     }
 
@@ -31,6 +40,7 @@ impl BufferDesc {
             size,
             usage,
             location: MemoryLocation::GpuToCpu,
+            role: Role::Staging,
         }
     }
 }
@@ -41,6 +51,8 @@ pub struct Buffer {
     raw: vk::Buffer,
     allocation: Option<Allocation>,
     desc: BufferDesc,
+    /// Its entry in the context's ledger.
+    ledger_id: Option<u64>,
 }
 
 impl Buffer {
@@ -54,20 +66,23 @@ impl Buffer {
         let raw = unsafe { device.create_buffer(&info, None) }.vk("vkCreateBuffer")?;
         // SAFETY: `raw` was just created on this device.
         let requirements = unsafe { device.get_buffer_memory_requirements(raw) };
-        let allocated = ctx.lock_allocator().and_then(|mut allocator| {
-            allocator
-                .allocate(&AllocationCreateDesc {
-                    name,
-                    requirements,
-                    location: desc.location,
-                    linear: true,
-                    allocation_scheme: AllocationScheme::GpuAllocatorManaged,
-                })
-                .map_err(|source| Error::Allocation {
-                    what: "buffer",
-                    source,
-                })
-        });
+        let allocated = ctx
+            .check_budget(&format!("the buffer `{name}`"), requirements.size)
+            .and_then(|()| ctx.lock_allocator())
+            .and_then(|mut allocator| {
+                allocator
+                    .allocate(&AllocationCreateDesc {
+                        name,
+                        requirements,
+                        location: desc.location,
+                        linear: true,
+                        allocation_scheme: AllocationScheme::GpuAllocatorManaged,
+                    })
+                    .map_err(|source| Error::Allocation {
+                        what: "buffer",
+                        source,
+                    })
+            });
         let allocation = match allocated {
             Ok(a) => a,
             Err(e) => {
@@ -76,17 +91,26 @@ impl Buffer {
                 return Err(e);
             }
         };
-        let buffer = Self {
+        let mut buffer = Self {
             ctx: ctx.clone(),
             raw,
             allocation: Some(allocation),
             desc,
+            ledger_id: None,
         };
         if let Some(a) = &buffer.allocation {
             // SAFETY: memory and offset come from an allocation that fits the requirements.
             unsafe { device.bind_buffer_memory(raw, a.memory(), a.offset()) }
                 .vk("vkBindBufferMemory")?;
         }
+        buffer.ledger_id = Some(ctx.lock_ledger()?.add_resource(ResourceEntry {
+            role: desc.role,
+            label: name.to_owned(),
+            kind: ResourceKind::Buffer,
+            format: None,
+            extent: vec![desc.size],
+            bytes: requirements.size,
+        }));
         ctx.set_name(raw, name);
         Ok(buffer)
     }
@@ -137,6 +161,9 @@ impl Drop for Buffer {
             (self.allocation.take(), self.ctx.lock_allocator())
         {
             let _ = allocator.free(allocation);
+        }
+        if let (Some(id), Ok(mut ledger)) = (self.ledger_id, self.ctx.lock_ledger()) {
+            ledger.remove_resource(id);
         }
     }
 }

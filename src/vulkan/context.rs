@@ -11,6 +11,7 @@
 
 use std::ffi::CString;
 use std::mem::ManuallyDrop;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use ash::vk;
@@ -20,6 +21,7 @@ use super::debug::ValidationCounter;
 use super::device::create_device;
 use super::host::{destroy_if_owned, wait_before_teardown};
 use super::instance::{create_instance, destroy_instance, has_debug_utils, Messenger};
+use super::ledger::{Ledger, ResourceReport};
 use super::physical_device::{pick_physical_device, supported_optional_features};
 use crate::error::{Error, Result, VkContext};
 
@@ -38,6 +40,9 @@ pub struct ContextDesc {
     pub synchronization_validation: bool,
     /// A case-insensitive substring of the device name to pick; default: `DVR_DEVICE`.
     pub device_filter: Option<String>,
+    /// A cap on what the library allocates ([`Context::set_memory_budget`]); default:
+    /// `DVR_MEMORY_BUDGET`.
+    pub memory_budget: Option<u64>,
 }
 
 impl Default for ContextDesc {
@@ -47,6 +52,7 @@ impl Default for ContextDesc {
             validation: Self::build_default_validation(),
             synchronization_validation: true,
             device_filter: None,
+            memory_budget: None,
         })
     }
 }
@@ -54,7 +60,8 @@ impl Default for ContextDesc {
 impl ContextDesc {
     /// The description the environment asks for: `DVR_VALIDATION` = `0`/`off`, `1`/`on` or
     /// `required` (unset or empty: on in debug builds where the layer is installed, off in
-    /// release), `DVR_DEVICE` = a substring of the device's name. Any other
+    /// release), `DVR_DEVICE` = a substring of the device's name, `DVR_MEMORY_BUDGET` = bytes
+    /// the library may allocate on the device (`K`, `M` or `G` for binary multiples). Any other
     /// `DVR_VALIDATION`, or a `DVR_DEVICE` that is not UTF-8, is an error.
     pub fn from_env() -> Result<Self> {
         let var = |name: &str| match std::env::var(name) {
@@ -79,6 +86,9 @@ impl ContextDesc {
             validation,
             synchronization_validation: true,
             device_filter: var("DVR_DEVICE")?,
+            memory_budget: var("DVR_MEMORY_BUDGET")?
+                .map(|text| parse_bytes(&text))
+                .transpose()?,
         })
     }
 
@@ -119,6 +129,32 @@ pub(crate) struct Shared {
     validation: Box<ValidationCounter>,
     validation_enabled: bool,
     owns_handles: bool,
+    /// What the library holds on the device (images, buffers, pipelines).
+    pub(crate) ledger: Mutex<Ledger>,
+    /// The memory budget set with [`Context::set_memory_budget`]; `u64::MAX`: none.
+    budget_cap: AtomicU64,
+}
+
+/// `DVR_MEMORY_BUDGET`'s bytes: a whole number, optionally followed by `K`, `M` or `G`
+/// (powers of 1024).
+fn parse_bytes(text: &str) -> Result<u64> {
+    let trimmed = text.trim();
+    let (digits, shift) = match trimmed.chars().last().map(|c| c.to_ascii_uppercase()) {
+        Some('K') => (&trimmed[..trimmed.len() - 1], 10),
+        Some('M') => (&trimmed[..trimmed.len() - 1], 20),
+        Some('G') => (&trimmed[..trimmed.len() - 1], 30),
+        _ => (trimmed, 0),
+    };
+    digits
+        .parse::<u64>()
+        .ok()
+        .and_then(|n| n.checked_mul(1u64 << shift))
+        .filter(|&n| n > 0)
+        .ok_or_else(|| {
+            Error::invalid(format!(
+                "DVR_MEMORY_BUDGET={text:?}: expected a positive number of bytes, e.g. 512M or 2G"
+            ))
+        })
 }
 
 /// A Vulkan device and queue, owned or borrowed; cheap to clone.
@@ -173,7 +209,7 @@ impl Context {
             }
         };
         let debug_utils_enabled = messenger_handles.is_some() || has_debug_utils(&entry);
-        Self::assemble(Assembly {
+        let ctx = Self::assemble(Assembly {
             entry,
             instance,
             physical_device,
@@ -188,7 +224,9 @@ impl Context {
             validation,
             validation_enabled,
             owns_handles: true,
-        })
+        })?;
+        ctx.set_memory_budget(desc.memory_budget);
+        Ok(ctx)
     }
 
     pub(super) fn assemble(parts: Assembly) -> Result<Self> {
@@ -280,6 +318,8 @@ impl Context {
             validation,
             validation_enabled,
             owns_handles,
+            ledger: Mutex::new(Ledger::default()),
+            budget_cap: AtomicU64::new(u64::MAX),
         };
         Ok(Self {
             shared: Arc::new(shared),
@@ -316,6 +356,62 @@ impl Context {
             .allocator
             .lock()
             .map_err(|_| Error::invalid("the allocator mutex is poisoned"))
+    }
+
+    /// What the library holds on this device now: every live image and buffer made through
+    /// this context (or its clones), with its role and size, and the pipelines by name.
+    pub fn resources(&self) -> ResourceReport {
+        self.lock_ledger().map(|l| l.report()).unwrap_or_default()
+    }
+
+    pub(crate) fn lock_ledger(&self) -> Result<MutexGuard<'_, Ledger>> {
+        self.shared
+            .ledger
+            .lock()
+            .map_err(|_| Error::invalid("the resource ledger's mutex is poisoned"))
+    }
+
+    /// Caps what the library may allocate on this device at `bytes` in all (`None`: no cap
+    /// beyond the device's own budget). Allocations already made count against it.
+    pub fn set_memory_budget(&self, bytes: Option<u64>) {
+        self.shared
+            .budget_cap
+            .store(bytes.unwrap_or(u64::MAX), Ordering::Relaxed);
+    }
+
+    /// The cap of [`Self::set_memory_budget`].
+    pub fn memory_budget(&self) -> Option<u64> {
+        Some(self.shared.budget_cap.load(Ordering::Relaxed)).filter(|&b| b != u64::MAX)
+    }
+
+    /// Bytes the library may still allocate: the device's remaining budget
+    /// (`VK_EXT_memory_budget`, which counts what is already allocated; else the largest
+    /// device-local heap less what this context holds), within the cap of
+    /// [`Self::set_memory_budget`].
+    pub fn available_bytes(&self) -> u64 {
+        let held = self.lock_ledger().map(|l| l.allocated()).unwrap_or(0);
+        let device = if self.shared.features.memory_budget {
+            self.device_local_bytes()
+        } else {
+            self.device_local_bytes().saturating_sub(held)
+        };
+        let cap = self.shared.budget_cap.load(Ordering::Relaxed);
+        device.min(cap.saturating_sub(held))
+    }
+
+    /// Refuses `bytes` more for `what` when they exceed [`Self::available_bytes`], with
+    /// [`Error::OutOfMemoryBudget`]: what is needed and what is available.
+    pub fn check_budget(&self, what: &str, bytes: u64) -> Result<()> {
+        let available = self.available_bytes();
+        if bytes > available {
+            return Err(Error::OutOfMemoryBudget {
+                what: what.to_owned(),
+                needed: bytes,
+                available,
+                cap: self.memory_budget(),
+            });
+        }
+        Ok(())
     }
 
     pub(crate) fn lock_queue(&self) -> Result<MutexGuard<'_, vk::Queue>> {

@@ -5,6 +5,7 @@ use ash::vk;
 use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
 use gpu_allocator::MemoryLocation;
 
+use super::ledger::{ResourceEntry, ResourceKind, Role};
 use super::Context;
 use crate::error::{Error, Result, VkContext};
 
@@ -19,6 +20,8 @@ pub struct ImageDesc {
     /// Whether it is a 2D array (viewed as `TYPE_2D_ARRAY`, even with one layer).
     pub array: bool,
     pub usage: vk::ImageUsageFlags,
+    /// What it is for, in the resource report (default: a target).
+    pub role: Role,
 }
 
 impl ImageDesc {
@@ -55,12 +58,32 @@ impl ImageDesc {
             layers: 1,
             array: false,
             usage: vk::ImageUsageFlags::empty(),
+            role: Role::Target,
         }
     }
 
     pub fn usage(mut self, usage: vk::ImageUsageFlags) -> Self {
         self.usage = usage;
         self
+    }
+
+    pub fn role(mut self, role: Role) -> Self {
+        self.role = role;
+        self
+    }
+
+    /// Width, height, depth, and layers for an array: the report's extent.
+    fn report_extent(&self) -> Vec<u64> {
+        let vk::Extent3D {
+            width,
+            height,
+            depth,
+        } = self.extent;
+        let mut extent = vec![u64::from(width), u64::from(height), u64::from(depth)];
+        if self.array {
+            extent.push(u64::from(self.layers));
+        }
+        extent
     }
 
     /// The aspect of the image's one subresource: depth and/or stencil for depth and stencil
@@ -117,6 +140,8 @@ pub struct Image {
     view: vk::ImageView,
     allocation: Option<Allocation>,
     desc: ImageDesc,
+    /// Its entry in the context's ledger, once it has memory.
+    ledger_id: Option<u64>,
 }
 
 impl Image {
@@ -141,9 +166,11 @@ impl Image {
             view: vk::ImageView::null(),
             allocation: None,
             desc,
+            ledger_id: None,
         };
         // SAFETY: `raw` was just created on this device.
         let requirements = unsafe { device.get_image_memory_requirements(raw) };
+        ctx.check_budget(&format!("the image `{name}`"), requirements.size)?;
         let allocation = ctx
             .lock_allocator()?
             .allocate(&AllocationCreateDesc {
@@ -161,6 +188,14 @@ impl Image {
         unsafe { device.bind_image_memory(raw, allocation.memory(), allocation.offset()) }
             .vk("vkBindImageMemory")?;
         image.allocation = Some(allocation);
+        image.ledger_id = Some(ctx.lock_ledger()?.add_resource(ResourceEntry {
+            role: desc.role,
+            label: name.to_owned(),
+            kind: ResourceKind::Image,
+            format: Some(desc.format),
+            extent: desc.report_extent(),
+            bytes: requirements.size,
+        }));
         let view_info = vk::ImageViewCreateInfo::default()
             .image(raw)
             .view_type(desc.view_type())
@@ -212,6 +247,9 @@ impl Drop for Image {
             (self.allocation.take(), self.ctx.lock_allocator())
         {
             let _ = allocator.free(allocation);
+        }
+        if let (Some(id), Ok(mut ledger)) = (self.ledger_id, self.ctx.lock_ledger()) {
+            ledger.remove_resource(id);
         }
     }
 }

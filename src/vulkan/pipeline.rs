@@ -13,6 +13,8 @@ pub struct Pipeline {
     raw: vk::Pipeline,
     layout: vk::PipelineLayout,
     bind_point: vk::PipelineBindPoint,
+    /// Its entry in the context's ledger.
+    ledger_id: Option<u64>,
 }
 
 /// What a graphics pipeline draws with.
@@ -103,6 +105,7 @@ impl Pipeline {
             raw: vk::Pipeline::null(),
             layout,
             bind_point: vk::PipelineBindPoint::COMPUTE,
+            ledger_id: None,
         };
         let module = ShaderModule::new(ctx, shader)?;
         let stage = vk::PipelineShaderStageCreateInfo::default()
@@ -120,6 +123,7 @@ impl Pipeline {
         .map_err(|(_, result)| result)
         .vk("vkCreateComputePipelines")?[0];
         ctx.set_name(pipeline.raw, shader);
+        pipeline.ledger_id = Some(ctx.lock_ledger()?.add_pipeline(shader.to_owned()));
         Ok(pipeline)
     }
 
@@ -135,6 +139,7 @@ impl Pipeline {
             raw: vk::Pipeline::null(),
             layout,
             bind_point: vk::PipelineBindPoint::GRAPHICS,
+            ledger_id: None,
         };
         let vertex = ShaderModule::new(ctx, desc.vertex_shader)?;
         let fragment = ShaderModule::new(ctx, desc.fragment_shader)?;
@@ -229,6 +234,12 @@ impl Pipeline {
         .map_err(|(_, result)| result)
         .vk("vkCreateGraphicsPipelines")?[0];
         ctx.set_name(pipeline.raw, desc.fragment_shader);
+        // Named by its shaders and, where it has them, its fragment constants.
+        let mut name = format!("{} + {}", desc.vertex_shader, desc.fragment_shader);
+        if !desc.fragment_constants.is_empty() {
+            name.push_str(&format!(" {:?}", desc.fragment_constants));
+        }
+        pipeline.ledger_id = Some(ctx.lock_ledger()?.add_pipeline(name));
         Ok(pipeline)
     }
 
@@ -304,6 +315,9 @@ impl Drop for Pipeline {
                 device.destroy_pipeline(self.raw, None);
             }
             device.destroy_pipeline_layout(self.layout, None);
+        }
+        if let (Some(id), Ok(mut ledger)) = (self.ledger_id, self.ctx.lock_ledger()) {
+            ledger.remove_pipeline(id);
         }
     }
 }

@@ -16,7 +16,7 @@ use dvr::render::{render_scene, Rendered};
 use dvr::scene::{Overrides, Scene};
 use dvr::testing::{difference_image, load_image, CompareBounds, FailBudget};
 use dvr::volume::texture::TexelEncoding;
-use dvr::vulkan::{Context, ContextDesc};
+use dvr::vulkan::{Context, ContextDesc, ResourceReport};
 use dvr::Result;
 
 #[derive(Parser)]
@@ -546,6 +546,8 @@ fn report_json(
     half: glam::DVec3,
 ) -> serde_json::Value {
     let r = &scene.render;
+    let resources = rendered.resources.as_ref().map(ResourceReport::to_json);
+    let field = |key: &str| resources.as_ref().map(|r| r[key].clone());
     serde_json::json!({
         "method": rendered.method.name(),
         "width": scene.camera.width,
@@ -558,6 +560,9 @@ fn report_json(
         "empty_space_skipping": r.empty_space_skipping,
         "gpu_ms": rendered.gpu_ms,
         "tolerance": choice,
+        "resources": field("resources"),
+        "pipelines": field("pipelines"),
+        "total_bytes": field("total_bytes"),
     })
 }
 

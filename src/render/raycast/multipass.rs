@@ -34,6 +34,7 @@ use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 /// Marching steps per pass unless told otherwise.
@@ -137,8 +138,10 @@ impl MultipassRaycaster {
         )?;
         let size = [extent.width, extent.height];
         let color = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED;
-        let image =
-            |format, name| Image::new(ctx, ImageDesc::new_2d(format, size).usage(color), name);
+        let image = |format, name| {
+            let desc = ImageDesc::new_2d(format, size).usage(color);
+            Image::new(ctx, desc.role(Role::IntermediateTarget), name)
+        };
         let entry = image(POSITION_FORMAT, "multipass entry")?;
         let rays = image(POSITION_FORMAT, "multipass rays")?;
         let starts = image(POSITION_FORMAT, "multipass starts")?;
@@ -146,7 +149,8 @@ impl MultipassRaycaster {
         let depth = Image::new(
             ctx,
             ImageDesc::new_2d(DEPTH_FORMAT, size)
-                .usage(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT),
+                .usage(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT)
+                .role(Role::IntermediateTarget),
             "multipass depth",
         )?;
         let sampler = Sampler::nearest_clamp(ctx, "multipass sampler")?;

@@ -42,6 +42,7 @@ use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 const LIGHT_FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
@@ -154,7 +155,8 @@ impl HalfAngle {
         let light_buffer = Image::new(
             ctx,
             ImageDesc::new_2d(LIGHT_FORMAT, [light_extent.width, light_extent.height])
-                .usage(vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED),
+                .usage(vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED)
+                .role(Role::LightBuffer),
             "light buffer",
         )?;
         let gradients = shading.map(|(_, g)| g);

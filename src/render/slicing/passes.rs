@@ -40,6 +40,7 @@ use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_as
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline, StencilDesc};
 use crate::vulkan::rendering::{cmd_begin_rendering, cmd_begin_rendering_with_stencil, Load};
+use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 /// Binding of the MIP/MinIP intermediate image, read by the resolve pass.
@@ -279,8 +280,7 @@ impl SlicePasses {
         let direct = matches!(compositing, Compositing::Over | Compositing::XRay)
             && framebuffer.vk() == target.color_format;
         let blending = if is_extremum {
-            let intermediate =
-                RenderTarget::new(ctx, target.extent.width, target.extent.height, framebuffer)?;
+            let intermediate = RenderTarget::intermediate(ctx, target.extent, framebuffer)?;
             let sampler = Sampler::nearest_clamp(ctx, &format!("{name} extremum sampler"))?;
             bindings.write_image(
                 EXTREMUM_BINDING,
@@ -356,7 +356,8 @@ impl SlicePasses {
                 let stencil = Image::new(
                     ctx,
                     ImageDesc::new_2d(format, [target.extent.width, target.extent.height])
-                        .usage(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT),
+                        .usage(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT)
+                        .role(Role::IntermediateTarget),
                     &format!("{name} interior stencil"),
                 )?;
                 Some(Interiors { pipeline, stencil })

@@ -149,11 +149,12 @@ impl Gpu {
         })
     }
 
-    /// dvr's context over these handles.
+    /// dvr's context over these handles, with `DVR_MEMORY_BUDGET`'s cap.
     pub fn context(&self) -> Result<Context> {
+        let budget = ContextDesc::from_env()?.memory_budget;
         // SAFETY: the handles are valid, belong together and outlive the context: the viewer
         // drops every renderer and the context before its Gpu.
-        unsafe {
+        let ctx = unsafe {
             Context::from_host(HostHandles {
                 entry: self.entry.clone(),
                 instance: self.instance.clone(),
@@ -166,7 +167,9 @@ impl Gpu {
                 debug_utils_enabled: self.messenger.is_some(),
                 pipeline_cache: vk::PipelineCache::null(),
             })
-        }
+        }?;
+        ctx.set_memory_budget(budget);
+        Ok(ctx)
     }
 
     /// Errors the validation layer reported so far (0 without the layer).

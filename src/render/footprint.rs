@@ -1,0 +1,135 @@
+//! What a scene will hold on the device, estimated from the scene and its volume's header
+//! before anything is read or allocated: the same roles the resource report
+//! ([`crate::vulkan::ResourceReport`]) lists afterwards, each sized from its extent and format.
+//! [`crate::scene::Scene::load_probed_volume`] refuses a scene whose total exceeds what the
+//! device (or the context's memory budget) has left, with the parts named.
+
+use crate::model::{Classification, Gradients, Method};
+use crate::render::scene_renderer::resolve_method;
+use crate::scene::Scene;
+use crate::vulkan::Role;
+
+/// Bytes per role.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Footprint {
+    pub parts: Vec<(Role, u64)>,
+}
+
+impl Footprint {
+    pub fn total(&self) -> u64 {
+        self.parts.iter().map(|(_, b)| b).sum()
+    }
+
+    /// `volume 256.0 MiB, gradient_volume 512.0 MiB, ...`, the largest first.
+    pub fn describe(&self) -> String {
+        let mut parts = self.parts.clone();
+        parts.sort_by_key(|&(_, bytes)| std::cmp::Reverse(bytes));
+        parts
+            .iter()
+            .filter(|(_, bytes)| *bytes > 0)
+            .map(|(role, bytes)| format!("{} {:.1} MiB", role.name(), *bytes as f64 / 1048576.0))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
+    fn add(&mut self, role: Role, bytes: u64) {
+        match self.parts.iter_mut().find(|(r, _)| *r == role) {
+            Some((_, total)) => *total += bytes,
+            None => self.parts.push((role, bytes)),
+        }
+    }
+}
+
+/// What rendering `scene` headless builds for a volume of `dims` stored in `texel_bytes` per
+/// voxel, with a transfer table of `table_texels`: the volume and the tables, the target (and
+/// the host depth where the scene has opaque quads), and what the method derives from them.
+/// A scene its method cannot render estimates as its nearest method does.
+pub fn scene_footprint(
+    scene: &Scene,
+    dims: [u32; 3],
+    texel_bytes: u64,
+    table_texels: u32,
+) -> Footprint {
+    let voxels: u64 = dims.iter().map(|&n| u64::from(n)).product();
+    let render = &scene.render;
+    let pixels = u64::from(scene.camera.width) * u64::from(scene.camera.height);
+    let target_texel = render.framebuffer.texel_bytes();
+    let shadows = scene.shadow.as_ref().and_then(|s| s.light()).is_some();
+    let method = resolve_method(render.method, shadows, render.compositing)
+        .map_or(render.method, |(method, _)| method);
+    let mut footprint = Footprint::default();
+    footprint.add(Role::Volume, voxels * texel_bytes);
+    footprint.add(Role::TransferTable, u64::from(table_texels) * 16);
+    footprint.add(Role::Target, pixels * target_texel);
+    if !scene.opaque.is_empty() {
+        footprint.add(Role::Target, pixels * 4);
+    }
+    let shaded = scene.shading.as_ref();
+    if shaded.is_some_and(|s| s.gradients == Gradients::Precomputed) {
+        footprint.add(Role::GradientVolume, voxels * 8);
+    }
+    let pre = scene.classification == Classification::Pre;
+    let classified_texel = scene.classified_format.bytes();
+    if pre {
+        footprint.add(Role::ClassifiedVolume, voxels * classified_texel);
+    }
+    let extremum = render.compositing.is_extremum();
+    if scene.classification == Classification::PreIntegrated
+        && !extremum
+        && method != Method::HalfAngle
+    {
+        footprint.add(
+            Role::PreintegrationTable,
+            crate::transfer::preintegrated::TABLE_BYTES,
+        );
+    }
+    match method {
+        Method::Slice2d => {
+            let stacked = if pre { classified_texel } else { texel_bytes };
+            footprint.add(Role::SliceStacks, 3 * voxels * stacked);
+        }
+        Method::HalfAngle => {
+            let [w, h] = scene
+                .shadow
+                .as_ref()
+                .and_then(|s| s.light_resolution)
+                .unwrap_or([scene.camera.width, scene.camera.height]);
+            footprint.add(Role::LightBuffer, u64::from(w) * u64::from(h) * 8);
+        }
+        Method::Raycast | Method::RaycastMultipass => {
+            // Post-classified segments (not an extremum's samples) look their opacity up.
+            if scene.classification == Classification::Post && !extremum {
+                footprint.add(Role::StepTable, u64::from(table_texels) * 16);
+            }
+            if render.empty_space_skipping {
+                let brick = u64::from(super::skipping::DEFAULT_BRICK_SIZE);
+                let bricks: u64 = dims.iter().map(|&n| u64::from(n).div_ceil(brick)).product();
+                footprint.add(Role::BrickGrid, bricks * 28);
+            }
+            if method == Method::RaycastMultipass {
+                // Entry, rays, starts (RGBA32F), the accumulation and a depth buffer.
+                footprint.add(
+                    Role::IntermediateTarget,
+                    pixels * (3 * 16 + target_texel + 4),
+                );
+            }
+        }
+        _ => {}
+    }
+    // Slicing composites `under` and the extrema through an intermediate of the target's
+    // size, and draws plane interiors through a stencil.
+    if matches!(
+        method,
+        Method::Slice3d | Method::Slice2d | Method::HalfAngle
+    ) {
+        if !matches!(render.compositing, crate::model::Compositing::Over)
+            || method == Method::HalfAngle
+        {
+            footprint.add(Role::IntermediateTarget, pixels * target_texel);
+        }
+        if method != Method::HalfAngle && scene.opaque.is_empty() {
+            footprint.add(Role::IntermediateTarget, pixels);
+        }
+    }
+    footprint
+}
