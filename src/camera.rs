@@ -15,6 +15,14 @@ pub enum Projection {
     Orthographic { height: f64 },
 }
 
+/// How far from the volume's centre the eye and target may be, in box units.
+pub const MAX_CAMERA_DISTANCE: f64 = 1e9;
+/// The narrowest perspective view, in degrees: below it the f32 projection (`1 / tan`) of
+/// the GPU methods no longer resolves the image's pixels (1e-5° renders wrong).
+pub const MIN_FOV_Y: f64 = 1e-4;
+/// The narrowest orthographic view, in box units.
+pub const MIN_ORTHO_HEIGHT: f64 = 1e-6;
+
 /// A look-at camera and the image size it renders.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Camera {
@@ -61,6 +69,16 @@ impl Camera {
         if !finite {
             return Err(Error::invalid("camera eye, target and up must be finite"));
         }
+        // Beyond this, f64 positions along a ray to the box lose the box's scale (rays from
+        // 1e200 meet it at a distance whose last bit is 1e184), and f32 matrices the view.
+        if [self.eye, self.target]
+            .iter()
+            .any(|v| v.abs().max_element() > MAX_CAMERA_DISTANCE)
+        {
+            return Err(Error::invalid(format!(
+                "camera eye and target must lie within {MAX_CAMERA_DISTANCE:e} box units of the volume's centre"
+            )));
+        }
         if (self.target - self.eye).length() < 1e-12 {
             return Err(Error::invalid("camera eye and target coincide"));
         }
@@ -70,12 +88,16 @@ impl Camera {
             ));
         }
         match self.projection {
-            Projection::Perspective { fov_y } if !(fov_y > 0.0 && fov_y < 180.0) => Err(
-                Error::invalid(format!("camera fov_y {fov_y} must lie in (0, 180) degrees")),
-            ),
-            Projection::Orthographic { height } if !(height > 0.0 && height.is_finite()) => {
+            Projection::Perspective { fov_y } if !(MIN_FOV_Y..180.0).contains(&fov_y) => {
                 Err(Error::invalid(format!(
-                    "camera ortho_height {height} must be positive and finite"
+                    "camera fov_y {fov_y} must lie in [{MIN_FOV_Y:e}, 180) degrees (narrower views lose the f32 projection's precision)"
+                )))
+            }
+            Projection::Orthographic { height }
+                if !(MIN_ORTHO_HEIGHT..=MAX_CAMERA_DISTANCE).contains(&height) =>
+            {
+                Err(Error::invalid(format!(
+                    "camera ortho_height {height} must lie in [{MIN_ORTHO_HEIGHT:e}, {MAX_CAMERA_DISTANCE:e}] box units"
                 )))
             }
             _ if self.width == 0 || self.height == 0 => Err(Error::invalid(format!(

@@ -25,8 +25,9 @@ impl OpaqueQuad {
         if !corners.iter().all(|c| c.is_finite()) {
             return Err("corners must be finite".to_owned());
         }
-        if !color.iter().all(|c| c.is_finite() && *c >= 0.0) {
-            return Err(format!("color {color:?} must be finite and not negative"));
+        let most = crate::transfer::MAX_COLOUR;
+        if !color.iter().all(|c| (0.0..=most).contains(c)) {
+            return Err(format!("color {color:?} must lie in [0, {most:e}]"));
         }
         let quad = Self { corners, color };
         let size = (0..4)

@@ -357,8 +357,10 @@ impl March<'_> {
     /// Number of segments; the last one ends exactly at `t1`.
     fn segments(&self) -> u64 {
         // A finite, positive step over a span below the box diagonal: the cast cannot saturate
-        // in any way that matters (render_reference bounds the count).
-        ((self.t1 - self.t0) / self.step).ceil().max(1.0) as u64
+        // (render_reference bounds the count over the diagonal).
+        // No span is longer than the box's diagonal, however its ends rounded.
+        let span = (self.t1 - self.t0).min(2.0 * self.half.length());
+        (span / self.step).ceil().max(1.0) as u64
     }
 
     /// Segment `i` as `(start, end)`, clipped to `t1`. Positions are computed from `t0` by

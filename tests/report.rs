@@ -8,7 +8,6 @@
 mod common;
 
 use std::collections::BTreeSet;
-use std::path::Path;
 
 use common::with_context;
 use dvr::render::footprint::scene_footprint;
@@ -22,28 +21,11 @@ const SIDE: u32 = 24;
 const WIDTH: u32 = 40;
 const HEIGHT: u32 = 32;
 
-/// A sphere of `SIDE`³ at `WIDTH`x`HEIGHT`, with `extra` TOML after the render table's keys
-/// (`render` keys first, then whole tables).
+/// The sphere of `SIDE`³ at `WIDTH`x`HEIGHT`, step 0.02 in rgba16f, with `render` keys and
+/// whole `tables`.
 fn scene(render: &str, tables: &str) -> Scene {
-    let text = format!(
-        r#"
-[volume]
-synthetic = "sphere"
-size = [{SIDE}, {SIDE}, {SIDE}]
-[transfer]
-points = [[0.0, 0,0,0, 0.0], [0.5, 1.0,0.5,0.2, 0.05], [1.0, 1,1,1, 0.3]]
-[camera]
-eye = [1.2, 0.8, 1.9]
-width = {WIDTH}
-height = {HEIGHT}
-[render]
-step = 0.02
-framebuffer = "rgba16f"
-{render}
-{tables}
-"#
-    );
-    Scene::parse(&text, Path::new("."), Path::new("report.toml")).expect("scene")
+    let render = format!("step = 0.02\nframebuffer = \"rgba16f\"\n{render}");
+    common::sphere_scene(SIDE, [WIDTH, HEIGHT], &render, tables)
 }
 
 /// Builds and renders `scene`; returns what was held meanwhile.

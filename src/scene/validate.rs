@@ -9,10 +9,13 @@ use glam::DVec3;
 use super::schema::*;
 use super::*;
 use crate::camera::Projection;
-use crate::transfer::DEFAULT_OPACITY_UNIT;
+use crate::transfer::{DEFAULT_OPACITY_UNIT, MAX_COLOUR, OPACITY_UNIT_RANGE};
 use crate::volume::synthetic::MAX_VOXELS;
 
 pub(super) type Check<T> = std::result::Result<T, String>;
+
+/// The largest Blinn-Phong exponent: `pow(x, n)` of any `x` in `[0, 1]` is then defined in f32.
+const MAX_SHININESS: f64 = 1e6;
 
 pub(super) fn build(raw: RawScene, base_dir: &Path, warnings: &mut Vec<String>) -> Check<Scene> {
     let (volume, window) = build_volume(raw.volume, base_dir, warnings)?;
@@ -103,6 +106,11 @@ fn build_volume(
                     "volume.window [{lo}, {hi}] must be two finite numbers"
                 ));
             }
+            if !(hi - lo).is_finite() {
+                return Err(format!(
+                    "volume.window [{lo}, {hi}] is wider than f64 can hold (hi - lo overflows)"
+                ));
+            }
             Some([lo, hi])
         }
         None => None,
@@ -167,6 +175,11 @@ fn build_transfer(
                 "{key}: r, g and b must not be negative (they may exceed 1)"
             ));
         }
+        if [r, g, b].iter().any(|&c| c > MAX_COLOUR) {
+            return Err(format!(
+                "{key}: r, g and b must not exceed {MAX_COLOUR:e} (f32 products would overflow)"
+            ));
+        }
         if let Some(previous) = points.last().map(|p: &[f64; 5]| p[0]) {
             if point[0] < previous {
                 return Err(format!(
@@ -178,9 +191,10 @@ fn build_transfer(
         points.push(point);
     }
     let unit = match raw.opacity_unit {
-        Some(u) if !(u > 0.0 && u.is_finite()) => {
+        Some(u) if !(OPACITY_UNIT_RANGE[0]..=OPACITY_UNIT_RANGE[1]).contains(&u) => {
             return Err(format!(
-                "transfer.opacity_unit must be positive and finite, got {u}"
+                "transfer.opacity_unit must lie in [{:e}, {:e}] box units, got {u}",
+                OPACITY_UNIT_RANGE[0], OPACITY_UNIT_RANGE[1]
             ))
         }
         Some(u) => u,
@@ -292,7 +306,15 @@ fn build_render(raw: Option<RawRender>) -> Check<RenderSettings> {
         },
         sampling,
         background: match raw.background {
-            Some(bg) => vec3("render.background", &bg)?,
+            Some(bg) => {
+                let bg = vec3("render.background", &bg)?;
+                if bg.iter().any(|c| c.abs() > MAX_COLOUR) {
+                    return Err(format!(
+                        "render.background {bg:?} must lie within {MAX_COLOUR:e} of 0"
+                    ));
+                }
+                bg
+            }
             None => defaults.background,
         },
         framebuffer: match raw.framebuffer {
@@ -332,7 +354,14 @@ fn build_shading(raw: RawShading) -> Check<Shading> {
         ambient: non_negative("shading.ambient", raw.ambient.unwrap_or(d.ambient))?,
         diffuse: non_negative("shading.diffuse", raw.diffuse.unwrap_or(d.diffuse))?,
         specular: non_negative("shading.specular", raw.specular.unwrap_or(d.specular))?,
-        shininess: non_negative("shading.shininess", raw.shininess.unwrap_or(d.shininess))?,
+        shininess: match raw.shininess.unwrap_or(d.shininess) {
+            s if (0.0..=MAX_SHININESS).contains(&s) => s,
+            s => {
+                return Err(format!(
+                    "shading.shininess must lie in [0, {MAX_SHININESS:e}], got {s}"
+                ))
+            }
+        },
         gradients: match raw.gradients {
             Some(name) => parse_named("shading.gradients", &name)?,
             None => d.gradients,
@@ -403,9 +432,13 @@ fn build_shadow(raw: RawShadow) -> Check<Shadow> {
         Some(c) => vec3("shadow.light_color", &c)?,
         None => [1.0; 3],
     };
-    if light_color.iter().any(|&c| c < 0.0) {
+    if light_color
+        .iter()
+        .any(|&c| !(0.0..=crate::transfer::MAX_COLOUR).contains(&c))
+    {
         return Err(format!(
-            "shadow.light_color {light_color:?} must not be negative"
+            "shadow.light_color {light_color:?} must lie in [0, {:e}]",
+            crate::transfer::MAX_COLOUR
         ));
     }
     Ok(Shadow {
@@ -442,11 +475,13 @@ fn vec3(key: &str, v: &[f64]) -> Check<[f64; 3]> {
     Ok(v)
 }
 
+/// A colour or coefficient: in `[0, MAX_COLOUR]`, where f32 products stay finite.
 fn non_negative(key: &str, v: f64) -> Check<f64> {
-    if v >= 0.0 && v.is_finite() {
+    let most = crate::transfer::MAX_COLOUR;
+    if (0.0..=most).contains(&v) {
         Ok(v)
     } else {
-        Err(format!("{key} must be non-negative and finite, got {v}"))
+        Err(format!("{key} must lie in [0, {most:e}], got {v}"))
     }
 }
 

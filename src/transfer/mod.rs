@@ -25,11 +25,19 @@ pub struct TransferFunction {
     opacity_unit: f64,
 }
 
+/// The largest colour (emission, a light's colour, a shading coefficient) the renderers take:
+/// products of three of them stay finite in f32 (1e36 < 3.4e38), so no pixel becomes infinite
+/// or NaN on the GPU.
+pub const MAX_COLOUR: f64 = 1e12;
+/// The range of `opacity_unit`: the GPU divides steps of 1e-5 to 10 box units by it in f32,
+/// and the quotient must stay a finite, normal f32.
+pub const OPACITY_UNIT_RANGE: [f64; 2] = [1e-30, 1e30];
+
 impl TransferFunction {
     /// Checks docs/MODEL.md §2's constraints (docs/MODEL.md §2): at least one point, `x` sorted in
-    /// `[0,1]`, every value finite, opacity in `[0,1]`, colours not negative (they may exceed 1:
-    /// HDR emission stays unclamped in float targets and EXR), `opacity_unit` positive and
-    /// finite.
+    /// `[0,1]`, every value finite, opacity in `[0,1]`, colours in `[0, MAX_COLOUR]` (they may
+    /// exceed 1: HDR emission stays unclamped in float targets and EXR), `opacity_unit` in
+    /// [`OPACITY_UNIT_RANGE`].
     pub fn new(points: Vec<ControlPoint>, opacity_unit: f64) -> Result<Self> {
         if points.is_empty() {
             return Err(Error::invalid("transfer function has no control points"));
@@ -52,6 +60,11 @@ impl TransferFunction {
                     "transfer point {index} has a negative colour"
                 )));
             }
+            if [r, g, b].iter().any(|&c| c > MAX_COLOUR) {
+                return Err(Error::invalid(format!(
+                    "transfer point {index} has a colour above {MAX_COLOUR:e} (f32 products would overflow)"
+                )));
+            }
         }
         if let Some(index) = points.windows(2).position(|w| w[1].x < w[0].x) {
             return Err(Error::invalid(format!(
@@ -59,9 +72,10 @@ impl TransferFunction {
                 index + 1
             )));
         }
-        if !opacity_unit.is_finite() || opacity_unit <= 0.0 {
+        let [least, most] = OPACITY_UNIT_RANGE;
+        if !(least..=most).contains(&opacity_unit) {
             return Err(Error::invalid(format!(
-                "opacity_unit {opacity_unit} must be positive and finite"
+                "opacity_unit {opacity_unit} must lie in [{least:e}, {most:e}] box units"
             )));
         }
         Ok(Self {

@@ -166,6 +166,11 @@ impl Volume {
                 "volume window {window:?} must be two finite numbers"
             )));
         }
+        if !(window[1] - window[0]).is_finite() {
+            return Err(Error::invalid(format!(
+                "volume window {window:?} is wider than f64 can hold (hi - lo overflows)"
+            )));
+        }
         self.window = window;
         Ok(self)
     }
@@ -203,10 +208,13 @@ impl Volume {
 
     /// The box half-extent `h = E / (2 max(E))` of docs/MODEL.md §1: the volume is `[-h, h]`.
     pub fn half_extent(&self) -> DVec3 {
+        // Spacings relative to the largest first, so that 1e308 (or 1e-300) keeps the box
+        // finite and its proportions.
+        let largest = self.spacing.iter().copied().fold(0.0, f64::max);
         let e = DVec3::new(
-            f64::from(self.dims[0]) * self.spacing[0],
-            f64::from(self.dims[1]) * self.spacing[1],
-            f64::from(self.dims[2]) * self.spacing[2],
+            f64::from(self.dims[0]) * (self.spacing[0] / largest),
+            f64::from(self.dims[1]) * (self.spacing[1] / largest),
+            f64::from(self.dims[2]) * (self.spacing[2] / largest),
         );
         e / (2.0 * e.max_element())
     }

@@ -50,6 +50,59 @@ impl TexelEncoding {
     }
 }
 
+impl TexelEncoding {
+    /// How `volume` is stored: as [`Self::of`] its voxel type, except f32 voxels far from
+    /// their window, which are re-centred and scaled to it in f64 first (`texel = (v - lo) /
+    /// (hi - lo)`, or `v - lo` for a `lo = hi` window), so that filtering and the window's
+    /// map keep the window's precision in f32: an offset large against the window's width
+    /// (1e6 + [0, 1] loses 0.06 of the width otherwise), or a width f32 cannot work in
+    /// (1e-38, 1e38). Elsewhere the texels are the voxels, bit for bit.
+    pub fn of_volume(volume: &Volume) -> Self {
+        let mut encoding = Self::of(volume.data());
+        if let VoxelData::F32(_) = volume.data() {
+            let [lo, hi] = volume.window();
+            let width = hi - lo;
+            let far = lo.abs().max(hi.abs()) > RECENTRE_OFFSET * width;
+            if width.is_finite() && (far || !(1e-30..=1e30).contains(&width)) {
+                encoding.raw_offset = lo;
+                encoding.raw_scale = if width > 0.0 { width } else { 1.0 };
+            }
+        }
+        encoding
+    }
+
+    /// Whether f32 texels are re-centred voxels ([`Self::of_volume`]).
+    fn recentred(&self) -> bool {
+        self.format == vk::Format::R32_SFLOAT && (self.raw_offset, self.raw_scale) != (0.0, 1.0)
+    }
+
+    /// Turns little-endian f32 voxels into texels, in place.
+    fn encode_f32(&self, bytes: &mut [u8]) {
+        if self.recentred() {
+            for word in bytes.chunks_exact_mut(4) {
+                let v = f64::from(f32::from_le_bytes([word[0], word[1], word[2], word[3]]));
+                let texel = ((v - self.raw_offset) / self.raw_scale) as f32;
+                word.copy_from_slice(&texel.to_le_bytes());
+            }
+        }
+    }
+
+    /// The inverse of [`Self::encode_f32`] (for read-back).
+    fn decode_f32(&self, texels: Vec<f32>) -> Vec<f32> {
+        if !self.recentred() {
+            return texels;
+        }
+        texels
+            .into_iter()
+            .map(|t| (f64::from(t) * self.raw_scale + self.raw_offset) as f32)
+            .collect()
+    }
+}
+
+/// How many window widths an f32 volume's window may lie from 0 before its voxels are
+/// re-centred on upload: at 1024 widths, f32 filtering keeps the window to 2^-14.
+const RECENTRE_OFFSET: f64 = 1024.0;
+
 /// Options of the upload.
 #[derive(Clone, Copy, Debug)]
 pub struct UploadOptions {
@@ -81,7 +134,7 @@ impl VolumeTexture {
     /// Checks that the device can hold `volume`, then uploads it.
     pub fn upload(ctx: &Context, volume: &Volume, options: UploadOptions) -> Result<Self> {
         let dims = volume.dims();
-        let encoding = TexelEncoding::of(volume.data());
+        let encoding = TexelEncoding::of_volume(volume);
         check_device_can_hold(ctx, dims, &encoding)?;
         let desc = ImageDesc::new_3d(encoding.format, dims)
             .usage(
@@ -110,6 +163,7 @@ impl VolumeTexture {
                 if is_biased {
                     flip_sign_bits(staging);
                 }
+                encoding.encode_f32(staging);
                 Ok(())
             },
         )?;
@@ -157,6 +211,7 @@ impl VolumeTexture {
                 self.window
             )));
         }
+        let encoding = self.encoding;
         let source = volume.data().as_bytes();
         let biased = matches!(volume.data(), VoxelData::I16(_));
         // SAFETY: forwarded from the caller.
@@ -169,6 +224,7 @@ impl VolumeTexture {
                 if biased {
                     flip_sign_bits(bytes);
                 }
+                encoding.encode_f32(bytes);
                 Ok(())
             })
         }
@@ -203,7 +259,10 @@ impl VolumeTexture {
                 flip_sign_bits(&mut bytes);
                 VoxelData::I16(from_le_words(&bytes, i16::from_le_bytes))
             }
-            _ => VoxelData::F32(from_le_words(&bytes, f32::from_le_bytes)),
+            _ => VoxelData::F32(
+                self.encoding
+                    .decode_f32(from_le_words(&bytes, f32::from_le_bytes)),
+            ),
         };
         Ok(data)
     }

@@ -13,6 +13,7 @@ use dvr::camera::{Camera, Projection};
 use dvr::model::Compositing;
 use dvr::output::FloatImage;
 use dvr::reference::ReferenceOptions;
+use dvr::scene::Scene;
 use dvr::testing::{
     check_images, check_images_within, compare, device_allowance, CompareBounds, FailBudget,
 };
@@ -362,4 +363,27 @@ pub fn scratch_dir(group: &str, name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("scratch dir");
     dir
+}
+
+/// A sphere of `side`³ seen from the usual oblique eye at `width x height`, its `[render]`
+/// table holding `render` and followed by the whole tables of `tables`.
+pub fn sphere_scene(side: u32, [width, height]: [u32; 2], render: &str, tables: &str) -> Scene {
+    let text = format!(
+        r#"
+[volume]
+synthetic = "sphere"
+size = [{side}, {side}, {side}]
+[transfer]
+points = [[0.0, 0,0,0, 0.0], [0.5, 1.0,0.5,0.2, 0.05], [1.0, 1,1,1, 0.3]]
+[camera]
+eye = [1.2, 0.8, 1.9]
+width = {width}
+height = {height}
+[render]
+{render}
+{tables}
+"#
+    );
+    let here = std::path::Path::new(".");
+    Scene::parse(&text, here, &here.join("sphere.toml")).expect("scene")
 }
