@@ -427,6 +427,12 @@ impl Running {
         if self.stats && self.frame % 50 == 0 {
             self.print_stats();
         }
+        // The title and --stats look at the last 50 frames at most.
+        for times in [&mut self.gpu_ms, &mut self.frame_ms] {
+            if times.len() > 1000 {
+                times.drain(..900);
+            }
+        }
         match (capture, readback) {
             (Some(capture), Some(readback)) => {
                 // The copy is in this frame: wait for it.
@@ -742,12 +748,6 @@ impl Running {
             if at.elapsed() < MESSAGE_TIME {
                 title.push_str(&format!(" | {message}"));
             }
-        }
-        if self.gpu_ms.len() > 1000 {
-            self.gpu_ms.drain(..900);
-        }
-        if self.frame_ms.len() > 1000 {
-            self.frame_ms.drain(..900);
         }
         self.window.set_title(&title);
     }

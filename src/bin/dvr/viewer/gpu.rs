@@ -1,16 +1,15 @@
 //! The viewer's Vulkan objects, made as a host engine makes its own: an instance with the
 //! window system's surface extensions (and the validation layer when `DVR_VALIDATION` asks),
 //! the window's surface, a Vulkan 1.3 device that can present to it with `VK_KHR_swapchain`
-//! beside what dvr needs, one queue, a command pool and a gpu-allocator. dvr gets them through
+//! beside what dvr needs, one queue and a command pool. dvr gets them through
 //! `Context::from_host` and destroys none of them; [`Gpu`]'s drop does, after the device is
-//! idle, in reverse order of creation.
+//! idle, in reverse order of creation. The viewer allocates no memory of its own (its images
+//! are the swapchain's), so it lends no allocator and dvr makes its own.
 
 use std::ffi::{c_char, CStr};
-use std::sync::{Arc, Mutex};
 
 use dvr::ash::{self, vk};
 use dvr::error::VkContext;
-use dvr::gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
 use dvr::vulkan::debug::{messenger_info, ValidationCounter};
 use dvr::vulkan::{required_device_features, Context, ContextDesc, HostHandles};
 use dvr::{Error, Result};
@@ -29,8 +28,6 @@ pub struct Gpu {
     pub queue_family_index: u32,
     pub queue: vk::Queue,
     pub command_pool: vk::CommandPool,
-    /// `None` only while dropping.
-    allocator: Option<Arc<Mutex<Allocator>>>,
     messenger: Option<(ash::ext::debug_utils::Instance, vk::DebugUtilsMessengerEXT)>,
     // Boxed: the messenger holds its address.
     validation: Box<ValidationCounter>,
@@ -109,28 +106,6 @@ impl Gpu {
                 return Err(Error::from_vk("vkCreateCommandPool", result));
             }
         };
-        let allocator = Allocator::new(&AllocatorCreateDesc {
-            instance: instance.clone(),
-            device: device.clone(),
-            physical_device,
-            debug_settings: Default::default(),
-            buffer_device_address: false,
-            allocation_sizes: Default::default(),
-        });
-        let allocator = match allocator {
-            Ok(allocator) => Arc::new(Mutex::new(allocator)),
-            Err(source) => {
-                // SAFETY: only the pool was made from the device.
-                unsafe {
-                    device.destroy_command_pool(command_pool, None);
-                    device.destroy_device(None);
-                }
-                return Err(Error::Allocation {
-                    what: "the viewer's allocator",
-                    source,
-                });
-            }
-        };
         let messenger = partial.instance.take().and_then(|(_, m)| m);
         partial.surface = None;
         Ok(Self {
@@ -143,7 +118,6 @@ impl Gpu {
             queue_family_index,
             queue,
             command_pool,
-            allocator: Some(allocator),
             messenger,
             validation,
         })
@@ -163,7 +137,7 @@ impl Gpu {
                 enabled_features: required_device_features(),
                 queue_family_index: self.queue_family_index,
                 queue: self.queue,
-                allocator: self.allocator.clone(),
+                allocator: None,
                 debug_utils_enabled: self.messenger.is_some(),
                 pipeline_cache: vk::PipelineCache::null(),
             })
@@ -191,13 +165,6 @@ impl Drop for Gpu {
         unsafe {
             let _ = self.device.device_wait_idle();
             self.device.destroy_command_pool(self.command_pool, None);
-            // The allocator frees its memory blocks before the device goes.
-            if let Some(allocator) = self.allocator.take() {
-                if Arc::strong_count(&allocator) > 1 {
-                    eprintln!("dvr: warning: the viewer's allocator is still shared at exit");
-                }
-                drop(allocator);
-            }
             self.device.destroy_device(None);
             self.surface_loader.destroy_surface(self.surface, None);
             if let Some((loader, handle)) = self.messenger.take() {

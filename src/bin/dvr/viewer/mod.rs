@@ -1,6 +1,6 @@
 //! `dvr view`: the interactive viewer, and the first host of dvr's embedding API
 //! (docs/EMBEDDING.md). It owns what an engine owns (instance, surface, device, queue,
-//! allocator, swapchain, frames in flight) and lends them to dvr through
+//! swapchain, frames in flight) and lends them to dvr through
 //! `Context::from_host`; the volume is recorded with `Renderer::cmd_draw` into the swapchain's
 //! own images, in whatever format the surface prefers (BGRA and sRGB included), over the
 //! scene's background and `[[opaque]]` quads.
