@@ -605,3 +605,23 @@ fn azimuth_turns_the_camera_in_render_and_sweep() {
         .collect();
     assert_eq!(angles, ["0", "45", "90"]);
 }
+
+/// `--preset accumulation`: slices 2 to 8192 in powers of two, every framebuffer format, both
+/// orders; an unknown preset is refused by name.
+#[test]
+fn the_accumulation_preset_spans_the_slice_counts_and_formats() {
+    let axes = dvr::bench::sweep_preset("accumulation").expect("preset");
+    let slices: Vec<u32> = axes[0]
+        .strip_prefix("slices=")
+        .expect("slices axis")
+        .split(',')
+        .map(|n| n.parse().expect("count"))
+        .collect();
+    assert_eq!(slices.first(), Some(&2));
+    assert_eq!(slices.last(), Some(&8192));
+    assert!(slices.windows(2).all(|w| w[1] == 2 * w[0]), "{slices:?}");
+    assert_eq!(axes[1], "framebuffer=rgba8,rgba16f,rgba32f");
+    assert_eq!(axes[2], "compositing=under,over");
+    let refused = dvr::bench::sweep_preset("everything").expect_err("unknown preset");
+    assert!(refused.to_string().contains("accumulation"), "{refused}");
+}

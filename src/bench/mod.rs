@@ -309,6 +309,25 @@ fn table_command(args: &BenchArgs) -> Result<String> {
     Ok(out)
 }
 
+/// The `--vary` axes of `dvr sweep --preset NAME`: `accumulation`, the precision of
+/// accumulating many slices (docs/ACCURACY.md, "Accumulation precision"): 2 to 8192 slices
+/// in powers of two, each framebuffer format, front to back and back to front.
+pub fn sweep_preset(name: &str) -> Result<Vec<String>> {
+    match name {
+        "accumulation" => {
+            let slices: Vec<String> = (1..=13).map(|p| (1u32 << p).to_string()).collect();
+            Ok(vec![
+                format!("slices={}", slices.join(",")),
+                "framebuffer=rgba8,rgba16f,rgba32f".to_owned(),
+                "compositing=under,over".to_owned(),
+            ])
+        }
+        other => Err(Error::invalid(format!(
+            "--preset {other:?}: the presets are: accumulation"
+        ))),
+    }
+}
+
 /// Runs `dvr sweep`; returns what goes to stdout.
 pub fn sweep_command(args: &SweepArgs) -> Result<String> {
     let axes = Axis::parse_all(&args.vary)?;

@@ -139,6 +139,10 @@ enum Command {
         /// KEY=V1,V2,... (step, slices, method, framebuffer, compositing, ...); repeatable.
         #[arg(long)]
         vary: Vec<String>,
+        /// A named set of --vary axes, before any given: `accumulation` (slices 2 to 8192 on
+        /// rgba8, rgba16f and rgba32f, under and over; docs/ACCURACY.md).
+        #[arg(long)]
+        preset: Option<String>,
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
@@ -448,14 +452,20 @@ fn run(command: Command) -> Result<Outcome> {
         Command::Sweep {
             scene,
             vary,
+            preset,
             out,
             frames,
             warmup,
             flags,
         } => {
+            let mut axes = match preset {
+                Some(name) => dvr::bench::sweep_preset(&name)?,
+                None => Vec::new(),
+            };
+            axes.extend(vary);
             let args = dvr::bench::SweepArgs {
                 scene,
-                vary,
+                vary: axes,
                 out,
                 frames,
                 warmup,
