@@ -1,7 +1,10 @@
 // Opacity 1 - exp(-tau) of optical depth tau, without the cancellation of 1 - exp(-tau) in
-// fp32 for tiny tau (third-order series below 1e-3, relative error < 1e-13).
+// fp32 for small tau: a fourth-order series below 0.05 (truncation below 5.3e-8 relative),
+// and above it the subtraction loses at most half an ulp of 1 against tau >= 0.05, 6e-7
+// relative (docs/ACCURACY.md, "The opacity correction in f32").
 float opacity_of_depth(float tau) {
-    return tau < 1.0e-3 ? tau * (1.0 - tau * (0.5 - tau / 6.0)) : 1.0 - exp(-tau);
+    return tau < 0.05 ? tau * (1.0 - tau * (0.5 - tau * (1.0 / 6.0 - tau / 24.0)))
+                      : 1.0 - exp(-tau);
 }
 
 // The length of ray a slice sample at t_sample stands for, with the neighbouring slices'

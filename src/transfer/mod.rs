@@ -187,6 +187,52 @@ pub fn opacity_of_depth(tau: f64) -> f64 {
 mod tests {
     use super::*;
 
+    /// docs/ACCURACY.md, "The opacity correction in f32": the form the shaders use (optical
+    /// depth per unit from `ln_1p` in f64, then `1 - exp(-tau)` with a series below 1e-3, in
+    /// f32) against the naive `1 - pow(1 - a, d / u)` in f32, both against f64. The used form
+    /// keeps 1e-6 relative precision down to `a = 1e-7` and gives exactly 1 for `a = 1`; the
+    /// naive one loses it in `1 - a` and in the final subtraction.
+    #[test]
+    fn the_opacity_correction_keeps_relative_precision_in_f32() {
+        let used = |a: f64, ratio: f64| -> f32 {
+            let depth = if a >= 1.0 {
+                1.0e30f32
+            } else {
+                optical_depth_per_unit(a) as f32
+            };
+            // shaders/common/optics.glsl's `opacity_of_depth`.
+            let tau = depth * ratio as f32;
+            if tau < 0.05 {
+                tau * (1.0 - tau * (0.5 - tau * (1.0 / 6.0 - tau / 24.0)))
+            } else {
+                1.0 - (-tau).exp()
+            }
+        };
+        let naive = |a: f64, ratio: f64| -> f32 { 1.0 - (1.0 - a as f32).powf(ratio as f32) };
+        let mut worst_used = 0.0f64;
+        let mut worst_naive = 0.0f64;
+        for a in [1e-7, 1e-6, 1e-4, 1e-2, 0.5, 0.99, 1.0 - 1e-6] {
+            for ratio in [1e-3, 0.1, 1.0, 10.0, 1000.0] {
+                let exact = opacity_of_depth(optical_depth_per_unit(a) * ratio);
+                let relative = |x: f32| (f64::from(x) - exact).abs() / exact;
+                worst_used = worst_used.max(relative(used(a, ratio)));
+                worst_naive = worst_naive.max(relative(naive(a, ratio)));
+                assert!(
+                    relative(used(a, ratio)) < 1e-6,
+                    "a {a}, d/u {ratio}: used {} vs {exact}",
+                    used(a, ratio)
+                );
+            }
+        }
+        println!("worst relative error: used {worst_used:.2e}, naive {worst_naive:.2e}");
+        assert!(
+            worst_naive > 1e-2,
+            "the naive form is this bad: {worst_naive}"
+        );
+        assert_eq!(used(1.0, 1e-3), 1.0, "a = 1 is opaque at any step");
+        assert!(used(1.0 - 1e-6, 1e-3) < 1.0, "below 1 stays below 1");
+    }
+
     fn tf(rows: &[[f64; 5]]) -> TransferFunction {
         TransferFunction::from_rows(rows, 1.0 / 256.0).expect("tf")
     }
