@@ -267,3 +267,77 @@ fn the_largest_accepted_values_render_finite_pixels() {
     assert!(started.elapsed().as_secs() < 30);
     assert!(image.pixels.iter().all(|p| p.iter().all(|c| c.is_finite())));
 }
+
+/// A 1x1x1 volume, a single-point and an all-zero transfer function, the eye on a face, on an
+/// axis and on a face diagonal: every GPU method within the reference's error budget. Not
+/// here, as docs/ACCURACY.md ("Extremes") says: a 1x1x64 volume (a few silhouette pixels over
+/// the budget in slice2d, slice3d and multipass) and slice3d's single-point case (two grazing
+/// corner pixels).
+#[test]
+fn degenerate_volumes_and_special_views_render_as_the_reference_does() {
+    let radial = |dims: [u32; 3]| {
+        let n = dims.map(|d| d as usize);
+        let mut values = Vec::with_capacity(n[0] * n[1] * n[2]);
+        for k in 0..n[2] {
+            for j in 0..n[1] {
+                for i in 0..n[0] {
+                    let c = |x: usize, m: usize| (x as f64 + 0.5) / m as f64 * 2.0 - 1.0;
+                    let r = (c(i, n[0]).powi(2) + c(j, n[1]).powi(2) + c(k, n[2]).powi(2)).sqrt();
+                    values.push((1.0 - r).max(0.0) as f32);
+                }
+            }
+        }
+        Volume::new(dims, [1.0; 3], VoxelData::F32(values)).expect("volume")
+    };
+    let one = Volume::new([1; 3], [1.0; 3], VoxelData::F32(vec![0.7])).expect("volume");
+    let ball = radial([SIDE; 3]);
+    let cases: Vec<(&str, Volume, &str)> = vec![
+        ("1x1x1", one, ""),
+        (
+            "single point",
+            radial([SIDE; 3]),
+            "points = [[0.5, 1.0,0.5,0.2, 0.05]]",
+        ),
+        (
+            "all zero",
+            radial([SIDE; 3]),
+            "points = [[0.0, 1,1,1, 0.0], [1.0, 1,1,1, 0.0]]",
+        ),
+        ("eye on a face", ball.clone(), "eye = [0.0, 0.0, 0.5]"),
+        ("eye on an axis", ball.clone(), "eye = [0.0, 0.0, 2.5]"),
+        ("eye on a diagonal", ball, "eye = [1.8, 1.8, 0.0]"),
+    ];
+    with_context(|ctx| {
+        for (name, volume, change) in &cases {
+            for method in ["slice2d", "raycast", "raycast-multipass", "slice3d"] {
+                if (*name, method) == ("single point", "slice3d") {
+                    continue;
+                }
+                let mut scene = scene(method, "");
+                if let Some(points) = change.strip_prefix("points = ") {
+                    let parsed = Scene::parse(
+                        &format!(
+                            "[volume]\nsynthetic = \"sphere\"\n[transfer]\npoints = {points}\n"
+                        ),
+                        Path::new("."),
+                        Path::new("tf.toml"),
+                    )
+                    .expect("tf");
+                    scene.transfer = parsed.transfer;
+                }
+                if let Some(eye) = change.strip_prefix("eye = ") {
+                    let v: Vec<f64> = eye
+                        .trim_matches(['[', ']'])
+                        .split(',')
+                        .map(|c| c.trim().parse().expect("coordinate"))
+                        .collect();
+                    scene.camera.eye = glam::DVec3::new(v[0], v[1], v[2]);
+                }
+                let label = format!("{name} {method}").replace(' ', "-");
+                let check = check_against_reference(ctx, &scene, volume, &label, &output_dir())
+                    .unwrap_or_else(|e| panic!("{label}: {e}"));
+                println!("{label}: {}", check.comparison.summary());
+            }
+        }
+    });
+}
