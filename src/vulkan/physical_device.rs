@@ -6,6 +6,8 @@
 //! [`Context::device_local_bytes`], ...). The features a device must have are in
 //! [`super::device`], which enables them; choosing here rejects devices without them.
 
+use std::ffi::CStr;
+
 use ash::vk;
 
 use super::device::has_required_features;
@@ -21,12 +23,46 @@ pub struct OptionalFeatures {
     pub memory_budget: bool,
 }
 
+/// What a host needs of a device beyond what the renderers need: device extensions, and a
+/// test of each graphics+compute queue family (a window's host: that it presents to its
+/// surface).
+pub struct HostNeeds<'a> {
+    pub extensions: &'a [&'a CStr],
+    /// Whether queue family `index` of the device serves the host; `None` when any does.
+    pub family: Option<&'a dyn Fn(vk::PhysicalDevice, u32) -> bool>,
+    /// What a device lacks when no family passes, for the error (e.g. "no queue presents to
+    /// the window").
+    pub family_lack: &'a str,
+}
+
+impl HostNeeds<'_> {
+    /// Nothing beyond the renderers' needs (the library's own context).
+    pub const NONE: HostNeeds<'static> = HostNeeds {
+        extensions: &[],
+        family: None,
+        family_lack: "",
+    };
+}
+
 /// A physical device with Vulkan 1.3, the features the renderers need and a graphics+compute
 /// queue family, ranked discrete > integrated > virtual > CPU; with `filter`, only devices whose
 /// name contains it (case-insensitively). Returns the device and the queue family's index.
 pub(crate) fn pick_physical_device(
     instance: &ash::Instance,
     filter: Option<&str>,
+) -> Result<(vk::PhysicalDevice, u32)> {
+    pick_physical_device_for(instance, filter, &HostNeeds::NONE)
+}
+
+/// The device the library's own context would choose (Vulkan 1.3, the renderers' features,
+/// a graphics+compute queue family, ranked discrete > integrated > virtual > CPU, `filter`
+/// matching its name) among those that also meet a host's `needs` (`dvr view`: the swapchain
+/// extension and a queue that presents to its window). Returns the device and the family;
+/// the error names what each device lacks.
+pub fn pick_physical_device_for(
+    instance: &ash::Instance,
+    filter: Option<&str>,
+    needs: &HostNeeds<'_>,
 ) -> Result<(vk::PhysicalDevice, u32)> {
     // SAFETY: valid instance.
     let devices =
@@ -59,11 +95,33 @@ pub(crate) fn pick_physical_device(
             ));
             continue;
         }
+        // SAFETY: as above.
+        let extensions = unsafe { instance.enumerate_device_extension_properties(physical_device) }
+            .unwrap_or_default();
+        if let Some(missing) = needs.extensions.iter().find(|&&wanted| {
+            !extensions
+                .iter()
+                .any(|e| e.extension_name_as_c_str() == Ok(wanted))
+        }) {
+            rejected.push(format!("{name}: no {}", missing.to_string_lossy()));
+            continue;
+        }
         let families =
             unsafe { instance.get_physical_device_queue_family_properties(physical_device) };
         let wanted = vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE;
-        let Some(family) = families.iter().position(|f| f.queue_flags.contains(wanted)) else {
+        let capable = |index: usize| families[index].queue_flags.contains(wanted);
+        if !(0..families.len()).any(capable) {
             rejected.push(format!("{name}: no graphics+compute queue family"));
+            continue;
+        }
+        let serves = |index: usize| {
+            capable(index)
+                && needs
+                    .family
+                    .map_or(true, |f| f(physical_device, index as u32))
+        };
+        let Some(family) = (0..families.len()).find(|&i| serves(i)) else {
+            rejected.push(format!("{name}: {}", needs.family_lack));
             continue;
         };
         let rank = match properties.device_type {

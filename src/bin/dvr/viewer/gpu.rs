@@ -11,6 +11,7 @@ use std::ffi::{c_char, CStr};
 use dvr::ash::{self, vk};
 use dvr::error::VkContext;
 use dvr::vulkan::debug::{messenger_info, ValidationCounter};
+use dvr::vulkan::physical_device::{pick_physical_device_for, HostNeeds};
 use dvr::vulkan::{required_device_features, Context, ContextDesc, HostHandles};
 use dvr::{Error, Result};
 use raw_window_handle::{HasDisplayHandle, HasWindowHandle};
@@ -263,91 +264,27 @@ fn create_instance(
     }
 }
 
-/// The first Vulkan 1.3 device, discrete GPUs first, with dvr's features, `VK_KHR_swapchain`
-/// and a graphics+compute queue family that presents to `surface`; `DVR_DEVICE` filters by
-/// name as for `dvr render`.
+/// The device `dvr render` would choose (discrete GPUs first, `DVR_DEVICE` filtering by
+/// name) among those with `VK_KHR_swapchain` and a graphics+compute queue family that
+/// presents to `surface`.
 fn pick_device(
     instance: &ash::Instance,
     surface_loader: &ash::khr::surface::Instance,
     surface: vk::SurfaceKHR,
 ) -> Result<(vk::PhysicalDevice, u32)> {
-    let filter = ContextDesc::from_env()?
-        .device_filter
-        .map(|f| f.to_lowercase());
-    // SAFETY: a valid instance.
-    let devices =
-        unsafe { instance.enumerate_physical_devices() }.vk("vkEnumeratePhysicalDevices")?;
-    let mut candidates = Vec::new();
-    let mut rejected = Vec::new();
-    for device in devices {
-        // SAFETY: handles from the enumeration above; the surface is this instance's.
-        unsafe {
-            let properties = instance.get_physical_device_properties(device);
-            let name = properties
-                .device_name_as_c_str()
-                .map(|n| n.to_string_lossy().into_owned())
-                .unwrap_or_default();
-            if filter
-                .as_ref()
-                .is_some_and(|f| !name.to_lowercase().contains(f))
-            {
-                continue;
-            }
-            if properties.api_version < vk::API_VERSION_1_3 {
-                rejected.push(format!("{name}: below Vulkan 1.3"));
-                continue;
-            }
-            let mut features13 = vk::PhysicalDeviceVulkan13Features::default();
-            let mut features = vk::PhysicalDeviceFeatures2::default().push_next(&mut features13);
-            instance.get_physical_device_features2(device, &mut features);
-            let features13 = dvr::vulkan::DeviceFeatures::of_vulkan13(&features13);
-            if let Err(e) = features13.check_required() {
-                rejected.push(format!("{name}: {e}"));
-                continue;
-            }
-            let swapchain = instance
-                .enumerate_device_extension_properties(device)
-                .unwrap_or_default()
-                .iter()
-                .any(|e| e.extension_name_as_c_str() == Ok(ash::khr::swapchain::NAME));
-            if !swapchain {
-                rejected.push(format!("{name}: no VK_KHR_swapchain"));
-                continue;
-            }
-            let family = instance
-                .get_physical_device_queue_family_properties(device)
-                .iter()
-                .enumerate()
-                .position(|(index, family)| {
-                    family
-                        .queue_flags
-                        .contains(vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE)
-                        && surface_loader
-                            .get_physical_device_surface_support(device, index as u32, surface)
-                            .unwrap_or(false)
-                });
-            let Some(family) = family else {
-                rejected.push(format!("{name}: no queue presents to the window"));
-                continue;
-            };
-            let rank = match properties.device_type {
-                vk::PhysicalDeviceType::DISCRETE_GPU => 0,
-                vk::PhysicalDeviceType::INTEGRATED_GPU => 1,
-                vk::PhysicalDeviceType::VIRTUAL_GPU => 2,
-                _ => 3,
-            };
-            candidates.push((rank, device, family as u32));
-        }
-    }
-    candidates.sort_by_key(|c| c.0);
-    candidates
-        .first()
-        .map(|&(_, device, family)| (device, family))
-        .ok_or_else(|| {
-            Error::NoSuitableDevice(if rejected.is_empty() {
-                "no Vulkan device (check DVR_DEVICE)".to_owned()
-            } else {
-                rejected.join("; ")
-            })
-        })
+    let filter = ContextDesc::from_env()?.device_filter;
+    let presents = |device: vk::PhysicalDevice, family: u32| {
+        // SAFETY: the device is this instance's and the surface too.
+        unsafe { surface_loader.get_physical_device_surface_support(device, family, surface) }
+            .unwrap_or(false)
+    };
+    pick_physical_device_for(
+        instance,
+        filter.as_deref(),
+        &HostNeeds {
+            extensions: &[ash::khr::swapchain::NAME],
+            family: Some(&presents),
+            family_lack: "no queue presents to the window",
+        },
+    )
 }
