@@ -151,6 +151,17 @@ pub struct ReferenceOptions {
     /// exactly, `Some(Some(format))` with the classified voxels rounded as `format` stores
     /// them (a device's variant). MIP and MinIP refuse it.
     pub pre_classified: Option<Option<ClassifiedFormat>>,
+    /// Where a ray's first and last segments are sampled, from their midpoint as a fraction
+    /// of their length: -0.5 at their near ends, 0.5 at their far ends, 0 (the model's
+    /// midpoint rule) between. Again not the model: the methods place those samples on a grid
+    /// of planes or steps, not at the segments' middles, and `testing`'s budget bounds what
+    /// that costs by moving them to either end.
+    pub end_shift: f64,
+    /// Segments as a slicer's planes perpendicular to this unit axis cut the ray: `step`
+    /// apart along the axis, so `step / |cos|` along a ray at an angle to it (`None`: `step`
+    /// along every ray). Not the model either: what slicing's spacing is along its rays, for
+    /// `testing`'s budget.
+    pub step_axis: Option<DVec3>,
 }
 
 impl Default for ReferenceOptions {
@@ -166,17 +177,29 @@ impl Default for ReferenceOptions {
             table_size: None,
             precomputed_gradients: false,
             pre_classified: None,
+            end_shift: 0.0,
+            step_axis: None,
         }
     }
 }
 
 impl ReferenceOptions {
-    /// Checks that `step` is positive and finite and `background` finite.
+    /// Checks that `step` is positive and finite, `background` finite, `end_shift` within
+    /// [-0.5, 0.5] and `step_axis` of unit length.
     pub fn validate(&self) -> Result<()> {
         if !(self.step > 0.0 && self.step.is_finite()) {
             return Err(Error::invalid(format!(
                 "reference step {} must be positive and finite",
                 self.step
+            )));
+        }
+        if self.step_axis.is_some_and(|axis| !axis.is_normalized()) {
+            return Err(Error::invalid("reference step_axis must be a unit vector"));
+        }
+        if !(-0.5..=0.5).contains(&self.end_shift) {
+            return Err(Error::invalid(format!(
+                "reference end_shift {} must lie in [-0.5, 0.5]",
+                self.end_shift
             )));
         }
         if !self.background.iter().all(|c| c.is_finite()) {
@@ -276,13 +299,18 @@ pub fn trace_ray(
         half,
         t0,
         t1,
-        step: options.step,
+        // A ray within 1e-6 of the planes meets them a million steps apart: one segment.
+        step: options.step_axis.map_or(options.step, |axis| {
+            options.step / ray.direction.normalize().dot(axis).abs().max(1e-6)
+        }),
+        light_step: options.step,
         shading: options.shading,
         shadow: options.shadow,
         precision: options.weight_precision,
         table: options.table_size,
         precomputed_gradients: options.precomputed_gradients,
         pre_classified: options.pre_classified,
+        end_shift: options.end_shift,
     };
     match compositing {
         Compositing::Under | Compositing::Over => {
@@ -309,12 +337,15 @@ struct March<'a> {
     t0: f64,
     t1: f64,
     step: f64,
+    /// The step of shadow rays towards the light (not slicing's planes).
+    light_step: f64,
     shading: Option<ShadingModel>,
     shadow: Option<ShadowLight>,
     precision: Option<WeightPrecision>,
     table: Option<u32>,
     precomputed_gradients: bool,
     pre_classified: Option<Option<ClassifiedFormat>>,
+    end_shift: f64,
 }
 
 impl March<'_> {
@@ -376,6 +407,18 @@ impl March<'_> {
         (start.min(self.t1), end)
     }
 
+    /// Where segment `i` of `count`, `[start, end]`, is sampled: its midpoint, or for the
+    /// first and last, moved by `end_shift` of its length.
+    #[inline]
+    fn sample_point(&self, i: u64, count: u64, (start, end): (f64, f64)) -> f64 {
+        let shift = if i == 0 || i + 1 == count {
+            self.end_shift
+        } else {
+            0.0
+        };
+        start + (0.5 + shift) * (end - start)
+    }
+
     /// `(C, T)` of the emission-absorption integral, front to back.
     fn emission_absorption(&self, tf: &TransferFunction) -> (DVec3, f64) {
         let unit = tf.opacity_unit();
@@ -388,7 +431,7 @@ impl March<'_> {
             if length <= 0.0 {
                 continue;
             }
-            let middle = 0.5 * (start + end);
+            let middle = self.sample_point(i, count, (start, end));
             let [r, g, b, a] = self.classify_at(tf, middle);
             if a <= 0.0 {
                 continue;
@@ -440,13 +483,15 @@ impl March<'_> {
             half: self.half,
             t0,
             t1,
-            step: self.step,
+            step: self.light_step,
+            light_step: self.light_step,
             shading: None,
             shadow: None,
             precision: self.precision,
             table: self.table,
             precomputed_gradients: self.precomputed_gradients,
             pre_classified: self.pre_classified,
+            end_shift: 0.0,
         };
         (-march.optical_depth(tf)).exp()
     }
@@ -461,7 +506,7 @@ impl March<'_> {
             if length <= 0.0 {
                 continue;
             }
-            let [_, _, _, a] = self.classify_at(tf, 0.5 * (start + end));
+            let [_, _, _, a] = self.classify_at(tf, self.sample_point(i, count, (start, end)));
             depth += optical_depth_per_unit(a) / tf.opacity_unit() * length;
             if depth == f64::INFINITY {
                 break;
@@ -520,6 +565,8 @@ mod tests {
             table_size: None,
             precomputed_gradients: false,
             pre_classified: None,
+            end_shift: 0.0,
+            step_axis: None,
         }
     }
 
@@ -755,6 +802,8 @@ mod tests {
             table_size: None,
             precomputed_gradients: false,
             pre_classified: None,
+            end_shift: 0.0,
+            step_axis: None,
         };
         assert!(render_reference(&volume, &tf, &camera, Compositing::Under, &bad_bg).is_err());
         let bad_camera = Camera {

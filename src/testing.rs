@@ -447,6 +447,9 @@ pub fn failure_files(name: &str, dir: &Path) -> [PathBuf; 3] {
 /// - `sampling`: the discretisation error at the method's step `h`, estimated by halving on the
 ///   reference, `4 |R(h) - R(h/2)|` widened to the pixel's neighbours (the render's own error,
 ///   the reference's, and slicing's plane-aligned segments);
+/// - `first and last segments`: how much the reference at `h` changes when each ray's first and
+///   last segments are sampled at either end rather than the middle (the methods' grids of
+///   planes or steps put those samples anywhere in them), widened to the neighbours;
 /// - `filtering and table`: [`device_allowance`] (trilinear weights rounded to the device's
 ///   `subTexelPrecisionBits`, an 8-bit volume's filtering stages in 8 bits, classification
 ///   through the transfer table, and precomputed gradients interpolated from voxel centres,
@@ -576,9 +579,9 @@ pub fn device_allowance(
     Ok(allowance)
 }
 
-/// The longest distance between a method's samples along the scene camera's rays: its step,
-/// or for object-aligned slicing the step over the smallest cosine between a ray (the corner
-/// and central ones) and the stack's axis.
+/// The longest distance between a method's samples along the scene camera's rays where it is
+/// one for the whole view: its step, or for object-aligned slicing the step over the smallest
+/// cosine between a ray (the corner and central ones) and the stack's axis.
 fn longest_sample_spacing(scene: &crate::scene::Scene, half: glam::DVec3) -> f64 {
     let step = scene.render.sampling.step(half);
     if scene.render.method != crate::model::Method::Slice2d {
@@ -592,6 +595,92 @@ fn longest_sample_spacing(scene: &crate::scene::Scene, half: glam::DVec3) -> f64
         .map(|(x, y)| camera.ray(x, y).direction.normalize()[axis].abs())
         .fold(1.0f64, f64::min);
     step / smallest_cosine.max(1e-3)
+}
+
+/// View-aligned slicing's planes are `step` apart along the view direction, so `step / |cos|`
+/// along a ray at an angle to it: the reference's segments are cut so for slice3d (whose
+/// orthographic rays run along that direction).
+fn slicing_axis(scene: &crate::scene::Scene) -> Option<glam::DVec3> {
+    (scene.render.method == crate::model::Method::Slice3d).then(|| scene.camera.frame().forward)
+}
+
+/// What rounding a ray's entry and exit in f32 costs, per pixel, as opacity: the device finds
+/// them `t` along the ray to a few units in the last place of `t` (8 here), which moves the
+/// optical depth by the extinction there times as much. It matters where the box's faces are
+/// not empty (a volume one voxel thick, a rod), on short spans; it is 0 for MIP and MinIP,
+/// whose samples do not weigh the span's length.
+fn span_ends_in_f32(scene: &crate::scene::Scene, volume: &crate::volume::Volume) -> FloatImage {
+    use crate::transfer::optical_depth_per_unit;
+    let camera = &scene.camera;
+    let mut image = FloatImage::filled(camera.width, camera.height, [0.0; 4]);
+    if scene.render.compositing.is_extremum() {
+        return image;
+    }
+    let half = volume.half_extent();
+    let tf = &scene.transfer;
+    // What the opacity weighs: the brightest colour, or what lies behind (at most 1 here).
+    let brightest = tf
+        .points()
+        .iter()
+        .flat_map(|p| p.rgba[..3].to_vec())
+        .fold(1.0, f64::max);
+    let extinction = |ray: &crate::camera::Ray, t: f64| {
+        let p = ray.origin + t * ray.direction;
+        let s = volume.sample((p + half) / (2.0 * half));
+        optical_depth_per_unit(tf.evaluate(s)[3]) / tf.opacity_unit()
+    };
+    for (index, pixel) in image.pixels.iter_mut().enumerate() {
+        let (x, y) = (index as u32 % camera.width, index as u32 / camera.width);
+        let ray = camera.ray(x, y);
+        if let Some((t0, t1)) = crate::camera::intersect_box(&ray, half) {
+            let rounding = 8.0 * f64::from(f32::EPSILON) * (t1.abs() + ray.origin.length());
+            let opacity = ((extinction(&ray, t0) + extinction(&ray, t1)) * rounding).min(1.0);
+            let colour = opacity * brightest;
+            *pixel = [colour, colour, colour, opacity].map(|v| v as f32);
+        }
+    }
+    image
+}
+
+/// What the device's f32 positions cost, per pixel: the eye, the rays and their samples are
+/// rounded to a few units in the last place of the largest coordinate (8 here, of the eye's
+/// distance from the box's centre plus the box's half-diagonal), which moves the image by that
+/// fraction of a pixel's footprint on the box, so a pixel by as much of its largest difference
+/// from a neighbour. Negligible for an eye a few box units away; it is what a far eye (1e4
+/// box units) costs at silhouettes.
+fn positions_in_f32(
+    camera: &crate::camera::Camera,
+    half: glam::DVec3,
+    exact: &FloatImage,
+) -> FloatImage {
+    let rounding = 8.0 * f64::from(f32::EPSILON) * 0.5 * (camera.eye.length() + half.length());
+    let footprint = match camera.projection {
+        crate::camera::Projection::Perspective { fov_y } => {
+            2.0 * (0.5 * fov_y.to_radians()).tan() * (camera.target - camera.eye).length()
+        }
+        crate::camera::Projection::Orthographic { height } => height,
+    } / f64::from(camera.height);
+    let fraction = (rounding / footprint.max(f64::MIN_POSITIVE)).min(1.0) as f32;
+    let (w, h) = (exact.width as i64, exact.height as i64);
+    let at = |x: i64, y: i64| exact.pixels[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
+    let pixels = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let centre = at(x, y);
+            let mut largest = [0.0f32; 4];
+            for (dx, dy) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
+                let other = at(x + dx, y + dy);
+                for c in 0..4 {
+                    largest[c] = largest[c].max((other[c] - centre[c]).abs() * fraction);
+                }
+            }
+            largest
+        })
+        .collect();
+    FloatImage {
+        pixels,
+        ..exact.clone()
+    }
 }
 
 /// A GPU render of a scene checked against the CPU reference.
@@ -657,13 +746,17 @@ pub fn check_against_reference(
     // about as much as a ray's own: 4 |R(h) - R(h/2)|, widened to the pixel's neighbours,
     // where the estimate may vanish by chance.
     let method_step = longest_sample_spacing(scene, volume.half_extent());
+    let sampled = crate::reference::ReferenceOptions {
+        step_axis: slicing_axis(scene),
+        ..exact_options.clone()
+    };
     let at_step = |step: f64| {
         reference_with(&crate::reference::ReferenceOptions {
             step,
-            ..exact_options.clone()
+            ..sampled.clone()
         })
     };
-    let coarse = if method_step == exact_options.step {
+    let coarse = if sampled == exact_options && method_step == exact_options.step {
         exact.clone()
     } else {
         at_step(method_step)?
@@ -679,6 +772,30 @@ pub fn check_against_reference(
         ..coarse.clone()
     };
     let sampling = dilate(&halving);
+    // The methods sample a ray's first and last segments where their grids of planes or
+    // steps fall, not at the segments' middles: a first-order error in the segment's length,
+    // which halving does not see where a ray's whole span is one segment (a box thinner than
+    // the step, a silhouette). It is at most what moving those samples to either end changes.
+    let shifted = |end_shift: f64| {
+        reference_with(&crate::reference::ReferenceOptions {
+            step: method_step,
+            end_shift,
+            ..sampled.clone()
+        })
+    };
+    let (near, far) = (shifted(-0.5)?, shifted(0.5)?);
+    let ends = FloatImage {
+        pixels: coarse
+            .pixels
+            .iter()
+            .zip(near.pixels.iter().zip(&far.pixels))
+            .map(|(c, (n, f))| {
+                std::array::from_fn(|k| (n[k] - c[k]).abs().max((f[k] - c[k]).abs()))
+            })
+            .collect(),
+        ..coarse.clone()
+    };
+    let ends = dilate(&ends);
     let precomputed = scene
         .shading
         .as_ref()
@@ -695,12 +812,20 @@ pub fn check_against_reference(
         (&device_options, &exact),
         precomputed,
     )?;
+    let ends_in_f32 = dilate(&span_ends_in_f32(scene, volume));
+    let positions = positions_in_f32(&scene.camera, volume.half_extent(), &exact);
     let mut per_pixel = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
     let mut varying: Vec<(&'static str, f64)> = Vec::new();
     // Where the device rounds is not where the emulation does, sample by sample: the
     // emulated difference is widened to the pixel's neighbours as the sampling term is.
     let filtering = dilate(&filtering);
-    for (term, image) in [("sampling", &sampling), ("filtering and table", &filtering)] {
+    for (term, image) in [
+        ("sampling", &sampling),
+        ("first and last segments", &ends),
+        ("filtering and table", &filtering),
+        ("span ends in f32", &ends_in_f32),
+        ("positions in f32", &positions),
+    ] {
         let mut largest = 0.0f64;
         for (slot, d) in per_pixel.pixels.iter_mut().zip(&image.pixels) {
             for c in 0..4 {
@@ -795,9 +920,29 @@ pub fn check_against_reference(
         for (path, picture) in files.iter().zip([image, &exact, &over_budget]) {
             picture.write_png(path, PngAlpha::Opaque)?;
         }
+        // The worst pixel, in multiples of its budget (alpha included).
+        let (worst, ratio) = (0..image.pixels.len())
+            .map(|index| {
+                let a = image.pixels[index];
+                let e = exact.pixels[index];
+                let ratio = (0..4)
+                    .map(|c| f64::from((a[c] - e[c]).abs()) / budget.allowed(index, c).max(1e-12))
+                    .fold(0.0, f64::max);
+                (index, ratio)
+            })
+            .fold(
+                (0, 0.0),
+                |best, next| if next.1 > best.1 { next } else { best },
+            );
+        let width = image.width as usize;
         return Err(Error::ImagesDiffer {
             name: name.to_owned(),
-            summary: comparison.summary(),
+            summary: format!(
+                "{}; the worst pixel, ({}, {}), is {ratio:.2} times its budget",
+                comparison.summary(),
+                worst % width,
+                worst / width
+            ),
             bounds: format!(
                 "the error budget {:?} + {:?} ({allowed} pixels may exceed it)",
                 budget.varying, budget.uniform

@@ -232,6 +232,20 @@ impl ViewRays {
         self.forward.normalize()
     }
 
+    /// The smallest `|cos|` between a ray of the view and unit `axis`: a corner ray's
+    /// (perspective; the view's rays span the rectangle of its corners), or the one direction
+    /// of orthographic rays.
+    pub fn smallest_cosine(&self, axis: DVec3) -> f64 {
+        if !self.perspective {
+            return self.forward.normalize().dot(axis).abs();
+        }
+        [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
+            .map(|(x, y)| (self.forward + x * self.right + y * self.up).normalize())
+            .iter()
+            .map(|d| d.dot(axis).abs())
+            .fold(1.0f64, f64::min)
+    }
+
     /// The largest extent of one pixel on a plane `distance` ahead along the axis.
     pub fn pixel_footprint(&self, distance: f64) -> f64 {
         let per_pixel = (2.0 * self.right.length() / f64::from(self.width))

@@ -269,38 +269,23 @@ fn the_largest_accepted_values_render_finite_pixels() {
 }
 
 /// A 1x1x1 volume, a single-point and an all-zero transfer function, the eye on a face, on an
-/// axis and on a face diagonal: every GPU method within the reference's error budget. Not
-/// here, as docs/ACCURACY.md ("Extremes") says: a 1x1x64 volume (a few silhouette pixels over
-/// the budget in slice2d, slice3d and multipass) and slice3d's single-point case (two grazing
-/// corner pixels).
+/// axis and on a face diagonal: every GPU method within the reference's error budget.
+/// slice3d's single-point case failed (a grazing corner pixel off by 0.11, its ray between two
+/// planes) until its proxies grew to reach such rays.
 #[test]
 fn degenerate_volumes_and_special_views_render_as_the_reference_does() {
-    let radial = |dims: [u32; 3]| {
-        let n = dims.map(|d| d as usize);
-        let mut values = Vec::with_capacity(n[0] * n[1] * n[2]);
-        for k in 0..n[2] {
-            for j in 0..n[1] {
-                for i in 0..n[0] {
-                    let c = |x: usize, m: usize| (x as f64 + 0.5) / m as f64 * 2.0 - 1.0;
-                    let r = (c(i, n[0]).powi(2) + c(j, n[1]).powi(2) + c(k, n[2]).powi(2)).sqrt();
-                    values.push((1.0 - r).max(0.0) as f32);
-                }
-            }
-        }
-        Volume::new(dims, [1.0; 3], VoxelData::F32(values)).expect("volume")
-    };
     let one = Volume::new([1; 3], [1.0; 3], VoxelData::F32(vec![0.7])).expect("volume");
-    let ball = radial([SIDE; 3]);
+    let ball = radial([SIDE; 3], [1.0; 3]);
     let cases: Vec<(&str, Volume, &str)> = vec![
         ("1x1x1", one, ""),
         (
             "single point",
-            radial([SIDE; 3]),
+            ball.clone(),
             "points = [[0.5, 1.0,0.5,0.2, 0.05]]",
         ),
         (
             "all zero",
-            radial([SIDE; 3]),
+            ball.clone(),
             "points = [[0.0, 1,1,1, 0.0], [1.0, 1,1,1, 0.0]]",
         ),
         ("eye on a face", ball.clone(), "eye = [0.0, 0.0, 0.5]"),
@@ -310,9 +295,6 @@ fn degenerate_volumes_and_special_views_render_as_the_reference_does() {
     with_context(|ctx| {
         for (name, volume, change) in &cases {
             for method in ["slice2d", "raycast", "raycast-multipass", "slice3d"] {
-                if (*name, method) == ("single point", "slice3d") {
-                    continue;
-                }
                 let mut scene = scene(method, "");
                 if let Some(points) = change.strip_prefix("points = ") {
                     let parsed = Scene::parse(
@@ -337,6 +319,257 @@ fn degenerate_volumes_and_special_views_render_as_the_reference_does() {
                 let check = check_against_reference(ctx, &scene, volume, &label, &output_dir())
                     .unwrap_or_else(|e| panic!("{label}: {e}"));
                 println!("{label}: {}", check.comparison.summary());
+            }
+        }
+    });
+}
+
+const GPU_METHODS: [&str; 4] = ["slice3d", "slice2d", "raycast", "raycast-multipass"];
+
+/// A radial ramp `1 - r` over a `dims` volume of `spacing`, `r` the distance from the centre
+/// in the box's half-extents.
+fn radial(dims: [u32; 3], spacing: [f64; 3]) -> Volume {
+    let n = dims.map(|d| d as usize);
+    let mut values = Vec::with_capacity(n[0] * n[1] * n[2]);
+    for k in 0..n[2] {
+        for j in 0..n[1] {
+            for i in 0..n[0] {
+                let c = |x: usize, m: usize| (x as f64 + 0.5) / m as f64 * 2.0 - 1.0;
+                let r = (c(i, n[0]).powi(2) + c(j, n[1]).powi(2) + c(k, n[2]).powi(2)).sqrt();
+                values.push((1.0 - r).max(0.0) as f32);
+            }
+        }
+    }
+    Volume::new(dims, spacing, VoxelData::F32(values)).expect("volume")
+}
+
+/// A ramp along x, `(i + 1/2) / n`: no face of the box is empty.
+fn ramp_along_x() -> Volume {
+    let n = SIDE as usize;
+    let values = (0..n * n * n)
+        .map(|index| ((index % n) as f64 + 0.5) as f32 / n as f32)
+        .collect();
+    Volume::new([SIDE; 3], [1.0; 3], VoxelData::F32(values)).expect("volume")
+}
+
+/// `camera` (TOML keys of `[camera]`) over the sphere scene's.
+fn with_camera(mut scene: Scene, camera: &str) -> Scene {
+    if camera.is_empty() {
+        return scene;
+    }
+    let parsed = Scene::parse(
+        &format!("[volume]\nsynthetic = \"sphere\"\n[transfer]\npoints = [[0.0, 1,1,1, 0.1]]\n[camera]\nwidth = 24\nheight = 24\n{camera}\n"),
+        Path::new("."),
+        Path::new("camera.toml"),
+    )
+    .expect("camera");
+    scene.camera = parsed.camera;
+    scene
+}
+
+/// Volumes one voxel thick on one axis (512x512x1) and on two (1x1x512), spacings of
+/// (1, 1, 20) and (1e-3, 1, 1), and the views issue 16 lists: the eye on one of slice2d's
+/// planes inside the box, rays grazing a face that is not empty, eyes 1e4 box units away
+/// (perspective and orthographic), a 170° view from inside the box and a 179° one from
+/// outside. Every GPU method within the reference's budget (docs/MODEL.md: slice3d's planes
+/// are as far apart along each ray as they are there, the samples of a ray's first and last
+/// segments may lie anywhere in them, and f32 rounds the span's ends and the positions), but
+/// slice2d at 170° from inside, which is refused: some of its rays run parallel to its planes
+/// within the eye's slab, where no plane stands for them.
+#[test]
+fn thin_volumes_anisotropic_spacings_and_extreme_views_render_as_the_reference_does() {
+    let ball = radial([SIDE; 3], [1.0; 3]);
+    let cases: Vec<(&str, Volume, &str)> = vec![
+        ("512x512x1", radial([512, 512, 1], [1.0; 3]), ""),
+        // A rod 1/256 of the box wide: an orthographic view 0.01 high sees it 10 pixels wide.
+        (
+            "1x1x512",
+            radial([1, 1, 512], [1.0; 3]),
+            "eye = [1.0, 0.6, 1.1]\ntarget = [0.0, 0.0, 0.2]\nprojection = \"orthographic\"\northo_height = 0.01",
+        ),
+        ("spacing 1,1,20", radial([SIDE; 3], [1.0, 1.0, 20.0]), ""),
+        ("spacing 1e-3,1,1", radial([SIDE; 3], [1e-3, 1.0, 1.0]), ""),
+        (
+            "eye on a slice2d plane",
+            ball.clone(),
+            "eye = [0.1, 0.05, 0.01]\ntarget = [0.4, 0.3, -1.0]\nfov_y = 90",
+        ),
+        (
+            "grazing a face",
+            ramp_along_x(),
+            "eye = [2.5, 1.0, 0.3]\ntarget = [0.0, 1.0, 0.0]\nfov_y = 60",
+        ),
+        (
+            "perspective 1e4 away",
+            ball.clone(),
+            "eye = [0.0, 3e3, 9.539e3]\nfov_y = 0.0137",
+        ),
+        (
+            "orthographic 1e4 away",
+            ball.clone(),
+            "eye = [0.0, 3e3, 9.539e3]\nprojection = \"orthographic\"\northo_height = 2.5",
+        ),
+        (
+            "fov 170 inside",
+            ball.clone(),
+            "eye = [0.1, 0.05, 0.3]\nfov_y = 170",
+        ),
+        ("fov 179 outside", ramp_along_x(), "eye = [0.02, 0.01, 1.05]\ntarget = [0.0, 0.0, 0.0]\nfov_y = 179"),
+    ];
+    with_context(|ctx| {
+        for (name, volume, camera) in &cases {
+            for method in GPU_METHODS {
+                let scene = with_camera(scene(method, ""), camera);
+                let label = format!("{name} {method}").replace([' ', ','], "-");
+                if (*name, method) == ("fov 170 inside", "slice2d") {
+                    // Rays parallel to its planes from inside their slab: refused.
+                    let refusal = dvr::render::render_scene(Some(ctx), &scene, volume)
+                        .err()
+                        .unwrap_or_else(|| panic!("{label}: rendered"))
+                        .to_string();
+                    assert!(refusal.contains("render.method = \"slice2d\""), "{refusal}");
+                    assert!(refusal.contains("camera.fov_y"), "{refusal}");
+                    println!("{label}: {refusal}");
+                    continue;
+                }
+                let check = check_against_reference(ctx, &scene, volume, &label, &output_dir())
+                    .unwrap_or_else(|e| panic!("{label}: {e}"));
+                println!("{label}: {}", check.comparison.summary());
+            }
+        }
+    });
+}
+
+/// A constant medium of opacity `a` per opacity unit (1/256), colour (0.8, 0.4, 0.2), over a
+/// 16³ volume, rendered with `method` at `step`.
+fn constant_medium(method: &str, a: f64, render: &str) -> Scene {
+    let text = format!(
+        "[volume]\nsynthetic = \"sphere\"\n[transfer]\npoints = [[0.0, 0.8,0.4,0.2, {a}], [1.0, 0.8,0.4,0.2, {a}]]\n[camera]\neye = [1.2, 0.8, 1.9]\nwidth = 24\nheight = 24\n[render]\nmethod = \"{method}\"\n{render}\n"
+    );
+    Scene::parse(&text, Path::new("."), Path::new("medium.toml")).expect("medium")
+}
+
+/// Opacity near 0: a = 1e-6 per opacity unit, sampled every 1/256 (about 400 samples along
+/// the longest rays; opacities of 3.4e-4 at most). In rgba32f the image keeps its relative accuracy: within 1e-4 of the
+/// closed form `1 - (1 - a)^(L/u)` (the reference's, exact for a constant medium) on every
+/// pixel whose opacity is at least a tenth of the largest; against f32's `3 sqrt(n)` half
+/// units in the last place for n = 400 blends (4e-6) and the correction's 2.6e-7. The ray
+/// casters' 1.4e-2 (transmittance kept in f32 next to 1) failed this. rgba16f does not keep
+/// it (docs/ACCURACY.md): its bound is the coherent sum of its roundings.
+#[test]
+fn a_nearly_transparent_medium_keeps_its_relative_accuracy_in_float_targets() {
+    with_context(|ctx| {
+        let volume = Volume::new([SIDE; 3], [1.0; 3], VoxelData::F32(ramp(|s| s))).expect("volume");
+        for framebuffer in ["rgba32f", "rgba16f"] {
+            for method in GPU_METHODS {
+                let scene = constant_medium(
+                    method,
+                    1e-6,
+                    &format!("step = 0.00390625\nframebuffer = \"{framebuffer}\""),
+                );
+                let label = format!("a=1e-6 {method} {framebuffer}").replace(' ', "-");
+                let rendered = dvr::render::render_scene(Some(ctx), &scene, &volume)
+                    .unwrap_or_else(|e| panic!("{label}: {e}"));
+                let exact = dvr::reference::render_reference(
+                    &volume,
+                    &scene.transfer,
+                    &scene.camera,
+                    scene.render.compositing,
+                    &dvr::render::reference_options(&scene, &volume),
+                )
+                .expect("reference");
+                let largest = exact.pixels.iter().map(|p| p[3]).fold(0.0f32, f32::max);
+                assert!(largest > 2e-4, "{label}: largest opacity {largest}");
+                let relative = rendered
+                    .image
+                    .pixels
+                    .iter()
+                    .zip(&exact.pixels)
+                    .filter(|(_, e)| e[3] >= 0.1 * largest)
+                    .flat_map(|(a, e)| (0..4).map(move |c| f64::from((a[c] - e[c]).abs() / e[c])))
+                    .fold(0.0f64, f64::max);
+                println!("{label}: largest opacity {largest:.3e}, relative error {relative:.2e}");
+                // rgba16f: each blend of the same tiny increment rounds the same way, so its
+                // errors add up rather than cancel: n half units in the last place (2^-11
+                // relative) for n = 887 blends along the box's diagonal.
+                let bound = if framebuffer == "rgba32f" {
+                    1e-4
+                } else {
+                    887.0 * 2.0f64.powi(-11)
+                };
+                assert!(relative <= bound, "{label}: relative error {relative:e}");
+            }
+        }
+    });
+}
+
+/// Opacity exactly 1: an opaque medium. Every pixel whose ray enters the box is the medium's
+/// colour with opacity 1, exactly (to the target's rounding of it, once), in every GPU method, front to
+/// back and back to front, in every target format; the ray casters also with early
+/// termination at exactly 1.0 (they stop where transmittance is 0).
+#[test]
+fn an_opaque_medium_renders_its_colour_exactly() {
+    with_context(|ctx| {
+        let volume = Volume::new([SIDE; 3], [1.0; 3], VoxelData::F32(ramp(|s| s))).expect("volume");
+        for framebuffer in ["rgba32f", "rgba16f", "rgba8"] {
+            for compositing in ["under", "over"] {
+                for (method, termination) in [
+                    ("slice3d", ""),
+                    ("slice2d", ""),
+                    ("raycast", ""),
+                    ("raycast", "early_termination = 1.0"),
+                    ("raycast-multipass", "early_termination = 1.0"),
+                ] {
+                    let scene = constant_medium(
+                        method,
+                        1.0,
+                        &format!("step = 0.02\nframebuffer = \"{framebuffer}\"\ncompositing = \"{compositing}\"\n{termination}"),
+                    );
+                    let label =
+                        format!("opaque {method} {framebuffer} {compositing} {termination}");
+                    let rendered = dvr::render::render_scene(Some(ctx), &scene, &volume)
+                        .unwrap_or_else(|e| panic!("{label}: {e}"));
+                    let exact = dvr::render::render_scene(
+                        None,
+                        &Scene {
+                            render: dvr::scene::RenderSettings {
+                                method: dvr::model::Method::Reference,
+                                ..scene.render.clone()
+                            },
+                            ..scene.clone()
+                        },
+                        &volume,
+                    )
+                    .expect("reference")
+                    .image;
+                    let mut covered = 0;
+                    for (a, e) in rendered.image.pixels.iter().zip(&exact.pixels) {
+                        // Where the ray enters the box (a silhouette pixel's span may be too
+                        // short for the reference to reach opacity 1 in f32).
+                        let expected = if e[3] == 1.0 {
+                            covered += 1;
+                            [0.8, 0.4, 0.2, 1.0]
+                        } else if e[3] == 0.0 {
+                            [0.0; 4]
+                        } else {
+                            continue;
+                        };
+                        // The target's own rounding of the value, once.
+                        let (half_ulp, relative) = scene.render.framebuffer.half_ulp();
+                        for c in 0..4 {
+                            let rounding = if relative {
+                                half_ulp * expected[c]
+                            } else {
+                                half_ulp
+                            };
+                            assert!(
+                                (f64::from(a[c]) - expected[c]).abs() <= rounding + 1e-7,
+                                "{label}: {a:?} against {expected:?}"
+                            );
+                        }
+                    }
+                    assert!(covered > 100, "{label}: {covered} pixels see the box");
+                }
             }
         }
     });

@@ -137,6 +137,8 @@ fn reference(volume: &Volume, tf: &TransferFunction, case: &Case) -> FloatImage 
         table_size: None,
         precomputed_gradients: false,
         pre_classified: None,
+        end_shift: 0.0,
+        step_axis: None,
     };
     render_reference(volume, tf, &case.camera, Compositing::Under, &options).expect("reference")
 }

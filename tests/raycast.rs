@@ -100,6 +100,8 @@ fn reference_options(c: Cast) -> ReferenceOptions {
         table_size: None,
         precomputed_gradients: false,
         pre_classified: None,
+        end_shift: 0.0,
+        step_axis: None,
     }
 }
 

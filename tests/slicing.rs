@@ -406,6 +406,8 @@ fn reference_case(
         table_size: None,
         precomputed_gradients: false,
         pre_classified: None,
+        end_shift: 0.0,
+        step_axis: None,
     };
     let expected =
         render_reference(&setup.volume, tf, &cam, compositing, &options).expect("reference");
@@ -616,6 +618,8 @@ fn shaded_slicing_matches_the_reference() {
             table_size: None,
             precomputed_gradients: false,
             pre_classified: None,
+            end_shift: 0.0,
+            step_axis: None,
         };
         let expected = render_reference(&setup.volume, &tf, &cam, Compositing::Under, &options)
             .expect("reference");

@@ -96,12 +96,15 @@ float brick_exit(BrickRay ray, vec3 p, out bool visible) {
 }
 #endif
 
-// What a front-to-back march has gathered: colour, transmittance, whether it is opaque enough
-// to stop (early termination), and the scalar at the front of the next segment
-// (pre-integration).
+// What a front-to-back march has gathered: colour, opacity, whether it is opaque enough to
+// stop (early termination), and the scalar at the front of the next segment
+// (pre-integration). Opacity is kept rather than transmittance: `1 - T` of a nearly
+// transparent ray would keep only what f32 resolves next to 1 (2e-5 of absolute error after
+// 400 steps of a = 1e-6 is 1.4 % of its opacity), where `A += (1 - A) alpha` keeps its relative
+// accuracy, as the slicers' blending does.
 struct Gathered {
     vec3 colour;
-    float transmittance;
+    float opacity;
     bool opaque;
     float front;
 };
@@ -138,14 +141,14 @@ void composite_segment(inout Gathered g, vec3 origin, vec3 dir, vec2 segment, bo
     }
     if (alpha > 0.0) {
         if (!xray) {
-            g.colour += g.transmittance * shade_segment(c, alpha, t, -dir);
+            g.colour += (1.0 - g.opacity) * shade_segment(c, alpha, t, -dir);
         }
-        g.transmittance *= 1.0 - alpha;
-        g.opaque = 1.0 - g.transmittance >= rc.half_extent.w;
+        g.opacity += (1.0 - g.opacity) * alpha;
+        g.opaque = g.opacity >= rc.half_extent.w;
     }
 }
 
-// Front-to-back emission-absorption (mode 0) or attenuation only (mode 1): (C, T). With the
+// Front-to-back emission-absorption (mode 0) or attenuation only (mode 1): (C, 1 - T). With the
 // step table, the first segment (a jittered part of a step) and the last (cut at the exit) are
 // composited exactly on either side of the loop, and every segment in it is one step long.
 vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xray) {
@@ -153,7 +156,7 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
     // Pre-integration reads the scalar at each segment's ends: the back of one is the front
     // of the next.
     float front = PREINTEGRATED ? scalar_at_texture(to_texture(origin + t0 * dir)) : 0.0;
-    Gathered g = Gathered(vec3(0.0), 1.0, false, front);
+    Gathered g = Gathered(vec3(0.0), 0.0, false, front);
     uint k = 0u;
     float start = t0;
     if (STEP_TABLE) {
@@ -203,7 +206,7 @@ vec4 march_emission(vec3 origin, vec3 dir, float t0, float t1, float j, bool xra
     if (STEP_TABLE && start < t1 && !g.opaque) {
         composite_segment(g, origin, dir, vec2(start, t1), false, xray);
     }
-    return vec4(g.colour, g.transmittance);
+    return vec4(g.colour, g.opacity);
 }
 
 // The extremum of s over the span, sampled at every segment's ends and midpoint.
@@ -235,8 +238,7 @@ vec4 resolve_pixel(vec3 origin, vec3 dir, float t0, float t1, float j) {
         return vec4(a * tf.rgb, a);
     }
     default: {
-        vec4 ct = march_emission(origin, dir, t0, t1, j, is_xray());
-        return vec4(ct.rgb, 1.0 - ct.a);
+        return march_emission(origin, dir, t0, t1, j, is_xray());
     }
     }
 }

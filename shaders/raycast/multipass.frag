@@ -86,9 +86,8 @@ void main() {
     }
     vec3 origin = texelFetch(start_texture, pixel, 0).xyz;
     bool xray = is_xray();
-    vec4 ct = march_emission(origin, ray.xyz, t0, t1, 1.0, xray);
-    float alpha = 1.0 - ct.a;
-    color = xray ? vec4(0.0, 0.0, 0.0, alpha) : vec4(ct.rgb, alpha);
+    vec4 ca = march_emission(origin, ray.xyz, t0, t1, 1.0, xray);
+    color = xray ? vec4(0.0, 0.0, 0.0, ca.a) : ca;
 #elif defined(CHECK)
     float alpha = texelFetch(accumulated, pixel, 0).a;
     float len = texelFetch(ray_texture, pixel, 0).w;

@@ -269,20 +269,23 @@ void main() {
     float first = range.x;
 #endif
     vec3 at = world;
-#ifdef STACKS
     // A ray that passes through the box between two planes without crossing either inside it
-    // (grazing an edge or corner): the plane whose slab holds the stretch's middle stands for
-    // the whole stretch, sampled there. The slabs tile the box, so exactly one plane does; the
-    // quads are grown (stack_layers.z) so that it reaches the ray.
-    float middle = 0.5 * (range.x + range.y);
-    bool outside = t_sample < range.x || t_sample > range.y;
-    if (outside && range.x < range.y && abs(middle - t_sample) <= 0.5 * spacing) {
+    // (a box thinner than the spacing, an edge, a corner): the plane whose slab holds the
+    // middle of its stretch in view stands for the whole stretch, sampled there. The slabs tile space, so
+    // exactly one plane does; the proxies are grown (stack_layers.z) so that it reaches the
+    // ray. A stretch that holds a plane is never within half a spacing of another one.
+    float middle = 0.5 * (first + range.y);
+    bool outside = t_sample < first || t_sample > range.y;
+    if (outside && first < range.y && abs(middle - t_sample) <= 0.5 * spacing) {
         t_sample = middle;
         at = origin + t_sample * dir;
+#ifdef STACKS
         texel = stack_at(at);
         s = stack_scalar(texel);
-    }
+#else
+        s = scalar_at(at);
 #endif
+    }
     if (t_sample < range.x || t_sample > range.y) {
         discard; // in the proxy's margin, behind the eye or the opaque scene: stands for nothing
     }

@@ -244,7 +244,11 @@ void main() {
     float depth = frame.half_extent.w + float(slice) * frame.forward.w;
     vec3 n = frame.forward.xyz;
     float plane = dot(n, frame.eye.xyz) + depth;
-    enter_box(depth, frame.forward.w, frame.background.w, uint(gl_InstanceIndex) % PIECES);
+    // The proxy is grown further where the slicer asks (stack_layers.z, slice3d's: half a
+    // spacing along the most oblique ray), so that a ray crossing the box between two planes
+    // meets the one nearest its stretch's middle (shaders/slicing/slice.frag).
+    enter_box(depth, frame.forward.w, frame.background.w + frame.stack_layers.z,
+              uint(gl_InstanceIndex) % PIECES);
 
     uint v0 = (n.x < 0.0 ? 1u : 0u) | (n.y < 0.0 ? 2u : 0u) | (n.z < 0.0 ? 4u : 0u);
     float nearest = dot(n, corner(v0));

@@ -133,6 +133,8 @@ pub fn reference_options(scene: &Scene, volume: &Volume) -> ReferenceOptions {
         table_size: None,
         precomputed_gradients: false,
         pre_classified: (scene.classification == Classification::Pre).then_some(None),
+        end_shift: 0.0,
+        step_axis: None,
     }
 }
 

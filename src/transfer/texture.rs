@@ -7,7 +7,7 @@
 //! never mixes an infinity. Shaders look up `u = (s (N - 1) + 0.5) / N` so that entries sit
 //! at texel centres.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 
 use ash::vk;
@@ -45,6 +45,9 @@ pub struct TransferTexture {
     // How many times the contents were replaced, shared with the renderers that derive a
     // table from this one on their own (the ray caster's step table).
     generation: Arc<AtomicU64>,
+    // Whether every opacity in the table is 0, shared as the opacity unit is: a renderer then
+    // has nothing to draw.
+    transparent: Arc<AtomicBool>,
 }
 
 impl TransferTexture {
@@ -78,6 +81,7 @@ impl TransferTexture {
             size,
             opacity_unit: Arc::new(AtomicU64::new(tf.opacity_unit().to_bits())),
             generation: Arc::new(AtomicU64::new(0)),
+            transparent: Arc::new(AtomicBool::new(is_transparent(tf))),
         };
         texture.write(ctx, tf, Access::Nothing)?;
         Ok(texture)
@@ -97,6 +101,8 @@ impl TransferTexture {
     fn replaced(&self, tf: &TransferFunction) {
         self.opacity_unit
             .store(tf.opacity_unit().to_bits(), Ordering::Relaxed);
+        self.transparent
+            .store(is_transparent(tf), Ordering::Relaxed);
         self.generation.fetch_add(1, Ordering::Relaxed);
     }
 
@@ -210,6 +216,16 @@ impl TransferTexture {
     pub(crate) fn shared_opacity_unit(&self) -> Arc<AtomicU64> {
         Arc::clone(&self.opacity_unit)
     }
+
+    /// Whether every opacity of the table is 0, as renderers follow it across updates.
+    pub(crate) fn shared_transparency(&self) -> Arc<AtomicBool> {
+        Arc::clone(&self.transparent)
+    }
+}
+
+/// Whether `tf` has no opacity anywhere: piecewise linear, its largest is at a point.
+fn is_transparent(tf: &TransferFunction) -> bool {
+    tf.points().iter().all(|p| p.rgba[3] == 0.0)
 }
 
 /// The table's entries `[r, g, b, -ln(1 - a)]` at `s = i / (size - 1)`.

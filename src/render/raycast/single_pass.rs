@@ -220,8 +220,13 @@ impl Renderer for Raycaster {
                 &[(target.view, Load::Keep)],
                 None,
             );
-            self.pipeline.bind(cmd, &[set]);
-            device.cmd_draw(cmd, 3, 1, 0, 0);
+            // A transfer function without opacity adds nothing anywhere: no ray is cast
+            // (the all-zero table still cost 0.40x of a full one with skipping, each ray
+            // walking the brick distances).
+            if !self.geometry.transparent() {
+                self.pipeline.bind(cmd, &[set]);
+                device.cmd_draw(cmd, 3, 1, 0, 0);
+            }
             device.cmd_end_rendering(cmd);
             end_pass(marks, cmd, "raycast");
         }

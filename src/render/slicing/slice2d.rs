@@ -18,7 +18,7 @@ use glam::DVec3;
 
 use super::passes::{SliceShaders, SlicerCore};
 use super::{SlicePlan, SliceView};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method, Sampling, ShadingModel};
 use crate::render::offscreen::PassMarks;
 use crate::render::renderer::{
@@ -89,6 +89,21 @@ impl StackPlan {
         let axis = stack_axis(forward);
         let mut normal = DVec3::ZERO;
         normal[axis] = forward[axis].signum();
+        // From within the box's range along the axis, rays that turn from the planes ahead to
+        // those behind run parallel to them in between: inside the eye's slab they cross no
+        // plane, and no plane can stand for them. The corner rays span the view's directions,
+        // so one of them turns back where any does.
+        let inside_slab = rays.eye[axis].abs() < half[axis];
+        let turns_back = rays.perspective
+            && [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
+                .iter()
+                .any(|(x, y)| (rays.forward + *x * rays.right + *y * rays.up).dot(normal) <= 0.0);
+        if inside_slab && turns_back {
+            return Err(Error::invalid(format!(
+                "render.method = \"slice2d\" cannot draw this view: from within the volume's extent along {}, some of its rays run parallel to the slices (they look 90 degrees or more away from that axis); use slice3d or raycast, or narrow camera.fov_y",
+                ["x", "y", "z"][axis]
+            )));
+        }
         let mut slices = SlicePlan::along(normal, rays.eye, half, sampling, false)?;
         let voxel = 2.0 * half[axis] / f64::from(dims[axis].max(1));
         let ratio = slices.spacing / voxel;
@@ -112,18 +127,8 @@ impl StackPlan {
         } else {
             0
         };
-        // The smallest cosine between a ray and the axis is a corner ray's (perspective).
-        let corners = if rays.perspective {
-            [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
-                .map(|(x, y)| rays.forward + x * rays.right + y * rays.up)
-        } else {
-            [rays.forward; 4]
-        };
-        let cosine = corners
-            .iter()
-            .map(|d| d.normalize()[axis].abs())
-            .fold(1.0f64, f64::min);
         // Beyond 16 (rays within 3.6° of the planes) the quads would only grow uselessly.
+        let cosine = rays.smallest_cosine(normal);
         let tangent = ((1.0 - cosine * cosine).max(0.0).sqrt() / cosine.max(1e-6)).min(16.0);
         Ok(Self {
             axis,

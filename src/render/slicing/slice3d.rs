@@ -96,7 +96,15 @@ impl Renderer for Slice3d {
     fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
         let view = SliceView::new(&frame.view, self.core.target.extent)?;
         let plan = SlicePlan::new(&view.rays, self.core.geometry.half_extent, frame.sampling)?;
-        let uniforms = self.core.uniforms(&view, (view.rays.axis(), plan), 0);
+        let axis = view.rays.axis();
+        let mut uniforms = self.core.uniforms(&view, (axis, plan), 0);
+        // A ray whose stretch in the box lies between two planes (a thin box, an edge, a
+        // corner) crosses neither inside it: the polygons are grown by half the planes'
+        // spacing along the most oblique ray, so that the plane nearest the stretch's middle
+        // reaches it (shaders/slicing/slice.frag). Beyond 1/16 (rays within 3.6° of the
+        // planes) they would only grow uselessly.
+        let cosine = view.rays.smallest_cosine(axis).max(1.0 / 16.0);
+        uniforms.stack_layers[2] = (0.5 * plan.spacing / cosine) as f32;
         self.core
             .commit_frame((&mut self.plans, plan), frame_index, &uniforms, plan.count)
     }
