@@ -162,6 +162,11 @@ pub struct ReferenceOptions {
     /// along every ray). Not the model either: what slicing's spacing is along its rays, for
     /// `testing`'s budget.
     pub step_axis: Option<DVec3>,
+    /// The segments' grid moved back along each ray by this fraction of a step, in [0, 1):
+    /// the first segment is `(1 - phase) step` long, the others as before. Not the model: the
+    /// methods' planes and steps fall where their geometry puts them, not at each ray's entry,
+    /// which `testing`'s budget bounds by moving the grid.
+    pub phase: f64,
 }
 
 impl Default for ReferenceOptions {
@@ -179,6 +184,7 @@ impl Default for ReferenceOptions {
             pre_classified: None,
             end_shift: 0.0,
             step_axis: None,
+            phase: 0.0,
         }
     }
 }
@@ -195,6 +201,12 @@ impl ReferenceOptions {
         }
         if self.step_axis.is_some_and(|axis| !axis.is_normalized()) {
             return Err(Error::invalid("reference step_axis must be a unit vector"));
+        }
+        if !(0.0..1.0).contains(&self.phase) {
+            return Err(Error::invalid(format!(
+                "reference phase {} must lie in [0, 1)",
+                self.phase
+            )));
         }
         if !(-0.5..=0.5).contains(&self.end_shift) {
             return Err(Error::invalid(format!(
@@ -311,6 +323,7 @@ pub fn trace_ray(
         precomputed_gradients: options.precomputed_gradients,
         pre_classified: options.pre_classified,
         end_shift: options.end_shift,
+        phase: options.phase,
     };
     match compositing {
         Compositing::Under | Compositing::Over => {
@@ -346,6 +359,7 @@ struct March<'a> {
     precomputed_gradients: bool,
     pre_classified: Option<Option<ClassifiedFormat>>,
     end_shift: f64,
+    phase: f64,
 }
 
 impl March<'_> {
@@ -391,18 +405,19 @@ impl March<'_> {
         // (render_reference bounds the count over the diagonal).
         // No span is longer than the box's diagonal, however its ends rounded.
         let span = (self.t1 - self.t0).min(2.0 * self.half.length());
-        (span / self.step).ceil().max(1.0) as u64
+        (span / self.step + self.phase).ceil().max(1.0) as u64
     }
 
-    /// Segment `i` as `(start, end)`, clipped to `t1`. Positions are computed from `t0` by
-    /// multiplication so that rounding does not accumulate over thousands of steps.
+    /// Segment `i` as `(start, end)`, clipped to `t0` and `t1`. Positions are computed from
+    /// `t0` by multiplication so that rounding does not accumulate over thousands of steps.
     #[inline]
     fn segment(&self, i: u64, count: u64) -> (f64, f64) {
-        let start = self.t0 + i as f64 * self.step;
+        let at = |k: u64| self.t0 + (k as f64 - self.phase) * self.step;
+        let start = if i == 0 { self.t0 } else { at(i) };
         let end = if i + 1 == count {
             self.t1
         } else {
-            (self.t0 + (i + 1) as f64 * self.step).min(self.t1)
+            at(i + 1).min(self.t1)
         };
         (start.min(self.t1), end)
     }
@@ -492,6 +507,7 @@ impl March<'_> {
             precomputed_gradients: self.precomputed_gradients,
             pre_classified: self.pre_classified,
             end_shift: 0.0,
+            phase: 0.0,
         };
         (-march.optical_depth(tf)).exp()
     }
@@ -567,6 +583,7 @@ mod tests {
             pre_classified: None,
             end_shift: 0.0,
             step_axis: None,
+            phase: 0.0,
         }
     }
 
@@ -782,6 +799,42 @@ mod tests {
         Ok(())
     }
 
+    /// The budget's variants of the sampling (a moved grid, end samples moved within their
+    /// segments, segments cut by planes across an axis) leave a constant medium exact: each
+    /// still tiles the span.
+    #[test]
+    fn the_sampling_variants_tile_the_span() -> Result<()> {
+        let volume = generate(Synthetic::Uniform, [4, 4, 4])?;
+        let tf = constant_tf([1.0, 0.5, 0.25, 0.3], 1.0 / 256.0)?;
+        let camera = Camera {
+            projection: Projection::Perspective { fov_y: 40.0 },
+            ..ortho_camera(DVec3::new(0.7, 0.4, 2.5), DVec3::ZERO, 8)
+        };
+        let plain = render_reference(&volume, &tf, &camera, Compositing::Under, &options(0.1))?;
+        for variant in [
+            ReferenceOptions {
+                phase: 0.5,
+                ..options(0.1)
+            },
+            ReferenceOptions {
+                phase: 0.9,
+                end_shift: -0.5,
+                ..options(0.1)
+            },
+            ReferenceOptions {
+                step_axis: Some(DVec3::new(0.6, 0.0, 0.8)),
+                end_shift: 0.5,
+                ..options(0.1)
+            },
+        ] {
+            let moved = render_reference(&volume, &tf, &camera, Compositing::Under, &variant)?;
+            for (m, p) in moved.pixels.iter().zip(&plain.pixels) {
+                assert_close(m.map(f64::from), p.map(f64::from), 1e-6);
+            }
+        }
+        Ok(())
+    }
+
     #[test]
     fn rejects_invalid_options_and_camera() -> Result<()> {
         let volume = generate(Synthetic::Uniform, [4, 4, 4])?;
@@ -804,8 +857,26 @@ mod tests {
             pre_classified: None,
             end_shift: 0.0,
             step_axis: None,
+            phase: 0.0,
         };
         assert!(render_reference(&volume, &tf, &camera, Compositing::Under, &bad_bg).is_err());
+        for bad in [
+            ReferenceOptions {
+                phase: 1.0,
+                ..options(0.01)
+            },
+            ReferenceOptions {
+                end_shift: 0.6,
+                ..options(0.01)
+            },
+            ReferenceOptions {
+                step_axis: Some(DVec3::new(1.0, 1.0, 0.0)),
+                ..options(0.01)
+            },
+        ] {
+            let result = render_reference(&volume, &tf, &camera, Compositing::Under, &bad);
+            assert!(matches!(result, Err(Error::Invalid(_))), "{bad:?}");
+        }
         let bad_camera = Camera {
             target: camera.eye,
             ..camera

@@ -411,6 +411,23 @@ pub fn check_images_within(
     })
 }
 
+/// The largest colour channel among `tf`'s points (so anywhere, piecewise linear as it is).
+fn brightest_colour(tf: &crate::transfer::TransferFunction) -> f64 {
+    tf.points()
+        .iter()
+        .flat_map(|p| p.rgba[..3].to_vec())
+        .fold(0.0, f64::max)
+}
+
+/// Raises `bound`, per pixel and channel, to `|a - b|` where that is more.
+fn raise_to_difference(bound: &mut FloatImage, a: &FloatImage, b: &FloatImage) {
+    for ((slot, x), y) in bound.pixels.iter_mut().zip(&a.pixels).zip(&b.pixels) {
+        for c in 0..4 {
+            slot[c] = slot[c].max((x[c] - y[c]).abs());
+        }
+    }
+}
+
 /// Each pixel's largest value over its 3x3 neighbourhood, per channel.
 fn dilate(image: &FloatImage) -> FloatImage {
     let (w, h) = (image.width as i64, image.height as i64);
@@ -450,6 +467,12 @@ pub fn failure_files(name: &str, dir: &Path) -> [PathBuf; 3] {
 /// - `first and last segments`: how much the reference at `h` changes when each ray's first and
 ///   last segments are sampled at either end rather than the middle (the methods' grids of
 ///   planes or steps put those samples anywhere in them), widened to the neighbours;
+/// - `grid phase`: how much it changes when each ray's grid of segments is moved by a quarter,
+///   a half or three quarters of a step (the methods' grids do not start at the entry; first
+///   order where the field jumps), widened to the neighbours;
+/// - `features thinner than the step`: one step's opacity of the densest colour where the ray
+///   crosses two jumps of the field less than `h` apart;
+/// - `span ends in f32`: the device's rounding of the span's ends;
 /// - `filtering and table`: [`device_allowance`] (trilinear weights rounded to the device's
 ///   `subTexelPrecisionBits`, an 8-bit volume's filtering stages in 8 bits, classification
 ///   through the transfer table, and precomputed gradients interpolated from voxel centres,
@@ -565,16 +588,7 @@ pub fn device_allowance(
                 ..options.clone()
             },
         )?;
-        for ((slot, e), a) in allowance
-            .pixels
-            .iter_mut()
-            .zip(&exact.pixels)
-            .zip(&emulated.pixels)
-        {
-            for c in 0..4 {
-                slot[c] = slot[c].max((a[c] - e[c]).abs());
-            }
-        }
+        raise_to_difference(&mut allowance, &emulated, exact);
     }
     Ok(allowance)
 }
@@ -604,6 +618,59 @@ fn slicing_axis(scene: &crate::scene::Scene) -> Option<glam::DVec3> {
     (scene.render.method == crate::model::Method::Slice3d).then(|| scene.camera.frame().forward)
 }
 
+/// Where a pixel's ray crosses a feature thinner than the step `h`, what a method may make of
+/// it: the field jumps (by half its range or more between two samples `fine` apart: a window
+/// with lo = hi, a step in the data) twice within `h`, so that a grid of samples `h` apart
+/// misses the sliver between or gives it a whole step. That costs up to one step's opacity of
+/// the densest colour, `1 - exp(-kappa_max h)` of the brightest (for MIP and MinIP, the
+/// brightest), on those pixels alone.
+fn features_thinner_than(
+    scene: &crate::scene::Scene,
+    volume: &crate::volume::Volume,
+    h: f64,
+    fine: f64,
+) -> FloatImage {
+    use crate::transfer::{opacity_of_depth, optical_depth_per_unit};
+    let camera = &scene.camera;
+    let tf = &scene.transfer;
+    let brightest = brightest_colour(tf).max(1.0);
+    let densest = tf.points().iter().map(|p| p.rgba[3]).fold(0.0, f64::max);
+    let weight = if scene.render.compositing.is_extremum() {
+        1.0
+    } else {
+        opacity_of_depth(optical_depth_per_unit(densest) / tf.opacity_unit() * h)
+    };
+    let half = volume.half_extent();
+    let mut image = FloatImage::filled(camera.width, camera.height, [0.0; 4]);
+    for (index, pixel) in image.pixels.iter_mut().enumerate() {
+        let (x, y) = (index as u32 % camera.width, index as u32 / camera.width);
+        let ray = camera.ray(x, y);
+        let Some((t0, t1)) = crate::camera::intersect_box(&ray, half) else {
+            continue;
+        };
+        let s_at = |t: f64| volume.sample((ray.origin + t * ray.direction + half) / (2.0 * half));
+        // At most the reference's own count of segments over the box's diagonal.
+        let count =
+            (((t1 - t0) / fine).ceil() as u64).min(crate::reference::MAX_SEGMENTS_PER_RAY as u64);
+        let mut previous = s_at(t0);
+        let mut last_jump: Option<f64> = None;
+        for i in 1..=count {
+            let t = (t0 + i as f64 * fine).min(t1);
+            let s = s_at(t);
+            if (s - previous).abs() >= 0.5 {
+                if last_jump.is_some_and(|j| t - j < h) {
+                    let colour = weight * brightest;
+                    *pixel = [colour, colour, colour, weight].map(|v| v as f32);
+                    break;
+                }
+                last_jump = Some(t);
+            }
+            previous = s;
+        }
+    }
+    image
+}
+
 /// What rounding a ray's entry and exit in f32 costs, per pixel, as opacity: the device finds
 /// them `t` along the ray to a few units in the last place of `t` (8 here), which moves the
 /// optical depth by the extinction there times as much. It matters where the box's faces are
@@ -619,11 +686,7 @@ fn span_ends_in_f32(scene: &crate::scene::Scene, volume: &crate::volume::Volume)
     let half = volume.half_extent();
     let tf = &scene.transfer;
     // What the opacity weighs: the brightest colour, or what lies behind (at most 1 here).
-    let brightest = tf
-        .points()
-        .iter()
-        .flat_map(|p| p.rgba[..3].to_vec())
-        .fold(1.0, f64::max);
+    let brightest = brightest_colour(tf).max(1.0);
     let extinction = |ray: &crate::camera::Ray, t: f64| {
         let p = ray.origin + t * ray.direction;
         let s = volume.sample((p + half) / (2.0 * half));
@@ -640,47 +703,6 @@ fn span_ends_in_f32(scene: &crate::scene::Scene, volume: &crate::volume::Volume)
         }
     }
     image
-}
-
-/// What the device's f32 positions cost, per pixel: the eye, the rays and their samples are
-/// rounded to a few units in the last place of the largest coordinate (8 here, of the eye's
-/// distance from the box's centre plus the box's half-diagonal), which moves the image by that
-/// fraction of a pixel's footprint on the box, so a pixel by as much of its largest difference
-/// from a neighbour. Negligible for an eye a few box units away; it is what a far eye (1e4
-/// box units) costs at silhouettes.
-fn positions_in_f32(
-    camera: &crate::camera::Camera,
-    half: glam::DVec3,
-    exact: &FloatImage,
-) -> FloatImage {
-    let rounding = 8.0 * f64::from(f32::EPSILON) * 0.5 * (camera.eye.length() + half.length());
-    let footprint = match camera.projection {
-        crate::camera::Projection::Perspective { fov_y } => {
-            2.0 * (0.5 * fov_y.to_radians()).tan() * (camera.target - camera.eye).length()
-        }
-        crate::camera::Projection::Orthographic { height } => height,
-    } / f64::from(camera.height);
-    let fraction = (rounding / footprint.max(f64::MIN_POSITIVE)).min(1.0) as f32;
-    let (w, h) = (exact.width as i64, exact.height as i64);
-    let at = |x: i64, y: i64| exact.pixels[(y.clamp(0, h - 1) * w + x.clamp(0, w - 1)) as usize];
-    let pixels = (0..h)
-        .flat_map(|y| (0..w).map(move |x| (x, y)))
-        .map(|(x, y)| {
-            let centre = at(x, y);
-            let mut largest = [0.0f32; 4];
-            for (dx, dy) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
-                let other = at(x + dx, y + dy);
-                for c in 0..4 {
-                    largest[c] = largest[c].max((other[c] - centre[c]).abs() * fraction);
-                }
-            }
-            largest
-        })
-        .collect();
-    FloatImage {
-        pixels,
-        ..exact.clone()
-    }
 }
 
 /// A GPU render of a scene checked against the CPU reference.
@@ -783,19 +805,33 @@ pub fn check_against_reference(
             ..sampled.clone()
         })
     };
-    let (near, far) = (shifted(-0.5)?, shifted(0.5)?);
-    let ends = FloatImage {
-        pixels: coarse
-            .pixels
-            .iter()
-            .zip(near.pixels.iter().zip(&far.pixels))
-            .map(|(c, (n, f))| {
-                std::array::from_fn(|k| (n[k] - c[k]).abs().max((f[k] - c[k]).abs()))
-            })
-            .collect(),
-        ..coarse.clone()
-    };
+    let mut ends = FloatImage::filled(coarse.width, coarse.height, [0.0; 4]);
+    for end_shift in [-0.5, 0.5] {
+        raise_to_difference(&mut ends, &shifted(end_shift)?, &coarse);
+    }
     let ends = dilate(&ends);
+    // Nor are the methods' grids where the reference's starts (at each ray's entry): where
+    // the field is not smooth (a window with lo = hi, a step in the transfer function), a
+    // surface crossed within a step weighs by where the grid falls, first order in the step
+    // (smooth fields: the grid's phase moves the result by about the end term above). Bounded
+    // by the reference's spread over grids a quarter, a half and three quarters of a step
+    // back.
+    let mut phases = FloatImage::filled(coarse.width, coarse.height, [0.0; 4]);
+    for phase in [0.25, 0.5, 0.75] {
+        let moved = reference_with(&crate::reference::ReferenceOptions {
+            step: method_step,
+            phase,
+            ..sampled.clone()
+        })?;
+        raise_to_difference(&mut phases, &moved, &coarse);
+    }
+    let phases = dilate(&phases);
+    let slivers = dilate(&features_thinner_than(
+        scene,
+        volume,
+        method_step,
+        exact_options.step,
+    ));
     let precomputed = scene
         .shading
         .as_ref()
@@ -813,7 +849,6 @@ pub fn check_against_reference(
         precomputed,
     )?;
     let ends_in_f32 = dilate(&span_ends_in_f32(scene, volume));
-    let positions = positions_in_f32(&scene.camera, volume.half_extent(), &exact);
     let mut per_pixel = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
     let mut varying: Vec<(&'static str, f64)> = Vec::new();
     // Where the device rounds is not where the emulation does, sample by sample: the
@@ -822,9 +857,10 @@ pub fn check_against_reference(
     for (term, image) in [
         ("sampling", &sampling),
         ("first and last segments", &ends),
+        ("grid phase", &phases),
+        ("features thinner than the step", &slivers),
         ("filtering and table", &filtering),
         ("span ends in f32", &ends_in_f32),
-        ("positions in f32", &positions),
     ] {
         let mut largest = 0.0f64;
         for (slot, d) in per_pixel.pixels.iter_mut().zip(&image.pixels) {
@@ -835,12 +871,7 @@ pub fn check_against_reference(
         }
         varying.push((term, largest));
     }
-    let brightest_colour = scene
-        .transfer
-        .points()
-        .iter()
-        .flat_map(|p| p.rgba[..3].to_vec())
-        .fold(0.0, f64::max);
+    let brightest_colour = brightest_colour(&scene.transfer);
     let brightest_behind = scene
         .opaque
         .iter()

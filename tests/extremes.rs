@@ -370,12 +370,13 @@ fn with_camera(mut scene: Scene, camera: &str) -> Scene {
 /// Volumes one voxel thick on one axis (512x512x1) and on two (1x1x512), spacings of
 /// (1, 1, 20) and (1e-3, 1, 1), and the views issue 16 lists: the eye on one of slice2d's
 /// planes inside the box, rays grazing a face that is not empty, eyes 1e4 box units away
-/// (perspective and orthographic), a 170° view from inside the box and a 179° one from
-/// outside. Every GPU method within the reference's budget (docs/MODEL.md: slice3d's planes
-/// are as far apart along each ray as they are there, the samples of a ray's first and last
-/// segments may lie anywhere in them, and f32 rounds the span's ends and the positions), but
-/// slice2d at 170° from inside, which is refused: some of its rays run parallel to its planes
-/// within the eye's slab, where no plane stands for them.
+/// (perspective and orthographic) and farther (1e6 perspective, 1e8 orthographic: single-pass
+/// raycast was 0.24 off at 1e6 and slice3d wrong at 1e8 until they stopped measuring from the
+/// eye), a 170° view from inside the box and a 179° one from outside. Every GPU method within
+/// the reference's budget (docs/MODEL.md: slice3d's planes are as far apart along each ray as
+/// they are there, the samples of a ray's first and last segments may lie anywhere in them,
+/// and f32 rounds the span's ends), but slice2d at 170° from inside, which is refused: some of
+/// its rays run parallel to its planes within the eye's slab, where no plane stands for them.
 #[test]
 fn thin_volumes_anisotropic_spacings_and_extreme_views_render_as_the_reference_does() {
     let ball = radial([SIDE; 3], [1.0; 3]);
@@ -410,6 +411,16 @@ fn thin_volumes_anisotropic_spacings_and_extreme_views_render_as_the_reference_d
             "eye = [0.0, 3e3, 9.539e3]\nprojection = \"orthographic\"\northo_height = 2.5",
         ),
         (
+            "perspective 1e6 away",
+            ball.clone(),
+            "eye = [0.0, 3e5, 9.539e5]\nfov_y = 1.4e-4",
+        ),
+        (
+            "orthographic 1e8 away",
+            ball.clone(),
+            "eye = [0.0, 3e7, 9.539e7]\nprojection = \"orthographic\"\northo_height = 2.5",
+        ),
+        (
             "fov 170 inside",
             ball.clone(),
             "eye = [0.1, 0.05, 0.3]\nfov_y = 170",
@@ -440,6 +451,26 @@ fn thin_volumes_anisotropic_spacings_and_extreme_views_render_as_the_reference_d
     });
 }
 
+/// `scene` rendered with its method and by the reference, exactly.
+fn render_and_reference(
+    ctx: &dvr::vulkan::Context,
+    scene: &Scene,
+    volume: &Volume,
+    label: &str,
+) -> (dvr::render::Rendered, dvr::output::FloatImage) {
+    let rendered = dvr::render::render_scene(Some(ctx), scene, volume)
+        .unwrap_or_else(|e| panic!("{label}: {e}"));
+    let exact = dvr::reference::render_reference(
+        volume,
+        &scene.transfer,
+        &scene.camera,
+        scene.render.compositing,
+        &dvr::render::reference_options(scene, volume),
+    )
+    .expect("reference");
+    (rendered, exact)
+}
+
 /// A constant medium of opacity `a` per opacity unit (1/256), colour (0.8, 0.4, 0.2), over a
 /// 16³ volume, rendered with `method` at `step`.
 fn constant_medium(method: &str, a: f64, render: &str) -> Scene {
@@ -468,16 +499,7 @@ fn a_nearly_transparent_medium_keeps_its_relative_accuracy_in_float_targets() {
                     &format!("step = 0.00390625\nframebuffer = \"{framebuffer}\""),
                 );
                 let label = format!("a=1e-6 {method} {framebuffer}").replace(' ', "-");
-                let rendered = dvr::render::render_scene(Some(ctx), &scene, &volume)
-                    .unwrap_or_else(|e| panic!("{label}: {e}"));
-                let exact = dvr::reference::render_reference(
-                    &volume,
-                    &scene.transfer,
-                    &scene.camera,
-                    scene.render.compositing,
-                    &dvr::render::reference_options(&scene, &volume),
-                )
-                .expect("reference");
+                let (rendered, exact) = render_and_reference(ctx, &scene, &volume, &label);
                 let largest = exact.pixels.iter().map(|p| p[3]).fold(0.0f32, f32::max);
                 assert!(largest > 2e-4, "{label}: largest opacity {largest}");
                 let relative = rendered
@@ -569,6 +591,227 @@ fn an_opaque_medium_renders_its_colour_exactly() {
                         }
                     }
                     assert!(covered > 100, "{label}: {covered} pixels see the box");
+                }
+            }
+        }
+    });
+}
+
+/// A constant medium seen along an axis, orthographic, from the box's centre and from outside,
+/// at steps that put a plane exactly on the exit face (from outside at step 0.4, the third of
+/// three planes; slice3d counted the last stretch twice there, 20 % too much optical depth,
+/// off by 3.7e-3) or the faces midway between planes. Every GPU method gives the closed form
+/// (the reference's, exact for a constant medium) to f32 rounding: 1e-5 on every channel.
+#[test]
+fn planes_exactly_on_the_box_faces_tile_each_ray_exactly() {
+    with_context(|ctx| {
+        let volume = Volume::new([SIDE; 3], [1.0; 3], VoxelData::F32(ramp(|s| s))).expect("volume");
+        for (camera, step) in [
+            ("eye = [0.0, 0.0, 0.0]\ntarget = [0.0, 0.0, -1.0]", "0.4"),
+            ("eye = [0.0, 0.0, 0.0]\ntarget = [0.0, 0.0, -1.0]", "0.25"),
+            ("eye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]", "0.4"),
+            ("eye = [0.0, 0.0, 3.0]\ntarget = [0.0, 0.0, 0.0]", "0.5"),
+        ] {
+            for method in GPU_METHODS {
+                let mut scene = constant_medium(
+                    method,
+                    0.02,
+                    &format!("step = {step}\nframebuffer = \"rgba32f\""),
+                );
+                scene = with_camera(
+                    scene,
+                    &format!("{camera}\nprojection = \"orthographic\"\northo_height = 2.5"),
+                );
+                let label = format!("faces {method} {step} {}", camera.replace('\n', " "));
+                let (rendered, exact) = render_and_reference(ctx, &scene, &volume, &label);
+                let bounds = CompareBounds::uniform(1e-5);
+                let comparison = check_images(
+                    &label.replace([' ', '[', ']', ',', '='], "-"),
+                    &rendered.image,
+                    &exact,
+                    &bounds,
+                    &output_dir(),
+                );
+                match comparison {
+                    Ok(c) => println!("{label}: {}", c.summary()),
+                    Err(e) => panic!("{label}: {e}"),
+                }
+            }
+        }
+    });
+}
+
+/// A window with `lo = hi` (SPEC §1): `s` is 1 where the reconstructed value exceeds `lo`, else
+/// 0, a step across the surface `v = lo`. At 64² every method failed the budget on 5 to 7
+/// pixels, up to 1100 times over (a surface crossed within a step weighs by where the grid
+/// falls; a sliver thinner than the step is missed or given a whole step), until it bounded
+/// both (docs/MODEL.md, "grid phase" and "features thinner than the step"). Every GPU method
+/// within the reference's budget at 24², 32², 48² and 64², on
+/// a ball of radius 1/2 (`lo = hi = 0.5` over the radial ramp) and a constant volume under a
+/// window at a value below its own (s = 1 everywhere).
+#[test]
+fn a_window_with_equal_ends_renders_the_step_the_reference_does() {
+    with_context(|ctx| {
+        let ball = Volume::new([SIDE; 3], [1.0; 3], VoxelData::F32(ramp(|s| s)))
+            .expect("volume")
+            .with_window([0.5, 0.5])
+            .expect("window");
+        // A constant volume's own window is [0.25, 0.25], s = 0 everywhere; under one below
+        // its value, s = 1 everywhere.
+        let constant =
+            Volume::new([SIDE; 3], [1.0; 3], VoxelData::F32(vec![0.25; 4096])).expect("volume");
+        assert_eq!(constant.window(), [0.25, 0.25]);
+        let constant = constant.with_window([0.2, 0.2]).expect("window");
+        for (name, volume) in [("ball", &ball), ("constant", &constant)] {
+            for (method, size) in GPU_METHODS
+                .iter()
+                .flat_map(|m| [(*m, 24), (*m, 32), (*m, 48), (*m, 64)])
+            {
+                let mut scene = scene(method, "");
+                (scene.camera.width, scene.camera.height) = (size, size);
+                let label = format!("lo=hi {name} {method} {size}").replace(' ', "-");
+                let check = check_against_reference(ctx, &scene, volume, &label, &output_dir())
+                    .unwrap_or_else(|e| panic!("{label}: {e}"));
+                let seen = check
+                    .reference
+                    .pixels
+                    .iter()
+                    .filter(|p| p[3] > 0.01)
+                    .count();
+                assert!(seen > 50, "{label}: {seen} pixels see the medium");
+                println!(
+                    "{label}: {seen} pixels see it; {}",
+                    check.comparison.summary()
+                );
+            }
+        }
+    });
+}
+
+/// NaN and infinite voxels (docs/FORMATS.md): a reader sets them to the data's smallest finite
+/// value, the default window's low end, with a warning that counts them. A 16³ ramp in an
+/// NRRD file with 40 NaN, 20 +Inf and 20 -Inf voxels through the ball: every GPU method
+/// renders finite pixels within the reference's budget.
+#[test]
+fn nan_and_infinite_voxels_render_as_the_low_end() {
+    let dir = output_dir().join("extremes-non-finite");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let path = dir.join("holes.nrrd");
+    let mut values = ramp(|s| s);
+    for (index, value) in values
+        .iter_mut()
+        .enumerate()
+        .skip(1500)
+        .step_by(13)
+        .take(80)
+    {
+        *value = match index % 4 {
+            0 | 1 => f32::NAN,
+            2 => f32::INFINITY,
+            _ => f32::NEG_INFINITY,
+        };
+    }
+    let mut bytes = format!(
+        "NRRD0004\ntype: float\ndimension: 3\nsizes: {SIDE} {SIDE} {SIDE}\nencoding: raw\nendian: little\n\n"
+    )
+    .into_bytes();
+    bytes.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+    std::fs::write(&path, bytes).expect("write");
+    let loaded = dvr::volume::load(&path).expect("load");
+    assert!(
+        loaded
+            .warnings
+            .iter()
+            .any(|w| w.contains("80 of 4096 voxels")),
+        "{:?}",
+        loaded.warnings
+    );
+    with_context(|ctx| {
+        for method in GPU_METHODS {
+            let scene = scene(method, "");
+            let label = format!("non-finite {method}").replace(' ', "-");
+            let check = check_against_reference(ctx, &scene, &loaded.volume, &label, &output_dir())
+                .unwrap_or_else(|e| panic!("{label}: {e}"));
+            let finite = check
+                .rendered
+                .image
+                .pixels
+                .iter()
+                .all(|p| p.iter().all(|c| c.is_finite()));
+            assert!(finite, "{label}: non-finite pixels");
+            println!("{label}: {}", check.comparison.summary());
+        }
+    });
+}
+
+/// Colours above 1 (HDR emission, 8 in the brightest channel): accepted, unclamped in float
+/// targets, and written unclamped by `dvr render --exr`. The EXR of every GPU method, in
+/// rgba32f and rgba16f, matches the reference within its budget and exceeds 1 where the
+/// reference does; rgba8 holds [0, 1] and the budget compares it with the clamped reference.
+#[test]
+fn hdr_colours_stay_unclamped_through_float_targets_and_exr() {
+    let dir = output_dir().join("extremes-hdr");
+    std::fs::create_dir_all(&dir).expect("dir");
+    with_context(|ctx| {
+        for framebuffer in ["rgba32f", "rgba16f", "rgba8"] {
+            for method in GPU_METHODS {
+                let text = format!(
+                    "[volume]\nsynthetic = \"sphere\"\nsize = [{SIDE}, {SIDE}, {SIDE}]\n[transfer]\npoints = [[0.0, 0,0,0, 0.0], [0.5, 8.0,2.0,0.5, 0.05], [1.0, 8,4,1, 0.3]]\n[camera]\neye = [1.2, 0.8, 1.9]\nwidth = 24\nheight = 24\n[render]\nmethod = \"{method}\"\nstep = 0.02\nframebuffer = \"{framebuffer}\"\n"
+                );
+                let label = format!("hdr {method} {framebuffer}").replace(' ', "-");
+                let scene_path = dir.join(format!("{label}.toml"));
+                std::fs::write(&scene_path, &text).expect("scene");
+                let exr = dir.join(format!("{label}.exr"));
+                let output = common::run_dvr(
+                    &[
+                        "render",
+                        scene_path.to_str().expect("path"),
+                        "--output",
+                        dir.join(format!("{label}.png")).to_str().expect("path"),
+                        "--exr",
+                        exr.to_str().expect("path"),
+                    ],
+                    &dir,
+                );
+                assert!(
+                    output.status.success(),
+                    "{label}: {}",
+                    String::from_utf8_lossy(&output.stderr)
+                );
+                let written = dvr::testing::load_image(&exr).expect("exr").image;
+                let scene = Scene::parse(&text, &dir, &scene_path).expect("scene");
+                let volume = scene.load_volume().expect("volume");
+                let check = check_against_reference(ctx, &scene, &volume, &label, &output_dir())
+                    .unwrap_or_else(|e| panic!("{label}: {e}"));
+                // The file holds what was rendered.
+                let rendered = &check.rendered.image;
+                assert_eq!(written.pixels.len(), rendered.pixels.len());
+                for (w, r) in written.pixels.iter().zip(&rendered.pixels) {
+                    for c in 0..4 {
+                        assert!(
+                            (w[c] - r[c]).abs() <= 1e-6 * r[c].abs().max(1.0),
+                            "{label}: {w:?} {r:?}"
+                        );
+                    }
+                }
+                let brightest = written.pixels.iter().map(|p| p[0]).fold(0.0f32, f32::max);
+                let expected = check
+                    .reference
+                    .pixels
+                    .iter()
+                    .map(|p| p[0])
+                    .fold(0.0f32, f32::max);
+                println!(
+                    "{label}: brightest red {brightest} (reference {expected}); {}",
+                    check.comparison.summary()
+                );
+                if framebuffer == "rgba8" {
+                    assert!(brightest <= 1.0, "{label}: {brightest}");
+                } else {
+                    assert!(
+                        expected > 2.0 && brightest > 2.0,
+                        "{label}: {brightest} against {expected}"
+                    );
                 }
             }
         }

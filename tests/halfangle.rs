@@ -139,6 +139,7 @@ fn reference(volume: &Volume, tf: &TransferFunction, case: &Case) -> FloatImage 
         pre_classified: None,
         end_shift: 0.0,
         step_axis: None,
+        phase: 0.0,
     };
     render_reference(volume, tf, &case.camera, Compositing::Under, &options).expect("reference")
 }

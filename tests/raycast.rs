@@ -102,6 +102,7 @@ fn reference_options(c: Cast) -> ReferenceOptions {
         pre_classified: None,
         end_shift: 0.0,
         step_axis: None,
+        phase: 0.0,
     }
 }
 

@@ -408,6 +408,7 @@ fn reference_case(
         pre_classified: None,
         end_shift: 0.0,
         step_axis: None,
+        phase: 0.0,
     };
     let expected =
         render_reference(&setup.volume, tf, &cam, compositing, &options).expect("reference");
@@ -620,6 +621,7 @@ fn shaded_slicing_matches_the_reference() {
             pre_classified: None,
             end_shift: 0.0,
             step_axis: None,
+            phase: 0.0,
         };
         let expected = render_reference(&setup.volume, &tf, &cam, Compositing::Under, &options)
             .expect("reference");

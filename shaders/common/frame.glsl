@@ -3,7 +3,7 @@ layout(set = 0, binding = 0, std140) uniform Frame {
     mat4 clip_from_world;
     vec4 eye;          // xyz: eye (box space); w: 1 for perspective, 0 for orthographic
     vec4 forward;      // xyz: view direction f; w: slice spacing along f (box units)
-    vec4 half_extent;  // xyz: h, the box is [-h, h]; w: depth of slice 0 from the eye along f
+    vec4 half_extent;  // xyz: h, the box is [-h, h]; w: slice 0's plane, dot(f, p) = w
     vec4 background;   // rgb: unused (the host's target is the background); w: proxy-geometry
                        // margin (box units)
     vec4 params;       // x, y: s = clamp((texel - x) * y, 0, 1); z: 1 / opacity_unit; w: table size

@@ -10,8 +10,8 @@ layout(set = 0, binding = 0, std140) uniform Cast {
     vec4 up;           // xyz: the same to its top edge
     vec4 forward;      // xyz: the central ray's direction (perspective: not unit); w: step
     vec4 half_extent;  // xyz: h; w: early-termination opacity (1: off)
-    vec4 background;   // rgb: unused (the host's target is the background); w: 1 if ray starts
-                       // are jittered
+    vec4 near_box;     // xyz: where the central ray crosses the plane through the box's centre
+                       // (across `forward`); w: 1 if ray starts are jittered
     vec4 params;       // x, y: s = clamp((texel - x) * y, 0, 1); z: 1 / opacity_unit; w: table size
     vec4 shading;      // ka, kd, ks, shininess
     vec4 light;        // xyz: towards the light; w: 1 for that light, 0 for a headlight
@@ -58,11 +58,16 @@ vec4 classify(float s) {
 
 // The ray through pixel centre `pixel` (gl_FragCoord.xy): `render::ViewRays`, which for a
 // scene camera is docs/MODEL.md §4 exactly.
-void camera_ray(vec2 pixel, out vec3 origin, out vec3 dir) {
+// The ray's change from the image's centre to pixel centre `pixel`.
+vec3 pixel_offset(vec2 pixel) {
     vec2 size = vec2(rc.counts.zw);
     float x = 2.0 * pixel.x / size.x - 1.0;
     float y = 1.0 - 2.0 * pixel.y / size.y;
-    vec3 offset = x * rc.right.xyz + y * rc.up.xyz;
+    return x * rc.right.xyz + y * rc.up.xyz;
+}
+
+void camera_ray(vec2 pixel, out vec3 origin, out vec3 dir) {
+    vec3 offset = pixel_offset(pixel);
     bool perspective = rc.eye.w > 0.5;
     vec3 eye = rc.eye.xyz;
     vec3 beside_eye = eye + offset;
@@ -70,6 +75,23 @@ void camera_ray(vec2 pixel, out vec3 origin, out vec3 dir) {
     vec3 forward = rc.forward.xyz;
     origin = perspective ? eye : beside_eye;
     dir = perspective ? through_pixel : forward;
+}
+
+// camera_ray's ray from a point beside the box rather than the eye: `near_box` on the central
+// ray, moved as the pixel's ray is, at the same parameter along `forward + offset`; `t_eye` is
+// where the eye lies along it (negative). An eye 1e6 box units away holds its position to 0.06
+// in f32, and so did every sample marched from it; from here they keep the box's own precision.
+void camera_ray_near_box(vec2 pixel, out vec3 origin, out vec3 dir, out float t_eye) {
+    vec3 offset = pixel_offset(pixel);
+    bool perspective = rc.eye.w > 0.5;
+    vec3 forward = rc.forward.xyz;
+    // The central ray's parameter at `near_box` (perspective: along the unnormalised forward).
+    float along = dot(rc.near_box.xyz - rc.eye.xyz, forward) / dot(forward, forward);
+    vec3 through_pixel = forward + offset;
+    float through_length = length(through_pixel);
+    origin = rc.near_box.xyz + (perspective ? along : 1.0) * offset;
+    dir = perspective ? through_pixel / through_length : forward;
+    t_eye = perspective ? -along * through_length : -along;
 }
 
 // A reproducible value in [0, 1) per pixel and seed (PCG hash).

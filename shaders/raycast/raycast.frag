@@ -21,8 +21,9 @@ layout(location = 0) out vec4 color;
 void main() {
     vec3 origin;
     vec3 dir;
-    camera_ray(gl_FragCoord.xy, origin, dir);
-    vec2 range = box_range(origin, dir, rc.half_extent.xyz);
+    float t_eye;
+    camera_ray_near_box(gl_FragCoord.xy, origin, dir, t_eye);
+    vec2 range = box_range_from(origin, dir, rc.half_extent.xyz, t_eye);
     // The ray stops at the host's opaque scene.
     range.y = min(range.y, opaque_distance(gl_FragCoord.xy, origin, dir));
     if (range.x >= range.y) {
@@ -30,6 +31,6 @@ void main() {
         return;
     }
     float jittered = 1.0 - jitter_of(uvec2(gl_FragCoord.xy), rc.counts.y);
-    float j = rc.background.w > 0.5 ? jittered : 1.0;
+    float j = rc.near_box.w > 0.5 ? jittered : 1.0;
     color = resolve_pixel(origin, dir, range.x, range.y, j);
 }

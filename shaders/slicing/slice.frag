@@ -232,6 +232,7 @@ void main() {
     vec3 dir;
     vec3 origin;
     float t_sample;
+    float t_min = 0.0; // where the ray starts
 #if defined(LIGHT_PASS)
     // The light's parallel rays, parametrised from a point well outside the box.
     dir = frame.light_dir.xyz;
@@ -244,11 +245,15 @@ void main() {
     // from the plane through the eye that they start on (the host's near plane).
     bool perspective = frame.eye.w > 0.5;
     vec3 along_view = frame.view_forward.xyz;
+    // Distances along the ray are measured from the sample itself, which starts `from_start`
+    // after the ray does: an eye 1e6 box units away holds its position in f32 to 0.06, and
+    // so did every distance from it, where the box's own coordinates keep their precision.
     float inverse_length = inversesqrt(dot(ray, ray));
-    float t_orthographic = dot(ray, along_view);
-    t_sample = perspective ? dot(ray, ray) * inverse_length : t_orthographic;
+    float from_start = perspective ? dot(ray, ray) * inverse_length : dot(ray, along_view);
     dir = perspective ? ray * inverse_length : along_view;
-    origin = perspective ? frame.eye.xyz : world - t_orthographic * along_view;
+    origin = world;
+    t_sample = 0.0;
+    t_min = -from_start;
 #endif
     float cosine = max(abs(dot(dir, axis)), 1.0e-6);
     float spacing = frame.forward.w / cosine;
@@ -258,7 +263,7 @@ void main() {
 #else
     float length_scale = 1.0;
 #endif
-    vec2 range = box_range(origin, dir, frame.half_extent.xyz);
+    vec2 range = box_range_from(origin, dir, frame.half_extent.xyz, t_min);
 #if !defined(LIGHT_PASS)
     // The eye's ray stops at the host's opaque scene; the light's passes through it. Samples
     // nearer than the near plane are clipped away: the first one drawn stands for the stretch
@@ -269,13 +274,22 @@ void main() {
     float first = range.x;
 #endif
     vec3 at = world;
+    // Whether a sample lies inside the span, and whether its neighbours do, is decided against
+    // the span's ends pulled in by `slack`: far more than the f32 rounding of `t` and far less
+    // than a spacing. A plane exactly on a face (the exit a whole number of spacings from the
+    // first plane) is then outside for its own fragment and for its neighbour's alike; compared
+    // with the ends themselves, rounding had both count the last stretch (a constant medium
+    // 20 % too opaque).
+    float slack = 1.0e-4 * spacing + 4.0e-7 * max(abs(range.x), abs(range.y));
+    float entry_bound = first + slack;
+    float exit_bound = range.y - slack;
     // A ray that passes through the box between two planes without crossing either inside it
     // (a box thinner than the spacing, an edge, a corner): the plane whose slab holds the
     // middle of its stretch in view stands for the whole stretch, sampled there. The slabs tile space, so
     // exactly one plane does; the proxies are grown (stack_layers.z) so that it reaches the
     // ray. A stretch that holds a plane is never within half a spacing of another one.
     float middle = 0.5 * (first + range.y);
-    bool outside = t_sample < first || t_sample > range.y;
+    bool outside = t_sample < entry_bound || t_sample > exit_bound;
     if (outside && first < range.y && abs(middle - t_sample) <= 0.5 * spacing) {
         t_sample = middle;
         at = origin + t_sample * dir;
@@ -286,17 +300,17 @@ void main() {
         s = scalar_at(at);
 #endif
     }
-    if (t_sample < range.x || t_sample > range.y) {
+    if (t_sample < entry_bound || t_sample > exit_bound) {
         discard; // in the proxy's margin, behind the eye or the opaque scene: stands for nothing
     }
     // The stretch (segment_length's), and pre-integration's segment from this sample to the
     // next (from the ray's entry for the first, to its exit for the last): they tile the span.
-    bool first_sample = t_sample - spacing < first;
-    float t_end = t_sample + spacing > range.y ? range.y : t_sample + 0.5 * spacing;
+    bool first_sample = t_sample - spacing < entry_bound;
+    float t_end = t_sample + spacing > exit_bound ? range.y : t_sample + 0.5 * spacing;
     float t_front = first_sample ? range.x : t_sample;
     float t_back = min(t_sample + spacing, range.y);
     Stretch stretch;
-    stretch.span = segment_length(t_sample, spacing, range, first) * length_scale;
+    stretch.span = segment_length(t_sample, spacing, range, first, slack) * length_scale;
     stretch.front = t_front == t_sample ? s : sample_scalar(origin + t_front * dir);
     stretch.back = origin + t_back * dir;
     stretch.segment = (t_back - t_front) * length_scale;

@@ -84,11 +84,12 @@ void enter_interior(float depth, float spacing) {
     vec3 h = frame.half_extent.xyz;
     vec3 eye = frame.eye.xyz;
     // Perspective: the boxes where the samples before and after fall inside, scaled about
-    // the eye by depth / (depth -+ spacing).
-    float before = depth / (depth - spacing);
-    float after = depth / (depth + spacing);
-    vec3 perspective_lo = max(-h, max(eye + (-h - eye) * before, eye + (-h - eye) * after));
-    vec3 perspective_hi = min(h, min(eye + (h - eye) * before, eye + (h - eye) * after));
+    // the eye by depth / (depth -+ spacing): each corner c moves by (c - eye) times that less
+    // 1, which keeps its precision for a far eye (where the factor itself rounds to 1).
+    float before = spacing / (depth - spacing);
+    float after = -spacing / (depth + spacing);
+    vec3 perspective_lo = max(-h, max(-h + (-h - eye) * before, -h + (-h - eye) * after));
+    vec3 perspective_hi = min(h, min(h + (h - eye) * before, h + (h - eye) * after));
     // Orthographic: the box moved by one step along the rays either way.
     vec3 along_view = frame.view_forward.xyz;
     vec3 step = abs(along_view) * (spacing / abs(dot(along_view, frame.forward.xyz)));
@@ -241,9 +242,12 @@ void main() {
     uint k = uint(gl_InstanceIndex) / PIECES;
     uint reversed = count - 1u - k;
     uint slice = frame.counts.y != 0u ? reversed : k;
-    float depth = frame.half_extent.w + float(slice) * frame.forward.w;
+    // The plane from the box's side (half_extent.w, made in f64), its depth from the eye from
+    // it: an eye 1e6 box units away puts depths at 1e6, where f32 resolves 0.06, three times
+    // the spacing of 0.02.
     vec3 n = frame.forward.xyz;
-    float plane = dot(n, frame.eye.xyz) + depth;
+    float plane = frame.half_extent.w + float(slice) * frame.forward.w;
+    float depth = plane - dot(n, frame.eye.xyz);
     // The proxy is grown further where the slicer asks (stack_layers.z, slice3d's: half a
     // spacing along the most oblique ray), so that a ray crossing the box between two planes
     // meets the one nearest its stretch's middle (shaders/slicing/slice.frag).

@@ -135,6 +135,7 @@ pub fn reference_options(scene: &Scene, volume: &Volume) -> ReferenceOptions {
         pre_classified: (scene.classification == Classification::Pre).then_some(None),
         end_shift: 0.0,
         step_axis: None,
+        phase: 0.0,
     }
 }
 

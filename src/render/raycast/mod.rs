@@ -83,13 +83,17 @@ pub(crate) fn uniform_bytes(
     } else {
         0.0
     };
+    // Where the central ray crosses the plane through the box's centre, in f64: the single-pass
+    // caster starts its rays there rather than at a far eye (shaders/raycast/cast.glsl).
+    let along = -rays.eye.dot(rays.forward) / rays.forward.length_squared();
+    let near_box = rays.eye + along * rays.forward;
     let floats: [[f32; 4]; 11] = [
         v3(rays.eye, perspective),
         v3(rays.right, 1.0),
         v3(rays.up, 1.0),
         v3(rays.forward, step),
         v3(geometry.half_extent, threshold),
-        v3(glam::DVec3::ZERO, jitter),
+        v3(near_box, jitter),
         [
             geometry.scalar_mapping[0],
             geometry.scalar_mapping[1],

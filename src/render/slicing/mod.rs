@@ -190,7 +190,9 @@ impl FrameUniforms {
             depth,
             eye: v4(rays.eye, perspective),
             forward: v4(axis, plan.spacing),
-            half_extent: v4(geometry.half_extent, plan.first_depth),
+            // Slice 0's plane as `dot(axis, p) = c`, in f64: from a far eye its depth is large,
+            // the plane itself near the box (shaders/slicing/slice.vert).
+            half_extent: v4(geometry.half_extent, axis.dot(rays.eye) + plan.first_depth),
             background: v4(DVec3::ZERO, proxy_margin(rays, geometry.half_extent)),
             params: [
                 geometry.scalar_mapping[0],
