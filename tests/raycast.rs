@@ -987,6 +987,28 @@ fn the_step_table_follows_the_step_and_the_transfer_function() {
             "new transfer function: {}",
             same.summary()
         );
+        // An update to a table without opacity casts no ray (nothing to add), and one back
+        // casts them again.
+        let clear = TransferFunction::from_rows(
+            &[[0.0, 1.0, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 1.0, 0.0]],
+            1.0 / 128.0,
+        )
+        .expect("tf");
+        ml.table.update(ctx, &clear).expect("update");
+        let empty = frame(&mut caster, a);
+        let background = empty.pixels[0];
+        assert!(
+            empty.pixels.iter().all(|p| *p == background),
+            "{background:?}"
+        );
+        ml.table.update(ctx, &changed).expect("update");
+        let again = frame(&mut caster, a);
+        let same = dvr::testing::compare(&again, &fresh, &exact).expect("compare");
+        assert!(
+            same.within(&exact),
+            "after the clear table: {}",
+            same.summary()
+        );
         assert_eq!(ctx.validation_errors(), 0);
     });
 }

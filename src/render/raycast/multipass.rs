@@ -344,6 +344,12 @@ impl Renderer for MultipassRaycaster {
         // SAFETY: upheld by the caller; every image but `target` is this caster's own.
         unsafe {
             cmd_enter_target(device, cmd, target_view);
+            // A transfer function without opacity adds nothing anywhere: no pass runs, and the
+            // target keeps what it holds (this caster's own images are rewritten whole by
+            // the next frame that draws).
+            if self.geometry.transparent() {
+                return Ok(());
+            }
             cmd_image_barriers(
                 device,
                 cmd,

@@ -181,6 +181,13 @@ impl SlicerCore {
             .bindings
             .enter_frame(frame_index, target, &self.target)?];
         bind(&self.bindings)?;
+        // A transfer function without opacity adds nothing anywhere: no plane is drawn (the
+        // accumulation or extremum image is still cleared and composited, adding nothing).
+        let count = if self.geometry.transparent() {
+            0
+        } else {
+            count
+        };
         // SAFETY: upheld by the caller.
         unsafe { self.passes.cmd_draw(cmd, &sets, target, marks, count) };
         Ok(())
