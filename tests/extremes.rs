@@ -6,6 +6,7 @@
 //! line that names the key, and the largest accepted values render finite pixels.
 
 mod common;
+mod volume_files;
 
 use std::path::Path;
 
@@ -372,11 +373,14 @@ fn with_camera(mut scene: Scene, camera: &str) -> Scene {
 /// planes inside the box, rays grazing a face that is not empty, eyes 1e4 box units away
 /// (perspective and orthographic) and farther (1e6 perspective, 1e8 orthographic: single-pass
 /// raycast was 0.24 off at 1e6 and slice3d wrong at 1e8 until they stopped measuring from the
-/// eye), a 170° view from inside the box and a 179° one from outside. Every GPU method within
-/// the reference's budget (docs/MODEL.md: slice3d's planes are as far apart along each ray as
-/// they are there, the samples of a ray's first and last segments may lie anywhere in them,
-/// and f32 rounds the span's ends), but slice2d at 170° from inside, which is refused: some of
-/// its rays run parallel to its planes within the eye's slab, where no plane stands for them.
+/// eye), 170° and 178° views from inside the box and a 179° one from outside. Every GPU method
+/// within the reference's budget (docs/MODEL.md: slice3d's planes are as far apart along each
+/// ray as they are there, the samples of a ray's first and last segments may lie anywhere in
+/// them, and f32 rounds the span's ends), but what is refused: slice2d from inside at 170° and
+/// 178°, where some of its rays run parallel to its planes within the eye's slab and no plane
+/// stands for them, and slice3d at 178° from inside and 179° from outside, whose oblique rays
+/// would meet its planes 81 and 29 times farther apart than the step (at 178°, RMSE 0.42;
+/// raycast 7e-5).
 #[test]
 fn thin_volumes_anisotropic_spacings_and_extreme_views_render_as_the_reference_does() {
     let ball = radial([SIDE; 3], [1.0; 3]);
@@ -398,7 +402,7 @@ fn thin_volumes_anisotropic_spacings_and_extreme_views_render_as_the_reference_d
         (
             "grazing a face",
             ramp_along_x(),
-            "eye = [2.5, 1.0, 0.3]\ntarget = [0.0, 1.0, 0.0]\nfov_y = 60",
+            "eye = [2.5, 0.5, 0.3]\ntarget = [0.0, 0.5, 0.0]\nfov_y = 60",
         ),
         (
             "perspective 1e4 away",
@@ -425,20 +429,32 @@ fn thin_volumes_anisotropic_spacings_and_extreme_views_render_as_the_reference_d
             ball.clone(),
             "eye = [0.1, 0.05, 0.3]\nfov_y = 170",
         ),
-        ("fov 179 outside", ramp_along_x(), "eye = [0.02, 0.01, 1.05]\ntarget = [0.0, 0.0, 0.0]\nfov_y = 179"),
+        (
+            "fov 178 inside",
+            ball.clone(),
+            "eye = [0.1, 0.05, 0.3]\nfov_y = 178",
+        ),
+        ("fov 179 outside", ramp_along_x(), "eye = [0.02, 0.01, 0.55]\ntarget = [0.0, 0.0, 0.0]\nfov_y = 179"),
     ];
     with_context(|ctx| {
         for (name, volume, camera) in &cases {
             for method in GPU_METHODS {
                 let scene = with_camera(scene(method, ""), camera);
                 let label = format!("{name} {method}").replace([' ', ','], "-");
-                if (*name, method) == ("fov 170 inside", "slice2d") {
-                    // Rays parallel to its planes from inside their slab: refused.
+                // slice2d: rays parallel to its planes from inside their slab; slice3d: rays
+                // meeting its planes more than 20 times farther apart than the step.
+                let refused = matches!(
+                    (*name, method),
+                    ("fov 170 inside" | "fov 178 inside", "slice2d")
+                        | ("fov 178 inside" | "fov 179 outside", "slice3d")
+                );
+                if refused {
                     let refusal = dvr::render::render_scene(Some(ctx), &scene, volume)
                         .err()
                         .unwrap_or_else(|| panic!("{label}: rendered"))
                         .to_string();
-                    assert!(refusal.contains("render.method = \"slice2d\""), "{refusal}");
+                    let key = format!("render.method = \"{method}\"");
+                    assert!(refusal.contains(&key), "{refusal}");
                     assert!(refusal.contains("camera.fov_y"), "{refusal}");
                     println!("{label}: {refusal}");
                     continue;
@@ -814,6 +830,51 @@ fn hdr_colours_stay_unclamped_through_float_targets_and_exr() {
                     );
                 }
             }
+        }
+    });
+}
+
+/// A NIfTI whose `scl_slope` is f32's smallest subnormal (1e-45 rounds to 1.4e-45): its
+/// values, 1.4e-45 times u16 counts, are subnormal f32. They rendered blank on the GPU (the
+/// filtering and the window's map in f32 lost them) while the reference was right; the upload
+/// re-centres them to the window in f64, and every GPU method renders within the budget.
+#[test]
+fn a_nifti_scaled_into_f32_subnormals_renders_as_the_reference_does() {
+    use dvr::volume::raw::SampleType;
+    let dir = volume_files::scratch("extremes", "subnormal-slope");
+    let counts: Vec<f64> = ramp(|s| s)
+        .iter()
+        .map(|&s| (f64::from(s) * 60000.0).round())
+        .collect();
+    let mut header = volume_files::Nifti::new(&[SIDE as i16; 3], SampleType::U16);
+    header.scl_slope = 1e-45;
+    let path = dir.join("subnormal.nii");
+    std::fs::write(
+        &path,
+        header.file(&volume_files::encode(&counts, SampleType::U16, false)),
+    )
+    .expect("write");
+    let loaded = dvr::volume::load(&path).expect("load");
+    let [lo, hi] = loaded.volume.window();
+    assert!(hi > 0.0 && hi < 1e-39, "window [{lo:e}, {hi:e}]");
+    with_context(|ctx| {
+        for method in GPU_METHODS {
+            let scene = scene(method, "");
+            let label = format!("subnormal {method}").replace(' ', "-");
+            let check = check_against_reference(ctx, &scene, &loaded.volume, &label, &output_dir())
+                .unwrap_or_else(|e| panic!("{label}: {e}"));
+            let seen = check
+                .rendered
+                .image
+                .pixels
+                .iter()
+                .filter(|p| p[3] > 0.01)
+                .count();
+            assert!(seen > 50, "{label}: {seen} pixels see the volume");
+            println!(
+                "{label}: window [{lo:e}, {hi:e}]; {}",
+                check.comparison.summary()
+            );
         }
     });
 }
