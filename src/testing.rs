@@ -672,7 +672,8 @@ fn features_thinner_than(
 }
 
 /// What rounding a ray's entry and exit in f32 costs, per pixel, as opacity: the device finds
-/// them `t` along the ray to a few units in the last place of `t` (8 here), which moves the
+/// them `t` along the ray to a few units in the last place of `t` (8 of the span plus the
+/// box's diagonal here: every method measures `t` from a point at the box), which moves the
 /// optical depth by the extinction there times as much. It matters where the box's faces are
 /// not empty (a volume one voxel thick, a rod), on short spans; it is 0 for MIP and MinIP,
 /// whose samples do not weigh the span's length.
@@ -684,6 +685,9 @@ fn span_ends_in_f32(scene: &crate::scene::Scene, volume: &crate::volume::Volume)
         return image;
     }
     let half = volume.half_extent();
+    // The methods measure `t` from a point at the box (the sample, the entry, or where the
+    // ray crosses the plane through the box's centre), not from a far eye.
+    let diagonal = 2.0 * half.length();
     let tf = &scene.transfer;
     // What the opacity weighs: the brightest colour, or what lies behind (at most 1 here).
     let brightest = brightest_colour(tf).max(1.0);
@@ -696,7 +700,7 @@ fn span_ends_in_f32(scene: &crate::scene::Scene, volume: &crate::volume::Volume)
         let (x, y) = (index as u32 % camera.width, index as u32 / camera.width);
         let ray = camera.ray(x, y);
         if let Some((t0, t1)) = crate::camera::intersect_box(&ray, half) {
-            let rounding = 8.0 * f64::from(f32::EPSILON) * (t1.abs() + ray.origin.length());
+            let rounding = 8.0 * f64::from(f32::EPSILON) * (t1 - t0 + diagonal);
             let opacity = ((extinction(&ray, t0) + extinction(&ray, t1)) * rounding).min(1.0);
             let colour = opacity * brightest;
             *pixel = [colour, colour, colour, opacity].map(|v| v as f32);
@@ -931,19 +935,22 @@ pub fn check_against_reference(
     if failing > allowed {
         std::fs::create_dir_all(dir)
             .map_err(|e| Error::file(dir, format!("cannot create the directory: {e}")))?;
-        let over_budget = FloatImage {
-            pixels: image
-                .pixels
-                .iter()
-                .zip(&exact.pixels)
-                .enumerate()
-                .map(|(index, (a, e))| {
-                    let d = |c: usize| {
-                        (f64::from((a[c] - e[c]).abs()) / budget.allowed(index, c).max(1e-12))
-                            as f32
-                    };
-                    [d(0), d(1), d(2), 1.0]
+        // Each pixel's error per channel in multiples of its budget.
+        let ratios: Vec<[f64; 4]> = image
+            .pixels
+            .iter()
+            .zip(&exact.pixels)
+            .enumerate()
+            .map(|(index, (a, e))| {
+                std::array::from_fn(|c| {
+                    f64::from((a[c] - e[c]).abs()) / budget.allowed(index, c).max(1e-12)
                 })
+            })
+            .collect();
+        let over_budget = FloatImage {
+            pixels: ratios
+                .iter()
+                .map(|r| [r[0] as f32, r[1] as f32, r[2] as f32, 1.0])
                 .collect(),
             ..image.clone()
         };
@@ -951,16 +958,11 @@ pub fn check_against_reference(
         for (path, picture) in files.iter().zip([image, &exact, &over_budget]) {
             picture.write_png(path, PngAlpha::Opaque)?;
         }
-        // The worst pixel, in multiples of its budget (alpha included).
-        let (worst, ratio) = (0..image.pixels.len())
-            .map(|index| {
-                let a = image.pixels[index];
-                let e = exact.pixels[index];
-                let ratio = (0..4)
-                    .map(|c| f64::from((a[c] - e[c]).abs()) / budget.allowed(index, c).max(1e-12))
-                    .fold(0.0, f64::max);
-                (index, ratio)
-            })
+        // The worst pixel, alpha included.
+        let (worst, ratio) = ratios
+            .iter()
+            .map(|r| r.iter().copied().fold(0.0, f64::max))
+            .enumerate()
             .fold(
                 (0, 0.0),
                 |best, next| if next.1 > best.1 { next } else { best },

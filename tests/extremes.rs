@@ -275,7 +275,11 @@ fn the_largest_accepted_values_render_finite_pixels() {
 /// planes) until its proxies grew to reach such rays.
 #[test]
 fn degenerate_volumes_and_special_views_render_as_the_reference_does() {
-    let one = Volume::new([1; 3], [1.0; 3], VoxelData::F32(vec![0.7])).expect("volume");
+    // One voxel's own window is [0.7, 0.7], s = 0 (nothing to see): under [0, 1] it is a
+    // constant medium at s = 0.7.
+    let one = Volume::new([1; 3], [1.0; 3], VoxelData::F32(vec![0.7]))
+        .and_then(|v| v.with_window([0.0, 1.0]))
+        .expect("volume");
     let ball = radial([SIDE; 3], [1.0; 3]);
     let cases: Vec<(&str, Volume, &str)> = vec![
         ("1x1x1", one, ""),
