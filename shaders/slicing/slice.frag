@@ -290,7 +290,10 @@ void main() {
     // ray. A stretch that holds a plane is never within half a spacing of another one.
     float middle = 0.5 * (first + range.y);
     bool outside = t_sample < entry_bound || t_sample > exit_bound;
-    if (outside && first < range.y && abs(middle - t_sample) <= 0.5 * spacing) {
+    // Half-open, so that a middle exactly between two planes goes to one of them.
+    float from_middle = middle - t_sample;
+    bool nearest = from_middle > -0.5 * spacing && from_middle <= 0.5 * spacing;
+    if (outside && first < range.y && nearest) {
         t_sample = middle;
         at = origin + t_sample * dir;
 #ifdef STACKS
@@ -308,7 +311,7 @@ void main() {
     bool first_sample = t_sample - spacing < entry_bound;
     float t_end = t_sample + spacing > exit_bound ? range.y : t_sample + 0.5 * spacing;
     float t_front = first_sample ? range.x : t_sample;
-    float t_back = min(t_sample + spacing, range.y);
+    float t_back = t_sample + spacing > exit_bound ? range.y : t_sample + spacing;
     Stretch stretch;
     stretch.span = segment_length(t_sample, spacing, range, first, slack) * length_scale;
     stretch.front = t_front == t_sample ? s : sample_scalar(origin + t_front * dir);

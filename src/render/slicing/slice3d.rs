@@ -140,11 +140,10 @@ impl Renderer for Slice3d {
         let mut uniforms = self.core.uniforms(&view, (axis, plan), 0);
         // A ray whose stretch in the box lies between two planes (a thin box, an edge, a
         // corner) crosses neither inside it: the polygons are grown by half the planes'
-        // spacing along the most oblique ray, so that the plane nearest the stretch's middle
-        // reaches it (shaders/slicing/slice.frag). Beyond 1/16 (rays within 3.6° of the
-        // planes) they would only grow uselessly.
-        let cosine = view.rays.smallest_cosine(axis).max(1.0 / 16.0);
-        uniforms.stack_layers[2] = (0.5 * plan.spacing / cosine) as f32;
+        // spacing along the most oblique ray that can meet the box (at least MIN_COSINE, or
+        // the view was refused), so that the plane nearest the stretch's middle reaches it
+        // (shaders/slicing/slice.frag).
+        uniforms.stack_layers[2] = (0.5 * plan.spacing / oblique) as f32;
         self.core
             .commit_frame((&mut self.plans, plan), frame_index, &uniforms, plan.count)
     }
