@@ -652,11 +652,6 @@ fn planes_exactly_on_the_box_faces_tile_each_ray_exactly() {
             ),
         ] {
             for method in GPU_METHODS {
-                if method == "slice2d" && sampling == "slices = 8" {
-                    // Not yet: slice2d loses the row of rays along the far bottom edge there
-                    // (10 pixels, max 0.27; docs/ACCURACY.md).
-                    continue;
-                }
                 // Without early termination, whose dropped remainder is not f32 rounding.
                 let mut scene = constant_medium(
                     method,

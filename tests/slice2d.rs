@@ -290,7 +290,8 @@ fn the_stack_follows_the_view_and_ties_go_to_the_lower_axis() {
         (1, 128, 0.25)
     );
     // Every second slice: the planes on layers 0, 2, 4, .. (half a voxel back from the slab
-    // centres, which lie between slices).
+    // centres, which lie between slices), and one more beyond the box, whose slab holds the
+    // half voxel at the far end that the others, moved back, no longer cover.
     slicer
         .prepare(
             0,
@@ -300,7 +301,7 @@ fn the_stack_follows_the_view_and_ties_go_to_the_lower_axis() {
     let plan = slicer.plan(0).expect("plan");
     assert_eq!(
         (plan.slices.count, plan.layer_step, plan.shift),
-        (16, 2.0, -1.0 / 64.0)
+        (17, 2.0, -1.0 / 64.0)
     );
     ctx.wait_idle().expect("idle");
     assert_eq!(ctx.validation_errors(), 0);

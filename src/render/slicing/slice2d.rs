@@ -120,6 +120,17 @@ impl StackPlan {
         let shift = shift_layers * voxel;
         // Depths along the normal: the shift moves every plane by it along the axis.
         slices.first_depth += normal[axis] * shift;
+        // Moved back, the slabs may stop short of the box's far end (half a voxel of it): one
+        // more plane, beyond the box, holds that strip, so that a ray whose stretch lies in it
+        // alone (grazing the edge there) is still given to a plane (shaders/slicing/slice.frag).
+        // In depth order along a normal towards -axis it is the nearest.
+        let covered = -half[axis] + f64::from(slices.count) * slices.spacing + shift;
+        if slices.count > 0 && covered < half[axis] * (1.0 - 1e-12) {
+            slices.count += 1;
+            if normal[axis] < 0.0 {
+                slices.first_depth -= slices.spacing;
+            }
+        }
         let behind = if rays.perspective && slices.first_depth < 0.0 {
             (-slices.first_depth / slices.spacing)
                 .ceil()
