@@ -57,14 +57,7 @@ fn f32_volumes_far_from_zero_or_at_the_ends_of_f32_render_as_their_unscaled_selv
         Volume::new([SIDE; 3], [1.0; 3], VoxelData::F32(values)).expect("volume")
     };
     with_context(|ctx| {
-        check_against_reference(
-            ctx,
-            &scene("raycast", ""),
-            &volume(ramp(|s| s)),
-            "unscaled",
-            &output_dir(),
-        )
-        .unwrap_or_else(|e| panic!("unscaled: {e}"));
+        checked(ctx, &scene("raycast", ""), &volume(ramp(|s| s)), "unscaled");
         for (name, f) in cases {
             let extreme = volume(ramp(f));
             let [lo, hi] = extreme.window();
@@ -122,15 +115,7 @@ fn spacings_at_the_ends_of_f64_keep_the_box_finite() {
     }
     with_context(|ctx| {
         let volume = Volume::new([SIDE; 3], [1e308; 3], data()).expect("volume");
-        let check = check_against_reference(
-            ctx,
-            &scene("raycast", ""),
-            &volume,
-            "spacing-1e308",
-            &output_dir(),
-        )
-        .unwrap_or_else(|e| panic!("spacing 1e308: {e}"));
-        println!("spacing 1e308: {}", check.comparison.summary());
+        checked(ctx, &scene("raycast", ""), &volume, "spacing-1e308");
     });
 }
 
@@ -252,9 +237,7 @@ fn the_largest_accepted_values_render_finite_pixels() {
                 let mut scene = scene(method, "");
                 scene.camera = narrow.camera;
                 let label = format!("{name} {method}").replace(' ', "-");
-                let check = check_against_reference(ctx, &scene, &volume, &label, &output_dir())
-                    .unwrap_or_else(|e| panic!("{label}: {e}"));
-                println!("{label}: {}", check.comparison.summary());
+                checked(ctx, &scene, &volume, &label);
             }
         }
     });
@@ -321,9 +304,7 @@ fn degenerate_volumes_and_special_views_render_as_the_reference_does() {
                     scene.camera.eye = glam::DVec3::new(v[0], v[1], v[2]);
                 }
                 let label = format!("{name} {method}").replace(' ', "-");
-                let check = check_against_reference(ctx, &scene, volume, &label, &output_dir())
-                    .unwrap_or_else(|e| panic!("{label}: {e}"));
-                println!("{label}: {}", check.comparison.summary());
+                checked(ctx, &scene, volume, &label);
             }
         }
     });
@@ -463,12 +444,29 @@ fn thin_volumes_anisotropic_spacings_and_extreme_views_render_as_the_reference_d
                     println!("{label}: {refusal}");
                     continue;
                 }
-                let check = check_against_reference(ctx, &scene, volume, &label, &output_dir())
-                    .unwrap_or_else(|e| panic!("{label}: {e}"));
-                println!("{label}: {}", check.comparison.summary());
+                checked(ctx, &scene, volume, &label);
             }
         }
     });
+}
+
+/// `scene` checked against the reference within its budget (panicking with `label` where it
+/// is not), its summary printed.
+fn checked(
+    ctx: &dvr::vulkan::Context,
+    scene: &Scene,
+    volume: &Volume,
+    label: &str,
+) -> dvr::testing::ReferenceCheck {
+    let check = check_against_reference(ctx, scene, volume, label, &output_dir())
+        .unwrap_or_else(|e| panic!("{label}: {e}"));
+    println!("{label}: {}", check.comparison.summary());
+    check
+}
+
+/// How many pixels of `image` have an opacity above 0.01: what sees the medium.
+fn pixels_seeing(image: &dvr::output::FloatImage) -> usize {
+    image.pixels.iter().filter(|p| p[3] > 0.01).count()
 }
 
 /// `scene` rendered with its method and by the reference, exactly.
@@ -710,19 +708,9 @@ fn a_window_with_equal_ends_renders_the_step_the_reference_does() {
                 let mut scene = scene(method, "");
                 (scene.camera.width, scene.camera.height) = (size, size);
                 let label = format!("lo=hi {name} {method} {size}").replace(' ', "-");
-                let check = check_against_reference(ctx, &scene, volume, &label, &output_dir())
-                    .unwrap_or_else(|e| panic!("{label}: {e}"));
-                let seen = check
-                    .reference
-                    .pixels
-                    .iter()
-                    .filter(|p| p[3] > 0.01)
-                    .count();
+                let check = checked(ctx, &scene, volume, &label);
+                let seen = pixels_seeing(&check.reference);
                 assert!(seen > 50, "{label}: {seen} pixels see the medium");
-                println!(
-                    "{label}: {seen} pixels see it; {}",
-                    check.comparison.summary()
-                );
             }
         }
     });
@@ -770,8 +758,7 @@ fn nan_and_infinite_voxels_render_as_the_low_end() {
         for method in GPU_METHODS {
             let scene = scene(method, "");
             let label = format!("non-finite {method}").replace(' ', "-");
-            let check = check_against_reference(ctx, &scene, &loaded.volume, &label, &output_dir())
-                .unwrap_or_else(|e| panic!("{label}: {e}"));
+            let check = checked(ctx, &scene, &loaded.volume, &label);
             let finite = check
                 .rendered
                 .image
@@ -779,7 +766,6 @@ fn nan_and_infinite_voxels_render_as_the_low_end() {
                 .iter()
                 .all(|p| p.iter().all(|c| c.is_finite()));
             assert!(finite, "{label}: non-finite pixels");
-            println!("{label}: {}", check.comparison.summary());
         }
     });
 }
@@ -821,8 +807,7 @@ fn hdr_colours_stay_unclamped_through_float_targets_and_exr() {
                 let written = dvr::testing::load_image(&exr).expect("exr").image;
                 let scene = Scene::parse(&text, &dir, &scene_path).expect("scene");
                 let volume = scene.load_volume().expect("volume");
-                let check = check_against_reference(ctx, &scene, &volume, &label, &output_dir())
-                    .unwrap_or_else(|e| panic!("{label}: {e}"));
+                let check = checked(ctx, &scene, &volume, &label);
                 // The file holds what was rendered.
                 let rendered = &check.rendered.image;
                 assert_eq!(written.pixels.len(), rendered.pixels.len());
@@ -841,10 +826,7 @@ fn hdr_colours_stay_unclamped_through_float_targets_and_exr() {
                     .iter()
                     .map(|p| p[0])
                     .fold(0.0f32, f32::max);
-                println!(
-                    "{label}: brightest red {brightest} (reference {expected}); {}",
-                    check.comparison.summary()
-                );
+                println!("{label}: brightest red {brightest} (reference {expected})");
                 if framebuffer == "rgba8" {
                     assert!(brightest <= 1.0, "{label}: {brightest}");
                 } else {
@@ -885,19 +867,11 @@ fn a_nifti_scaled_into_f32_subnormals_renders_as_the_reference_does() {
         for method in GPU_METHODS {
             let scene = scene(method, "");
             let label = format!("subnormal {method}").replace(' ', "-");
-            let check = check_against_reference(ctx, &scene, &loaded.volume, &label, &output_dir())
-                .unwrap_or_else(|e| panic!("{label}: {e}"));
-            let seen = check
-                .rendered
-                .image
-                .pixels
-                .iter()
-                .filter(|p| p[3] > 0.01)
-                .count();
-            assert!(seen > 50, "{label}: {seen} pixels see the volume");
-            println!(
-                "{label}: window [{lo:e}, {hi:e}]; {}",
-                check.comparison.summary()
+            let check = checked(ctx, &scene, &loaded.volume, &label);
+            let seen = pixels_seeing(&check.rendered.image);
+            assert!(
+                seen > 50,
+                "{label}: {seen} pixels see the volume, window [{lo:e}, {hi:e}]"
             );
         }
     });
