@@ -90,7 +90,8 @@ impl Camera {
         match self.projection {
             Projection::Perspective { fov_y } if !(MIN_FOV_Y..180.0).contains(&fov_y) => {
                 Err(Error::invalid(format!(
-                    "camera fov_y {fov_y} must lie in [{MIN_FOV_Y:e}, 180) degrees (narrower views lose the f32 projection's precision)"
+                    "camera fov_y {} must lie in [{MIN_FOV_Y:e}, 180) degrees (narrower views lose the f32 projection's precision)",
+                    crate::error::Short(fov_y)
                 )))
             }
             Projection::Orthographic { height }

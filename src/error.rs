@@ -80,8 +80,13 @@ pub enum Error {
 }
 
 /// Bytes in MiB, with a decimal.
-fn mib(bytes: u64) -> String {
-    format!("{:.1} MiB", bytes as f64 / (1u64 << 20) as f64)
+/// A size for messages: MiB from one MiB on, KiB or bytes below (a 1K budget is not "0.0 MiB").
+pub fn mib(bytes: u64) -> String {
+    match bytes {
+        0..1024 => format!("{bytes} bytes"),
+        1024..1_048_576 => format!("{:.1} KiB", bytes as f64 / 1024.0),
+        _ => format!("{:.1} MiB", bytes as f64 / (1u64 << 20) as f64),
+    }
 }
 
 /// A path as one line: control characters (a newline in a file name) are escaped, so every
@@ -156,5 +161,50 @@ mod tests {
         assert!(matches!(stale, Err(Error::SurfaceOutOfDate { .. })));
         let other: Result<()> = Err(vk::Result::ERROR_OUT_OF_DEVICE_MEMORY).vk("vkAllocateMemory");
         assert!(matches!(other, Err(Error::Vulkan { .. })));
+    }
+}
+
+/// A number for messages: as Rust writes it where that is short, else in scientific form
+/// (`1e-300`, not 302 characters; `1.2345678901234567e38`, not 39 digits).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Short(pub f64);
+
+impl std::fmt::Display for Short {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let plain = self.0.to_string();
+        if plain.len() <= 16 {
+            f.write_str(&plain)
+        } else {
+            write!(f, "{:e}", self.0)
+        }
+    }
+}
+
+#[cfg(test)]
+mod short_tests {
+    use super::{mib, Short};
+
+    #[test]
+    fn sizes_below_a_mebibyte_are_not_zero() {
+        assert_eq!(mib(1024), "1.0 KiB");
+        assert_eq!(mib(100), "100 bytes");
+        assert_eq!(mib(3 << 20), "3.0 MiB");
+    }
+
+    #[test]
+    fn numbers_in_messages_stay_short_and_exact() {
+        assert_eq!(Short(0.002).to_string(), "0.002");
+        assert_eq!(Short(1e-300).to_string(), "1e-300");
+        assert_eq!(
+            Short(1.2345678901234567e38).to_string(),
+            "1.2345678901234567e38"
+        );
+        assert_eq!(
+            Short(f64::from(1e30f32)).to_string(),
+            "1.0000000150474662e30"
+        );
+        assert_eq!(Short(65504.0).to_string(), "65504");
+        assert_eq!(Short(f64::NAN).to_string(), "NaN");
+        assert_eq!(Short(-1.4e-45).to_string(), "-1.4e-45");
     }
 }

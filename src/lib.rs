@@ -25,6 +25,7 @@
 pub mod bench;
 pub mod camera;
 pub mod error;
+pub mod input;
 pub mod model;
 pub mod opaque;
 pub mod output;

@@ -103,7 +103,7 @@ fn classify_pre(
     };
     let at = |i: u32, j: u32, k: u32| {
         let index = i as usize + nx * (j as usize + ny * k as usize);
-        let s = volume.normalise(volume.data().value(index));
+        let s = volume.scalar_at(index);
         let [r, g, b, a] = classify(tf, s, table, precision);
         let premultiplied = [a * r, a * g, a * b, a];
         match (stored, eight_bit) {

@@ -31,16 +31,23 @@ pub struct LoadedImage {
 /// portable float map (`.pfm`, grey `Pf` or colour `PF`: how a peer's float readback, such as
 /// `benches/vtk_compare.py`'s, reaches `dvr compare`).
 pub fn load_image(path: &Path) -> Result<LoadedImage> {
+    let (file, _) = crate::input::open_regular(path)
+        .map_err(|why| Error::file(path, format!("cannot open the image: {why}")))?;
+    let mut reader = std::io::BufReader::new(file);
     if path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("pfm"))
     {
-        let bytes = std::fs::read(path)
-            .map_err(|e| Error::file(path, format!("cannot open the image: {e}")))?;
+        let mut bytes = Vec::new();
+        std::io::Read::read_to_end(&mut reader, &mut bytes)
+            .map_err(|e| Error::file(path, format!("cannot read the image: {e}")))?;
         return decode_pfm(&bytes).map_err(|why| Error::file(path, format!("not a PFM: {why}")));
     }
-    let decoded = image::ImageReader::open(path)
-        .map_err(|e| Error::file(path, format!("cannot open the image: {e}")))?
+    let mut decoder = image::ImageReader::new(reader);
+    if let Ok(format) = image::ImageFormat::from_path(path) {
+        decoder.set_format(format);
+    }
+    let decoded = decoder
         .with_guessed_format()
         .map_err(|e| Error::file(path, format!("cannot read the image: {e}")))?
         .decode()

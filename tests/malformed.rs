@@ -275,6 +275,17 @@ fn cases() -> Vec<Case> {
             "is not a non-negative whole number of bytes",
         ),
         case(
+            "nifti-vox-offset-past-any-file",
+            vec![("far.nii", {
+                let mut b = nifti_with(|_| {});
+                b[108..112].copy_from_slice(&1e30f32.to_le_bytes());
+                b
+            })],
+            "far.nii",
+            "far.nii",
+            "vox_offset 1.0000000150474662e30 lies past the end of any file",
+        ),
+        case(
             "nifti-missing-file",
             vec![],
             "absent.nii",
@@ -302,6 +313,13 @@ fn cases() -> Vec<Case> {
             "v.nrrd",
             "v.nrrd",
             "not a NRRD file: the first line is \"NRRD00X1\"",
+        ),
+        case(
+            "nrrd-unknown-version",
+            vec![("v9.nrrd", b"NRRD0009\ntype: uchar\n\n".to_vec())],
+            "v9.nrrd",
+            "v9.nrrd",
+            "expected \"NRRD0001\" to \"NRRD0005\"",
         ),
         case(
             "nrrd-sizes-count",

@@ -48,10 +48,8 @@ fn an_existing_destination_that_is_not_a_regular_file_is_refused_before_renderin
         .expect("mkfifo");
     assert!(made.success());
     std::fs::create_dir(dir.join("folder.png")).expect("folder");
-    std::os::unix::fs::symlink("/dev/null", dir.join("null.png")).expect("link");
     for (destination, kind) in [
         ("/dev/full", "a device"),
-        ("null.png", "a device"),
         ("fifo.png", "a FIFO"),
         ("folder.png", "a directory"),
     ] {

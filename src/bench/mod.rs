@@ -119,6 +119,9 @@ pub fn choose_for_tolerance(
     let choice = crate::render::tolerance::apply_tolerance(ctx, scene, volume, cache.as_deref())?;
     if let Some(choice) = &choice {
         eprintln!("dvr: {}", choice.summary());
+        if let Some(warning) = choice.step.as_ref().and_then(|s| s.cache_warning.as_ref()) {
+            eprintln!("dvr: warning: {warning}");
+        }
         if !choice.reached {
             eprintln!(
                 "dvr: warning: render.tolerance {} is not reached: the settings are estimated to keep {:.2e} (the finest step tried, or keys given beside it, spend more)",
@@ -331,6 +334,7 @@ pub fn sweep_preset(name: &str) -> Result<Vec<String>> {
 /// Runs `dvr sweep`; returns what goes to stdout.
 pub fn sweep_command(args: &SweepArgs) -> Result<String> {
     let axes = Axis::parse_all(&args.vary)?;
+    sweep::check_flags_against_axes(&axes, &args.overrides)?;
     let scene = load_scene(&args.scene, &args.overrides)?;
     let name = naming(&args.scene);
     let options = SweepOptions {

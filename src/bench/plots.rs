@@ -139,14 +139,15 @@ fn plot_error(path: &Path, e: impl std::fmt::Display) -> Error {
     }
 }
 
-/// Draws `series` and `front` (black, thick, circled) and writes the PNG.
+/// Draws `series` and `front` (black, thick, circled) and encodes the PNG; `path` names it
+/// in errors.
 fn draw(
     path: &Path,
     layout: &Layout<'_>,
     series: &[Series],
     front: Option<&[(f64, f64)]>,
     with_text: bool,
-) -> Result<PathBuf> {
+) -> Result<Vec<u8>> {
     let with_text = with_text && font_available();
     let (xa, ya) = (layout.x, layout.y);
     let mapped: Vec<Vec<(f64, f64)>> = series
@@ -249,7 +250,16 @@ fn draw(
     }
     let image = image::RgbImage::from_raw(width, height, buffer)
         .ok_or_else(|| plot_error(path, "the plot buffer has the wrong size"))?;
-    image.save(path).map_err(|e| plot_error(path, e))?;
+    let mut png = std::io::Cursor::new(Vec::new());
+    image
+        .write_to(&mut png, image::ImageFormat::Png)
+        .map_err(|e| plot_error(path, e))?;
+    Ok(png.into_inner())
+}
+
+/// Writes a plot's PNG whole or not at all, never through a link.
+fn write_plot(path: &Path, png: Vec<u8>) -> Result<PathBuf> {
+    crate::output::file::write_file(path, crate::output::file::FileFormat::Png, png)?;
     Ok(path.to_path_buf())
 }
 
@@ -260,6 +270,11 @@ pub fn error_vs_time(rows: &[&SweepRow], path: &Path) -> Result<PathBuf> {
 
 /// [`error_vs_time`], with text (where a font is available) or without.
 pub fn error_vs_time_with(rows: &[&SweepRow], path: &Path, with_text: bool) -> Result<PathBuf> {
+    write_plot(path, error_vs_time_png(rows, path, with_text)?)
+}
+
+/// The PNG of [`error_vs_time_with`], not written; `path` names it in errors.
+pub fn error_vs_time_png(rows: &[&SweepRow], path: &Path, with_text: bool) -> Result<Vec<u8>> {
     let series = group(rows, |r| Some((r.gpu_ms.median, r.error.rmse)));
     let points: Vec<(f64, f64)> = series.iter().flat_map(|s| s.points.clone()).collect();
     let front: Vec<(f64, f64)> = pareto_front(&points).iter().map(|&i| points[i]).collect();
@@ -285,6 +300,11 @@ pub fn time_vs_samples(rows: &[&SweepRow], path: &Path) -> Result<PathBuf> {
 
 /// [`time_vs_samples`], with text (where a font is available) or without.
 pub fn time_vs_samples_with(rows: &[&SweepRow], path: &Path, with_text: bool) -> Result<PathBuf> {
+    write_plot(path, time_vs_samples_png(rows, path, with_text)?)
+}
+
+/// The PNG of [`time_vs_samples_with`], not written; `path` names it in errors.
+pub fn time_vs_samples_png(rows: &[&SweepRow], path: &Path, with_text: bool) -> Result<Vec<u8>> {
     let series = group(rows, |r| r.samples.map(|s| (s as f64, r.gpu_ms.median)));
     let layout = Layout {
         caption: "GPU time against samples per frame",

@@ -1,8 +1,13 @@
 //! Parameter sweeps: every combination of the `--vary` axes renders the scene, is timed like a
-//! bench, and is compared with the CPU reference (RMSE, maximum, PSNR over RGB). Rows go to
-//! `DIR/results.csv` (written and flushed one row at a time) and `DIR/results.json`
-//! (rewritten after every row), so an interrupted sweep keeps what it measured; the plots are
-//! drawn at the end.
+//! bench, and is compared with the CPU reference (RMSE, maximum, PSNR over RGB).
+//!
+//! The result set, `DIR/results.csv`, `DIR/results.json` and the two plots, is written at the
+//! end, each file to a temporary file first, and renamed into place only once all of them are
+//! written: `DIR` holds all of the new set or all of the old one. While the sweep runs, each
+//! row is also appended (and flushed) to `DIR/results.partial.csv`, so an interrupted sweep
+//! keeps what it measured; a finished one removes it. A sweep holds a lock on `DIR`
+//! (`DIR/.dvr-sweep.lock`, an `flock` the system releases when the process ends, with its
+//! pid inside): a second sweep into the same directory is refused, naming the first's pid.
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -18,6 +23,7 @@ use super::stats::{finite, ImageError, Summary};
 use super::table::preset_overrides;
 use crate::error::{Error, Result};
 use crate::model::Sampling;
+use crate::output::file::{FileFormat, Outputs};
 use crate::output::FloatImage;
 use crate::render::render_scene;
 use crate::render::scene_renderer::SceneRenderer;
@@ -53,6 +59,17 @@ impl Axis {
         if values.is_empty() {
             return Err(Error::invalid(format!("--vary {key}: no values")));
         }
+        // One value twice (as text, or as the same number) would measure one setting twice.
+        let same = |a: &str, b: &str| {
+            a == b || matches!((a.parse::<f64>(), b.parse::<f64>()), (Ok(x), Ok(y)) if x == y)
+        };
+        for (i, value) in values.iter().enumerate() {
+            if let Some(earlier) = values[..i].iter().find(|v| same(v, value)) {
+                return Err(Error::invalid(format!(
+                    "--vary {key}: {value} is given twice (as {earlier} before it)"
+                )));
+            }
+        }
         Ok(Self { key, values })
     }
 
@@ -71,6 +88,29 @@ impl Axis {
         }
         Ok(axes)
     }
+}
+
+/// Refuses a flag that an axis also sets (`--step` with `--vary step=...`, or with `--vary
+/// slices=...`, which sets the same sampling; a key a `method` preset sets): each
+/// combination's value would replace it in silence.
+pub fn check_flags_against_axes(axes: &[Axis], flags: &Overrides) -> Result<()> {
+    let sampling = |o: &Overrides| o.step.is_some() || o.slices.is_some();
+    for axis in axes {
+        for value in &axis.values {
+            let varied = overrides_for(&[(axis.key.clone(), value.clone())])?;
+            let clash = OVERRIDE_KEYS.iter().find(|key| {
+                let sets_sampling = matches!(key.name, "step" | "slices");
+                (key.given)(flags) && ((key.given)(&varied) || (sets_sampling && sampling(&varied)))
+            });
+            if let Some(key) = clash {
+                return Err(Error::invalid(format!(
+                    "{} is also set by --vary {}={value}, whose value would replace it: give its values in --vary only",
+                    key.flag, axis.key
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// Every combination of `axes`, the first axis varying slowest; one empty combination when
@@ -245,17 +285,6 @@ fn io_error(path: &Path, e: std::io::Error) -> Error {
     }
 }
 
-/// Writes `value` to `path` through a temporary file, so a reader never sees half of it.
-fn write_json(path: &Path, value: &Value) -> Result<()> {
-    let temporary = path.with_extension("json.tmp");
-    let text = serde_json::to_string_pretty(value).map_err(|e| Error::Output {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    std::fs::write(&temporary, text + "\n").map_err(|e| io_error(&temporary, e))?;
-    std::fs::rename(&temporary, path).map_err(|e| io_error(path, e))
-}
-
 /// The reference of a combination: the CPU reference at a quarter voxel of the longest axis,
 /// whatever the combination's step, cached by what it depends on (camera, compositing,
 /// background).
@@ -312,15 +341,36 @@ pub fn run_sweep(
         scenes.push(scene);
     }
     let dir = &options.out_dir;
+    if std::fs::metadata(dir).is_ok_and(|meta| !meta.is_dir()) {
+        return Err(Error::Output {
+            path: dir.clone(),
+            message: "--out exists and is not a directory; give a directory for the results".into(),
+        });
+    }
     std::fs::create_dir_all(dir).map_err(|e| io_error(dir, e))?;
+    let _lock = SweepLock::acquire(dir)?;
     let csv_path = dir.join("results.csv");
     let json_path = dir.join("results.json");
-    let mut csv = File::create(&csv_path).map_err(|e| io_error(&csv_path, e))?;
-    let mut header: Vec<String> = vec!["index".into()];
-    header.extend(options.axes.iter().map(|a| format!("vary_{}", a.key)));
-    header.extend(CSV_FIXED.iter().map(|s| s.to_string()));
-    header.push("failure".into());
-    writeln!(csv, "{}", header.join(",")).map_err(|e| io_error(&csv_path, e))?;
+    let plot_paths = [
+        dir.join("error_vs_time.png"),
+        dir.join("time_vs_samples.png"),
+    ];
+    // Checked, with their temporary files made, before anything renders.
+    let outputs = Outputs::prepare(
+        &[
+            (csv_path.as_path(), FileFormat::Csv),
+            (json_path.as_path(), FileFormat::Json),
+            (plot_paths[0].as_path(), FileFormat::Png),
+            (plot_paths[1].as_path(), FileFormat::Png),
+        ],
+        &[] as &[&Path],
+    )?;
+    let header = csv_header(&options.axes);
+    let partial_path = dir.join(PARTIAL_CSV);
+    let mut partial = create_replacing(&partial_path).map_err(|e| io_error(&partial_path, e))?;
+    partial
+        .write_all(header.as_bytes())
+        .map_err(|e| io_error(&partial_path, e))?;
 
     let bar = if options.progress {
         ProgressBar::new(combos.len() as u64)
@@ -392,25 +442,117 @@ pub fn run_sweep(
             }
             Err(e) => row.failure = Some(e.to_string()),
         }
-        csv.write_all(csv_line(&row).as_bytes())
-            .and_then(|()| csv.flush())
-            .map_err(|e| io_error(&csv_path, e))?;
+        partial
+            .write_all(csv_line(&row).as_bytes())
+            .and_then(|()| partial.flush())
+            .map_err(|e| io_error(&partial_path, e))?;
         rows.push(row);
-        write_json(&json_path, &results_json(base, &device, options, &rows))?;
         bar.inc(1);
     }
     bar.finish_and_clear();
     let measured: Vec<&SweepRow> = rows.iter().filter(|r| r.failure.is_none()).collect();
-    let plots = vec![
-        plots::error_vs_time(&measured, &dir.join("error_vs_time.png"))?,
-        plots::time_vs_samples(&measured, &dir.join("time_vs_samples.png"))?,
-    ];
+    let csv = header + &rows.iter().map(csv_line).collect::<String>();
+    let json = serde_json::to_string_pretty(&results_json(base, &device, options, &rows)).map_err(
+        |e| Error::Output {
+            path: json_path.clone(),
+            message: e.to_string(),
+        },
+    )?;
+    outputs.commit(&[
+        csv.into_bytes(),
+        (json + "\n").into_bytes(),
+        plots::error_vs_time_png(&measured, &plot_paths[0], true)?,
+        plots::time_vs_samples_png(&measured, &plot_paths[1], true)?,
+    ])?;
+    drop(partial);
+    // The whole set is in place: the rows measured so far are no longer needed.
+    let _ = std::fs::remove_file(&partial_path);
     Ok(SweepResult {
         rows,
         csv: csv_path,
         json: json_path,
-        plots,
+        plots: plot_paths.to_vec(),
     })
+}
+
+/// Where a running sweep appends each row as it is measured (module notes).
+pub const PARTIAL_CSV: &str = "results.partial.csv";
+
+/// The CSV's first line: the index, a `vary_KEY` column per axis, the measurements, the
+/// failure.
+fn csv_header(axes: &[Axis]) -> String {
+    let mut header: Vec<String> = vec!["index".into()];
+    header.extend(axes.iter().map(|a| format!("vary_{}", a.key)));
+    header.extend(CSV_FIXED.iter().map(|s| s.to_string()));
+    header.push("failure".into());
+    header.join(",") + "\n"
+}
+
+/// Creates (or empties) `path` for writing; a symbolic link there is replaced, not followed.
+fn create_replacing(path: &Path) -> std::io::Result<File> {
+    if std::fs::symlink_metadata(path).is_ok_and(|meta| meta.file_type().is_symlink()) {
+        std::fs::remove_file(path)?;
+    }
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create(true).truncate(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt as _;
+        options.custom_flags(libc::O_NOFOLLOW);
+    }
+    options.open(path)
+}
+
+/// A sweep's hold on its output directory (module notes), released when dropped or when the
+/// process ends.
+struct SweepLock {
+    _file: File,
+}
+
+impl SweepLock {
+    const NAME: &'static str = ".dvr-sweep.lock";
+
+    /// Takes the lock on `dir`, or says which process holds it.
+    fn acquire(dir: &Path) -> Result<Self> {
+        let path = dir.join(Self::NAME);
+        let mut options = std::fs::OpenOptions::new();
+        options.read(true).write(true).create(true).truncate(false);
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::OpenOptionsExt as _;
+            options.custom_flags(libc::O_NOFOLLOW);
+        }
+        let mut file = options.open(&path).map_err(|e| io_error(&path, e))?;
+        #[cfg(unix)]
+        {
+            use std::io::{Read as _, Seek as _};
+            use std::os::unix::io::AsRawFd as _;
+            // SAFETY: `file` is an open descriptor for as long as the call.
+            let locked = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+            if locked != 0 {
+                let error = std::io::Error::last_os_error();
+                if error.kind() != std::io::ErrorKind::WouldBlock {
+                    return Err(io_error(&path, error));
+                }
+                let mut holder = String::new();
+                let _ = file.read_to_string(&mut holder);
+                let holder = holder.trim();
+                let pid = if holder.is_empty() { "unknown" } else { holder };
+                return Err(Error::Output {
+                    path: dir.to_path_buf(),
+                    message: format!(
+                        "another dvr sweep (pid {pid}) is writing its results here; wait for it to end or give another --out"
+                    ),
+                });
+            }
+            file.set_len(0)
+                .and_then(|()| file.rewind())
+                .and_then(|()| write!(file, "{}", std::process::id()))
+                .and_then(|()| file.flush())
+                .map_err(|e| io_error(&path, e))?;
+        }
+        Ok(Self { _file: file })
+    }
 }
 
 fn describe(combo: &[(String, String)]) -> String {

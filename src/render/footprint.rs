@@ -27,7 +27,7 @@ impl Footprint {
         parts
             .iter()
             .filter(|(_, bytes)| *bytes > 0)
-            .map(|(role, bytes)| format!("{} {:.1} MiB", role.name(), *bytes as f64 / 1048576.0))
+            .map(|(role, bytes)| format!("{} {}", role.name(), crate::error::mib(*bytes)))
             .collect::<Vec<_>>()
             .join(", ")
     }

@@ -65,6 +65,9 @@ pub struct ChosenStep {
     pub calibration_size: [u32; 2],
     /// Whether the calibration came from the cache.
     pub cached: bool,
+    /// Why the calibration could not be cached, where it could not (the next render
+    /// calibrates again).
+    pub cache_warning: Option<String>,
 }
 
 /// What a tolerance chose, and what it is estimated to keep.
@@ -289,6 +292,18 @@ fn calibration_key(
     )
 }
 
+/// Writes a cache entry whole or not at all (never through a link), making its directory.
+fn write_cache_entry(file: &Path, text: String) -> Result<()> {
+    if let Some(dir) = file.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| Error::file(dir, e.to_string()))?;
+    }
+    crate::output::file::write_file(
+        file,
+        crate::output::file::FileFormat::Toml,
+        text.into_bytes(),
+    )
+}
+
 fn cache_file(dir: &Path, key: &str) -> PathBuf {
     let mut hasher = std::collections::hash_map::DefaultHasher::new();
     key.hash(&mut hasher);
@@ -342,11 +357,18 @@ fn calibrated_step(
         sampling_error,
         calibration_size: size,
         cached,
+        cache_warning: None,
     };
     let file = cache.map(|dir| cache_file(dir, &key));
     if let Some(file) = &file {
-        let hit = std::fs::read_to_string(file)
+        let hit = crate::input::open_regular(file)
             .ok()
+            .and_then(|(file, _)| {
+                let mut text = String::new();
+                std::io::Read::read_to_string(&mut std::io::Read::take(file, 1 << 16), &mut text)
+                    .ok()
+                    .map(|_| text)
+            })
             .and_then(|text| toml::from_str::<CachedCalibration>(&text).ok())
             .filter(|c| c.key == key && (FINEST_STEP..=COARSEST_STEP).contains(&c.exponent));
         if let Some(hit) = hit {
@@ -374,6 +396,7 @@ fn calibrated_step(
             sampling_error: f64::INFINITY,
             calibration_size: size,
             cached: false,
+            cache_warning: None,
         });
     }
     let mut best = (tried[0], f64::INFINITY);
@@ -396,18 +419,26 @@ fn calibrated_step(
             break;
         }
     }
+    let mut step = chosen(best.0, best.1, false);
     if let Some(file) = &file {
-        // A cache that cannot be written only costs the next render a calibration.
+        // A cache that cannot be written only costs the next render a calibration; the
+        // caller warns.
         let entry = CachedCalibration {
             key,
             exponent: best.0,
             sampling_error: best.1,
         };
-        if let (Ok(text), Some(dir)) = (toml::to_string(&entry), file.parent()) {
-            let _ = std::fs::create_dir_all(dir).and_then(|()| std::fs::write(file, text));
-        }
+        let written = toml::to_string(&entry)
+            .map_err(|e| e.to_string())
+            .and_then(|text| write_cache_entry(file, text).map_err(|e| e.to_string()));
+        step.cache_warning = written.err().map(|why| {
+            format!(
+                "the calibration cache {} cannot be written ({why}); each render calibrates again (DVR_CACHE_DIR sets another directory)",
+                file.parent().unwrap_or(file).display()
+            )
+        });
     }
-    Ok(chosen(best.0, best.1, false))
+    Ok(step)
 }
 
 #[cfg(test)]

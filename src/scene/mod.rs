@@ -245,23 +245,18 @@ pub const MAX_SCENE_BYTES: u64 = 16 << 20;
 fn read_scene_text(path: &Path) -> Result<String> {
     use std::io::Read;
     let refuse = |why: String| Error::file(path, format!("cannot read the scene file: {why}"));
-    let meta = std::fs::metadata(path).map_err(|e| refuse(e.to_string()))?;
-    if !meta.is_file() {
-        return Err(refuse("not a regular file".into()));
-    }
+    let (file, len) = crate::input::open_regular(path).map_err(refuse)?;
     let too_big = || {
         refuse(format!(
             "larger than the {} MiB a scene file may be",
             MAX_SCENE_BYTES >> 20
         ))
     };
-    if meta.len() > MAX_SCENE_BYTES {
+    if len > MAX_SCENE_BYTES {
         return Err(too_big());
     }
     let mut text = String::new();
-    std::fs::File::open(path)
-        .map_err(|e| refuse(e.to_string()))?
-        .take(MAX_SCENE_BYTES + 1)
+    file.take(MAX_SCENE_BYTES + 1)
         .read_to_string(&mut text)
         .map_err(|e| refuse(e.to_string()))?;
     // It may have grown since the metadata was read.
@@ -292,7 +287,7 @@ impl Scene {
         })
         .map_err(|e| Error::file(origin, describe_toml_error(&e, text)))?;
         let mut warnings = unknown
-            .into_iter()
+            .iter()
             .map(|key| format!("unknown key `{key}` (ignored)"))
             .collect();
         build(raw, base_dir, &mut warnings)
@@ -300,7 +295,22 @@ impl Scene {
                 scene.warnings = warnings;
                 scene
             })
-            .map_err(|message| Error::file(origin, message))
+            .map_err(|message| {
+                // A key under the wrong table (`transfer = 5` after `[volume]` is
+                // `volume.transfer`) is often why something is missing.
+                let shown: Vec<String> = unknown.iter().take(4).map(|k| format!("`{k}`")).collect();
+                let more = if unknown.len() > shown.len() {
+                    ", ..."
+                } else {
+                    ""
+                };
+                let hint = if shown.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (unknown keys, ignored: {}{more})", shown.join(", "))
+                };
+                Error::file(origin, message + &hint)
+            })
     }
 
     /// Reads or generates the scene's volume, with the scene's window applied.
@@ -367,6 +377,25 @@ impl Scene {
             unused.push(format!(
                 "render.jitter is the single-pass ray caster's setting: {method} does not jitter"
             ));
+        }
+        // A half float's largest finite value: brighter light saturates there.
+        const HALF_MAX: f64 = 65504.0;
+        let light = brightest(&self.transfer, self.render.background, &self.opaque);
+        if light > HALF_MAX && method != Method::Reference {
+            if self.render.framebuffer == FramebufferFormat::Rgba16F {
+                unused.push(format!(
+                    "render.framebuffer = \"rgba16f\" holds at most 65504: colours up to {} saturate there (use rgba32f)",
+                    crate::error::Short(light)
+                ));
+            }
+            if self.classification == Classification::Pre
+                && self.classified_format == ClassifiedFormat::Rgba16f
+            {
+                unused.push(format!(
+                    "transfer.classified_format = \"rgba16f\" holds at most 65504: colours up to {} saturate there",
+                    crate::error::Short(light)
+                ));
+            }
         }
         unused
     }

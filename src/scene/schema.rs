@@ -129,14 +129,30 @@ pub(super) fn describe_toml_error(error: &toml::de::Error, text: &str) -> String
     let line_start = before.rfind('\n').map_or(0, |i| i + 1);
     let column = before[line_start..].chars().count() + 1;
     // Quote the offending line: for type errors it is what names the key.
-    let content = text[line_start..].lines().next().unwrap_or("").trim();
+    // Control characters (NUL bytes of a file that is no scene) are quoted escaped, so the
+    // excerpt stays printable.
+    let content: String = text[line_start..]
+        .lines()
+        .next()
+        .unwrap_or("")
+        .trim()
+        .chars()
+        .flat_map(|c| {
+            let escaped: Vec<char> = if c.is_control() {
+                c.escape_default().collect()
+            } else {
+                vec![c]
+            };
+            escaped
+        })
+        .collect();
     if content.is_empty() {
         format!("line {line}, column {column}: {message}")
     } else {
         let content: String = if content.chars().count() > 60 {
             content.chars().take(57).chain("...".chars()).collect()
         } else {
-            content.to_owned()
+            content
         };
         format!("line {line}, column {column}: {message} (in `{content}`)")
     }

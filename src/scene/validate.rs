@@ -8,7 +8,8 @@ use glam::DVec3;
 
 use super::schema::*;
 use super::*;
-use crate::camera::Projection;
+use crate::camera::{Projection, MIN_FOV_Y};
+use crate::error::Short;
 use crate::transfer::{DEFAULT_OPACITY_UNIT, MAX_COLOUR, OPACITY_UNIT_RANGE};
 use crate::volume::synthetic::MAX_VOXELS;
 
@@ -193,8 +194,10 @@ fn build_transfer(
     let unit = match raw.opacity_unit {
         Some(u) if !(OPACITY_UNIT_RANGE[0]..=OPACITY_UNIT_RANGE[1]).contains(&u) => {
             return Err(format!(
-                "transfer.opacity_unit must lie in [{:e}, {:e}] box units, got {u}",
-                OPACITY_UNIT_RANGE[0], OPACITY_UNIT_RANGE[1]
+                "transfer.opacity_unit must lie in [{:e}, {:e}] box units, got {}",
+                OPACITY_UNIT_RANGE[0],
+                OPACITY_UNIT_RANGE[1],
+                Short(u)
             ))
         }
         Some(u) => u,
@@ -238,7 +241,8 @@ fn build_camera(raw: Option<RawCamera>, warnings: &mut Vec<String>) -> Check<Cam
         let height = raw.ortho_height.unwrap_or(1.2);
         if !(height > 0.0 && height.is_finite()) {
             return Err(format!(
-                "camera.ortho_height must be positive and finite, got {height}"
+                "camera.ortho_height must be positive and finite, got {}",
+                Short(height)
             ));
         }
         Projection::Orthographic { height }
@@ -250,9 +254,10 @@ fn build_camera(raw: Option<RawCamera>, warnings: &mut Vec<String>) -> Check<Cam
             );
         }
         let fov_y = raw.fov_y.unwrap_or(30.0);
-        if !(fov_y > 0.0 && fov_y < 180.0) {
+        if !(MIN_FOV_Y..180.0).contains(&fov_y) {
             return Err(format!(
-                "camera.fov_y must be between 0 and 180 degrees (exclusive), got {fov_y}"
+                "camera.fov_y must lie in [{MIN_FOV_Y:e}, 180) degrees (narrower views lose the f32 projection's precision), got {}",
+                Short(fov_y)
             ));
         }
         Projection::Perspective { fov_y }
@@ -481,7 +486,7 @@ fn non_negative(key: &str, v: f64) -> Check<f64> {
     if (0.0..=most).contains(&v) {
         Ok(v)
     } else {
-        Err(format!("{key} must lie in [0, {most:e}], got {v}"))
+        Err(format!("{key} must lie in [0, {most:e}], got {}", Short(v)))
     }
 }
 
@@ -497,7 +502,8 @@ pub(super) fn check_step(key: &str, step: f64) -> Check<f64> {
         Ok(step)
     } else {
         Err(format!(
-            "{key} must be a finite distance of at least {MIN_STEP} box units, got {step}"
+            "{key} must be a finite distance of at least {MIN_STEP} box units, got {}",
+            Short(step)
         ))
     }
 }
@@ -508,7 +514,8 @@ pub(super) fn check_termination(key: &str, value: f64) -> Check<f64> {
         Ok(value)
     } else {
         Err(format!(
-            "{key} must lie in (0, 1] (1 turns it off), got {value}"
+            "{key} must lie in (0, 1] (1 turns it off), got {}",
+            Short(value)
         ))
     }
 }
@@ -519,7 +526,8 @@ pub(super) fn check_tolerance(key: &str, value: f64) -> Check<f64> {
         Ok(value)
     } else {
         Err(format!(
-            "{key} must be a positive, finite error (e.g. 0.002), got {value}"
+            "{key} must be a positive, finite error (e.g. 0.002), got {}",
+            Short(value)
         ))
     }
 }

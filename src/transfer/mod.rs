@@ -75,7 +75,8 @@ impl TransferFunction {
         let [least, most] = OPACITY_UNIT_RANGE;
         if !(least..=most).contains(&opacity_unit) {
             return Err(Error::invalid(format!(
-                "opacity_unit {opacity_unit} must lie in [{least:e}, {most:e}] box units"
+                "opacity_unit {} must lie in [{least:e}, {most:e}] box units",
+                crate::error::Short(opacity_unit)
             )));
         }
         Ok(Self {

@@ -117,17 +117,38 @@ impl WeightPrecision {
 }
 
 /// A volume: dims, spacing, voxels and the window `[lo, hi]` that maps raw values to `s`.
+///
+/// A voxel's raw value is its stored value plus the volume's `origin` (0 unless a reader set
+/// it): data far from zero against its own range (f64 samples of 1e12 + [0, 1]) is stored
+/// in f32 relative to an origin near it, so that f32 keeps its precision where the values
+/// differ instead of rounding them all to one number.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Volume {
     dims: [u32; 3],
     spacing: [f64; 3],
     data: VoxelData,
+    origin: f64,
     window: [f64; 2],
 }
 
 impl Volume {
     /// A volume whose window is the data's min and max (docs/MODEL.md §1's default).
     pub fn new(dims: [u32; 3], spacing: [f64; 3], data: VoxelData) -> Result<Self> {
+        Self::with_origin(dims, spacing, data, 0.0)
+    }
+
+    /// [`Self::new`] for voxels stored relative to `origin` (raw value = stored + origin).
+    pub fn with_origin(
+        dims: [u32; 3],
+        spacing: [f64; 3],
+        data: VoxelData,
+        origin: f64,
+    ) -> Result<Self> {
+        if !origin.is_finite() {
+            return Err(Error::invalid(format!(
+                "volume origin {origin} must be finite"
+            )));
+        }
         let count = dims
             .iter()
             .try_fold(1usize, |acc, &d| acc.checked_mul(d as usize))
@@ -152,6 +173,7 @@ impl Volume {
             dims,
             spacing,
             data,
+            origin,
             window: [0.0, 1.0],
         };
         volume.window = volume.value_range();
@@ -191,10 +213,27 @@ impl Volume {
         self.window
     }
 
+    /// What is added to a stored value to give the raw value (the type's notes).
+    pub fn origin(&self) -> f64 {
+        self.origin
+    }
+
+    /// The raw value of voxel `index` (NaN past the end).
+    #[inline]
+    pub fn raw_value(&self, index: usize) -> f64 {
+        self.data.value(index) + self.origin
+    }
+
+    /// The normalised scalar `s` of voxel `index` in memory order (0 past the end).
+    #[inline]
+    pub fn scalar_at(&self, index: usize) -> f64 {
+        self.normalise_stored(self.data.value(index))
+    }
+
     /// The smallest and largest finite raw value.
     pub fn value_range(&self) -> [f64; 2] {
         let (lo, hi) = (0..self.data.len())
-            .map(|i| self.data.value(i))
+            .map(|i| self.raw_value(i))
             .filter(|v| v.is_finite())
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
                 (lo.min(v), hi.max(v))
@@ -226,7 +265,7 @@ impl Volume {
         let [nx, ny, nz] = self.dims;
         let (i, j, k) = (i.min(nx - 1), j.min(ny - 1), k.min(nz - 1));
         let index = (k as usize * ny as usize + j as usize) * nx as usize + i as usize;
-        self.normalise(self.data.value(index))
+        self.scalar_at(index)
     }
 
     /// Maps a raw value through the window; non-finite values map to the window's low end.
@@ -234,8 +273,15 @@ impl Volume {
     /// step docs/MODEL.md §1 defines as the limit of a narrowing window: 1 where `v > lo`, else 0.
     #[inline]
     pub fn normalise(&self, raw: f64) -> f64 {
+        self.normalise_stored(raw - self.origin)
+    }
+
+    /// [`Self::normalise`] of a stored value: the window is moved to the origin first, so
+    /// that values stored relative to it keep their precision.
+    #[inline]
+    fn normalise_stored(&self, stored: f64) -> f64 {
         let [lo, hi] = self.window;
-        let s = (raw - lo) / (hi - lo);
+        let s = (stored - (lo - self.origin)) / (hi - lo);
         if s.is_nan() {
             0.0
         } else {
@@ -254,7 +300,7 @@ impl Volume {
     /// them (`None`: exact), to see what a device's filtering precision changes.
     pub fn sample_with(&self, t: DVec3, precision: Option<WeightPrecision>) -> f64 {
         let [nx, ny, _] = self.dims;
-        let raw = |i: u32, j: u32, k: u32| {
+        let stored = |i: u32, j: u32, k: u32| {
             self.data
                 .value((k as usize * ny as usize + j as usize) * nx as usize + i as usize)
         };
@@ -273,10 +319,10 @@ impl Volume {
             },
             _ => value,
         };
-        let value = trilinear(self.dims, t, precision, raw, |a, b, w| {
+        let value = trilinear(self.dims, t, precision, stored, |a, b, w| {
             stage(a + (b - a) * w)
         });
-        self.normalise(value)
+        self.normalise_stored(value)
     }
 }
 

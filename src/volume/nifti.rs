@@ -14,11 +14,11 @@ use std::path::Path;
 use flate2::read::MultiGzDecoder;
 
 use super::samples::{
-    drain_gzip_tail, gzip_bound, io_error, is_gzip, read_samples, regular_file_len, seek_to, skip,
+    drain_gzip_tail, gzip_bound, io_error, is_gzip, open_regular_file, read_samples, seek_to, skip,
     to_voxels, voxel_bytes, ReadError, SampleType,
 };
 use super::{Loaded, Volume};
-use crate::error::{Error, Result};
+use crate::error::{Error, Result, Short};
 
 /// The size of a NIfTI-1 header.
 pub const HEADER_SIZE: usize = 348;
@@ -308,10 +308,18 @@ impl Plan {
             ));
         }
         let v = h.vox_offset;
+        let shown = Short(f64::from(v));
         if !v.is_finite() || v < 0.0 || v.fract() != 0.0 {
             return Err(Error::file(
                 path,
-                format!("vox_offset {v} is not a non-negative whole number of bytes"),
+                format!("vox_offset {shown} is not a non-negative whole number of bytes"),
+            ));
+        }
+        // Past 2^62 bytes no file reaches, and `as u64` would saturate to a made-up offset.
+        if f64::from(v) > (1u64 << 62) as f64 {
+            return Err(Error::file(
+                path,
+                format!("vox_offset {shown} lies past the end of any file"),
             ));
         }
         // nibabel's reading of 0 in a single file: the data follows the header and the 4-byte
@@ -320,7 +328,7 @@ impl Plan {
         if offset < HEADER_SIZE as u64 {
             return Err(Error::file(
                 path,
-                format!("vox_offset {v} lies inside the {HEADER_SIZE}-byte header"),
+                format!("vox_offset {shown} lies inside the {HEADER_SIZE}-byte header"),
             ));
         }
         let mut spacing = [1.0f64; 3];
@@ -369,18 +377,14 @@ impl Plan {
 
 /// Reads a `.nii` or `.nii.gz` file.
 pub fn read(path: &Path) -> Result<Loaded> {
-    let len = regular_file_len(path)?;
-    let file =
-        std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let (file, len) = open_regular_file(path)?;
     read_from(std::io::BufReader::new(file), len, path)
 }
 
 /// The header of a `.nii` or `.nii.gz` file (decompressing only its first 348 bytes),
 /// checked as reading checks it, without the data.
 pub fn probe(path: &Path) -> Result<super::Probe> {
-    regular_file_len(path)?;
-    let file =
-        std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let (file, _) = open_regular_file(path)?;
     let mut reader = std::io::BufReader::new(file);
     let gzip = is_gzip(&mut reader).map_err(|e| io_error(path, &e, false))?;
     let mut head = [0u8; HEADER_SIZE];
@@ -484,8 +488,9 @@ fn read_from<R: BufRead + Seek>(mut reader: R, len: u64, path: &Path) -> Result<
         .map_err(|e| e.into_error(path, plan.first_bytes, false))?;
         (plan, samples)
     };
-    let data = to_voxels(samples, plan.scaling, path, &mut warnings);
-    let volume = Volume::new(plan.dims, plan.spacing, data).map_err(|e| Error::file(path, e))?;
+    let (data, origin) = to_voxels(samples, plan.scaling, path, &mut warnings);
+    let volume = Volume::with_origin(plan.dims, plan.spacing, data, origin)
+        .map_err(|e| Error::file(path, e))?;
     Ok(Loaded {
         volume,
         warnings,

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use flate2::read::MultiGzDecoder;
 
 use super::samples::{
-    drain_gzip_tail, gzip_bound, io_error, read_samples, regular_file_len, seek_to, skip,
+    drain_gzip_tail, gzip_bound, io_error, open_regular_file, read_samples, seek_to, skip,
     skip_lines, to_voxels, voxel_bytes, ReadError, SampleType, Samples,
 };
 use super::{Loaded, Volume};
@@ -90,7 +90,11 @@ pub fn sample_type(name: &str) -> std::result::Result<SampleType, String> {
 pub fn parse_header<S: AsRef<str>>(lines: &[S]) -> std::result::Result<Header, String> {
     let magic = lines.first().map(|l| l.as_ref().trim_end()).unwrap_or("");
     let version = match magic.strip_prefix("NRRD000") {
-        Some(v) if v.len() == 1 && v.as_bytes()[0].is_ascii_digit() => v.as_bytes()[0] - b'0',
+        // NRRD0001 to NRRD0005 are the versions teem defines; a later one may mean what this
+        // reader does not know.
+        Some(v) if v.len() == 1 && (b'1'..=b'5').contains(&v.as_bytes()[0]) => {
+            v.as_bytes()[0] - b'0'
+        }
         _ => {
             return Err(format!(
                 "not a NRRD file: the first line is {:?}, expected \"NRRD0001\" to \"NRRD0005\"",
@@ -533,9 +537,7 @@ fn axis_aligned_length(v: &[f64]) -> std::result::Result<f64, String> {
 
 /// Reads a `.nrrd` or `.nhdr` file (and its detached data file).
 pub fn read(path: &Path) -> Result<Loaded> {
-    let len = regular_file_len(path)?;
-    let file =
-        std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let (file, len) = open_regular_file(path)?;
     let detached_base = path.parent().map(Path::to_path_buf).unwrap_or_default();
     read_from(
         std::io::BufReader::new(file),
@@ -548,16 +550,14 @@ pub fn read(path: &Path) -> Result<Loaded> {
 /// The header of a `.nrrd` or `.nhdr` file, checked as reading checks it, and the detached
 /// data file it names (which must be a regular file), without reading the data.
 pub fn probe(path: &Path) -> Result<super::Probe> {
-    regular_file_len(path)?;
-    let file =
-        std::fs::File::open(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
+    let (file, _) = open_regular_file(path)?;
     let (lines, _) = read_header_lines(&mut std::io::BufReader::new(file), path)?;
     let header = parse_header(&lines).map_err(|m| Error::file(path, m))?;
     let plan = Plan::of(&header, path, &mut Vec::new())?;
     let mut files = vec![path.to_path_buf()];
     if let Some(name) = header.data_file.as_deref() {
         let data_path = detached_path(path, name)?;
-        regular_file_len(&data_path)?;
+        open_regular_file(&data_path)?;
         files.push(data_path);
     }
     Ok(super::Probe {
@@ -671,9 +671,7 @@ fn read_from<R: BufRead + Seek>(
                 ));
             };
             let data_path: PathBuf = base.join(name);
-            let data_len = regular_file_len(&data_path)?;
-            let file = std::fs::File::open(&data_path)
-                .map_err(|e| Error::file(&data_path, format!("cannot read: {e}")))?;
+            let (file, data_len) = open_regular_file(&data_path)?;
             read_data(
                 std::io::BufReader::new(file),
                 data_len,
@@ -683,8 +681,9 @@ fn read_from<R: BufRead + Seek>(
             )?
         }
     };
-    let data = to_voxels(samples, None, path, &mut warnings);
-    let volume = Volume::new(plan.dims, plan.spacing, data).map_err(|e| Error::file(path, e))?;
+    let (data, origin) = to_voxels(samples, None, path, &mut warnings);
+    let volume = Volume::with_origin(plan.dims, plan.spacing, data, origin)
+        .map_err(|e| Error::file(path, e))?;
     Ok(Loaded {
         volume,
         warnings,

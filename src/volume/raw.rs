@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 pub use super::samples::SampleType;
-use super::samples::{one_line, read_samples, regular_file_len, to_voxels, voxel_bytes};
+use super::samples::{one_line, open_regular_file, read_samples, to_voxels, voxel_bytes};
 use super::{Loaded, Volume};
 use crate::error::{Error, Result};
 
@@ -34,7 +34,7 @@ pub fn load(raw: &Path) -> Result<Volume> {
 
 /// The sidecar's layout and the data file's size, checked, without reading the data.
 pub fn probe(raw: &Path) -> Result<super::Probe> {
-    let actual = regular_file_len(raw)?;
+    let (_, actual) = open_regular_file(raw)?;
     let json_path = sidecar_path(raw);
     let layout = parse_sidecar(&read_sidecar(&json_path)?, &json_path)?;
     check_raw_size(actual, &layout, raw)?;
@@ -48,13 +48,11 @@ pub fn probe(raw: &Path) -> Result<super::Probe> {
 
 /// Reads `raw` and its sidecar, with the warnings the reading produced.
 pub fn read(raw: &Path) -> Result<Loaded> {
-    let actual = regular_file_len(raw)?;
+    let (file, actual) = open_regular_file(raw)?;
     let json_path = sidecar_path(raw);
     let text = read_sidecar(&json_path)?;
     let layout = parse_sidecar(&text, &json_path)?;
     check_raw_size(actual, &layout, raw)?;
-    let file =
-        std::fs::File::open(raw).map_err(|e| Error::file(raw, format!("cannot read: {e}")))?;
     finish(std::io::BufReader::new(file), layout, raw, &json_path)
 }
 
@@ -78,7 +76,7 @@ struct RawLayout {
 }
 
 fn read_sidecar(json_path: &Path) -> Result<String> {
-    let len = regular_file_len(json_path)
+    let (file, len) = open_regular_file(json_path)
         .map_err(|e| Error::file(json_path, format!("the raw sidecar: {}", message_of(&e))))?;
     // A sidecar is a line of JSON; a megabyte is far beyond any real one.
     if len > 1 << 20 {
@@ -87,7 +85,8 @@ fn read_sidecar(json_path: &Path) -> Result<String> {
             format!("malformed sidecar: {len} bytes is too large for a JSON sidecar"),
         ));
     }
-    let bytes = std::fs::read(json_path)
+    let mut bytes = Vec::new();
+    std::io::Read::read_to_end(&mut std::io::Read::take(file, 1 << 20), &mut bytes)
         .map_err(|e| Error::file(json_path, format!("cannot read the raw sidecar: {e}")))?;
     String::from_utf8(bytes)
         .map_err(|e| Error::file(json_path, format!("malformed sidecar: not UTF-8 ({e})")))
@@ -183,9 +182,9 @@ fn finish<R: Read>(reader: R, layout: RawLayout, raw: &Path, json_path: &Path) -
     let samples = read_samples(reader, layout.sample, layout.big_endian, layout.count, true)
         .map_err(|e| e.into_error(raw, layout.bytes, false))?;
     let mut warnings = Vec::new();
-    let data = to_voxels(samples, None, raw, &mut warnings);
-    let volume =
-        Volume::new(layout.dims, layout.spacing, data).map_err(|e| Error::file(json_path, e))?;
+    let (data, origin) = to_voxels(samples, None, raw, &mut warnings);
+    let volume = Volume::with_origin(layout.dims, layout.spacing, data, origin)
+        .map_err(|e| Error::file(json_path, e))?;
     Ok(Loaded {
         volume,
         warnings,
@@ -195,15 +194,29 @@ fn finish<R: Read>(reader: R, layout: RawLayout, raw: &Path, json_path: &Path) -
     })
 }
 
-/// Writes `volume` as `raw` plus its sidecar (little-endian).
+/// Writes `volume` as `raw` plus its sidecar (little-endian), both whole or not at all and
+/// never through a link. Voxels stored relative to an origin are written as their f64 raw
+/// values.
 pub fn save(volume: &Volume, raw: &Path) -> Result<()> {
+    use crate::output::file::{FileFormat, Outputs};
     let [sx, sy, sz] = volume.spacing();
+    let (dtype, bytes) = if volume.origin() == 0.0 {
+        (volume.data().type_name(), volume.data().as_bytes().to_vec())
+    } else {
+        let values = (0..volume.data().len()).flat_map(|i| volume.raw_value(i).to_le_bytes());
+        ("f64", values.collect())
+    };
     let sidecar = format!(
-        "{{\"dims\": {:?}, \"spacing\": [{sx}, {sy}, {sz}], \"dtype\": \"{}\", \"endian\": \"little\"}}\n",
+        "{{\"dims\": {:?}, \"spacing\": [{sx}, {sy}, {sz}], \"dtype\": \"{dtype}\", \"endian\": \"little\"}}\n",
         volume.dims(),
-        volume.data().type_name()
     );
     let json_path = sidecar_path(raw);
-    std::fs::write(&json_path, sidecar).map_err(|e| Error::file(&json_path, e))?;
-    std::fs::write(raw, volume.data().as_bytes()).map_err(|e| Error::file(raw, e))
+    Outputs::prepare(
+        &[
+            (raw, FileFormat::Raw),
+            (json_path.as_path(), FileFormat::Json),
+        ],
+        &[] as &[&Path],
+    )?
+    .commit(&[bytes, sidecar.into_bytes()])
 }

@@ -97,15 +97,10 @@ pub(crate) fn one_line(text: &str) -> String {
 /// so a header whose claim exceeds that is refused before anything is read.
 pub const MAX_DEFLATE_RATIO: u64 = 1032;
 
-/// The length of `path`, which must be a regular file (not a directory, pipe or device: those
-/// could block or never end).
-pub(crate) fn regular_file_len(path: &Path) -> Result<u64> {
-    let meta =
-        std::fs::metadata(path).map_err(|e| Error::file(path, format!("cannot read: {e}")))?;
-    if !meta.is_file() {
-        return Err(Error::file(path, "cannot read: not a regular file"));
-    }
-    Ok(meta.len())
+/// `path` opened for reading and its length; it must be a regular file (not a directory,
+/// FIFO or device: those could block or never end; [`crate::input`]).
+pub(crate) fn open_regular_file(path: &Path) -> Result<(std::fs::File, u64)> {
+    crate::input::open_regular(path).map_err(|why| Error::file(path, format!("cannot read: {why}")))
 }
 
 /// The voxel count and byte size of `dims` of `sample`, or `None` where they overflow.
@@ -352,6 +347,11 @@ fn read_vec<R: Read, T, const N: usize>(
 ///   where every value fits, else u16, else i16, else f32 (exact up to 2^24 in magnitude; a
 ///   warning counts the voxels beyond).
 /// - Other scaling, and f64, give f32.
+/// - f32 values computed here (f64 samples, scaled samples, wide integers) whose range lies
+///   more than [`FAR_FROM_ORIGIN`] of its widths from zero are stored relative to the
+///   range's middle, the returned origin (raw value = stored + origin): f32 then keeps
+///   their differences, where rounding the values themselves would make 1e12 + [0, 1] one
+///   number. Elsewhere the origin is 0.
 /// - NaN and infinite values (and f64 values beyond f32's range) are replaced by the smallest
 ///   finite value of the data, the low end of the default window; a warning counts them.
 pub(crate) fn to_voxels(
@@ -359,7 +359,7 @@ pub(crate) fn to_voxels(
     scaling: Option<(f64, f64)>,
     path: &Path,
     warnings: &mut Vec<String>,
-) -> VoxelData {
+) -> (VoxelData, f64) {
     let (slope, inter) = scaling.unwrap_or((1.0, 0.0));
     let identity = slope == 1.0 && inter == 0.0;
     // Integral scaling of integer data keeps integers; |slope| and |inter| below 2^53 keep the
@@ -370,10 +370,10 @@ pub(crate) fn to_voxels(
         && inter.abs() < 9.0e15;
     let (slope_i, inter_i) = (slope as i128, inter as i128);
     let data = match samples {
-        Samples::U8(v) if identity => VoxelData::U8(v),
-        Samples::U16(v) if identity => VoxelData::U16(v),
-        Samples::I16(v) if identity => VoxelData::I16(v),
-        Samples::F32(v) if identity => VoxelData::F32(v),
+        Samples::U8(v) if identity => (VoxelData::U8(v), 0.0),
+        Samples::U16(v) if identity => (VoxelData::U16(v), 0.0),
+        Samples::I16(v) if identity => (VoxelData::I16(v), 0.0),
+        Samples::F32(v) if identity => (VoxelData::F32(v), 0.0),
         Samples::U8(v) if integral => integers(&v, Natural::U8, slope_i, inter_i, path, warnings),
         Samples::I8(v) if integral => integers(&v, Natural::I16, slope_i, inter_i, path, warnings),
         Samples::U16(v) if integral => integers(&v, Natural::U16, slope_i, inter_i, path, warnings),
@@ -394,11 +394,27 @@ pub(crate) fn to_voxels(
         Samples::F64(v) => floats(&v, slope, inter),
     };
     match data {
-        VoxelData::F32(mut v) => {
+        (VoxelData::F32(mut v), origin) => {
             replace_non_finite(&mut v, path, warnings);
-            VoxelData::F32(v)
+            (VoxelData::F32(v), origin)
         }
         other => other,
+    }
+}
+
+/// How many widths of its range from zero f32 values may lie before they are stored
+/// relative to an origin ([`to_voxels`]): at 256, f32 keeps the range to 2^-16 (a 16-bit
+/// quantum) without one.
+pub const FAR_FROM_ORIGIN: f64 = 256.0;
+
+/// The origin of values in `[lo, hi]` ([`to_voxels`]): the middle where the range is far
+/// from zero, else 0 (also where no value is finite, `lo > hi`).
+fn origin_of(lo: f64, hi: f64) -> f64 {
+    let middle = 0.5 * lo + 0.5 * hi;
+    if lo <= hi && lo.abs().max(hi.abs()) > FAR_FROM_ORIGIN * (hi - lo) && middle.is_finite() {
+        middle
+    } else {
+        0.0
     }
 }
 
@@ -418,7 +434,7 @@ fn integers<T: Copy + Into<i64>>(
     inter: i128,
     path: &Path,
     warnings: &mut Vec<String>,
-) -> VoxelData {
+) -> (VoxelData, f64) {
     let scaled = |x: T| i128::from(x.into()) * slope + inter;
     let (lo, hi) = v.iter().fold((i128::MAX, i128::MIN), |(lo, hi), &x| {
         let y = scaled(x);
@@ -428,33 +444,57 @@ fn integers<T: Copy + Into<i64>>(
     let u8_ok = natural == Natural::U8 && fits(0, 255);
     let i16_first = natural == Natural::I16 && fits(-32768, 32767);
     if u8_ok {
-        VoxelData::U8(v.iter().map(|&x| scaled(x) as u8).collect())
+        (
+            VoxelData::U8(v.iter().map(|&x| scaled(x) as u8).collect()),
+            0.0,
+        )
     } else if i16_first {
-        VoxelData::I16(v.iter().map(|&x| scaled(x) as i16).collect())
+        (
+            VoxelData::I16(v.iter().map(|&x| scaled(x) as i16).collect()),
+            0.0,
+        )
     } else if fits(0, 65535) {
-        VoxelData::U16(v.iter().map(|&x| scaled(x) as u16).collect())
+        (
+            VoxelData::U16(v.iter().map(|&x| scaled(x) as u16).collect()),
+            0.0,
+        )
     } else if fits(-32768, 32767) {
-        VoxelData::I16(v.iter().map(|&x| scaled(x) as i16).collect())
+        (
+            VoxelData::I16(v.iter().map(|&x| scaled(x) as i16).collect()),
+            0.0,
+        )
     } else {
+        // An integral origin keeps the stored values integers, exact up to 2^24.
+        let origin = origin_of(lo as f64, hi as f64).round() as i128;
         const EXACT: i128 = 1 << 24;
-        let inexact = v.iter().filter(|&&x| scaled(x).abs() > EXACT).count();
+        let inexact = v
+            .iter()
+            .filter(|&&x| (scaled(x) - origin).abs() > EXACT)
+            .count();
         if inexact > 0 {
             warnings.push(format!(
-                "{}: {inexact} of {} voxels exceed 2^24 in magnitude and were rounded to the nearest f32",
+                "{}: {inexact} of {} voxels differ from {origin} by more than 2^24 and were rounded to the nearest f32",
                 path.display(),
                 v.len()
             ));
         }
-        VoxelData::F32(v.iter().map(|&x| scaled(x) as f32).collect())
+        let stored = v.iter().map(|&x| (scaled(x) - origin) as f32).collect();
+        (VoxelData::F32(stored), origin as f64)
     }
 }
 
-fn floats<T: Copy + Into<f64>>(v: &[T], slope: f64, inter: f64) -> VoxelData {
-    VoxelData::F32(
-        v.iter()
-            .map(|&x| (x.into() * slope + inter) as f32)
-            .collect(),
-    )
+fn floats<T: Copy + Into<f64>>(v: &[T], slope: f64, inter: f64) -> (VoxelData, f64) {
+    let raw = |x: T| x.into() * slope + inter;
+    let (lo, hi) = v
+        .iter()
+        .map(|&x| raw(x))
+        .filter(|y| y.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
+            (lo.min(y), hi.max(y))
+        });
+    let origin = origin_of(lo, hi);
+    let stored = v.iter().map(|&x| (raw(x) - origin) as f32).collect();
+    (VoxelData::F32(stored), origin)
 }
 
 /// The non-finite policy: NaN and +-Inf become the smallest finite value (0 where there is
@@ -485,9 +525,18 @@ mod tests {
     use super::*;
 
     fn convert(samples: Samples, scaling: Option<(f64, f64)>) -> (VoxelData, Vec<String>) {
+        let (data, origin) = convert_with_origin(samples, scaling);
+        assert_eq!(origin, 0.0, "these values lie near zero");
+        data
+    }
+
+    fn convert_with_origin(
+        samples: Samples,
+        scaling: Option<(f64, f64)>,
+    ) -> ((VoxelData, Vec<String>), f64) {
         let mut warnings = Vec::new();
-        let data = to_voxels(samples, scaling, Path::new("t"), &mut warnings);
-        (data, warnings)
+        let (data, origin) = to_voxels(samples, scaling, Path::new("t"), &mut warnings);
+        ((data, warnings), origin)
     }
 
     #[test]

@@ -30,6 +30,9 @@ pub struct TexelEncoding {
     pub bytes: u64,
     pub raw_scale: f64,
     pub raw_offset: f64,
+    /// The volume's origin (raw = stored + origin; [`Volume`]): f32 texels are
+    /// `(stored - (raw_offset - stored_origin)) / raw_scale`.
+    pub stored_origin: f64,
 }
 
 impl TexelEncoding {
@@ -46,6 +49,7 @@ impl TexelEncoding {
             bytes,
             raw_scale,
             raw_offset,
+            stored_origin: 0.0,
         }
     }
 }
@@ -57,12 +61,19 @@ impl TexelEncoding {
     /// map keep the window's precision in f32: an offset large against the window's width
     /// (1e6 + [0, 1] loses 0.06 of the width otherwise), or a width f32 cannot work in
     /// (1e-38, 1e38). Elsewhere the texels are the voxels, bit for bit.
+    ///
+    /// Voxels stored relative to an origin ([`Volume`]) are measured from it: their texels
+    /// are the stored values where the window is near the origin, and the window's map takes
+    /// the origin in (`raw_offset`).
     pub fn of_volume(volume: &Volume) -> Self {
         let mut encoding = Self::of(volume.data());
         if let VoxelData::F32(_) = volume.data() {
+            let origin = volume.origin();
+            encoding.stored_origin = origin;
+            encoding.raw_offset = origin;
             let [lo, hi] = volume.window();
             let width = hi - lo;
-            let far = lo.abs().max(hi.abs()) > RECENTRE_OFFSET * width;
+            let far = (lo - origin).abs().max((hi - origin).abs()) > RECENTRE_OFFSET * width;
             if width.is_finite() && (far || !(1e-30..=1e30).contains(&width)) {
                 encoding.raw_offset = lo;
                 encoding.raw_scale = if width > 0.0 { width } else { 1.0 };
@@ -71,30 +82,38 @@ impl TexelEncoding {
         encoding
     }
 
+    /// What is subtracted from a stored f32 voxel before the scale: `raw_offset` measured
+    /// from the origin.
+    fn stored_shift(&self) -> f64 {
+        self.raw_offset - self.stored_origin
+    }
+
     /// Whether f32 texels are re-centred voxels ([`Self::of_volume`]).
     fn recentred(&self) -> bool {
-        self.format == vk::Format::R32_SFLOAT && (self.raw_offset, self.raw_scale) != (0.0, 1.0)
+        self.format == vk::Format::R32_SFLOAT && (self.stored_shift(), self.raw_scale) != (0.0, 1.0)
     }
 
     /// Turns little-endian f32 voxels into texels, in place.
     fn encode_f32(&self, bytes: &mut [u8]) {
         if self.recentred() {
+            let shift = self.stored_shift();
             for word in bytes.chunks_exact_mut(4) {
                 let v = f64::from(f32::from_le_bytes([word[0], word[1], word[2], word[3]]));
-                let texel = ((v - self.raw_offset) / self.raw_scale) as f32;
+                let texel = ((v - shift) / self.raw_scale) as f32;
                 word.copy_from_slice(&texel.to_le_bytes());
             }
         }
     }
 
-    /// The inverse of [`Self::encode_f32`] (for read-back).
+    /// The inverse of [`Self::encode_f32`] (for read-back): stored values.
     fn decode_f32(&self, texels: Vec<f32>) -> Vec<f32> {
         if !self.recentred() {
             return texels;
         }
+        let shift = self.stored_shift();
         texels
             .into_iter()
-            .map(|t| (f64::from(t) * self.raw_scale + self.raw_offset) as f32)
+            .map(|t| (f64::from(t) * self.raw_scale + shift) as f32)
             .collect()
     }
 }

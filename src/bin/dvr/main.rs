@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
+use dvr::error::Short;
 use dvr::output::file::{FileFormat, Outputs};
 use dvr::output::PngAlpha;
 use dvr::render::tolerance::ToleranceChoice;
@@ -270,9 +271,20 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGXFSZ, libc::SIG_IGN);
     }
+    #[cfg(unix)]
+    remove_temporary_files_on_signals();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
-        Err(error) if !error.use_stderr() => error.exit(), // --help, --version
+        // --help, --version: on stdout, whose write errors (a full disk) are errors.
+        Err(error) if !error.use_stderr() => {
+            return match write_stdout(&error.render().to_string()) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => {
+                    eprintln!("dvr: {e}");
+                    ExitCode::from(2)
+                }
+            };
+        }
         Err(error) => {
             // One line, as for every other bad input; `--help` has the usage.
             let text = error.to_string();
@@ -289,6 +301,24 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// On SIGINT, SIGTERM or SIGHUP, removes the temporary files of outputs not yet written
+/// (destructors do not run when a signal ends the process), then ends as the signal would.
+#[cfg(unix)]
+fn remove_temporary_files_on_signals() {
+    use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
+    let Ok(mut signals) = signal_hook::iterator::Signals::new([SIGINT, SIGTERM, SIGHUP]) else {
+        eprintln!("dvr: warning: cannot handle signals; an interrupted run may leave .part files");
+        return;
+    };
+    std::thread::spawn(move || {
+        if let Some(signal) = signals.forever().next() {
+            dvr::output::file::remove_staged_files();
+            let _ = signal_hook::low_level::emulate_default_handler(signal);
+            std::process::exit(128 + signal);
+        }
+    });
 }
 
 /// How a command ended, when it did not fail: exit 0, or 1 for a compare bound exceeded.
@@ -616,7 +646,11 @@ fn info(file: &Path) -> Result<()> {
     let gpu_bytes = u64::from(nx) * u64::from(ny) * u64::from(nz) * encoding.bytes;
     let mut stored = format!("file: {}", loaded.file_type);
     if let Some((slope, inter)) = loaded.scaling {
-        stored.push_str(&format!(", scaled by {slope} and offset by {inter}"));
+        stored.push_str(&format!(
+            ", scaled by {} and offset by {}",
+            Short(slope),
+            Short(inter)
+        ));
     }
     // Written to a string first and printed at once: `dvr info x | head` must not panic on
     // the closed pipe.
@@ -626,7 +660,7 @@ fn info(file: &Path) -> Result<()> {
     let _ = writeln!(out, "dims     {nx} x {ny} x {nz}");
     let _ = writeln!(out, "spacing  {:?}", volume.spacing());
     let _ = writeln!(out, "type     {} ({stored})", data.type_name());
-    let _ = writeln!(out, "range    [{lo}, {hi}]");
+    let _ = writeln!(out, "range    [{}, {}]", Short(lo), Short(hi));
     let mib = |bytes: u64| bytes as f64 / (1 << 20) as f64;
     let voxels = u64::from(nx) * u64::from(ny) * u64::from(nz);
     let _ = writeln!(
@@ -661,16 +695,22 @@ fn info(file: &Path) -> Result<()> {
     const BINS: usize = 16;
     let mut bins = [0u64; BINS];
     for i in 0..data.len() {
-        let s = volume.normalise(data.value(i));
+        let s = volume.scalar_at(i);
         bins[((s * BINS as f64) as usize).min(BINS - 1)] += 1;
     }
     let peak = bins.iter().copied().max().unwrap_or(1).max(1);
     let [wlo, whi] = volume.window();
-    let _ = writeln!(out, "histogram (window [{wlo}, {whi}], {BINS} bins)");
+    let _ = writeln!(
+        out,
+        "histogram (window [{}, {}], {BINS} bins)",
+        Short(wlo),
+        Short(whi)
+    );
     for (i, count) in bins.iter().enumerate() {
         let bar = "#".repeat((count * 40 / peak) as usize);
         let from = wlo + (whi - wlo) * i as f64 / BINS as f64;
-        let _ = writeln!(out, "  {from:>12.4} {count:>10} {bar}");
+        let from = Short(from).to_string();
+        let _ = writeln!(out, "  {from:>12} {count:>10} {bar}");
     }
     use std::io::Write as _;
     match std::io::stdout().lock().write_all(out.as_bytes()) {

@@ -693,7 +693,9 @@ impl Running {
             let base = (1..)
                 .map(|n| PathBuf::from(format!("dvr-view-{n}")))
                 .find(|base| {
-                    !base.with_extension("png").exists() && !base.with_extension("toml").exists()
+                    // A name taken by a link (even a dangling one) counts as taken.
+                    let free = |p: PathBuf| std::fs::symlink_metadata(p).is_err();
+                    free(base.with_extension("png")) && free(base.with_extension("toml"))
                 })
                 .unwrap_or_else(|| PathBuf::from("dvr-view"));
             let (png, toml) = (base.with_extension("png"), base.with_extension("toml"));
