@@ -155,6 +155,16 @@ fn the_screenshot_is_what_dvr_render_writes() {
         println!("{stem}: {}", stderr.lines().next().unwrap_or(""));
         assert_matches_render(scene, &[], &shot, &dir);
     }
+    // A screenshot at a symbolic link replaces the link, never its target.
+    let sentinel = dir.join("sentinel.png");
+    std::fs::write(&sentinel, b"sentinel").expect("sentinel");
+    let link = dir.join("linked-view.png");
+    std::os::unix::fs::symlink(&sentinel, &link).expect("link");
+    let output = x.screenshot(&scenes[0], &link, &["--frames", "1"], &dir);
+    assert_succeeded(&output, "dvr view --screenshot at a link");
+    assert_eq!(std::fs::read(&sentinel).expect("sentinel"), b"sentinel");
+    assert!(std::fs::symlink_metadata(&link).expect("shot").is_file());
+    assert_matches_render(&scenes[0], &[], &link, &dir);
 }
 
 /// Two resizes in 200 frames: no failure, resident memory flat once the last size is in

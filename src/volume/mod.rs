@@ -472,6 +472,35 @@ pub fn open(path: &std::path::Path) -> Result<Volume> {
 mod tests {
     use super::*;
 
+    #[test]
+    fn an_origin_keeps_raw_values_windows_and_scalars() {
+        let origin = 1e12;
+        let volume = Volume::with_origin(
+            [3, 1, 1],
+            [1.0; 3],
+            VoxelData::F32(vec![-0.5, 0.0, 0.5]),
+            origin,
+        )
+        .expect("volume");
+        assert_eq!(volume.value_range(), [origin - 0.5, origin + 0.5]);
+        assert_eq!(volume.raw_value(2), origin + 0.5);
+        assert_eq!(
+            [0, 1, 2].map(|i| volume.scalar_at(i)),
+            [0.0, 0.5, 1.0],
+            "scalars measured from the origin, not rounded at 1e12"
+        );
+        assert_eq!(volume.normalise(origin + 0.25), 0.75);
+        let narrowed = volume
+            .clone()
+            .with_window([origin, origin + 0.5])
+            .expect("window");
+        assert_eq!(narrowed.scalar(1, 0, 0), 0.0);
+        assert_eq!(narrowed.sample(DVec3::new(0.75, 0.5, 0.5)), 0.75);
+        assert!(
+            Volume::with_origin([1, 1, 1], [1.0; 3], VoxelData::F32(vec![0.0]), f64::NAN).is_err()
+        );
+    }
+
     /// Two u8 voxels along x, 0 and 255, window [0, 255], and a point whose weight between
     /// them, `x = 2 t - 0.5 = 0.25 + 1/1024`, lies between two 8-bit steps.
     fn two_voxels() -> (Volume, DVec3) {

@@ -614,6 +614,37 @@ mod tests {
     }
 
     #[test]
+    fn values_far_from_zero_are_stored_from_an_origin() {
+        // f64 data 1e12 + [0, 1]: one f32 value without an origin.
+        let values: Vec<f64> = (0..5).map(|i| 1e12 + f64::from(i) * 0.25).collect();
+        let ((data, warnings), origin) = convert_with_origin(Samples::F64(values.clone()), None);
+        assert!(warnings.is_empty(), "{warnings:?}");
+        assert_eq!(origin, 1e12 + 0.5);
+        let stored: Vec<f64> = (0..5).map(|i| data.value(i) + origin).collect();
+        assert_eq!(stored, values, "every value kept exactly");
+        // Wide integers offset far from zero stay exact from an integral origin.
+        let ints: Vec<i32> = (0..4).map(|i| 2_000_000_000 + i).collect();
+        let ((data, warnings), origin) = convert_with_origin(Samples::I32(ints), None);
+        assert!(warnings.is_empty(), "{warnings:?}");
+        assert_eq!(origin.fract(), 0.0);
+        assert_eq!(data.value(3) + origin, 2_000_000_003.0);
+        // A float scaling that moves small data far away (scl_inter 1e9).
+        let ((data, _), origin) =
+            convert_with_origin(Samples::U16(vec![0, 1, 2]), Some((0.5, 1e9)));
+        assert_eq!(origin, 1e9 + 0.5);
+        assert_eq!(data.value(0) + origin, 1e9);
+        // Data near zero, or spread around it, keeps origin 0.
+        assert_eq!(
+            convert_with_origin(Samples::F64(vec![-3.0, 5.0]), None).1,
+            0.0
+        );
+        assert_eq!(
+            convert_with_origin(Samples::F64(vec![1000.0, 1010.0]), None).1,
+            0.0
+        );
+    }
+
+    #[test]
     fn streams_grow_only_with_their_data() {
         let bytes = [1u8, 0, 2, 0, 3];
         let r = read_samples(&bytes[..], SampleType::U16, false, 2, false).unwrap();
