@@ -13,27 +13,24 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use common::{
-    assert_refused, leftover_temporaries, run_dvr, run_dvr_with_fault, scratch_dir, WriteFault,
+    assert_refused, leftover_temporaries, run_dvr, run_dvr_with_fault, scratch_dir,
+    sphere_scene_text, WriteFault,
 };
 use dvr::volume::raw::SampleType;
 use volume_files::{encode, sidecar, Nifti};
 
 /// A small, quick scene: a 16³ sphere cast at 24x24.
-const SCENE: &str = r#"
-[volume]
-synthetic = "sphere"
-size = [16, 16, 16]
-[transfer]
-points = [[0.0, 0,0,0, 0.0], [0.5, 1.0,0.5,0.2, 0.05], [1.0, 1,1,1, 0.3]]
-[camera]
-eye = [1.2, 0.8, 1.9]
-width = 24
-height = 24
-[render]
-method = "raycast"
-step = 0.02
-framebuffer = "rgba32f"
-"#;
+fn scene() -> String {
+    sphere_scene_text(
+        16,
+        [24, 24],
+        "method = \"raycast\"\nstep = 0.02\nframebuffer = \"rgba32f\"",
+        "",
+    )
+}
+
+/// The sphere's `[volume]` lines, which a scene reading a file replaces.
+const SYNTHETIC: &str = "synthetic = \"sphere\"\nsize = [16, 16, 16]";
 
 /// The scene's step, which a tolerance would otherwise choose.
 const STEP: &str = "step = 0.02\n";
@@ -42,7 +39,7 @@ const SENTINEL: &[u8] = b"a file a link points at, which no output may touch";
 
 fn setup(name: &str) -> PathBuf {
     let dir = scratch_dir("robustness", name);
-    std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
+    std::fs::write(dir.join("scene.toml"), scene()).expect("scene");
     dir
 }
 
@@ -183,7 +180,7 @@ fn no_writer_writes_through_a_symbolic_link() {
     // The tolerance's calibration cache: an entry that is a link (to what is no entry) is
     // recalibrated and replaced, its target untouched.
     let cache = dir.join("cache");
-    std::fs::write(dir.join("calibrated.toml"), SCENE.replace(STEP, "")).expect("scene");
+    std::fs::write(dir.join("calibrated.toml"), scene().replace(STEP, "")).expect("scene");
     let calibrate = |what: &str| {
         let output = Command::new(env!("CARGO_BIN_EXE_dvr"))
             .args([
@@ -264,10 +261,7 @@ fn reading_commands_refuse_fifos_and_devices_without_blocking() {
         assert_refused(&output, &args.join(" "), says);
     }
     // A scene whose volume is a FIFO.
-    let scene = SCENE.replace(
-        "synthetic = \"sphere\"\nsize = [16, 16, 16]",
-        "path = \"v.nrrd\"",
-    );
+    let scene = scene().replace(SYNTHETIC, "path = \"v.nrrd\"");
     std::fs::write(dir.join("fifo-volume.toml"), scene).expect("scene");
     let output = run_dvr_within(&["render", "fifo-volume.toml", "-o", "x.png"], &dir, limit);
     assert_refused(&output, "a FIFO volume", "it is a FIFO");
@@ -474,10 +468,7 @@ fn write_f64_volume(dir: &Path, name: &str, values: &[f64], n: u64) {
         sidecar([n, n, n], "f64", "little"),
     )
     .expect("sidecar");
-    let scene = SCENE.replace(
-        "synthetic = \"sphere\"\nsize = [16, 16, 16]",
-        &format!("path = \"{name}.raw\""),
-    );
+    let scene = scene().replace(SYNTHETIC, &format!("path = \"{name}.raw\""));
     std::fs::write(dir.join(format!("{name}.toml")), scene).expect("scene");
 }
 
@@ -542,16 +533,16 @@ fn bad_values_are_named_briefly_and_for_what_they_are() {
     };
     scene_with(
         "unit.toml",
-        SCENE.replace("[camera]", "opacity_unit = 1e-300\n[camera]"),
+        scene().replace("[camera]", "opacity_unit = 1e-300\n[camera]"),
     );
     scene_with(
         "misplaced.toml",
-        SCENE.replace("size = [16, 16, 16]", "size = [16, 16, 16]\ntransfer = 5")
+        scene().replace("size = [16, 16, 16]", "size = [16, 16, 16]\ntransfer = 5")
             .replace("[transfer]\npoints = [[0.0, 0,0,0, 0.0], [0.5, 1.0,0.5,0.2, 0.05], [1.0, 1,1,1, 0.3]]\n", ""),
     );
     scene_with(
         "fov.toml",
-        SCENE.replace("[camera]", "[camera]\nfov_y = 1e-5"),
+        scene().replace("[camera]", "[camera]\nfov_y = 1e-5"),
     );
     // What `/proc/self/environ` holds: NUL-separated text, quoted escaped and short.
     let secret = "TOKEN=a-secret-that-runs-on-and-on-".repeat(20);
@@ -624,7 +615,7 @@ fn settings_that_lose_data_in_silence_are_warned_about() {
     // Colours above a half float's 65504 saturate an rgba16f framebuffer.
     std::fs::write(
         dir.join("bright.toml"),
-        SCENE
+        scene()
             .replace("[1.0, 1,1,1, 0.3]", "[1.0, 1e5,1,1, 0.3]")
             .replace("rgba32f", "rgba16f"),
     )
@@ -637,7 +628,7 @@ fn settings_that_lose_data_in_silence_are_warned_about() {
         stderr(&output)
     );
     // A calibration cache that cannot be written is said, and the render goes on.
-    std::fs::write(dir.join("calibrated.toml"), SCENE.replace(STEP, "")).expect("scene");
+    std::fs::write(dir.join("calibrated.toml"), scene().replace(STEP, "")).expect("scene");
     let output = Command::new(env!("CARGO_BIN_EXE_dvr"))
         .args([
             "render",

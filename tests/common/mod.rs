@@ -367,8 +367,20 @@ pub fn scratch_dir(group: &str, name: &str) -> PathBuf {
 
 /// A sphere of `side`³ seen from the usual oblique eye at `width x height`, its `[render]`
 /// table holding `render` and followed by the whole tables of `tables`.
-pub fn sphere_scene(side: u32, [width, height]: [u32; 2], render: &str, tables: &str) -> Scene {
-    let text = format!(
+pub fn sphere_scene(side: u32, size: [u32; 2], render: &str, tables: &str) -> Scene {
+    let text = sphere_scene_text(side, size, render, tables);
+    let here = std::path::Path::new(".");
+    Scene::parse(&text, here, &here.join("sphere.toml")).expect("scene")
+}
+
+/// The text of [`sphere_scene`], for a scene file.
+pub fn sphere_scene_text(
+    side: u32,
+    [width, height]: [u32; 2],
+    render: &str,
+    tables: &str,
+) -> String {
+    format!(
         r#"
 [volume]
 synthetic = "sphere"
@@ -383,7 +395,5 @@ height = {height}
 {render}
 {tables}
 "#
-    );
-    let here = std::path::Path::new(".");
-    Scene::parse(&text, here, &here.join("sphere.toml")).expect("scene")
+    )
 }
