@@ -495,12 +495,17 @@ fn create_replacing(path: &Path) -> std::io::Result<File> {
     }
     let mut options = std::fs::OpenOptions::new();
     options.write(true).create(true).truncate(true);
+    not_following_links(&mut options).open(path)
+}
+
+/// `options` that refuse to open a symbolic link (`O_NOFOLLOW`) rather than its target.
+fn not_following_links(options: &mut std::fs::OpenOptions) -> &mut std::fs::OpenOptions {
     #[cfg(unix)]
     {
         use std::os::unix::fs::OpenOptionsExt as _;
         options.custom_flags(libc::O_NOFOLLOW);
     }
-    options.open(path)
+    options
 }
 
 /// A sweep's hold on its output directory (module notes), released when dropped or when the
@@ -517,12 +522,9 @@ impl SweepLock {
         let path = dir.join(Self::NAME);
         let mut options = std::fs::OpenOptions::new();
         options.read(true).write(true).create(true).truncate(false);
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::OpenOptionsExt as _;
-            options.custom_flags(libc::O_NOFOLLOW);
-        }
-        let mut file = options.open(&path).map_err(|e| io_error(&path, e))?;
+        let mut file = not_following_links(&mut options)
+            .open(&path)
+            .map_err(|e| io_error(&path, e))?;
         #[cfg(unix)]
         {
             use std::io::{Read as _, Seek as _};

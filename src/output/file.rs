@@ -99,9 +99,10 @@ pub struct OutputFile {
 
 impl OutputFile {
     /// Checks `path` as the destination of a `format` file (`-`: standard output) and makes
-    /// its temporary file. Refused: an existing path that is not a regular file (a
-    /// directory, a device, a FIFO), a missing directory or one that takes no new file, and
-    /// a name without the format's extension.
+    /// its temporary file. Refused: an existing path that is neither a regular file nor a
+    /// symbolic link (a directory, a device, a FIFO), a missing directory or one that takes
+    /// no new file, and a name without the format's extension. A link is replaced, never
+    /// followed.
     pub fn prepare(path: &Path, format: FileFormat) -> Result<Self> {
         let refuse = |message: String| Error::Output {
             path: path.to_path_buf(),
