@@ -876,3 +876,50 @@ fn a_nifti_scaled_into_f32_subnormals_renders_as_the_reference_does() {
         }
     });
 }
+
+/// Fields of view up to 179.99°, from inside the volume (the ball) and from 5e-4 above a face
+/// (the ramp along x, so the rays that graze the face in see something): every GPU method
+/// either renders within the reference's budget or refuses in one line naming
+/// `camera.fov_y`; the ray casters never refuse. raycast-multipass rasterised the box's
+/// faces against a near plane 1e-3 ahead of the eye: from inside at 179.8° the sideways
+/// rays' exits lay nearer the eye plane than that, and it rendered near-black (RMSE 0.38 at
+/// 179.8°, 0.91 at 179.99°); from 5e-4 above a face the entry face was clipped at every fov
+/// (4.8e-3 at 170°, 0.54 at 179.99°).
+#[test]
+fn views_up_to_179_99_degrees_render_as_the_reference_does_or_are_refused() {
+    let views = [
+        (
+            "inside",
+            radial([SIDE; 3], [1.0; 3]),
+            "eye = [0.05, 0.02, 0.1]",
+        ),
+        (
+            "outside",
+            ramp_along_x(),
+            "eye = [0.02, 0.01, 0.5005]\ntarget = [0.0, 0.0, 0.0]",
+        ),
+    ];
+    with_context(|ctx| {
+        for fov in [170.0, 178.0, 179.0, 179.5, 179.8, 179.9, 179.99] {
+            for (place, volume, eye) in &views {
+                for method in ["slice3d", "raycast", "raycast-multipass"] {
+                    let scene = with_camera(scene(method, ""), &format!("{eye}\nfov_y = {fov}"));
+                    let label = format!("fov {fov} {place} {method}").replace(' ', "-");
+                    if let Err(refusal) = dvr::render::render_scene(Some(ctx), &scene, volume) {
+                        let refusal = refusal.to_string();
+                        println!("{label}: {refusal}");
+                        assert!(!method.starts_with("raycast"), "{label}: {refusal}");
+                        assert!(!refusal.contains('\n'), "{label}: {refusal}");
+                        let key = format!("render.method = \"{method}\"");
+                        assert!(refusal.contains(&key), "{label}: {refusal}");
+                        assert!(refusal.contains("camera.fov_y"), "{label}: {refusal}");
+                        continue;
+                    }
+                    let check = checked(ctx, &scene, volume, &label);
+                    let seen = pixels_seeing(&check.reference);
+                    assert!(seen > 200, "{label}: {seen} pixels see the volume");
+                }
+            }
+        }
+    });
+}

@@ -24,5 +24,12 @@ void main() {
     n[axis] = side;
     world = p * rc.half_extent.xyz;
     normal = n;
-    gl_Position = rc.clip_from_world * vec4(world, 1.0);
+    vec4 clip = rc.clip_from_world * vec4(world, 1.0);
+    // No depth is kept, so a perspective view clips at the eye (w = 0) rather than at its near
+    // plane: at a fov near 180 degrees the rays to the sides meet the faces within the near
+    // plane's 1e-3 of the eye plane, and with those fragments clipped they had no exit (from
+    // inside at 179.8 degrees, RMSE 0.38). An orthographic view's rays start on its near
+    // plane, which still clips.
+    bool perspective = rc.eye.w > 0.5;
+    gl_Position = perspective ? vec4(clip.xy, 0.5 * clip.w, clip.w) : clip;
 }
