@@ -884,35 +884,21 @@ fn a_nifti_scaled_into_f32_subnormals_renders_as_the_reference_does() {
 /// faces against a near plane 1e-3 ahead of the eye: from inside at 179.8° the sideways
 /// rays' exits lay nearer the eye plane than that, and it rendered near-black (RMSE 0.38 at
 /// 179.8°, 0.91 at 179.99°); from 5e-4 above a face the entry face was clipped at every fov
-/// (4.8e-3 at 170°, 0.54 at 179.99°).
+/// (4.8e-3 at 170°, 0.54 at 179.99°). slice2d, from above the face, gave rays that graze it
+/// to no plane (RMSE 0.18 at 178°, 0.54 at 179.99°): it now refuses rays more than 87.1° from
+/// its axis, as slice3d does from the view direction.
 #[test]
 fn views_up_to_179_99_degrees_render_as_the_reference_does_or_are_refused() {
-    let views = [
-        (
-            "inside",
-            radial([SIDE; 3], [1.0; 3]),
-            "eye = [0.05, 0.02, 0.1]",
-        ),
-        (
-            "outside",
-            ramp_along_x(),
-            "eye = [0.02, 0.01, 0.5005]\ntarget = [0.0, 0.0, 0.0]",
-        ),
-    ];
     with_context(|ctx| {
-        for fov in [170.0, 178.0, 179.0, 179.5, 179.8, 179.9, 179.99] {
-            for (place, volume, eye) in &views {
-                for method in ["slice3d", "raycast", "raycast-multipass"] {
-                    let scene = with_camera(scene(method, ""), &format!("{eye}\nfov_y = {fov}"));
+        for fov in WIDE_FOVS {
+            for (place, volume, eye, keys) in &wide_views() {
+                let camera = format!("eye = {eye:?}\n{keys}fov_y = {fov}");
+                for method in GPU_METHODS {
+                    let scene = with_camera(scene(method, ""), &camera);
                     let label = format!("fov {fov} {place} {method}").replace(' ', "-");
                     if let Err(refusal) = dvr::render::render_scene(Some(ctx), &scene, volume) {
-                        let refusal = refusal.to_string();
-                        println!("{label}: {refusal}");
                         assert!(!method.starts_with("raycast"), "{label}: {refusal}");
-                        assert!(!refusal.contains('\n'), "{label}: {refusal}");
-                        let key = format!("render.method = \"{method}\"");
-                        assert!(refusal.contains(&key), "{label}: {refusal}");
-                        assert!(refusal.contains("camera.fov_y"), "{label}: {refusal}");
+                        assert_refused(&label, &refusal, method);
                         continue;
                     }
                     let check = checked(ctx, &scene, volume, &label);
@@ -922,4 +908,30 @@ fn views_up_to_179_99_degrees_render_as_the_reference_does_or_are_refused() {
             }
         }
     });
+}
+
+/// The fields of view the wide-view tests sweep, in degrees.
+const WIDE_FOVS: [f64; 7] = [170.0, 178.0, 179.0, 179.5, 179.8, 179.9, 179.99];
+
+/// The wide-view tests' places, volumes, eyes and further `[camera]` keys.
+fn wide_views() -> [(&'static str, Volume, [f64; 3], &'static str); 2] {
+    [
+        ("inside", radial([SIDE; 3], [1.0; 3]), [0.05, 0.02, 0.1], ""),
+        (
+            "outside",
+            ramp_along_x(),
+            [0.02, 0.01, 0.5005],
+            "target = [0.0, 0.0, 0.0]\n",
+        ),
+    ]
+}
+
+/// `refusal` is one line that names `method` and `camera.fov_y`.
+fn assert_refused(label: &str, refusal: &dvr::Error, method: &str) {
+    let refusal = refusal.to_string();
+    println!("{label}: {refusal}");
+    assert!(!refusal.contains('\n'), "{label}: {refusal}");
+    let key = format!("render.method = \"{method}\"");
+    assert!(refusal.contains(&key), "{label}: {refusal}");
+    assert!(refusal.contains("camera.fov_y"), "{label}: {refusal}");
 }

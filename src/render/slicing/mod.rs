@@ -95,6 +95,67 @@ impl SlicePlan {
     }
 }
 
+/// The smallest cosine to their planes' axis that the slicers sample a view's rays at: the
+/// planes are `1 / cos` times farther apart along a ray than along the axis, and that grows
+/// without bound where rays run nearly parallel to the planes (slice3d from inside at 175°:
+/// RMSE 0.09 against the reference where raycast has 7e-5; at 178°, 0.42). 1/20: rays up to
+/// 87.1° from the axis, a 170° view along it (its corners at 86.5°).
+pub(crate) const MIN_COSINE: f64 = 0.05;
+
+/// The smallest cosine between unit `axis` and a ray of `rays` that can meet the box of
+/// half-extent `half`, negative where such a ray runs against `axis`. A perspective view's
+/// rays span the cone of its corner rays, and the rays that meet the box from outside lie in
+/// the cone of the directions to its corners; over either cone the smallest cosine is at a
+/// corner where all are positive (the cosine's superlevel sets are convex cones). From
+/// inside, or with a corner behind the eye along `axis`, every ray of the view may meet it.
+pub(crate) fn smallest_cosine_meeting_the_box(rays: &ViewRays, half: DVec3, axis: DVec3) -> f64 {
+    if !rays.perspective {
+        return rays.axis().dot(axis);
+    }
+    let view = [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
+        .map(|(x, y)| (rays.forward + x * rays.right + y * rays.up).normalize())
+        .iter()
+        .map(|d| d.dot(axis))
+        .fold(1.0f64, f64::min);
+    let towards_corners = box_corners(half)
+        .iter()
+        .map(|c| (*c - rays.eye).normalize_or_zero().dot(axis))
+        .fold(f64::INFINITY, f64::min);
+    let inside = (rays.eye.abs() - half).max_element() < 0.0;
+    if inside || towards_corners <= 0.0 {
+        view
+    } else {
+        view.max(towards_corners)
+    }
+}
+
+/// Refuses a view whose rays that can meet the box lie less than [`MIN_COSINE`] along the
+/// planes' axis (`cosine`, [`smallest_cosine_meeting_the_box`]): in one line naming `method`,
+/// the axis (`from`) and what to change (`instead`).
+pub(crate) fn refuse_oblique_rays(
+    method: &str,
+    cosine: f64,
+    from: &str,
+    instead: &str,
+) -> Result<()> {
+    if cosine >= MIN_COSINE {
+        return Ok(());
+    }
+    let degrees = cosine.clamp(-1.0, 1.0).acos().to_degrees();
+    let what = if cosine > 0.0 {
+        format!(
+            "meet the slices {:.0} times farther apart than render.step (at most {:.0})",
+            1.0 / cosine,
+            1.0 / MIN_COSINE
+        )
+    } else {
+        "run parallel to the slices or cross them against their order".to_owned()
+    };
+    Err(Error::invalid(format!(
+        "render.method = \"{method}\" cannot draw this view: its rays up to {degrees:.1} degrees from {from} {what}; {instead}"
+    )))
+}
+
 /// A twentieth of the largest pixel footprint on the box: far more than rasterisation's
 /// sub-pixel snapping, far less than a pixel.
 fn proxy_margin(rays: &ViewRays, half: DVec3) -> f64 {

@@ -17,7 +17,7 @@ use ash::vk;
 use glam::DVec3;
 
 use super::passes::{SliceShaders, SlicerCore};
-use super::{SlicePlan, SliceView};
+use super::{refuse_oblique_rays, smallest_cosine_meeting_the_box, SlicePlan, SliceView};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method, Sampling, ShadingModel};
 use crate::render::offscreen::PassMarks;
@@ -104,6 +104,16 @@ impl StackPlan {
                 ["x", "y", "z"][axis]
             )));
         }
+        // Rays nearly parallel to the planes meet them far apart, and from just outside the
+        // box one that grazes a face in may cross no plane in it (5e-4 above a face at 178°:
+        // RMSE 0.18): refused as slice3d refuses them.
+        let cosine = smallest_cosine_meeting_the_box(rays, half, normal);
+        refuse_oblique_rays(
+            "slice2d",
+            cosine,
+            &format!("the {} axis", ["x", "y", "z"][axis]),
+            "use raycast, or narrow camera.fov_y",
+        )?;
         let mut slices = SlicePlan::along(normal, rays.eye, half, sampling, false)?;
         let voxel = 2.0 * half[axis] / f64::from(dims[axis].max(1));
         let ratio = slices.spacing / voxel;
@@ -138,9 +148,8 @@ impl StackPlan {
         } else {
             0
         };
-        // Beyond 16 (rays within 3.6° of the planes) the quads would only grow uselessly.
-        let cosine = rays.smallest_cosine(normal);
-        let tangent = ((1.0 - cosine * cosine).max(0.0).sqrt() / cosine.max(1e-6)).min(16.0);
+        // The most oblique ray that can meet the box: at most 1 / MIN_COSINE, or refused.
+        let tangent = (1.0 - cosine * cosine).max(0.0).sqrt() / cosine;
         Ok(Self {
             axis,
             normal,

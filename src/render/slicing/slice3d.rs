@@ -12,9 +12,8 @@
 use ash::vk;
 
 use super::passes::{SliceShaders, SlicerCore};
-use super::{SlicePlan, SliceView};
-use crate::camera::box_corners;
-use crate::error::{Error, Result};
+use super::{refuse_oblique_rays, smallest_cosine_meeting_the_box, SlicePlan, SliceView};
+use crate::error::Result;
 use crate::model::{Compositing, Gradients, Method, ShadingModel};
 use crate::render::bindings::forward_derived_updates;
 use crate::render::offscreen::PassMarks;
@@ -82,36 +81,6 @@ impl Slice3d {
     }
 }
 
-/// The smallest `|cos|` to the view direction that slice3d samples a view's rays at: its
-/// planes are `1 / cos` times farther apart along a ray than along that direction, and from
-/// inside the box at a view near 180° that grows without bound (at 175°, RMSE 0.09 against
-/// the reference where raycast has 7e-5; at 178°, 0.42). 1/20: rays up to 87.1° from it, a
-/// 170° view (its corners at 86.5°).
-const MIN_COSINE: f64 = 0.05;
-
-/// The smallest `|cos|` between the view direction and a ray of `rays` that can meet the box
-/// of half-extent `half`. From outside, the rays that meet it lie in the cone of the
-/// directions to its corners, whose smallest cosine is at a corner (the cosine's superlevel
-/// sets are convex cones); from inside, or with a corner behind the eye, every ray of the view
-/// may.
-fn smallest_cosine_meeting_the_box(rays: &crate::view::ViewRays, half: glam::DVec3) -> f64 {
-    let axis = rays.axis();
-    let view = rays.smallest_cosine(axis);
-    if !rays.perspective {
-        return view;
-    }
-    let towards_corners = box_corners(half)
-        .iter()
-        .map(|c| (*c - rays.eye).normalize_or_zero().dot(axis))
-        .fold(f64::INFINITY, f64::min);
-    let inside = (rays.eye.abs() - half).max_element() < 0.0;
-    if inside || towards_corners <= 0.0 {
-        view
-    } else {
-        view.max(towards_corners)
-    }
-}
-
 impl Renderer for Slice3d {
     fn method(&self) -> Method {
         Method::Slice3d
@@ -128,15 +97,14 @@ impl Renderer for Slice3d {
         let view = SliceView::new(&frame.view, self.core.target.extent)?;
         let plan = SlicePlan::new(&view.rays, self.core.geometry.half_extent, frame.sampling)?;
         let axis = view.rays.axis();
-        let oblique = smallest_cosine_meeting_the_box(&view.rays, self.core.geometry.half_extent);
-        if oblique < MIN_COSINE {
-            return Err(Error::invalid(format!(
-                "render.method = \"slice3d\" cannot draw this view: its rays up to {:.1} degrees from the view direction meet the slices {:.0} times farther apart than render.step (at most {:.0}); use raycast, or narrow camera.fov_y",
-                oblique.acos().to_degrees(),
-                1.0 / oblique,
-                1.0 / MIN_COSINE
-            )));
-        }
+        let oblique =
+            smallest_cosine_meeting_the_box(&view.rays, self.core.geometry.half_extent, axis);
+        refuse_oblique_rays(
+            "slice3d",
+            oblique,
+            "the view direction",
+            "use raycast, or narrow camera.fov_y",
+        )?;
         let mut uniforms = self.core.uniforms(&view, (axis, plan), 0);
         // A ray whose stretch in the box lies between two planes (a thin box, an edge, a
         // corner) crosses neither inside it: the polygons are grown by half the planes'
