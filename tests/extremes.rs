@@ -886,7 +886,8 @@ fn a_nifti_scaled_into_f32_subnormals_renders_as_the_reference_does() {
 /// 179.8°, 0.91 at 179.99°); from 5e-4 above a face the entry face was clipped at every fov
 /// (4.8e-3 at 170°, 0.54 at 179.99°). slice2d, from above the face, gave rays that graze it
 /// to no plane (RMSE 0.18 at 178°, 0.54 at 179.99°): it now refuses rays more than 87.1° from
-/// its axis, as slice3d does from the view direction.
+/// its axis, as slice3d does from the view direction. Half-angle slicing is checked in
+/// [`half_angle_views_up_to_179_99_degrees_render_as_the_reference_does_or_are_refused`].
 #[test]
 fn views_up_to_179_99_degrees_render_as_the_reference_does_or_are_refused() {
     with_context(|ctx| {
@@ -934,4 +935,60 @@ fn assert_refused(label: &str, refusal: &dvr::Error, method: &str) {
     let key = format!("render.method = \"{method}\"");
     assert!(refusal.contains(&key), "{label}: {refusal}");
     assert!(refusal.contains("camera.fov_y"), "{label}: {refusal}");
+}
+
+/// Half-angle slicing (slice3d with a `[shadow]` table) over the views of
+/// [`views_up_to_179_99_degrees_render_as_the_reference_does_or_are_refused`], with the light
+/// along the view direction (its slices are then the view's) and from the side: refused in
+/// one line, or within RMSE 0.05 and 0.2 on every pixel of the reference with shadows (no
+/// budget models the light buffer; it measured RMSE 2.5e-2 and max 8.9e-2 at 170° with the
+/// light along the view). It drew every view: with the light from the side (78° off the view)
+/// its slices' axis lies 39° off the view's, and some rays ran against the slices' order from
+/// 90° on (from inside: RMSE 2.2e-2 but a pixel off by 1.0 at 90°, RMSE 0.089 at 170°, 0.39
+/// at 179.8°, 0.52 at 179.99°).
+#[test]
+fn half_angle_views_up_to_179_99_degrees_render_as_the_reference_does_or_are_refused() {
+    let bounds = CompareBounds {
+        rmse: Some(0.05),
+        ..CompareBounds::uniform(0.2)
+    };
+    with_context(|ctx| {
+        for fov in WIDE_FOVS {
+            for (place, volume, eye, keys) in &wide_views() {
+                let camera = format!("eye = {eye:?}\n{keys}fov_y = {fov}");
+                // The light along the view (from the eye towards the origin), or from the side.
+                let along = format!("{:?}", eye.map(|c| -c));
+                for (name, light) in [("along", along.as_str()), ("side", "[0.3, -1.0, -0.2]")] {
+                    let mut scene = with_camera(scene("slice3d", ""), &camera);
+                    let text = format!("[volume]\nsynthetic = \"sphere\"\n[transfer]\npoints = [[0.0, 1,1,1, 0.1]]\n[shadow]\nlight_dir = {light}\n");
+                    scene.shadow = Scene::parse(&text, Path::new("."), Path::new("shadow.toml"))
+                        .expect("shadow")
+                        .shadow;
+                    let label =
+                        format!("fov {fov} {place} halfangle light {name}").replace(' ', "-");
+                    let rendered = match dvr::render::render_scene(Some(ctx), &scene, volume) {
+                        Ok(rendered) => rendered,
+                        Err(refusal) => {
+                            // Along the view, its slices are slice3d's, which draws 170°.
+                            assert!(fov > 170.0 || name == "side", "{label}: {refusal}");
+                            assert_refused(&label, &refusal, "halfangle");
+                            continue;
+                        }
+                    };
+                    let exact = dvr::reference::render_reference(
+                        volume,
+                        &scene.transfer,
+                        &scene.camera,
+                        scene.render.compositing,
+                        &dvr::render::reference_options(&scene, volume),
+                    )
+                    .expect("reference");
+                    let comparison =
+                        check_images(&label, &rendered.image, &exact, &bounds, &output_dir())
+                            .unwrap_or_else(|e| panic!("{label}: {e}"));
+                    println!("{label}: {}", comparison.summary());
+                }
+            }
+        }
+    });
 }

@@ -20,7 +20,9 @@
 use ash::vk;
 use glam::DVec3;
 
-use super::{FrameUniforms, SlicePlan, SliceView};
+use super::{
+    refuse_oblique_rays, smallest_cosine_meeting_the_box, FrameUniforms, SlicePlan, SliceView,
+};
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method, ShadingModel, ShadowLight};
@@ -257,6 +259,19 @@ impl Renderer for HalfAngle {
         let half = self.geometry.half_extent;
         let light = self.light.light_dir;
         let (axis, order) = half_angle(view.rays.axis(), light);
+        // The eye meets the slices along the axis (under) or against it (over): its rays must
+        // too, and not nearly parallel to them (from inside at 90° with a light from the
+        // side, some ran against the slices' order).
+        let towards_eye = match order {
+            EyeOrder::Under => axis,
+            EyeOrder::Over => -axis,
+        };
+        refuse_oblique_rays(
+            "halfangle",
+            smallest_cosine_meeting_the_box(&view.rays, half, towards_eye),
+            "its slices' axis (half-way between the view direction and the light's)",
+            "narrow camera.fov_y, or bring shadow.light_dir nearer the view direction or its reverse",
+        )?;
         let slices = SlicePlan::along(axis, view.rays.eye, half, frame.sampling, false)?;
         let mut uniforms = FrameUniforms::new(
             &self.geometry,
