@@ -30,7 +30,7 @@ shadows, opaque geometry, MIP/MinIP/X-ray, pre-classification or pre-integration
 window); 2 on bad input (a missing or malformed scene, a missing dvr binary, dvr failing), after
 one line ``vtk_compare: ...`` on stderr.
 
-How the VTK scene is made to match ours (SPEC.md §1-§5, docs/MODEL.md):
+How the VTK scene is made to match ours (docs/MODEL.md §1-§5, docs/MODEL.md):
 
 - World = box space. The volume is a vtkImageData of *cell* scalars, dims + 1 points, spacing
   ``2h/n`` and origin ``-h`` per axis (``h = E / (2 max E)``, ``E = dims * spacing``), so its
@@ -71,12 +71,12 @@ VTK_LIMITS = [
     "1/510 per channel, colours clamped to [0, 1]); dvr's EXR is float.",
     "the error is measured on RGB only (VTK's readback has no meaningful alpha); dvr's too.",
     "shading (only with [shading]): VTK lights with Phong (reflection vector, |r.v|^p, the "
-    "specular only where n.l > 0) where SPEC §5 has Blinn-Phong |n.h|^p; the script gives VTK "
+    "specular only where n.l > 0) where docs/MODEL.md §5 has Blinn-Phong |n.h|^p; the script gives VTK "
     "p/4, whose lobe matches Blinn-Phong's near its peak. VTK's gradient is of the raw scalar, "
     "ours of the windowed one (they differ where the window clamps), and VTK leaves a sample "
     "with zero gradient ambient-only where ours stays unshaded (c' = c). With shading.light_dir "
     "VTK needs a scene light, and on that path its ambient term is ambient * the light's ambient "
-    "colour (white here), not ambient * the sample colour as in SPEC §5 and in VTK's headlight "
+    "colour (white here), not ambient * the sample colour as in docs/MODEL.md §5 and in VTK's headlight "
     "path: such images come out greyer.",
     "timing: VTK's Render() is its whole frame (clear, depth copy, proxy geometry, ray casting, "
     "the blit of its offscreen framebuffer) measured on the host clock to glFinish; dvr bench's "

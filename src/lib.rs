@@ -1,7 +1,7 @@
 //! # dvr: a Vulkan-native direct volume renderer
 //!
 //! The classic direct-volume-rendering techniques on the GPU, each approximating the optical
-//! model stated in `docs/MODEL.md` (our account of the shared contract, SPEC.md), with an exact CPU reference ([`reference`](mod@reference)) to measure
+//! model stated in `docs/MODEL.md` (our account of the contract shared with other implementations), with an exact CPU reference ([`reference`](mod@reference)) to measure
 //! them against.
 //!
 //! Layout:

@@ -729,7 +729,7 @@ pub struct ReferenceCheck {
 
 /// Renders `scene` with its (GPU) method, renders the CPU reference, derives the method's
 /// [`ErrorBudget`] on this scene and device, and compares. Pixels over the budget fail; 0.1 %
-/// of them may (as SPEC §8's `render.tolerance` counts; the sampling term is an estimate), or
+/// of them may (as docs/MODEL.md §8's `render.tolerance` counts; the sampling term is an estimate), or
 /// four per `[[opaque]]` quad where that is more (edges rasterisation puts on the other side).
 /// Shadowed and jittered scenes are refused: the budget has no term for them. On failure the actual, expected and difference images (the difference over the
 /// budget) go to `dir` as in [`check_images`] and the error is [`Error::ImagesDiffer`].
@@ -936,7 +936,7 @@ pub fn check_against_reference(
     let plain = compare(image, &exact, &CompareBounds::uniform(f64::INFINITY))?;
     let failing = budget.failing_pixels(image, &exact);
     let comparison = Comparison { failing, ..plain };
-    // As SPEC §8's `render.tolerance` counts: 99.9 % of the pixels, and four pixels per opaque
+    // As docs/MODEL.md §8's `render.tolerance` counts: 99.9 % of the pixels, and four pixels per opaque
     // quad for edges that rasterisation puts on the other side.
     let allowed = (comparison.pixels / 1000).max(4 * scene.opaque.len());
     if failing > allowed {

@@ -679,7 +679,7 @@ fn planes_exactly_on_the_box_faces_tile_each_ray_exactly() {
     });
 }
 
-/// A window with `lo = hi` (SPEC §1): `s` is 1 where the reconstructed value exceeds `lo`, else
+/// A window with `lo = hi` (docs/MODEL.md §1): `s` is 1 where the reconstructed value exceeds `lo`, else
 /// 0, a step across the surface `v = lo`. At 64² every method failed the budget on 5 to 7
 /// pixels, up to 1100 times over (a surface crossed within a step weighs by where the grid
 /// falls; a sliver thinner than the step is missed or given a whole step), until it bounded

@@ -1,4 +1,4 @@
-//! `render.tolerance` (SPEC §8, docs/MODEL.md "The accuracy budget"): the settings a tolerance
+//! `render.tolerance` (docs/MODEL.md §8, docs/MODEL.md "The accuracy budget"): the settings a tolerance
 //! chooses keep 99.9 % of the pixels within it against the reference, on every channel; keys
 //! given beside it stay as given; a tolerance out of reach renders with the best step and says
 //! so; the calibration cache returns the same choice, so the same image.

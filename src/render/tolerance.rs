@@ -1,4 +1,4 @@
-//! `render.tolerance` (SPEC §8; docs/MODEL.md "The accuracy budget"): given the largest error
+//! `render.tolerance` (docs/MODEL.md §8, "The accuracy budget"): given the largest error
 //! a user accepts on every channel of 99.9 % of the pixels, the fastest settings that keep it,
 //! among those the scene leaves open (a key given beside the tolerance stays as given).
 //!
@@ -46,7 +46,7 @@ pub const TERMINATION_SHARE: f64 = 0.125;
 pub const FRAMEBUFFER_SHARE: f64 = 0.125;
 /// The calibration image's longest side, in pixels.
 pub const CALIBRATION_SIDE: u32 = 128;
-/// The fraction of pixels SPEC §8 holds to the tolerance.
+/// The fraction of pixels docs/MODEL.md §8 holds to the tolerance.
 pub const PASSING_FRACTION: f64 = 0.999;
 /// Steps tried, as powers of two of the smallest voxel spacing: 2 voxels down to 1/16.
 const COARSEST_STEP: i32 = 1;

@@ -118,7 +118,7 @@ pub struct RenderSettings {
     /// Object-aligned slicing corrects each sample's opacity for the ray's length between
     /// slices (`render.slice2d_correction`, default on; off to measure what it corrects).
     pub slice2d_correction: bool,
-    /// `render.tolerance` (SPEC §8): the error accepted on every channel of 99.9 % of the
+    /// `render.tolerance` (docs/MODEL.md §8): the error accepted on every channel of 99.9 % of the
     /// pixels; `render::tolerance` chooses the speed settings the scene does not give.
     pub tolerance: Option<f64>,
     /// The keys the file or the command line gave among those defaults fill in

@@ -4,7 +4,7 @@ use super::*;
 use crate::camera::Projection;
 use crate::transfer::DEFAULT_OPACITY_UNIT;
 
-const SPEC_EXAMPLE: &str = r#"
+const CONTRACT_EXAMPLE: &str = r#"
 [volume]
 path = "head.nii.gz"
 window = [0.0, 255.0]
@@ -66,7 +66,7 @@ fn error_message(text: &str) -> String {
 
 #[test]
 fn parses_the_spec_example() -> Result<()> {
-    let scene = parse(SPEC_EXAMPLE)?;
+    let scene = parse(CONTRACT_EXAMPLE)?;
     assert_eq!(
         scene.volume,
         VolumeSource::File(PathBuf::from("/scenes/head.nii.gz"))
@@ -555,7 +555,7 @@ light_dir = [0.3, -1.0, 0.1]
 corners = [[-1, -1, 0.2], [1, -1, 0.2], [1, 1, 0.2], [-1, 1, 0.2]]
 color = [0.25, 0.5, 1.0]
 "#;
-    for text in [SPEC_EXAMPLE, shaded_ortho] {
+    for text in [CONTRACT_EXAMPLE, shaded_ortho] {
         let scene = parse(text)?;
         let written = scene.to_toml();
         let again = Scene::parse(&written, Path::new("/elsewhere"), Path::new("written.toml"))?;

@@ -520,7 +520,7 @@ pub(super) fn check_termination(key: &str, value: f64) -> Check<f64> {
     }
 }
 
-/// A tolerance (SPEC §8): an absolute error, positive and finite.
+/// A tolerance (docs/MODEL.md §8): an absolute error, positive and finite.
 pub(super) fn check_tolerance(key: &str, value: f64) -> Check<f64> {
     if value.is_finite() && value > 0.0 {
         Ok(value)

@@ -1,7 +1,7 @@
 //! Reading a swapchain image back (`--screenshot`, `s`) in `dvr render`'s PNG encoding: the
 //! swapchain stores what the renderer wrote (linear values, sRGB-encoded by the hardware on
 //! an sRGB format, swizzled on BGRA), so each texel is decoded back to the linear value and
-//! encoded as `dvr render` encodes it (8-bit linear RGB, opaque; SPEC §8).
+//! encoded as `dvr render` encodes it (8-bit linear RGB, opaque; docs/MODEL.md §8).
 
 use dvr::ash::vk;
 use dvr::output::{FloatImage, PngAlpha};
