@@ -1,20 +1,13 @@
 #!/usr/bin/env bash
 # A throwaway host crate outside this repository that depends on dvr (without the command
-# line) must build with nothing but the `.cargo/config.toml` snippet docs/EMBEDDING.md gives
-# for Debian 12, and run. The snippet is taken from the document itself, so the two cannot
-# drift apart.
+# line) must build and run with no `.cargo/config.toml` of its own, from an unrelated
+# directory (`cargo run --manifest-path ...` from `/`), with only what .ci/setup.sh set up
+# (docs/BUILDING.md).
 set -euo pipefail
 repo=$(cd "$(dirname "$0")/.." && pwd)
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
-mkdir -p "$dir/src" "$dir/.cargo"
-awk '/<!-- cargo-config-snippet -->/ {found = 1; next}
-     found && /^```/ {if (inside) exit; inside = 1; next}
-     inside {print}' "$repo/docs/EMBEDDING.md" > "$dir/.cargo/config.toml"
-if ! grep -q 'shaderc' "$dir/.cargo/config.toml"; then
-  echo "error: docs/EMBEDDING.md has no cargo-config snippet" >&2
-  exit 1
-fi
+mkdir -p "$dir/src"
 cat > "$dir/Cargo.toml" <<TOML
 [package]
 name = "host-engine"
@@ -36,4 +29,4 @@ fn main() {
 RUST
 # The repository's lock keeps the same versions; its target directory keeps the build short.
 cp "$repo/Cargo.lock" "$dir/Cargo.lock"
-(cd "$dir" && CARGO_TARGET_DIR="$repo/target/dependent" cargo run --quiet)
+(cd / && CARGO_TARGET_DIR="$repo/target/dependent" cargo run --quiet --manifest-path "$dir/Cargo.toml")

@@ -3,6 +3,9 @@
 # with sudo): a Vulkan driver (Mesa's lavapipe runs anywhere), the loader, the validation
 # layer, and the shaderc/glslang/SPIRV-Tools static libraries build.rs links (docs/BUILDING.md);
 # for `dvr view`, the X11 libraries winit opens at run time and Xvfb (tests/viewer.rs).
+# On x86-64 Debian it also adds shaderc's link override (.ci/shaderc-debian12.toml) to the
+# user's cargo configuration once, so that dvr and any crate depending on it build from any
+# directory (DVR_NO_CARGO_CONFIG=1 skips that; docs/BUILDING.md).
 # Both README commands start with it; it does nothing when everything is there.
 set -euo pipefail
 
@@ -23,3 +26,15 @@ command -v cargo >/dev/null || {
   echo "setup: cargo is missing; install Rust (rustup) first" >&2
   exit 2
 }
+
+# Cargo reads a `links` override from the user's configuration wherever it builds; the
+# repository's own directory is not enough for a crate outside it that depends on dvr.
+config="${CARGO_HOME:-$HOME/.cargo}/config.toml"
+override="$(dirname "$0")/shaderc-debian12.toml"
+if [ -z "${DVR_NO_CARGO_CONFIG:-}" ] && [ "$(uname -m)" = x86_64 ] \
+  && [ -f /usr/lib/x86_64-linux-gnu/libshaderc_combined.a ] \
+  && ! grep -qs '^\[target\.x86_64-unknown-linux-gnu\.shaderc\]' "$config"; then
+  mkdir -p "$(dirname "$config")"
+  { [ -s "$config" ] && echo; cat "$override"; } >> "$config"
+  echo "setup: added shaderc's link override to $config (docs/BUILDING.md)"
+fi

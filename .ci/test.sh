@@ -2,7 +2,7 @@
 # The test command (README.md): installs what the suite needs when it is missing (.ci/setup.sh;
 # Debian 12, as root or with sudo), then checks formatting and lints, that the library builds
 # without the command line's crates and documents without warnings, that a crate depending on
-# it builds with docs/EMBEDDING.md's snippet, and runs the whole suite with the Vulkan
+# it builds from anywhere with no cargo configuration of its own, and runs the whole suite with the Vulkan
 # validation layer on (any validation error fails the test that caused it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
