@@ -88,52 +88,8 @@ pub fn sample_type(name: &str) -> std::result::Result<SampleType, String> {
 /// Parses the header's lines (the magic first; up to, not including, the blank line that ends
 /// it). The message says what is wrong.
 pub fn parse_header<S: AsRef<str>>(lines: &[S]) -> std::result::Result<Header, String> {
-    let magic = lines.first().map(|l| l.as_ref().trim_end()).unwrap_or("");
-    let version = match magic.strip_prefix("NRRD000") {
-        // NRRD0001 to NRRD0005 are the versions teem defines; a later one may mean what this
-        // reader does not know.
-        Some(v) if v.len() == 1 && (b'1'..=b'5').contains(&v.as_bytes()[0]) => {
-            v.as_bytes()[0] - b'0'
-        }
-        _ => {
-            return Err(format!(
-                "not a NRRD file: the first line is {:?}, expected \"NRRD0001\" to \"NRRD0005\"",
-                truncate(magic)
-            ))
-        }
-    };
-    // By canonical name; a map, so that a megabyte of short lines stays linear.
-    let mut fields: std::collections::HashMap<String, String> = Default::default();
-    let mut unknown: Vec<String> = Vec::new();
-    for (number, line) in lines.iter().enumerate().skip(1) {
-        let line = line.as_ref().trim_end_matches(['\r', '\n']);
-        if line.starts_with('#') {
-            continue;
-        }
-        let field = line.find(": ");
-        let key_value = line.find(":=");
-        match (field, key_value) {
-            (Some(f), kv) if kv.map_or(true, |kv| f < kv) => {
-                let name = line[..f].trim().to_ascii_lowercase();
-                let value = line[f + 2..].trim().to_string();
-                let key = canonical(&name);
-                if !KNOWN_FIELDS.contains(&key.as_str()) {
-                    unknown.push(truncate(&name));
-                }
-                if fields.insert(key, value).is_some() {
-                    return Err(format!("field {:?} is given twice", truncate(&name)));
-                }
-            }
-            (_, Some(_)) => {} // key:=value pairs carry no geometry
-            _ => {
-                return Err(format!(
-                    "header line {} is {:?}: neither \"field: value\" nor \"key:=value\"",
-                    number + 1,
-                    truncate(line)
-                ))
-            }
-        }
-    }
+    let version = parse_magic(lines.first().map_or("", |l| l.as_ref()))?;
+    let (fields, unknown) = collect_fields(lines.get(1..).unwrap_or(&[]))?;
     let get = |name: &str| fields.get(name).map(String::as_str);
     let required =
         |name: &str| get(name).ok_or_else(|| format!("the header has no {name:?} field"));
@@ -157,49 +113,15 @@ pub fn parse_header<S: AsRef<str>>(lines: &[S]) -> std::result::Result<Header, S
             })
         })
         .transpose()?;
-    let mut space_dimension = get("space dimension")
-        .map(|v| parse_number::<usize>(v, "space dimension"))
-        .transpose()?;
-    if let Some(space) = get("space") {
-        let d = space_dimension_of(space)?;
-        if space_dimension.is_some_and(|s| s != d) {
-            return Err(format!(
-                "space {space:?} is {d}-D but space dimension says {}",
-                space_dimension.unwrap_or(0)
-            ));
-        }
-        space_dimension = Some(d);
-    }
+    let space_dimension = parse_space_dimension(get("space dimension"), get("space"))?;
     let space_directions = get("space directions")
         .map(|v| parse_directions(v, dimension, space_dimension))
         .transpose()?;
     let kinds = get("kinds")
         .map(|v| per_axis(v, "kinds", dimension, |s| Ok(s.to_string())))
         .transpose()?;
-    let big_endian = match get("endian") {
-        None => None,
-        Some("little") => Some(false),
-        Some("big") => Some(true),
-        Some(other) => {
-            return Err(format!(
-                "endian {:?} is not \"little\" or \"big\"",
-                truncate(other)
-            ))
-        }
-    };
-    let encoding = match required("encoding")? {
-        "raw" => Encoding::Raw,
-        "gzip" | "gz" => Encoding::Gzip,
-        e @ ("ascii" | "text" | "txt" | "hex" | "bzip2" | "bz2" | "zrl") => {
-            return Err(format!("encoding {e:?} is not supported; use raw or gzip"))
-        }
-        other => {
-            return Err(format!(
-                "encoding {:?} is not a NRRD encoding",
-                truncate(other)
-            ))
-        }
-    };
+    let big_endian = get("endian").map(parse_endian).transpose()?;
+    let encoding = parse_encoding(required("encoding")?)?;
     let data_file = get("data file").map(str::to_string);
     let line_skip = get("line skip")
         .map(|v| parse_number::<u64>(v, "line skip"))
@@ -211,20 +133,6 @@ pub fn parse_header<S: AsRef<str>>(lines: &[S]) -> std::result::Result<Header, S
         .unwrap_or(0);
     if byte_skip < -1 {
         return Err(format!("byte skip {byte_skip} must be -1 or more"));
-    }
-    let mut warnings = Vec::new();
-    if !unknown.is_empty() {
-        let shown: Vec<String> = unknown.iter().take(5).map(|n| format!("{n:?}")).collect();
-        let more = if unknown.len() > 5 {
-            format!(" and {} more", unknown.len() - 5)
-        } else {
-            String::new()
-        };
-        warnings.push(format!(
-            "unknown field{} {}{more} ignored",
-            if unknown.len() == 1 { "" } else { "s" },
-            shown.join(", ")
-        ));
     }
     Ok(Header {
         version,
@@ -240,8 +148,129 @@ pub fn parse_header<S: AsRef<str>>(lines: &[S]) -> std::result::Result<Header, S
         data_file,
         line_skip,
         byte_skip,
-        warnings,
+        warnings: unknown_fields_warning(&unknown).into_iter().collect(),
     })
+}
+
+/// The `N` of the `NRRD000N` magic line.
+fn parse_magic(line: &str) -> std::result::Result<u8, String> {
+    let magic = line.trim_end();
+    match magic.strip_prefix("NRRD000") {
+        // NRRD0001 to NRRD0005 are the versions teem defines; a later one may mean what this
+        // reader does not know.
+        Some(v) if v.len() == 1 && (b'1'..=b'5').contains(&v.as_bytes()[0]) => {
+            Ok(v.as_bytes()[0] - b'0')
+        }
+        _ => Err(format!(
+            "not a NRRD file: the first line is {:?}, expected \"NRRD0001\" to \"NRRD0005\"",
+            truncate(magic)
+        )),
+    }
+}
+
+/// The header's fields by canonical name (a map, so that a megabyte of short lines stays
+/// linear), and the names of those this reader does not know.
+fn collect_fields<S: AsRef<str>>(
+    lines: &[S],
+) -> std::result::Result<(std::collections::HashMap<String, String>, Vec<String>), String> {
+    let mut fields: std::collections::HashMap<String, String> = Default::default();
+    let mut unknown: Vec<String> = Vec::new();
+    for (index, line) in lines.iter().enumerate() {
+        let line = line.as_ref().trim_end_matches(['\r', '\n']);
+        if line.starts_with('#') {
+            continue;
+        }
+        let field = line.find(": ");
+        let key_value = line.find(":=");
+        match (field, key_value) {
+            (Some(f), kv) if kv.map_or(true, |kv| f < kv) => {
+                let name = line[..f].trim().to_ascii_lowercase();
+                let value = line[f + 2..].trim().to_string();
+                let key = canonical(&name);
+                if !KNOWN_FIELDS.contains(&key.as_str()) {
+                    unknown.push(truncate(&name));
+                }
+                if fields.insert(key, value).is_some() {
+                    return Err(format!("field {:?} is given twice", truncate(&name)));
+                }
+            }
+            (_, Some(_)) => {} // key:=value pairs carry no geometry
+            _ => {
+                // The magic is line 1.
+                return Err(format!(
+                    "header line {} is {:?}: neither \"field: value\" nor \"key:=value\"",
+                    index + 2,
+                    truncate(line)
+                ));
+            }
+        }
+    }
+    Ok((fields, unknown))
+}
+
+/// `space dimension` and the dimension `space` implies, which must agree.
+fn parse_space_dimension(
+    given: Option<&str>,
+    space: Option<&str>,
+) -> std::result::Result<Option<usize>, String> {
+    let given = given
+        .map(|v| parse_number::<usize>(v, "space dimension"))
+        .transpose()?;
+    let Some(space) = space else {
+        return Ok(given);
+    };
+    let d = space_dimension_of(space)?;
+    match given {
+        Some(s) if s != d => Err(format!(
+            "space {space:?} is {d}-D but space dimension says {s}"
+        )),
+        _ => Ok(Some(d)),
+    }
+}
+
+/// `endian`: whether the data is big-endian.
+fn parse_endian(value: &str) -> std::result::Result<bool, String> {
+    match value {
+        "little" => Ok(false),
+        "big" => Ok(true),
+        other => Err(format!(
+            "endian {:?} is not \"little\" or \"big\"",
+            truncate(other)
+        )),
+    }
+}
+
+/// `encoding`: raw or gzip; the others NRRD defines are refused by name.
+fn parse_encoding(value: &str) -> std::result::Result<Encoding, String> {
+    match value {
+        "raw" => Ok(Encoding::Raw),
+        "gzip" | "gz" => Ok(Encoding::Gzip),
+        e @ ("ascii" | "text" | "txt" | "hex" | "bzip2" | "bz2" | "zrl") => {
+            Err(format!("encoding {e:?} is not supported; use raw or gzip"))
+        }
+        other => Err(format!(
+            "encoding {:?} is not a NRRD encoding",
+            truncate(other)
+        )),
+    }
+}
+
+/// One warning naming the first five unknown fields, where there are any.
+fn unknown_fields_warning(unknown: &[String]) -> Option<String> {
+    if unknown.is_empty() {
+        return None;
+    }
+    let shown: Vec<String> = unknown.iter().take(5).map(|n| format!("{n:?}")).collect();
+    let more = if unknown.len() > 5 {
+        format!(" and {} more", unknown.len() - 5)
+    } else {
+        String::new()
+    };
+    Some(format!(
+        "unknown field{} {}{more} ignored",
+        if unknown.len() == 1 { "" } else { "s" },
+        shown.join(", ")
+    ))
 }
 
 /// Fields of the NRRD spec (canonical spellings); those not used above are ignored.
