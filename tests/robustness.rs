@@ -322,6 +322,60 @@ fn a_signal_removes_the_temporary_files_and_stale_ones_are_swept() {
         );
         assert!(!dir.join("slow.png").exists() && !dir.join("slow.exr").exists());
     }
+    // A sweep and a bench interrupted: their temporary files go, the sweep's rows stay.
+    let slow_sweep = [
+        "sweep",
+        "scene.toml",
+        "--vary",
+        "step=0.02,0.019,0.018,0.017,0.016,0.015,0.014,0.013,0.012,0.011,0.01",
+        "--out",
+        "sweep",
+        "--frames",
+        "200",
+        "--width",
+        "128",
+        "--height",
+        "128",
+    ];
+    let slow_bench = [
+        "bench",
+        "scene.toml",
+        "--frames",
+        "100000",
+        "--exr",
+        "bench.exr",
+    ];
+    let sweep_dir = dir.join("sweep");
+    for (args, watched, signal) in [
+        (&slow_sweep[..], &sweep_dir, libc::SIGTERM),
+        (&slow_bench[..], &dir, libc::SIGINT),
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_dvr"))
+            .args(args)
+            .current_dir(&dir)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn dvr");
+        let started = Instant::now();
+        while !watched.is_dir() || leftover_temporaries(watched).is_empty() {
+            assert!(
+                started.elapsed() < Duration::from_secs(60),
+                "{args:?}: no temporary file"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        // SAFETY: as above.
+        unsafe { libc::kill(child.id() as libc::pid_t, signal) };
+        let status = child.wait().expect("wait");
+        assert_eq!(status.signal(), Some(signal), "{args:?}");
+        assert!(leftover_temporaries(watched).is_empty(), "{args:?}");
+    }
+    assert!(
+        sweep_dir.join("results.partial.csv").is_file(),
+        "the rows measured so far"
+    );
+    assert!(!sweep_dir.join("results.csv").exists() && !dir.join("bench.exr").exists());
     // SIGKILL leaves them; the next run in the directory sweeps those of dead processes and
     // keeps a live one's (this test's own process stands for one).
     let dead = dir.join(format!(".dvr-{DEAD_PID}-killed.part"));
@@ -332,6 +386,41 @@ fn a_signal_removes_the_temporary_files_and_stale_ones_are_swept() {
     assert_success(&output, "the next run");
     assert!(!dead.exists(), "a dead process's temporary file is swept");
     assert!(live.exists(), "a live process's temporary file is kept");
+}
+
+#[test]
+fn four_renders_into_one_output_at_once_leave_one_whole_image() {
+    let dir = setup("concurrent");
+    let children: Vec<_> = (0..4)
+        .map(|_| {
+            Command::new(env!("CARGO_BIN_EXE_dvr"))
+                .args(["render", "scene.toml", "-o", "one.png", "--exr", "one.exr"])
+                .current_dir(&dir)
+                .env("DVR_VALIDATION", "required")
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .expect("spawn dvr")
+        })
+        .collect();
+    for child in children {
+        let output = child.wait_with_output().expect("wait");
+        assert_success(&output, "a concurrent render");
+    }
+    assert!(
+        leftover_temporaries(&dir).is_empty(),
+        "{:?}",
+        leftover_temporaries(&dir)
+    );
+    let output = run_dvr(&["render", "scene.toml", "-o", "alone.png"], &dir);
+    assert_success(&output, "a render alone");
+    let output = run_dvr(&["compare", "one.png", "alone.png", "--max-abs", "0"], &dir);
+    assert_success(&output, "the file the four left is one whole image");
+    let output = run_dvr(
+        &["compare", "one.exr", "one.png", "--max-abs", "0.002"],
+        &dir,
+    );
+    assert_success(&output, "and its EXR is the same render");
 }
 
 /// Holds `dir`'s sweep lock as a running sweep with process id `pid` would.
