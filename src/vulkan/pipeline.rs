@@ -87,12 +87,40 @@ impl<'a> GraphicsDesc<'a> {
 
 const MAIN: &std::ffi::CStr = c"main";
 
+/// Specialization constants `constant_id` 0, 1, .. in order, 32 bits each: the map entries and
+/// the data a `vk::SpecializationInfo` points at.
+fn specialization_parts(constants: &[u32]) -> (Vec<vk::SpecializationMapEntry>, Vec<u8>) {
+    let entries = (0u32..)
+        .zip(constants)
+        .map(|(id, _)| {
+            vk::SpecializationMapEntry::default()
+                .constant_id(id)
+                .offset(id * 4)
+                .size(4)
+        })
+        .collect();
+    let bytes = constants.iter().flat_map(|c| c.to_ne_bytes()).collect();
+    (entries, bytes)
+}
+
 impl Pipeline {
     pub fn compute(
         ctx: &Context,
         shader: &str,
         set_layouts: &[vk::DescriptorSetLayout],
         push_constant_bytes: u32,
+    ) -> Result<Self> {
+        Self::compute_specialized(ctx, shader, set_layouts, push_constant_bytes, &[])
+    }
+
+    /// A compute pipeline with specialization constants `constant_id` 0, 1, .. (32 bits
+    /// each): sizes a shader's loops take from them are fixed when the driver compiles it.
+    pub fn compute_specialized(
+        ctx: &Context,
+        shader: &str,
+        set_layouts: &[vk::DescriptorSetLayout],
+        push_constant_bytes: u32,
+        constants: &[u32],
     ) -> Result<Self> {
         let layout = create_layout(
             ctx,
@@ -108,10 +136,15 @@ impl Pipeline {
             ledger_id: None,
         };
         let module = ShaderModule::new(ctx, shader)?;
+        let (constant_entries, constant_bytes) = specialization_parts(constants);
+        let specialization = vk::SpecializationInfo::default()
+            .map_entries(&constant_entries)
+            .data(&constant_bytes);
         let stage = vk::PipelineShaderStageCreateInfo::default()
             .stage(vk::ShaderStageFlags::COMPUTE)
             .module(module.raw)
-            .name(MAIN);
+            .name(MAIN)
+            .specialization_info(&specialization);
         let info = [vk::ComputePipelineCreateInfo::default()
             .stage(stage)
             .layout(layout)];
@@ -123,7 +156,11 @@ impl Pipeline {
         .map_err(|(_, result)| result)
         .vk("vkCreateComputePipelines")?[0];
         ctx.set_name(pipeline.raw, shader);
-        pipeline.ledger_id = Some(ctx.lock_ledger()?.add_pipeline(shader.to_owned()));
+        let mut name = shader.to_owned();
+        if !constants.is_empty() {
+            name.push_str(&format!(" {constants:?}"));
+        }
+        pipeline.ledger_id = Some(ctx.lock_ledger()?.add_pipeline(name));
         Ok(pipeline)
     }
 
@@ -143,20 +180,7 @@ impl Pipeline {
         };
         let vertex = ShaderModule::new(ctx, desc.vertex_shader)?;
         let fragment = ShaderModule::new(ctx, desc.fragment_shader)?;
-        let constant_entries: Vec<vk::SpecializationMapEntry> = (0u32..)
-            .zip(desc.fragment_constants)
-            .map(|(id, _)| {
-                vk::SpecializationMapEntry::default()
-                    .constant_id(id)
-                    .offset(id * 4)
-                    .size(4)
-            })
-            .collect();
-        let constant_bytes: Vec<u8> = desc
-            .fragment_constants
-            .iter()
-            .flat_map(|c| c.to_ne_bytes())
-            .collect();
+        let (constant_entries, constant_bytes) = specialization_parts(desc.fragment_constants);
         let specialization = vk::SpecializationInfo::default()
             .map_entries(&constant_entries)
             .data(&constant_bytes);
