@@ -16,7 +16,7 @@ use dvr::output::FloatImage;
 use dvr::reference::{render_reference, ReferenceOptions};
 use dvr::render::offscreen::render_frame;
 use dvr::render::raycast::{CastOptions, MultipassRaycaster, Raycaster};
-use dvr::render::skipping::VISIBLE;
+use dvr::render::skipping::{BrickGrid, DEFAULT_BRICK_SIZE, VISIBLE};
 use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::TransferFunction;
@@ -623,6 +623,101 @@ fn brick_flags_follow_the_transfer_function() {
             assert!(
                 flags.iter().all(|&v| v == expect_visible),
                 "after the update (recorded: {recorded}) every brick is {expect_visible}"
+            );
+        }
+    });
+}
+
+/// A reproducible sequence in [0, 1).
+fn uniform_sequence(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// distance.comp's row sweeps give each brick's Chebyshev distance to the nearest brick of the
+/// other kind, computed here by brute force: rows along every axis with and without a brick of
+/// either kind, and an all-empty volume. A voxel at (1, 1, 1) in a brick of 4 lies in no other
+/// brick's apron, so the visible bricks are the ones given one.
+#[test]
+fn brick_distances_match_brute_force_on_uneven_grids() {
+    with_context(|ctx| {
+        let grid = [9u32, 5, 21];
+        let dims = grid.map(|g| g * DEFAULT_BRICK_SIZE);
+        let index = |b: [u32; 3]| (b[0] + grid[0] * (b[1] + grid[1] * b[2])) as usize;
+        let count = grid.iter().product::<u32>() as usize;
+        let mut random = uniform_sequence(11);
+        let mut sparse: Vec<bool> = (0..count).map(|_| random() < 0.15).collect();
+        // A full row along x and one along z, beside rows of all empty bricks.
+        for x in 0..grid[0] {
+            sparse[index([x, 2, 7])] = true;
+        }
+        for z in 0..grid[2] {
+            sparse[index([4, 0, z])] = true;
+        }
+        let edge = [
+            [0.0, 1.0, 1.0, 1.0, 0.0],
+            [0.5, 1.0, 1.0, 1.0, 0.0],
+            [1.0, 1.0, 1.0, 1.0, 1.0],
+        ];
+        let tf = TransferFunction::from_rows(&edge, 1.0 / 256.0).expect("tf");
+        for pattern in [sparse, vec![false; count]] {
+            let mut voxels = vec![0u8; dims.iter().product::<u32>() as usize];
+            for bz in 0..grid[2] {
+                for by in 0..grid[1] {
+                    for bx in 0..grid[0] {
+                        if pattern[index([bx, by, bz])] {
+                            let [i, j, k] = [bx, by, bz].map(|b| b * DEFAULT_BRICK_SIZE + 1);
+                            voxels[(i + dims[0] * (j + dims[1] * k)) as usize] = 255;
+                        }
+                    }
+                }
+            }
+            let volume = Volume::new(dims, [1.0; 3], VoxelData::U8(voxels))
+                .and_then(|v| v.with_window([0.0, 255.0]))
+                .expect("volume");
+            let blocks = setup(ctx, volume, &tf);
+            let bricks = BrickGrid::new(ctx, &blocks.texture, &blocks.table, DEFAULT_BRICK_SIZE)
+                .expect("grid");
+            assert_eq!(bricks.grid(), grid);
+            assert_eq!(bricks.visible().expect("flags"), pattern);
+            let coordinates = |n: usize| {
+                let n = n as u32;
+                [n % grid[0], n / grid[0] % grid[1], n / (grid[0] * grid[1])]
+            };
+            let expected: Vec<u32> = (0..count)
+                .map(|n| {
+                    let p = coordinates(n);
+                    let nearest = (0..count)
+                        .filter(|&m| pattern[m] != pattern[n])
+                        .map(|m| {
+                            let q = coordinates(m);
+                            (0..3).map(|a| p[a].abs_diff(q[a])).max().unwrap_or(0)
+                        })
+                        .min()
+                        .unwrap_or(65535);
+                    if pattern[n] {
+                        VISIBLE | nearest
+                    } else {
+                        nearest
+                    }
+                })
+                .collect();
+            let distances = bricks.distances().expect("distances");
+            let wrong: Vec<usize> = (0..count)
+                .filter(|&n| distances[n] != expected[n])
+                .collect();
+            assert!(
+                wrong.is_empty(),
+                "{} of {count} bricks' distances differ from brute force (first: brick {:?}, {} for {})",
+                wrong.len(),
+                wrong.first().map(|&n| coordinates(n)),
+                wrong.first().map_or(0, |&n| distances[n]),
+                wrong.first().map_or(0, |&n| expected[n])
             );
         }
     });

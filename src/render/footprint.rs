@@ -104,7 +104,7 @@ pub fn scene_footprint(
             if render.empty_space_skipping {
                 let brick = u64::from(super::skipping::DEFAULT_BRICK_SIZE);
                 let bricks: u64 = dims.iter().map(|&n| u64::from(n).div_ceil(brick)).product();
-                footprint.add(Role::BrickGrid, bricks * 28);
+                footprint.add(Role::BrickGrid, bricks * 32);
             }
             if method == Method::RaycastMultipass {
                 // Entry, rays, starts (RGBA32F), the accumulation and a depth buffer.

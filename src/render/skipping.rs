@@ -46,9 +46,12 @@ pub struct BrickGrid {
     /// The bricks pass's pairs (distance to a visible brick, to an empty one) and the distance
     /// passes' ping-pong between them.
     pairs: [Buffer; 2],
+    /// The queues of the distance passes along y and z (distance.comp).
+    queue: Buffer,
     set: DescriptorSet,
     /// Distance passes from one pair buffer to the other (and to the packed flags).
     distance_sets: [DescriptorSet; 2],
+    nearest_pipeline: Pipeline,
     distance_pipeline: Pipeline,
     combine_pipeline: Pipeline,
     bins_pipeline: Pipeline,
@@ -94,16 +97,18 @@ impl BrickGrid {
             device_buffer(count * 8, "brick distance pairs")?,
             device_buffer(count * 8, "brick distance pairs (other)")?,
         ];
+        let queue = device_buffer(count * 4, "brick distance queues")?;
         let distance_set = |from: &Buffer, to: &Buffer| -> Result<DescriptorSet> {
             let set = DescriptorSet::new(
                 ctx,
-                &[BindingKind::StorageBuffer; 3],
+                &[BindingKind::StorageBuffer; 4],
                 vk::ShaderStageFlags::COMPUTE,
                 "brick distance pass",
             )?;
             set.write_buffer(0, from);
             set.write_buffer(1, to);
             set.write_buffer(2, &flags);
+            set.write_buffer(3, &queue);
             Ok(set)
         };
         let distance_sets = [
@@ -151,6 +156,8 @@ impl BrickGrid {
         set.write_buffer(3, &pairs[0]);
         let layouts = [set.layout()];
         let distance_layouts = [distance_sets[0].layout()];
+        let nearest_pipeline =
+            Pipeline::compute(ctx, "skipping/distance.comp#nearest", &distance_layouts, 16)?;
         let distance_pipeline =
             Pipeline::compute(ctx, "skipping/distance.comp#axis", &distance_layouts, 16)?;
         let combine_pipeline =
@@ -171,8 +178,10 @@ impl BrickGrid {
             bins,
             flags,
             pairs,
+            queue,
             set,
             distance_sets,
+            nearest_pipeline,
             distance_pipeline,
             combine_pipeline,
             minmax_set,
@@ -288,7 +297,8 @@ impl BrickGrid {
             self.bricks_pipeline.push_constants(cmd, &push);
             let (gx, gy) = groups_for(ctx, count);
             device.cmd_dispatch(cmd, gx, gy, 1);
-            // Along x (pairs 0 to 1), y (back) and z (to 1 again), then packed from 1.
+            // Along x (pairs 0 to 1), y (back) and z (to 1 again), one invocation per row;
+            // then packed from 1, one per brick.
             for pass in 0..4u32 {
                 cmd_memory_barrier(
                     device,
@@ -296,10 +306,13 @@ impl BrickGrid {
                     Access::ComputeStorageWrite,
                     Access::ComputeStorageWrite,
                 );
-                let pipeline = if pass < 3 {
-                    &self.distance_pipeline
-                } else {
-                    &self.combine_pipeline
+                let (pipeline, invocations) = match pass {
+                    0 => (&self.nearest_pipeline, count / u64::from(self.grid[0])),
+                    1 | 2 => (
+                        &self.distance_pipeline,
+                        count / u64::from(self.grid[pass as usize]),
+                    ),
+                    _ => (&self.combine_pipeline, count),
                 };
                 pipeline.bind(cmd, &[self.distance_sets[pass as usize % 2].raw()]);
                 let push: Vec<u8> = [self.grid[0], self.grid[1], self.grid[2], pass]
@@ -307,6 +320,7 @@ impl BrickGrid {
                     .flat_map(|v| v.to_le_bytes())
                     .collect();
                 pipeline.push_constants(cmd, &push);
+                let (gx, gy) = groups_for(ctx, invocations);
                 device.cmd_dispatch(cmd, gx, gy, 1);
             }
             cmd_memory_barrier(
@@ -360,6 +374,6 @@ impl BrickGrid {
     /// Bytes of device memory the grid takes.
     pub fn gpu_bytes(&self) -> u64 {
         let pairs: u64 = self.pairs.iter().map(Buffer::size).sum();
-        self.minmax.size() + self.bins.size() + self.flags.size() + pairs
+        self.minmax.size() + self.bins.size() + self.flags.size() + pairs + self.queue.size()
     }
 }
