@@ -639,6 +639,55 @@ fn uniform_sequence(seed: u64) -> impl FnMut() -> f64 {
     }
 }
 
+/// minmax.comp's columns and x apron give each brick's range over its window, computed here by
+/// brute force: extents that are not multiples of the brick, bricks of 1, 3 and 4, and grids
+/// that span several of its runs along z. f32 voxels are their texels bit for bit, so the
+/// ranges compare exactly.
+#[test]
+fn brick_min_max_matches_brute_force_on_uneven_grids() {
+    with_context(|ctx| {
+        let dims = [23u32, 10, 70];
+        let mut random = uniform_sequence(7);
+        let voxels: Vec<f32> = (0..dims.iter().product::<u32>())
+            .map(|_| random() as f32)
+            .collect();
+        let volume = Volume::new(dims, [1.0; 3], VoxelData::F32(voxels.clone())).expect("volume");
+        let grey = setup(ctx, volume, &ml_tf());
+        for size in [1u32, 3, 4] {
+            let bricks = BrickGrid::new(ctx, &grey.texture, &grey.table, size).expect("grid");
+            let grid = bricks.grid();
+            let window =
+                |b: u32, n: u32| (b * size).saturating_sub(1)..=((b + 1) * size).min(n - 1);
+            let mut expected = Vec::new();
+            for bz in 0..grid[2] {
+                for by in 0..grid[1] {
+                    for bx in 0..grid[0] {
+                        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                        for k in window(bz, dims[2]) {
+                            for j in window(by, dims[1]) {
+                                for i in window(bx, dims[0]) {
+                                    let v = voxels[(i + dims[0] * (j + dims[1] * k)) as usize];
+                                    lo = lo.min(v);
+                                    hi = hi.max(v);
+                                }
+                            }
+                        }
+                        expected.push([lo, hi]);
+                    }
+                }
+            }
+            let gpu = bricks.min_max().expect("min-max");
+            let wrong = (0..expected.len())
+                .filter(|&n| gpu[n] != expected[n])
+                .count();
+            assert_eq!(
+                wrong, 0,
+                "{wrong} of grid {grid:?}'s ranges (bricks of {size}) differ from brute force"
+            );
+        }
+    });
+}
+
 /// distance.comp's row sweeps give each brick's Chebyshev distance to the nearest brick of the
 /// other kind, computed here by brute force: rows along every axis with and without a brick of
 /// either kind, and an all-empty volume. A voxel at (1, 1, 1) in a brick of 4 lies in no other

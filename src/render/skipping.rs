@@ -33,6 +33,8 @@ pub const VISIBLE: u32 = 1 << 16;
 pub const DEFAULT_BRICK_SIZE: u32 = 4;
 /// Scalar bins of the transfer function's opacity summary.
 const BINS: u64 = 256;
+/// Bricks along z per invocation of minmax.comp's `layers` (its constant `RUN`).
+const MINMAX_RUN: u32 = 16;
 
 /// The brick grid of one volume.
 pub struct BrickGrid {
@@ -44,7 +46,8 @@ pub struct BrickGrid {
     bins: Buffer,
     flags: Buffer,
     /// The bricks pass's pairs (distance to a visible brick, to an empty one) and the distance
-    /// passes' ping-pong between them.
+    /// passes' ping-pong between them; before that, the min-max passes' first and last
+    /// columns of each brick (minmax.comp).
     pairs: [Buffer; 2],
     /// The queues of the distance passes along y and z (distance.comp).
     queue: Buffer,
@@ -57,7 +60,8 @@ pub struct BrickGrid {
     bins_pipeline: Pipeline,
     bricks_pipeline: Pipeline,
     minmax_set: DescriptorSet,
-    minmax_pipeline: Pipeline,
+    layers_pipeline: Pipeline,
+    apron_pipeline: Pipeline,
     minmax_push: Vec<u8>,
 }
 
@@ -79,7 +83,8 @@ impl BrickGrid {
                 ctx,
                 BufferDesc {
                     size,
-                    usage: storage,
+                    // Copied out by `min_max`.
+                    usage: storage | vk::BufferUsageFlags::TRANSFER_SRC,
                     location,
                     role: Role::BrickGrid,
                 },
@@ -117,7 +122,12 @@ impl BrickGrid {
         ];
         let minmax_set = DescriptorSet::new(
             ctx,
-            &[BindingKind::Sampled, BindingKind::StorageBuffer],
+            &[
+                BindingKind::Sampled,
+                BindingKind::StorageBuffer,
+                BindingKind::StorageBuffer,
+                BindingKind::StorageBuffer,
+            ],
             vk::ShaderStageFlags::COMPUTE,
             "brick min-max",
         )?;
@@ -128,9 +138,17 @@ impl BrickGrid {
             vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
         );
         minmax_set.write_buffer(1, &minmax);
-        let minmax_pipeline =
-            Pipeline::compute(ctx, "skipping/minmax.comp", &[minmax_set.layout()], 16)?;
-        let push: Vec<u8> = [grid[0], grid[1], grid[2], brick_size]
+        minmax_set.write_buffer(2, &pairs[0]);
+        minmax_set.write_buffer(3, &pairs[1]);
+        let minmax_layouts = [minmax_set.layout()];
+        let minmax_pipeline = |variant: &str| {
+            let shader = format!("skipping/minmax.comp#{variant}");
+            let constants = [brick_size, MINMAX_RUN];
+            Pipeline::compute_specialized(ctx, &shader, &minmax_layouts, 16, &constants)
+        };
+        let layers_pipeline = minmax_pipeline("layers")?;
+        let apron_pipeline = minmax_pipeline("apron")?;
+        let push: Vec<u8> = [grid[0], grid[1], grid[2], 0]
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
@@ -185,7 +203,8 @@ impl BrickGrid {
             distance_pipeline,
             combine_pipeline,
             minmax_set,
-            minmax_pipeline,
+            layers_pipeline,
+            apron_pipeline,
             minmax_push: push,
         };
         ctx.submit_and_wait(|cmd| {
@@ -237,23 +256,32 @@ impl BrickGrid {
         let device = self.ctx.device();
         // SAFETY: upheld by the caller.
         unsafe {
-            // The last visibility pass read the min-max grid: let it finish.
+            // The last visibility and distance passes read the min-max grid and used the pairs:
+            // let them finish.
             cmd_memory_barrier(
                 device,
                 cmd,
                 Access::ComputeStorageWrite,
                 Access::ComputeStorageWrite,
             );
-            self.minmax_pipeline.bind(cmd, &[self.minmax_set.raw()]);
-            self.minmax_pipeline.push_constants(cmd, &self.minmax_push);
-            let (gx, gy) = groups_for(&self.ctx, self.brick_count());
-            device.cmd_dispatch(cmd, gx, gy, 1);
-            cmd_memory_barrier(
-                device,
-                cmd,
-                Access::ComputeStorageWrite,
-                Access::ComputeStorageWrite,
-            );
+            // One invocation per run of bricks along z, then one per brick.
+            let [x, y, z] = self.grid.map(u64::from);
+            let runs = z.div_ceil(u64::from(MINMAX_RUN));
+            for (pipeline, invocations) in [
+                (&self.layers_pipeline, x * y * runs),
+                (&self.apron_pipeline, self.brick_count()),
+            ] {
+                pipeline.bind(cmd, &[self.minmax_set.raw()]);
+                pipeline.push_constants(cmd, &self.minmax_push);
+                let (gx, gy) = groups_for(&self.ctx, invocations);
+                device.cmd_dispatch(cmd, gx, gy, 1);
+                cmd_memory_barrier(
+                    device,
+                    cmd,
+                    Access::ComputeStorageWrite,
+                    Access::ComputeStorageWrite,
+                );
+            }
             self.cmd_update_visibility(cmd);
         }
     }
@@ -359,6 +387,42 @@ impl BrickGrid {
             .mapped()?
             .chunks_exact(4)
             .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect())
+    }
+
+    /// Each brick's min and max texel over its voxels and their one-voxel apron, as the GPU
+    /// computed them (for tests; after the grid's recorded passes, if any, have completed).
+    pub fn min_max(&self) -> Result<Vec<[f32; 2]>> {
+        let size = self.minmax.size();
+        let readback = Buffer::new(
+            &self.ctx,
+            BufferDesc::readback(size, vk::BufferUsageFlags::TRANSFER_DST),
+            "brick min-max readback",
+        )?;
+        self.ctx.submit_and_wait(|cmd| {
+            let region = [vk::BufferCopy::default().size(size)];
+            // SAFETY: `cmd` is recording; both buffers live until the wait ends, and the
+            // grid's passes were waited for when they were submitted.
+            unsafe {
+                self.ctx
+                    .device()
+                    .cmd_copy_buffer(cmd, self.minmax.raw(), readback.raw(), &region);
+                cmd_memory_barrier(
+                    self.ctx.device(),
+                    cmd,
+                    Access::TransferWrite,
+                    Access::HostRead,
+                );
+            }
+            Ok(())
+        })?;
+        Ok(readback
+            .mapped()?
+            .chunks_exact(8)
+            .map(|c| {
+                let word = |i: usize| f32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
+                [word(0), word(4)]
+            })
             .collect())
     }
 
