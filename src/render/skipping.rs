@@ -33,6 +33,8 @@ pub const VISIBLE: u32 = 1 << 16;
 pub const DEFAULT_BRICK_SIZE: u32 = 4;
 /// Scalar bins of the transfer function's opacity summary.
 const BINS: u64 = 256;
+/// Bricks along z per invocation of minmax.comp's `layers` (its constant `RUN`).
+const MINMAX_RUN: u32 = 16;
 
 /// The brick grid of one volume.
 pub struct BrickGrid {
@@ -44,17 +46,22 @@ pub struct BrickGrid {
     bins: Buffer,
     flags: Buffer,
     /// The bricks pass's pairs (distance to a visible brick, to an empty one) and the distance
-    /// passes' ping-pong between them.
+    /// passes' ping-pong between them; before that, the min-max passes' first and last
+    /// columns of each brick (minmax.comp).
     pairs: [Buffer; 2],
+    /// The queues of the distance passes along y and z (distance.comp).
+    queue: Buffer,
     set: DescriptorSet,
     /// Distance passes from one pair buffer to the other (and to the packed flags).
     distance_sets: [DescriptorSet; 2],
+    nearest_pipeline: Pipeline,
     distance_pipeline: Pipeline,
     combine_pipeline: Pipeline,
     bins_pipeline: Pipeline,
     bricks_pipeline: Pipeline,
     minmax_set: DescriptorSet,
-    minmax_pipeline: Pipeline,
+    layers_pipeline: Pipeline,
+    apron_pipeline: Pipeline,
     minmax_push: Vec<u8>,
 }
 
@@ -76,7 +83,8 @@ impl BrickGrid {
                 ctx,
                 BufferDesc {
                     size,
-                    usage: storage,
+                    // Copied out by `min_max`.
+                    usage: storage | vk::BufferUsageFlags::TRANSFER_SRC,
                     location,
                     role: Role::BrickGrid,
                 },
@@ -94,16 +102,18 @@ impl BrickGrid {
             device_buffer(count * 8, "brick distance pairs")?,
             device_buffer(count * 8, "brick distance pairs (other)")?,
         ];
+        let queue = device_buffer(count * 4, "brick distance queues")?;
         let distance_set = |from: &Buffer, to: &Buffer| -> Result<DescriptorSet> {
             let set = DescriptorSet::new(
                 ctx,
-                &[BindingKind::StorageBuffer; 3],
+                &[BindingKind::StorageBuffer; 4],
                 vk::ShaderStageFlags::COMPUTE,
                 "brick distance pass",
             )?;
             set.write_buffer(0, from);
             set.write_buffer(1, to);
             set.write_buffer(2, &flags);
+            set.write_buffer(3, &queue);
             Ok(set)
         };
         let distance_sets = [
@@ -112,7 +122,12 @@ impl BrickGrid {
         ];
         let minmax_set = DescriptorSet::new(
             ctx,
-            &[BindingKind::Sampled, BindingKind::StorageBuffer],
+            &[
+                BindingKind::Sampled,
+                BindingKind::StorageBuffer,
+                BindingKind::StorageBuffer,
+                BindingKind::StorageBuffer,
+            ],
             vk::ShaderStageFlags::COMPUTE,
             "brick min-max",
         )?;
@@ -123,9 +138,17 @@ impl BrickGrid {
             vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
         );
         minmax_set.write_buffer(1, &minmax);
-        let minmax_pipeline =
-            Pipeline::compute(ctx, "skipping/minmax.comp", &[minmax_set.layout()], 16)?;
-        let push: Vec<u8> = [grid[0], grid[1], grid[2], brick_size]
+        minmax_set.write_buffer(2, &pairs[0]);
+        minmax_set.write_buffer(3, &pairs[1]);
+        let minmax_layouts = [minmax_set.layout()];
+        let minmax_pipeline = |variant: &str| {
+            let shader = format!("skipping/minmax.comp#{variant}");
+            let constants = [brick_size, MINMAX_RUN];
+            Pipeline::compute_specialized(ctx, &shader, &minmax_layouts, 16, &constants)
+        };
+        let layers_pipeline = minmax_pipeline("layers")?;
+        let apron_pipeline = minmax_pipeline("apron")?;
+        let push: Vec<u8> = [grid[0], grid[1], grid[2], 0]
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
@@ -151,6 +174,8 @@ impl BrickGrid {
         set.write_buffer(3, &pairs[0]);
         let layouts = [set.layout()];
         let distance_layouts = [distance_sets[0].layout()];
+        let nearest_pipeline =
+            Pipeline::compute(ctx, "skipping/distance.comp#nearest", &distance_layouts, 16)?;
         let distance_pipeline =
             Pipeline::compute(ctx, "skipping/distance.comp#axis", &distance_layouts, 16)?;
         let combine_pipeline =
@@ -171,12 +196,15 @@ impl BrickGrid {
             bins,
             flags,
             pairs,
+            queue,
             set,
             distance_sets,
+            nearest_pipeline,
             distance_pipeline,
             combine_pipeline,
             minmax_set,
-            minmax_pipeline,
+            layers_pipeline,
+            apron_pipeline,
             minmax_push: push,
         };
         ctx.submit_and_wait(|cmd| {
@@ -228,23 +256,32 @@ impl BrickGrid {
         let device = self.ctx.device();
         // SAFETY: upheld by the caller.
         unsafe {
-            // The last visibility pass read the min-max grid: let it finish.
+            // The last visibility and distance passes read the min-max grid and used the pairs:
+            // let them finish.
             cmd_memory_barrier(
                 device,
                 cmd,
                 Access::ComputeStorageWrite,
                 Access::ComputeStorageWrite,
             );
-            self.minmax_pipeline.bind(cmd, &[self.minmax_set.raw()]);
-            self.minmax_pipeline.push_constants(cmd, &self.minmax_push);
-            let (gx, gy) = groups_for(&self.ctx, self.brick_count());
-            device.cmd_dispatch(cmd, gx, gy, 1);
-            cmd_memory_barrier(
-                device,
-                cmd,
-                Access::ComputeStorageWrite,
-                Access::ComputeStorageWrite,
-            );
+            // One invocation per run of bricks along z, then one per brick.
+            let [x, y, z] = self.grid.map(u64::from);
+            let runs = z.div_ceil(u64::from(MINMAX_RUN));
+            for (pipeline, invocations) in [
+                (&self.layers_pipeline, x * y * runs),
+                (&self.apron_pipeline, self.brick_count()),
+            ] {
+                pipeline.bind(cmd, &[self.minmax_set.raw()]);
+                pipeline.push_constants(cmd, &self.minmax_push);
+                let (gx, gy) = groups_for(&self.ctx, invocations);
+                device.cmd_dispatch(cmd, gx, gy, 1);
+                cmd_memory_barrier(
+                    device,
+                    cmd,
+                    Access::ComputeStorageWrite,
+                    Access::ComputeStorageWrite,
+                );
+            }
             self.cmd_update_visibility(cmd);
         }
     }
@@ -288,7 +325,8 @@ impl BrickGrid {
             self.bricks_pipeline.push_constants(cmd, &push);
             let (gx, gy) = groups_for(ctx, count);
             device.cmd_dispatch(cmd, gx, gy, 1);
-            // Along x (pairs 0 to 1), y (back) and z (to 1 again), then packed from 1.
+            // Along x (pairs 0 to 1), y (back) and z (to 1 again), one invocation per row;
+            // then packed from 1, one per brick.
             for pass in 0..4u32 {
                 cmd_memory_barrier(
                     device,
@@ -296,10 +334,13 @@ impl BrickGrid {
                     Access::ComputeStorageWrite,
                     Access::ComputeStorageWrite,
                 );
-                let pipeline = if pass < 3 {
-                    &self.distance_pipeline
-                } else {
-                    &self.combine_pipeline
+                let (pipeline, invocations) = match pass {
+                    0 => (&self.nearest_pipeline, count / u64::from(self.grid[0])),
+                    1 | 2 => (
+                        &self.distance_pipeline,
+                        count / u64::from(self.grid[pass as usize]),
+                    ),
+                    _ => (&self.combine_pipeline, count),
                 };
                 pipeline.bind(cmd, &[self.distance_sets[pass as usize % 2].raw()]);
                 let push: Vec<u8> = [self.grid[0], self.grid[1], self.grid[2], pass]
@@ -307,6 +348,7 @@ impl BrickGrid {
                     .flat_map(|v| v.to_le_bytes())
                     .collect();
                 pipeline.push_constants(cmd, &push);
+                let (gx, gy) = groups_for(ctx, invocations);
                 device.cmd_dispatch(cmd, gx, gy, 1);
             }
             cmd_memory_barrier(
@@ -348,6 +390,42 @@ impl BrickGrid {
             .collect())
     }
 
+    /// Each brick's min and max texel over its voxels and their one-voxel apron, as the GPU
+    /// computed them (for tests; after the grid's recorded passes, if any, have completed).
+    pub fn min_max(&self) -> Result<Vec<[f32; 2]>> {
+        let size = self.minmax.size();
+        let readback = Buffer::new(
+            &self.ctx,
+            BufferDesc::readback(size, vk::BufferUsageFlags::TRANSFER_DST),
+            "brick min-max readback",
+        )?;
+        self.ctx.submit_and_wait(|cmd| {
+            let region = [vk::BufferCopy::default().size(size)];
+            // SAFETY: `cmd` is recording; both buffers live until the wait ends, and the
+            // grid's passes were waited for when they were submitted.
+            unsafe {
+                self.ctx
+                    .device()
+                    .cmd_copy_buffer(cmd, self.minmax.raw(), readback.raw(), &region);
+                cmd_memory_barrier(
+                    self.ctx.device(),
+                    cmd,
+                    Access::TransferWrite,
+                    Access::HostRead,
+                );
+            }
+            Ok(())
+        })?;
+        Ok(readback
+            .mapped()?
+            .chunks_exact(8)
+            .map(|c| {
+                let word = |i: usize| f32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
+                [word(0), word(4)]
+            })
+            .collect())
+    }
+
     /// Which bricks are visible under the transfer function.
     pub fn visible(&self) -> Result<Vec<bool>> {
         Ok(self
@@ -360,6 +438,6 @@ impl BrickGrid {
     /// Bytes of device memory the grid takes.
     pub fn gpu_bytes(&self) -> u64 {
         let pairs: u64 = self.pairs.iter().map(Buffer::size).sum();
-        self.minmax.size() + self.bins.size() + self.flags.size() + pairs
+        self.minmax.size() + self.bins.size() + self.flags.size() + pairs + self.queue.size()
     }
 }
