@@ -403,8 +403,8 @@ pub(crate) fn to_voxels(
 }
 
 /// How many widths of its range from zero f32 values may lie before they are stored
-/// relative to an origin ([`to_voxels`]): at 256, f32 keeps the range to 2^-16 (a 16-bit
-/// quantum) without one.
+/// relative to an origin (docs/FORMATS.md, "Data far from zero"): at 256, f32 keeps the range
+/// to 2^-16 (a 16-bit quantum) without one.
 pub const FAR_FROM_ORIGIN: f64 = 256.0;
 
 /// The origin of values in `[lo, hi]` ([`to_voxels`]): the middle where the range is far
