@@ -382,7 +382,7 @@ impl Engine<'_> {
             frames_in_flight: FRAMES_IN_FLIGHT as u32,
         };
         let (mut renderer, _) =
-            dvr::render::scene_renderer::build_renderer(ctx, scene, (&texture, &table), &desc)
+            dvr::headless::scene_renderer::build_renderer(ctx, scene, (&texture, &table), &desc)
                 .map_err(err)?;
         let view = View::of_camera(
             &scene.camera,

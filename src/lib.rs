@@ -4,12 +4,14 @@
 //! model stated in `docs/MODEL.md` (our account of the contract shared with other implementations), with an exact CPU reference ([`reference`](mod@reference)) to measure
 //! them against.
 //!
-//! Layout:
+//! Layout (docs/ARCHITECTURE.md: the floors, and which way imports run):
 //! - [`vulkan`]: thin Vulkan plumbing (context, memory, images, barriers, pipelines). The
 //!   context is either created by the library or borrowed from a host engine.
 //! - [`volume`], [`transfer`]: data on the CPU and its GPU textures.
 //! - [`render`]: the [`render::Renderer`] contract, one method per module, recording into a
 //!   host's frame (docs/EMBEDDING.md).
+//! - [`headless`]: the driver above the renderers and the scene file: a scene's volume loaded
+//!   after the device checks, its renderer built, one frame rendered, timed and read back.
 //! - [`model`]: the optical model's vocabulary (compositing, classification, sampling,
 //!   shading, shadow light, methods), shared by the scene parser, renderers and reference.
 //! - [`camera`], [`scene`], [`output`]: the contract's camera, scene file and image encodings.
@@ -25,6 +27,7 @@
 pub mod bench;
 pub mod camera;
 pub mod error;
+pub mod headless;
 pub mod input;
 pub mod model;
 pub mod opaque;

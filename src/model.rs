@@ -7,6 +7,7 @@
 
 use std::str::FromStr;
 
+use ash::vk;
 use glam::DVec3;
 
 use crate::error::{Error, Result};
@@ -338,6 +339,65 @@ impl Method {
     pub fn parse_for(key: &str, name: &str) -> Result<Self> {
         Self::from_str(name.trim()).map_err(|e| Error::invalid(format!("{key}: {e}")))
     }
+}
+
+/// The colour formats a renderer blends into.
+/// The default is `Rgba32F`: blending hundreds of slices into half floats loses what each
+/// adds (docs/CONVENTIONS.md), and a reference implementation's default image should be exact;
+/// `rgba16f` and `rgba8` are the speed trades a scene can ask for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum TargetFormat {
+    Rgba8,
+    Rgba16F,
+    #[default]
+    Rgba32F,
+}
+
+impl TargetFormat {
+    pub const ALL: [Self; 3] = [Self::Rgba8, Self::Rgba16F, Self::Rgba32F];
+
+    pub fn vk(self) -> vk::Format {
+        match self {
+            Self::Rgba8 => vk::Format::R8G8B8A8_UNORM,
+            Self::Rgba16F => vk::Format::R16G16B16A16_SFLOAT,
+            Self::Rgba32F => vk::Format::R32G32B32A32_SFLOAT,
+        }
+    }
+
+    pub fn texel_bytes(self) -> u64 {
+        match self {
+            Self::Rgba8 => 4,
+            Self::Rgba16F => 8,
+            Self::Rgba32F => 16,
+        }
+    }
+
+    /// Half a unit in the last place a blend into this format rounds to, and whether it is
+    /// relative to the value (floats) or absolute (rgba8, of 1).
+    pub fn half_ulp(self) -> (f64, bool) {
+        match self {
+            Self::Rgba32F => (2.0f64.powi(-24), true),
+            Self::Rgba16F => (2.0f64.powi(-11), true),
+            Self::Rgba8 => (0.5 / 255.0, false),
+        }
+    }
+
+    /// The scene-file name (`rgba8`, `rgba16f`, `rgba32f`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rgba8 => "rgba8",
+            Self::Rgba16F => "rgba16f",
+            Self::Rgba32F => "rgba32f",
+        }
+    }
+}
+
+/// The error for pre-interpolative classification with MIP or MinIP.
+pub fn pre_with_extremum(compositing: Compositing) -> Error {
+    Error::invalid(format!(
+        "classification = \"pre\" cannot composite {}: classified voxels keep no scalar to take the extremum of (use post)",
+        compositing.name()
+    ))
 }
 
 #[cfg(test)]

@@ -11,7 +11,7 @@ use rayon::prelude::*;
 
 use crate::camera::{intersect_box, Camera, Ray};
 use crate::error::{Error, Result};
-use crate::model::{ClassifiedFormat, Compositing, ShadingModel, ShadowLight};
+use crate::model::{pre_with_extremum, ClassifiedFormat, Compositing, ShadingModel, ShadowLight};
 use crate::opaque::{nearest_hit, OpaqueQuad};
 use crate::output::FloatImage;
 use crate::transfer::{opacity_of_depth, optical_depth_per_unit, TransferFunction};
@@ -263,14 +263,6 @@ pub fn render_reference(
             }
         });
     Ok(image)
-}
-
-/// The error for pre-interpolative classification with MIP or MinIP.
-pub fn pre_with_extremum(compositing: Compositing) -> Error {
-    Error::invalid(format!(
-        "classification = \"pre\" cannot composite {}: classified voxels keep no scalar to take the extremum of (use post)",
-        compositing.name()
-    ))
 }
 
 /// One pixel: RGBA of `ray` through the volume's box, alpha `1 - T` (for MIP/MinIP, `a(s)`);

@@ -1,80 +1,32 @@
-//! Offscreen colour targets in the framebuffer formats a scene may ask for, and readback to a
-//! host [`FloatImage`].
+//! What a renderer draws into: the description a method is built for ([`TargetDesc`]) and
+//! each frame's views ([`TargetView`], [`DepthView`]), which methods and hosts share; and the
+//! library's own offscreen colour targets in the framebuffer formats a scene may ask for, with
+//! readback to a host [`FloatImage`]. Below the renderers, which import it.
 
 use ash::vk;
 
 use crate::error::{Error, Result};
+pub use crate::model::TargetFormat;
 use crate::output::FloatImage;
-use crate::render::{TargetDesc, TargetView};
 use crate::vulkan::staging::{download_rows, RowLayout, DEFAULT_STAGING_BUDGET};
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc};
 
-/// The colour formats a renderer blends into.
-/// The default is `Rgba32F`: blending hundreds of slices into half floats loses what each
-/// adds (docs/CONVENTIONS.md), and a reference implementation's default image should be exact;
-/// `rgba16f` and `rgba8` are the speed trades a scene can ask for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
-pub enum TargetFormat {
-    Rgba8,
-    Rgba16F,
-    #[default]
-    Rgba32F,
-}
-
-impl TargetFormat {
-    pub const ALL: [Self; 3] = [Self::Rgba8, Self::Rgba16F, Self::Rgba32F];
-
-    pub fn vk(self) -> vk::Format {
-        match self {
-            Self::Rgba8 => vk::Format::R8G8B8A8_UNORM,
-            Self::Rgba16F => vk::Format::R16G16B16A16_SFLOAT,
-            Self::Rgba32F => vk::Format::R32G32B32A32_SFLOAT,
-        }
-    }
-
-    pub fn texel_bytes(self) -> u64 {
-        match self {
-            Self::Rgba8 => 4,
-            Self::Rgba16F => 8,
-            Self::Rgba32F => 16,
-        }
-    }
-
-    /// Half a unit in the last place a blend into this format rounds to, and whether it is
-    /// relative to the value (floats) or absolute (rgba8, of 1).
-    pub fn half_ulp(self) -> (f64, bool) {
-        match self {
-            Self::Rgba32F => (2.0f64.powi(-24), true),
-            Self::Rgba16F => (2.0f64.powi(-11), true),
-            Self::Rgba8 => (0.5 / 255.0, false),
-        }
-    }
-
-    /// The scene-file name (`rgba8`, `rgba16f`, `rgba32f`).
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Rgba8 => "rgba8",
-            Self::Rgba16F => "rgba16f",
-            Self::Rgba32F => "rgba32f",
-        }
-    }
-
-    fn decode(self, texel: &[u8]) -> [f32; 4] {
-        match self {
-            Self::Rgba8 => std::array::from_fn(|c| f32::from(texel[c]) / 255.0),
-            Self::Rgba16F => std::array::from_fn(|c| {
-                half::f16::from_le_bytes([texel[2 * c], texel[2 * c + 1]]).to_f32()
-            }),
-            Self::Rgba32F => std::array::from_fn(|c| {
-                f32::from_le_bytes([
-                    texel[4 * c],
-                    texel[4 * c + 1],
-                    texel[4 * c + 2],
-                    texel[4 * c + 3],
-                ])
-            }),
-        }
+/// One texel of `format` as floats.
+fn decode(format: TargetFormat, texel: &[u8]) -> [f32; 4] {
+    match format {
+        TargetFormat::Rgba8 => std::array::from_fn(|c| f32::from(texel[c]) / 255.0),
+        TargetFormat::Rgba16F => std::array::from_fn(|c| {
+            half::f16::from_le_bytes([texel[2 * c], texel[2 * c + 1]]).to_f32()
+        }),
+        TargetFormat::Rgba32F => std::array::from_fn(|c| {
+            f32::from_le_bytes([
+                texel[4 * c],
+                texel[4 * c + 1],
+                texel[4 * c + 2],
+                texel[4 * c + 3],
+            ])
+        }),
     }
 }
 
@@ -193,7 +145,7 @@ impl RenderTarget {
             |_, rows| {
                 pixels.extend(
                     rows.chunks_exact(texel_bytes)
-                        .map(|t| self.format.decode(t)),
+                        .map(|t| decode(self.format, t)),
                 );
                 Ok(())
             },
@@ -203,5 +155,164 @@ impl RenderTarget {
             height: extent.height,
             pixels,
         })
+    }
+}
+
+/// What a renderer draws into, described once when it is made, as a host engine describes its
+/// frame to Dear ImGui's Vulkan backend (`ImGui_ImplVulkan_InitInfo`) or egui-ash-renderer:
+/// every frame's [`TargetView`] must match it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TargetDesc {
+    /// The colour image's format: any the device can blend into (`COLOR_ATTACHMENT_BLEND`),
+    /// sRGB and BGRA included. The volume is composited over what the image already holds.
+    pub color_format: vk::Format,
+    /// The format of the host's depth image, when the volume meets the host's opaque scene
+    /// (docs/MODEL.md §9); `None`: no depth input. The image needs `SAMPLED` usage.
+    pub depth_format: Option<vk::Format>,
+    /// Samples per pixel of the colour image: only `TYPE_1` for now.
+    pub samples: vk::SampleCountFlags,
+    /// The images' size; a renderer's intermediate images have this size.
+    pub extent: vk::Extent2D,
+    /// How many frames the host records before waiting for the oldest (its frames in
+    /// flight): per-frame uniforms and descriptor sets form a ring of this many.
+    pub frames_in_flight: u32,
+}
+
+impl TargetDesc {
+    /// An offscreen target of `format`, `width x height`, one frame in flight, no depth.
+    pub fn offscreen(format: vk::Format, width: u32, height: u32) -> Self {
+        Self {
+            color_format: format,
+            depth_format: None,
+            samples: vk::SampleCountFlags::TYPE_1,
+            extent: vk::Extent2D { width, height },
+            frames_in_flight: 1,
+        }
+    }
+
+    /// The `depth` vector of the uniform blocks: 1 if the host's depth is bound, and one over
+    /// the target's size.
+    pub(crate) fn depth_uniform(&self) -> [f32; 4] {
+        [
+            if self.depth_format.is_some() {
+                1.0
+            } else {
+                0.0
+            },
+            1.0 / self.extent.width as f32,
+            1.0 / self.extent.height as f32,
+            0.0,
+        ]
+    }
+
+    /// Checks the description against the device: the colour format blends, the depth format
+    /// can be sampled, one sample, a size within the framebuffer limits, frames in flight.
+    pub fn validate(&self, ctx: &Context) -> Result<()> {
+        let limits = ctx.limits();
+        let vk::Extent2D { width, height } = self.extent;
+        if width == 0
+            || height == 0
+            || width > limits.max_framebuffer_width
+            || height > limits.max_framebuffer_height
+        {
+            return Err(Error::DeviceLimit {
+                what: format!("a {width}x{height} target"),
+                reason: format!(
+                    "sizes must lie in 1..={} x 1..={}",
+                    limits.max_framebuffer_width, limits.max_framebuffer_height
+                ),
+            });
+        }
+        if self.samples != vk::SampleCountFlags::TYPE_1 {
+            return Err(Error::invalid(format!(
+                "the target has {:?} samples per pixel; only one is supported",
+                self.samples
+            )));
+        }
+        if !(1..=16).contains(&self.frames_in_flight) {
+            return Err(Error::invalid(format!(
+                "frames in flight must lie in 1..=16, got {}",
+                self.frames_in_flight
+            )));
+        }
+        if !ctx
+            .format_features(self.color_format)
+            .contains(vk::FormatFeatureFlags::COLOR_ATTACHMENT_BLEND)
+        {
+            return Err(Error::FormatUnsupported {
+                format: self.color_format,
+                feature: "blending as the colour target",
+            });
+        }
+        if let Some(depth) = self.depth_format {
+            if !ctx
+                .format_features(depth)
+                .contains(vk::FormatFeatureFlags::SAMPLED_IMAGE)
+            {
+                return Err(Error::FormatUnsupported {
+                    format: depth,
+                    feature: "sampling the host's depth",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The host's depth image for one frame: a view of its depth aspect, the colour's extent, in
+/// `layout` (`DEPTH_STENCIL_READ_ONLY_OPTIMAL`, or `DEPTH_READ_ONLY_OPTIMAL`,
+/// `READ_ONLY_OPTIMAL`, `GENERAL`), its writes made visible to fragment-shader sampled reads,
+/// as the host's projection wrote it (reversed-Z and an infinite far plane included).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DepthView {
+    pub view: vk::ImageView,
+    pub layout: vk::ImageLayout,
+}
+
+/// The colour image a frame is recorded into, and the host's depth for it. The colour image
+/// is in `COLOR_ATTACHMENT_OPTIMAL` on entry and is left so.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TargetView {
+    pub image: vk::Image,
+    /// A 2-D colour view of its first mip level and layer.
+    pub view: vk::ImageView,
+    pub format: vk::Format,
+    pub extent: vk::Extent2D,
+    /// The host's depth; required when the description has a depth format.
+    pub depth: Option<DepthView>,
+}
+
+impl TargetView {
+    /// Refuses a target that differs from the description the renderer was made for.
+    pub fn check(&self, desc: &TargetDesc) -> Result<()> {
+        if self.format != desc.color_format || self.extent != desc.extent {
+            return Err(Error::invalid(format!(
+                "the target is {:?} {}x{}, the renderer was made for {:?} {}x{}",
+                self.format,
+                self.extent.width,
+                self.extent.height,
+                desc.color_format,
+                desc.extent.width,
+                desc.extent.height
+            )));
+        }
+        if self.depth.is_some() != desc.depth_format.is_some() {
+            return Err(Error::invalid(
+                "the target's depth must be given exactly when the description has a depth format",
+            ));
+        }
+        let readable = [
+            vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
+            vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
+            vk::ImageLayout::READ_ONLY_OPTIMAL,
+            vk::ImageLayout::GENERAL,
+        ];
+        if let Some(depth) = self.depth.filter(|d| !readable.contains(&d.layout)) {
+            return Err(Error::invalid(format!(
+                "the host's depth is in {:?}; the renderers sample it in a read-only depth layout ({readable:?})",
+                depth.layout
+            )));
+        }
+        Ok(())
     }
 }

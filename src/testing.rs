@@ -719,7 +719,7 @@ fn span_ends_in_f32(scene: &crate::scene::Scene, volume: &crate::volume::Volume)
 /// A GPU render of a scene checked against the CPU reference.
 #[derive(Clone, Debug)]
 pub struct ReferenceCheck {
-    pub rendered: crate::render::Rendered,
+    pub rendered: crate::headless::Rendered,
     pub reference: FloatImage,
     pub budget: ErrorBudget,
     /// RMSE, max, PSNR of the render against the reference; `failing` counts the pixels
@@ -740,9 +740,9 @@ pub fn check_against_reference(
     name: &str,
     dir: &Path,
 ) -> Result<ReferenceCheck> {
+    use crate::headless::{reference_options, render_scene};
     use crate::model::Method;
     use crate::reference::render_reference;
-    use crate::render::{reference_options, render_scene};
 
     if !scene.render.method.runs_on_gpu() {
         return Err(Error::invalid(

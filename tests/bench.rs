@@ -14,8 +14,8 @@ use dvr::bench::plots;
 use dvr::bench::stats::{ImageError, Summary};
 use dvr::bench::sweep::{run_sweep, Axis, SweepOptions, SweepRow};
 use dvr::bench::table::{format_table, run_table, TableOptions, PRESETS};
+use dvr::headless::render_scene;
 use dvr::model::{Method, Sampling};
-use dvr::render::render_scene;
 use dvr::scene::Scene;
 use glam::DVec3;
 

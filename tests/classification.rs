@@ -9,8 +9,8 @@ mod common;
 use std::path::Path;
 
 use common::{assert_no_further, context, output_dir, scratch_dir};
+use dvr::headless::{reference_options, render_scene};
 use dvr::model::{Classification, Compositing, Method};
-use dvr::render::{reference_options, render_scene};
 use dvr::scene::Scene;
 use dvr::testing::{check_against_reference, compare, CompareBounds};
 

@@ -5,9 +5,9 @@
 mod common;
 
 use common::{assert_images_close, scratch_dir, with_context, Bounds};
+use dvr::headless::render_scene;
 use dvr::model::Method;
 use dvr::output::FloatImage;
-use dvr::render::render_scene;
 use dvr::scene::Scene;
 
 const SIZE: u32 = 40;

@@ -9,9 +9,9 @@ use std::sync::{Arc, Mutex};
 
 use ash::vk;
 use dvr::camera::{Camera, Projection};
+use dvr::headless::offscreen::render_frame;
 use dvr::model::Compositing;
 use dvr::model::Sampling;
-use dvr::render::offscreen::render_frame;
 use dvr::render::slicing::Slice3d;
 use dvr::render::{FrameSettings, Renderer, TargetView};
 use dvr::target::{RenderTarget, TargetFormat};
@@ -220,10 +220,11 @@ fn the_example_host_matches_dvr_render_and_the_reference() {
     let scene = dvr::scene::Scene::load(&path).expect("scene");
     let volume = scene.load_volume().expect("volume");
     let ctx = common::context();
-    let rendered = dvr::render::render_scene(Some(&ctx), &scene, &volume).expect("dvr render");
+    let rendered = dvr::headless::render_scene(Some(&ctx), &scene, &volume).expect("dvr render");
     let mut reference_scene = scene.clone();
     reference_scene.render.method = dvr::model::Method::Reference;
-    let reference = dvr::render::render_scene(None, &reference_scene, &volume).expect("reference");
+    let reference =
+        dvr::headless::render_scene(None, &reference_scene, &volume).expect("reference");
     let host = output.image();
     let eight_bit = |image: &dvr::output::FloatImage| dvr::output::FloatImage {
         pixels: image
@@ -374,7 +375,7 @@ fn a_host_depth_write_without_the_contracts_barrier_is_a_reported_hazard() {
                     cmd,
                     &vk::DependencyInfo::default().image_memory_barriers(&[to_renderer]),
                 );
-                dvr::render::offscreen::cmd_clear_target(device, cmd, &view, [0.0; 3]);
+                dvr::headless::offscreen::cmd_clear_target(device, cmd, &view, [0.0; 3]);
                 caster.cmd_draw(cmd, 0, &view, None)
             }
         })

@@ -74,7 +74,7 @@ fn f32_volumes_far_from_zero_or_at_the_ends_of_f32_render_as_their_unscaled_selv
                 let scene = scene(method, "");
                 let label = format!("{name} {method}").replace(' ', "-");
                 let render = |v: &Volume| {
-                    dvr::render::render_scene(Some(ctx), &scene, v)
+                    dvr::headless::render_scene(Some(ctx), &scene, v)
                         .unwrap_or_else(|e| panic!("{label}: {e}"))
                         .image
                 };
@@ -208,7 +208,7 @@ fn the_largest_accepted_values_render_finite_pixels() {
                 .expect("extreme scene");
                 scene.transfer = parsed.transfer;
                 scene.shading = parsed.shading;
-                let rendered = dvr::render::render_scene(Some(ctx), &scene, &volume)
+                let rendered = dvr::headless::render_scene(Some(ctx), &scene, &volume)
                     .unwrap_or_else(|e| panic!("case {index} {method}: {e}"));
                 let bad = rendered
                     .image
@@ -245,7 +245,7 @@ fn the_largest_accepted_values_render_finite_pixels() {
     far.camera.eye = glam::DVec3::new(0.0, 0.0, 1e9);
     let volume = Volume::new([SIDE; 3], [1.0; 3], VoxelData::F32(ramp(|s| s))).expect("volume");
     let started = std::time::Instant::now();
-    let image = dvr::render::render_scene(None, &far, &volume)
+    let image = dvr::headless::render_scene(None, &far, &volume)
         .expect("reference")
         .image;
     assert!(started.elapsed().as_secs() < 30);
@@ -434,7 +434,7 @@ fn thin_volumes_anisotropic_spacings_and_extreme_views_render_as_the_reference_d
                         | ("fov 178 inside" | "fov 179 outside", "slice3d")
                 );
                 if refused {
-                    let refusal = dvr::render::render_scene(Some(ctx), &scene, volume)
+                    let refusal = dvr::headless::render_scene(Some(ctx), &scene, volume)
                         .err()
                         .unwrap_or_else(|| panic!("{label}: rendered"))
                         .to_string();
@@ -475,15 +475,15 @@ fn render_and_reference(
     scene: &Scene,
     volume: &Volume,
     label: &str,
-) -> (dvr::render::Rendered, dvr::output::FloatImage) {
-    let rendered = dvr::render::render_scene(Some(ctx), scene, volume)
+) -> (dvr::headless::Rendered, dvr::output::FloatImage) {
+    let rendered = dvr::headless::render_scene(Some(ctx), scene, volume)
         .unwrap_or_else(|e| panic!("{label}: {e}"));
     let exact = dvr::reference::render_reference(
         volume,
         &scene.transfer,
         &scene.camera,
         scene.render.compositing,
-        &dvr::render::reference_options(scene, volume),
+        &dvr::headless::reference_options(scene, volume),
     )
     .expect("reference");
     (rendered, exact)
@@ -567,9 +567,9 @@ fn an_opaque_medium_renders_its_colour_exactly() {
                     );
                     let label =
                         format!("opaque {method} {framebuffer} {compositing} {termination}");
-                    let rendered = dvr::render::render_scene(Some(ctx), &scene, &volume)
+                    let rendered = dvr::headless::render_scene(Some(ctx), &scene, &volume)
                         .unwrap_or_else(|e| panic!("{label}: {e}"));
-                    let exact = dvr::render::render_scene(
+                    let exact = dvr::headless::render_scene(
                         None,
                         &Scene {
                             render: dvr::scene::RenderSettings {
@@ -897,7 +897,7 @@ fn views_up_to_179_99_degrees_render_as_the_reference_does_or_are_refused() {
                 for method in GPU_METHODS {
                     let scene = with_camera(scene(method, ""), &camera);
                     let label = format!("fov {fov} {place} {method}").replace(' ', "-");
-                    if let Err(refusal) = dvr::render::render_scene(Some(ctx), &scene, volume) {
+                    if let Err(refusal) = dvr::headless::render_scene(Some(ctx), &scene, volume) {
                         assert!(!method.starts_with("raycast"), "{label}: {refusal}");
                         assert_refused(&label, &refusal, method);
                         continue;
@@ -966,7 +966,7 @@ fn half_angle_views_up_to_179_99_degrees_render_as_the_reference_does_or_are_ref
                         .shadow;
                     let label =
                         format!("fov {fov} {place} halfangle light {name}").replace(' ', "-");
-                    let rendered = match dvr::render::render_scene(Some(ctx), &scene, volume) {
+                    let rendered = match dvr::headless::render_scene(Some(ctx), &scene, volume) {
                         Ok(rendered) => rendered,
                         Err(refusal) => {
                             // Along the view, its slices are slice3d's, which draws 170°.
@@ -980,7 +980,7 @@ fn half_angle_views_up_to_179_99_degrees_render_as_the_reference_does_or_are_ref
                         &scene.transfer,
                         &scene.camera,
                         scene.render.compositing,
-                        &dvr::render::reference_options(&scene, volume),
+                        &dvr::headless::reference_options(&scene, volume),
                     )
                     .expect("reference");
                     let comparison =

@@ -8,11 +8,12 @@
 mod common;
 
 use common::{assert_images_close, context, Bounds};
+use dvr::headless::offscreen::time_frame;
+use dvr::headless::opaque_scene::{OpaqueScene, DEPTH_FORMAT};
+use dvr::headless::render_scene;
+use dvr::headless::scene_renderer::build_renderer;
 use dvr::model::Method;
-use dvr::render::offscreen::time_frame;
-use dvr::render::opaque_scene::{OpaqueScene, DEPTH_FORMAT};
-use dvr::render::scene_renderer::build_renderer;
-use dvr::render::{render_scene, FrameSettings, TargetDesc};
+use dvr::render::{FrameSettings, TargetDesc};
 use dvr::scene::Scene;
 use dvr::target::RenderTarget;
 use dvr::view::{DepthDirection, View};

@@ -6,8 +6,8 @@
 mod common;
 
 use common::{assert_images_close, with_context, Bounds};
+use dvr::headless::render_scene;
 use dvr::model::{Compositing, Method};
-use dvr::render::render_scene;
 use dvr::scene::Scene;
 use std::path::Path;
 

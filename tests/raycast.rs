@@ -8,13 +8,13 @@ use common::{
     Bounds, ImageError, Setup,
 };
 use dvr::camera::{intersect_box, Camera, Projection};
+use dvr::headless::offscreen::render_frame;
 use dvr::model::Compositing;
 use dvr::model::Gradients;
 use dvr::model::Sampling;
 use dvr::model::ShadingModel;
 use dvr::output::FloatImage;
 use dvr::reference::{render_reference, ReferenceOptions};
-use dvr::render::offscreen::render_frame;
 use dvr::render::raycast::{CastOptions, MultipassRaycaster, Raycaster};
 use dvr::render::skipping::VISIBLE;
 use dvr::render::{FrameSettings, Renderer};
@@ -904,11 +904,11 @@ fn the_default_termination_stays_within_half_an_eight_bit_step() {
         ] {
             scene.render.method = method;
             scene.render.early_termination = threshold;
-            let stopped = dvr::render::render_scene(Some(ctx), &scene, &volume)
+            let stopped = dvr::headless::render_scene(Some(ctx), &scene, &volume)
                 .expect("render")
                 .image;
             scene.render.early_termination = 1.0;
-            let full = dvr::render::render_scene(Some(ctx), &scene, &volume)
+            let full = dvr::headless::render_scene(Some(ctx), &scene, &volume)
                 .expect("render")
                 .image;
             // (1 - threshold) times the brightest behind (1 here), plus f32 accumulation.

@@ -192,7 +192,7 @@ fn a_coarser_step_than_claimed_fails_the_budget() {
                 ..Overrides::default()
             },
         );
-        let rendered = dvr::render::render_scene(Some(&ctx), &coarse, &volume).expect("render");
+        let rendered = dvr::headless::render_scene(Some(&ctx), &coarse, &volume).expect("render");
         let failing = check
             .budget
             .failing_pixels(&rendered.image, &check.reference);

@@ -10,8 +10,8 @@ mod common;
 use std::collections::BTreeSet;
 
 use common::with_context;
-use dvr::render::footprint::scene_footprint;
-use dvr::render::scene_renderer::SceneRenderer;
+use dvr::headless::footprint::scene_footprint;
+use dvr::headless::scene_renderer::SceneRenderer;
 use dvr::scene::Scene;
 use dvr::transfer::texture::table_size_for;
 use dvr::vulkan::{ResourceReport, Role};
@@ -30,7 +30,7 @@ fn scene(render: &str, tables: &str) -> Scene {
 
 /// Builds and renders `scene`; returns what was held meanwhile.
 fn built(ctx: &dvr::vulkan::Context, scene: &Scene) -> ResourceReport {
-    let (volume, _) = scene.load_volume_for(Some(ctx)).expect("volume");
+    let (volume, _) = dvr::headless::load_volume_for(scene, Some(ctx)).expect("volume");
     let mut renderer = SceneRenderer::new(ctx, scene, &volume).expect("renderer");
     renderer.render(&scene.camera).expect("frame");
     let report = ctx.resources();
@@ -240,7 +240,7 @@ fn a_memory_budget_refuses_what_does_not_fit() {
         );
         let estimate = scene_footprint(&scene, [SIDE; 3], 4, table_size_for(ctx));
         ctx.set_memory_budget(Some(estimate.total() / 2));
-        match scene.load_volume_for(Some(ctx)) {
+        match dvr::headless::load_volume_for(&scene, Some(ctx)) {
             Err(Error::OutOfMemoryBudget {
                 needed,
                 available,
@@ -266,7 +266,7 @@ fn a_memory_budget_refuses_what_does_not_fit() {
         assert!(ctx.resources().resources.is_empty());
         // Room for the volume and its table, not for the gradients.
         ctx.set_memory_budget(None);
-        let (volume, _) = scene.load_volume_for(Some(ctx)).expect("volume");
+        let (volume, _) = dvr::headless::load_volume_for(&scene, Some(ctx)).expect("volume");
         ctx.set_memory_budget(Some(estimate.total() - VOXELS * 4));
         match SceneRenderer::new(ctx, &scene, &volume) {
             Err(Error::OutOfMemoryBudget { what, .. }) => println!("refused: {what}"),
@@ -321,7 +321,7 @@ step = 0.1
             );
             let scene = Scene::parse(&text, &dir, &dir.join("large.toml")).expect("scene");
             ctx.set_memory_budget(Some(128 << 20));
-            let refused = scene.load_volume_for(Some(ctx));
+            let refused = dvr::headless::load_volume_for(&scene, Some(ctx));
             match &refused {
                 Err(e @ Error::OutOfMemoryBudget { needed, .. }) => {
                     assert!(*needed >= voxels * bytes, "{e}");
@@ -335,7 +335,8 @@ step = 0.1
             ctx.set_memory_budget(None);
             if dtype == "u16" {
                 ctx.set_memory_budget(Some(1 << 30));
-                let (volume, _) = scene.load_volume_for(Some(ctx)).expect("volume");
+                let (volume, _) =
+                    dvr::headless::load_volume_for(&scene, Some(ctx)).expect("volume");
                 let mut renderer = SceneRenderer::new(ctx, &scene, &volume).expect("renderer");
                 renderer.render(&scene.camera).expect("frame");
                 let report = ctx.resources();

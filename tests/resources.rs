@@ -16,7 +16,7 @@ use std::path::Path;
 
 use common::{scratch_dir, with_context};
 use dvr::bench::harness::{bench_frames, BenchOptions};
-use dvr::render::scene_renderer::SceneRenderer;
+use dvr::headless::scene_renderer::SceneRenderer;
 use dvr::scene::Scene;
 
 /// Frames each in-process run renders, and the frame counts the spawned runs compare.

@@ -10,12 +10,13 @@ use std::path::Path;
 
 use common::{assert_no_further, context, output_dir, setup, SPHERE_SCENE};
 use dvr::camera::Camera;
+use dvr::headless::offscreen::render_frame;
+use dvr::headless::{reference_options, render_scene};
 use dvr::model::{ClassifiedFormat, Compositing, Method, Sampling};
 use dvr::output::FloatImage;
 use dvr::reference::render_reference;
-use dvr::render::offscreen::render_frame;
 use dvr::render::slicing::{stack_axis, Slice2d};
-use dvr::render::{reference_options, render_scene, Classify, FrameSettings, Renderer};
+use dvr::render::{Classify, FrameSettings, Renderer};
 use dvr::scene::Scene;
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::testing::{check_against_reference, compare, CompareBounds};

@@ -6,13 +6,13 @@ use common::{
     assert_close_to_reference, assert_images_close, ml_tf, setup, with_context, Bounds, Setup,
 };
 use dvr::camera::{intersect_box, Camera, Projection};
+use dvr::headless::offscreen::render_frame;
 use dvr::model::Compositing;
 use dvr::model::Gradients;
 use dvr::model::Sampling;
 use dvr::model::ShadingModel;
 use dvr::output::FloatImage;
 use dvr::reference::{render_reference, ReferenceOptions};
-use dvr::render::offscreen::render_frame;
 use dvr::render::slicing::Slice3d;
 use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};

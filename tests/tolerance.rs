@@ -8,9 +8,9 @@ mod common;
 use std::path::Path;
 
 use common::{scratch_dir, with_context};
+use dvr::headless::render_scene;
+use dvr::headless::tolerance::{apply_tolerance, PASSING_FRACTION};
 use dvr::model::{Method, Sampling};
-use dvr::render::render_scene;
-use dvr::render::tolerance::{apply_tolerance, PASSING_FRACTION};
 use dvr::scene::{FramebufferFormat, Scene};
 use dvr::testing::{compare, CompareBounds};
 

@@ -10,9 +10,9 @@ use serde::Serialize;
 
 use super::stats::{median_count, Summary};
 use crate::error::{Error, Result};
+use crate::headless::offscreen::time_frame;
 use crate::model::Compositing;
 use crate::render::blend;
-use crate::render::offscreen::time_frame;
 use crate::render::renderer::TargetView;
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::{table_size_for, TransferTexture};

@@ -1,6 +1,6 @@
 //! Experiments: GPU timing of any method, the fill-rate and blending roofline, parameter
 //! sweeps of speed against accuracy, and the course's table. Method-agnostic: everything
-//! drives a [`crate::render::scene_renderer::SceneRenderer`], so every method it renders is
+//! drives a [`crate::headless::scene_renderer::SceneRenderer`], so every method it renders is
 //! measured the same way.
 //!
 //! - [`harness`]: `dvr bench SCENE.toml` (frames, warm-up, orbit; GPU time from timestamps,
@@ -114,9 +114,9 @@ pub fn choose_for_tolerance(
     ctx: Option<&Context>,
     scene: &mut Scene,
     volume: &crate::volume::Volume,
-) -> Result<Option<crate::render::tolerance::ToleranceChoice>> {
+) -> Result<Option<crate::headless::tolerance::ToleranceChoice>> {
     let cache = calibration_cache_dir();
-    let choice = crate::render::tolerance::apply_tolerance(ctx, scene, volume, cache.as_deref())?;
+    let choice = crate::headless::tolerance::apply_tolerance(ctx, scene, volume, cache.as_deref())?;
     if let Some(choice) = &choice {
         eprintln!("dvr: {}", choice.summary());
         if let Some(warning) = choice.step.as_ref().and_then(|s| s.cache_warning.as_ref()) {
@@ -181,7 +181,7 @@ fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
         .map(|exr| Outputs::prepare(&[(exr, FileFormat::Exr)], &inputs))
         .transpose()?;
     let ctx = context()?;
-    let (volume, _) = scene.load_probed_volume(Some(&ctx), &probe)?;
+    let (volume, _) = crate::headless::load_probed_volume(&scene, Some(&ctx), &probe)?;
     choose_for_tolerance(Some(&ctx), &mut scene, &volume).map_err(&name)?;
     let (bench, image) = bench_scene(&ctx, &scene, &volume, &options).map_err(&name)?;
     if let Some(exr) = exr {
@@ -349,7 +349,7 @@ pub fn sweep_command(args: &SweepArgs) -> Result<String> {
     };
     options.bench.validate()?;
     let ctx = context()?;
-    let (volume, _) = scene.load_volume_for(Some(&ctx))?;
+    let (volume, _) = crate::headless::load_volume_for(&scene, Some(&ctx))?;
     let result = run_sweep(&ctx, &scene, &volume, &options).map_err(&name)?;
     let mut out =
         String::from("  #  label            gpu ms    rmse        max       psnr dB   samples\n");

@@ -14,7 +14,7 @@ use std::sync::OnceLock;
 
 use plotters::prelude::*;
 
-use super::sweep::{pareto_front, SweepRow};
+use super::stats::{pareto_front, SweepRow};
 use crate::error::{Error, Result};
 
 const SIZE: (u32, u32) = (900, 600);

@@ -1,4 +1,5 @@
-//! Summaries of repeated measurements (min, median, max) and image errors against a reference.
+//! Summaries of repeated measurements (min, median, max) and image errors against a reference,
+//! a sweep's rows of them and their Pareto front: what the sweep measures and the plots draw.
 
 use serde::Serialize;
 
@@ -95,6 +96,54 @@ pub(crate) fn finite(value: f64) -> Option<f64> {
     value.is_finite().then_some(value)
 }
 
+/// One combination's measurements.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepRow {
+    pub index: usize,
+    /// The combination, in axis order.
+    pub params: Vec<(String, String)>,
+    /// What the plots group by: the `method` value of the combination (a preset name or a
+    /// method), else the scene's method.
+    pub label: String,
+    pub method: String,
+    pub framebuffer: String,
+    /// The sampling distance, when the scene samples by step.
+    pub step: Option<f64>,
+    /// Slices per frame (slicing).
+    pub slices: Option<u32>,
+    /// Volume samples per frame.
+    pub samples: Option<u64>,
+    pub fragments: Option<u64>,
+    pub gpu_ms: Summary,
+    pub wall_ms_median: f64,
+    pub error: ImageError,
+    /// Why this combination could not be measured (the other fields are then empty).
+    pub failure: Option<String>,
+}
+
+/// The points on the Pareto front of (time, error) pairs: those no other point beats in both
+/// (lower or equal in both, lower in one). Returns indices sorted by time.
+pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].0.is_finite() && points[i].1.is_finite())
+        .collect();
+    order.sort_by(|&a, &b| {
+        points[a]
+            .0
+            .total_cmp(&points[b].0)
+            .then(points[a].1.total_cmp(&points[b].1))
+    });
+    let mut front = Vec::new();
+    let mut best = f64::INFINITY;
+    for i in order {
+        if points[i].1 < best {
+            best = points[i].1;
+            front.push(i);
+        }
+    }
+    front
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -127,5 +176,12 @@ mod tests {
         assert!((e.psnr_db - psnr(e.rmse)).abs() < 1e-12);
         assert_eq!(ImageError::between(&a, &a)?.psnr_db, f64::INFINITY);
         Ok(())
+    }
+
+    #[test]
+    fn pareto() {
+        let points = [(1.0, 5.0), (2.0, 3.0), (3.0, 4.0), (4.0, 1.0), (2.0, 6.0)];
+        assert_eq!(pareto_front(&points), vec![0, 1, 3]);
+        assert!(pareto_front(&[]).is_empty());
     }
 }

@@ -19,14 +19,15 @@ use serde_json::{json, Map, Value};
 
 use super::harness::{bench_frames, summarise, BenchOptions};
 use super::plots;
+pub use super::stats::SweepRow;
 use super::stats::{finite, ImageError, Summary};
 use super::table::preset_overrides;
 use crate::error::{Error, Result};
+use crate::headless::render_scene;
+use crate::headless::scene_renderer::SceneRenderer;
 use crate::model::Sampling;
 use crate::output::file::{FileFormat, Outputs};
 use crate::output::FloatImage;
-use crate::render::render_scene;
-use crate::render::scene_renderer::SceneRenderer;
 use crate::scene::{override_key, Overrides, Scene, OVERRIDE_KEYS};
 use crate::volume::Volume;
 use crate::vulkan::Context;
@@ -157,31 +158,6 @@ pub struct SweepOptions {
     pub bench: BenchOptions,
     /// Draw a progress bar on stderr (it hides itself where stderr is not a terminal).
     pub progress: bool,
-}
-
-/// One combination's measurements.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SweepRow {
-    pub index: usize,
-    /// The combination, in axis order.
-    pub params: Vec<(String, String)>,
-    /// What the plots group by: the `method` value of the combination (a preset name or a
-    /// method), else the scene's method.
-    pub label: String,
-    pub method: String,
-    pub framebuffer: String,
-    /// The sampling distance, when the scene samples by step.
-    pub step: Option<f64>,
-    /// Slices per frame (slicing).
-    pub slices: Option<u32>,
-    /// Volume samples per frame.
-    pub samples: Option<u64>,
-    pub fragments: Option<u64>,
-    pub gpu_ms: Summary,
-    pub wall_ms_median: f64,
-    pub error: ImageError,
-    /// Why this combination could not be measured (the other fields are then empty).
-    pub failure: Option<String>,
 }
 
 impl SweepRow {
@@ -587,29 +563,6 @@ fn results_json(base: &Scene, device: &str, options: &SweepOptions, rows: &[Swee
     })
 }
 
-/// The points on the Pareto front of (time, error) pairs: those no other point beats in both
-/// (lower or equal in both, lower in one). Returns indices sorted by time.
-pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
-    let mut order: Vec<usize> = (0..points.len())
-        .filter(|&i| points[i].0.is_finite() && points[i].1.is_finite())
-        .collect();
-    order.sort_by(|&a, &b| {
-        points[a]
-            .0
-            .total_cmp(&points[b].0)
-            .then(points[a].1.total_cmp(&points[b].1))
-    });
-    let mut front = Vec::new();
-    let mut best = f64::INFINITY;
-    for i in order {
-        if points[i].1 < best {
-            best = points[i].1;
-            front.push(i);
-        }
-    }
-    front
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -651,13 +604,6 @@ mod tests {
         assert_eq!(o.method.as_deref(), Some("slice3d"));
         assert!(overrides_for(&[("step".to_string(), "x".to_string())]).is_err());
         Ok(())
-    }
-
-    #[test]
-    fn pareto() {
-        let points = [(1.0, 5.0), (2.0, 3.0), (3.0, 4.0), (4.0, 1.0), (2.0, 6.0)];
-        assert_eq!(pareto_front(&points), vec![0, 1, 3]);
-        assert!(pareto_front(&[]).is_empty());
     }
 
     #[test]

@@ -19,7 +19,7 @@ use serde_json::{json, Value};
 use super::harness::{bench_frames, summarise, BenchOptions};
 use super::stats::{finite, Summary};
 use crate::error::Result;
-use crate::render::scene_renderer::SceneRenderer;
+use crate::headless::scene_renderer::SceneRenderer;
 use crate::scene::{Overrides, Scene};
 use crate::vulkan::Context;
 
@@ -168,7 +168,7 @@ pub fn run_table(
     options.bench.validate()?;
     let mut cells = Vec::new();
     for (name, scene) in datasets(options)? {
-        let (volume, _) = scene.load_volume_for(Some(ctx))?;
+        let (volume, _) = crate::headless::load_volume_for(&scene, Some(ctx))?;
         for (preset, _, _) in PRESETS {
             let mut scene = scene.clone();
             if let Some(overrides) = preset_overrides(preset) {

@@ -6,171 +6,57 @@
 //! the scene renderer, the benchmarks and an embedding host drive every method alike, through
 //! a `Box<dyn Renderer>`.
 
+use std::cell::RefCell;
+
 use ash::vk;
 
-use super::offscreen::PassMarks;
 use crate::camera::{box_corners, Camera};
 use crate::error::{Error, Result};
 use crate::model::{Method, Sampling};
+// What a renderer draws into, defined with the targets; here too, where methods and hosts look.
+pub use crate::target::{DepthView, TargetDesc, TargetView};
 use crate::view::{View, ViewRays};
-use crate::vulkan::Context;
+use crate::vulkan::query::TimestampQueries;
 
-/// What a renderer draws into, described once when it is made, as a host engine describes its
-/// frame to Dear ImGui's Vulkan backend (`ImGui_ImplVulkan_InitInfo`) or egui-ash-renderer:
-/// every frame's [`TargetView`] must match it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct TargetDesc {
-    /// The colour image's format: any the device can blend into (`COLOR_ATTACHMENT_BLEND`),
-    /// sRGB and BGRA included. The volume is composited over what the image already holds.
-    pub color_format: vk::Format,
-    /// The format of the host's depth image, when the volume meets the host's opaque scene
-    /// (docs/MODEL.md §9); `None`: no depth input. The image needs `SAMPLED` usage.
-    pub depth_format: Option<vk::Format>,
-    /// Samples per pixel of the colour image: only `TYPE_1` for now.
-    pub samples: vk::SampleCountFlags,
-    /// The images' size; a renderer's intermediate images have this size.
-    pub extent: vk::Extent2D,
-    /// How many frames the host records before waiting for the oldest (its frames in
-    /// flight): per-frame uniforms and descriptor sets form a ring of this many.
-    pub frames_in_flight: u32,
+/// Timestamps a renderer writes at the end of each of its passes, so a frame's GPU time splits
+/// by pass. Passes of the same name (the half-angle slicer's eye and light passes, one per
+/// slice) add up.
+pub struct PassMarks<'a> {
+    pub(crate) queries: &'a TimestampQueries,
+    pub(crate) capacity: u32,
+    pub(crate) names: RefCell<Vec<&'static str>>,
 }
 
-impl TargetDesc {
-    /// An offscreen target of `format`, `width x height`, one frame in flight, no depth.
-    pub fn offscreen(format: vk::Format, width: u32, height: u32) -> Self {
-        Self {
-            color_format: format,
-            depth_format: None,
-            samples: vk::SampleCountFlags::TYPE_1,
-            extent: vk::Extent2D { width, height },
-            frames_in_flight: 1,
+impl PassMarks<'_> {
+    /// Marks the end of pass `name`: the GPU time since the previous mark (or the frame's
+    /// start) is charged to it. Marks beyond the pool's capacity are dropped (their time goes
+    /// to the next mark that fits, or to `other`).
+    ///
+    /// # Safety
+    /// `cmd` must be recording the frame these marks were made for, outside a rendering scope.
+    pub unsafe fn end_pass(&self, cmd: vk::CommandBuffer, name: &'static str) {
+        let mut names = self.names.borrow_mut();
+        // Index 0 is the frame's start; the last index is kept for its end.
+        let index = names.len() as u32 + 1;
+        if index + 1 < self.capacity {
+            // SAFETY: upheld by the caller; the index is within the pool.
+            unsafe {
+                self.queries
+                    .cmd_write(cmd, index, vk::PipelineStageFlags2::ALL_COMMANDS)
+            };
+            names.push(name);
         }
-    }
-
-    /// The `depth` vector of the uniform blocks: 1 if the host's depth is bound, and one over
-    /// the target's size.
-    pub(crate) fn depth_uniform(&self) -> [f32; 4] {
-        [
-            if self.depth_format.is_some() {
-                1.0
-            } else {
-                0.0
-            },
-            1.0 / self.extent.width as f32,
-            1.0 / self.extent.height as f32,
-            0.0,
-        ]
-    }
-
-    /// Checks the description against the device: the colour format blends, the depth format
-    /// can be sampled, one sample, a size within the framebuffer limits, frames in flight.
-    pub fn validate(&self, ctx: &Context) -> Result<()> {
-        let limits = ctx.limits();
-        let vk::Extent2D { width, height } = self.extent;
-        if width == 0
-            || height == 0
-            || width > limits.max_framebuffer_width
-            || height > limits.max_framebuffer_height
-        {
-            return Err(Error::DeviceLimit {
-                what: format!("a {width}x{height} target"),
-                reason: format!(
-                    "sizes must lie in 1..={} x 1..={}",
-                    limits.max_framebuffer_width, limits.max_framebuffer_height
-                ),
-            });
-        }
-        if self.samples != vk::SampleCountFlags::TYPE_1 {
-            return Err(Error::invalid(format!(
-                "the target has {:?} samples per pixel; only one is supported",
-                self.samples
-            )));
-        }
-        if !(1..=16).contains(&self.frames_in_flight) {
-            return Err(Error::invalid(format!(
-                "frames in flight must lie in 1..=16, got {}",
-                self.frames_in_flight
-            )));
-        }
-        if !ctx
-            .format_features(self.color_format)
-            .contains(vk::FormatFeatureFlags::COLOR_ATTACHMENT_BLEND)
-        {
-            return Err(Error::FormatUnsupported {
-                format: self.color_format,
-                feature: "blending as the colour target",
-            });
-        }
-        if let Some(depth) = self.depth_format {
-            if !ctx
-                .format_features(depth)
-                .contains(vk::FormatFeatureFlags::SAMPLED_IMAGE)
-            {
-                return Err(Error::FormatUnsupported {
-                    format: depth,
-                    feature: "sampling the host's depth",
-                });
-            }
-        }
-        Ok(())
     }
 }
 
-/// The host's depth image for one frame: a view of its depth aspect, the colour's extent, in
-/// `layout` (`DEPTH_STENCIL_READ_ONLY_OPTIMAL`, or `DEPTH_READ_ONLY_OPTIMAL`,
-/// `READ_ONLY_OPTIMAL`, `GENERAL`), its writes made visible to fragment-shader sampled reads,
-/// as the host's projection wrote it (reversed-Z and an infinite far plane included).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct DepthView {
-    pub view: vk::ImageView,
-    pub layout: vk::ImageLayout,
-}
-
-/// The colour image a frame is recorded into, and the host's depth for it. The colour image
-/// is in `COLOR_ATTACHMENT_OPTIMAL` on entry and is left so.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct TargetView {
-    pub image: vk::Image,
-    /// A 2-D colour view of its first mip level and layer.
-    pub view: vk::ImageView,
-    pub format: vk::Format,
-    pub extent: vk::Extent2D,
-    /// The host's depth; required when the description has a depth format.
-    pub depth: Option<DepthView>,
-}
-
-impl TargetView {
-    /// Refuses a target that differs from the description the renderer was made for.
-    pub fn check(&self, desc: &TargetDesc) -> Result<()> {
-        if self.format != desc.color_format || self.extent != desc.extent {
-            return Err(Error::invalid(format!(
-                "the target is {:?} {}x{}, the renderer was made for {:?} {}x{}",
-                self.format,
-                self.extent.width,
-                self.extent.height,
-                desc.color_format,
-                desc.extent.width,
-                desc.extent.height
-            )));
-        }
-        if self.depth.is_some() != desc.depth_format.is_some() {
-            return Err(Error::invalid(
-                "the target's depth must be given exactly when the description has a depth format",
-            ));
-        }
-        let readable = [
-            vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
-            vk::ImageLayout::DEPTH_READ_ONLY_OPTIMAL,
-            vk::ImageLayout::READ_ONLY_OPTIMAL,
-            vk::ImageLayout::GENERAL,
-        ];
-        if let Some(depth) = self.depth.filter(|d| !readable.contains(&d.layout)) {
-            return Err(Error::invalid(format!(
-                "the host's depth is in {:?}; the renderers sample it in a read-only depth layout ({readable:?})",
-                depth.layout
-            )));
-        }
-        Ok(())
+/// Marks `name`'s end if marks are being taken.
+///
+/// # Safety
+/// As [`PassMarks::end_pass`].
+pub unsafe fn end_pass(marks: Option<&PassMarks>, cmd: vk::CommandBuffer, name: &'static str) {
+    if let Some(marks) = marks {
+        // SAFETY: forwarded from the caller.
+        unsafe { marks.end_pass(cmd, name) };
     }
 }
 

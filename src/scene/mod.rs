@@ -34,7 +34,6 @@ use crate::opaque::OpaqueQuad;
 use crate::transfer::TransferFunction;
 use crate::volume::synthetic::Synthetic;
 use crate::volume::{Probe, Volume};
-use crate::vulkan::Context;
 pub use demo::DEMO_SCENE;
 pub use overrides::{override_key, OverrideKey, Overrides, OVERRIDE_KEYS};
 use schema::{describe_toml_error, key_path, RawScene};
@@ -95,7 +94,7 @@ pub enum VolumeSource {
 
 /// The colour format of the offscreen framebuffer compositing happens in (the render
 /// target's format; default rgba32f).
-pub use crate::target::TargetFormat as FramebufferFormat;
+pub use crate::model::TargetFormat as FramebufferFormat;
 
 named_enum!(FramebufferFormat, "framebuffer format");
 
@@ -119,7 +118,7 @@ pub struct RenderSettings {
     /// slices (`render.slice2d_correction`, default on; off to measure what it corrects).
     pub slice2d_correction: bool,
     /// `render.tolerance` (docs/MODEL.md §8): the error accepted on every channel of 99.9 % of the
-    /// pixels; `render::tolerance` chooses the speed settings the scene does not give.
+    /// pixels; `headless::tolerance` chooses the speed settings the scene does not give.
     pub tolerance: Option<f64>,
     /// The keys the file or the command line gave among those defaults fill in
     /// (`early_termination`, `empty_space_skipping`, `slice2d_correction`, `step` for step or
@@ -409,7 +408,7 @@ impl Scene {
             return Ok(None);
         }
         if self.render.compositing.is_extremum() {
-            return Err(crate::reference::pre_with_extremum(self.render.compositing));
+            return Err(crate::model::pre_with_extremum(self.render.compositing));
         }
         let brightest = self
             .transfer
@@ -437,45 +436,6 @@ impl Scene {
                 files: Vec::new(),
             }),
         }
-    }
-
-    /// [`Self::load_volume_with_warnings`], after refusing from the header alone (or the
-    /// synthetic size) a volume that `ctx`'s device cannot hold: larger than
-    /// `maxImageDimension3D` or its memory. Nothing is read or generated before that check.
-    pub fn load_volume_for(&self, ctx: Option<&Context>) -> Result<(Volume, Vec<String>)> {
-        match ctx {
-            Some(_) => self.load_probed_volume(ctx, &self.probe_volume()?),
-            None => self.load_volume_with_warnings(),
-        }
-    }
-
-    /// [`Self::load_volume_for`] with the scene's [`Self::probe_volume`] already read (a
-    /// command that also needs its files reads the header once).
-    pub fn load_probed_volume(
-        &self,
-        ctx: Option<&Context>,
-        probe: &Probe,
-    ) -> Result<(Volume, Vec<String>)> {
-        if let Some(ctx) = ctx {
-            let encoding = probe.smallest_encoding();
-            let name_file = |e: Error| match &self.volume {
-                VolumeSource::File(path) => Error::file(path, e),
-                VolumeSource::Synthetic { .. } => e,
-            };
-            crate::volume::texture::check_device_can_hold(ctx, probe.dims, &encoding)
-                .map_err(name_file)?;
-            let footprint = crate::render::footprint::scene_footprint(
-                self,
-                probe.dims,
-                encoding.bytes,
-                crate::transfer::texture::table_size_for(ctx),
-            );
-            ctx.check_budget(
-                &format!("the scene ({})", footprint.describe()),
-                footprint.total(),
-            )?;
-        }
-        self.load_volume_with_warnings()
     }
 
     /// The files a render of this scene reads, which no output may overwrite: the scene file

@@ -10,10 +10,10 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 use dvr::error::Short;
+use dvr::headless::tolerance::ToleranceChoice;
+use dvr::headless::{render_scene, Rendered};
 use dvr::output::file::{FileFormat, Outputs};
 use dvr::output::PngAlpha;
-use dvr::render::tolerance::ToleranceChoice;
-use dvr::render::{render_scene, Rendered};
 use dvr::scene::{Overrides, Scene};
 use dvr::testing::{difference_image, load_image, CompareBounds, FailBudget};
 use dvr::volume::texture::TexelEncoding;
@@ -534,7 +534,7 @@ fn render_to_files(
     } else {
         None
     };
-    let (volume, warnings) = scene.load_probed_volume(ctx.as_ref(), &probe)?;
+    let (volume, warnings) = dvr::headless::load_probed_volume(scene, ctx.as_ref(), &probe)?;
     for warning in &warnings {
         eprintln!("dvr: warning: {warning}");
     }

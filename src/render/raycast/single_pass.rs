@@ -23,7 +23,7 @@ use crate::model::{Compositing, Gradients, Method};
 use crate::render::bindings::SharedBindings;
 use crate::render::composite::{cmd_enter_target, composite_blend};
 use crate::render::geometry::RenderGeometry;
-use crate::render::offscreen::{end_pass, PassMarks};
+use crate::render::renderer::{end_pass, PassMarks};
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };

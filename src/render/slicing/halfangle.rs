@@ -30,10 +30,10 @@ use crate::render::bindings::{forward_derived_updates, Derived, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
-use crate::render::offscreen::{end_pass, PassMarks};
 use crate::render::renderer::{
     camera_reach, FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
+use crate::render::renderer::{end_pass, PassMarks};
 use crate::render::Classify;
 use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;

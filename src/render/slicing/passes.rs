@@ -30,7 +30,7 @@ use crate::render::bindings::{Derived, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
-use crate::render::offscreen::{end_pass, PassMarks};
+use crate::render::renderer::{end_pass, PassMarks};
 use crate::render::renderer::{FramePlan, FramePlans, TargetDesc, TargetView};
 use crate::render::Classify;
 use crate::target::{RenderTarget, TargetFormat};

@@ -20,7 +20,7 @@ use super::passes::{SliceShaders, SlicerCore};
 use super::{refuse_oblique_rays, smallest_cosine_meeting_the_box, SlicePlan, SliceView};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method, Sampling, ShadingModel};
-use crate::render::offscreen::PassMarks;
+use crate::render::renderer::PassMarks;
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };

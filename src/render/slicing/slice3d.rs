@@ -16,7 +16,7 @@ use super::{refuse_oblique_rays, smallest_cosine_meeting_the_box, SlicePlan, Sli
 use crate::error::Result;
 use crate::model::{Compositing, Gradients, Method, ShadingModel};
 use crate::render::bindings::forward_derived_updates;
-use crate::render::offscreen::PassMarks;
+use crate::render::renderer::PassMarks;
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };

@@ -193,7 +193,7 @@ impl Running {
         let ctx = gpu.context()?;
         let mut scene = file.clone();
         if scene.render.tolerance.is_some() {
-            let (volume, _) = scene.load_volume_for(Some(&ctx))?;
+            let (volume, _) = dvr::headless::load_volume_for(&scene, Some(&ctx))?;
             dvr::bench::choose_for_tolerance(Some(&ctx), &mut scene, &volume)?;
         }
         let swapchain = Swapchain::new(
@@ -664,7 +664,7 @@ impl Running {
         let loaded = Scene::load(&self.scene_path).and_then(|new| {
             let mut next = merged(&self.scene, &self.file, &new);
             if next.render.tolerance.is_some() {
-                let (volume, _) = next.load_volume_for(Some(&self.ctx))?;
+                let (volume, _) = dvr::headless::load_volume_for(&next, Some(&self.ctx))?;
                 dvr::bench::choose_for_tolerance(Some(&self.ctx), &mut next, &volume)?;
             }
             let extent = self.swapchain.extent;

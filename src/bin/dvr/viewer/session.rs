@@ -9,10 +9,10 @@
 
 use dvr::ash::vk;
 use dvr::camera::Camera;
+use dvr::headless::offscreen::cmd_clear_target;
+use dvr::headless::opaque_scene::{OpaqueScene, DEPTH_FORMAT};
+use dvr::headless::scene_renderer::{build_renderer, frame_settings};
 use dvr::model::Classification;
-use dvr::render::offscreen::cmd_clear_target;
-use dvr::render::opaque_scene::{OpaqueScene, DEPTH_FORMAT};
-use dvr::render::scene_renderer::{build_renderer, frame_settings};
 use dvr::render::{FramePlan, Renderer, TargetDesc, TargetView};
 use dvr::scene::Scene;
 use dvr::transfer::texture::{table_size_for, TransferTexture};
@@ -161,7 +161,7 @@ impl Session {
 
 /// The volume of `scene` on the GPU (refused before reading when the device cannot hold it).
 fn upload_volume(ctx: &Context, scene: &Scene) -> Result<VolumeTexture> {
-    let (volume, warnings) = scene.load_volume_for(Some(ctx))?;
+    let (volume, warnings) = dvr::headless::load_volume_for(scene, Some(ctx))?;
     for warning in warnings {
         eprintln!("dvr: warning: {warning}");
     }

@@ -6,9 +6,9 @@
 use ash::vk;
 use glam::DMat4;
 
-use super::renderer::{DepthView, TargetView};
 use crate::error::Result;
 use crate::opaque::OpaqueQuad;
+use crate::target::{DepthView, TargetView};
 use crate::view::DepthDirection;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier_aspect};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
@@ -97,7 +97,7 @@ impl OpaqueScene {
                     "opaque/quad.frag",
                     &layouts,
                     &formats,
-                    super::blend::replace(),
+                    crate::render::blend::replace(),
                 )
             },
         )?;

@@ -1,11 +1,11 @@
 //! What a scene will hold on the device, estimated from the scene and its volume's header
 //! before anything is read or allocated: the same roles the resource report
 //! ([`crate::vulkan::ResourceReport`]) lists afterwards, each sized from its extent and format.
-//! [`crate::scene::Scene::load_probed_volume`] refuses a scene whose total exceeds what the
+//! [`super::load_probed_volume`] refuses a scene whose total exceeds what the
 //! device (or the context's memory budget) has left, with the parts named.
 
+use super::scene_renderer::resolve_method;
 use crate::model::{Classification, Gradients, Method};
-use crate::render::scene_renderer::resolve_method;
 use crate::scene::Scene;
 use crate::vulkan::Role;
 
@@ -102,7 +102,7 @@ pub fn scene_footprint(
                 footprint.add(Role::StepTable, u64::from(table_texels) * 16);
             }
             if render.empty_space_skipping {
-                let brick = u64::from(super::skipping::DEFAULT_BRICK_SIZE);
+                let brick = u64::from(crate::render::skipping::DEFAULT_BRICK_SIZE);
                 let bricks: u64 = dims.iter().map(|&n| u64::from(n).div_ceil(brick)).product();
                 footprint.add(Role::BrickGrid, bricks * 28);
             }

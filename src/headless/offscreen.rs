@@ -3,58 +3,16 @@
 
 use ash::vk;
 
-use super::renderer::{Renderer, TargetView};
 use crate::error::Result;
 use crate::output::FloatImage;
-use crate::target::RenderTarget;
+use crate::render::renderer::{PassMarks, Renderer};
+use crate::target::{RenderTarget, TargetView};
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::query::{FragmentCounter, TimestampQueries};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::{Access, Context};
 use std::cell::RefCell;
 use std::time::Instant;
-
-/// Timestamps a renderer writes at the end of each of its passes, so a frame's GPU time splits
-/// by pass. Passes of the same name (the half-angle slicer's eye and light passes, one per
-/// slice) add up.
-pub struct PassMarks<'a> {
-    queries: &'a TimestampQueries,
-    capacity: u32,
-    names: RefCell<Vec<&'static str>>,
-}
-
-impl PassMarks<'_> {
-    /// Marks the end of pass `name`: the GPU time since the previous mark (or the frame's
-    /// start) is charged to it. Marks beyond the pool's capacity are dropped (their time goes
-    /// to the next mark that fits, or to `other`).
-    ///
-    /// # Safety
-    /// `cmd` must be recording the frame these marks were made for, outside a rendering scope.
-    pub unsafe fn end_pass(&self, cmd: vk::CommandBuffer, name: &'static str) {
-        let mut names = self.names.borrow_mut();
-        // Index 0 is the frame's start; the last index is kept for its end.
-        let index = names.len() as u32 + 1;
-        if index + 1 < self.capacity {
-            // SAFETY: upheld by the caller; the index is within the pool.
-            unsafe {
-                self.queries
-                    .cmd_write(cmd, index, vk::PipelineStageFlags2::ALL_COMMANDS)
-            };
-            names.push(name);
-        }
-    }
-}
-
-/// Marks `name`'s end if marks are being taken.
-///
-/// # Safety
-/// As [`PassMarks::end_pass`].
-pub unsafe fn end_pass(marks: Option<&PassMarks>, cmd: vk::CommandBuffer, name: &'static str) {
-    if let Some(marks) = marks {
-        // SAFETY: forwarded from the caller.
-        unsafe { marks.end_pass(cmd, name) };
-    }
-}
 
 /// Timestamps per frame: enough for the half-angle slicer's two passes per slice at 2000 slices.
 const PASS_MARKS: u32 = 4096;

@@ -1,0 +1,139 @@
+//! The headless driver: a scene file, its volume and a device in, an image out. It stands
+//! above the renderers (`render/`) and the scene file (`scene/`), which it joins: choosing a
+//! scene's method and building its renderer ([`scene_renderer`]), owning the target and timing a
+//! frame ([`offscreen`]), the opaque quads' depth ([`opaque_scene`]), the device budget of a
+//! scene ([`footprint`]) checked before its volume is read, and the speed settings a scene leaves
+//! to the error it tolerates ([`tolerance`]). Nothing below imports it (docs/ARCHITECTURE.md).
+
+pub mod footprint;
+pub mod offscreen;
+pub mod opaque_scene;
+pub mod scene_renderer;
+pub mod tolerance;
+
+use crate::error::{Error, Result};
+use crate::model::{Classification, Method, ShadingModel};
+use crate::output::FloatImage;
+use crate::reference::{render_reference, ReferenceOptions};
+use crate::scene::{Scene, Shadow, VolumeSource};
+use crate::volume::{Probe, Volume};
+use crate::vulkan::Context;
+use scene_renderer::SceneRenderer;
+
+/// An image rendered headless, with what it cost.
+#[derive(Clone, Debug)]
+pub struct Rendered {
+    pub image: FloatImage,
+    /// GPU time of the frame (timestamp queries), in milliseconds; `None` on the CPU.
+    pub gpu_ms: Option<f64>,
+    /// Slices drawn, for slicing methods.
+    pub slices: Option<u32>,
+    /// The method that rendered (`slice3d` with a `[shadow]` table renders as `halfangle`).
+    pub method: Method,
+    /// What differs from what the scene asked for, one line each.
+    pub warnings: Vec<String>,
+    /// What the GPU method built on the device while it rendered; `None` on the CPU.
+    pub resources: Option<crate::vulkan::ResourceReport>,
+}
+
+/// The reference's segment length for a scene: its step, but no longer than a quarter voxel of
+/// the longest axis, so the reference stays close to the integral it stands for.
+pub fn reference_step(scene: &Scene, volume: &Volume) -> f64 {
+    let quarter_voxel = 0.25 / f64::from(volume.dims().into_iter().max().unwrap_or(1));
+    scene
+        .render
+        .sampling
+        .step(volume.half_extent())
+        .min(quarter_voxel)
+}
+
+/// The reference's options for `scene`: its background, shading, shadows and opaque quads, at
+/// [`reference_step`], exact (no device precision, no table).
+pub fn reference_options(scene: &Scene, volume: &Volume) -> ReferenceOptions {
+    ReferenceOptions {
+        step: reference_step(scene, volume),
+        background: scene.render.background,
+        shading: scene.shading.as_ref().map(ShadingModel::from),
+        shadow: scene.shadow.as_ref().and_then(Shadow::light),
+        opaque: scene.opaque.clone(),
+        weight_precision: None,
+        table_size: None,
+        precomputed_gradients: false,
+        pre_classified: (scene.classification == Classification::Pre).then_some(None),
+        end_shift: 0.0,
+        step_axis: None,
+        phase: 0.0,
+    }
+}
+
+/// Renders `scene` (whose volume is `volume`) with its method. `ctx` is needed for GPU methods.
+pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Result<Rendered> {
+    let method = scene.render.method;
+    if method == Method::Reference {
+        let image = render_reference(
+            volume,
+            &scene.transfer,
+            &scene.camera,
+            scene.render.compositing,
+            &reference_options(scene, volume),
+        )?;
+        return Ok(Rendered {
+            image,
+            gpu_ms: None,
+            slices: None,
+            method: Method::Reference,
+            warnings: Vec::new(),
+            resources: None,
+        });
+    }
+    let ctx = ctx.ok_or_else(|| Error::invalid(format!("method {method} needs a GPU context")))?;
+    let mut renderer = SceneRenderer::new(ctx, scene, volume)?;
+    let report = renderer.render(&scene.camera)?;
+    Ok(Rendered {
+        image: renderer.read_image()?,
+        gpu_ms: Some(report.timing.gpu_ms),
+        slices: report.slices,
+        method: renderer.method(),
+        warnings: renderer.warnings().to_vec(),
+        resources: Some(ctx.resources()),
+    })
+}
+
+/// [`Scene::load_volume_with_warnings`], after refusing from the header alone (or the
+/// synthetic size) a volume that `ctx`'s device cannot hold: larger than
+/// `maxImageDimension3D` or its memory. Nothing is read or generated before that check.
+pub fn load_volume_for(scene: &Scene, ctx: Option<&Context>) -> Result<(Volume, Vec<String>)> {
+    match ctx {
+        Some(_) => load_probed_volume(scene, ctx, &scene.probe_volume()?),
+        None => scene.load_volume_with_warnings(),
+    }
+}
+
+/// [`load_volume_for`] with the scene's [`Scene::probe_volume`] already read (a
+/// command that also needs its files reads the header once).
+pub fn load_probed_volume(
+    scene: &Scene,
+    ctx: Option<&Context>,
+    probe: &Probe,
+) -> Result<(Volume, Vec<String>)> {
+    if let Some(ctx) = ctx {
+        let encoding = probe.smallest_encoding();
+        let name_file = |e: Error| match &scene.volume {
+            VolumeSource::File(path) => Error::file(path, e),
+            VolumeSource::Synthetic { .. } => e,
+        };
+        crate::volume::texture::check_device_can_hold(ctx, probe.dims, &encoding)
+            .map_err(name_file)?;
+        let footprint = footprint::scene_footprint(
+            scene,
+            probe.dims,
+            encoding.bytes,
+            crate::transfer::texture::table_size_for(ctx),
+        );
+        ctx.check_budget(
+            &format!("the scene ({})", footprint.describe()),
+            footprint.total(),
+        )?;
+    }
+    scene.load_volume_with_warnings()
+}
