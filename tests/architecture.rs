@@ -40,15 +40,6 @@ const FORBIDDEN: &[(&str, &str, &str)] = &[
 const TOP: &str = "headless";
 const ABOVE_TOP: &[&str] = &["headless", "bench", "testing"];
 
-/// Edges known to run against the floors, left out of both checks until they are gone. Each
-/// change that removes one removes it here; the list is to end empty.
-const KNOWN: &[(&str, &str)] = &[
-    ("vulkan::host", "vulkan::context"),
-    ("vulkan::instance", "vulkan::context"),
-    ("vulkan::physical_device", "vulkan::context"),
-    ("vulkan::device", "vulkan::physical_device"),
-];
-
 /// A module's path below `crate` ("" is the crate root), as segments.
 type Module = String;
 
@@ -606,8 +597,7 @@ fn cycles(nodes: &[Module], edges: &BTreeMap<(Module, Module), Vec<String>>) -> 
 
 fn load() -> (Crate, BTreeMap<(Module, Module), Vec<String>>) {
     let krate = Crate::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src"));
-    let mut edges = krate.edges();
-    edges.retain(|(from, to), _| !KNOWN.contains(&(from.as_str(), to.as_str())));
+    let edges = krate.edges();
     (krate, edges)
 }
 
@@ -675,18 +665,10 @@ fn the_reader_sees_the_imports_it_should() {
         "cfg(test) files are left out"
     );
     let has = |from: &str, to: &str| edges.contains_key(&(from.to_string(), to.to_string()));
-    // `crate::vulkan::Context` is re-exported by vulkan/mod.rs from vulkan/context.rs.
+    // `crate::vulkan::Context` is re-exported by vulkan/mod.rs from vulkan/context/mod.rs.
     assert!(has("vulkan::buffer", "vulkan::context"));
     assert!(has("volume::texture", "vulkan::context"));
     // `crate::Error` is lib.rs's re-export of error.rs.
     assert!(edges.keys().any(|(_, to)| to == "error"));
     assert!(!edges.keys().any(|(from, _)| from.is_empty()));
-    let all = krate.edges();
-    for (from, to) in KNOWN {
-        let known = (from.to_string(), to.to_string());
-        assert!(
-            all.contains_key(&known),
-            "{from} -> {to} is gone: take it off KNOWN"
-        );
-    }
 }

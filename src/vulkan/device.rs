@@ -10,8 +10,16 @@ use std::ffi::{c_char, CStr};
 
 use ash::vk;
 
-use super::physical_device::OptionalFeatures;
 use crate::error::{Error, Result, VkContext};
+
+/// Optional device features the library uses when present.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct OptionalFeatures {
+    pub pipeline_statistics_query: bool,
+    pub host_query_reset: bool,
+    /// `VK_EXT_memory_budget`: how much memory the process may still use, per heap.
+    pub memory_budget: bool,
+}
 
 /// The device features the renderers use: what a host must enable on the device it lends
 /// (chain [`DeviceFeatures::vulkan13`] into its `VkDeviceCreateInfo`, enable

@@ -1,24 +1,21 @@
 //! The borrowed-handle path: a host engine lends its instance, device and queue (and, if it has
-//! one to share, its allocator) as [`HostHandles`] to [`Context::from_host`], and the renderers
+//! one to share, its allocator) as [`HostHandles`] to [`super::Context::from_host`], and the renderers
 //! then record into the host's command buffers.
 //!
 //! Handle ownership lives here too. Borrowed handles are never destroyed: the library destroys
 //! only what it made itself (its command pool and, when the host lent none, its allocator), and
 //! when a borrowed context goes away it waits only on the lent queue, not on the whole device.
-//! A context the library created ([`Context::new`]) owns everything and destroys it all.
+//! A context the library created ([`super::Context::new`]) owns everything and destroys it all.
 
 use std::sync::{Arc, Mutex};
 
 use ash::vk;
 use gpu_allocator::vulkan::Allocator;
 
-use super::context::Assembly;
 use super::device::DeviceFeatures;
 use super::instance::{destroy_instance, Messenger};
-use super::Context;
-use crate::error::{Error, Result};
 
-/// A host's Vulkan handles, lent to the library (see [`Context::from_host`]).
+/// A host's Vulkan handles, lent to the library (see [`super::Context::from_host`]).
 pub struct HostHandles {
     /// The loader entry the host's instance was created with.
     pub entry: ash::Entry,
@@ -45,64 +42,6 @@ pub struct HostHandles {
     pub debug_utils_enabled: bool,
     /// The host's pipeline cache, used for every pipeline the renderers make; null for none.
     pub pipeline_cache: vk::PipelineCache,
-}
-
-impl Context {
-    /// Wraps a host's handles. Nothing in `host` is destroyed by the library; the library makes
-    /// (and destroys) only its command pool and, when `host.allocator` is `None`, its allocator.
-    ///
-    /// Refuses, with a typed error and before making anything, a physical device below
-    /// Vulkan 1.3 ([`Error::NoSuitableDevice`]) and enabled features that lack one the
-    /// renderers need ([`Error::Missing`]).
-    ///
-    /// # Safety
-    /// The handles must be valid, belong together, and outlive every clone of the returned
-    /// context and every resource made with it; `enabled_features` must be what the device
-    /// was created with.
-    pub unsafe fn from_host(host: HostHandles) -> Result<Self> {
-        // SAFETY: the physical device is valid (upheld by the caller).
-        let properties = unsafe {
-            host.instance
-                .get_physical_device_properties(host.physical_device)
-        };
-        if properties.api_version < vk::API_VERSION_1_3 {
-            return Err(Error::NoSuitableDevice(format!(
-                "the host's device supports Vulkan {}.{}; the renderers need 1.3",
-                vk::api_version_major(properties.api_version),
-                vk::api_version_minor(properties.api_version)
-            )));
-        }
-        host.enabled_features.check_required()?;
-        // SAFETY: as above.
-        let families = unsafe {
-            host.instance
-                .get_physical_device_queue_family_properties(host.physical_device)
-        };
-        let needed = vk::QueueFlags::GRAPHICS | vk::QueueFlags::COMPUTE;
-        let family = families.get(host.queue_family_index as usize);
-        if !family.is_some_and(|f| f.queue_flags.contains(needed)) {
-            return Err(Error::NoSuitableDevice(format!(
-                "queue family {} of the host's device lacks graphics and compute",
-                host.queue_family_index
-            )));
-        }
-        Self::assemble(Assembly {
-            entry: host.entry,
-            instance: host.instance,
-            physical_device: host.physical_device,
-            device: host.device,
-            queue_family_index: host.queue_family_index,
-            queue: Some(host.queue),
-            allocator: host.allocator,
-            debug_utils_enabled: host.debug_utils_enabled,
-            features: host.enabled_features.optional,
-            pipeline_cache: host.pipeline_cache,
-            messenger: None,
-            validation: Box::default(),
-            validation_enabled: false,
-            owns_handles: false,
-        })
-    }
 }
 
 /// Before tearing a context down: waits for the whole device when the library owns it, and only

@@ -11,7 +11,6 @@ use std::ffi::{c_char, CStr};
 use ash::vk;
 
 use super::debug::{messenger_info, ValidationCounter};
-use super::ContextDesc;
 use crate::error::{Error, Result, VkContext};
 
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
@@ -63,13 +62,14 @@ pub(crate) fn has_debug_utils(entry: &ash::Entry) -> bool {
         .unwrap_or(false)
 }
 
-/// Creates a Vulkan 1.3 instance with the validation layer as `desc` asks (and the layer's
-/// synchronization validation when `desc.synchronization_validation`), `VK_EXT_debug_utils`
+/// Creates a Vulkan 1.3 instance with the validation layer as `validation` asks (and the layer's
+/// synchronization validation when `synchronization_validation`), `VK_EXT_debug_utils`
 /// when the loader has it, and a messenger feeding `counter` when both are on. On failure
 /// nothing is left behind.
 pub(crate) fn create_instance(
     entry: &ash::Entry,
-    desc: &ContextDesc,
+    validation: Validation,
+    synchronization_validation: bool,
     counter: &ValidationCounter,
 ) -> Result<InstanceParts> {
     // SAFETY: enumerating layers and the instance version has no preconditions.
@@ -88,7 +88,7 @@ pub(crate) fn create_instance(
     let has_layer = layers
         .iter()
         .any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == VALIDATION_LAYER));
-    let validation = desc.validation.enabled(has_layer)?;
+    let validation = validation.enabled(has_layer)?;
     let debug_utils = has_debug_utils(entry);
     let layer_names: Vec<*const c_char> = if validation {
         vec![VALIDATION_LAYER.as_ptr()]
@@ -115,7 +115,7 @@ pub(crate) fn create_instance(
         // Chained so messages from vkCreateInstance itself are counted as well.
         info = info.push_next(&mut messenger_create);
     }
-    if validation && desc.synchronization_validation {
+    if validation && synchronization_validation {
         info = info.push_next(&mut validation_features);
     }
     // SAFETY: the create info and everything it points to live until the call returns.

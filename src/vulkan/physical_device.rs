@@ -2,8 +2,8 @@
 //! `DVR_DEVICE` / [`super::ContextDesc::device_filter`]), and the queries made of it: properties
 //! and limits, memory heaps and budget, the optional features the library uses when present.
 //!
-//! The queries are [`Context`] methods here ([`Context::limits`], [`Context::format_features`],
-//! [`Context::device_local_bytes`], ...). The features a device must have are in
+//! The queries are [`super::Context`] methods, in `context/queries.rs`
+//! ([`super::Context::limits`], [`super::Context::format_features`], ...). The features a device must have are in
 //! [`super::device`], which enables them; choosing here rejects devices without them.
 
 use std::ffi::CStr;
@@ -11,17 +11,8 @@ use std::ffi::CStr;
 use ash::vk;
 
 use super::device::has_required_features;
-use super::Context;
+pub use super::device::OptionalFeatures;
 use crate::error::{Error, Result, VkContext};
-
-/// Optional device features the library uses when present.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct OptionalFeatures {
-    pub pipeline_statistics_query: bool,
-    pub host_query_reset: bool,
-    /// `VK_EXT_memory_budget`: how much memory the process may still use, per heap.
-    pub memory_budget: bool,
-}
 
 /// What a host needs of a device beyond what the renderers need: device extensions, and a
 /// test of each graphics+compute queue family (a window's host: that it presents to its
@@ -189,71 +180,5 @@ pub(crate) unsafe fn properties(
             instance.get_physical_device_properties(physical_device),
             instance.get_physical_device_memory_properties(physical_device),
         )
-    }
-}
-
-impl Context {
-    pub fn properties(&self) -> &vk::PhysicalDeviceProperties {
-        &self.shared.properties
-    }
-
-    pub fn limits(&self) -> &vk::PhysicalDeviceLimits {
-        &self.shared.properties.limits
-    }
-
-    pub fn optional_features(&self) -> OptionalFeatures {
-        self.shared.features
-    }
-
-    /// The device's name, e.g. `llvmpipe (LLVM 15.0.6, 256 bits)`.
-    pub fn device_name(&self) -> String {
-        self.shared
-            .properties
-            .device_name_as_c_str()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default()
-    }
-
-    /// Bytes of device-local memory the process can still take: the largest device-local
-    /// heap's remaining budget where `VK_EXT_memory_budget` reports it, else that heap's size.
-    pub fn device_local_bytes(&self) -> u64 {
-        let memory = &self.shared.memory_properties;
-        let count = (memory.memory_heap_count as usize).min(vk::MAX_MEMORY_HEAPS);
-        let mut budget = vk::PhysicalDeviceMemoryBudgetPropertiesEXT::default();
-        if self.shared.features.memory_budget {
-            let mut properties =
-                vk::PhysicalDeviceMemoryProperties2::default().push_next(&mut budget);
-            // SAFETY: valid physical device; the extension is enabled on the device.
-            unsafe {
-                self.shared.instance.get_physical_device_memory_properties2(
-                    self.shared.physical_device,
-                    &mut properties,
-                )
-            };
-        }
-        memory.memory_heaps[..count]
-            .iter()
-            .enumerate()
-            .filter(|(_, h)| h.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL))
-            .map(|(i, h)| {
-                if self.shared.features.memory_budget {
-                    budget.heap_budget[i].saturating_sub(budget.heap_usage[i])
-                } else {
-                    h.size
-                }
-            })
-            .max()
-            .unwrap_or(0)
-    }
-
-    /// The format's optimal-tiling features.
-    pub fn format_features(&self, format: vk::Format) -> vk::FormatFeatureFlags {
-        // SAFETY: valid physical device.
-        unsafe {
-            self.shared
-                .instance
-                .get_physical_device_format_properties(self.shared.physical_device, format)
-        }
-        .optimal_tiling_features
     }
 }

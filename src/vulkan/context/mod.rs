@@ -9,6 +9,9 @@
 //! (choice, properties, limits and feature queries), [`super::device`] (the logical device and
 //! its required features).
 
+mod from_host;
+mod queries;
+
 use std::ffi::CString;
 use std::mem::ManuallyDrop;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -181,8 +184,12 @@ impl Context {
         // documented way to use it.
         let entry = unsafe { ash::Entry::load() }.map_err(|e| Error::Loader(e.to_string()))?;
         let validation = Box::<ValidationCounter>::default();
-        let (instance, messenger_handles, validation_enabled) =
-            create_instance(&entry, desc, &validation)?;
+        let (instance, messenger_handles, validation_enabled) = create_instance(
+            &entry,
+            desc.validation,
+            desc.synchronization_validation,
+            &validation,
+        )?;
         // From here on, a failure must destroy the instance (and the messenger) we made.
         let cleanup_instance = |instance: &ash::Instance, messenger: &Option<Messenger>| {
             // SAFETY: nothing else was created from this instance yet.
