@@ -55,7 +55,7 @@ impl SceneRenderer {
     pub fn new(ctx: &Context, scene: &Scene, volume: &Volume) -> Result<Self> {
         if !scene.render.method.runs_on_gpu() {
             return Err(Error::invalid(
-                "the reference renders on the CPU (render::render_scene)",
+                "the reference renders on the CPU (headless::render_scene)",
             ));
         }
         let texture = VolumeTexture::upload(ctx, volume, UploadOptions::default())?;
