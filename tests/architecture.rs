@@ -672,3 +672,28 @@ fn the_reader_sees_the_imports_it_should() {
     assert!(edges.keys().any(|(_, to)| to == "error"));
     assert!(!edges.keys().any(|(from, _)| from.is_empty()));
 }
+
+#[test]
+fn a_circle_through_a_reexport_is_found() {
+    let src = std::env::temp_dir().join(format!("dvr-architecture-{}", std::process::id()));
+    fs::create_dir_all(&src).unwrap();
+    let files = [
+        ("lib.rs", "mod a;\nmod b;\nmod c;\n"),
+        ("a.rs", "use crate::c::C;\npub struct A(C);\n"),
+        ("b.rs", "pub use crate::a::A;\n"),
+        (
+            "c.rs",
+            "// crate::a::A is not an edge in a comment.\npub struct C(crate::b::A);\n",
+        ),
+    ];
+    for (name, text) in files {
+        fs::write(src.join(name), text).unwrap();
+    }
+    let krate = Crate::load(&src);
+    let edges = krate.edges();
+    fs::remove_dir_all(&src).unwrap();
+    let nodes: Vec<Module> = krate.sources.keys().cloned().collect();
+    let c_to_a = ("c".to_string(), "a".to_string());
+    assert_eq!(edges[&c_to_a], ["src/c.rs:2"], "b's re-export leads to a");
+    assert_eq!(cycles(&nodes, &edges), [["a", "c"]]);
+}
