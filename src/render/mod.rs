@@ -2,7 +2,7 @@
 //! vocabulary they share ([`Renderer`], [`Classify`]). The headless driver that renders a
 //! scene stands above them, in [`crate::headless`].
 //!
-//! Methods (the scene's `render.method`, [`Method`]):
+//! Methods (the scene's `render.method`, [`Method`](crate::model::Method)):
 //! - `slice3d`: view-aligned 3D-texture slicing ([`slicing::Slice3d`]);
 //! - `halfangle`: half-angle slicing with volumetric shadows ([`slicing::HalfAngle`]);
 //!   `slice3d` with a `[shadow]` table renders this way;
