@@ -6,16 +6,17 @@ use ash::vk;
 
 use super::offscreen::{cmd_clear_target, time_frame, FrameTiming};
 use super::opaque_scene::{OpaqueScene, DEPTH_FORMAT as OPAQUE_DEPTH_FORMAT};
-use super::raycast::{CastOptions, MultipassRaycaster, Raycaster, DEFAULT_STEPS_PER_PASS};
-use super::renderer::{camera_reach, FrameSettings, Renderer, TargetDesc};
-use super::shading_of;
-use super::slicing::{HalfAngle, Slice2d, Slice3d};
 use crate::camera::{intersect_box, Camera};
 use crate::error::{Error, Result};
 use crate::model::{Classification, Compositing, Method};
 use crate::output::FloatImage;
+use crate::render::raycast::{CastOptions, MultipassRaycaster, Raycaster, DEFAULT_STEPS_PER_PASS};
+use crate::render::renderer::{camera_reach, FrameSettings, Renderer};
+use crate::render::shading_of;
+use crate::render::slicing::{HalfAngle, Slice2d, Slice3d};
 use crate::render::Classify;
 use crate::scene::Scene;
+use crate::target::TargetDesc;
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::{table_size_for, TransferTexture};
 use crate::view::{DepthDirection, View};
@@ -54,7 +55,7 @@ impl SceneRenderer {
     pub fn new(ctx: &Context, scene: &Scene, volume: &Volume) -> Result<Self> {
         if !scene.render.method.runs_on_gpu() {
             return Err(Error::invalid(
-                "the reference renders on the CPU (render::render_scene)",
+                "the reference renders on the CPU (headless::render_scene)",
             ));
         }
         let texture = VolumeTexture::upload(ctx, volume, UploadOptions::default())?;
