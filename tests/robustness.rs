@@ -13,7 +13,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use common::{
-    assert_refused, leftover_temporaries, run_dvr, run_dvr_with_fault, scratch_dir,
+    assert_refused, dvr_command, leftover_temporaries, run_dvr, run_dvr_with_fault, scratch_dir,
     sphere_scene_text, WriteFault,
 };
 use dvr::volume::raw::SampleType;
@@ -182,20 +182,20 @@ fn no_writer_writes_through_a_symbolic_link() {
     let cache = dir.join("cache");
     std::fs::write(dir.join("calibrated.toml"), scene().replace(STEP, "")).expect("scene");
     let calibrate = |what: &str| {
-        let output = Command::new(env!("CARGO_BIN_EXE_dvr"))
-            .args([
+        let output = dvr_command(
+            &[
                 "render",
                 "calibrated.toml",
                 "-o",
                 "tol.png",
                 "--tolerance",
                 "0.01",
-            ])
-            .current_dir(&dir)
-            .env("DVR_VALIDATION", "required")
-            .env("DVR_CACHE_DIR", &cache)
-            .output()
-            .expect("run dvr");
+            ],
+            &dir,
+        )
+        .env("DVR_CACHE_DIR", &cache)
+        .output()
+        .expect("run dvr");
         assert_success(&output, what);
     };
     calibrate("first calibration");
@@ -215,10 +215,7 @@ fn no_writer_writes_through_a_symbolic_link() {
 /// Runs `dvr ARGS` in `dir`, killing it (and failing) if it runs longer than `limit`: a read
 /// that blocks must fail the test, not hang the suite.
 fn run_dvr_within(args: &[&str], dir: &Path, limit: Duration) -> Output {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_dvr"))
-        .args(args)
-        .current_dir(dir)
-        .env("DVR_VALIDATION", "required")
+    let mut child = dvr_command(args, dir)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -277,8 +274,8 @@ fn a_signal_removes_the_temporary_files_and_stale_ones_are_swept() {
     let dir = setup("signals");
     for (signal, name) in [(libc::SIGINT, "INT"), (libc::SIGTERM, "TERM")] {
         // The reference at 512² takes seconds: long enough to be interrupted mid-render.
-        let mut child = Command::new(env!("CARGO_BIN_EXE_dvr"))
-            .args([
+        let mut child = dvr_command(
+            &[
                 "render",
                 "scene.toml",
                 "-o",
@@ -293,12 +290,13 @@ fn a_signal_removes_the_temporary_files_and_stale_ones_are_swept() {
                 "512",
                 "--step",
                 "0.001",
-            ])
-            .current_dir(&dir)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn dvr");
+            ],
+            &dir,
+        )
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn dvr");
         let started = Instant::now();
         while leftover_temporaries(&dir).len() < 2 {
             assert!(
@@ -350,9 +348,7 @@ fn a_signal_removes_the_temporary_files_and_stale_ones_are_swept() {
         (&slow_sweep[..], &sweep_dir, libc::SIGTERM),
         (&slow_bench[..], &dir, libc::SIGINT),
     ] {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_dvr"))
-            .args(args)
-            .current_dir(&dir)
+        let mut child = dvr_command(args, &dir)
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -393,14 +389,14 @@ fn four_renders_into_one_output_at_once_leave_one_whole_image() {
     let dir = setup("concurrent");
     let children: Vec<_> = (0..4)
         .map(|_| {
-            Command::new(env!("CARGO_BIN_EXE_dvr"))
-                .args(["render", "scene.toml", "-o", "one.png", "--exr", "one.exr"])
-                .current_dir(&dir)
-                .env("DVR_VALIDATION", "required")
-                .stdout(Stdio::null())
-                .stderr(Stdio::piped())
-                .spawn()
-                .expect("spawn dvr")
+            dvr_command(
+                &["render", "scene.toml", "-o", "one.png", "--exr", "one.exr"],
+                &dir,
+            )
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn dvr")
         })
         .collect();
     for child in children {
@@ -661,10 +657,7 @@ fn bad_values_are_named_briefly_and_for_what_they_are() {
         assert!(text.len() < 300 && !text.contains('\0'), "{text}");
     }
     // A tiny memory budget is said in KiB, not as "0.0 MiB".
-    let output = Command::new(env!("CARGO_BIN_EXE_dvr"))
-        .args(["render", "scene.toml", "-o", "x.png"])
-        .current_dir(&dir)
-        .env("DVR_VALIDATION", "required")
+    let output = dvr_command(&["render", "scene.toml", "-o", "x.png"], &dir)
         .env("DVR_MEMORY_BUDGET", "1K")
         .output()
         .expect("run dvr");
@@ -718,20 +711,20 @@ fn settings_that_lose_data_in_silence_are_warned_about() {
     );
     // A calibration cache that cannot be written is said, and the render goes on.
     std::fs::write(dir.join("calibrated.toml"), scene().replace(STEP, "")).expect("scene");
-    let output = Command::new(env!("CARGO_BIN_EXE_dvr"))
-        .args([
+    let output = dvr_command(
+        &[
             "render",
             "calibrated.toml",
             "-o",
             "x.png",
             "--tolerance",
             "0.01",
-        ])
-        .current_dir(&dir)
-        .env("DVR_VALIDATION", "required")
-        .env("DVR_CACHE_DIR", "/dev/null/cache")
-        .output()
-        .expect("run dvr");
+        ],
+        &dir,
+    )
+    .env("DVR_CACHE_DIR", "/dev/null/cache")
+    .output()
+    .expect("run dvr");
     assert_success(&output, "an unusable cache");
     assert!(
         stderr(&output).contains("the calibration cache /dev/null/cache cannot be written"),

@@ -252,12 +252,18 @@ pub fn look_at(eye: [f64; 3], target: [f64; 3], projection: Projection, size: u3
 /// `cli` feature).
 #[cfg(feature = "cli")]
 pub fn run_dvr(args: &[&str], dir: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_dvr"))
+    dvr_command(args, dir).output().expect("run dvr")
+}
+
+/// The command [`run_dvr`] runs, for a caller to add to (environment, pipes) before it runs.
+#[cfg(feature = "cli")]
+pub fn dvr_command(args: &[&str], dir: &Path) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_dvr"));
+    command
         .args(args)
         .current_dir(dir)
-        .env("DVR_VALIDATION", "required")
-        .output()
-        .expect("run dvr")
+        .env("DVR_VALIDATION", "required");
+    command
 }
 
 /// A small sphere scene the command-line tests render (slice3d, under, rgba32f, 48x40).
