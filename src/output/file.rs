@@ -428,6 +428,8 @@ impl StagedFile {
 /// Removes the temporary files (module notes) in `directory` whose process no longer runs:
 /// left by a process killed without a chance to clean up. Another live process's files, and
 /// this one's, are kept. Where processes cannot be looked up (no `/proc`), nothing is removed.
+/// A process of another PID namespace (another container writing into a shared directory)
+/// looks gone from here: that is the one case where a live run's file could be removed.
 fn remove_stale_files(directory: &Path) {
     let proc = Path::new("/proc");
     if !proc.join("self").exists() {
