@@ -741,7 +741,6 @@ pub fn check_against_reference(
     dir: &Path,
 ) -> Result<ReferenceCheck> {
     use crate::headless::{reference_options, render_scene};
-    use crate::model::Method;
     use crate::reference::render_reference;
 
     if !scene.render.method.runs_on_gpu() {
@@ -773,12 +772,98 @@ pub fn check_against_reference(
             *p = p.map(|v| v.clamp(0.0, 1.0));
         }
     }
+    let [sampling, ends, phases, slivers] =
+        discretisation_terms(scene, volume, (&exact_options, &exact), &reference_with)?;
+    let precomputed = scene
+        .shading
+        .as_ref()
+        .is_some_and(|s| s.gradients == crate::model::Gradients::Precomputed);
+    // The device's variants store classified voxels as the scene's format does.
+    let device_options = crate::reference::ReferenceOptions {
+        pre_classified: scene.pre_classification()?.map(Some),
+        ..exact_options.clone()
+    };
+    let filtering = device_allowance(
+        ctx,
+        (volume, &scene.transfer, &scene.camera),
+        scene.render.compositing,
+        (&device_options, &exact),
+        precomputed,
+    )?;
+    let ends_in_f32 = dilate(&span_ends_in_f32(scene, volume));
+    let mut per_pixel = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
+    let mut varying: Vec<(&'static str, f64)> = Vec::new();
+    // Where the device rounds is not where the emulation does, sample by sample: the
+    // emulated difference is widened to the pixel's neighbours as the sampling term is.
+    let filtering = dilate(&filtering);
+    for (term, image) in [
+        ("sampling", &sampling),
+        ("first and last segments", &ends),
+        ("grid phase", &phases),
+        ("features thinner than the step", &slivers),
+        ("filtering and table", &filtering),
+        ("span ends in f32", &ends_in_f32),
+    ] {
+        let mut largest = 0.0f64;
+        for (slot, d) in per_pixel.pixels.iter_mut().zip(&image.pixels) {
+            for c in 0..4 {
+                slot[c] += d[c];
+                largest = largest.max(f64::from(d[c]));
+            }
+        }
+        varying.push((term, largest));
+    }
+    let brightest =
+        termination_and_rounding(scene, &rendered, &exact, &mut per_pixel, &mut varying);
+    let uniform = vec![("f32 arithmetic", 1e-5 * brightest)];
+    let budget = ErrorBudget {
+        per_pixel,
+        varying,
+        uniform,
+    };
+    let image = &rendered.image;
+    let plain = compare(image, &exact, &CompareBounds::uniform(f64::INFINITY))?;
+    let failing = budget.failing_pixels(image, &exact);
+    let comparison = Comparison { failing, ..plain };
+    // As docs/MODEL.md §8's `render.tolerance` counts: 99.9 % of the pixels, and four pixels per opaque
+    // quad for edges that rasterisation puts on the other side.
+    let allowed = (comparison.pixels / 1000).max(4 * scene.opaque.len());
+    if failing > allowed {
+        return Err(over_budget(
+            (name, dir),
+            (image, &exact),
+            &budget,
+            &comparison,
+            allowed,
+        )?);
+    }
+    Ok(ReferenceCheck {
+        rendered,
+        reference: exact,
+        budget,
+        comparison,
+    })
+}
+
+/// The reference rendered with `options` (the scene's volume, transfer function, camera and
+/// compositing).
+type ReferenceWith<'a> = dyn Fn(&crate::reference::ReferenceOptions) -> Result<FloatImage> + 'a;
+
+/// The budget's terms for sampling along rays, each per pixel and widened to its neighbours:
+/// the discretisation at the method's step, its first and last segments, its grid's phase and
+/// features thinner than a step.
+fn discretisation_terms(
+    scene: &crate::scene::Scene,
+    volume: &crate::volume::Volume,
+    (exact_options, exact): (&crate::reference::ReferenceOptions, &FloatImage),
+    reference_with: &ReferenceWith<'_>,
+) -> Result<[FloatImage; 4]> {
+    let method_step = longest_sample_spacing(scene, volume.half_extent());
     // The discretisation error at the method's step h, by halving: E(h) ~ 4/3 |R(h) - R(h/2)|
     // for a second-order rule. The render is off the integral by E(h), the reference (whose
     // step is at most h) by at most as much again, and slicing's plane-aligned segments by
     // about as much as a ray's own: 4 |R(h) - R(h/2)|, widened to the pixel's neighbours,
     // where the estimate may vanish by chance.
-    let method_step = longest_sample_spacing(scene, volume.half_extent());
     let sampled = crate::reference::ReferenceOptions {
         step_axis: slicing_axis(scene),
         ..exact_options.clone()
@@ -789,7 +874,7 @@ pub fn check_against_reference(
             ..sampled.clone()
         })
     };
-    let coarse = if sampled == exact_options && method_step == exact_options.step {
+    let coarse = if sampled == *exact_options && method_step == exact_options.step {
         exact.clone()
     } else {
         at_step(method_step)?
@@ -843,45 +928,19 @@ pub fn check_against_reference(
         method_step,
         exact_options.step,
     ));
-    let precomputed = scene
-        .shading
-        .as_ref()
-        .is_some_and(|s| s.gradients == crate::model::Gradients::Precomputed);
-    // The device's variants store classified voxels as the scene's format does.
-    let device_options = crate::reference::ReferenceOptions {
-        pre_classified: scene.pre_classification()?.map(Some),
-        ..exact_options.clone()
-    };
-    let filtering = device_allowance(
-        ctx,
-        (volume, &scene.transfer, &scene.camera),
-        scene.render.compositing,
-        (&device_options, &exact),
-        precomputed,
-    )?;
-    let ends_in_f32 = dilate(&span_ends_in_f32(scene, volume));
-    let mut per_pixel = FloatImage::filled(exact.width, exact.height, [0.0; 4]);
-    let mut varying: Vec<(&'static str, f64)> = Vec::new();
-    // Where the device rounds is not where the emulation does, sample by sample: the
-    // emulated difference is widened to the pixel's neighbours as the sampling term is.
-    let filtering = dilate(&filtering);
-    for (term, image) in [
-        ("sampling", &sampling),
-        ("first and last segments", &ends),
-        ("grid phase", &phases),
-        ("features thinner than the step", &slivers),
-        ("filtering and table", &filtering),
-        ("span ends in f32", &ends_in_f32),
-    ] {
-        let mut largest = 0.0f64;
-        for (slot, d) in per_pixel.pixels.iter_mut().zip(&image.pixels) {
-            for c in 0..4 {
-                slot[c] += d[c];
-                largest = largest.max(f64::from(d[c]));
-            }
-        }
-        varying.push((term, largest));
-    }
+    Ok([sampling, ends, phases, slivers])
+}
+
+/// Adds early termination and framebuffer rounding to `per_pixel` (and their largest to
+/// `varying`); returns the brightest light a pixel can hold, at least 1.
+fn termination_and_rounding(
+    scene: &crate::scene::Scene,
+    rendered: &crate::headless::Rendered,
+    exact: &FloatImage,
+    per_pixel: &mut FloatImage,
+    varying: &mut Vec<(&'static str, f64)>,
+) -> f64 {
+    use crate::model::Method;
     let brightest_colour = brightest_colour(&scene.transfer);
     let brightest_behind = scene
         .opaque
@@ -926,75 +985,66 @@ pub fn check_against_reference(
     }
     varying.push(("early termination", largest_termination));
     varying.push(("framebuffer rounding", largest_rounding));
-    let uniform = vec![("f32 arithmetic", 1e-5 * brightest)];
-    let budget = ErrorBudget {
-        per_pixel,
-        varying,
-        uniform,
-    };
-    let image = &rendered.image;
-    let plain = compare(image, &exact, &CompareBounds::uniform(f64::INFINITY))?;
-    let failing = budget.failing_pixels(image, &exact);
-    let comparison = Comparison { failing, ..plain };
-    // As docs/MODEL.md §8's `render.tolerance` counts: 99.9 % of the pixels, and four pixels per opaque
-    // quad for edges that rasterisation puts on the other side.
-    let allowed = (comparison.pixels / 1000).max(4 * scene.opaque.len());
-    if failing > allowed {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| Error::file(dir, format!("cannot create the directory: {e}")))?;
-        // Each pixel's error per channel in multiples of its budget.
-        let ratios: Vec<[f64; 4]> = image
-            .pixels
-            .iter()
-            .zip(&exact.pixels)
-            .enumerate()
-            .map(|(index, (a, e))| {
-                std::array::from_fn(|c| {
-                    f64::from((a[c] - e[c]).abs()) / budget.allowed(index, c).max(1e-12)
-                })
+    brightest
+}
+
+/// The error of a check over its budget, with the render, the reference and each pixel's
+/// error in multiples of its budget written beside `name` in `dir`.
+fn over_budget(
+    (name, dir): (&str, &Path),
+    (image, exact): (&FloatImage, &FloatImage),
+    budget: &ErrorBudget,
+    comparison: &Comparison,
+    allowed: usize,
+) -> Result<Error> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Error::file(dir, format!("cannot create the directory: {e}")))?;
+    // Each pixel's error per channel in multiples of its budget.
+    let ratios: Vec<[f64; 4]> = image
+        .pixels
+        .iter()
+        .zip(&exact.pixels)
+        .enumerate()
+        .map(|(index, (a, e))| {
+            std::array::from_fn(|c| {
+                f64::from((a[c] - e[c]).abs()) / budget.allowed(index, c).max(1e-12)
             })
-            .collect();
-        let over_budget = FloatImage {
-            pixels: ratios
-                .iter()
-                .map(|r| [r[0] as f32, r[1] as f32, r[2] as f32, 1.0])
-                .collect(),
-            ..image.clone()
-        };
-        let files = failure_files(name, dir);
-        for (path, picture) in files.iter().zip([image, &exact, &over_budget]) {
-            picture.write_png(path, PngAlpha::Opaque)?;
-        }
-        // The worst pixel, alpha included.
-        let (worst, ratio) = ratios
+        })
+        .collect();
+    let over_budget = FloatImage {
+        pixels: ratios
             .iter()
-            .map(|r| r.iter().copied().fold(0.0, f64::max))
-            .enumerate()
-            .fold(
-                (0, 0.0),
-                |best, next| if next.1 > best.1 { next } else { best },
-            );
-        let width = image.width as usize;
-        return Err(Error::ImagesDiffer {
-            name: name.to_owned(),
-            summary: format!(
-                "{}; the worst pixel, ({}, {}), is {ratio:.2} times its budget",
-                comparison.summary(),
-                worst % width,
-                worst / width
-            ),
-            bounds: format!(
-                "the error budget {:?} + {:?} ({allowed} pixels may exceed it)",
-                budget.varying, budget.uniform
-            ),
-            files: files.to_vec(),
-        });
+            .map(|r| [r[0] as f32, r[1] as f32, r[2] as f32, 1.0])
+            .collect(),
+        ..image.clone()
+    };
+    let files = failure_files(name, dir);
+    for (path, picture) in files.iter().zip([image, exact, &over_budget]) {
+        picture.write_png(path, PngAlpha::Opaque)?;
     }
-    Ok(ReferenceCheck {
-        rendered,
-        reference: exact,
-        budget,
-        comparison,
+    // The worst pixel, alpha included.
+    let (worst, ratio) = ratios
+        .iter()
+        .map(|r| r.iter().copied().fold(0.0, f64::max))
+        .enumerate()
+        .fold(
+            (0, 0.0),
+            |best, next| if next.1 > best.1 { next } else { best },
+        );
+    let width = image.width as usize;
+    Ok(Error::ImagesDiffer {
+        name: name.to_owned(),
+        summary: format!(
+            "{}; the worst pixel, ({}, {}), is {ratio:.2} times its budget",
+            comparison.summary(),
+            worst % width,
+            worst / width
+        ),
+        bounds: format!(
+            "the error budget {:?} + {:?} ({allowed} pixels may exceed it)",
+            budget.varying, budget.uniform
+        ),
+        files: files.to_vec(),
     })
 }
 
@@ -1068,6 +1118,39 @@ mod tests {
         let mut nan = expected.clone();
         nan.pixels[0][1] = f32::NAN;
         assert_eq!(compare(&nan, &expected, &bounds).expect("sizes").failing, 1);
+    }
+
+    #[test]
+    fn a_check_over_its_budget_names_the_worst_pixel_and_writes_its_images() {
+        let dir = std::env::temp_dir().join(format!("dvr-budget-{}", std::process::id()));
+        let exact = image(&[
+            [0.5, 0.5, 0.5, 1.0],
+            [0.5, 0.5, 0.5, 1.0],
+            [0.5, 0.5, 0.5, 1.0],
+        ]);
+        let mut actual = exact.clone();
+        actual.pixels[2][1] = 0.8;
+        let budget = ErrorBudget {
+            per_pixel: FloatImage::filled(3, 1, [0.1; 4]),
+            varying: vec![("sampling", 0.1)],
+            uniform: vec![],
+        };
+        let comparison = compare(&actual, &exact, &CompareBounds::uniform(0.1)).expect("sizes");
+        let error = over_budget(("budget", &dir), (&actual, &exact), &budget, &comparison, 0)
+            .expect("written");
+        let text = error.to_string();
+        assert!(matches!(error, Error::ImagesDiffer { .. }), "{text}");
+        assert!(
+            text.contains("the worst pixel, (2, 0), is 3.00 times its budget"),
+            "{text}"
+        );
+        for path in failure_files("budget", &dir) {
+            assert!(load_image(&path).is_ok(), "{}", path.display());
+        }
+        // The third image holds each channel's error in budgets: 3 in green at (2, 0).
+        let ratios = load_image(&failure_files("budget", &dir)[2]).expect("ratios");
+        assert_eq!(ratios.image.get(2, 0)[1], 1.0, "clamped to the PNG's 1");
+        assert_eq!(ratios.image.get(0, 0)[1], 0.0);
     }
 
     #[test]
