@@ -307,39 +307,13 @@ impl Renderer for MultipassRaycaster {
         let sets = [self
             .bindings
             .enter_frame(frame_index, target_view, &self.target)?];
-        let (extent, target) = (target_view.extent, target_view.view);
         let device = self.ctx.device();
-        let depth_aspect = vk::ImageAspectFlags::DEPTH;
-        // Between marching and check passes: the accumulation changes hands, depth stays.
-        let between_passes = |from, to| {
-            [
-                image_barrier(self.accumulated.raw(), from, to),
-                image_barrier_aspect(
-                    self.depth.raw(),
-                    depth_aspect,
-                    Access::DepthAttachment,
-                    Access::DepthAttachment,
-                ),
-            ]
-        };
-        // One pass: render into `colours` (and depth) with `pipeline`, `vertices` vertices.
-        let pass = |colours: &[(vk::ImageView, Load)],
-                    depth: Option<(vk::ImageView, Option<f32>)>,
-                    (pipeline, push): (&Pipeline, Option<&[u8]>),
-                    vertices: u32,
-                    name: &'static str| {
-            // SAFETY: upheld by the caller of `cmd_draw`; the views are this caster's own or
-            // the target it was given.
-            unsafe {
-                cmd_begin_rendering(device, cmd, extent, colours, depth);
-                pipeline.bind(cmd, &sets);
-                if let Some(bytes) = push {
-                    pipeline.push_constants(cmd, bytes);
-                }
-                device.cmd_draw(cmd, vertices, 1, 0, 0);
-                device.cmd_end_rendering(cmd);
-                end_pass(marks, cmd, name);
-            }
+        let recorder = PassRecorder {
+            device,
+            cmd,
+            extent: target_view.extent,
+            sets: &sets,
+            marks,
         };
         // SAFETY: upheld by the caller; every image but `target` is this caster's own.
         unsafe {
@@ -350,6 +324,71 @@ impl Renderer for MultipassRaycaster {
             if self.geometry.transparent() {
                 return Ok(());
             }
+            self.cmd_faces(&recorder);
+            self.cmd_march(&recorder, passes);
+            recorder.draw(
+                &[(target_view.view, Load::Keep)],
+                None,
+                (&self.passes.resolve, None),
+                3,
+                "resolve",
+            );
+        }
+        Ok(())
+    }
+}
+
+/// One frame's passes of the multi-pass caster: each renders into its attachments with one
+/// pipeline and the frame's descriptor sets, and is marked for the host's timing.
+struct PassRecorder<'a, 'm> {
+    device: &'a ash::Device,
+    cmd: vk::CommandBuffer,
+    extent: vk::Extent2D,
+    sets: &'a [vk::DescriptorSet],
+    marks: Option<&'a PassMarks<'m>>,
+}
+
+impl PassRecorder<'_, '_> {
+    /// Renders into `colours` (and `depth`) with `pipeline` and its push constants, `vertices`
+    /// vertices, marked as `name`.
+    ///
+    /// # Safety
+    /// `cmd` is recording outside a rendering scope; the views and the pipeline are valid and
+    /// in the layouts the pass needs.
+    unsafe fn draw(
+        &self,
+        colours: &[(vk::ImageView, Load)],
+        depth: Option<(vk::ImageView, Option<f32>)>,
+        (pipeline, push): (&Pipeline, Option<&[u8]>),
+        vertices: u32,
+        name: &'static str,
+    ) {
+        let (device, cmd) = (self.device, self.cmd);
+        // SAFETY: upheld by the caller.
+        unsafe {
+            cmd_begin_rendering(device, cmd, self.extent, colours, depth);
+            pipeline.bind(cmd, self.sets);
+            if let Some(bytes) = push {
+                pipeline.push_constants(cmd, bytes);
+            }
+            device.cmd_draw(cmd, vertices, 1, 0, 0);
+            device.cmd_end_rendering(cmd);
+            end_pass(self.marks, cmd, name);
+        }
+    }
+}
+
+impl MultipassRaycaster {
+    /// The box's faces into the entry texture, then the rays' directions and starts from it,
+    /// each left for the marching passes to sample.
+    ///
+    /// # Safety
+    /// As [`Renderer::cmd_draw`]'s: `recorder.cmd` records this caster's frame.
+    unsafe fn cmd_faces(&self, recorder: &PassRecorder<'_, '_>) {
+        let (device, cmd) = (recorder.device, recorder.cmd);
+        let clear = Load::Clear([0.0; 4]);
+        // SAFETY: upheld by the caller; the images are this caster's own.
+        unsafe {
             cmd_image_barriers(
                 device,
                 cmd,
@@ -364,14 +403,13 @@ impl Renderer for MultipassRaycaster {
                     ),
                     image_barrier_aspect(
                         self.depth.raw(),
-                        depth_aspect,
+                        vk::ImageAspectFlags::DEPTH,
                         Access::Reused,
                         Access::DepthAttachment,
                     ),
                 ],
             );
-            let clear = Load::Clear([0.0; 4]);
-            pass(
+            recorder.draw(
                 &[(self.entry.view(), clear)],
                 None,
                 (&self.passes.entry, None),
@@ -387,7 +425,7 @@ impl Renderer for MultipassRaycaster {
                     Access::FragmentSampled,
                 )],
             );
-            pass(
+            recorder.draw(
                 &[(self.rays.view(), clear), (self.starts.view(), clear)],
                 None,
                 (&self.passes.rays, None),
@@ -410,12 +448,41 @@ impl Renderer for MultipassRaycaster {
                     ),
                 ],
             );
+        }
+    }
+
+    /// `passes` marching passes of `steps_per_pass` steps into the accumulation, each but the
+    /// last followed by the check pass that marks finished rays in the depth buffer (the
+    /// next pass's early depth test skips them).
+    ///
+    /// # Safety
+    /// As [`Renderer::cmd_draw`]'s, after [`Self::cmd_faces`].
+    unsafe fn cmd_march(&self, recorder: &PassRecorder<'_, '_>, passes: u32) {
+        let (device, cmd) = (recorder.device, recorder.cmd);
+        // Between marching and check passes: the accumulation changes hands, depth stays.
+        let between_passes = |from, to| {
+            [
+                image_barrier(self.accumulated.raw(), from, to),
+                image_barrier_aspect(
+                    self.depth.raw(),
+                    vk::ImageAspectFlags::DEPTH,
+                    Access::DepthAttachment,
+                    Access::DepthAttachment,
+                ),
+            ]
+        };
+        // SAFETY: upheld by the caller; the images are this caster's own.
+        unsafe {
             for index in 0..passes {
                 let push = [index, self.steps_per_pass];
                 let push: Vec<u8> = push.iter().flat_map(|v| v.to_le_bytes()).collect();
                 let first = index == 0;
-                let load = if first { clear } else { Load::Keep };
-                pass(
+                let load = if first {
+                    Load::Clear([0.0; 4])
+                } else {
+                    Load::Keep
+                };
+                recorder.draw(
                     &[(self.accumulated.view(), load)],
                     Some((self.depth.view(), first.then_some(1.0))),
                     (&self.passes.march, Some(&push)),
@@ -430,7 +497,7 @@ impl Renderer for MultipassRaycaster {
                 if index + 1 == passes {
                     break;
                 }
-                pass(
+                recorder.draw(
                     &[],
                     Some((self.depth.view(), None)),
                     (&self.passes.check, Some(&push)),
@@ -443,14 +510,6 @@ impl Renderer for MultipassRaycaster {
                     &between_passes(Access::FragmentSampled, Access::ColorAttachment),
                 );
             }
-            pass(
-                &[(target, Load::Keep)],
-                None,
-                (&self.passes.resolve, None),
-                3,
-                "resolve",
-            );
         }
-        Ok(())
     }
 }
