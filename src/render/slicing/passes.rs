@@ -224,6 +224,40 @@ fn plane_mark(plane: u32) -> u32 {
     1 + (plane & 1)
 }
 
+/// The stencil format of the planes' interiors' marks, or `None` where the slicer draws no
+/// interiors: interiors need the rays to end at the box alone, not with a host's depth.
+fn interior_stencil_format(ctx: &Context, target: &TargetDesc) -> Option<vk::Format> {
+    STENCIL_FORMATS
+        .into_iter()
+        .find(|&f| {
+            ctx.format_features(f)
+                .contains(vk::FormatFeatureFlags::DEPTH_STENCIL_ATTACHMENT)
+        })
+        .filter(|_| target.depth_format.is_none())
+}
+
+/// The fixed-function blend of each plane into the framebuffer.
+fn slice_blend(compositing: Compositing) -> vk::PipelineColorBlendAttachmentState {
+    match compositing {
+        Compositing::Under => blend::under(),
+        Compositing::Over => blend::over(),
+        Compositing::XRay => blend::attenuate(),
+        Compositing::Mip => blend::extremum(vk::BlendOp::MAX),
+        Compositing::MinIp => blend::extremum(vk::BlendOp::MIN),
+    }
+}
+
+/// The `slicing/slice.frag` variant (after the slicer's prefix) of a compositing mode and
+/// shading's gradients.
+fn fragment_variant(is_extremum: bool, gradients: Option<Gradients>) -> &'static str {
+    match (is_extremum, gradients) {
+        (true, _) => "scalar",
+        (false, None) => "emission",
+        (false, Some(Gradients::OnTheFly)) => "emission_shaded",
+        (false, Some(Gradients::Precomputed)) => "emission_shaded_gradients",
+    }
+}
+
 /// The pieces of a plane's ring (`shaders/slicing/slice.vert`), one instance each.
 const RING_PIECES: u32 = 6;
 
@@ -252,14 +286,7 @@ impl SlicePasses {
         let is_extremum = compositing.is_extremum();
         let layouts = [bindings.layout()];
         let constants = bindings.fragment_constants(compositing, target);
-        // Interiors need the rays to end at the box alone: not with a host's depth.
-        let stencil_format = STENCIL_FORMATS
-            .into_iter()
-            .find(|&f| {
-                ctx.format_features(f)
-                    .contains(vk::FormatFeatureFlags::DEPTH_STENCIL_ATTACHMENT)
-            })
-            .filter(|_| target.depth_format.is_none());
+        let stencil_format = interior_stencil_format(ctx, target);
         let stencil_test = |compare, pass, write_mask| {
             stencil_format.map(|format| StencilDesc {
                 format,
@@ -318,19 +345,8 @@ impl SlicePasses {
                 name,
             )?)
         };
-        let slice_blend = match compositing {
-            Compositing::Under => blend::under(),
-            Compositing::Over => blend::over(),
-            Compositing::XRay => blend::attenuate(),
-            Compositing::Mip => blend::extremum(vk::BlendOp::MAX),
-            Compositing::MinIp => blend::extremum(vk::BlendOp::MIN),
-        };
-        let variant = match (is_extremum, gradients) {
-            (true, _) => "scalar",
-            (false, None) => "emission",
-            (false, Some(Gradients::OnTheFly)) => "emission_shaded",
-            (false, Some(Gradients::Precomputed)) => "emission_shaded_gradients",
-        };
+        let slice_blend = slice_blend(compositing);
+        let variant = fragment_variant(is_extremum, gradients);
         let prefix = shaders.fragment_prefix;
         let fragment = format!("slicing/slice.frag#{prefix}{variant}");
         let slice_format = match blending {
