@@ -12,7 +12,6 @@ use std::path::Path;
 /// Opens `path` for reading, which must be a regular file; returns it and its length, or why
 /// it cannot be read (for the caller's message, which names the file).
 pub fn open_regular(path: &Path) -> std::result::Result<(File, u64), String> {
-    let refuse = |why: String| why;
     let mut options = std::fs::OpenOptions::new();
     options.read(true);
     #[cfg(unix)]
@@ -20,13 +19,10 @@ pub fn open_regular(path: &Path) -> std::result::Result<(File, u64), String> {
         use std::os::unix::fs::OpenOptionsExt as _;
         options.custom_flags(libc::O_NONBLOCK);
     }
-    let file = options.open(path).map_err(|e| refuse(e.to_string()))?;
-    let meta = file.metadata().map_err(|e| refuse(e.to_string()))?;
+    let file = options.open(path).map_err(|e| e.to_string())?;
+    let meta = file.metadata().map_err(|e| e.to_string())?;
     if !meta.is_file() {
-        return Err(refuse(format!(
-            "it is {}, not a regular file",
-            kind_of(&meta)
-        )));
+        return Err(format!("it is {}, not a regular file", kind_of(&meta)));
     }
     Ok((file, meta.len()))
 }
