@@ -280,56 +280,45 @@ impl ShadowLight {
     }
 }
 
-/// A rendering method (`render.method`, `--method`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
-pub enum Method {
-    /// View-aligned 3D-texture slicing.
-    #[default]
-    Slice3d,
-    /// Object-aligned 2D-texture stacks (renders as `Slice3d` until they land).
-    Slice2d,
-    /// Half-angle slicing with volumetric shadows.
-    HalfAngle,
-    /// Single-pass ray casting.
-    Raycast,
-    /// The course's multi-pass ray casting.
-    RaycastMultipass,
-    /// The CPU reference, the oracle the others are measured against.
-    Reference,
+/// Declares [`Method`] with its names, so that a method's name is written once beside it and
+/// the one match over methods is the method table's (`render::methods`).
+macro_rules! methods {
+    ($($(#[$attr:meta])* $variant:ident = $name:literal,)*) => {
+        /// A rendering method (`render.method`, `--method`). What each is, supports and builds
+        /// is its row in the method table (`render::methods::row`).
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+        pub enum Method {
+            $($(#[$attr])* $variant,)*
+        }
+
+        impl Method {
+            /// Every method, in the order messages list them.
+            pub const ALL: [Method; [$($name),*].len()] = [$(Self::$variant),*];
+
+            /// The name a scene file and the command line use.
+            pub fn name(self) -> &'static str {
+                match self {
+                    $(Self::$variant => $name,)*
+                }
+            }
+        }
+    };
 }
 
-impl Method {
-    /// Every method, in the order messages list them.
-    pub const ALL: [Method; 6] = [
-        Self::Slice3d,
-        Self::Slice2d,
-        Self::HalfAngle,
-        Self::Raycast,
-        Self::RaycastMultipass,
-        Self::Reference,
-    ];
-
-    /// The name a scene file and the command line use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Slice3d => "slice3d",
-            Self::Slice2d => "slice2d",
-            Self::HalfAngle => "halfangle",
-            Self::Raycast => "raycast",
-            Self::RaycastMultipass => "raycast-multipass",
-            Self::Reference => "reference",
-        }
-    }
-
-    /// Whether the method renders on the GPU (and so needs a Vulkan context).
-    pub fn runs_on_gpu(self) -> bool {
-        self != Self::Reference
-    }
-
-    /// Whether the method slices (its frames report a slice count).
-    pub fn slices(self) -> bool {
-        matches!(self, Self::Slice3d | Self::Slice2d | Self::HalfAngle)
-    }
+methods! {
+    /// View-aligned 3D-texture slicing.
+    #[default]
+    Slice3d = "slice3d",
+    /// Object-aligned 2D-texture stacks.
+    Slice2d = "slice2d",
+    /// Half-angle slicing with volumetric shadows.
+    HalfAngle = "halfangle",
+    /// Single-pass ray casting.
+    Raycast = "raycast",
+    /// The course's multi-pass ray casting.
+    RaycastMultipass = "raycast-multipass",
+    /// The CPU reference, the oracle the others are measured against.
+    Reference = "reference",
 }
 
 named_enum!(Method, "render method");

@@ -394,3 +394,70 @@ fn a_host_depth_write_without_the_contracts_barrier_is_a_reported_hazard() {
         "a barrier that stops short of fragment-shader reads must be reported"
     );
 }
+
+/// The method table says what each renderer accepts, and the renderers agree: every GPU
+/// method builds for each compositing mode and classification its row lists, and refuses the
+/// rest (half-angle slicing's pre-integration, multi-pass ray casting's extrema).
+#[test]
+fn each_method_builds_what_its_row_supports_and_refuses_the_rest() {
+    use dvr::model::{Classification, Method, ShadowLight};
+    use dvr::render::methods::MethodInputs;
+    use dvr::render::Classify;
+
+    let ctx = common::context();
+    let volume = generate(Synthetic::Sphere, [8, 8, 8]).expect("sphere");
+    let tf = TransferFunction::from_rows(
+        &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
+        1.0 / 256.0,
+    )
+    .expect("tf");
+    let setup = common::setup(&ctx, volume, &tf);
+    let target = RenderTarget::new(&ctx, 8, 8, TargetFormat::Rgba32F).expect("target");
+    let light = ShadowLight {
+        light_dir: -DVec3::Y,
+        color: DVec3::ONE,
+        ambient: 0.2,
+    };
+    for method in Method::ALL.into_iter().filter(|m| m.row().runs_on_gpu()) {
+        let row = method.row();
+        for compositing in Compositing::ALL {
+            for classification in [Classification::Post, Classification::PreIntegrated] {
+                let classify = match classification {
+                    Classification::PreIntegrated => Classify::PreIntegrated { segment: 0.01 },
+                    _ => Classify::Post,
+                };
+                let inputs = MethodInputs {
+                    textures: (&setup.texture, &setup.table),
+                    target: &target.desc(),
+                    compositing,
+                    framebuffer: TargetFormat::Rgba32F,
+                    shading: None,
+                    classify,
+                    empty_space_skipping: false,
+                    stack_correction: false,
+                    light: Some((
+                        light,
+                        vk::Extent2D {
+                            width: 8,
+                            height: 8,
+                        },
+                    )),
+                };
+                // An extremum has no segments to pre-integrate on any method.
+                let extremum_integral =
+                    classification == Classification::PreIntegrated && compositing.is_extremum();
+                let supported = row.supports.compositing.contains(&compositing)
+                    && row.classifies(classification)
+                    && !extremum_integral;
+                let built = row.build(&ctx, &inputs);
+                assert_eq!(
+                    built.is_ok(),
+                    supported,
+                    "{method} {compositing} {classification:?}: {:?}",
+                    built.err()
+                );
+            }
+        }
+    }
+    assert_eq!(ctx.validation_errors(), 0);
+}

@@ -8,8 +8,9 @@ mod common;
 use std::path::Path;
 
 use common::{scratch_dir, with_context};
+use dvr::headless::accuracy::tolerance::apply_tolerance;
+use dvr::headless::accuracy::PASSING_FRACTION;
 use dvr::headless::render_scene;
-use dvr::headless::tolerance::{apply_tolerance, PASSING_FRACTION};
 use dvr::model::{Method, Sampling};
 use dvr::scene::{FramebufferFormat, Scene};
 use dvr::testing::{compare, CompareBounds};

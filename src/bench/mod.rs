@@ -93,7 +93,11 @@ fn naming(scene: &Path) -> impl Fn(Error) -> Error + '_ {
 fn load_scene(path: &Path, overrides: &Overrides) -> Result<Scene> {
     let mut scene = Scene::load(path)?;
     scene.apply(overrides).map_err(naming(path))?;
-    for warning in scene.warnings.iter().chain(&scene.unused_settings()) {
+    for warning in scene
+        .warnings
+        .iter()
+        .chain(&crate::headless::unused_settings(&scene))
+    {
         eprintln!("dvr: warning: {warning}");
     }
     Ok(scene)
@@ -114,9 +118,14 @@ pub fn choose_for_tolerance(
     ctx: Option<&Context>,
     scene: &mut Scene,
     volume: &crate::volume::Volume,
-) -> Result<Option<crate::headless::tolerance::ToleranceChoice>> {
+) -> Result<Option<crate::headless::accuracy::tolerance::ToleranceChoice>> {
     let cache = calibration_cache_dir();
-    let choice = crate::headless::tolerance::apply_tolerance(ctx, scene, volume, cache.as_deref())?;
+    let choice = crate::headless::accuracy::tolerance::apply_tolerance(
+        ctx,
+        scene,
+        volume,
+        cache.as_deref(),
+    )?;
     if let Some(choice) = &choice {
         eprintln!("dvr: {}", choice.summary());
         if let Some(warning) = choice.step.as_ref().and_then(|s| s.cache_warning.as_ref()) {
@@ -160,7 +169,7 @@ fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
     }
     let mut scene = load_scene(path, &args.overrides)?;
     let name = naming(path);
-    if !scene.render.method.runs_on_gpu() {
+    if !scene.render.method.row().runs_on_gpu() {
         return Err(name(Error::invalid(
             "dvr bench times GPU methods; the reference renders on the CPU",
         )));

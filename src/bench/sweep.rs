@@ -308,7 +308,7 @@ pub fn run_sweep(
         scene
             .apply(&overrides_for(combo)?)
             .map_err(|e| Error::invalid(format!("{}: {e}", describe(combo))))?;
-        if !scene.render.method.runs_on_gpu() {
+        if !scene.render.method.row().runs_on_gpu() {
             return Err(Error::invalid(
                 "a sweep measures GPU methods against the reference; the reference is not one",
             ));

@@ -5,7 +5,8 @@
 //! device (or the context's memory budget) has left, with the parts named.
 
 use super::scene_renderer::resolve_method;
-use crate::model::{Classification, Gradients, Method};
+use crate::model::{Classification, Gradients};
+use crate::render::methods::Derived;
 use crate::scene::Scene;
 use crate::vulkan::Role;
 
@@ -43,7 +44,8 @@ impl Footprint {
 /// What rendering `scene` headless builds for a volume of `dims` stored in `texel_bytes` per
 /// voxel, with a transfer table of `table_texels`: the volume and the tables, the target (and
 /// the host depth where the scene has opaque quads), and what the method derives from them.
-/// A scene its method cannot render estimates as its nearest method does.
+/// What the method derives is its row's `builds` (the method table). A scene its method
+/// cannot render estimates as its nearest method does.
 pub fn scene_footprint(
     scene: &Scene,
     dims: [u32; 3],
@@ -57,6 +59,7 @@ pub fn scene_footprint(
     let shadows = scene.shadow.as_ref().and_then(|s| s.light()).is_some();
     let method = resolve_method(render.method, shadows, render.compositing)
         .map_or(render.method, |(method, _)| method);
+    let row = method.row();
     let mut footprint = Footprint::default();
     footprint.add(Role::Volume, voxels * texel_bytes);
     footprint.add(Role::TransferTable, u64::from(table_texels) * 16);
@@ -73,62 +76,62 @@ pub fn scene_footprint(
     if pre {
         footprint.add(Role::ClassifiedVolume, voxels * classified_texel);
     }
-    let extremum = render.compositing.is_extremum();
-    if scene.classification == Classification::PreIntegrated
-        && !extremum
-        && method != Method::HalfAngle
-    {
-        footprint.add(
-            Role::PreintegrationTable,
-            crate::transfer::preintegrated::TABLE_BYTES,
-        );
-    }
-    match method {
-        Method::Slice2d => {
-            let stacked = if pre { classified_texel } else { texel_bytes };
-            footprint.add(Role::SliceStacks, 3 * voxels * stacked);
-        }
-        Method::HalfAngle => {
-            let [w, h] = scene
-                .shadow
-                .as_ref()
-                .and_then(|s| s.light_resolution)
-                .unwrap_or([scene.camera.width, scene.camera.height]);
-            footprint.add(Role::LightBuffer, u64::from(w) * u64::from(h) * 8);
-        }
-        Method::Raycast | Method::RaycastMultipass => {
-            // Post-classified segments (not an extremum's samples) look their opacity up.
-            if scene.classification == Classification::Post && !extremum {
-                footprint.add(Role::StepTable, u64::from(table_texels) * 16);
-            }
-            if render.empty_space_skipping {
+    // What has segments (not an extremum's samples) looks their opacity or integral up.
+    let segments = !render.compositing.is_extremum();
+    for &derived in row.builds {
+        let (role, bytes) = match derived {
+            Derived::PreintegrationTable => (
+                Role::PreintegrationTable,
+                if scene.classification == Classification::PreIntegrated && segments {
+                    crate::transfer::preintegrated::TABLE_BYTES
+                } else {
+                    0
+                },
+            ),
+            Derived::StepTable => (
+                Role::StepTable,
+                if scene.classification == Classification::Post && segments {
+                    u64::from(table_texels) * 16
+                } else {
+                    0
+                },
+            ),
+            Derived::BrickGrid => {
                 let brick = u64::from(crate::render::skipping::DEFAULT_BRICK_SIZE);
                 let bricks: u64 = dims.iter().map(|&n| u64::from(n).div_ceil(brick)).product();
-                footprint.add(Role::BrickGrid, bricks * 32);
+                let skips = render.empty_space_skipping;
+                (Role::BrickGrid, if skips { bricks * 32 } else { 0 })
             }
-            if method == Method::RaycastMultipass {
-                // Entry, rays, starts (RGBA32F), the accumulation and a depth buffer.
-                footprint.add(
-                    Role::IntermediateTarget,
-                    pixels * (3 * 16 + target_texel + 4),
-                );
+            Derived::SliceStacks => {
+                let stacked = if pre { classified_texel } else { texel_bytes };
+                (Role::SliceStacks, 3 * voxels * stacked)
             }
-        }
-        _ => {}
-    }
-    // Slicing composites `under` and the extrema through an intermediate of the target's
-    // size, and draws plane interiors through a stencil.
-    if matches!(
-        method,
-        Method::Slice3d | Method::Slice2d | Method::HalfAngle
-    ) {
-        if !matches!(render.compositing, crate::model::Compositing::Over)
-            || method == Method::HalfAngle
-        {
-            footprint.add(Role::IntermediateTarget, pixels * target_texel);
-        }
-        if method != Method::HalfAngle && scene.opaque.is_empty() {
-            footprint.add(Role::IntermediateTarget, pixels);
+            Derived::LightBuffer => {
+                let [w, h] = scene
+                    .shadow
+                    .as_ref()
+                    .and_then(|s| s.light_resolution)
+                    .unwrap_or([scene.camera.width, scene.camera.height]);
+                (Role::LightBuffer, u64::from(w) * u64::from(h) * 8)
+            }
+            Derived::EyeBuffer => (Role::IntermediateTarget, pixels * target_texel),
+            Derived::BlendIntermediate => {
+                let over = render.compositing == crate::model::Compositing::Over;
+                let bytes = if over { 0 } else { pixels * target_texel };
+                (Role::IntermediateTarget, bytes)
+            }
+            Derived::PlaneStencil => {
+                let drawn = scene.opaque.is_empty();
+                (Role::IntermediateTarget, if drawn { pixels } else { 0 })
+            }
+            // Entry, rays, starts (RGBA32F), the accumulation and a depth buffer.
+            Derived::MultipassTargets => (
+                Role::IntermediateTarget,
+                pixels * (3 * 16 + target_texel + 4),
+            ),
+        };
+        if bytes > 0 {
+            footprint.add(role, bytes);
         }
     }
     footprint

@@ -1,15 +1,20 @@
 //! The headless driver: a scene file, its volume and a device in, an image out. It stands
 //! above the renderers (`render/`) and the scene file (`scene/`), which it joins: choosing a
-//! scene's method and building its renderer ([`scene_renderer`]), owning the target and timing a
-//! frame ([`offscreen`]), the opaque quads' depth ([`opaque_scene`]), the device budget of a
-//! scene ([`footprint`]) checked before its volume is read, and the speed settings a scene leaves
-//! to the error it tolerates ([`tolerance`]). Nothing below imports it (docs/ARCHITECTURE.md).
+//! scene's method and building its renderer ([`scene_renderer`]), owning the target and timing
+//! a frame ([`offscreen`]), the opaque quads' depth ([`opaque_scene`]), the device budget of a
+//! scene ([`footprint`]) checked before its volume is read, the settings its method will not
+//! honour ([`unused_settings`]), and the accuracy model ([`accuracy`]): the speed settings a
+//! scene leaves to the error it tolerates, and the budget a render is held to. Nothing below
+//! imports it (docs/ARCHITECTURE.md).
 
+pub mod accuracy;
 pub mod footprint;
 pub mod offscreen;
 pub mod opaque_scene;
 pub mod scene_renderer;
-pub mod tolerance;
+mod unused;
+
+pub use unused::unused_settings;
 
 use crate::error::{Error, Result};
 use crate::model::{Classification, Method, ShadingModel};
@@ -69,7 +74,7 @@ pub fn reference_options(scene: &Scene, volume: &Volume) -> ReferenceOptions {
 /// Renders `scene` (whose volume is `volume`) with its method. `ctx` is needed for GPU methods.
 pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Result<Rendered> {
     let method = scene.render.method;
-    if method == Method::Reference {
+    if !method.row().runs_on_gpu() {
         let image = render_reference(
             volume,
             &scene.transfer,

@@ -10,14 +10,13 @@ use crate::camera::{intersect_box, Camera};
 use crate::error::{Error, Result};
 use crate::model::{Classification, Compositing, Method};
 use crate::output::FloatImage;
-use crate::render::raycast::{CastOptions, MultipassRaycaster, Raycaster, DEFAULT_STEPS_PER_PASS};
+use crate::render::methods::{self, MethodInputs, MethodRow, Shadows};
 use crate::render::renderer::{camera_reach, FrameSettings, Renderer};
 use crate::render::shading_of;
-use crate::render::slicing::{HalfAngle, Slice2d, Slice3d};
 use crate::render::Classify;
 use crate::scene::Scene;
+use crate::target::RenderTarget;
 use crate::target::TargetDesc;
-use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::{table_size_for, TransferTexture};
 use crate::view::{DepthDirection, View};
 use crate::volume::texture::{UploadOptions, VolumeTexture};
@@ -53,7 +52,7 @@ pub struct SceneRenderer {
 impl SceneRenderer {
     /// Uploads `volume` (the scene's volume) and builds the scene's method.
     pub fn new(ctx: &Context, scene: &Scene, volume: &Volume) -> Result<Self> {
-        if !scene.render.method.runs_on_gpu() {
+        if !methods::row(scene.render.method).runs_on_gpu() {
             return Err(Error::invalid(
                 "the reference renders on the CPU (headless::render_scene)",
             ));
@@ -176,121 +175,49 @@ pub fn build_renderer(
     textures: (&VolumeTexture, &TransferTexture),
     target: &TargetDesc,
 ) -> Result<(Box<dyn Renderer>, Option<String>)> {
-    let format = scene.render.framebuffer;
-    let classify = scene_classify(scene, textures.0)?;
-    let cast_options = CastOptions {
-        compositing: scene.render.compositing,
-        framebuffer: format,
-        shading: shading_of(scene),
-        empty_space_skipping: scene.render.empty_space_skipping,
-        classify,
-    };
     let shadow = scene.shadow.as_ref().and_then(|s| s.light());
     let (method, warning) = resolve_method(
         scene.render.method,
         shadow.is_some(),
         scene.render.compositing,
     )?;
-    let renderer: Box<dyn Renderer> = match (method, shadow) {
-        (Method::HalfAngle, Some(light)) => {
-            let light_extent = scene
-                .shadow
-                .as_ref()
-                .and_then(|s| s.light_resolution)
-                .map_or(target.extent, |[width, height]| vk::Extent2D {
-                    width,
-                    height,
-                });
-            Box::new(HalfAngle::new(
-                ctx,
-                textures,
-                format,
-                target,
-                shading_of(scene),
-                (light, light_extent),
-                classify.classified().map_or(Classify::Post, Classify::Pre),
-            )?)
-        }
-        (Method::Raycast, _) => Box::new(Raycaster::new(ctx, textures, cast_options, target)?),
-        (Method::RaycastMultipass, _) => Box::new(MultipassRaycaster::new(
-            ctx,
-            textures,
-            cast_options,
-            target,
-            DEFAULT_STEPS_PER_PASS,
-        )?),
-        (Method::Slice2d | Method::Slice3d, _) => {
-            plain_slicer(ctx, (scene, method), textures, target, classify)?
-        }
-        (other, _) => {
-            return Err(Error::invalid(format!(
-                "method {other} has no GPU renderer"
-            )))
-        }
+    let row = methods::row(method);
+    let light_extent = |light| {
+        let extent = scene
+            .shadow
+            .as_ref()
+            .and_then(|s| s.light_resolution)
+            .map_or(target.extent, |[width, height]| vk::Extent2D {
+                width,
+                height,
+            });
+        (light, extent)
     };
-    Ok((renderer, warning))
+    let inputs = MethodInputs {
+        textures,
+        target,
+        compositing: scene.render.compositing,
+        framebuffer: scene.render.framebuffer,
+        shading: shading_of(scene),
+        classify: scene_classify(scene, textures.0, row)?,
+        empty_space_skipping: scene.render.empty_space_skipping,
+        stack_correction: scene.render.slice2d_correction,
+        light: shadow.map(light_extent),
+    };
+    Ok((row.build(ctx, &inputs)?, warning))
 }
 
-/// The constructor whose signature both plain slicers share.
-type PlainSlicerNew<T> = fn(
-    &Context,
-    (&VolumeTexture, &TransferTexture),
-    Compositing,
-    TargetFormat,
-    &TargetDesc,
-    Option<(crate::model::ShadingModel, crate::model::Gradients)>,
-    Classify,
-) -> Result<T>;
-
-/// The slicer of `method`, `slice2d` or `slice3d`, for the scene's compositing and shading.
-fn plain_slicer(
-    ctx: &Context,
-    (scene, method): (&Scene, Method),
-    textures: (&VolumeTexture, &TransferTexture),
-    target: &TargetDesc,
-    classify: Classify,
-) -> Result<Box<dyn Renderer>> {
-    fn build<T>(
-        new: PlainSlicerNew<T>,
-        ctx: &Context,
-        (scene, textures): (&Scene, (&VolumeTexture, &TransferTexture)),
-        (target, classify): (&TargetDesc, Classify),
-    ) -> Result<T> {
-        let render = &scene.render;
-        let (compositing, format) = (render.compositing, render.framebuffer);
-        new(
-            ctx,
-            textures,
-            compositing,
-            format,
-            target,
-            shading_of(scene),
-            classify,
-        )
-    }
-    Ok(if method == Method::Slice2d {
-        let mut slicer = build(Slice2d::new, ctx, (scene, textures), (target, classify))?;
-        slicer.set_correction(scene.render.slice2d_correction);
-        Box::new(slicer)
-    } else {
-        Box::new(build(
-            Slice3d::new,
-            ctx,
-            (scene, textures),
-            (target, classify),
-        )?)
-    })
-}
-
-/// How `scene` classifies: pre with its classified format (checked), pre-integration with a
-/// table for its step where the integral has segments (an extremum classifies post), else post.
-fn scene_classify(scene: &Scene, volume: &VolumeTexture) -> Result<Classify> {
+/// How `scene` classifies on `row`'s method: pre with its classified format (checked),
+/// pre-integration with a table for its step where the integral has segments (an extremum
+/// classifies post) and the method pre-integrates, else post.
+fn scene_classify(scene: &Scene, volume: &VolumeTexture, row: &MethodRow) -> Result<Classify> {
     if let Some(format) = scene.pre_classification()? {
         return Ok(Classify::Pre(format));
     }
     let segments = !scene.render.compositing.is_extremum();
+    let integrates = row.classifies(Classification::PreIntegrated);
     Ok(
-        if scene.classification == Classification::PreIntegrated && segments {
+        if scene.classification == Classification::PreIntegrated && segments && integrates {
             Classify::PreIntegrated {
                 segment: scene.render.sampling.step(volume.half_extent()),
             }
@@ -300,7 +227,8 @@ fn scene_classify(scene: &Scene, volume: &VolumeTexture) -> Result<Classify> {
     )
 }
 
-/// The method that renders a scene, and a warning when it is not the one the scene names.
+/// The method that renders a scene, and a warning when it is not the one the scene names
+/// (each method's [`Shadows`] in the method table).
 ///
 /// - `slice3d` with a `[shadow]` table is half-angle slicing; `halfangle` without one is an
 ///   error.
@@ -320,24 +248,29 @@ pub fn resolve_method(
             "shadows (docs/MODEL.md §6) light emission-absorption only; rendering {compositing} without the [shadow] light"
         ));
     }
-    let resolved = match (method, lit) {
-        (Method::Slice3d | Method::HalfAngle, true) => Method::HalfAngle,
-        (Method::HalfAngle, false) if !shadows => {
-            return Err(Error::invalid(
-                "method halfangle needs a [shadow] table (docs/MODEL.md §6)",
-            ))
-        }
-        (Method::Slice3d | Method::HalfAngle, false) => Method::Slice3d,
-        (Method::Raycast | Method::RaycastMultipass | Method::Slice2d, true) => {
-            warning = Some(format!(
-                "method {method} casts no shadows; rendering the [shadow] scene with halfangle"
-            ));
-            Method::HalfAngle
-        }
-        (other, _) if other.runs_on_gpu() => other,
-        (other, _) => {
+    let resolved = match methods::row(method).shadows {
+        Shadows::Casts { .. } if lit => method,
+        Shadows::Casts { .. } if !shadows => {
             return Err(Error::invalid(format!(
-                "method {other} has no GPU renderer"
+                "method {method} needs a [shadow] table (docs/MODEL.md §6)"
+            )))
+        }
+        Shadows::Casts { unlit } => unlit,
+        Shadows::RendersWith {
+            method: lit_by,
+            warns,
+        } if lit => {
+            if warns {
+                warning = Some(format!(
+                    "method {method} casts no shadows; rendering the [shadow] scene with {lit_by}"
+                ));
+            }
+            lit_by
+        }
+        Shadows::RendersWith { .. } => method,
+        Shadows::Evaluates => {
+            return Err(Error::invalid(format!(
+                "method {method} has no GPU renderer"
             )))
         }
     };

@@ -2,7 +2,8 @@
 //! vocabulary they share ([`Renderer`], [`Classify`]). The headless driver that renders a
 //! scene stands above them, in [`crate::headless`].
 //!
-//! Methods (the scene's `render.method`, [`Method`](crate::model::Method)):
+//! Methods (the scene's `render.method`, [`Method`](crate::model::Method)), each a row of the
+//! method table ([`methods`]: what it is, supports and builds, and its constructor):
 //! - `slice3d`: view-aligned 3D-texture slicing ([`slicing::Slice3d`]);
 //! - `halfangle`: half-angle slicing with volumetric shadows ([`slicing::HalfAngle`]);
 //!   `slice3d` with a `[shadow]` table renders this way;
@@ -16,6 +17,7 @@ pub(crate) mod bindings;
 pub mod blend;
 pub(crate) mod composite;
 pub(crate) mod geometry;
+pub mod methods;
 pub mod raycast;
 pub mod renderer;
 pub mod skipping;

@@ -118,11 +118,11 @@ pub struct RenderSettings {
     /// slices (`render.slice2d_correction`, default on; off to measure what it corrects).
     pub slice2d_correction: bool,
     /// `render.tolerance` (docs/MODEL.md §8): the error accepted on every channel of 99.9 % of the
-    /// pixels; `headless::tolerance` chooses the speed settings the scene does not give.
+    /// pixels; `headless::accuracy::tolerance` chooses the speed settings the scene does not give.
     pub tolerance: Option<f64>,
     /// The keys the file or the command line gave among those defaults fill in
     /// (`early_termination`, `empty_space_skipping`, `slice2d_correction`, `step` for step or
-    /// slices, `framebuffer`): [`Scene::unused_settings`] names them on a method that does not
+    /// slices, `framebuffer`): [`crate::headless::unused_settings`] names them on a method that does not
     /// use them even where they repeat the default, and a tolerance leaves them as given.
     pub given: Vec<&'static str>,
 }
@@ -315,88 +315,6 @@ impl Scene {
     /// Reads or generates the scene's volume, with the scene's window applied.
     pub fn load_volume(&self) -> Result<Volume> {
         self.load_volume_with_warnings().map(|(volume, _)| volume)
-    }
-
-    /// One line per setting the scene's method will not honour, so none is dropped without a
-    /// word (`dvr render`, `bench` and `sweep` print them as warnings): pre-integration with
-    /// shadows (not built for half-angle slicing yet: post renders, the integral it
-    /// approximates) or with an extremum (which has no segments), a classified format without
-    /// pre-interpolative classification, and the ray casters' early termination, skipping and
-    /// jitter on methods that have none (given in the file or on the command line; jitter,
-    /// when on).
-    pub fn unused_settings(&self) -> Vec<String> {
-        let method = self.render.method;
-        let mut unused = Vec::new();
-        let integrates = matches!(
-            method,
-            Method::Raycast | Method::RaycastMultipass | Method::Slice3d | Method::Slice2d
-        ) && self.shadow.is_none();
-        if self.classification == Classification::PreIntegrated {
-            let compositing = self.render.compositing;
-            if compositing.is_extremum() {
-                unused.push(format!(
-                    "transfer.classification = \"preintegrated\": {} has no segments to integrate and classifies the extremum as post",
-                    compositing.name()
-                ));
-            } else if !integrates && method != Method::Reference {
-                unused.push(format!(
-                    "transfer.classification = \"preintegrated\" is not built for half-angle slicing yet: {method} with shadows renders post-interpolative classification, the integral pre-integration approximates"
-                ));
-            }
-        }
-        if self.classified_format != ClassifiedFormat::default()
-            && self.classification != Classification::Pre
-        {
-            unused.push(format!(
-                "transfer.classified_format = \"{}\" is used only with classification = \"pre\"",
-                self.classified_format.name()
-            ));
-        }
-        let slicer = matches!(
-            method,
-            Method::Slice3d | Method::Slice2d | Method::HalfAngle
-        );
-        let given = |key: &str| self.render.given.contains(&key);
-        if slicer && given("early_termination") {
-            unused.push(format!(
-                "render.early_termination is a ray caster's setting: {method} composites every slice"
-            ));
-        }
-        if given("empty_space_skipping") && method != Method::Raycast {
-            unused.push(format!(
-                "render.empty_space_skipping is the single-pass ray caster's setting: {method} does not skip"
-            ));
-        }
-        if given("slice2d_correction") && method != Method::Slice2d {
-            unused.push(format!(
-                "render.slice2d_correction is object-aligned slicing's setting: {method} samples at one spacing along every ray"
-            ));
-        }
-        if self.render.jitter && (slicer || method == Method::RaycastMultipass) {
-            unused.push(format!(
-                "render.jitter is the single-pass ray caster's setting: {method} does not jitter"
-            ));
-        }
-        // A half float's largest finite value: brighter light saturates there.
-        const HALF_MAX: f64 = 65504.0;
-        let light = brightest(&self.transfer, self.render.background, &self.opaque);
-        if light > HALF_MAX && method != Method::Reference {
-            if self.render.framebuffer == FramebufferFormat::Rgba16F {
-                unused.push(format!(
-                    "render.framebuffer = \"rgba16f\" holds at most 65504: colours up to {} saturate there (use rgba32f)",
-                    crate::error::Short(light)
-                ));
-            }
-            if self.classification == Classification::Pre
-                && self.classified_format == ClassifiedFormat::Rgba16f
-            {
-                unused.push(format!(
-                    "transfer.classified_format = \"rgba16f\" holds at most 65504: colours up to {} saturate there",
-                    crate::error::Short(light)
-                ));
-            }
-        }
-        unused
     }
 
     /// The classified volume's format where the scene classifies before interpolation

@@ -57,7 +57,7 @@ fn parsed<T: std::str::FromStr>(name: &str, value: &str) -> Result<T> {
 }
 
 /// Every key the command line overrides, in the order `--help` lists them. Which methods use
-/// which is docs/MODEL.md §8's table; [`Scene::unused_settings`] warns where one does not.
+/// which is docs/MODEL.md §8's table; `headless::unused_settings` warns where one does not.
 pub const OVERRIDE_KEYS: [OverrideKey; 14] = [
     OverrideKey {
         name: "method",

@@ -473,36 +473,6 @@ fn enum_names_round_trip() {
     }
 }
 
-/// `render.slice2d_correction` is slice2d's: named on any other method, from the file or
-/// the command line, even at its default.
-#[test]
-fn slice2d_correction_is_named_on_other_methods() -> Result<()> {
-    let text = format!("{MINIMAL}[render]\nmethod = \"slice3d\"\nslice2d_correction = true\n");
-    let scene = parse(&text)?;
-    let warned = scene.unused_settings();
-    assert!(
-        warned.len() == 1
-            && warned[0].contains("slice2d_correction")
-            && warned[0].contains("slice3d"),
-        "{warned:?}"
-    );
-    let mut own = parse(&text.replace("\"slice3d\"", "\"slice2d\""))?;
-    assert!(own.unused_settings().is_empty());
-    let mut overrides = Overrides::default();
-    (override_key("slice2d-correction").expect("a key").set)(&mut overrides, "false")?;
-    own.apply(&overrides)?;
-    assert!(!own.render.slice2d_correction);
-    let mut other = parse(MINIMAL)?;
-    other.apply(&overrides)?;
-    assert_eq!(
-        other.unused_settings().len(),
-        1,
-        "{:?}",
-        other.unused_settings()
-    );
-    Ok(())
-}
-
 /// Without `render.early_termination`, a ray may stop where what it drops stays within half
 /// an 8-bit step of the brightest thing behind it; given, the key wins.
 #[test]

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Parser, Subcommand};
 use dvr::error::Short;
-use dvr::headless::tolerance::ToleranceChoice;
+use dvr::headless::accuracy::tolerance::ToleranceChoice;
 use dvr::headless::{render_scene, Rendered};
 use dvr::output::file::{FileFormat, Outputs};
 use dvr::output::PngAlpha;
@@ -516,7 +516,11 @@ fn render_to_files(
     png: &Path,
     flags: &RenderFlags,
 ) -> Result<()> {
-    for warning in scene.warnings.iter().chain(&scene.unused_settings()) {
+    for warning in scene
+        .warnings
+        .iter()
+        .chain(&dvr::headless::unused_settings(scene))
+    {
         eprintln!("dvr: warning: {warning}");
     }
     let probe = scene.probe_volume()?;
@@ -529,7 +533,7 @@ fn render_to_files(
         requests.push((report.as_path(), FileFormat::Json));
     }
     let outputs = Outputs::prepare(&requests, &inputs)?;
-    let ctx = if scene.render.method.runs_on_gpu() {
+    let ctx = if scene.render.method.row().runs_on_gpu() {
         Some(Context::new(&ContextDesc::from_env()?)?)
     } else {
         None

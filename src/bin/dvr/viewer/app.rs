@@ -541,7 +541,7 @@ impl Running {
                 let current = scene.render.method;
                 let gpu: Vec<Method> = Method::ALL
                     .into_iter()
-                    .filter(|m| m.runs_on_gpu())
+                    .filter(|m| m.row().runs_on_gpu())
                     .collect();
                 self.cycle(&gpu, current, |m| Overrides {
                     method: Some(m.name().to_owned()),

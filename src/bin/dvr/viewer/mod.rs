@@ -104,10 +104,14 @@ pub fn run(options: ViewOptions) -> Result<()> {
             ..Overrides::default()
         })
         .map_err(|e| Error::file(&options.scene, e))?;
-    for warning in scene.warnings.iter().chain(&scene.unused_settings()) {
+    for warning in scene
+        .warnings
+        .iter()
+        .chain(&dvr::headless::unused_settings(&scene))
+    {
         eprintln!("dvr: warning: {warning}");
     }
-    if !scene.render.method.runs_on_gpu() {
+    if !scene.render.method.row().runs_on_gpu() {
         return Err(Error::file(
             &options.scene,
             "the viewer renders on the GPU: method reference has no window (use `dvr render`)",

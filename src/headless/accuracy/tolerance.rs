@@ -30,8 +30,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use super::render_scene;
+use super::{dropped_by_termination, rounding_per_blend, PASSING_FRACTION};
 use crate::error::{Error, Result};
+use crate::headless::render_scene;
 use crate::model::{Method, Sampling};
 use crate::output::FloatImage;
 use crate::scene::{brightest, early_termination_within, FramebufferFormat, Scene, MIN_STEP};
@@ -46,8 +47,6 @@ pub const TERMINATION_SHARE: f64 = 0.125;
 pub const FRAMEBUFFER_SHARE: f64 = 0.125;
 /// The calibration image's longest side, in pixels.
 pub const CALIBRATION_SIDE: u32 = 128;
-/// The fraction of pixels docs/MODEL.md §8 holds to the tolerance.
-pub const PASSING_FRACTION: f64 = 0.999;
 /// Steps tried, as powers of two of the smallest voxel spacing: 2 voxels down to 1/16.
 const COARSEST_STEP: i32 = 1;
 const FINEST_STEP: i32 = -4;
@@ -156,11 +155,11 @@ pub fn apply_tolerance(
         estimated_error: 0.0,
         reached: true,
     };
-    if !scene.render.method.runs_on_gpu() {
+    if !scene.render.method.row().runs_on_gpu() {
         return Ok(Some(choice));
     }
     // What renders: a ray caster or slice2d with `[shadow]` renders half-angle slicing.
-    let (method, _) = super::scene_renderer::resolve_method(
+    let (method, _) = crate::headless::scene_renderer::resolve_method(
         scene.render.method,
         scene.shadow.is_some(),
         scene.render.compositing,
@@ -176,10 +175,8 @@ pub fn apply_tolerance(
         choice.step = Some(step);
     }
     let light = brightest(&scene.transfer, scene.render.background, &scene.opaque);
-    let caster = matches!(method, Method::Raycast | Method::RaycastMultipass);
-    let compositing = scene.render.compositing;
-    let terminates = caster
-        && (compositing.is_emission_absorption() || compositing == crate::model::Compositing::XRay);
+    let row = method.row();
+    let terminates = row.terminates(scene.render.compositing);
     if terminates && !given("early_termination") {
         let threshold =
             early_termination_within(tolerance * TERMINATION_SHARE, light).clamp(0.5, 1.0);
@@ -187,22 +184,22 @@ pub fn apply_tolerance(
         choice.early_termination = Some(threshold);
     }
     if terminates {
-        let dropped = (1.0 - scene.render.early_termination) * light;
+        let threshold = scene.render.early_termination;
+        let dropped = dropped_by_termination(row, scene.render.compositing, threshold, light);
         choice.terms.push(("early termination", dropped));
     }
-    if method == Method::Raycast && !given("empty_space_skipping") {
+    if row.supports.empty_space_skipping && !given("empty_space_skipping") {
         scene.render.empty_space_skipping = true;
         choice.empty_space_skipping = Some(true);
     }
     // A slicer blends once per slice: about as many as the box's diagonal holds steps.
-    let blends = if method.slices() {
+    let blends = if row.slices() {
         (2.0 * half.length() / scene.render.sampling.step(half)).ceil() + 1.0
     } else {
         1.0
     };
     let rounding = |format: FramebufferFormat| {
-        let (half_ulp, relative) = format.half_ulp();
-        half_ulp * if relative { light } else { 1.0 } * blends.min(3.0 * blends.sqrt())
+        rounding_per_blend(format, light) * blends.min(3.0 * blends.sqrt())
     };
     if !given("framebuffer") {
         // rgba8 clamps: only where nothing brighter than 1 can reach the pixel.
