@@ -697,3 +697,39 @@ fn a_circle_through_a_reexport_is_found() {
     assert_eq!(edges[&c_to_a], ["src/c.rs:2"], "b's re-export leads to a");
     assert_eq!(cycles(&nodes, &edges), [["a", "c"]]);
 }
+
+/// What a method is lives in its row of the method table (`src/render/methods.rs`): no other
+/// module of the library matches on a `Method` variant (a `Method::X =>` arm, or one in an
+/// or-pattern), so that a new method cannot be forgotten by a fallback arm elsewhere. Values
+/// (`method == Method::Reference`, `Method::ALL`) are not matches.
+#[test]
+fn only_the_method_table_matches_on_methods() {
+    let (krate, _) = load();
+    let mut report = String::new();
+    for source in krate.sources.values() {
+        if source.file == "src/render/methods.rs" {
+            continue;
+        }
+        let text =
+            fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(&source.file)).unwrap();
+        let code = strip(&text);
+        // Unit tests (the files' tail) may match as they like.
+        let code = code.split("#[cfg(test)]").next().unwrap_or_default();
+        for (at, _) in code.match_indices("Method::") {
+            let rest = &code[at + "Method::".len()..];
+            let variant: String = rest.chars().take_while(|c| c.is_alphanumeric()).collect();
+            let after = rest[variant.len()..].trim_start();
+            let arm =
+                after.starts_with("=>") || (after.starts_with('|') && !after.starts_with("||"));
+            // `Self::X` in model.rs's `methods!` expansion is written as `Self`, not `Method`.
+            if arm && variant.chars().next().is_some_and(char::is_uppercase) {
+                let line = code[..at].matches('\n').count() + 1;
+                writeln!(report, "{}:{line}: Method::{variant}", source.file).unwrap();
+            }
+        }
+    }
+    assert!(
+        report.is_empty(),
+        "matches on Method outside src/render/methods.rs:\n{report}"
+    );
+}
