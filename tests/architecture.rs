@@ -713,8 +713,8 @@ fn only_the_method_table_matches_on_methods() {
         let text =
             fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join(&source.file)).unwrap();
         let code = strip(&text);
-        // Unit tests (the files' tail) may match as they like.
-        let code = code.split("#[cfg(test)]").next().unwrap_or_default();
+        // Unit tests (an inline `mod tests { .. }`, the files' tail) may match as they like.
+        let code = inline_test_module(&code).map_or(code.as_str(), |at| &code[..at]);
         for (at, _) in code.match_indices("Method::") {
             let rest = &code[at + "Method::".len()..];
             let variant: String = rest.chars().take_while(|c| c.is_alphanumeric()).collect();
@@ -732,4 +732,17 @@ fn only_the_method_table_matches_on_methods() {
         report.is_empty(),
         "matches on Method outside src/render/methods.rs:\n{report}"
     );
+}
+
+/// Where `code`'s inline `#[cfg(test)] mod NAME {` starts, if it has one.
+fn inline_test_module(code: &str) -> Option<usize> {
+    code.match_indices("#[cfg(test)]")
+        .map(|(at, _)| at)
+        .find(|&at| {
+            let rest = code[at + "#[cfg(test)]".len()..].trim_start();
+            rest.strip_prefix("mod ").is_some_and(|rest| {
+                let name_end = rest.find(|c: char| !(c.is_alphanumeric() || c == '_'));
+                name_end.is_some_and(|end| rest[end..].trim_start().starts_with('{'))
+            })
+        })
 }
