@@ -28,8 +28,8 @@ use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::{Role, SharedTexture};
 
 pub(crate) const UNIFORMS: u32 = 0;
 pub(crate) const VOLUME: u32 = 1;
@@ -78,6 +78,8 @@ pub(crate) use forward_derived_updates;
 /// A renderer's descriptor sets (one per frame in flight) with the shared bindings written,
 /// their uniform buffers, and the gradient volume when shading asks for precomputed gradients.
 pub(crate) struct SharedBindings {
+    /// The volume and transfer table the sets name, held while the renderer lives.
+    _sampled: [SharedTexture; 2],
     sets: Vec<DescriptorSet>,
     uniforms: Vec<Buffer>,
     depth_sampler: Sampler,
@@ -211,6 +213,7 @@ impl SharedBindings {
             .then(|| GradientVolume::compute(ctx, volume))
             .transpose()?;
         let shared = Self {
+            _sampled: [volume.share(), transfer.share()],
             sets,
             uniforms,
             depth_sampler,

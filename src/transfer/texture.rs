@@ -16,7 +16,7 @@ use super::{optical_depth_per_unit, TransferFunction};
 use crate::error::{Error, Result};
 use crate::vulkan::staging::{upload_rows, RowLayout, StagingRing};
 use crate::vulkan::Role;
-use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler, SharedTexture};
 
 /// Default number of table entries (where the device's 1D images are that long: see
 /// [`table_size_for`]). A kink of the piecewise-linear function inside a cell is off by at most
@@ -36,8 +36,9 @@ const OPAQUE_DEPTH_F16: f32 = 6.0e4;
 
 /// The transfer-function lookup texture.
 pub struct TransferTexture {
-    image: Image,
-    sampler: Sampler,
+    // Shared with the renderers that sample them, as the volume's are.
+    image: Arc<Image>,
+    sampler: Arc<Sampler>,
     size: u32,
     // The opacity unit the table's optical depths refer to, as f64 bits, shared with the
     // renderers made with this table so that an update reaches their next frame.
@@ -76,8 +77,8 @@ impl TransferTexture {
             .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST)
             .role(Role::TransferTable);
         let mut texture = Self {
-            image: Image::new(ctx, desc, "transfer function")?,
-            sampler: Sampler::linear_clamp(ctx, "transfer sampler")?,
+            image: Arc::new(Image::new(ctx, desc, "transfer function")?),
+            sampler: Arc::new(Sampler::linear_clamp(ctx, "transfer sampler")?),
             size,
             opacity_unit: Arc::new(AtomicU64::new(tf.opacity_unit().to_bits())),
             generation: Arc::new(AtomicU64::new(0)),
@@ -195,6 +196,15 @@ impl TransferTexture {
 
     pub fn sampler(&self) -> &Sampler {
         &self.sampler
+    }
+
+    /// The image and sampler, shared: what a renderer holds so that it never samples a
+    /// destroyed table.
+    pub(crate) fn share(&self) -> SharedTexture {
+        SharedTexture {
+            _image: Arc::clone(&self.image),
+            _sampler: Arc::clone(&self.sampler),
+        }
     }
 
     /// Number of entries.

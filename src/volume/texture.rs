@@ -6,6 +6,8 @@
 //! -32768 and -32767) and is undone by the affine value mapping, which linear filtering
 //! commutes with.
 
+use std::sync::Arc;
+
 use ash::vk;
 use glam::DVec3;
 
@@ -15,7 +17,7 @@ use crate::vulkan::staging::{
     download_rows, upload_rows, RowLayout, StagingRing, DEFAULT_STAGING_BUDGET,
 };
 use crate::vulkan::Role;
-use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler, SharedTexture};
 
 /// How far above the low end's texel value (relative to it, or absolute below 1) the step of a
 /// `lo = hi` window sits: far above f32 rounding and UNORM conversion error (about 2^-24),
@@ -139,8 +141,10 @@ impl Default for UploadOptions {
 
 /// A volume on the GPU.
 pub struct VolumeTexture {
-    image: Image,
-    sampler: Sampler,
+    // Shared with the renderers that sample them, so that dropping the texture while they
+    // live leaves them sampling (docs/EMBEDDING.md, lifetimes).
+    image: Arc<Image>,
+    sampler: Arc<Sampler>,
     encoding: TexelEncoding,
     voxel_type: &'static str,
     window: [f64; 2],
@@ -187,8 +191,8 @@ impl VolumeTexture {
             },
         )?;
         Ok(Self {
-            image,
-            sampler: Sampler::linear_clamp(ctx, "volume sampler")?,
+            image: Arc::new(image),
+            sampler: Arc::new(Sampler::linear_clamp(ctx, "volume sampler")?),
             encoding,
             voxel_type: volume.data().type_name(),
             window: volume.window(),
@@ -292,6 +296,15 @@ impl VolumeTexture {
 
     pub fn sampler(&self) -> &Sampler {
         &self.sampler
+    }
+
+    /// The image and sampler, shared: what a renderer holds so that it never samples a
+    /// destroyed volume.
+    pub(crate) fn share(&self) -> SharedTexture {
+        SharedTexture {
+            _image: Arc::clone(&self.image),
+            _sampler: Arc::clone(&self.sampler),
+        }
     }
 
     pub fn encoding(&self) -> TexelEncoding {

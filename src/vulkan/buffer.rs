@@ -5,6 +5,7 @@ use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
 use gpu_allocator::MemoryLocation;
 
 use super::ledger::{ResourceEntry, ResourceKind, Role};
+use super::retire::Retired;
 use super::Context;
 use crate::error::{Error, Result, VkContext};
 
@@ -155,15 +156,12 @@ impl Buffer {
 
 impl Drop for Buffer {
     fn drop(&mut self) {
-        // SAFETY: the owner guarantees the GPU no longer uses the buffer (submissions wait).
-        unsafe { self.ctx.device().destroy_buffer(self.raw, None) };
-        if let (Some(allocation), Ok(mut allocator)) =
-            (self.allocation.take(), self.ctx.lock_allocator())
-        {
-            let _ = allocator.free(allocation);
-        }
-        if let (Some(id), Ok(mut ledger)) = (self.ledger_id, self.ctx.lock_ledger()) {
-            ledger.remove_resource(id);
-        }
+        // Destroyed once no frame in flight can name it (`retire`).
+        let handles = [Retired::Buffer(self.raw)]
+            .into_iter()
+            .chain(self.allocation.take().map(Retired::Memory))
+            .chain(self.ledger_id.map(Retired::LedgerResource))
+            .collect();
+        self.ctx.retire(handles);
     }
 }

@@ -62,7 +62,8 @@ impl Context {
             .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
         // SAFETY: a freshly allocated command buffer in the initial state.
         unsafe { device.begin_command_buffer(cmd, &begin) }.vk("vkBeginCommandBuffer")?;
-        let value = record(cmd);
+        // What it records completes before this returns: it opens no frame slot.
+        let value = self.recording_own(cmd, || record(cmd));
         // SAFETY: the buffer is recording; it must be ended even when recording failed.
         let ended = unsafe { device.end_command_buffer(cmd) }.vk("vkEndCommandBuffer");
         let value = value?;

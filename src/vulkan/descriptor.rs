@@ -2,6 +2,7 @@
 
 use ash::vk;
 
+use super::retire::Retired;
 use super::{Buffer, Context};
 use crate::error::{Result, VkContext};
 
@@ -162,11 +163,10 @@ impl DescriptorSet {
 
 impl Drop for DescriptorSet {
     fn drop(&mut self) {
-        let device = self.ctx.device();
-        // SAFETY: the owner guarantees no pending GPU work uses the set.
-        unsafe {
-            device.destroy_descriptor_pool(self.pool, None);
-            device.destroy_descriptor_set_layout(self.layout, None);
-        }
+        // Destroyed once no frame in flight can bind it (`retire`).
+        self.ctx.retire(vec![
+            Retired::DescriptorPool(self.pool),
+            Retired::DescriptorSetLayout(self.layout),
+        ]);
     }
 }

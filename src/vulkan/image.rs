@@ -6,6 +6,7 @@ use gpu_allocator::vulkan::{Allocation, AllocationCreateDesc, AllocationScheme};
 use gpu_allocator::MemoryLocation;
 
 use super::ledger::{ResourceEntry, ResourceKind, Role};
+use super::retire::Retired;
 use super::Context;
 use crate::error::{Error, Result, VkContext};
 
@@ -235,21 +236,21 @@ impl Image {
 
 impl Drop for Image {
     fn drop(&mut self) {
-        let device = self.ctx.device();
-        // SAFETY: the owner guarantees the GPU no longer uses the image (submissions wait).
-        unsafe {
-            if self.view != vk::ImageView::null() {
-                device.destroy_image_view(self.view, None);
-            }
-            device.destroy_image(self.raw, None);
-        }
-        if let (Some(allocation), Ok(mut allocator)) =
-            (self.allocation.take(), self.ctx.lock_allocator())
-        {
-            let _ = allocator.free(allocation);
-        }
-        if let (Some(id), Ok(mut ledger)) = (self.ledger_id, self.ctx.lock_ledger()) {
-            ledger.remove_resource(id);
-        }
+        // Destroyed once no frame in flight can name it (`retire`).
+        let view = (self.view != vk::ImageView::null()).then_some(Retired::ImageView(self.view));
+        let handles = view
+            .into_iter()
+            .chain([Retired::Image(self.raw)])
+            .chain(self.allocation.take().map(Retired::Memory))
+            .chain(self.ledger_id.map(Retired::LedgerResource))
+            .collect();
+        self.ctx.retire(handles);
     }
+}
+
+/// A texture's image and sampler held by what samples them (a renderer): the last holder's
+/// drop retires them.
+pub struct SharedTexture {
+    pub(crate) _image: std::sync::Arc<Image>,
+    pub(crate) _sampler: std::sync::Arc<super::Sampler>,
 }

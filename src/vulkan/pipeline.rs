@@ -3,6 +3,7 @@
 
 use ash::vk;
 
+use super::retire::Retired;
 use super::shaders::ShaderModule;
 use super::Context;
 use crate::error::{Result, VkContext};
@@ -332,17 +333,14 @@ fn create_layout(
 
 impl Drop for Pipeline {
     fn drop(&mut self) {
-        let device = self.ctx.device();
-        // SAFETY: the owner guarantees no pending GPU work uses the pipeline.
-        unsafe {
-            if self.raw != vk::Pipeline::null() {
-                device.destroy_pipeline(self.raw, None);
-            }
-            device.destroy_pipeline_layout(self.layout, None);
-        }
-        if let (Some(id), Ok(mut ledger)) = (self.ledger_id, self.ctx.lock_ledger()) {
-            ledger.remove_pipeline(id);
-        }
+        // Destroyed once no frame in flight can bind it (`retire`).
+        let raw = (self.raw != vk::Pipeline::null()).then_some(Retired::Pipeline(self.raw));
+        let handles = raw
+            .into_iter()
+            .chain([Retired::PipelineLayout(self.layout)])
+            .chain(self.ledger_id.map(Retired::LedgerPipeline))
+            .collect();
+        self.ctx.retire(handles);
     }
 }
 

@@ -2,6 +2,7 @@
 
 use ash::vk;
 
+use super::retire::Retired;
 use super::Context;
 use crate::error::{Error, Result, VkContext};
 
@@ -84,8 +85,8 @@ impl TimestampQueries {
 
 impl Drop for TimestampQueries {
     fn drop(&mut self) {
-        // SAFETY: the owner guarantees no pending GPU work uses the pool.
-        unsafe { self.ctx.device().destroy_query_pool(self.pool, None) };
+        // Destroyed once no frame in flight can write it (`retire`).
+        self.ctx.retire(vec![Retired::QueryPool(self.pool)]);
     }
 }
 
@@ -160,7 +161,7 @@ impl FragmentCounter {
 
 impl Drop for FragmentCounter {
     fn drop(&mut self) {
-        // SAFETY: the owner guarantees no pending GPU work uses the pool.
-        unsafe { self.ctx.device().destroy_query_pool(self.pool, None) };
+        // Destroyed once no frame in flight can write it (`retire`).
+        self.ctx.retire(vec![Retired::QueryPool(self.pool)]);
     }
 }

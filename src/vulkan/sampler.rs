@@ -2,6 +2,7 @@
 
 use ash::vk;
 
+use super::retire::Retired;
 use super::Context;
 use crate::error::{Result, VkContext};
 
@@ -48,7 +49,7 @@ impl Sampler {
 
 impl Drop for Sampler {
     fn drop(&mut self) {
-        // SAFETY: the owner guarantees no pending GPU work uses the sampler.
-        unsafe { self.ctx.device().destroy_sampler(self.raw, None) };
+        // Destroyed once no frame in flight can sample with it (`retire`).
+        self.ctx.retire(vec![Retired::Sampler(self.raw)]);
     }
 }

@@ -244,10 +244,12 @@ impl StagingRing {
     /// the whole of `image`, tightly packed: the copy waits for earlier reads of the image as
     /// [`Access::ShaderSampled`], and leaves it so for later ones.
     ///
+    /// The ring and the image are destroyed no earlier than frame slot `frame` completes
+    /// (`retire`).
+    ///
     /// # Safety
     /// `cmd` is recording on the ring's device outside a rendering scope, on the queue the
-    /// image's readers use; the frame that last used slot `frame` has completed; the image
-    /// and the ring outlive the commands.
+    /// image's readers use; the frame that last used slot `frame` has completed.
     pub(crate) unsafe fn cmd_upload(
         &mut self,
         cmd: vk::CommandBuffer,
@@ -262,6 +264,7 @@ impl StagingRing {
             ))
         })?;
         fill(slot.mapped_mut()?)?;
+        self.ctx.frame_recorded(cmd, frame);
         let device = self.ctx.device();
         let raw = image.raw();
         let region = vk::BufferImageCopy::default()

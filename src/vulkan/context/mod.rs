@@ -26,6 +26,7 @@ use super::host::{destroy_if_owned, wait_before_teardown};
 use super::instance::{create_instance, destroy_instance, has_debug_utils, Messenger};
 use super::ledger::{Ledger, ResourceReport};
 use super::physical_device::{pick_physical_device, supported_optional_features};
+use super::retire::Retirement;
 use crate::error::{Error, Result, VkContext};
 
 // Paths of `dvr::vulkan::context` from before these items had modules of their own.
@@ -136,6 +137,14 @@ pub(crate) struct Shared {
     pub(crate) ledger: Mutex<Ledger>,
     /// The memory budget set with [`Context::set_memory_budget`]; `u64::MAX`: none.
     budget_cap: AtomicU64,
+    /// What was dropped while frames that may name it are in flight (`retire`).
+    pub(crate) retirement: Mutex<Retirement>,
+}
+
+impl Shared {
+    pub(crate) fn allocator(&self) -> &Mutex<Allocator> {
+        &self.allocator
+    }
 }
 
 /// `DVR_MEMORY_BUDGET`'s bytes: a whole number, optionally followed by `K`, `M` or `G`
@@ -327,6 +336,7 @@ impl Context {
             owns_handles,
             ledger: Mutex::new(Ledger::default()),
             budget_cap: AtomicU64::new(u64::MAX),
+            retirement: Mutex::new(Retirement::default()),
         };
         Ok(Self {
             shared: Arc::new(shared),
@@ -522,6 +532,11 @@ impl Drop for Shared {
         unsafe {
             let queue = self.queue.get_mut().ok().map(|queue| *queue);
             wait_before_teardown(self.owns_handles, &self.device, queue);
+            // The device is idle: what waited for frames in flight goes now.
+            if let Ok(retirement) = self.retirement.get_mut() {
+                let handles = retirement.drain();
+                super::retire::destroy(&self.device, &self.allocator, &self.ledger, handles);
+            }
             if let Ok(pool) = self.command_pool.get_mut() {
                 self.device.destroy_command_pool(*pool, None);
             }
