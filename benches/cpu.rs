@@ -9,7 +9,7 @@ use dvr::camera::{Camera, Projection};
 use dvr::model::Compositing;
 use dvr::model::Sampling;
 use dvr::render::raycast::{CastOptions, Raycaster};
-use dvr::render::slicing::Slice3d;
+use dvr::render::slicing::{Slice3d, SliceOptions};
 use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::texture::{table_entries, table_size_for, TransferTexture, DEFAULT_TABLE_SIZE};
@@ -152,11 +152,13 @@ fn recording(c: &mut Criterion) {
     let mut slicer = Slice3d::new(
         &ctx,
         (&texture, &table),
-        Compositing::Under,
-        format,
+        SliceOptions {
+            compositing: Compositing::Under,
+            framebuffer: format,
+            shading: None,
+            classify: dvr::render::Classify::Post,
+        },
         &target.desc(),
-        None,
-        dvr::render::Classify::Post,
     )
     .expect("slicer");
     slicer

@@ -43,6 +43,9 @@ pub mod view;
 pub mod volume;
 pub mod vulkan;
 
+#[cfg(test)]
+mod gpu_interface;
+
 pub use error::{Error, Result};
 
 /// The `ash` this crate is built against. Hosts should use this one (or the same version) so

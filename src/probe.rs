@@ -8,9 +8,33 @@ use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::cmd_memory_barrier;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::pipeline::Pipeline;
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context};
+
+const SHADER: &str = "probe/sample.comp#";
+
+/// The probe's bindings: the texture, the coordinates in, the results out.
+const BINDINGS: [BindingKind; 3] = [
+    BindingKind::Sampled,
+    BindingKind::StorageBuffer,
+    BindingKind::StorageBuffer,
+];
+
+gpu_block! {
+    /// The push constants of `shaders/probe/sample.comp`.
+    struct ProbePush {
+        count: u32,
+    }
+}
+
+/// The probe's interface (both variants), for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    use crate::vulkan::interface::ShaderInterface;
+    vec![ShaderInterface::compute(SHADER, &BINDINGS).push::<ProbePush>()]
+}
 
 /// The filtered texel (`.r`, not windowed) of `volume` at each texture coordinate.
 pub fn sample_volume(
@@ -24,7 +48,7 @@ pub fn sample_volume(
         .collect();
     let results = run_probe(
         ctx,
-        "probe/sample.comp#volume",
+        &format!("{SHADER}volume"),
         volume.image().view(),
         volume.sampler().raw(),
         &padded,
@@ -41,7 +65,7 @@ pub fn sample_table(
     let padded: Vec<[f32; 4]> = coordinates.iter().map(|&u| [u, 0.0, 0.0, 0.0]).collect();
     run_probe(
         ctx,
-        "probe/sample.comp#table",
+        &format!("{SHADER}table"),
         table.image().view(),
         table.sampler().raw(),
         &padded,
@@ -61,28 +85,14 @@ fn run_probe(
         return Ok(Vec::new());
     }
     let bytes = u64::from(count) * 16;
-    let set = DescriptorSet::new(
-        ctx,
-        &[
-            BindingKind::Sampled,
-            BindingKind::StorageBuffer,
-            BindingKind::StorageBuffer,
-        ],
-        vk::ShaderStageFlags::COMPUTE,
-        "probe",
-    )?;
-    let pipeline = Pipeline::compute(ctx, shader, &[set.layout()], 4)?;
+    let set = DescriptorSet::new(ctx, &BINDINGS, vk::ShaderStageFlags::COMPUTE, "probe")?;
+    let pipeline = Pipeline::compute(ctx, shader, &[set.layout()], push_bytes::<ProbePush>())?;
     let mut input = Buffer::new(
         ctx,
         BufferDesc::upload(bytes, vk::BufferUsageFlags::STORAGE_BUFFER).role(Role::Probe),
         "probe coordinates",
     )?;
-    let input_bytes: Vec<u8> = coordinates
-        .iter()
-        .flatten()
-        .flat_map(|v| v.to_le_bytes())
-        .collect();
-    input.write(&input_bytes)?;
+    input.write(bytemuck::cast_slice(coordinates))?;
     let output = Buffer::new(
         ctx,
         BufferDesc::readback(bytes, vk::BufferUsageFlags::STORAGE_BUFFER).role(Role::Probe),
@@ -95,7 +105,7 @@ fn run_probe(
         // SAFETY: `cmd` is recording; the pipeline, set and buffers live until the wait ends.
         unsafe {
             pipeline.bind(cmd, &[set.raw()]);
-            pipeline.push_constants(cmd, &count.to_le_bytes());
+            pipeline.push_constants(cmd, &ProbePush { count });
             ctx.device().cmd_dispatch(cmd, count.div_ceil(64), 1, 1);
             cmd_memory_barrier(
                 ctx.device(),

@@ -12,7 +12,7 @@ use dvr::camera::{Camera, Projection};
 use dvr::headless::offscreen::render_frame;
 use dvr::model::Compositing;
 use dvr::model::Sampling;
-use dvr::render::slicing::Slice3d;
+use dvr::render::slicing::{Slice3d, SliceOptions};
 use dvr::render::{FrameSettings, Renderer, TargetView};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::texture::{table_size_for, TransferTexture};
@@ -143,11 +143,13 @@ fn a_host_lends_its_device_and_keeps_it() {
             let mut slicer = Slice3d::new(
                 &ctx,
                 (&texture, &table),
-                Compositing::Under,
-                TargetFormat::Rgba16F,
+                SliceOptions {
+                    compositing: Compositing::Under,
+                    framebuffer: TargetFormat::Rgba16F,
+                    shading: None,
+                    classify: dvr::render::Classify::Post,
+                },
                 &target.desc(),
-                None,
-                dvr::render::Classify::Post,
             )
             .expect("slicer");
             slicer

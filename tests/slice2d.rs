@@ -15,7 +15,7 @@ use dvr::headless::{reference_options, render_scene};
 use dvr::model::{ClassifiedFormat, Compositing, Method, Sampling};
 use dvr::output::FloatImage;
 use dvr::reference::render_reference;
-use dvr::render::slicing::{stack_axis, Slice2d};
+use dvr::render::slicing::{stack_axis, Slice2d, SliceOptions};
 use dvr::render::{Classify, FrameSettings, Renderer};
 use dvr::scene::Scene;
 use dvr::target::{RenderTarget, TargetFormat};
@@ -235,11 +235,13 @@ fn slicer(
     let slicer = Slice2d::new(
         ctx,
         (&s.texture, &s.table),
-        Compositing::Under,
-        format,
+        SliceOptions {
+            compositing: Compositing::Under,
+            framebuffer: format,
+            shading: None,
+            classify,
+        },
         &target.desc(),
-        None,
-        classify,
     )
     .expect("slicer");
     (slicer, target)

@@ -13,7 +13,7 @@ use dvr::model::Sampling;
 use dvr::model::ShadingModel;
 use dvr::output::FloatImage;
 use dvr::reference::{render_reference, ReferenceOptions};
-use dvr::render::slicing::Slice3d;
+use dvr::render::slicing::{Slice3d, SliceOptions};
 use dvr::render::{FrameSettings, Renderer};
 use dvr::target::{RenderTarget, TargetFormat};
 use dvr::transfer::TransferFunction;
@@ -51,11 +51,13 @@ fn render_shaded(
     let mut slicer = Slice3d::new(
         ctx,
         (&setup.texture, &setup.table),
-        compositing,
-        format,
+        SliceOptions {
+            compositing,
+            framebuffer: format,
+            shading,
+            classify: dvr::render::Classify::Post,
+        },
         &target.desc(),
-        shading,
-        dvr::render::Classify::Post,
     )
     .expect("slicer");
     slicer

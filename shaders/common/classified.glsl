@@ -1,8 +1,7 @@
 // Pre-interpolative classification (docs/MODEL.md §3), chosen when the pipeline is built: a
 // specialization constant (`SharedBindings::fragment_constants`), so no uniform branch.
 layout(constant_id = 1) const bool PRE_CLASSIFIED = false;
-// The classified voxels, premultiplied (a r, a g, a b, a); a 1x1x1 stand-in under post.
-layout(set = 0, binding = 10) uniform sampler3D classified;
+// Its voxels are bindings.glsl's `classified`.
 
 // A classified texel c (premultiplied) as the transfer function's sample: rgb colour, its
 // division by the opacity a undone (0 where a = 0), and a turned into the depth -ln(1 - a)

@@ -1,5 +1,8 @@
-// Per-frame parameters shared by the slicing passes. Mirrors `render::slicing::FrameUniforms`.
-layout(set = 0, binding = 0, std140) uniform Frame {
+#include "bindings.glsl"
+
+// Per-frame parameters shared by the slicing passes, mirrored member for member by
+// `render::slicing::FrameUniforms` (the reflection test compares them).
+layout(set = 0, binding = BINDING_UNIFORMS, std140) uniform Frame {
     mat4 clip_from_world;
     vec4 eye;          // xyz: eye (box space); w: 1 for perspective, 0 for orthographic
     vec4 forward;      // xyz: view direction f; w: slice spacing along f (box units)
@@ -34,15 +37,9 @@ layout(set = 0, binding = 0, std140) uniform Frame {
                          // positive on the rasterised side
 } frame;
 
-layout(set = 0, binding = 1) uniform sampler3D volume;
-layout(set = 0, binding = 2) uniform sampler1D transfer;
-#ifdef GRADIENT_VOLUME
-layout(set = 0, binding = 4) uniform sampler3D gradients;
-#endif
 #ifdef SHADOWS
 layout(set = 0, binding = 5) uniform sampler2D light_buffer;
 #endif
-layout(set = 0, binding = 9) uniform sampler2D host_depth;
 
 #include "depth.glsl"
 

@@ -1,9 +1,8 @@
 // Pre-integrated classification (docs/MODEL.md §3), chosen when the pipeline is built
-// (`SharedBindings::fragment_constants`). Needs optics.glsl's `opacity_of_depth`.
+// (`SharedBindings::fragment_constants`). Needs optics.glsl's `opacity_of_depth` and
+// bindings.glsl's `preintegration`: (premultiplied colour, optical depth) of a segment of the
+// table's length from s_f (x) to s_b (y).
 layout(constant_id = 2) const bool PREINTEGRATED = false;
-// (premultiplied colour, optical depth) of a segment of the table's length from s_f (x) to
-// s_b (y); the depth stand-in when not pre-integrating.
-layout(set = 0, binding = 11) uniform sampler2D preintegration;
 
 // The segment of length `length` from scalar `front` to `back`: (premultiplied colour,
 // opacity). The table's depth, for segments of `table_length`, scales with the length exactly

@@ -3,8 +3,11 @@
 // alone (docs/PERFORMANCE.md, "Uniform branches"): per-frame flags select between values.
 layout(constant_id = 0) const uint MODE = 0u;
 
-// Per-frame parameters of the ray casters, written by `render::raycast::uniform_bytes`.
-layout(set = 0, binding = 0, std140) uniform Cast {
+#include "../common/bindings.glsl"
+
+// Per-frame parameters of the ray casters, mirrored member for member by
+// `render::raycast::CastUniforms` (the reflection test compares them).
+layout(set = 0, binding = BINDING_UNIFORMS, std140) uniform Cast {
     vec4 eye;          // xyz: eye (box space); w: 1 perspective, 0 orthographic
     vec4 right;        // xyz: the ray's change from the image's centre to its right edge
     vec4 up;           // xyz: the same to its top edge
@@ -25,15 +28,9 @@ layout(set = 0, binding = 0, std140) uniform Cast {
     vec4 depth;          // x: 1 if the host's depth is bound; yz: 1 / the target's size
 } rc;
 
-layout(set = 0, binding = 1) uniform sampler3D volume;
-layout(set = 0, binding = 2) uniform sampler1D transfer;
 #ifdef SKIPPING
 layout(set = 0, binding = 3, std430) readonly buffer Distances { uint brick_distance[]; };
 #endif
-#ifdef GRADIENT_VOLUME
-layout(set = 0, binding = 4) uniform sampler3D gradients;
-#endif
-layout(set = 0, binding = 9) uniform sampler2D host_depth;
 
 #include "../common/depth.glsl"
 

@@ -21,6 +21,7 @@ use crate::volume::synthetic::{generate, Synthetic};
 use crate::volume::texture::{UploadOptions, VolumeTexture};
 use crate::volume::Volume;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::Context;
@@ -172,13 +173,37 @@ pub struct FillRate {
     _volume: VolumeTexture,
 }
 
+/// The roofline's bindings (the fetching variants'): the volume and the transfer table.
+const BINDINGS: [BindingKind; 2] = [BindingKind::Sampled, BindingKind::Sampled];
+const STAGES: vk::ShaderStageFlags = vk::ShaderStageFlags::from_raw(
+    vk::ShaderStageFlags::VERTEX.as_raw() | vk::ShaderStageFlags::FRAGMENT.as_raw(),
+);
+
+gpu_block! {
+    /// The push constants of `shaders/bench/fill.frag`.
+    struct FillPush {
+        /// x, y: 1 / width, 1 / height; z: 1 / layers; w: sample length over the opacity unit.
+        scale: [f32; 4],
+    }
+}
+
+/// The roofline's shaders' interfaces, for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    use crate::vulkan::interface::ShaderInterface;
+    let numbered = [(0, BINDINGS[0]), (1, BINDINGS[1])];
+    ["bench/layers.vert", "bench/fill.frag#"]
+        .map(|shader| ShaderInterface::new(shader, STAGES, &numbered).push::<FillPush>())
+        .to_vec()
+}
+
 /// One recorded roofline frame.
 struct FillPass<'a> {
     ctx: &'a Context,
     pipeline: &'a Pipeline,
     set: Option<vk::DescriptorSet>,
     layers: u32,
-    push: [f32; 4],
+    push: FillPush,
 }
 
 impl FillPass<'_> {
@@ -189,7 +214,6 @@ impl FillPass<'_> {
     /// `COLOR_ATTACHMENT_OPTIMAL`; the set's textures must outlive the commands.
     unsafe fn record(&self, cmd: vk::CommandBuffer, target: &TargetView) -> Result<()> {
         let device = self.ctx.device();
-        let push: Vec<u8> = self.push.iter().flat_map(|v| v.to_le_bytes()).collect();
         let sets: Vec<vk::DescriptorSet> = self.set.into_iter().collect();
         // SAFETY: upheld by the caller.
         unsafe {
@@ -201,7 +225,7 @@ impl FillPass<'_> {
                 None,
             );
             self.pipeline.bind(cmd, &sets);
-            self.pipeline.push_constants(cmd, &push);
+            self.pipeline.push_constants(cmd, &self.push);
             device.cmd_draw(cmd, 3, self.layers, 0, 0);
             device.cmd_end_rendering(cmd);
         }
@@ -227,12 +251,7 @@ impl FillRate {
             1.0 / 256.0,
         )?;
         let table = TransferTexture::new(ctx, &tf, table_size_for(ctx))?;
-        let set = DescriptorSet::new(
-            ctx,
-            &[BindingKind::Sampled, BindingKind::Sampled],
-            vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
-            "fill-rate",
-        )?;
+        let set = DescriptorSet::new(ctx, &BINDINGS, STAGES, "fill-rate")?;
         let sampled = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
         set.write_image(0, volume.image().view(), volume.sampler().raw(), sampled);
         set.write_image(1, table.image().view(), table.sampler().raw(), sampled);
@@ -279,7 +298,7 @@ impl FillRate {
         let pipeline = Pipeline::graphics(
             &self.ctx,
             &GraphicsDesc {
-                push_constant_bytes: 16,
+                push_constant_bytes: push_bytes::<FillPush>(),
                 ..GraphicsDesc::new(
                     "bench/layers.vert",
                     fragment,
@@ -294,12 +313,14 @@ impl FillRate {
             pipeline: &pipeline,
             set,
             layers,
-            push: [
-                1.0 / width as f32,
-                1.0 / height as f32,
-                1.0 / layers as f32,
-                1.0,
-            ],
+            push: FillPush {
+                scale: [
+                    1.0 / width as f32,
+                    1.0 / height as f32,
+                    1.0 / layers as f32,
+                    1.0,
+                ],
+            },
         };
         let mut gpu_ms = Vec::new();
         let mut counts = Vec::new();

@@ -12,10 +12,32 @@ use crate::target::{DepthView, TargetView};
 use crate::view::DepthDirection;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier_aspect};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc};
+
+/// The quads' one binding: their corners and colours.
+const BINDINGS: [(u32, BindingKind); 1] = [(0, BindingKind::StorageBuffer)];
+
+gpu_block! {
+    /// The push constants of `shaders/opaque/quad.vert`.
+    struct QuadPush {
+        clip_from_box: [f32; 16],
+    }
+}
+
+/// The opaque scene's shaders' interfaces, for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    use crate::vulkan::interface::ShaderInterface;
+    ["opaque/quad.vert", "opaque/quad.frag"]
+        .map(|shader| {
+            ShaderInterface::new(shader, vk::ShaderStageFlags::VERTEX, &BINDINGS).push::<QuadPush>()
+        })
+        .to_vec()
+}
 
 /// The depth format of the headless host.
 pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
@@ -41,17 +63,17 @@ impl OpaqueScene {
         extent: vk::Extent2D,
         direction: DepthDirection,
     ) -> Result<Self> {
-        let floats: Vec<f32> = quads
+        // quad.vert's `Quads`: five vec4s a quad, its corners then its colour.
+        let vectors: Vec<[f32; 4]> = quads
             .iter()
             .flat_map(|q| {
                 let corners = q.corners.map(|c| [c.x, c.y, c.z, 1.0]);
                 let [r, g, b] = q.color;
                 corners.into_iter().chain([[r, g, b, 1.0]])
             })
-            .flatten()
-            .map(|v| v as f32)
+            .map(|v| v.map(|c| c as f32))
             .collect();
-        let bytes: Vec<u8> = floats.iter().flat_map(|v| v.to_le_bytes()).collect();
+        let bytes: &[u8] = bytemuck::cast_slice(&vectors);
         let mut buffer = Buffer::new(
             ctx,
             BufferDesc::upload(
@@ -61,10 +83,10 @@ impl OpaqueScene {
             .role(Role::OpaqueGeometry),
             "opaque quads",
         )?;
-        buffer.write(&bytes)?;
+        buffer.write(bytes)?;
         let set = DescriptorSet::with_bindings(
             ctx,
-            &[(0, BindingKind::StorageBuffer)],
+            &BINDINGS,
             vk::ShaderStageFlags::VERTEX,
             "opaque quads",
         )?;
@@ -85,7 +107,7 @@ impl OpaqueScene {
         let pipeline = Pipeline::graphics(
             ctx,
             &GraphicsDesc {
-                push_constant_bytes: 64,
+                push_constant_bytes: push_bytes::<QuadPush>(),
                 depth: Some(DepthDesc {
                     format: DEPTH_FORMAT,
                     test: true,
@@ -134,12 +156,9 @@ impl OpaqueScene {
             DepthDirection::Reversed => 0.0,
         };
         let [r, g, b] = background.map(|c| c as f32);
-        let push: Vec<u8> = clip_from_box
-            .as_mat4()
-            .to_cols_array()
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
+        let push = QuadPush {
+            clip_from_box: clip_from_box.as_mat4().to_cols_array(),
+        };
         // SAFETY: upheld by the caller; the depth image and quads are this scene's own.
         unsafe {
             cmd_image_barriers(

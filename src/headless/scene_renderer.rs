@@ -13,11 +13,11 @@ use crate::output::FloatImage;
 use crate::render::raycast::{CastOptions, MultipassRaycaster, Raycaster, DEFAULT_STEPS_PER_PASS};
 use crate::render::renderer::{camera_reach, FrameSettings, Renderer};
 use crate::render::shading_of;
-use crate::render::slicing::{HalfAngle, Slice2d, Slice3d};
+use crate::render::slicing::{HalfAngle, Slice2d, Slice3d, SliceOptions};
 use crate::render::Classify;
 use crate::scene::Scene;
+use crate::target::RenderTarget;
 use crate::target::TargetDesc;
-use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::{table_size_for, TransferTexture};
 use crate::view::{DepthDirection, View};
 use crate::volume::texture::{UploadOptions, VolumeTexture};
@@ -232,15 +232,8 @@ pub fn build_renderer(
 }
 
 /// The constructor whose signature both plain slicers share.
-type PlainSlicerNew<T> = fn(
-    &Context,
-    (&VolumeTexture, &TransferTexture),
-    Compositing,
-    TargetFormat,
-    &TargetDesc,
-    Option<(crate::model::ShadingModel, crate::model::Gradients)>,
-    Classify,
-) -> Result<T>;
+type PlainSlicerNew<T> =
+    fn(&Context, (&VolumeTexture, &TransferTexture), SliceOptions, &TargetDesc) -> Result<T>;
 
 /// The slicer of `method`, `slice2d` or `slice3d`, for the scene's compositing and shading.
 fn plain_slicer(
@@ -256,17 +249,13 @@ fn plain_slicer(
         (scene, textures): (&Scene, (&VolumeTexture, &TransferTexture)),
         (target, classify): (&TargetDesc, Classify),
     ) -> Result<T> {
-        let render = &scene.render;
-        let (compositing, format) = (render.compositing, render.framebuffer);
-        new(
-            ctx,
-            textures,
-            compositing,
-            format,
-            target,
-            shading_of(scene),
+        let options = SliceOptions {
+            compositing: scene.render.compositing,
+            framebuffer: scene.render.framebuffer,
+            shading: shading_of(scene),
             classify,
-        )
+        };
+        new(ctx, textures, options, target)
     }
     Ok(if method == Method::Slice2d {
         let mut slicer = build(Slice2d::new, ctx, (scene, textures), (target, classify))?;

@@ -1,5 +1,7 @@
-//! The descriptor bindings every renderer shares, declared once. Set 0 of each method's shaders
-//! (`shaders/common/frame.glsl`, `shaders/raycast/cast.glsl`) binds:
+//! The descriptor bindings every renderer shares, declared once on each side: here and in
+//! `shaders/common/bindings.glsl` (which `frame.glsl` and `cast.glsl` include); a unit test
+//! below holds the two lists equal, and the reflection test (`src/gpu_interface.rs`) checks
+//! every shader's SPIR-V against the layouts built here. Set 0 binds:
 //!
 //! | binding | what |
 //! |---|---|
@@ -28,6 +30,7 @@ use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::interface::Block;
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
 
@@ -38,6 +41,11 @@ pub(crate) const GRADIENTS: u32 = 4;
 pub(crate) const DEPTH: u32 = 9;
 pub(crate) const CLASSIFIED: u32 = 10;
 pub(crate) const PREINTEGRATION: u32 = 11;
+
+/// The stages every renderer's set is visible to.
+const STAGES: vk::ShaderStageFlags = vk::ShaderStageFlags::from_raw(
+    vk::ShaderStageFlags::VERTEX.as_raw() | vk::ShaderStageFlags::FRAGMENT.as_raw(),
+);
 
 /// What a renderer derives from the volume and table besides sampling them: precomputed
 /// gradients for shading, the classified volume of pre-interpolative classification, and the
@@ -114,19 +122,9 @@ impl SharedBindings {
         ]
     }
 
-    /// Creates `frames` sets with the shared bindings and the method's `own` (binding, kind)
-    /// pairs, host-visible uniform buffers of `uniform_bytes`, the gradient volume at binding
-    /// 4 for precomputed gradients and the classified volume at binding 10 for
-    /// pre-interpolative classification. The method writes its own bindings.
-    pub(crate) fn new(
-        ctx: &Context,
-        (volume, transfer): (&VolumeTexture, &TransferTexture),
-        uniform_bytes: u64,
-        derived: Derived,
-        own: &[(u32, BindingKind)],
-        (frames, name): (u32, &str),
-    ) -> Result<Self> {
-        let precomputed = derived.gradients == Some(Gradients::Precomputed);
+    /// The set's layout: the shared bindings, [`GRADIENTS`] where gradients are
+    /// precomputed, and the method's `own` (binding, kind) pairs.
+    fn layout_bindings(precomputed: bool, own: &[(u32, BindingKind)]) -> Vec<(u32, BindingKind)> {
         let mut bindings = vec![
             (UNIFORMS, BindingKind::Uniform),
             (VOLUME, BindingKind::Sampled),
@@ -139,6 +137,39 @@ impl SharedBindings {
             bindings.push((GRADIENTS, BindingKind::Sampled));
         }
         bindings.extend_from_slice(own);
+        bindings
+    }
+
+    /// The interface of `shader` in a method whose sets hold these bindings, `own` and
+    /// uniform block `U` (every binding it may have: gradients included), for the
+    /// reflection test.
+    #[cfg(test)]
+    pub(crate) fn interface<U: Block>(
+        shader: &str,
+        own: &[(u32, BindingKind)],
+    ) -> crate::vulkan::interface::ShaderInterface {
+        crate::vulkan::interface::ShaderInterface::new(
+            shader,
+            STAGES,
+            &Self::layout_bindings(true, own),
+        )
+        .uniform::<U>(UNIFORMS)
+    }
+
+    /// Creates `frames` sets with the shared bindings and the method's `own` (binding, kind)
+    /// pairs, host-visible buffers for uniform block `U`, the gradient volume at binding 4
+    /// for precomputed gradients and the classified volume at binding 10 for
+    /// pre-interpolative classification. The method writes its own bindings.
+    pub(crate) fn new<U: Block>(
+        ctx: &Context,
+        (volume, transfer): (&VolumeTexture, &TransferTexture),
+        derived: Derived,
+        own: &[(u32, BindingKind)],
+        (frames, name): (u32, &str),
+    ) -> Result<Self> {
+        let precomputed = derived.gradients == Some(Gradients::Precomputed);
+        let bindings = Self::layout_bindings(precomputed, own);
+        let uniform_bytes = std::mem::size_of::<U>() as u64;
         let no_depth = stand_in(
             ctx,
             ImageDesc::new_2d(vk::Format::R32_SFLOAT, [1, 1]),
@@ -179,7 +210,7 @@ impl SharedBindings {
             let set = DescriptorSet::with_bindings(
                 ctx,
                 &bindings,
-                vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
+                STAGES,
                 &format!("{name} frame {frame}"),
             )?;
             let buffer = Buffer::new(
@@ -287,10 +318,11 @@ impl SharedBindings {
             .ok_or_else(|| self.frame_error(frame))
     }
 
-    /// Writes frame `frame`'s uniforms.
-    pub(crate) fn write_uniforms(&mut self, frame: usize, bytes: &[u8]) -> Result<()> {
+    /// Writes frame `frame`'s uniforms (the block the sets were made for).
+    pub(crate) fn write_uniforms<U: Block>(&mut self, frame: usize, uniforms: &U) -> Result<()> {
         let error = self.frame_error(frame);
-        self.uniforms.get_mut(frame).ok_or(error)?.write(bytes)
+        let buffer = self.uniforms.get_mut(frame).ok_or(error)?;
+        buffer.write(bytemuck::bytes_of(uniforms))
     }
 
     fn frame_error(&self, frame: usize) -> Error {
@@ -414,53 +446,30 @@ fn stand_in(ctx: &Context, desc: ImageDesc, name: &str) -> Result<Image> {
 
 #[cfg(test)]
 mod tests {
-    use crate::render::raycast::UNIFORM_BYTES;
-    use crate::render::slicing::FrameUniforms;
-    use crate::vulkan::shaders::spirv;
-
-    /// The size of the uniform block at set 0, binding 0 of shader `name`, from its SPIR-V.
-    fn uniform_block_bytes(name: &str) -> usize {
-        let words = spirv(name).expect("embedded shader");
-        let entry = spirq::ReflectConfig::new()
-            .spv(words)
-            .ref_all_rscs(true)
-            .reflect()
-            .expect("reflect");
-        let bytes = entry
-            .iter()
-            .flat_map(|e| e.vars.iter())
-            .find_map(|var| match var {
-                spirq::var::Variable::Descriptor { desc_bind, ty, .. }
-                    if desc_bind.into_inner() == (0, super::UNIFORMS) =>
-                {
-                    ty.nbyte()
-                }
-                _ => None,
-            });
-        bytes.unwrap_or_else(|| panic!("{name} has no uniform block at set 0, binding 0"))
-    }
+    /// `shaders/common/bindings.glsl`, whose `#define BINDING_<NAME> <n>` lines are the
+    /// shaders' side of the numbers here.
+    const GLSL: &str = include_str!("../../shaders/common/bindings.glsl");
 
     #[test]
-    fn uniform_blocks_match_their_rust_layouts() {
-        for name in [
-            "slicing/slice.vert#view",
-            "slicing/slice.frag#emission",
-            "slicing/slice.frag#shadowed_shaded_gradients",
-            "slicing/slice.vert#stack",
-            "slicing/slice.frag#stack_emission_shaded",
-        ] {
-            assert_eq!(
-                uniform_block_bytes(name) as u64,
-                FrameUniforms::BYTES,
-                "{name}"
-            );
-            assert_eq!(
-                FrameUniforms::default().to_bytes().len() as u64,
-                FrameUniforms::BYTES
-            );
-        }
-        for name in ["raycast/raycast.frag#plain", "raycast/multipass.frag#march"] {
-            assert_eq!(uniform_block_bytes(name) as u64, UNIFORM_BYTES, "{name}");
-        }
+    fn the_shared_bindings_match_the_glsl_include() {
+        let ours = [
+            ("UNIFORMS", super::UNIFORMS),
+            ("VOLUME", super::VOLUME),
+            ("TRANSFER", super::TRANSFER),
+            ("GRADIENTS", super::GRADIENTS),
+            ("DEPTH", super::DEPTH),
+            ("CLASSIFIED", super::CLASSIFIED),
+            ("PREINTEGRATION", super::PREINTEGRATION),
+        ];
+        let mut theirs: Vec<(&str, u32)> = GLSL
+            .lines()
+            .filter_map(|line| line.trim().strip_prefix("#define BINDING_"))
+            .map(|rest| {
+                let (name, number) = rest.split_once(' ').expect("#define BINDING_NAME n");
+                (name, number.trim().parse().expect("a binding number"))
+            })
+            .collect();
+        theirs.sort_by_key(|&(_, n)| n);
+        assert_eq!(theirs, ours);
     }
 }

@@ -38,6 +38,18 @@ pub(crate) struct Accumulation {
     composite: Pipeline,
 }
 
+/// The composite's one binding: the accumulation image.
+const BINDINGS: [(u32, BindingKind); 1] = [(0, BindingKind::Sampled)];
+
+/// The composite's shaders' interfaces, for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    use crate::vulkan::interface::ShaderInterface;
+    ["common/fullscreen.vert", "common/composite.frag"]
+        .map(|shader| ShaderInterface::new(shader, vk::ShaderStageFlags::FRAGMENT, &BINDINGS))
+        .to_vec()
+}
+
 impl Accumulation {
     /// An image of `format` and the target's size, composited as `compositing` needs.
     pub(crate) fn new(
@@ -50,7 +62,7 @@ impl Accumulation {
         let image = RenderTarget::intermediate(ctx, target.extent, format)?;
         let set = DescriptorSet::with_bindings(
             ctx,
-            &[(0, BindingKind::Sampled)],
+            &BINDINGS,
             vk::ShaderStageFlags::FRAGMENT,
             &format!("{name} composite"),
         )?;

@@ -14,6 +14,7 @@ use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::cmd_memory_barrier;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
+use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::pipeline::Pipeline;
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context};
@@ -35,6 +36,59 @@ pub const DEFAULT_BRICK_SIZE: u32 = 4;
 const BINS: u64 = 256;
 /// Bricks along z per invocation of minmax.comp's `layers` (its constant `RUN`).
 const MINMAX_RUN: u32 = 16;
+
+/// The bindings of minmax.comp (the volume) and visibility.comp (the transfer table): the
+/// texture, then three storage buffers.
+const SAMPLED_AND_BUFFERS: [BindingKind; 4] = [
+    BindingKind::Sampled,
+    BindingKind::StorageBuffer,
+    BindingKind::StorageBuffer,
+    BindingKind::StorageBuffer,
+];
+/// The bindings of distance.comp: source, destination, packed distances, queues.
+const DISTANCE_BINDINGS: [BindingKind; 4] = [BindingKind::StorageBuffer; 4];
+
+gpu_block! {
+    /// The push constants of `shaders/skipping/minmax.comp`.
+    struct MinMaxPush {
+        /// xyz: the brick grid.
+        bricks: [u32; 4],
+    }
+}
+
+gpu_block! {
+    /// The push constants of `shaders/skipping/visibility.comp`.
+    struct VisibilityPush {
+        /// xy: the scalar mapping `[t0, k]`.
+        mapping: [f32; 4],
+        /// Bricks.
+        count: u32,
+        /// The push range stays 32 bytes, as it always was.
+        _pad: [u32; 3],
+    }
+}
+
+gpu_block! {
+    /// The push constants of `shaders/skipping/distance.comp`.
+    struct DistancePush {
+        /// xyz: the brick grid; w: the axis of this pass.
+        grid: [u32; 4],
+    }
+}
+
+/// The skipping passes' interfaces, for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    use crate::vulkan::interface::ShaderInterface;
+    vec![
+        ShaderInterface::compute("skipping/minmax.comp#", &SAMPLED_AND_BUFFERS)
+            .push::<MinMaxPush>(),
+        ShaderInterface::compute("skipping/visibility.comp#", &SAMPLED_AND_BUFFERS)
+            .push::<VisibilityPush>(),
+        ShaderInterface::compute("skipping/distance.comp#", &DISTANCE_BINDINGS)
+            .push::<DistancePush>(),
+    ]
+}
 
 /// The brick grid of one volume.
 pub struct BrickGrid {
@@ -62,7 +116,7 @@ pub struct BrickGrid {
     minmax_set: DescriptorSet,
     layers_pipeline: Pipeline,
     apron_pipeline: Pipeline,
-    minmax_push: Vec<u8>,
+    minmax_push: MinMaxPush,
 }
 
 impl BrickGrid {
@@ -106,7 +160,7 @@ impl BrickGrid {
         let distance_set = |from: &Buffer, to: &Buffer| -> Result<DescriptorSet> {
             let set = DescriptorSet::new(
                 ctx,
-                &[BindingKind::StorageBuffer; 4],
+                &DISTANCE_BINDINGS,
                 vk::ShaderStageFlags::COMPUTE,
                 "brick distance pass",
             )?;
@@ -122,12 +176,7 @@ impl BrickGrid {
         ];
         let minmax_set = DescriptorSet::new(
             ctx,
-            &[
-                BindingKind::Sampled,
-                BindingKind::StorageBuffer,
-                BindingKind::StorageBuffer,
-                BindingKind::StorageBuffer,
-            ],
+            &SAMPLED_AND_BUFFERS,
             vk::ShaderStageFlags::COMPUTE,
             "brick min-max",
         )?;
@@ -144,22 +193,17 @@ impl BrickGrid {
         let minmax_pipeline = |variant: &str| {
             let shader = format!("skipping/minmax.comp#{variant}");
             let constants = [brick_size, MINMAX_RUN];
-            Pipeline::compute_specialized(ctx, &shader, &minmax_layouts, 16, &constants)
+            let bytes = push_bytes::<MinMaxPush>();
+            Pipeline::compute_specialized(ctx, &shader, &minmax_layouts, bytes, &constants)
         };
         let layers_pipeline = minmax_pipeline("layers")?;
         let apron_pipeline = minmax_pipeline("apron")?;
-        let push: Vec<u8> = [grid[0], grid[1], grid[2], 0]
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
+        let push = MinMaxPush {
+            bricks: [grid[0], grid[1], grid[2], 0],
+        };
         let set = DescriptorSet::new(
             ctx,
-            &[
-                BindingKind::Sampled,
-                BindingKind::StorageBuffer,
-                BindingKind::StorageBuffer,
-                BindingKind::StorageBuffer,
-            ],
+            &SAMPLED_AND_BUFFERS,
             vk::ShaderStageFlags::COMPUTE,
             "brick visibility",
         )?;
@@ -174,24 +218,29 @@ impl BrickGrid {
         set.write_buffer(3, &pairs[0]);
         let layouts = [set.layout()];
         let distance_layouts = [distance_sets[0].layout()];
-        let nearest_pipeline =
-            Pipeline::compute(ctx, "skipping/distance.comp#nearest", &distance_layouts, 16)?;
-        let distance_pipeline =
-            Pipeline::compute(ctx, "skipping/distance.comp#axis", &distance_layouts, 16)?;
-        let combine_pipeline =
-            Pipeline::compute(ctx, "skipping/distance.comp#combine", &distance_layouts, 16)?;
+        let distance_pass = |variant: &str| {
+            let shader = format!("skipping/distance.comp#{variant}");
+            Pipeline::compute(
+                ctx,
+                &shader,
+                &distance_layouts,
+                push_bytes::<DistancePush>(),
+            )
+        };
+        let nearest_pipeline = distance_pass("nearest")?;
+        let distance_pipeline = distance_pass("axis")?;
+        let combine_pipeline = distance_pass("combine")?;
+        let visibility_pipeline = |variant: &str| {
+            let shader = format!("skipping/visibility.comp#{variant}");
+            Pipeline::compute(ctx, &shader, &layouts, push_bytes::<VisibilityPush>())
+        };
         let grid_object = Self {
             ctx: ctx.clone(),
             grid,
             brick_size,
             scalar_mapping: volume.scalar_mapping(),
-            bins_pipeline: Pipeline::compute(ctx, "skipping/visibility.comp#bins", &layouts, 32)?,
-            bricks_pipeline: Pipeline::compute(
-                ctx,
-                "skipping/visibility.comp#bricks",
-                &layouts,
-                32,
-            )?,
+            bins_pipeline: visibility_pipeline("bins")?,
+            bricks_pipeline: visibility_pipeline("bricks")?,
             minmax,
             bins,
             flags,
@@ -297,12 +346,11 @@ impl BrickGrid {
         let device = ctx.device();
         let count = self.brick_count();
         let [t0, k] = self.scalar_mapping;
-        let mut push: Vec<u8> = [t0, k, 0.0, 0.0]
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
-        push.extend_from_slice(&(count as u32).to_le_bytes());
-        push.resize(32, 0);
+        let push = VisibilityPush {
+            mapping: [t0, k, 0.0, 0.0],
+            count: count as u32,
+            _pad: [0; 3],
+        };
         // SAFETY: upheld by the caller.
         unsafe {
             // Earlier frames' ray casters read the flags: no overwriting before they finish.
@@ -343,10 +391,10 @@ impl BrickGrid {
                     _ => (&self.combine_pipeline, count),
                 };
                 pipeline.bind(cmd, &[self.distance_sets[pass as usize % 2].raw()]);
-                let push: Vec<u8> = [self.grid[0], self.grid[1], self.grid[2], pass]
-                    .iter()
-                    .flat_map(|v| v.to_le_bytes())
-                    .collect();
+                let [x, y, z] = self.grid;
+                let push = DistancePush {
+                    grid: [x, y, z, pass],
+                };
                 pipeline.push_constants(cmd, &push);
                 let (gx, gy) = groups_for(ctx, invocations);
                 device.cmd_dispatch(cmd, gx, gy, 1);

@@ -7,12 +7,17 @@
 use ash::vk;
 
 use super::texture::TransferTexture;
+use super::ParamsPush;
 use crate::error::Result;
 use crate::model::ClassifiedFormat;
 use crate::volume::texture::VolumeTexture;
+use crate::vulkan::interface::push_bytes;
 use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
 use crate::vulkan::Role;
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
+
+/// The classification shader; `#rgba8`, `#rgba16f` name its variants.
+pub(super) const SHADER: &str = "classify/classify.comp#";
 
 impl ClassifiedFormat {
     /// The image format.
@@ -28,7 +33,7 @@ impl ClassifiedFormat {
 /// them (kept, to reclassify).
 pub struct ClassifiedVolume {
     pass: VoxelPass,
-    push: Vec<u8>,
+    push: ParamsPush,
     sampler: Sampler,
     dims: [u32; 3],
     format: ClassifiedFormat,
@@ -44,11 +49,10 @@ impl ClassifiedVolume {
     ) -> Result<Self> {
         let dims = volume.dims();
         let [t0, k] = volume.scalar_mapping();
-        let push: Vec<u8> = [t0, k, transfer.size() as f32, 0.0]
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
-        let shader = format!("classify/classify.comp#{}", format.name());
+        let push = ParamsPush {
+            params: [t0, k, transfer.size() as f32, 0.0],
+        };
+        let shader = format!("{SHADER}{}", format.name());
         let pass = VoxelPass::new(
             ctx,
             &VoxelPassDesc {
@@ -59,7 +63,7 @@ impl ClassifiedVolume {
                     (transfer.image().view(), transfer.sampler().raw()),
                 ],
                 output: ImageDesc::new_3d(format.vk(), dims).role(Role::ClassifiedVolume),
-                push_bytes: 16,
+                push_bytes: push_bytes::<ParamsPush>(),
                 name: "classified volume",
             },
         )?;

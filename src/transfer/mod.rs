@@ -7,6 +7,26 @@ pub mod step_table;
 pub mod texture;
 
 use crate::error::{Error, Result};
+use crate::vulkan::interface::gpu_block;
+
+gpu_block! {
+    /// The push constants the transfer table's compute passes share
+    /// (`shaders/classify/*.comp`): four parameters, each shader's own.
+    pub(crate) struct ParamsPush {
+        pub(crate) params: [f32; 4],
+    }
+}
+
+/// The classification passes' interfaces, for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    use crate::vulkan::voxel_pass::VoxelPass;
+    vec![
+        VoxelPass::interface::<ParamsPush>(classified::SHADER, 2),
+        VoxelPass::interface::<ParamsPush>(preintegrated::SHADER, 1),
+        VoxelPass::interface::<ParamsPush>(step_table::SHADER, 1),
+    ]
+}
 
 /// docs/MODEL.md §2's default opacity unit, in box units.
 pub const DEFAULT_OPACITY_UNIT: f64 = 1.0 / 256.0;

@@ -10,7 +10,9 @@ use std::sync::Arc;
 use ash::vk;
 
 use super::texture::TransferTexture;
+use super::ParamsPush;
 use crate::error::{Error, Result};
+use crate::vulkan::interface::push_bytes;
 use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
 use crate::vulkan::Role;
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
@@ -22,6 +24,8 @@ pub const TABLE_SIZE: u32 = 256;
 
 /// Bytes of device memory the table takes (RGBA32F).
 pub const TABLE_BYTES: u64 = TABLE_SIZE as u64 * TABLE_SIZE as u64 * 16;
+
+pub(super) const SHADER: &str = "classify/preintegrate.comp";
 
 /// The table for segments of `length` (box units), and the pass that builds it.
 pub struct PreintegrationTable {
@@ -50,12 +54,12 @@ impl PreintegrationTable {
         let pass = VoxelPass::new(
             ctx,
             &VoxelPassDesc {
-                shader: "classify/preintegrate.comp",
+                shader: SHADER,
                 local_size: [8, 8, 1],
                 inputs: &[(transfer.image().view(), transfer.sampler().raw())],
                 output: ImageDesc::new_2d(FORMAT, [TABLE_SIZE, TABLE_SIZE])
                     .role(Role::PreintegrationTable),
-                push_bytes: 16,
+                push_bytes: push_bytes::<ParamsPush>(),
                 name: "pre-integration table",
             },
         )?;
@@ -72,17 +76,16 @@ impl PreintegrationTable {
     }
 
     /// The pass's push constants for the transfer table's opacity unit now.
-    fn push(&self) -> Vec<u8> {
+    fn push(&self) -> ParamsPush {
         let unit = f64::from_bits(self.opacity_unit.load(Ordering::Relaxed));
-        [
-            (self.length / unit) as f32,
-            self.transfer_size as f32,
-            self.transfer_size.min(MAX_SUBSTEPS_PER_UNIT) as f32,
-            0.0,
-        ]
-        .iter()
-        .flat_map(|v| v.to_le_bytes())
-        .collect()
+        ParamsPush {
+            params: [
+                (self.length / unit) as f32,
+                self.transfer_size as f32,
+                self.transfer_size.min(MAX_SUBSTEPS_PER_UNIT) as f32,
+                0.0,
+            ],
+        }
     }
 
     /// Records the table's rebuild into `cmd` (after the transfer table's update, before the

@@ -13,12 +13,15 @@ use std::sync::Arc;
 use ash::vk;
 
 use super::texture::TransferTexture;
+use super::ParamsPush;
 use crate::error::Result;
+use crate::vulkan::interface::push_bytes;
 use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
 use crate::vulkan::Role;
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
 
 const FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
+pub(super) const SHADER: &str = "classify/step_table.comp";
 
 /// The table, the pass that builds it, and what it holds now.
 pub struct StepTable {
@@ -38,11 +41,11 @@ impl StepTable {
         let pass = VoxelPass::new(
             ctx,
             &VoxelPassDesc {
-                shader: "classify/step_table.comp",
+                shader: SHADER,
                 local_size: [64, 1, 1],
                 inputs: &[(transfer.image().view(), transfer.sampler().raw())],
                 output: ImageDesc::new_1d(FORMAT, transfer.size()).role(Role::StepTable),
-                push_bytes: 16,
+                push_bytes: push_bytes::<ParamsPush>(),
                 name: "step table",
             },
         )?;
@@ -73,10 +76,9 @@ impl StepTable {
         if self.built_for.get() == Some(wanted) {
             return;
         }
-        let push: Vec<u8> = [step_per_unit, 0.0, 0.0, 0.0]
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
+        let push = ParamsPush {
+            params: [step_per_unit, 0.0, 0.0, 0.0],
+        };
         // SAFETY: upheld by the caller.
         unsafe { self.pass.cmd_run(cmd, &push) };
         self.built_for.set(Some(wanted));

@@ -6,17 +6,35 @@ use ash::vk;
 
 use super::texture::VolumeTexture;
 use crate::error::Result;
+use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
 use crate::vulkan::Role;
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
 
 const FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
+const SHADER: &str = "gradient/gradient.comp";
+
+gpu_block! {
+    /// The push constants of `shaders/gradient/gradient.comp`.
+    struct GradientPush {
+        /// xy: the scalar mapping `[t0, k]`.
+        mapping: [f32; 4],
+        /// xyz: twice the spacing, relative to the largest.
+        twice_spacing: [f32; 4],
+    }
+}
+
+/// The gradient pass's interface, for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    vec![VoxelPass::interface::<GradientPush>(SHADER, 1)]
+}
 
 /// Gradients of a volume on the GPU, and the compute pass that makes them (kept, so that they
 /// can be recomputed when the voxels change).
 pub struct GradientVolume {
     pass: VoxelPass,
-    push: Vec<u8>,
+    push: GradientPush,
     sampler: Sampler,
 }
 
@@ -32,18 +50,18 @@ impl GradientVolume {
             .into_iter()
             .fold(f64::MIN_POSITIVE, f64::max);
         let spacing = volume.spacing().map(|s| (2.0 * s / largest) as f32);
-        let push: Vec<u8> = [t0, k, 0.0, 0.0, spacing[0], spacing[1], spacing[2], 0.0]
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
+        let push = GradientPush {
+            mapping: [t0, k, 0.0, 0.0],
+            twice_spacing: [spacing[0], spacing[1], spacing[2], 0.0],
+        };
         let pass = VoxelPass::new(
             ctx,
             &VoxelPassDesc {
-                shader: "gradient/gradient.comp",
+                shader: SHADER,
                 local_size: [4, 4, 4],
                 inputs: &[(volume.image().view(), volume.sampler().raw())],
                 output: ImageDesc::new_3d(FORMAT, volume.dims()).role(Role::GradientVolume),
-                push_bytes: 32,
+                push_bytes: push_bytes::<GradientPush>(),
                 name: "gradient volume",
             },
         )?;

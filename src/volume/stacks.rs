@@ -8,9 +8,24 @@
 use ash::vk;
 
 use crate::error::{Error, Result};
+use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::voxel_pass::{VoxelPass, VoxelPassDesc};
 use crate::vulkan::Role;
 use crate::vulkan::{Context, Image, ImageDesc, Sampler};
+
+gpu_block! {
+    /// The push constants of `shaders/stacks/stack.comp`.
+    struct StackPush {
+        /// 0, 1, 2: the stack across x, y, z.
+        axis: u32,
+    }
+}
+
+/// The stack passes' interface (every format's variant), for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    vec![VoxelPass::interface::<StackPush>("stacks/stack.comp#", 1)]
+}
 
 /// The stack format and shader variant of a source format: the same texels where the device
 /// can store them, else 32-bit float (which holds every 8- and 16-bit UNORM value).
@@ -92,7 +107,7 @@ impl SliceStacks {
                     local_size: [8, 8, 1],
                     inputs: &[(source.view(), sampler)],
                     output,
-                    push_bytes: 4,
+                    push_bytes: push_bytes::<StackPush>(),
                     name: ["slice stack x", "slice stack y", "slice stack z"][axis],
                 },
             )
@@ -131,7 +146,7 @@ impl SliceStacks {
     pub unsafe fn cmd_rebuild(&self, cmd: vk::CommandBuffer) {
         for (axis, pass) in (0u32..).zip(&self.passes) {
             // SAFETY: upheld by the caller.
-            unsafe { pass.cmd_run(cmd, &axis.to_le_bytes()) };
+            unsafe { pass.cmd_run(cmd, &StackPush { axis }) };
         }
     }
 

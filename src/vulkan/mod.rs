@@ -7,7 +7,8 @@
 //! (borrowed handles and who destroys what). Resources: [`buffer`], [`image`], [`sampler`],
 //! [`staging`] (uploads and readbacks), [`commands`] (one-shot submissions), [`barrier`],
 //! [`descriptor`], [`pipeline`], [`rendering`] (dynamic rendering), [`query`] (timestamps and
-//! pipeline statistics), [`shaders`].
+//! pipeline statistics), [`shaders`], [`interface`] (the uniform and push-constant blocks as
+//! structs, and what each pipeline declares, for the reflection test).
 //!
 //! Design notes:
 //! - [`Context`] is a cheap clone of an `Arc`: every resource keeps one, so the device outlives
@@ -29,6 +30,7 @@ pub mod device;
 pub mod host;
 pub mod image;
 pub mod instance;
+pub mod interface;
 pub mod ledger;
 pub mod physical_device;
 pub mod pipeline;

@@ -3,6 +3,7 @@
 
 use ash::vk;
 
+use super::interface::Block;
 use super::shaders::ShaderModule;
 use super::Context;
 use crate::error::{Result, VkContext};
@@ -290,20 +291,24 @@ impl Pipeline {
         }
     }
 
-    /// Pushes `bytes` as push constants at offset 0, for every stage of the layout.
+    /// Pushes `block` as push constants at offset 0, for every stage of the layout.
     ///
     /// # Safety
-    /// `cmd` must be recording with this pipeline bound, and `bytes` fit the declared range.
-    pub unsafe fn push_constants(&self, cmd: vk::CommandBuffer, bytes: &[u8]) {
+    /// `cmd` must be recording with this pipeline bound, and `block` fit the declared range.
+    pub unsafe fn push_constants<B: Block>(&self, cmd: vk::CommandBuffer, block: &B) {
         let stages = match self.bind_point {
             vk::PipelineBindPoint::COMPUTE => vk::ShaderStageFlags::COMPUTE,
             _ => vk::ShaderStageFlags::VERTEX | vk::ShaderStageFlags::FRAGMENT,
         };
         // SAFETY: upheld by the caller.
         unsafe {
-            self.ctx
-                .device()
-                .cmd_push_constants(cmd, self.layout, stages, 0, bytes)
+            self.ctx.device().cmd_push_constants(
+                cmd,
+                self.layout,
+                stages,
+                0,
+                bytemuck::bytes_of(block),
+            )
         };
     }
 }

@@ -6,6 +6,7 @@ use ash::vk;
 
 use super::barrier::{cmd_image_barriers, image_barrier};
 use super::descriptor::{BindingKind, DescriptorSet};
+use super::interface::{Block, ShaderInterface};
 use super::pipeline::Pipeline;
 use super::{Access, Context, Image, ImageDesc};
 use crate::error::{Error, Result};
@@ -52,8 +53,7 @@ impl VoxelPass {
                 .usage(vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::SAMPLED),
             desc.name,
         )?;
-        let mut kinds = vec![BindingKind::Sampled; desc.inputs.len()];
-        kinds.push(BindingKind::StorageImage);
+        let kinds = Self::bindings(desc.inputs.len());
         let set = DescriptorSet::new(ctx, &kinds, vk::ShaderStageFlags::COMPUTE, desc.name)?;
         for (binding, &(view, sampler)) in (0u32..).zip(desc.inputs) {
             set.write_image(
@@ -83,6 +83,19 @@ impl VoxelPass {
         })
     }
 
+    /// The set's bindings for `inputs` sampled images: those, then the storage image.
+    pub fn bindings(inputs: usize) -> Vec<BindingKind> {
+        let mut kinds = vec![BindingKind::Sampled; inputs];
+        kinds.push(BindingKind::StorageImage);
+        kinds
+    }
+
+    /// The interface of a pass running `shader` on `inputs` sampled images with push block
+    /// `B`.
+    pub fn interface<B: Block>(shader: impl Into<String>, inputs: usize) -> ShaderInterface {
+        ShaderInterface::compute(shader, &Self::bindings(inputs)).push::<B>()
+    }
+
     /// The image the pass writes.
     pub fn image(&self) -> &Image {
         &self.image
@@ -94,7 +107,7 @@ impl VoxelPass {
     /// # Safety
     /// `cmd` is recording on this pass's device outside a rendering scope; the images the pass
     /// samples and the pass itself outlive the commands.
-    pub unsafe fn cmd_run(&self, cmd: vk::CommandBuffer, push: &[u8]) {
+    pub unsafe fn cmd_run<B: Block>(&self, cmd: vk::CommandBuffer, push: &B) {
         let device = self.ctx.device();
         let [x, y, z] = self.groups;
         let image = self.image.raw();
@@ -129,7 +142,7 @@ impl VoxelPass {
     /// # Safety
     /// The images the pass samples are alive, and no other thread submits to the queue
     /// meanwhile.
-    pub unsafe fn run(&self, push: &[u8]) -> Result<()> {
+    pub unsafe fn run<B: Block>(&self, push: &B) -> Result<()> {
         self.ctx.submit_and_wait(|cmd| {
             // SAFETY: upheld by the caller; the wait ends before anything is freed.
             unsafe { self.cmd_run(cmd, push) };

@@ -20,6 +20,7 @@ use super::Classify;
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, ShadingModel};
 use crate::target::TargetFormat;
+use crate::vulkan::interface::gpu_block;
 
 /// What a ray caster is built for.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -38,12 +39,29 @@ pub struct CastOptions {
     pub classify: Classify,
 }
 
-/// Bytes of the uniform block of `shaders/raycast/cast.glsl` (std140).
-pub(crate) const UNIFORM_BYTES: u64 = 14 * 16 + 2 * 64;
+gpu_block! {
+    /// The uniform block `Cast` of `shaders/raycast/cast.glsl` (std140); its comments there
+    /// say what each member holds.
+    pub(crate) struct CastUniforms {
+        pub(crate) eye: [f32; 4],
+        pub(crate) right: [f32; 4],
+        pub(crate) up: [f32; 4],
+        pub(crate) forward: [f32; 4],
+        pub(crate) half_extent: [f32; 4],
+        pub(crate) near_box: [f32; 4],
+        pub(crate) params: [f32; 4],
+        pub(crate) shading: [f32; 4],
+        pub(crate) light: [f32; 4],
+        pub(crate) voxel: [f32; 4],
+        pub(crate) spacing: [f32; 4],
+        pub(crate) counts: [u32; 4],
+        pub(crate) bricks: [u32; 4],
+        pub(crate) clip_from_world: [f32; 16],
+        pub(crate) box_from_clip: [f32; 16],
+        pub(crate) depth: [f32; 4],
+    }
+}
 
-/// The uniform block of `shaders/raycast/cast.glsl` ([`UNIFORM_BYTES`]) for one frame of a
-/// ray caster built with `options` for `geometry` and `target`; `bricks` is the brick grid and
-/// brick size when skipping.
 /// What the caster derives besides sampling: gradients for shading, the classified volume.
 pub(crate) fn derived(options: &CastOptions) -> crate::render::bindings::Derived {
     crate::render::bindings::Derived {
@@ -52,12 +70,15 @@ pub(crate) fn derived(options: &CastOptions) -> crate::render::bindings::Derived
     }
 }
 
-pub(crate) fn uniform_bytes(
+/// The uniform block of `shaders/raycast/cast.glsl` for one frame of a ray caster built with
+/// `options` for `geometry` and `target`; `bricks` is the brick grid and brick size when
+/// skipping.
+pub(crate) fn cast_uniforms(
     (geometry, target): (&RenderGeometry, &TargetDesc),
     options: &CastOptions,
     settings: &FrameSettings,
     bricks: Option<([u32; 3], u32)>,
-) -> Result<Vec<u8>> {
+) -> Result<CastUniforms> {
     let rays = settings.rays(target.extent)?;
     let clip_from_box = settings.view.clip_from_box();
     let step = settings.ray_step(geometry.half_extent)?;
@@ -87,53 +108,50 @@ pub(crate) fn uniform_bytes(
     // caster starts its rays there rather than at a far eye (shaders/raycast/cast.glsl).
     let along = -rays.eye.dot(rays.forward) / rays.forward.length_squared();
     let near_box = rays.eye + along * rays.forward;
-    let floats: [[f32; 4]; 11] = [
-        v3(rays.eye, perspective),
-        v3(rays.right, 1.0),
-        v3(rays.up, 1.0),
-        v3(rays.forward, step),
-        v3(geometry.half_extent, threshold),
-        v3(near_box, jitter),
-        [
+    Ok(CastUniforms {
+        eye: v3(rays.eye, perspective),
+        right: v3(rays.right, 1.0),
+        up: v3(rays.up, 1.0),
+        forward: v3(rays.forward, step),
+        half_extent: v3(geometry.half_extent, threshold),
+        near_box: v3(near_box, jitter),
+        params: [
             geometry.scalar_mapping[0],
             geometry.scalar_mapping[1],
             (1.0 / geometry.opacity_unit()) as f32,
             geometry.table_size as f32,
         ],
-        coefficients,
+        shading: coefficients,
         light,
-        [
+        voxel: [
             1.0 / geometry.dims[0] as f32,
             1.0 / geometry.dims[1] as f32,
             1.0 / geometry.dims[2] as f32,
             brick_size as f32,
         ],
-        [
+        spacing: [
             twice_spacing[0],
             twice_spacing[1],
             twice_spacing[2],
             options.classify.preintegration().unwrap_or(0.0) as f32,
         ],
-    ];
-    let counts = [
-        0,
-        settings.jitter_seed.unwrap_or(0),
-        target.extent.width,
-        target.extent.height,
-    ];
-    let bricks = [grid[0], grid[1], grid[2], 0];
-    let clip = clip_from_box.as_mat4().to_cols_array();
-    let box_from_clip = clip_from_box.inverse().as_mat4().to_cols_array();
-    Ok(floats
-        .iter()
-        .flatten()
-        .flat_map(|v| v.to_le_bytes())
-        .chain(counts.iter().chain(&bricks).flat_map(|v| v.to_le_bytes()))
-        .chain(
-            clip.iter()
-                .chain(&box_from_clip)
-                .flat_map(|v| v.to_le_bytes()),
-        )
-        .chain(target.depth_uniform().iter().flat_map(|v| v.to_le_bytes()))
-        .collect())
+        counts: [
+            0,
+            settings.jitter_seed.unwrap_or(0),
+            target.extent.width,
+            target.extent.height,
+        ],
+        bricks: [grid[0], grid[1], grid[2], 0],
+        clip_from_world: clip_from_box.as_mat4().to_cols_array(),
+        box_from_clip: clip_from_box.inverse().as_mat4().to_cols_array(),
+        depth: target.depth_uniform(),
+    })
+}
+
+/// Both casters' shaders' interfaces, for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    let mut interfaces = single_pass::interface();
+    interfaces.extend(multipass::interface());
+    interfaces
 }

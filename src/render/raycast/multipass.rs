@@ -16,7 +16,7 @@
 
 use ash::vk;
 
-use super::{derived, uniform_bytes, CastOptions, UNIFORM_BYTES};
+use super::{cast_uniforms, derived, CastOptions, CastUniforms};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method};
 use crate::render::bindings::{forward_derived_updates, SharedBindings};
@@ -32,6 +32,7 @@ use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
 use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
+use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::Role;
@@ -49,6 +50,34 @@ const ENTRY_BINDING: u32 = 5;
 const RAYS_BINDING: u32 = 6;
 const STARTS_BINDING: u32 = 7;
 const ACCUMULATED_BINDING: u32 = 8;
+const OWN_BINDINGS: [(u32, BindingKind); 4] = [
+    (ENTRY_BINDING, BindingKind::Sampled),
+    (RAYS_BINDING, BindingKind::Sampled),
+    (STARTS_BINDING, BindingKind::Sampled),
+    (ACCUMULATED_BINDING, BindingKind::Sampled),
+];
+
+gpu_block! {
+    /// The push constants of `shaders/raycast/multipass.frag`.
+    struct MultipassPush {
+        pass_index: u32,
+        steps_per_pass: u32,
+    }
+}
+
+/// The multi-pass caster's shaders' interfaces, for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    [
+        "raycast/box.vert",
+        "common/fullscreen.vert",
+        "raycast/multipass.frag#",
+    ]
+    .map(|shader| {
+        SharedBindings::interface::<CastUniforms>(shader, &OWN_BINDINGS).push::<MultipassPush>()
+    })
+    .to_vec()
+}
 
 struct Passes {
     entry: Pipeline,
@@ -120,18 +149,11 @@ impl MultipassRaycaster {
                 feature: "depth attachment",
             });
         }
-        let sampled = BindingKind::Sampled;
-        let own = [
-            (ENTRY_BINDING, sampled),
-            (RAYS_BINDING, sampled),
-            (STARTS_BINDING, sampled),
-            (ACCUMULATED_BINDING, sampled),
-        ];
+        let own = OWN_BINDINGS;
         let gradients = options.shading.map(|(_, g)| g);
-        let bindings = SharedBindings::new(
+        let bindings = SharedBindings::new::<CastUniforms>(
             ctx,
             (volume, transfer),
-            UNIFORM_BYTES,
             derived(&options),
             &own,
             (target.frames_in_flight, "raycast-multipass"),
@@ -198,7 +220,7 @@ impl MultipassRaycaster {
             Pipeline::graphics(
                 ctx,
                 &GraphicsDesc {
-                    push_constant_bytes: 8,
+                    push_constant_bytes: push_bytes::<MultipassPush>(),
                     depth,
                     fragment_constants: &constants,
                     ..GraphicsDesc::new(vertex, &fragment, &layouts, formats, blend)
@@ -277,13 +299,13 @@ impl Renderer for MultipassRaycaster {
     /// Writes the frame's uniforms and decides the number of marching passes (enough for the
     /// longest path through the box, its diagonal).
     fn prepare(&mut self, frame_index: usize, settings: &FrameSettings) -> Result<FramePlan> {
-        let bytes = uniform_bytes(
+        let uniforms = cast_uniforms(
             (&self.geometry, &self.target),
             &self.options,
             settings,
             None,
         )?;
-        self.bindings.write_uniforms(frame_index, &bytes)?;
+        self.bindings.write_uniforms(frame_index, &uniforms)?;
         let diagonal = 2.0 * self.geometry.half_extent.length();
         let span = f64::from(self.steps_per_pass) * settings.ray_step(self.geometry.half_extent)?;
         let passes = (diagonal / span).ceil().clamp(1.0, 1e6) as u32;
@@ -359,7 +381,7 @@ impl PassRecorder<'_, '_> {
         &self,
         colours: &[(vk::ImageView, Load)],
         depth: Option<(vk::ImageView, Option<f32>)>,
-        (pipeline, push): (&Pipeline, Option<&[u8]>),
+        (pipeline, push): (&Pipeline, Option<&MultipassPush>),
         vertices: u32,
         name: &'static str,
     ) {
@@ -368,8 +390,8 @@ impl PassRecorder<'_, '_> {
         unsafe {
             cmd_begin_rendering(device, cmd, self.extent, colours, depth);
             pipeline.bind(cmd, self.sets);
-            if let Some(bytes) = push {
-                pipeline.push_constants(cmd, bytes);
+            if let Some(push) = push {
+                pipeline.push_constants(cmd, push);
             }
             device.cmd_draw(cmd, vertices, 1, 0, 0);
             device.cmd_end_rendering(cmd);
@@ -474,8 +496,10 @@ impl MultipassRaycaster {
         // SAFETY: upheld by the caller; the images are this caster's own.
         unsafe {
             for index in 0..passes {
-                let push = [index, self.steps_per_pass];
-                let push: Vec<u8> = push.iter().flat_map(|v| v.to_le_bytes()).collect();
+                let push = MultipassPush {
+                    pass_index: index,
+                    steps_per_pass: self.steps_per_pass,
+                };
                 let first = index == 0;
                 let load = if first {
                     Load::Clear([0.0; 4])

@@ -17,7 +17,7 @@
 
 use ash::vk;
 
-use super::{derived, uniform_bytes, CastOptions, UNIFORM_BYTES};
+use super::{cast_uniforms, derived, CastOptions, CastUniforms};
 use crate::error::Result;
 use crate::model::{Compositing, Gradients, Method};
 use crate::render::bindings::SharedBindings;
@@ -43,6 +43,19 @@ use crate::vulkan::Context;
 const BRICK_FLAGS_BINDING: u32 = 3;
 /// Binding of the step table (the transfer table where there is none).
 const STEP_TABLE_BINDING: u32 = 13;
+/// The caster's own bindings; the brick flags only when skipping.
+const OWN_BINDINGS: [(u32, BindingKind); 2] = [
+    (STEP_TABLE_BINDING, BindingKind::Sampled),
+    (BRICK_FLAGS_BINDING, BindingKind::StorageBuffer),
+];
+
+/// The single-pass caster's shaders' interfaces, for the reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    ["common/fullscreen.vert", "raycast/raycast.frag#"]
+        .map(|shader| SharedBindings::interface::<CastUniforms>(shader, &OWN_BINDINGS))
+        .to_vec()
+}
 
 /// A single-pass ray caster for one volume, transfer table, set of options and target.
 pub struct Raycaster {
@@ -75,16 +88,12 @@ impl Raycaster {
                 Compositing::Under | Compositing::Over | Compositing::XRay
             );
         let gradients = options.shading.map(|(_, g)| g);
-        let mut own = vec![(STEP_TABLE_BINDING, BindingKind::Sampled)];
-        if skipping {
-            own.push((BRICK_FLAGS_BINDING, BindingKind::StorageBuffer));
-        }
-        let bindings = SharedBindings::new(
+        let own = &OWN_BINDINGS[..if skipping { 2 } else { 1 }];
+        let bindings = SharedBindings::new::<CastUniforms>(
             ctx,
             (volume, transfer),
-            UNIFORM_BYTES,
             derived(&options),
-            &own,
+            own,
             (target.frames_in_flight, "raycast"),
         )?;
         let step_table = if options.classify == Classify::Post
@@ -185,8 +194,8 @@ impl Renderer for Raycaster {
 
     fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
         let bricks = self.bricks.as_ref().map(|b| (b.grid(), b.brick_size()));
-        let bytes = uniform_bytes((&self.geometry, &self.target), &self.options, frame, bricks)?;
-        self.bindings.write_uniforms(frame_index, &bytes)?;
+        let uniforms = cast_uniforms((&self.geometry, &self.target), &self.options, frame, bricks)?;
+        self.bindings.write_uniforms(frame_index, &uniforms)?;
         // The step table's factor, in the single precision the uniforms give the shader.
         let step = frame.ray_step(self.geometry.half_extent)? as f32;
         let per_unit = (1.0 / self.geometry.opacity_unit()) as f32;

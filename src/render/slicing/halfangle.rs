@@ -49,7 +49,7 @@ use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 const LIGHT_FORMAT: vk::Format = vk::Format::R16G16B16A16_SFLOAT;
 /// Binding of the light buffer, read by the eye passes.
-const LIGHT_BINDING: u32 = 5;
+pub(super) const LIGHT_BINDING: u32 = 5;
 
 /// The eye's compositing order for one frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -162,10 +162,9 @@ impl HalfAngle {
             "light buffer",
         )?;
         let gradients = shading.map(|(_, g)| g);
-        let bindings = SharedBindings::new(
+        let bindings = SharedBindings::new::<FrameUniforms>(
             ctx,
             (volume, transfer),
-            FrameUniforms::BYTES,
             Derived {
                 gradients,
                 classify,
@@ -298,8 +297,7 @@ impl Renderer for HalfAngle {
             c.z as f32,
             self.light.ambient as f32,
         ];
-        self.bindings
-            .write_uniforms(frame_index, &uniforms.to_bytes())?;
+        self.bindings.write_uniforms(frame_index, &uniforms)?;
         self.plans.set(
             frame_index,
             HalfAnglePlan {

@@ -21,10 +21,13 @@ use ash::vk;
 use glam::{DMat4, DVec3, DVec4};
 
 use super::geometry::RenderGeometry;
+use super::Classify;
 use crate::camera::box_corners;
 use crate::error::{Error, Result};
-use crate::model::{Sampling, ShadingModel};
+use crate::model::{Compositing, Gradients, Sampling, ShadingModel};
+use crate::target::TargetFormat;
 use crate::view::{DepthDirection, View, ViewRays};
+use crate::vulkan::interface::gpu_block;
 
 /// The most slices one draw makes; more is a mistake in the scene rather than a request.
 pub const MAX_SLICES: u32 = 1 << 20;
@@ -201,36 +204,71 @@ impl SliceView {
     }
 }
 
-/// The uniform block of `shaders/common/frame.glsl` (std140, 496 bytes).
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct FrameUniforms {
-    pub(crate) clip_from_world: [f32; 16],
-    pub(crate) eye: [f32; 4],
-    pub(crate) forward: [f32; 4],
-    pub(crate) half_extent: [f32; 4],
-    pub(crate) background: [f32; 4],
-    pub(crate) params: [f32; 4],
-    pub(crate) counts: [u32; 4],
-    pub(crate) shading: [f32; 4],
-    pub(crate) light: [f32; 4],
-    pub(crate) voxel: [f32; 4],
-    pub(crate) spacing: [f32; 4],
-    pub(crate) light_clip_from_world: [f32; 16],
-    pub(crate) light_dir: [f32; 4],
-    pub(crate) light_color: [f32; 4],
-    pub(crate) view_forward: [f32; 4],
-    pub(crate) box_from_clip: [f32; 16],
-    pub(crate) depth: [f32; 4],
-    pub(crate) start_plane: [f32; 4],
-    pub(crate) stack_u: [f32; 4],
-    pub(crate) stack_v: [f32; 4],
-    pub(crate) stack_layers: [f32; 4],
-    pub(crate) near_plane: [f32; 4],
+/// What a plain slicer ([`Slice3d`], [`Slice2d`]) is built for.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SliceOptions {
+    pub compositing: Compositing,
+    /// The format an accumulation image blends in (the scene's `render.framebuffer`), where
+    /// the slicer needs one.
+    pub framebuffer: TargetFormat,
+    /// Shading and where its gradients come from; `None`: unshaded. Shading applies to
+    /// emission-absorption only (MIP/MinIP and x-ray have no colour to shade).
+    pub shading: Option<(ShadingModel, Gradients)>,
+    /// How samples are classified (docs/MODEL.md §3).
+    pub classify: Classify,
+}
+
+/// The slicers' shaders' interfaces (every slicer's own bindings together), for the
+/// reflection test.
+#[cfg(test)]
+pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    use crate::render::bindings::SharedBindings;
+    use crate::vulkan::descriptor::BindingKind;
+    let own = [
+        (passes::EXTREMUM_BINDING, BindingKind::Sampled),
+        (halfangle::LIGHT_BINDING, BindingKind::Sampled),
+        (slice2d::STACK_BINDING, BindingKind::Sampled),
+    ];
+    [
+        "common/fullscreen.vert",
+        "slicing/slice.vert#",
+        "slicing/slice.frag#",
+        "slicing/resolve_extremum.frag",
+    ]
+    .map(|shader| SharedBindings::interface::<FrameUniforms>(shader, &own))
+    .to_vec()
+}
+
+gpu_block! {
+    /// The uniform block `Frame` of `shaders/common/frame.glsl` (std140, 496 bytes); its
+    /// comments there say what each member holds.
+    pub(crate) struct FrameUniforms {
+        pub(crate) clip_from_world: [f32; 16],
+        pub(crate) eye: [f32; 4],
+        pub(crate) forward: [f32; 4],
+        pub(crate) half_extent: [f32; 4],
+        pub(crate) background: [f32; 4],
+        pub(crate) params: [f32; 4],
+        pub(crate) counts: [u32; 4],
+        pub(crate) shading: [f32; 4],
+        pub(crate) light: [f32; 4],
+        pub(crate) voxel: [f32; 4],
+        pub(crate) spacing: [f32; 4],
+        pub(crate) light_clip_from_world: [f32; 16],
+        pub(crate) light_dir: [f32; 4],
+        pub(crate) light_color: [f32; 4],
+        pub(crate) view_forward: [f32; 4],
+        pub(crate) box_from_clip: [f32; 16],
+        pub(crate) depth: [f32; 4],
+        pub(crate) start_plane: [f32; 4],
+        pub(crate) stack_u: [f32; 4],
+        pub(crate) stack_v: [f32; 4],
+        pub(crate) stack_layers: [f32; 4],
+        pub(crate) near_plane: [f32; 4],
+    }
 }
 
 impl FrameUniforms {
-    pub(crate) const BYTES: u64 = 496;
-
     /// Everything but the counts and the light of shadows: slices along `axis` as `plan`
     /// says, seen by `view`, `depth` saying whether the host's depth is bound (`x`) and one
     /// over the target's size (`yz`).
@@ -285,54 +323,5 @@ impl FrameUniforms {
             stack_layers: [0.0; 4],
             near_plane: view.near_plane.as_vec4().to_array(),
         }
-    }
-
-    pub(crate) fn to_bytes(self) -> Vec<u8> {
-        let floats = |values: &[[f32; 4]]| -> Vec<u8> {
-            values
-                .iter()
-                .flatten()
-                .flat_map(|v| v.to_le_bytes())
-                .collect()
-        };
-        let mut bytes: Vec<u8> = self
-            .clip_from_world
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
-        bytes.extend(floats(&[
-            self.eye,
-            self.forward,
-            self.half_extent,
-            self.background,
-            self.params,
-        ]));
-        bytes.extend(self.counts.iter().flat_map(|v| v.to_le_bytes()));
-        bytes.extend(floats(&[
-            self.shading,
-            self.light,
-            self.voxel,
-            self.spacing,
-        ]));
-        bytes.extend(
-            self.light_clip_from_world
-                .iter()
-                .flat_map(|v| v.to_le_bytes()),
-        );
-        bytes.extend(floats(&[
-            self.light_dir,
-            self.light_color,
-            self.view_forward,
-        ]));
-        bytes.extend(self.box_from_clip.iter().flat_map(|v| v.to_le_bytes()));
-        bytes.extend(floats(&[
-            self.depth,
-            self.start_plane,
-            self.stack_u,
-            self.stack_v,
-            self.stack_layers,
-            self.near_plane,
-        ]));
-        bytes
     }
 }

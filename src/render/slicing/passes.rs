@@ -23,7 +23,7 @@
 
 use ash::vk;
 
-use super::{FrameUniforms, SlicePlan, SliceView};
+use super::{FrameUniforms, SliceOptions, SlicePlan, SliceView};
 use crate::error::Result;
 use crate::model::{Compositing, Gradients, ShadingModel};
 use crate::render::bindings::{Derived, SharedBindings};
@@ -44,7 +44,7 @@ use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
 /// Binding of the MIP/MinIP intermediate image, read by the resolve pass.
-const EXTREMUM_BINDING: u32 = 3;
+pub(super) const EXTREMUM_BINDING: u32 = 3;
 
 /// Where the slices blend.
 enum Blending {
@@ -69,6 +69,25 @@ pub(crate) struct SliceShaders {
     pub fragment_prefix: &'static str,
 }
 
+/// What a slicer adds to a plain slicer's core: its own bindings, its shaders, its name.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SlicerDesc<'a> {
+    pub own: &'a [(u32, BindingKind)],
+    pub shaders: SliceShaders,
+    pub name: &'a str,
+}
+
+/// What a slicer's passes draw: how they composite, the format an accumulation image takes,
+/// the gradients of shading (`None` unshaded), and the slicer's shaders and name.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SlicePassesDesc<'a> {
+    pub compositing: Compositing,
+    pub framebuffer: TargetFormat,
+    pub gradients: Option<Gradients>,
+    pub shaders: SliceShaders,
+    pub name: &'a str,
+}
+
 /// A plain slicer's bindings, passes, shading and classification for one volume, transfer
 /// table, compositing mode and target.
 pub(crate) struct SlicerCore {
@@ -81,26 +100,31 @@ pub(crate) struct SlicerCore {
 }
 
 impl SlicerCore {
-    /// Checks the target and the classification against `compositing`, then builds the
-    /// bindings (with the slicer's `own`, and an extremum's) and the passes of `shaders`.
-    /// Shading applies to emission; MIP/MinIP and x-ray have no colour to shade.
+    /// Checks the target and the classification against the compositing of `options`, then
+    /// builds the bindings (with the slicer's own, and an extremum's) and the passes of its
+    /// shaders. Shading applies to emission; MIP/MinIP and x-ray have no colour to shade.
     pub(crate) fn new(
         ctx: &Context,
         (volume, transfer): (&VolumeTexture, &TransferTexture),
-        (compositing, framebuffer): (Compositing, TargetFormat),
-        (target, shading, classify): (&TargetDesc, Option<(ShadingModel, Gradients)>, Classify),
-        (own, shaders, name): (&[(u32, BindingKind)], SliceShaders, &str),
+        (options, target): (&SliceOptions, &TargetDesc),
+        slicer: &SlicerDesc<'_>,
     ) -> Result<Self> {
+        let SliceOptions {
+            compositing,
+            framebuffer,
+            shading,
+            classify,
+        } = *options;
+        let SlicerDesc { own, shaders, name } = *slicer;
         target.validate(ctx)?;
         classify.check(compositing)?;
         let shading = shading.filter(|_| compositing.is_emission_absorption());
         let gradients = shading.map(|(_, g)| g);
         let mut bindings_own = own.to_vec();
         bindings_own.extend_from_slice(SlicePasses::own_bindings(compositing));
-        let bindings = SharedBindings::new(
+        let bindings = SharedBindings::new::<FrameUniforms>(
             ctx,
             (volume, transfer),
-            FrameUniforms::BYTES,
             Derived {
                 gradients,
                 classify,
@@ -111,10 +135,14 @@ impl SlicerCore {
         let passes = SlicePasses::new(
             ctx,
             &bindings,
-            (compositing, framebuffer),
             target,
-            gradients,
-            (shaders, name),
+            &SlicePassesDesc {
+                compositing,
+                framebuffer,
+                gradients,
+                shaders,
+                name,
+            },
         )?;
         Ok(Self {
             target: *target,
@@ -155,8 +183,7 @@ impl SlicerCore {
         uniforms: &FrameUniforms,
         count: u32,
     ) -> Result<FramePlan> {
-        self.bindings
-            .write_uniforms(frame_index, &uniforms.to_bytes())?;
+        self.bindings.write_uniforms(frame_index, uniforms)?;
         plans.set(frame_index, plan)?;
         Ok(FramePlan {
             slices: Some(count),
@@ -272,17 +299,22 @@ impl SlicePasses {
         }
     }
 
-    /// Builds what `compositing` needs, and nothing else: an accumulation image only for
-    /// `under` (or a target of another format than `framebuffer`), the intermediate and the
-    /// resolve pass only for `mip` / `minip`. `gradients` are shading's, `None` unshaded.
+    /// Builds what `desc.compositing` needs, and nothing else: an accumulation image only for
+    /// `under` (or a target of another format than `desc.framebuffer`), the intermediate and
+    /// the resolve pass only for `mip` / `minip`.
     pub(crate) fn new(
         ctx: &Context,
         bindings: &SharedBindings,
-        (compositing, framebuffer): (Compositing, TargetFormat),
         target: &TargetDesc,
-        gradients: Option<Gradients>,
-        (shaders, name): (SliceShaders, &str),
+        desc: &SlicePassesDesc<'_>,
     ) -> Result<Self> {
+        let SlicePassesDesc {
+            compositing,
+            framebuffer,
+            gradients,
+            shaders,
+            name,
+        } = *desc;
         let is_extremum = compositing.is_extremum();
         let layouts = [bindings.layout()];
         let constants = bindings.fragment_constants(compositing, target);

@@ -16,16 +16,16 @@
 use ash::vk;
 use glam::DVec3;
 
-use super::passes::{SliceShaders, SlicerCore};
-use super::{refuse_oblique_rays, smallest_cosine_meeting_the_box, SlicePlan, SliceView};
+use super::passes::{SliceShaders, SlicerCore, SlicerDesc};
+use super::{
+    refuse_oblique_rays, smallest_cosine_meeting_the_box, SliceOptions, SlicePlan, SliceView,
+};
 use crate::error::{Error, Result};
-use crate::model::{Compositing, Gradients, Method, Sampling, ShadingModel};
+use crate::model::{Compositing, Method, Sampling};
 use crate::render::renderer::PassMarks;
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
-use crate::render::Classify;
-use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
 use crate::view::ViewRays;
 use crate::volume::gradient::GradientVolume;
@@ -36,7 +36,7 @@ use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::Context;
 
 /// Binding of the frame's stack (`shaders/slicing/slice.frag`), rewritten each frame.
-const STACK_BINDING: u32 = 12;
+pub(super) const STACK_BINDING: u32 = 12;
 
 /// How near two components of the view direction must be to count as a tie (relative): far
 /// above the rounding of a direction built from angles, far below any turn one can see.
@@ -182,17 +182,14 @@ pub struct Slice2d {
 }
 
 impl Slice2d {
-    /// Builds the three stacks (of the scalars, or under [`Classify::Pre`] of the classified
+    /// Builds the three stacks (of the scalars, or under [`crate::render::Classify::Pre`] of the classified
     /// voxels) and what `compositing` needs, as [`super::Slice3d::new`]. Opacity is corrected
     /// for the ray's length between planes until [`Self::set_correction`] says otherwise.
     pub fn new(
         ctx: &Context,
         (volume, transfer): (&VolumeTexture, &TransferTexture),
-        compositing: Compositing,
-        framebuffer: TargetFormat,
+        options: SliceOptions,
         target: &TargetDesc,
-        shading: Option<(ShadingModel, Gradients)>,
-        classify: Classify,
     ) -> Result<Self> {
         let shaders = SliceShaders {
             vertex: "slicing/slice.vert#stack",
@@ -201,9 +198,12 @@ impl Slice2d {
         let core = SlicerCore::new(
             ctx,
             (volume, transfer),
-            (compositing, framebuffer),
-            (target, shading, classify),
-            (&[(STACK_BINDING, BindingKind::Sampled)], shaders, "slice2d"),
+            (&options, target),
+            &SlicerDesc {
+                own: &[(STACK_BINDING, BindingKind::Sampled)],
+                shaders,
+                name: "slice2d",
+            },
         )?;
         let source = match &core.bindings.classified {
             Some(classified) => (classified.image(), classified.sampler().raw()),

@@ -11,17 +11,17 @@
 
 use ash::vk;
 
-use super::passes::{SliceShaders, SlicerCore};
-use super::{refuse_oblique_rays, smallest_cosine_meeting_the_box, SlicePlan, SliceView};
+use super::passes::{SliceShaders, SlicerCore, SlicerDesc};
+use super::{
+    refuse_oblique_rays, smallest_cosine_meeting_the_box, SliceOptions, SlicePlan, SliceView,
+};
 use crate::error::Result;
-use crate::model::{Compositing, Gradients, Method, ShadingModel};
+use crate::model::{Compositing, Method};
 use crate::render::bindings::forward_derived_updates;
 use crate::render::renderer::PassMarks;
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
-use crate::render::Classify;
-use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
@@ -43,11 +43,8 @@ impl Slice3d {
     pub fn new(
         ctx: &Context,
         textures: (&VolumeTexture, &TransferTexture),
-        compositing: Compositing,
-        framebuffer: TargetFormat,
+        options: SliceOptions,
         target: &TargetDesc,
-        shading: Option<(ShadingModel, Gradients)>,
-        classify: Classify,
     ) -> Result<Self> {
         let shaders = SliceShaders {
             vertex: "slicing/slice.vert#view",
@@ -58,9 +55,12 @@ impl Slice3d {
             core: SlicerCore::new(
                 ctx,
                 textures,
-                (compositing, framebuffer),
-                (target, shading, classify),
-                (&[], shaders, "slice3d"),
+                (&options, target),
+                &SlicerDesc {
+                    own: &[],
+                    shaders,
+                    name: "slice3d",
+                },
             )?,
             plans: FramePlans::new(target, "Slice3d"),
         })
