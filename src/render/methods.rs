@@ -8,7 +8,7 @@
 use ash::vk;
 
 use super::raycast::{CastOptions, MultipassRaycaster, Raycaster, DEFAULT_STEPS_PER_PASS};
-use super::slicing::{HalfAngle, Slice2d, Slice3d};
+use super::slicing::{HalfAngle, Slice2d, Slice3d, SliceOptions};
 use super::{Classify, Renderer, TargetDesc};
 use crate::error::{Error, Result};
 use crate::model::{
@@ -258,11 +258,8 @@ static SLICE3D: MethodRow = MethodRow {
         Ok(Box::new(Slice3d::new(
             ctx,
             i.textures,
-            i.compositing,
-            i.framebuffer,
+            slice_options(i),
             i.target,
-            i.shading,
-            i.classify,
         )?))
     }),
 };
@@ -283,15 +280,7 @@ static SLICE2D: MethodRow = MethodRow {
         Derived::PlaneStencil,
     ],
     build: Some(|ctx, i| {
-        let mut slicer = Slice2d::new(
-            ctx,
-            i.textures,
-            i.compositing,
-            i.framebuffer,
-            i.target,
-            i.shading,
-            i.classify,
-        )?;
+        let mut slicer = Slice2d::new(ctx, i.textures, slice_options(i), i.target)?;
         slicer.set_correction(i.stack_correction);
         Ok(Box::new(slicer))
     }),
@@ -389,6 +378,16 @@ static REFERENCE: MethodRow = MethodRow {
     builds: &[],
     build: None,
 };
+
+/// A plain slicer's options from its inputs.
+fn slice_options(inputs: &MethodInputs<'_>) -> SliceOptions {
+    SliceOptions {
+        compositing: inputs.compositing,
+        framebuffer: inputs.framebuffer,
+        shading: inputs.shading,
+        classify: inputs.classify,
+    }
+}
 
 /// A ray caster's options from its inputs.
 fn cast_options(inputs: &MethodInputs<'_>) -> CastOptions {
