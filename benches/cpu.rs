@@ -161,9 +161,12 @@ fn recording(c: &mut Criterion) {
         &target.desc(),
     )
     .expect("slicer");
-    slicer
-        .prepare(0, &FrameSettings::new(&camera, Sampling::Step(1.0 / 256.0)))
-        .expect("prepare");
+    // SAFETY: every earlier frame of this renderer was submitted and waited for.
+    unsafe {
+        slicer
+            .prepare(0, &FrameSettings::new(&camera, Sampling::Step(1.0 / 256.0)))
+            .expect("prepare")
+    };
     group.bench_function("slice3d", |b| {
         b.iter(|| {
             recorder.record(|cmd| {
@@ -182,15 +185,18 @@ fn recording(c: &mut Criterion) {
     };
     let mut caster =
         Raycaster::new(&ctx, (&texture, &table), options, &target.desc()).expect("ray caster");
-    caster
-        .prepare(
-            0,
-            &FrameSettings {
-                early_termination: 0.99,
-                ..FrameSettings::new(&camera, Sampling::Step(1.0 / 256.0))
-            },
-        )
-        .expect("prepare");
+    // SAFETY: every earlier frame of this renderer was submitted and waited for.
+    unsafe {
+        caster
+            .prepare(
+                0,
+                &FrameSettings {
+                    early_termination: 0.99,
+                    ..FrameSettings::new(&camera, Sampling::Step(1.0 / 256.0))
+                },
+            )
+            .expect("prepare")
+    };
     group.bench_function("raycast", |b| {
         b.iter(|| {
             recorder.record(|cmd| {

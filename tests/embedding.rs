@@ -152,6 +152,7 @@ fn a_host_lends_its_device_and_keeps_it() {
                 &target.desc(),
             )
             .expect("slicer");
+            // No frame of this renderer was recorded before.
             slicer
                 .prepare(
                     0,
@@ -321,9 +322,12 @@ fn a_host_depth_write_without_the_contracts_barrier_is_a_reported_hazard() {
         width: 16,
         height: 16,
     };
-    caster
-        .prepare(0, &FrameSettings::new(&camera, Sampling::Step(1.0 / 64.0)))
-        .expect("prepare");
+    // SAFETY: every earlier frame of this renderer was submitted and waited for.
+    unsafe {
+        caster
+            .prepare(0, &FrameSettings::new(&camera, Sampling::Step(1.0 / 64.0)))
+            .expect("prepare")
+    };
     let view = TargetView {
         depth: Some(DepthView {
             view: depth.view(),
@@ -462,4 +466,274 @@ fn each_method_builds_what_its_row_supports_and_refuses_the_rest() {
         }
     }
     assert_eq!(ctx.validation_errors(), 0);
+}
+
+/// Unshaded, post-classified `under` into `desc`.
+fn plain_inputs<'a>(
+    setup: &'a common::Setup,
+    desc: &'a dvr::render::TargetDesc,
+) -> dvr::render::methods::MethodInputs<'a> {
+    dvr::render::methods::MethodInputs {
+        textures: (&setup.texture, &setup.table),
+        target: desc,
+        compositing: Compositing::Under,
+        framebuffer: TargetFormat::Rgba32F,
+        shading: None,
+        classify: dvr::render::Classify::Post,
+        empty_space_skipping: false,
+        stack_correction: false,
+        light: None,
+    }
+}
+
+/// A host's frame on the library's own context: its command pool, one command buffer and a
+/// fence, submitted to the context's queue as a host submits its frames.
+struct HostFrame {
+    ctx: Context,
+    pool: vk::CommandPool,
+    cmd: vk::CommandBuffer,
+    fence: vk::Fence,
+}
+
+impl HostFrame {
+    fn new(ctx: &Context) -> Self {
+        let device = ctx.device();
+        // SAFETY: plain creation on the context's device.
+        unsafe {
+            let pool = device
+                .create_command_pool(
+                    &vk::CommandPoolCreateInfo::default()
+                        .flags(vk::CommandPoolCreateFlags::RESET_COMMAND_BUFFER)
+                        .queue_family_index(ctx.queue_family_index()),
+                    None,
+                )
+                .expect("pool");
+            let cmd = device
+                .allocate_command_buffers(
+                    &vk::CommandBufferAllocateInfo::default()
+                        .command_pool(pool)
+                        .command_buffer_count(1),
+                )
+                .expect("command buffer")[0];
+            let fence = device
+                .create_fence(&vk::FenceCreateInfo::default(), None)
+                .expect("fence");
+            Self {
+                ctx: ctx.clone(),
+                pool,
+                cmd,
+                fence,
+            }
+        }
+    }
+
+    fn begin(&self) {
+        // SAFETY: the buffer is not pending (each frame is waited for before the next).
+        unsafe {
+            self.ctx
+                .device()
+                .begin_command_buffer(self.cmd, &vk::CommandBufferBeginInfo::default())
+                .expect("begin");
+        }
+    }
+
+    fn submit(&self) {
+        let device = self.ctx.device();
+        let buffers = [vk::CommandBufferSubmitInfo::default().command_buffer(self.cmd)];
+        let submit = [vk::SubmitInfo2::default().command_buffer_infos(&buffers)];
+        // SAFETY: the buffer is recording; the queue is locked against the library's use.
+        unsafe {
+            device.end_command_buffer(self.cmd).expect("end");
+            self.ctx
+                .with_queue(|queue| device.queue_submit2(queue, &submit, self.fence))
+                .expect("queue")
+                .expect("submit");
+        }
+    }
+
+    fn wait(&self) {
+        let device = self.ctx.device();
+        // SAFETY: the fence was submitted with the frame.
+        unsafe {
+            device
+                .wait_for_fences(&[self.fence], true, u64::MAX)
+                .expect("wait");
+            device.reset_fences(&[self.fence]).expect("reset");
+        }
+    }
+}
+
+impl Drop for HostFrame {
+    fn drop(&mut self) {
+        let device = self.ctx.device();
+        // SAFETY: the frame was waited for.
+        unsafe {
+            device.destroy_fence(self.fence, None);
+            device.destroy_command_pool(self.pool, None);
+        }
+    }
+}
+
+/// The misuses a host's safe calls could make of what a frame in flight uses, each harmless:
+/// the volume, the transfer table and its staging ring dropped after the frame that uses them
+/// is recorded and before it is submitted, and the renderer dropped there too (or after the
+/// submission, before the frame completes). The frame still renders what it recorded, with no
+/// validation error; what was dropped is destroyed once the host declares the frame complete.
+/// (Without the deferral this test ends in SIGSEGV.) And textures dropped while their
+/// renderer lives: it holds them, and draws on.
+#[test]
+fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
+    use dvr::headless::offscreen::cmd_clear_target;
+    use dvr::model::Method;
+    use dvr::vulkan::barrier::{cmd_image_barriers, image_barrier};
+    use dvr::vulkan::Access;
+
+    let ctx = common::context();
+    let first = TransferFunction::from_rows(
+        &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
+        1.0 / 256.0,
+    )
+    .expect("tf");
+    let second = TransferFunction::from_rows(
+        &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 0.2, 0.6, 1.0, 0.4]],
+        1.0 / 256.0,
+    )
+    .expect("tf");
+    let camera = Camera {
+        eye: DVec3::new(0.3, 0.4, 2.0),
+        target: DVec3::ZERO,
+        up: DVec3::Y,
+        projection: Projection::Perspective { fov_y: 40.0 },
+        width: 24,
+        height: 24,
+    };
+    let settings = FrameSettings::new(&camera, Sampling::Step(1.0 / 64.0));
+    let target = RenderTarget::new(&ctx, 24, 24, TargetFormat::Rgba32F).expect("target");
+    let desc = dvr::render::TargetDesc {
+        frames_in_flight: 2,
+        ..target.desc()
+    };
+    let host = HostFrame::new(&ctx);
+    for method in [Method::Slice3d, Method::Raycast] {
+        for drop_renderer_after_submit in [false, true] {
+            let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
+            let mut setup = common::setup(&ctx, volume, &first);
+            let mut ring = setup.table.staging_ring(&ctx, 2).expect("ring");
+            let mut renderer = method
+                .row()
+                .build(&ctx, &plain_inputs(&setup, &desc))
+                .expect("renderer");
+            host.begin();
+            // SAFETY: the host's frame records outside a rendering scope for the context's
+            // queue; slot 1 was never used, and the ring's slot 1 likewise.
+            unsafe {
+                let image = target.image().raw();
+                let barrier = image_barrier(image, Access::Reused, Access::ColorAttachment);
+                cmd_image_barriers(ctx.device(), host.cmd, &[barrier]);
+                cmd_clear_target(ctx.device(), host.cmd, &target.view(), [0.0; 3]);
+                setup
+                    .table
+                    .cmd_update(host.cmd, &mut ring, 1, &second)
+                    .expect("update");
+                renderer.cmd_transfer_changed(host.cmd);
+                renderer.prepare(1, &settings).expect("prepare");
+                renderer
+                    .cmd_draw(host.cmd, 1, &target.view(), None)
+                    .expect("draw");
+            }
+            // Recorded, not submitted: the textures and the ring go, and may the renderer.
+            drop(setup);
+            drop(ring);
+            if !drop_renderer_after_submit {
+                drop(renderer);
+                host.submit();
+            } else {
+                host.submit();
+                drop(renderer);
+            }
+            assert!(
+                ctx.deferred_destructions() > 0,
+                "{method}: what the frame uses waits for it"
+            );
+            host.wait();
+            let image = target
+                .read_back(&ctx, Access::ColorAttachment)
+                .expect("read back");
+            // SAFETY: the frame that recorded slot 1 was submitted and waited for.
+            unsafe { ctx.frame_completed(1) };
+            assert_eq!(
+                ctx.deferred_destructions(),
+                0,
+                "{method}: destroyed once the frame completed"
+            );
+            // The same frame from objects that stay alive, rendered headless.
+            let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
+            let setup = common::setup(&ctx, volume, &second);
+            let mut again = method
+                .row()
+                .build(&ctx, &plain_inputs(&setup, &desc))
+                .expect("renderer");
+            // SAFETY: nothing of `again` was recorded before.
+            unsafe { again.prepare(0, &settings).expect("prepare") };
+            let expected = dvr::target::RenderTarget::new(&ctx, 24, 24, TargetFormat::Rgba32F)
+                .expect("target");
+            // SAFETY: the textures and the target outlive the wait inside.
+            let expected = unsafe {
+                render_frame(&ctx, &*again, &expected, [0.0; 3])
+                    .expect("render")
+                    .image
+            };
+            let worst = image
+                .pixels
+                .iter()
+                .zip(&expected.pixels)
+                .flat_map(|(a, b)| (0..4).map(move |c| (a[c] - b[c]).abs()))
+                .fold(0.0f32, f32::max);
+            assert!(
+                worst < 1e-5,
+                "{method}: the frame in flight rendered what it recorded (off by {worst})"
+            );
+            assert!(image.get(12, 12)[3] > 0.3, "{method}: the sphere is drawn");
+        }
+        // The textures dropped while the renderer lives: it holds what it samples and goes on
+        // drawing frames with them.
+        let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
+        let setup = common::setup(&ctx, volume, &first);
+        let mut renderer = method
+            .row()
+            .build(&ctx, &plain_inputs(&setup, &desc))
+            .expect("renderer");
+        drop(setup);
+        for slot in [0, 1, 0] {
+            host.begin();
+            // SAFETY: as above; each frame was waited for before the next.
+            unsafe {
+                let image = target.image().raw();
+                let barrier = image_barrier(image, Access::Reused, Access::ColorAttachment);
+                cmd_image_barriers(ctx.device(), host.cmd, &[barrier]);
+                cmd_clear_target(ctx.device(), host.cmd, &target.view(), [0.0; 3]);
+                renderer.prepare(slot, &settings).expect("prepare");
+                renderer
+                    .cmd_draw(host.cmd, slot, &target.view(), None)
+                    .expect("draw");
+            }
+            host.submit();
+            host.wait();
+        }
+        let image = target
+            .read_back(&ctx, Access::ColorAttachment)
+            .expect("read back");
+        assert!(
+            image.get(12, 12)[3] > 0.3,
+            "{method}: drawn from the held textures"
+        );
+        drop(renderer);
+        // SAFETY: every frame was waited for.
+        unsafe {
+            ctx.frame_completed(0);
+            ctx.frame_completed(1);
+        }
+        assert_eq!(ctx.deferred_destructions(), 0);
+    }
+    assert_eq!(ctx.validation_errors(), 0, "validation errors");
 }

@@ -113,9 +113,12 @@ fn render(
         dvr::render::Classify::Post,
     )
     .expect("halfangle");
-    slicer
-        .prepare(0, &FrameSettings::new(&case.camera, Sampling::Step(step)))
-        .expect("prepare");
+    // SAFETY: every earlier frame of this renderer was submitted and waited for.
+    unsafe {
+        slicer
+            .prepare(0, &FrameSettings::new(&case.camera, Sampling::Step(step)))
+            .expect("prepare")
+    };
     let plan = slicer.plan(0).expect("planned");
     (
         // SAFETY: the textures outlive the call; the target matches the renderer.

@@ -98,15 +98,18 @@ fn a_hosts_matrices_and_standard_depth_see_what_the_scene_camera_sees() {
             DepthDirection::Standard,
         )
         .expect("quads");
-        renderer
-            .prepare(
-                0,
-                &FrameSettings {
-                    view,
-                    ..FrameSettings::new(&camera, scene.render.sampling)
-                },
-            )
-            .expect("prepare");
+        // SAFETY: every earlier frame of this renderer was submitted and waited for.
+        unsafe {
+            renderer
+                .prepare(
+                    0,
+                    &FrameSettings {
+                        view,
+                        ..FrameSettings::new(&camera, scene.render.sampling)
+                    },
+                )
+                .expect("prepare")
+        };
         let background = scene.render.background;
         // SAFETY: the textures, quads and target outlive the frame.
         unsafe {

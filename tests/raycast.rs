@@ -62,16 +62,19 @@ fn cast(ctx: &Context, setup: &Setup, camera: Camera, c: Cast) -> FloatImage {
         RenderTarget::new(ctx, camera.width, camera.height, TargetFormat::Rgba32F).expect("target");
     let mut caster = Raycaster::new(ctx, (&setup.texture, &setup.table), options, &target.desc())
         .expect("caster");
-    caster
-        .prepare(
-            0,
-            &FrameSettings {
-                early_termination: c.termination,
-                jitter_seed: c.jitter,
-                ..FrameSettings::new(&camera, Sampling::Step(c.step))
-            },
-        )
-        .expect("prepare");
+    // SAFETY: every earlier frame of this renderer was submitted and waited for.
+    unsafe {
+        caster
+            .prepare(
+                0,
+                &FrameSettings {
+                    early_termination: c.termination,
+                    jitter_seed: c.jitter,
+                    ..FrameSettings::new(&camera, Sampling::Step(c.step))
+                },
+            )
+            .expect("prepare")
+    };
     // SAFETY: the textures outlive the call; the target matches the renderer.
     unsafe { render_frame(ctx, &caster, &target, BACKGROUND) }
         .expect("render")
@@ -856,15 +859,18 @@ fn cast_multipass(
         steps_per_pass,
     )
     .expect("multipass caster");
-    caster
-        .prepare(
-            0,
-            &FrameSettings {
-                early_termination: c.termination,
-                ..FrameSettings::new(&camera, Sampling::Step(c.step))
-            },
-        )
-        .expect("prepare");
+    // SAFETY: every earlier frame of this renderer was submitted and waited for.
+    unsafe {
+        caster
+            .prepare(
+                0,
+                &FrameSettings {
+                    early_termination: c.termination,
+                    ..FrameSettings::new(&camera, Sampling::Step(c.step))
+                },
+            )
+            .expect("prepare")
+    };
     // SAFETY: the textures outlive the call; the target matches the renderer.
     unsafe { render_frame(ctx, &caster, &target, BACKGROUND) }
         .expect("render")
@@ -994,7 +1000,8 @@ fn recorded_volume_updates_reach_skipping_and_gradients() {
         )
         .expect("caster");
         let settings = FrameSettings::new(&camera, Sampling::Step(1.0 / 256.0));
-        caster.prepare(0, &settings).expect("prepare");
+        // SAFETY: every earlier frame of this renderer was submitted and waited for.
+        unsafe { caster.prepare(0, &settings).expect("prepare") };
         // SAFETY: the textures outlive the call; the target matches the renderer.
         unsafe { render_frame(ctx, &caster, &target, BACKGROUND) }.expect("first frame");
         let mut staging = textures.texture.staging_ring(ctx, 1).expect("staging");
@@ -1007,7 +1014,8 @@ fn recorded_volume_updates_reach_skipping_and_gradients() {
             Ok(())
         })
         .expect("recorded update");
-        caster.prepare(0, &settings).expect("prepare");
+        // SAFETY: every earlier frame of this renderer was submitted and waited for.
+        unsafe { caster.prepare(0, &settings).expect("prepare") };
         // SAFETY: as above.
         let image = unsafe { render_frame(ctx, &caster, &target, BACKGROUND) }
             .expect("second frame")
@@ -1095,9 +1103,12 @@ fn the_step_table_follows_the_step_and_the_transfer_function() {
         let mut caster =
             Raycaster::new(ctx, (&ml.texture, &ml.table), options, &target.desc()).expect("caster");
         let frame = |caster: &mut Raycaster, step: f64| {
-            caster
-                .prepare(0, &FrameSettings::new(&camera, Sampling::Step(step)))
-                .expect("prepare");
+            // SAFETY: every earlier frame of this renderer was submitted and waited for.
+            unsafe {
+                caster
+                    .prepare(0, &FrameSettings::new(&camera, Sampling::Step(step)))
+                    .expect("prepare")
+            };
             // SAFETY: the textures outlive the call; the target matches the renderer.
             unsafe { render_frame(ctx, caster, &target, BACKGROUND) }
                 .expect("render")

@@ -208,9 +208,12 @@ fn sphere() -> Volume {
 /// step; `correction` as [`Slice2d::set_correction`].
 fn render(ctx: &Context, slicer_of: (&mut Slice2d, &RenderTarget), camera: &Camera) -> FloatImage {
     let (slicer, target) = slicer_of;
-    slicer
-        .prepare(0, &FrameSettings::new(camera, Sampling::Step(1.0 / 128.0)))
-        .expect("prepare");
+    // SAFETY: every earlier frame of this renderer was submitted and waited for.
+    unsafe {
+        slicer
+            .prepare(0, &FrameSettings::new(camera, Sampling::Step(1.0 / 128.0)))
+            .expect("prepare")
+    };
     // SAFETY: the slicer's textures and target outlive the wait inside.
     unsafe {
         render_frame(
@@ -268,9 +271,12 @@ fn the_stack_follows_the_view_and_ties_go_to_the_lower_axis() {
         (135.0, 0),
     ] {
         let camera = on_z.orbited(degrees);
-        slicer
-            .prepare(0, &FrameSettings::new(&camera, Sampling::Step(1.0 / 32.0)))
-            .expect("prepare");
+        // SAFETY: every earlier frame of this renderer was submitted and waited for.
+        unsafe {
+            slicer
+                .prepare(0, &FrameSettings::new(&camera, Sampling::Step(1.0 / 32.0)))
+                .expect("prepare")
+        };
         let plan = slicer.plan(0).expect("plan");
         assert_eq!(plan.axis, axis, "azimuth {degrees}: {plan:?}");
         // The sphere's 32 slices across the box, one plane each at its voxel spacing.
@@ -281,26 +287,32 @@ fn the_stack_follows_the_view_and_ties_go_to_the_lower_axis() {
         up: glam::DVec3::Z,
         ..on_z
     };
-    slicer
-        .prepare(
-            0,
-            &FrameSettings::new(&looking_down, Sampling::Step(1.0 / 128.0)),
-        )
-        .expect("prepare");
+    // SAFETY: every earlier frame of this renderer was submitted and waited for.
+    unsafe {
+        slicer
+            .prepare(
+                0,
+                &FrameSettings::new(&looking_down, Sampling::Step(1.0 / 128.0)),
+            )
+            .expect("prepare")
+    };
     let plan = slicer.plan(0).expect("plan");
     assert_eq!(
         (plan.axis, plan.slices.count, plan.layer_step),
         (1, 128, 0.25)
     );
-    // Every second slice: the planes on layers 0, 2, 4, .. (half a voxel back from the slab
-    // centres, which lie between slices), and one more beyond the box, whose slab holds the
-    // half voxel at the far end that the others, moved back, no longer cover.
-    slicer
-        .prepare(
-            0,
-            &FrameSettings::new(&looking_down, Sampling::Step(1.0 / 16.0)),
-        )
-        .expect("prepare");
+    // SAFETY: every earlier frame of this renderer was submitted and waited for.
+    unsafe {
+        // Every second slice: the planes on layers 0, 2, 4, .. (half a voxel back from the slab
+        // centres, which lie between slices), and one more beyond the box, whose slab holds the
+        // half voxel at the far end that the others, moved back, no longer cover.
+        slicer
+            .prepare(
+                0,
+                &FrameSettings::new(&looking_down, Sampling::Step(1.0 / 16.0)),
+            )
+            .expect("prepare")
+    };
     let plan = slicer.plan(0).expect("plan");
     assert_eq!(
         (plan.slices.count, plan.layer_step, plan.shift),

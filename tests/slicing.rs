@@ -60,9 +60,12 @@ fn render_shaded(
         &target.desc(),
     )
     .expect("slicer");
-    slicer
-        .prepare(0, &FrameSettings::new(&camera, spacing))
-        .expect("prepare");
+    // SAFETY: every earlier frame of this renderer was submitted and waited for.
+    unsafe {
+        slicer
+            .prepare(0, &FrameSettings::new(&camera, spacing))
+            .expect("prepare")
+    };
     // SAFETY: the textures outlive the call; the target matches the renderer.
     unsafe { render_frame(ctx, &slicer, &target, background) }
         .expect("render")

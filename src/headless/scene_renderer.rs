@@ -102,7 +102,9 @@ impl SceneRenderer {
         let render = &self.scene.render;
         let settings = frame_settings(&self.scene, camera);
         let view = settings.view;
-        let plan = self.renderer.prepare(0, &settings)?;
+        // SAFETY: every earlier frame of this renderer was submitted and waited for
+        // (`time_frame`).
+        let plan = unsafe { self.renderer.prepare(0, &settings)? };
         let renderer = &*self.renderer;
         let opaque = self.opaque.as_ref();
         let background = render.background;

@@ -176,8 +176,14 @@ pub trait Renderer: Send {
     fn target(&self) -> &TargetDesc;
 
     /// Plans frame `frame_index` (below the description's frames in flight) and writes its
-    /// uniforms. The host must have waited for the previous frame of that index to complete.
-    fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan>;
+    /// uniforms. It also declares the slot's previous frame complete to the context, which
+    /// then destroys what was dropped while that frame was in flight (`vulkan::retire`).
+    ///
+    /// # Safety
+    /// Every command buffer recorded with frame index `frame_index` before this call (by any
+    /// renderer or texture of this context) has been submitted, and its execution has
+    /// completed: the host waited for that frame's fence.
+    unsafe fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan>;
 
     /// Records prepared frame `frame_index` into `cmd`: the volume composited, premultiplied
     /// over, onto what `target` holds (x-ray: multiplied by the transmittance), stopping at the

@@ -22,6 +22,7 @@ use gpu_allocator::vulkan::{Allocation, Allocator};
 
 use super::ledger::Ledger;
 use super::Context;
+use crate::error::{Error, Result};
 
 /// One handle to destroy (or allocation to free, or ledger entry to remove) once no frame in
 /// flight can name it.
@@ -211,6 +212,35 @@ impl Context {
         let shared = &self.shared;
         // SAFETY: forwarded from the caller; the handles were made on this context.
         unsafe { destroy(&shared.device, shared.allocator(), &shared.ledger, handles) };
+    }
+}
+
+/// A renderer's part in the frame slots: its `prepare` of a slot declares the slot's previous
+/// frame complete, and its `cmd_draw` opens the slot.
+pub(crate) struct FrameSlots(Context);
+
+impl FrameSlots {
+    pub(crate) fn new(ctx: &Context) -> Self {
+        Self(ctx.clone())
+    }
+
+    /// Declares `slot` (below `frames_in_flight`) complete.
+    ///
+    /// # Safety
+    /// As [`Context::frame_completed`].
+    pub(crate) unsafe fn completed(&self, slot: usize, frames_in_flight: u32) -> Result<()> {
+        if slot >= frames_in_flight as usize {
+            return Err(Error::invalid(format!(
+                "frame index {slot} is not below the {frames_in_flight} frames in flight"
+            )));
+        }
+        // SAFETY: forwarded from the caller.
+        unsafe { self.0.frame_completed(slot) };
+        Ok(())
+    }
+
+    pub(crate) fn recorded(&self, cmd: vk::CommandBuffer, slot: usize) {
+        self.0.frame_recorded(cmd, slot);
     }
 }
 

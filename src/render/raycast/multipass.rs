@@ -30,11 +30,11 @@ use crate::render::renderer::{
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
-use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::retire::FrameSlots;
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
@@ -90,7 +90,8 @@ struct Passes {
 /// The multi-pass ray caster for one volume, transfer table, options and target size.
 pub struct MultipassRaycaster {
     // First, so it drops first: waits for frames in flight before anything below is freed.
-    _idle: IdleOnDrop,
+    /// Declares frames complete and notes those recorded (`vulkan::retire`).
+    slots: FrameSlots,
     ctx: Context,
     options: CastOptions,
     steps_per_pass: u32,
@@ -183,7 +184,7 @@ impl MultipassRaycaster {
         }
         let passes = Self::pipelines(ctx, &bindings, &options, target, gradients)?;
         Ok(Self {
-            _idle: IdleOnDrop(ctx.clone()),
+            slots: FrameSlots::new(ctx),
             ctx: ctx.clone(),
             options,
             steps_per_pass,
@@ -298,7 +299,16 @@ impl Renderer for MultipassRaycaster {
 
     /// Writes the frame's uniforms and decides the number of marching passes (enough for the
     /// longest path through the box, its diagonal).
-    fn prepare(&mut self, frame_index: usize, settings: &FrameSettings) -> Result<FramePlan> {
+    unsafe fn prepare(
+        &mut self,
+        frame_index: usize,
+        settings: &FrameSettings,
+    ) -> Result<FramePlan> {
+        // SAFETY: the caller's promise: the slot's previous submission completed.
+        unsafe {
+            self.slots
+                .completed(frame_index, self.target().frames_in_flight)?
+        };
         let uniforms = cast_uniforms(
             (&self.geometry, &self.target),
             &self.options,
@@ -326,6 +336,7 @@ impl Renderer for MultipassRaycaster {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         let passes = self.pass_counts.prepared(frame_index)?;
+        self.slots.recorded(cmd, frame_index);
         let sets = [self
             .bindings
             .enter_frame(frame_index, target_view, &self.target)?];

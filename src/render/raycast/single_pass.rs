@@ -33,10 +33,10 @@ use crate::transfer::step_table::StepTable;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::retire::FrameSlots;
 use crate::vulkan::Context;
 
 /// Binding of the brick flags, when skipping.
@@ -60,7 +60,8 @@ pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
 /// A single-pass ray caster for one volume, transfer table, set of options and target.
 pub struct Raycaster {
     // First, so it drops first: waits for frames in flight before anything below is freed.
-    _idle: IdleOnDrop,
+    /// Declares frames complete and notes those recorded (`vulkan::retire`).
+    slots: FrameSlots,
     ctx: Context,
     options: CastOptions,
     target: TargetDesc,
@@ -155,7 +156,7 @@ impl Raycaster {
             },
         )?;
         Ok(Self {
-            _idle: IdleOnDrop(ctx.clone()),
+            slots: FrameSlots::new(ctx),
             ctx: ctx.clone(),
             options,
             target: *target,
@@ -192,7 +193,12 @@ impl Renderer for Raycaster {
         &self.target
     }
 
-    fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+    unsafe fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+        // SAFETY: the caller's promise: the slot's previous submission completed.
+        unsafe {
+            self.slots
+                .completed(frame_index, self.target().frames_in_flight)?
+        };
         let bricks = self.bricks.as_ref().map(|b| (b.grid(), b.brick_size()));
         let uniforms = cast_uniforms((&self.geometry, &self.target), &self.options, frame, bricks)?;
         self.bindings.write_uniforms(frame_index, &uniforms)?;
@@ -212,6 +218,7 @@ impl Renderer for Raycaster {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         let step_per_unit = self.prepared.prepared(frame_index)?;
+        self.slots.recorded(cmd, frame_index);
         let set = self
             .bindings
             .enter_frame(frame_index, target, &self.target)?;

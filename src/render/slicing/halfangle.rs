@@ -40,10 +40,10 @@ use crate::transfer::texture::TransferTexture;
 use crate::view::View;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
-use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::retire::FrameSlots;
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
@@ -104,7 +104,8 @@ pub fn light_camera(light: DVec3, half: DVec3, extent: vk::Extent2D) -> Camera {
 /// The half-angle slicer for one volume, transfer table, light and target.
 pub struct HalfAngle {
     // First, so it drops first: waits for frames in flight before anything below is freed.
-    _idle: IdleOnDrop,
+    /// Declares frames complete and notes those recorded (`vulkan::retire`).
+    slots: FrameSlots,
     ctx: Context,
     target: TargetDesc,
     light: ShadowLight,
@@ -200,7 +201,7 @@ impl HalfAngle {
         };
         let view = "slicing/slice.vert#view";
         Ok(Self {
-            _idle: IdleOnDrop(ctx.clone()),
+            slots: FrameSlots::new(ctx),
             ctx: ctx.clone(),
             target: *target,
             light,
@@ -253,7 +254,12 @@ impl Renderer for HalfAngle {
 
     /// Chooses the half-angle axis and order, plans the slices (all of the box: slices behind
     /// the eye still shadow those in front) and writes the frame's uniforms.
-    fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+    unsafe fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+        // SAFETY: the caller's promise: the slot's previous submission completed.
+        unsafe {
+            self.slots
+                .completed(frame_index, self.target().frames_in_flight)?
+        };
         let view = SliceView::new(&frame.view, self.target.extent)?;
         let half = self.geometry.half_extent;
         let light = self.light.light_dir;
@@ -322,6 +328,7 @@ impl Renderer for HalfAngle {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         let plan = self.plans.prepared(frame_index)?;
+        self.slots.recorded(cmd, frame_index);
         let sets = [self
             .bindings
             .enter_frame(frame_index, target, &self.target)?];

@@ -31,8 +31,8 @@ use crate::view::ViewRays;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::stacks::SliceStacks;
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::context::IdleOnDrop;
 use crate::vulkan::descriptor::BindingKind;
+use crate::vulkan::retire::FrameSlots;
 use crate::vulkan::Context;
 
 /// Binding of the frame's stack (`shaders/slicing/slice.frag`), rewritten each frame.
@@ -174,7 +174,8 @@ fn in_plane_axes(axis: usize) -> (DVec3, DVec3) {
 /// The object-aligned slicer for one volume, transfer table, compositing mode and target.
 pub struct Slice2d {
     // First, so it drops first: waits for frames in flight before anything below is freed.
-    _idle: IdleOnDrop,
+    /// Declares frames complete and notes those recorded (`vulkan::retire`).
+    slots: FrameSlots,
     core: SlicerCore,
     stacks: SliceStacks,
     correction: bool,
@@ -218,7 +219,7 @@ impl Slice2d {
             vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
         );
         Ok(Self {
-            _idle: IdleOnDrop(ctx.clone()),
+            slots: FrameSlots::new(ctx),
             core,
             stacks,
             correction: true,
@@ -268,7 +269,12 @@ impl Renderer for Slice2d {
     }
 
     /// Picks the stack, places the planes and writes the frame's uniforms.
-    fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+    unsafe fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+        // SAFETY: the caller's promise: the slot's previous submission completed.
+        unsafe {
+            self.slots
+                .completed(frame_index, self.target().frames_in_flight)?
+        };
         let view = SliceView::new(&frame.view, self.core.target.extent)?;
         let geometry = &self.core.geometry;
         let plan = StackPlan::new(
@@ -313,6 +319,7 @@ impl Renderer for Slice2d {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         let plan = self.plans.prepared(frame_index)?;
+        self.slots.recorded(cmd, frame_index);
         let stack = self.stacks.stack(plan.axis).view();
         let sampler = self.stacks.sampler().raw();
         let bind = |bindings: &crate::render::bindings::SharedBindings| {

@@ -25,13 +25,14 @@ use crate::render::renderer::{
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::context::IdleOnDrop;
+use crate::vulkan::retire::FrameSlots;
 use crate::vulkan::Context;
 
 /// The view-aligned slicer for one volume, transfer table, compositing mode and target.
 pub struct Slice3d {
     // First, so it drops first: waits for frames in flight before anything below is freed.
-    _idle: IdleOnDrop,
+    /// Declares frames complete and notes those recorded (`vulkan::retire`).
+    slots: FrameSlots,
     core: SlicerCore,
     plans: FramePlans<SlicePlan>,
 }
@@ -51,7 +52,7 @@ impl Slice3d {
             fragment_prefix: "",
         };
         Ok(Self {
-            _idle: IdleOnDrop(ctx.clone()),
+            slots: FrameSlots::new(ctx),
             core: SlicerCore::new(
                 ctx,
                 textures,
@@ -93,7 +94,12 @@ impl Renderer for Slice3d {
     forward_derived_updates!(core.bindings);
 
     /// Computes the frame's slice plan and writes its uniforms.
-    fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+    unsafe fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
+        // SAFETY: the caller's promise: the slot's previous submission completed.
+        unsafe {
+            self.slots
+                .completed(frame_index, self.target().frames_in_flight)?
+        };
         let view = SliceView::new(&frame.view, self.core.target.extent)?;
         let plan = SlicePlan::new(&view.rays, self.core.geometry.half_extent, frame.sampling)?;
         let axis = view.rays.axis();
@@ -124,6 +130,7 @@ impl Renderer for Slice3d {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         let plan = self.plans.prepared(frame_index)?;
+        self.slots.recorded(cmd, frame_index);
         // SAFETY: upheld by the caller.
         unsafe {
             self.core

@@ -483,23 +483,19 @@ impl Context {
         unsafe { self.shared.device.queue_wait_idle(*queue) }.vk("vkQueueWaitIdle")
     }
 
+    /// Runs `submit` with the context's queue, locked against the library's own submissions:
+    /// how a host that did not lend its queue (a context from [`Context::new`]) submits the
+    /// frames it records the library's commands into.
+    pub fn with_queue<T>(&self, submit: impl FnOnce(vk::Queue) -> T) -> Result<T> {
+        let queue = self.lock_queue()?;
+        Ok(submit(*queue))
+    }
+
     /// Waits until the device is idle.
     pub fn wait_idle(&self) -> Result<()> {
         let _queue = self.lock_queue()?;
         // SAFETY: valid device; the queue lock keeps the library's own submissions out.
         unsafe { self.shared.device.device_wait_idle() }.vk("vkDeviceWaitIdle")
-    }
-}
-
-/// A renderer's first field: dropping the renderer waits for its queue before anything it owns
-/// is freed, so no frame still in flight reads a freed image or buffer. (Fields drop in
-/// declaration order; a renderer is dropped rarely, and never per frame.)
-pub(crate) struct IdleOnDrop(pub(crate) Context);
-
-impl Drop for IdleOnDrop {
-    fn drop(&mut self) {
-        // Nothing useful to do on failure while dropping: a lost device frees nothing late.
-        let _ = self.0.wait_queue_idle();
     }
 }
 

@@ -141,7 +141,8 @@ impl Session {
         let render = &self.scene.render;
         let settings = frame_settings(&self.scene, camera);
         let view = settings.view;
-        let plan = self.renderer.prepare(frame_index, &settings)?;
+        // SAFETY: the caller's promise: the previous submission of `frame_index` completed.
+        let plan = unsafe { self.renderer.prepare(frame_index, &settings)? };
         // SAFETY: upheld by the caller; the textures the renderer samples are this session's.
         unsafe {
             let target = match &self.opaque {
