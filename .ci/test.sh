@@ -21,7 +21,7 @@ cargo clippy --all-targets --locked -- -D warnings
 # compile, pull in none of the CLI-only crates, and document without warnings.
 cargo build --lib --no-default-features --locked
 tree=$(cargo tree --no-default-features -e normal --prefix none --locked)
-cli_only=$(printf '%s\n' "$tree" | grep -E '^(clap|plotters|indicatif|winit|ash-window) ' | sed 's/ (\*)$//' | sort -u || true)
+cli_only=$(printf '%s\n' "$tree" | grep -E '^(clap|plotters|indicatif|dirs|signal-hook|winit|ash-window) ' | sed 's/ (\*)$//' | sort -u || true)
 if [ -n "$cli_only" ]; then
   echo "error: the library without default features depends on CLI-only crates:" >&2
   echo "$cli_only" >&2

@@ -17,14 +17,15 @@
 //! - [`camera`], [`scene`], [`output`]: the contract's camera, scene file and image encodings.
 //! - [`view`], [`opaque`]: a host's matrices as box-space rays; opaque quads (docs/MODEL.md §9).
 //! - [`testing`]: headless image tests: load PNG/EXR, compare as the Vulkan CTS does.
-//! - `bench` (with the default `cli` feature): experiments behind `dvr bench` and `dvr sweep`.
 //!
-//! Features: `cli` (default) builds the `dvr` binary and the `bench` module, with the crates
-//! only they need (clap, plotters, indicatif). A host embedding the renderers can depend on
-//! `dvr` with `default-features = false`.
+//! The experiments behind `dvr bench` and `dvr sweep` (timings, sweeps, plots, the course's
+//! table) are the `dvr` binary's own (`src/bin/dvr/bench/`), built on this library's
+//! [`headless`] driver.
+//!
+//! Features: `cli` (default) builds the `dvr` binary, with the crates only it needs (clap,
+//! plotters, indicatif, dirs, signal-hook); the library needs none of them. A host embedding
+//! the renderers can depend on `dvr` with `default-features = false`.
 
-#[cfg(feature = "cli")]
-pub mod bench;
 pub mod camera;
 pub mod error;
 pub mod headless;

@@ -36,9 +36,22 @@ const FORBIDDEN: &[(&str, &str, &str)] = &[
     ),
 ];
 
-/// The headless driver, and the only floors above it.
+/// The headless driver, and the only floors above it (in `src/`; the binary stands on all).
 const TOP: &str = "headless";
-const ABOVE_TOP: &[&str] = &["headless", "bench", "testing"];
+const ABOVE_TOP: &[&str] = &["headless", "testing"];
+
+/// The crates only the command line uses (Cargo.toml's `cli` and `viewer` features): the
+/// library names none of them, so it builds and works without them.
+const CLI_ONLY_CRATES: &[&str] = &[
+    "clap",
+    "plotters",
+    "indicatif",
+    "dirs",
+    "signal_hook",
+    "winit",
+    "ash_window",
+    "raw_window_handle",
+];
 
 /// A module's path below `crate` ("" is the crate root), as segments.
 type Module = String;
@@ -654,6 +667,32 @@ fn each_floor_imports_only_what_is_below_it() {
         }
     }
     assert!(report.is_empty(), "imports against the floors:\n{report}");
+}
+
+#[test]
+fn the_library_needs_none_of_the_command_lines_crates() {
+    let (krate, _) = load();
+    let mut report = String::new();
+    for (module, source) in &krate.sources {
+        let mentions = source.uses.iter().map(|(_, m)| m).chain(&source.code);
+        for mention in mentions {
+            let first = mention.path.first().map(String::as_str);
+            if let Some(name) = first.filter(|f| CLI_ONLY_CRATES.contains(f)) {
+                writeln!(
+                    report,
+                    "{}:{} ({module}) uses {name}",
+                    source.file, mention.line
+                )
+                .unwrap();
+            }
+        }
+    }
+    assert!(
+        report.is_empty(),
+        "the command line's crates belong to src/bin/dvr/:\n{report}"
+    );
+    // The experiments (`dvr bench`, `dvr sweep`) are the binary's (src/bin/dvr/bench/).
+    assert!(!krate.sources.keys().any(|m| within(m, "bench")));
 }
 
 #[test]

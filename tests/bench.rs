@@ -1,47 +1,20 @@
-//! The experiment harness: `dvr bench` (scene, fill rate), `dvr sweep`, the course's table and
-//! the plots. No timing is asserted: these check that the harness runs, that its JSON has its
-//! keys, that a sweep writes one row per combination, and that the error it reports matches an
-//! independent computation.
+//! The experiment harness from the command line: `dvr bench` (scene, fill rate) and
+//! `dvr sweep`. No timing is asserted: these check that the harness runs, that its JSON has
+//! its keys, that a sweep writes one row per combination and plots, and that bad input is one
+//! line. The harness's own parts (the sweep's error against an independent computation, the
+//! course's table, the plots, the orbit, the presets) are the binary's unit tests
+//! (`src/bin/dvr/bench/tests.rs`).
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
-use common::{run_dvr, scratch_dir, with_context};
-use dvr::bench::harness::{orbit_camera, BenchOptions};
-use dvr::bench::plots;
-use dvr::bench::stats::{ImageError, Summary};
-use dvr::bench::sweep::{run_sweep, Axis, SweepOptions, SweepRow};
-use dvr::bench::table::{format_table, run_table, TableOptions, PRESETS};
-use dvr::headless::render_scene;
-use dvr::model::{Method, Sampling};
+use common::{bench_scene_text as scene_text, run_dvr, scratch_dir};
 use dvr::scene::Scene;
-use glam::DVec3;
-
-const SCENE: &str = r#"
-[volume]
-synthetic = "sphere"
-size = [24, 24, 24]
-
-[transfer]
-points = [[0.0, 0,0,0, 0.0], [0.5, 1.0,0.5,0.2, 0.05], [1.0, 1,1,1, 0.3]]
-
-[camera]
-eye = [1.2, 0.8, 1.9]
-width = 40
-height = 32
-
-[render]
-method = "slice3d"
-compositing = "under"
-step = 0.015625
-background = [0.1, 0.1, 0.2]
-framebuffer = "rgba32f"
-"#;
 
 fn write_scene(dir: &Path) {
-    std::fs::write(dir.join("scene.toml"), SCENE).expect("scene");
+    std::fs::write(dir.join("scene.toml"), scene_text()).expect("scene");
 }
 
 fn assert_clean_success(output: &Output) -> String {
@@ -292,171 +265,6 @@ fn sweep_writes_one_row_per_combination_and_plots() {
     }
 }
 
-/// The sweep's error for one combination against one computed here: the GPU image from
-/// `render_scene`, the reference at a quarter voxel, RMSE / max / PSNR over RGB by hand.
-#[test]
-fn sweep_error_matches_an_independent_computation() {
-    let dir = scratch_dir("bench", "independent");
-    with_context(|ctx| {
-        let base = Scene::parse(SCENE, &dir, &dir.join("scene.toml")).expect("scene");
-        let volume = base.load_volume().expect("volume");
-        let options = SweepOptions {
-            axes: vec![
-                Axis::parse("method=slice3d,raycast").expect("axis"),
-                Axis::parse("step=0.02").expect("axis"),
-            ],
-            out_dir: dir.join("out"),
-            bench: BenchOptions {
-                frames: 1,
-                warmup: 0,
-                orbit_deg: 0.0,
-            },
-            progress: false,
-        };
-        let result = run_sweep(ctx, &base, &volume, &options).expect("sweep");
-        assert_eq!(result.rows.len(), 2);
-        let mut reference_scene = base.clone();
-        reference_scene.render.method = Method::Reference;
-        reference_scene.render.sampling = Sampling::Step(0.25 / 24.0);
-        let reference = render_scene(None, &reference_scene, &volume)
-            .expect("reference")
-            .image;
-        for (row, method) in result.rows.iter().zip([Method::Slice3d, Method::Raycast]) {
-            assert!(row.failure.is_none(), "{row:?}");
-            let mut scene = base.clone();
-            scene.render.method = method;
-            scene.render.sampling = Sampling::Step(0.02);
-            let image = render_scene(Some(ctx), &scene, &volume)
-                .expect("render")
-                .image;
-            let (mut sum, mut max, mut n) = (0.0f64, 0.0f64, 0usize);
-            for (a, b) in image.pixels.iter().zip(&reference.pixels) {
-                for c in 0..3 {
-                    let d = f64::from(a[c]) - f64::from(b[c]);
-                    sum += d * d;
-                    max = max.max(d.abs());
-                    n += 1;
-                }
-            }
-            let rmse = (sum / n as f64).sqrt();
-            let psnr = 20.0 * (1.0 / rmse).log10();
-            println!(
-                "{method}: sweep {:?}, here rmse {rmse} max {max} psnr {psnr}",
-                row.error
-            );
-            assert!(rmse > 0.0);
-            assert!(
-                (row.error.rmse - rmse).abs() <= 1e-9 + 1e-6 * rmse,
-                "{method}"
-            );
-            assert!((row.error.max_abs - max).abs() <= 1e-9, "{method}");
-            assert!((row.error.psnr_db - psnr).abs() <= 1e-6, "{method}");
-        }
-    });
-}
-
-#[test]
-fn table_runs_every_preset_on_every_stand_in() {
-    with_context(|ctx| {
-        let options = TableOptions {
-            width: 24,
-            height: 24,
-            synthetic_size: 16,
-            bench: BenchOptions {
-                frames: 1,
-                warmup: 0,
-                orbit_deg: 0.0,
-            },
-            colin27: PathBuf::from("/nonexistent/ch2.nii.gz"),
-        };
-        let cells = run_table(ctx, &options, |_| {}).expect("table");
-        assert_eq!(cells.len(), 3 * PRESETS.len());
-        assert!(cells.iter().all(|c| c.fps > 0.0));
-        let text = format_table(&cells);
-        for name in ["aneurysm", "foot", "engine", "RC-β"] {
-            assert!(text.contains(name), "{text}");
-        }
-        assert_eq!(text.lines().count(), 2 + 3, "{text}");
-    });
-}
-
-#[test]
-fn plots_are_written_with_and_without_text() {
-    let dir = scratch_dir("bench", "plots");
-    let row = |index: usize, label: &str, ms: f64, rmse: f64| SweepRow {
-        index,
-        params: vec![],
-        label: label.into(),
-        method: label.into(),
-        framebuffer: "rgba16f".into(),
-        step: Some(0.01),
-        slices: None,
-        samples: Some(1000 * index as u64 + 10),
-        fragments: None,
-        gpu_ms: Summary {
-            min: ms,
-            median: ms,
-            max: ms,
-        },
-        wall_ms_median: ms,
-        error: ImageError {
-            rmse,
-            max_abs: rmse,
-            psnr_db: -20.0 * rmse.log10(),
-        },
-        failure: None,
-    };
-    let rows = [
-        row(0, "a", 1.0, 1e-2),
-        row(1, "a", 2.0, 1e-3),
-        row(2, "b", 1.5, 5e-3),
-        row(3, "b", 3.0, 0.0), // not drawable on a log axis: left out, not an error
-    ];
-    let refs: Vec<&SweepRow> = rows.iter().collect();
-    for text in [false, true] {
-        let a = plots::error_vs_time_with(&refs, &dir.join(format!("e{text}.png")), text)
-            .expect("error plot");
-        let b = plots::time_vs_samples_with(&refs, &dir.join(format!("t{text}.png")), text)
-            .expect("time plot");
-        for path in [a, b] {
-            assert!(image::open(&path).is_ok(), "{}", path.display());
-        }
-    }
-    // An empty sweep still draws (empty) plots.
-    plots::error_vs_time_with(&[], &dir.join("empty.png"), false).expect("empty plot");
-}
-
-#[test]
-fn orbit_turns_the_eye_about_the_target() {
-    let scene = Scene::parse(SCENE, Path::new("."), Path::new("scene.toml")).expect("scene");
-    let camera = scene.camera;
-    let turned = orbit_camera(&camera, 90.0);
-    let radius = (camera.eye - camera.target).length();
-    assert!(((turned.eye - turned.target).length() - radius).abs() < 1e-12);
-    // About +y: the height stays, the horizontal offset turns by 90 degrees.
-    assert!((turned.eye.y - camera.eye.y).abs() < 1e-12);
-    let horizontal = |v: DVec3| DVec3::new(v.x, 0.0, v.z);
-    assert!(horizontal(turned.eye).dot(horizontal(camera.eye)).abs() < 1e-12);
-    assert!(orbit_camera(&camera, 360.0).eye.distance(camera.eye) < 1e-12);
-}
-
-/// `benches/scenes/*.toml` are the table's scenes, so `dvr bench`, `dvr sweep` and
-/// `docs/PERFORMANCE.md` can name them.
-#[test]
-fn scene_files_match_the_table() {
-    let options = TableOptions::default();
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/scenes");
-    let sets = dvr::bench::table::datasets(&options).expect("datasets");
-    assert!(sets.len() >= 3);
-    for (name, scene) in sets {
-        let file = Scene::load(&dir.join(format!("{name}.toml"))).expect("scene file");
-        assert_eq!(file.volume, scene.volume, "{name}");
-        assert_eq!(file.transfer, scene.transfer, "{name}");
-        assert_eq!(file.camera, scene.camera, "{name}");
-        assert_eq!(file.render, scene.render, "{name}");
-    }
-}
-
 /// A sweep killed part-way keeps whole rows: every CSV line it wrote is complete, and the
 /// JSON beside it parses and holds those rows (or all but the one being written).
 #[test]
@@ -521,7 +329,10 @@ fn an_interrupted_sweep_keeps_what_it_measured() {
 #[test]
 fn bench_reports_the_method_that_renders() {
     let dir = scratch_dir("bench", "halfangle");
-    let scene = format!("{SCENE}\n[shadow]\nlight_dir = [-1.0, -1.0, -1.0]\n");
+    let scene = format!(
+        "{}\n[shadow]\nlight_dir = [-1.0, -1.0, -1.0]\n",
+        scene_text()
+    );
     std::fs::write(dir.join("scene.toml"), scene).expect("scene");
     let output = run_dvr(
         &[
@@ -548,14 +359,15 @@ fn bench_reports_the_method_that_renders() {
 fn azimuth_turns_the_camera_in_render_and_sweep() {
     let dir = scratch_dir("bench", "azimuth");
     write_scene(&dir);
-    let scene = Scene::parse(SCENE, Path::new("."), Path::new("scene.toml")).expect("scene");
-    let turned = orbit_camera(&scene.camera, 90.0);
+    let text = scene_text();
+    let scene = Scene::parse(&text, Path::new("."), Path::new("scene.toml")).expect("scene");
+    let turned = scene.camera.orbited(90.0);
     let eye = format!(
         "eye = [{}, {}, {}]",
         turned.eye.x, turned.eye.y, turned.eye.z
     );
-    let moved = SCENE.replace("eye = [1.2, 0.8, 1.9]", &eye);
-    assert_ne!(moved, SCENE);
+    let moved = text.replace("eye = [1.2, 0.8, 1.9]", &eye);
+    assert_ne!(moved, text);
     std::fs::write(dir.join("moved.toml"), moved).expect("scene");
     let by_flag = run_dvr(
         &["render", "scene.toml", "-o", "flag.png", "--azimuth", "90"],
@@ -604,24 +416,4 @@ fn azimuth_turns_the_camera_in_render_and_sweep() {
         .map(|l| l.split(',').nth(column).expect("cell"))
         .collect();
     assert_eq!(angles, ["0", "45", "90"]);
-}
-
-/// `--preset accumulation`: slices 2 to 8192 in powers of two, every framebuffer format, both
-/// orders; an unknown preset is refused by name.
-#[test]
-fn the_accumulation_preset_spans_the_slice_counts_and_formats() {
-    let axes = dvr::bench::sweep_preset("accumulation").expect("preset");
-    let slices: Vec<u32> = axes[0]
-        .strip_prefix("slices=")
-        .expect("slices axis")
-        .split(',')
-        .map(|n| n.parse().expect("count"))
-        .collect();
-    assert_eq!(slices.first(), Some(&2));
-    assert_eq!(slices.last(), Some(&8192));
-    assert!(slices.windows(2).all(|w| w[1] == 2 * w[0]), "{slices:?}");
-    assert_eq!(axes[1], "framebuffer=rgba8,rgba16f,rgba32f");
-    assert_eq!(axes[2], "compositing=under,over");
-    let refused = dvr::bench::sweep_preset("everything").expect_err("unknown preset");
-    assert!(refused.to_string().contains("accumulation"), "{refused}");
 }

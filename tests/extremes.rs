@@ -774,6 +774,8 @@ fn nan_and_infinite_voxels_render_as_the_low_end() {
 /// targets, and written unclamped by `dvr render --exr`. The EXR of every GPU method, in
 /// rgba32f and rgba16f, matches the reference within its budget and exceeds 1 where the
 /// reference does; rgba8 holds [0, 1] and the budget compares it with the clamped reference.
+/// It runs the `dvr` binary (the `cli` feature).
+#[cfg(feature = "cli")]
 #[test]
 fn hdr_colours_stay_unclamped_through_float_targets_and_exr() {
     let dir = output_dir().join("extremes-hdr");

@@ -1,9 +1,10 @@
 //! Nothing leaks per frame: every resource a frame creates is reused or released, so memory
 //! stays flat however long a renderer runs (an embedded viewer runs for hours).
 //!
-//! - In process, 300 frames of every method and compositing mode, through `dvr bench`'s
-//!   harness and through a host engine's frames in flight (examples/embed.rs): the allocator
-//!   holds exactly the same allocations after the last frame as after the first.
+//! - In process, 300 frames of every method and compositing mode, through the library's
+//!   scene renderer (orbiting as `dvr bench --orbit 1` does) and through a host engine's
+//!   frames in flight (examples/embed.rs): the allocator holds exactly the same allocations
+//!   after the last frame as after the first.
 //! - Spawned `dvr bench` with the validation layer off (it keeps its own bookkeeping, and the
 //!   tests share one process): the peak resident set (`VmHWM`) after 300 frames is within
 //!   2 MiB of that after 20, and the resident set after the last of 300 frames within 2 MiB
@@ -15,9 +16,9 @@ mod common;
 use std::path::Path;
 
 use common::{scratch_dir, with_context};
-use dvr::bench::harness::{bench_frames, BenchOptions};
 use dvr::headless::scene_renderer::SceneRenderer;
 use dvr::scene::Scene;
+use dvr::vulkan::Context;
 
 /// Frames each in-process run renders, and the frame counts the spawned runs compare.
 const FRAMES: u32 = 300;
@@ -112,6 +113,17 @@ fn write_scene(dir: &Path, (name, text): &(String, String)) -> std::path::PathBu
     path
 }
 
+/// What `ctx`'s allocator holds: bytes handed out, live allocations, device-memory blocks.
+fn allocator_use(ctx: &Context) -> (u64, usize, usize) {
+    let allocator = ctx.allocator().lock().expect("allocator");
+    let report = allocator.generate_report();
+    (
+        report.total_allocated_bytes,
+        report.allocations.len(),
+        report.blocks.len(),
+    )
+}
+
 #[test]
 fn three_hundred_frames_of_every_method_leave_the_allocator_as_the_first() {
     let dir = scratch_dir("resources", "allocator");
@@ -120,17 +132,17 @@ fn three_hundred_frames_of_every_method_leave_the_allocator_as_the_first() {
             let scene = Scene::load(&write_scene(&dir, &case)).expect("scene");
             let volume = scene.load_volume().expect("volume");
             let mut renderer = SceneRenderer::new(ctx, &scene, &volume).expect("renderer");
-            let options = BenchOptions {
-                frames: FRAMES,
-                warmup: 0,
-                orbit_deg: 1.0,
-            };
-            let measured = bench_frames(&mut renderer, &options).expect("frames");
-            let (first, last) = (measured.memory.first, measured.memory.last);
+            // As `dvr bench --orbit 1` renders: the camera turned a degree more each frame.
+            let mut first = None;
+            for k in 0..FRAMES {
+                let camera = scene.camera.orbited(f64::from(k));
+                renderer.render(&camera).expect("frame");
+                first = first.or_else(|| Some(allocator_use(ctx)));
+            }
             assert_eq!(
-                (first.allocated_bytes, first.allocations, first.blocks),
-                (last.allocated_bytes, last.allocations, last.blocks),
-                "{}: the allocator after frame 1 and after frame {FRAMES}",
+                first,
+                Some(allocator_use(ctx)),
+                "{}: the allocator's (bytes, allocations, blocks) after frame 1 and after frame {FRAMES}",
                 case.0
             );
         }

@@ -167,6 +167,10 @@ fn an_unreachable_tolerance_renders_the_best_step_and_the_cache_repeats_the_choi
         let (first_scene, volume, first) = choose();
         assert!(!first.reached, "{}", first.summary());
         assert!(first.summary().contains("NOT within"));
+        // What the command line warns of: the tolerance not reached (the cache is written).
+        let warnings = first.warnings();
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(warnings[0].starts_with("render.tolerance 0.0000001 is not reached"));
         let step = first.step.as_ref().expect("chosen");
         assert!(!step.cached);
         assert!(step.sampling_error > 1e-7 && step.sampling_error.is_finite());
@@ -203,6 +207,7 @@ fn the_reference_chooses_nothing_and_a_bad_tolerance_is_refused() {
         .expect("nothing to do")
         .expect("a tolerance");
     assert!(choice.reached && choice.step.is_none());
+    assert_eq!(choice.warnings(), Vec::<String>::new());
     assert_eq!(reference.render, before);
     for bad in ["0", "-0.01", "nan", "inf"] {
         let text = SCENE.replace("[render]\n", &format!("[render]\ntolerance = {bad}\n"));

@@ -441,6 +441,21 @@ fn calibrated_step(
     Ok(step)
 }
 
+impl ToleranceChoice {
+    /// What a caller should warn of (one line each, without a prefix): a calibration that
+    /// could not be cached, and a tolerance the settings are not estimated to reach.
+    pub fn warnings(&self) -> Vec<String> {
+        let cache = self.step.as_ref().and_then(|s| s.cache_warning.clone());
+        let unreached = (!self.reached).then(|| {
+            format!(
+                "render.tolerance {} is not reached: the settings are estimated to keep {:.2e} (the finest step tried, or keys given beside it, spend more)",
+                self.tolerance, self.estimated_error
+            )
+        });
+        cache.into_iter().chain(unreached).collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -119,7 +119,7 @@ impl DescriptorSet {
     }
 
     /// Points binding `binding` at a whole buffer (uniform or storage, as declared).
-    pub(crate) fn write_buffer(&self, binding: u32, buffer: &Buffer) {
+    pub fn write_buffer(&self, binding: u32, buffer: &Buffer) {
         let Some(kind) = self.kind_of(binding) else {
             return;
         };
@@ -136,7 +136,7 @@ impl DescriptorSet {
     }
 
     /// Points binding `binding` at an image view (sampled with `sampler`, or storage).
-    pub(crate) fn write_image(
+    pub fn write_image(
         &self,
         binding: u32,
         view: vk::ImageView,

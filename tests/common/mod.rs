@@ -21,27 +21,11 @@ use dvr::transfer::texture::{table_size_for, TransferTexture};
 use dvr::transfer::TransferFunction;
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
 use dvr::volume::Volume;
-use dvr::vulkan::{Context, ContextDesc};
+use dvr::vulkan::Context;
 use glam::DVec3;
 
-/// A context with the validation layer required (and synchronization validation).
-pub fn context() -> Context {
-    Context::new(&ContextDesc::for_tests())
-        .unwrap_or_else(|e| panic!("cannot create a validated Vulkan context: {e}"))
-}
-
-/// Runs `body` with a validated context and fails if the layer reported any error.
-pub fn with_context(body: impl FnOnce(&Context)) {
-    let ctx = context();
-    assert!(ctx.validation_enabled(), "tests need the validation layer");
-    body(&ctx);
-    ctx.wait_idle().expect("device idle");
-    assert_eq!(
-        ctx.validation_errors(),
-        0,
-        "the validation layer reported errors (see stderr)"
-    );
-}
+mod shared;
+pub use shared::*;
 
 /// A small deterministic generator (SplitMix64), so failures reproduce.
 pub struct Rng(u64);
@@ -371,35 +355,9 @@ pub fn scratch_dir(group: &str, name: &str) -> PathBuf {
     dir
 }
 
-/// A sphere of `side`³ seen from the usual oblique eye at `width x height`, its `[render]`
-/// table holding `render` and followed by the whole tables of `tables`.
+/// The scene of [`sphere_scene_text`].
 pub fn sphere_scene(side: u32, size: [u32; 2], render: &str, tables: &str) -> Scene {
     let text = sphere_scene_text(side, size, render, tables);
     let here = std::path::Path::new(".");
     Scene::parse(&text, here, &here.join("sphere.toml")).expect("scene")
-}
-
-/// The text of [`sphere_scene`], for a scene file.
-pub fn sphere_scene_text(
-    side: u32,
-    [width, height]: [u32; 2],
-    render: &str,
-    tables: &str,
-) -> String {
-    format!(
-        r#"
-[volume]
-synthetic = "sphere"
-size = [{side}, {side}, {side}]
-[transfer]
-points = [[0.0, 0,0,0, 0.0], [0.5, 1.0,0.5,0.2, 0.05], [1.0, 1,1,1, 0.3]]
-[camera]
-eye = [1.2, 0.8, 1.9]
-width = {width}
-height = {height}
-[render]
-{render}
-{tables}
-"#
-    )
 }

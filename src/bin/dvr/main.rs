@@ -2,23 +2,28 @@
 //! PNG/EXR, a built-in demo, benchmarks and sweeps, and (with the `viewer` feature) `dvr view`,
 //! an interactive window.
 
+mod bench;
+mod flags;
+mod tolerance;
 #[cfg(feature = "viewer")]
 mod viewer;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use clap::{Args, Parser, Subcommand};
+use bench::{BenchArgs, SweepArgs};
+use clap::{Parser, Subcommand};
 use dvr::error::Short;
 use dvr::headless::tolerance::ToleranceChoice;
 use dvr::headless::{render_scene, Rendered};
 use dvr::output::file::{FileFormat, Outputs};
 use dvr::output::PngAlpha;
-use dvr::scene::{Overrides, Scene};
+use dvr::scene::Scene;
 use dvr::testing::{difference_image, load_image, CompareBounds, FailBudget};
 use dvr::volume::texture::TexelEncoding;
 use dvr::vulkan::{Context, ContextDesc, ResourceReport};
 use dvr::Result;
+use flags::RenderFlags;
 
 #[derive(Parser)]
 #[command(name = "dvr", version, about = "A Vulkan direct volume renderer")]
@@ -106,136 +111,15 @@ enum Command {
     },
     /// Time a scene's frames on the GPU, or measure the fill-rate roofline or the course's table.
     Bench {
-        /// The scene (TOML); none with --fill-rate or --table.
-        scene: Option<PathBuf>,
-        /// Measure the fill-rate and blending roofline instead of a scene.
-        #[arg(long)]
-        fill_rate: bool,
-        /// Reproduce the course's table: slicing, RC, RC-α, RC-β on four data sets.
-        #[arg(long)]
-        table: bool,
-        /// Measured frames.
-        #[arg(long)]
-        frames: Option<u32>,
-        /// Unmeasured frames before them.
-        #[arg(long)]
-        warmup: Option<u32>,
-        /// Degrees the camera orbits per frame.
-        #[arg(long, allow_negative_numbers = true)]
-        orbit: Option<f64>,
-        /// Full-screen quads per roofline frame (--fill-rate).
-        #[arg(long)]
-        layers: Option<u32>,
-        /// End stdout with one JSON object on one line.
-        #[arg(long)]
-        json: bool,
         #[command(flatten)]
-        flags: RenderFlags,
+        args: BenchArgs,
     },
     /// Render every combination of --vary values; time each and measure its error against the
     /// CPU reference; write DIR/results.csv, DIR/results.json and plots.
     Sweep {
-        /// The scene (TOML).
-        scene: PathBuf,
-        /// KEY=V1,V2,... (step, slices, method, framebuffer, compositing, ...); repeatable.
-        #[arg(long)]
-        vary: Vec<String>,
-        /// A named set of --vary axes, before any given: `accumulation` (slices 2 to 8192 on
-        /// rgba8, rgba16f and rgba32f, under and over; docs/ACCURACY.md).
-        #[arg(long)]
-        preset: Option<String>,
-        /// Output directory.
-        #[arg(long)]
-        out: PathBuf,
-        /// Measured frames per combination.
-        #[arg(long)]
-        frames: Option<u32>,
-        /// Unmeasured frames before them.
-        #[arg(long)]
-        warmup: Option<u32>,
         #[command(flatten)]
-        flags: RenderFlags,
+        args: SweepArgs,
     },
-}
-
-/// Flags that override the scene's keys of the same name.
-#[derive(Args)]
-struct RenderFlags {
-    /// Also write a 32-bit float EXR (linear, unclamped, alpha = 1 - T).
-    #[arg(long)]
-    exr: Option<PathBuf>,
-    /// Add the coverage 1 - T as the PNG's alpha, for compositing (the colour still holds the
-    /// background: render over black for premultiplied colour).
-    #[arg(long)]
-    png_alpha: bool,
-    /// Rendering method: slice3d | slice2d | halfangle | raycast | raycast-multipass |
-    /// reference.
-    #[arg(long)]
-    method: Option<String>,
-    /// under | over | mip | minip | xray.
-    #[arg(long)]
-    compositing: Option<String>,
-    /// Sampling distance in box units.
-    #[arg(long, allow_negative_numbers = true)]
-    step: Option<f64>,
-    /// Number of slices across the volume (instead of --step).
-    #[arg(long)]
-    slices: Option<u32>,
-    /// rgba8 | rgba16f | rgba32f.
-    #[arg(long)]
-    framebuffer: Option<String>,
-    #[arg(long)]
-    width: Option<u32>,
-    #[arg(long)]
-    height: Option<u32>,
-    /// Opacity at which ray casters stop a ray (1 turns it off; by default what it drops
-    /// stays within 1/510: 0.998 for colours up to 1).
-    #[arg(long)]
-    early_termination: Option<f64>,
-    /// Skip bricks that are empty under the transfer function: true | false.
-    #[arg(long)]
-    empty_space_skipping: Option<bool>,
-    /// Jitter ray starts (seeded by render.jitter_seed): true | false.
-    #[arg(long)]
-    jitter: Option<bool>,
-    /// post | pre | preintegrated (transfer.classification).
-    #[arg(long)]
-    classification: Option<String>,
-    /// Turn the camera by this many degrees about its up vector through its target.
-    #[arg(long, allow_negative_numbers = true)]
-    azimuth: Option<f64>,
-    /// slice2d: correct opacity for the ray's length between slices: true | false.
-    #[arg(long)]
-    slice2d_correction: Option<bool>,
-    /// The error accepted on every channel of 99.9 % of the pixels (render.tolerance): the
-    /// step, early termination, skipping and framebuffer not given are chosen to keep it.
-    #[arg(long)]
-    tolerance: Option<f64>,
-    /// Also write what was rendered and chosen (method, settings, a tolerance's choice, GPU
-    /// time) as JSON.
-    #[arg(long)]
-    report: Option<PathBuf>,
-}
-
-impl RenderFlags {
-    fn overrides(&self) -> Overrides {
-        Overrides {
-            method: self.method.clone(),
-            compositing: self.compositing.clone(),
-            step: self.step,
-            slices: self.slices,
-            framebuffer: self.framebuffer.clone(),
-            width: self.width,
-            height: self.height,
-            early_termination: self.early_termination,
-            empty_space_skipping: self.empty_space_skipping,
-            jitter: self.jitter,
-            classification: self.classification.clone(),
-            azimuth: self.azimuth,
-            slice2d_correction: self.slice2d_correction,
-            tolerance: self.tolerance,
-        }
-    }
 }
 
 // stderr lines that cannot be written (a closed or full stderr) are dropped rather than
@@ -453,55 +337,12 @@ fn run(command: Command) -> Result<Outcome> {
             (max_abs, rmse, fail_fraction),
             diff.as_deref(),
         ),
-        Command::Bench {
-            scene,
-            fill_rate,
-            table,
-            frames,
-            warmup,
-            orbit,
-            layers,
-            json,
-            flags,
-        } => {
-            let args = dvr::bench::BenchArgs {
-                scene,
-                fill_rate,
-                table,
-                frames,
-                warmup,
-                orbit,
-                layers,
-                json,
-                overrides: flags.overrides(),
-                exr: flags.exr.clone(),
-            };
-            write_stdout(&dvr::bench::bench_command(&args)?)?;
+        Command::Bench { args } => {
+            write_stdout(&bench::bench_command(&args)?)?;
             Ok(Outcome::Done)
         }
-        Command::Sweep {
-            scene,
-            vary,
-            preset,
-            out,
-            frames,
-            warmup,
-            flags,
-        } => {
-            let mut axes = match preset {
-                Some(name) => dvr::bench::sweep_preset(&name)?,
-                None => Vec::new(),
-            };
-            axes.extend(vary);
-            let args = dvr::bench::SweepArgs {
-                scene,
-                vary: axes,
-                out,
-                frames,
-                warmup,
-                overrides: flags.overrides(),
-            };
-            write_stdout(&dvr::bench::sweep_command(&args)?)?;
+        Command::Sweep { args } => {
+            write_stdout(&bench::sweep_command(&args)?)?;
             Ok(Outcome::Done)
         }
     }
@@ -539,7 +380,7 @@ fn render_to_files(
         eprintln!("dvr: warning: {warning}");
     }
     let mut scene = scene.clone();
-    let choice = dvr::bench::choose_for_tolerance(ctx.as_ref(), &mut scene, &volume)?;
+    let choice = tolerance::choose_for_tolerance(ctx.as_ref(), &mut scene, &volume)?;
     let scene = &scene;
     let started = std::time::Instant::now();
     let rendered = render_scene(ctx.as_ref(), scene, &volume)?;

@@ -194,7 +194,7 @@ impl Running {
         let mut scene = file.clone();
         if scene.render.tolerance.is_some() {
             let (volume, _) = dvr::headless::load_volume_for(&scene, Some(&ctx))?;
-            dvr::bench::choose_for_tolerance(Some(&ctx), &mut scene, &volume)?;
+            crate::tolerance::choose_for_tolerance(Some(&ctx), &mut scene, &volume)?;
         }
         let swapchain = Swapchain::new(
             &gpu,
@@ -665,7 +665,7 @@ impl Running {
             let mut next = merged(&self.scene, &self.file, &new);
             if next.render.tolerance.is_some() {
                 let (volume, _) = dvr::headless::load_volume_for(&next, Some(&self.ctx))?;
-                dvr::bench::choose_for_tolerance(Some(&self.ctx), &mut next, &volume)?;
+                crate::tolerance::choose_for_tolerance(Some(&self.ctx), &mut next, &volume)?;
             }
             let extent = self.swapchain.extent;
             next.camera = resized(&next.camera, extent.width, extent.height);

@@ -5,7 +5,7 @@
 
 use serde::Serialize;
 
-use crate::vulkan::Context;
+use dvr::vulkan::Context;
 
 /// Memory in use at one moment.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
@@ -42,16 +42,6 @@ pub struct MemoryTrend {
 }
 
 impl MemoryTrend {
-    /// Resident KiB gained from the first measured frame to the last.
-    pub fn resident_growth_kib(&self) -> Option<i64> {
-        Some(self.last.resident_kib? as i64 - self.first.resident_kib? as i64)
-    }
-
-    /// Allocator bytes gained from the first measured frame to the last.
-    pub fn allocated_growth_bytes(&self) -> i64 {
-        self.last.allocated_bytes as i64 - self.first.allocated_bytes as i64
-    }
-
     /// One line for people.
     pub fn summary_text(&self) -> String {
         let kib = |v: Option<u64>| v.map_or_else(|| "n/a".to_owned(), |v| format!("{v} KiB"));

@@ -13,13 +13,13 @@ use serde_json::{json, Value};
 use super::fill_rate::{rate, BlendMode, FillRate, FillShader};
 use super::memory::{process_status_kib, MemoryTrend, MemoryUse};
 use super::stats::{finite, median_count, Summary};
-use crate::camera::Camera;
-use crate::error::{Error, Result};
-use crate::headless::scene_renderer::{FrameReport, SceneRenderer};
-use crate::output::FloatImage;
-use crate::scene::Scene;
-use crate::volume::Volume;
-use crate::vulkan::Context;
+use dvr::camera::Camera;
+use dvr::error::{Error, Result};
+use dvr::headless::scene_renderer::{FrameReport, SceneRenderer};
+use dvr::output::FloatImage;
+use dvr::scene::Scene;
+use dvr::volume::Volume;
+use dvr::vulkan::Context;
 
 /// How many frames to render and how the camera moves.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -102,7 +102,7 @@ pub struct SceneBench {
     /// Memory after the first measured frame and after the last.
     pub memory: MemoryTrend,
     /// What the scene built on the device (`--report`'s resources and pipelines).
-    pub report: crate::vulkan::ResourceReport,
+    pub report: dvr::vulkan::ResourceReport,
 }
 
 impl SceneBench {

@@ -9,21 +9,21 @@ use ash::vk;
 use serde::Serialize;
 
 use super::stats::{median_count, Summary};
-use crate::error::{Error, Result};
-use crate::headless::offscreen::time_frame;
-use crate::model::Compositing;
-use crate::render::blend;
-use crate::render::renderer::TargetView;
-use crate::target::{RenderTarget, TargetFormat};
-use crate::transfer::texture::{table_size_for, TransferTexture};
-use crate::transfer::TransferFunction;
-use crate::volume::synthetic::{generate, Synthetic};
-use crate::volume::texture::{UploadOptions, VolumeTexture};
-use crate::volume::Volume;
-use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
-use crate::vulkan::rendering::{cmd_begin_rendering, Load};
-use crate::vulkan::Context;
+use dvr::error::{Error, Result};
+use dvr::headless::offscreen::time_frame;
+use dvr::model::Compositing;
+use dvr::render::blend;
+use dvr::render::renderer::TargetView;
+use dvr::target::{RenderTarget, TargetFormat};
+use dvr::transfer::texture::{table_size_for, TransferTexture};
+use dvr::transfer::TransferFunction;
+use dvr::volume::synthetic::{generate, Synthetic};
+use dvr::volume::texture::{UploadOptions, VolumeTexture};
+use dvr::volume::Volume;
+use dvr::vulkan::descriptor::{BindingKind, DescriptorSet};
+use dvr::vulkan::pipeline::{GraphicsDesc, Pipeline};
+use dvr::vulkan::rendering::{cmd_begin_rendering, Load};
+use dvr::vulkan::Context;
 
 /// The most layers one roofline draw takes.
 pub const MAX_LAYERS: u32 = 1 << 16;

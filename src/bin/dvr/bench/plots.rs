@@ -15,7 +15,7 @@ use std::sync::OnceLock;
 use plotters::prelude::*;
 
 use super::stats::{pareto_front, SweepRow};
-use crate::error::{Error, Result};
+use dvr::error::{Error, Result};
 
 const SIZE: (u32, u32) = (900, 600);
 
@@ -257,23 +257,8 @@ fn draw(
     Ok(png.into_inner())
 }
 
-/// Writes a plot's PNG whole or not at all, never through a link.
-fn write_plot(path: &Path, png: Vec<u8>) -> Result<PathBuf> {
-    crate::output::file::write_file(path, crate::output::file::FileFormat::Png, png)?;
-    Ok(path.to_path_buf())
-}
-
-/// Error against GPU time, per method, with the Pareto front over all of them.
-pub fn error_vs_time(rows: &[&SweepRow], path: &Path) -> Result<PathBuf> {
-    error_vs_time_with(rows, path, true)
-}
-
-/// [`error_vs_time`], with text (where a font is available) or without.
-pub fn error_vs_time_with(rows: &[&SweepRow], path: &Path, with_text: bool) -> Result<PathBuf> {
-    write_plot(path, error_vs_time_png(rows, path, with_text)?)
-}
-
-/// The PNG of [`error_vs_time_with`], not written; `path` names it in errors.
+/// Error against GPU time, per method, with the Pareto front over all of them, with text
+/// (where a font is available) or without: the PNG, not written; `path` names it in errors.
 pub fn error_vs_time_png(rows: &[&SweepRow], path: &Path, with_text: bool) -> Result<Vec<u8>> {
     let series = group(rows, |r| Some((r.gpu_ms.median, r.error.rmse)));
     let points: Vec<(f64, f64)> = series.iter().flat_map(|s| s.points.clone()).collect();
@@ -293,17 +278,8 @@ pub fn error_vs_time_png(rows: &[&SweepRow], path: &Path, with_text: bool) -> Re
     draw(path, &layout, &series, Some(&front), with_text)
 }
 
-/// GPU time against volume samples per frame (slice fragments or ray segments), per method.
-pub fn time_vs_samples(rows: &[&SweepRow], path: &Path) -> Result<PathBuf> {
-    time_vs_samples_with(rows, path, true)
-}
-
-/// [`time_vs_samples`], with text (where a font is available) or without.
-pub fn time_vs_samples_with(rows: &[&SweepRow], path: &Path, with_text: bool) -> Result<PathBuf> {
-    write_plot(path, time_vs_samples_png(rows, path, with_text)?)
-}
-
-/// The PNG of [`time_vs_samples_with`], not written; `path` names it in errors.
+/// GPU time against volume samples per frame (slice fragments or ray segments), per method,
+/// with text or without: the PNG, not written; `path` names it in errors.
 pub fn time_vs_samples_png(rows: &[&SweepRow], path: &Path, with_text: bool) -> Result<Vec<u8>> {
     let series = group(rows, |r| r.samples.map(|s| (s as f64, r.gpu_ms.median)));
     let layout = Layout {

@@ -1,6 +1,6 @@
 //! Experiments: GPU timing of any method, the fill-rate and blending roofline, parameter
 //! sweeps of speed against accuracy, and the course's table. Method-agnostic: everything
-//! drives a [`crate::headless::scene_renderer::SceneRenderer`], so every method it renders is
+//! drives a [`dvr::headless::scene_renderer::SceneRenderer`], so every method it renders is
 //! measured the same way.
 //!
 //! - [`harness`]: `dvr bench SCENE.toml` (frames, warm-up, orbit; GPU time from timestamps,
@@ -22,14 +22,20 @@ pub mod plots;
 pub mod stats;
 pub mod sweep;
 pub mod table;
+#[cfg(test)]
+mod tests;
 
 use std::path::{Path, PathBuf};
 
-use crate::error::{Error, Result};
-use crate::output::file::{FileFormat, Outputs};
-use crate::scene::{Overrides, Scene, OVERRIDE_KEYS};
-use crate::target::TargetFormat;
-use crate::vulkan::{Context, ContextDesc};
+use clap::Args;
+use dvr::error::{Error, Result};
+use dvr::output::file::{FileFormat, Outputs};
+use dvr::scene::{Overrides, Scene, OVERRIDE_KEYS};
+use dvr::target::TargetFormat;
+use dvr::vulkan::{Context, ContextDesc};
+
+use crate::flags::RenderFlags;
+use crate::tolerance::choose_for_tolerance;
 use fill_rate::{format_results, run_fill_rate, FillRateOptions};
 
 // Progress and warnings on stderr never panic: a closed or full stderr drops the line.
@@ -46,36 +52,60 @@ use sweep::{run_sweep, Axis, SweepOptions};
 use table::{format_table, run_table, table_json, TableOptions};
 
 /// What `dvr bench` was asked for.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Args)]
 pub struct BenchArgs {
-    /// The scene to bench (none for `--fill-rate` and `--table`).
+    /// The scene (TOML); none with --fill-rate or --table.
     pub scene: Option<PathBuf>,
+    /// Measure the fill-rate and blending roofline instead of a scene.
+    #[arg(long)]
     pub fill_rate: bool,
+    /// Reproduce the course's table: slicing, RC, RC-α, RC-β on four data sets.
+    #[arg(long)]
     pub table: bool,
+    /// Measured frames.
+    #[arg(long)]
     pub frames: Option<u32>,
+    /// Unmeasured frames before them.
+    #[arg(long)]
     pub warmup: Option<u32>,
-    /// Degrees per frame.
+    /// Degrees the camera orbits per frame.
+    #[arg(long, allow_negative_numbers = true)]
     pub orbit: Option<f64>,
-    /// Roofline layers (`--fill-rate`).
+    /// Full-screen quads per roofline frame (--fill-rate).
+    #[arg(long)]
     pub layers: Option<u32>,
     /// End stdout with one JSON object on one line.
+    #[arg(long)]
     pub json: bool,
-    /// `dvr render`'s flags.
-    pub overrides: Overrides,
-    /// Write the last frame as EXR.
-    pub exr: Option<PathBuf>,
+    // `dvr render`'s flags (`--exr` writes the last frame).
+    #[command(flatten)]
+    pub flags: RenderFlags,
 }
 
 /// What `dvr sweep` was asked for.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Args)]
 pub struct SweepArgs {
+    /// The scene (TOML).
     pub scene: PathBuf,
-    /// `KEY=V1,V2,...`, one per axis.
+    /// KEY=V1,V2,... (step, slices, method, framebuffer, compositing, ...); repeatable.
+    #[arg(long)]
     pub vary: Vec<String>,
+    /// A named set of --vary axes, before any given: `accumulation` (slices 2 to 8192 on
+    /// rgba8, rgba16f and rgba32f, under and over; docs/ACCURACY.md).
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// Output directory.
+    #[arg(long)]
     pub out: PathBuf,
+    /// Measured frames per combination.
+    #[arg(long)]
     pub frames: Option<u32>,
+    /// Unmeasured frames before them.
+    #[arg(long)]
     pub warmup: Option<u32>,
-    pub overrides: Overrides,
+    // `dvr render`'s flags.
+    #[command(flatten)]
+    pub flags: RenderFlags,
 }
 
 fn context() -> Result<Context> {
@@ -97,39 +127,6 @@ fn load_scene(path: &Path, overrides: &Overrides) -> Result<Scene> {
         eprintln!("dvr: warning: {warning}");
     }
     Ok(scene)
-}
-
-/// Where `render.tolerance`'s calibrations are cached: `$DVR_CACHE_DIR`, else `dvr/` in the
-/// user's cache directory (`$XDG_CACHE_HOME`, `~/.cache`, ...); `None` where there is none.
-pub fn calibration_cache_dir() -> Option<PathBuf> {
-    match std::env::var_os("DVR_CACHE_DIR") {
-        Some(dir) if !dir.is_empty() => Some(PathBuf::from(dir)),
-        _ => dirs::cache_dir().map(|dir| dir.join("dvr")),
-    }
-}
-
-/// Applies the scene's `render.tolerance` (when it has one) with the calibration cache of
-/// [`calibration_cache_dir`], saying on stderr what it chose and warning where it falls short.
-pub fn choose_for_tolerance(
-    ctx: Option<&Context>,
-    scene: &mut Scene,
-    volume: &crate::volume::Volume,
-) -> Result<Option<crate::headless::tolerance::ToleranceChoice>> {
-    let cache = calibration_cache_dir();
-    let choice = crate::headless::tolerance::apply_tolerance(ctx, scene, volume, cache.as_deref())?;
-    if let Some(choice) = &choice {
-        eprintln!("dvr: {}", choice.summary());
-        if let Some(warning) = choice.step.as_ref().and_then(|s| s.cache_warning.as_ref()) {
-            eprintln!("dvr: warning: {warning}");
-        }
-        if !choice.reached {
-            eprintln!(
-                "dvr: warning: render.tolerance {} is not reached: the settings are estimated to keep {:.2e} (the finest step tried, or keys given beside it, spend more)",
-                choice.tolerance, choice.estimated_error
-            );
-        }
-    }
-    Ok(choice)
 }
 
 fn json_line(value: &serde_json::Value) -> String {
@@ -155,10 +152,11 @@ pub fn bench_command(args: &BenchArgs) -> Result<String> {
 }
 
 fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
+    let overrides = args.flags.overrides();
     if args.layers.is_some() {
         return Err(Error::invalid("--layers belongs to --fill-rate"));
     }
-    let mut scene = load_scene(path, &args.overrides)?;
+    let mut scene = load_scene(path, &overrides)?;
     let name = naming(path);
     if !scene.render.method.runs_on_gpu() {
         return Err(name(Error::invalid(
@@ -176,12 +174,13 @@ fn scene_command(path: &Path, args: &BenchArgs) -> Result<String> {
     let probe = scene.probe_volume()?;
     let inputs = Scene::input_files(Some(path), &probe);
     let exr = args
+        .flags
         .exr
         .as_deref()
         .map(|exr| Outputs::prepare(&[(exr, FileFormat::Exr)], &inputs))
         .transpose()?;
     let ctx = context()?;
-    let (volume, _) = crate::headless::load_probed_volume(&scene, Some(&ctx), &probe)?;
+    let (volume, _) = dvr::headless::load_probed_volume(&scene, Some(&ctx), &probe)?;
     choose_for_tolerance(Some(&ctx), &mut scene, &volume).map_err(&name)?;
     let (bench, image) = bench_scene(&ctx, &scene, &volume, &options).map_err(&name)?;
     if let Some(exr) = exr {
@@ -209,20 +208,21 @@ fn reject_scene_flags(o: &Overrides, what: &str) -> Result<()> {
 }
 
 fn fill_rate_command(args: &BenchArgs) -> Result<String> {
-    reject_scene_flags(&args.overrides, "--fill-rate")?;
-    if args.orbit.is_some() || args.exr.is_some() {
+    let overrides = args.flags.overrides();
+    reject_scene_flags(&overrides, "--fill-rate")?;
+    if args.orbit.is_some() || args.flags.exr.is_some() {
         return Err(Error::invalid(
             "--orbit and --exr do not apply to --fill-rate",
         ));
     }
     let defaults = FillRateOptions::default();
-    let formats = match &args.overrides.framebuffer {
+    let formats = match &overrides.framebuffer {
         Some(name) => vec![name.parse::<TargetFormat>()?],
         None => defaults.formats.clone(),
     };
     let options = FillRateOptions {
-        width: args.overrides.width.unwrap_or(defaults.width),
-        height: args.overrides.height.unwrap_or(defaults.height),
+        width: overrides.width.unwrap_or(defaults.width),
+        height: overrides.height.unwrap_or(defaults.height),
         layers: args.layers.unwrap_or(defaults.layers),
         formats,
         frames: args.frames.unwrap_or(defaults.frames),
@@ -262,16 +262,17 @@ fn fill_rate_command(args: &BenchArgs) -> Result<String> {
 }
 
 fn table_command(args: &BenchArgs) -> Result<String> {
-    reject_scene_flags(&args.overrides, "--table")?;
-    if args.overrides.framebuffer.is_some() || args.orbit.is_some() || args.layers.is_some() {
+    let overrides = args.flags.overrides();
+    reject_scene_flags(&overrides, "--table")?;
+    if overrides.framebuffer.is_some() || args.orbit.is_some() || args.layers.is_some() {
         return Err(Error::invalid(
             "--table takes --width, --height, --frames, --warmup and --json",
         ));
     }
     let defaults = TableOptions::default();
     let options = TableOptions {
-        width: args.overrides.width.unwrap_or(defaults.width),
-        height: args.overrides.height.unwrap_or(defaults.height),
+        width: overrides.width.unwrap_or(defaults.width),
+        height: overrides.height.unwrap_or(defaults.height),
         bench: BenchOptions {
             frames: args.frames.unwrap_or(defaults.bench.frames),
             warmup: args.warmup.unwrap_or(defaults.bench.warmup),
@@ -333,9 +334,15 @@ pub fn sweep_preset(name: &str) -> Result<Vec<String>> {
 
 /// Runs `dvr sweep`; returns what goes to stdout.
 pub fn sweep_command(args: &SweepArgs) -> Result<String> {
-    let axes = Axis::parse_all(&args.vary)?;
-    sweep::check_flags_against_axes(&axes, &args.overrides)?;
-    let scene = load_scene(&args.scene, &args.overrides)?;
+    let mut vary = match &args.preset {
+        Some(name) => sweep_preset(name)?,
+        None => Vec::new(),
+    };
+    vary.extend_from_slice(&args.vary);
+    let overrides = args.flags.overrides();
+    let axes = Axis::parse_all(&vary)?;
+    sweep::check_flags_against_axes(&axes, &overrides)?;
+    let scene = load_scene(&args.scene, &overrides)?;
     let name = naming(&args.scene);
     let options = SweepOptions {
         axes,
@@ -349,7 +356,7 @@ pub fn sweep_command(args: &SweepArgs) -> Result<String> {
     };
     options.bench.validate()?;
     let ctx = context()?;
-    let (volume, _) = crate::headless::load_volume_for(&scene, Some(&ctx))?;
+    let (volume, _) = dvr::headless::load_volume_for(&scene, Some(&ctx))?;
     let result = run_sweep(&ctx, &scene, &volume, &options).map_err(&name)?;
     let mut out =
         String::from("  #  label            gpu ms    rmse        max       psnr dB   samples\n");

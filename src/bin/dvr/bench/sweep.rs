@@ -22,15 +22,15 @@ use super::plots;
 pub use super::stats::SweepRow;
 use super::stats::{finite, ImageError, Summary};
 use super::table::preset_overrides;
-use crate::error::{Error, Result};
-use crate::headless::render_scene;
-use crate::headless::scene_renderer::SceneRenderer;
-use crate::model::Sampling;
-use crate::output::file::{FileFormat, Outputs};
-use crate::output::FloatImage;
-use crate::scene::{override_key, Overrides, Scene, OVERRIDE_KEYS};
-use crate::volume::Volume;
-use crate::vulkan::Context;
+use dvr::error::{Error, Result};
+use dvr::headless::render_scene;
+use dvr::headless::scene_renderer::SceneRenderer;
+use dvr::model::Sampling;
+use dvr::output::file::{FileFormat, Outputs};
+use dvr::output::FloatImage;
+use dvr::scene::{override_key, Overrides, Scene, OVERRIDE_KEYS};
+use dvr::volume::Volume;
+use dvr::vulkan::Context;
 
 /// One `--vary KEY=V1,V2,...`.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -267,7 +267,7 @@ fn io_error(path: &Path, e: std::io::Error) -> Error {
 fn reference_scene(scene: &Scene, volume: &Volume) -> Scene {
     let quarter_voxel = 0.25 / f64::from(volume.dims().into_iter().max().unwrap_or(1));
     let mut reference = scene.clone();
-    reference.render.method = crate::model::Method::Reference;
+    reference.render.method = dvr::model::Method::Reference;
     reference.render.sampling = Sampling::Step(quarter_voxel);
     reference
 }
@@ -313,7 +313,7 @@ pub fn run_sweep(
                 "a sweep measures GPU methods against the reference; the reference is not one",
             ));
         }
-        super::choose_for_tolerance(Some(ctx), &mut scene, volume)?;
+        crate::tolerance::choose_for_tolerance(Some(ctx), &mut scene, volume)?;
         scenes.push(scene);
     }
     let dir = &options.out_dir;

@@ -3,8 +3,8 @@
 
 use serde::Serialize;
 
-use crate::output::FloatImage;
-use crate::testing::{compare, CompareBounds, FailBudget};
+use dvr::output::FloatImage;
+use dvr::testing::{compare, CompareBounds, FailBudget};
 
 /// Minimum, median and maximum of a series of measurements.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -66,7 +66,7 @@ pub struct ImageError {
 impl ImageError {
     /// Compares `image` with `reference` (same size), RGB only. A NaN counts as an infinite
     /// difference.
-    pub fn between(image: &FloatImage, reference: &FloatImage) -> crate::Result<Self> {
+    pub fn between(image: &FloatImage, reference: &FloatImage) -> dvr::Result<Self> {
         let everything = CompareBounds {
             threshold: [f64::INFINITY; 4],
             failing: FailBudget::Count(0),
@@ -165,7 +165,7 @@ mod tests {
     }
 
     #[test]
-    fn image_error_by_hand() -> crate::Result<()> {
+    fn image_error_by_hand() -> dvr::Result<()> {
         let a = FloatImage::filled(2, 1, [0.5, 0.5, 0.5, 1.0]);
         let mut b = a.clone();
         b.pixels[1] = [0.5, 0.5, 0.9, 0.0];
