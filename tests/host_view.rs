@@ -7,7 +7,7 @@
 
 mod common;
 
-use common::{assert_images_close, context, Bounds};
+use common::{assert_images_close, context, sphere32_scene_text, Bounds};
 use dvr::headless::offscreen::time_frame;
 use dvr::headless::opaque_scene::{OpaqueScene, DEPTH_FORMAT};
 use dvr::headless::render_scene;
@@ -22,25 +22,10 @@ use glam::dcamera::rh::{proj::vulkan, view::look_at_mat4};
 use glam::{DMat4, DQuat, DVec3};
 use std::path::Path;
 
-const SCENE: &str = r#"
-[volume]
-synthetic = "sphere"
-size = [32, 32, 32]
-
-[transfer]
-points = [[0.0, 0.2, 0.4, 1.0, 0.0], [0.3, 0.2, 0.6, 1.0, 0.02], [1.0, 1.0, 0.8, 0.3, 0.08]]
-
-[camera]
-eye = [0.9, 0.5, 1.7]
-fov_y = 36.0
-width = 48
-height = 40
-
-[render]
-step = 0.00390625
-background = [0.1, 0.1, 0.15]
-framebuffer = "rgba32f"
-early_termination = 1.0
+/// The sphere with termination off, and two quads: one through it, one behind.
+fn scene_text() -> String {
+    sphere32_scene_text("eye = [0.9, 0.5, 1.7]\nfov_y = 36.0\nwidth = 48\nheight = 40")
+        + r#"early_termination = 1.0
 
 [[opaque]]
 corners = [[-0.8, -0.2, 0.0], [0.8, -0.2, 0.0], [0.8, 0.2, 0.0], [-0.8, 0.2, 0.0]]
@@ -49,12 +34,13 @@ color = [0.1, 0.8, 0.2]
 [[opaque]]
 corners = [[-1.5, -1.5, -0.8], [1.5, -1.5, -0.8], [1.5, 1.5, -0.8], [-1.5, 1.5, -0.8]]
 color = [0.8, 0.8, 0.8]
-"#;
+"#
+}
 
 #[test]
 fn a_hosts_matrices_and_standard_depth_see_what_the_scene_camera_sees() {
     let ctx = context();
-    let base = Scene::parse(SCENE, Path::new("."), Path::new("host.toml")).expect("scene");
+    let base = Scene::parse(&scene_text(), Path::new("."), Path::new("host.toml")).expect("scene");
     let volume = base.load_volume().expect("volume");
     let camera = base.camera;
     // The box placed in the host's world; the host's camera is the scene camera carried along.

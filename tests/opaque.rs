@@ -5,31 +5,11 @@
 
 mod common;
 
-use common::{assert_images_close, with_context, Bounds};
+use common::{assert_images_close, sphere32_scene_text, with_context, Bounds};
 use dvr::headless::render_scene;
 use dvr::model::{Compositing, Method};
 use dvr::scene::Scene;
 use std::path::Path;
-
-const BASE: &str = r#"
-[volume]
-synthetic = "sphere"
-size = [32, 32, 32]
-
-[transfer]
-points = [[0.0, 0.2, 0.4, 1.0, 0.0], [0.3, 0.2, 0.6, 1.0, 0.02], [1.0, 1.0, 0.8, 0.3, 0.08]]
-
-[camera]
-eye = [0.45, 0.35, 2.1]
-fov_y = 34.0
-width = 48
-height = 48
-
-[render]
-step = 0.00390625
-background = [0.1, 0.1, 0.15]
-framebuffer = "rgba32f"
-"#;
 
 /// Quads in front of the volume, through its centre, behind it, and one that cuts it at a slant.
 const QUADS: [(&str, &str); 4] = [
@@ -52,7 +32,8 @@ const QUADS: [(&str, &str); 4] = [
 ];
 
 fn scene(quads: &[&str], method: Method, compositing: Compositing, extra: &str) -> Scene {
-    let mut text = BASE.to_owned();
+    let mut text =
+        sphere32_scene_text("eye = [0.45, 0.35, 2.1]\nfov_y = 34.0\nwidth = 48\nheight = 48");
     for quad in quads {
         text.push_str(&format!("\n[[opaque]]\n{quad}\n"));
     }

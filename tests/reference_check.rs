@@ -4,31 +4,16 @@
 
 mod common;
 
-use common::{context, output_dir};
+use common::{context, output_dir, sphere32_scene_text};
 use dvr::model::Method;
 use dvr::scene::{Overrides, Scene};
 use dvr::testing::check_against_reference;
 use std::path::Path;
 
-const SPHERE: &str = r#"
-[volume]
-synthetic = "sphere"
-size = [32, 32, 32]
-
-[transfer]
-points = [[0.0, 0.2, 0.4, 1.0, 0.0], [0.3, 0.2, 0.6, 1.0, 0.02], [1.0, 1.0, 0.8, 0.3, 0.08]]
-
-[camera]
-eye = [0.9, 0.5, 1.7]
-fov_y = 36.0
-width = 40
-height = 32
-
-[render]
-step = 0.00390625
-background = [0.1, 0.1, 0.15]
-framebuffer = "rgba32f"
-"#;
+/// The 32³ sphere at 40x32.
+fn sphere() -> String {
+    sphere32_scene_text("eye = [0.9, 0.5, 1.7]\nfov_y = 36.0\nwidth = 40\nheight = 32")
+}
 
 const ML: &str = r#"
 [volume]
@@ -70,20 +55,21 @@ fn scene(text: &str, method: Method, extra: &str) -> Scene {
 fn every_method_stays_within_its_derived_error_budget() {
     let ctx = context();
     let quads = "[[opaque]]\ncorners = [[-0.8, -0.2, 0.0], [0.8, -0.2, 0.0], [0.8, 0.2, 0.0], [-0.8, 0.2, 0.0]]\ncolor = [0.1, 0.8, 0.2]\n";
+    let sphere = sphere();
     let cases: Vec<(&str, Scene)> = vec![
-        ("sphere-slice3d", scene(SPHERE, Method::Slice3d, "")),
+        ("sphere-slice3d", scene(&sphere, Method::Slice3d, "")),
         (
             "sphere-raycast-terminated",
-            scene(SPHERE, Method::Raycast, ""),
+            scene(&sphere, Method::Raycast, ""),
         ),
         (
             "sphere-multipass",
-            scene(SPHERE, Method::RaycastMultipass, ""),
+            scene(&sphere, Method::RaycastMultipass, ""),
         ),
         (
             "sphere-raycast-mip",
             with(
-                scene(SPHERE, Method::Raycast, ""),
+                scene(&sphere, Method::Raycast, ""),
                 Overrides {
                     compositing: Some("mip".into()),
                     ..Overrides::default()
@@ -92,7 +78,7 @@ fn every_method_stays_within_its_derived_error_budget() {
         ),
         (
             "sphere-slice3d-quads",
-            scene(&format!("{SPHERE}\n{quads}"), Method::Slice3d, ""),
+            scene(&format!("{sphere}\n{quads}"), Method::Slice3d, ""),
         ),
         ("ml-slice3d", scene(ML, Method::Slice3d, "")),
         (
@@ -106,7 +92,7 @@ fn every_method_stays_within_its_derived_error_budget() {
         (
             "sphere-slice3d-rgba16f",
             with(
-                scene(SPHERE, Method::Slice3d, ""),
+                scene(&sphere, Method::Slice3d, ""),
                 Overrides {
                     framebuffer: Some("rgba16f".into()),
                     ..Overrides::default()
@@ -131,11 +117,11 @@ fn every_method_stays_within_its_derived_error_budget() {
         r#"{"dims": [24, 24, 24], "dtype": "u8"}"#,
     )
     .expect("sidecar");
-    let u8_scene = SPHERE.replace(
+    let u8_scene = sphere.replace(
         "synthetic = \"sphere\"\nsize = [32, 32, 32]",
         &format!("path = {:?}", dir.join("ball.raw").display().to_string()),
     );
-    assert_ne!(u8_scene, SPHERE);
+    assert_ne!(u8_scene, sphere);
     let mut cases = cases;
     cases.push(("u8-ball-raycast", scene(&u8_scene, Method::Raycast, "")));
     cases.push(("u8-ball-slice3d", scene(&u8_scene, Method::Slice3d, "")));
@@ -179,8 +165,8 @@ fn every_method_stays_within_its_derived_error_budget() {
 #[test]
 fn a_coarser_step_than_claimed_fails_the_budget() {
     let ctx = context();
-    for (name, text) in [("sphere", SPHERE), ("ml", ML)] {
-        let honest = scene(text, Method::Raycast, "");
+    for (name, text) in [("sphere", sphere()), ("ml", ML.to_owned())] {
+        let honest = scene(&text, Method::Raycast, "");
         let volume = honest.load_volume().expect("volume");
         let check = check_against_reference(&ctx, &honest, &volume, name, &output_dir())
             .unwrap_or_else(|e| panic!("{name}: {e}"));

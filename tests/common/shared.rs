@@ -61,3 +61,28 @@ pub fn bench_scene_text() -> String {
         "",
     )
 }
+
+/// The 32³ sphere the opaque-geometry and reference-check tests look at (tests/opaque.rs,
+/// tests/host_view.rs, tests/reference_check.rs): a blue-to-orange ramp, sampled at 1/256 of
+/// the box into `rgba32f` over a dark blue background, seen by the `[camera]` keys `camera`.
+/// Its `[render]` table is last: keys appended go into it.
+pub fn sphere32_scene_text(camera: &str) -> String {
+    format!(
+        r#"
+[volume]
+synthetic = "sphere"
+size = [32, 32, 32]
+
+[transfer]
+points = [[0.0, 0.2, 0.4, 1.0, 0.0], [0.3, 0.2, 0.6, 1.0, 0.02], [1.0, 1.0, 0.8, 0.3, 0.08]]
+
+[camera]
+{camera}
+
+[render]
+step = 0.00390625
+background = [0.1, 0.1, 0.15]
+framebuffer = "rgba32f"
+"#
+    )
+}
