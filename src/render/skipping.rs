@@ -16,7 +16,7 @@ use crate::vulkan::barrier::cmd_memory_barrier;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::pipeline::Pipeline;
 use crate::vulkan::Role;
-use crate::vulkan::{Access, Buffer, BufferDesc, Context};
+use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, Sampler};
 
 /// `(x, y)` group counts covering `invocations` in groups of 64 within the device's limit.
 fn groups_for(ctx: &Context, invocations: u64) -> (u32, u32) {
@@ -65,17 +65,17 @@ pub struct BrickGrid {
     minmax_push: Vec<u8>,
 }
 
-impl BrickGrid {
-    /// Computes the min-max grid of `volume` and the flags for `transfer`.
-    pub fn new(
-        ctx: &Context,
-        volume: &VolumeTexture,
-        transfer: &TransferTexture,
-        brick_size: u32,
-    ) -> Result<Self> {
-        let brick_size = brick_size.max(1);
-        let grid = volume.dims().map(|d| d.div_ceil(brick_size));
-        let count = grid.iter().map(|&g| u64::from(g)).product::<u64>();
+/// The grid's buffers, for `count` bricks (their roles: [`BrickGrid`]'s fields).
+struct GridBuffers {
+    minmax: Buffer,
+    bins: Buffer,
+    flags: Buffer,
+    pairs: [Buffer; 2],
+    queue: Buffer,
+}
+
+impl GridBuffers {
+    fn new(ctx: &Context, count: u64) -> Result<Self> {
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
         let device_buffer = |size: u64, name: &str| {
             let location = gpu_allocator::MemoryLocation::GpuOnly;
@@ -103,83 +103,153 @@ impl BrickGrid {
             device_buffer(count * 8, "brick distance pairs (other)")?,
         ];
         let queue = device_buffer(count * 4, "brick distance queues")?;
-        let distance_set = |from: &Buffer, to: &Buffer| -> Result<DescriptorSet> {
-            let set = DescriptorSet::new(
-                ctx,
-                &[BindingKind::StorageBuffer; 4],
-                vk::ShaderStageFlags::COMPUTE,
-                "brick distance pass",
-            )?;
-            set.write_buffer(0, from);
-            set.write_buffer(1, to);
-            set.write_buffer(2, &flags);
-            set.write_buffer(3, &queue);
-            Ok(set)
-        };
-        let distance_sets = [
-            distance_set(&pairs[0], &pairs[1])?,
-            distance_set(&pairs[1], &pairs[0])?,
-        ];
-        let minmax_set = DescriptorSet::new(
+        Ok(Self {
+            minmax,
+            bins,
+            flags,
+            pairs,
+            queue,
+        })
+    }
+}
+
+/// The distance passes' sets: from one pair buffer to the other, and back.
+fn distance_sets(ctx: &Context, buffers: &GridBuffers) -> Result<[DescriptorSet; 2]> {
+    let distance_set = |from: &Buffer, to: &Buffer| -> Result<DescriptorSet> {
+        let set = DescriptorSet::new(
             ctx,
-            &[
-                BindingKind::Sampled,
-                BindingKind::StorageBuffer,
-                BindingKind::StorageBuffer,
-                BindingKind::StorageBuffer,
-            ],
+            &[BindingKind::StorageBuffer; 4],
             vk::ShaderStageFlags::COMPUTE,
-            "brick min-max",
+            "brick distance pass",
         )?;
-        minmax_set.write_image(
-            0,
-            volume.image().view(),
-            volume.sampler().raw(),
-            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-        );
-        minmax_set.write_buffer(1, &minmax);
-        minmax_set.write_buffer(2, &pairs[0]);
-        minmax_set.write_buffer(3, &pairs[1]);
-        let minmax_layouts = [minmax_set.layout()];
-        let minmax_pipeline = |variant: &str| {
-            let shader = format!("skipping/minmax.comp#{variant}");
-            let constants = [brick_size, MINMAX_RUN];
-            Pipeline::compute_specialized(ctx, &shader, &minmax_layouts, 16, &constants)
-        };
-        let layers_pipeline = minmax_pipeline("layers")?;
-        let apron_pipeline = minmax_pipeline("apron")?;
+        set.write_buffer(0, from);
+        set.write_buffer(1, to);
+        set.write_buffer(2, &buffers.flags);
+        set.write_buffer(3, &buffers.queue);
+        Ok(set)
+    };
+    let pairs = &buffers.pairs;
+    Ok([
+        distance_set(&pairs[0], &pairs[1])?,
+        distance_set(&pairs[1], &pairs[0])?,
+    ])
+}
+
+/// The min-max passes over `volume` (minmax.comp): their set, and the `layers` and `apron`
+/// pipelines for bricks of `brick_size`.
+fn minmax_pass(
+    ctx: &Context,
+    volume: &VolumeTexture,
+    brick_size: u32,
+    buffers: &GridBuffers,
+) -> Result<(DescriptorSet, Pipeline, Pipeline)> {
+    let storage = [&buffers.minmax, &buffers.pairs[0], &buffers.pairs[1]];
+    let minmax_set = image_and_storage_set(
+        ctx,
+        "brick min-max",
+        volume.image(),
+        volume.sampler(),
+        storage,
+    )?;
+    let minmax_layouts = [minmax_set.layout()];
+    let minmax_pipeline = |variant: &str| {
+        let shader = format!("skipping/minmax.comp#{variant}");
+        let constants = [brick_size, MINMAX_RUN];
+        Pipeline::compute_specialized(ctx, &shader, &minmax_layouts, 16, &constants)
+    };
+    let layers_pipeline = minmax_pipeline("layers")?;
+    let apron_pipeline = minmax_pipeline("apron")?;
+    Ok((minmax_set, layers_pipeline, apron_pipeline))
+}
+
+/// The visibility passes' set (visibility.comp): the transfer table, the opacity bins, the
+/// min-max grid and the pairs the bricks pass writes.
+fn visibility_set(
+    ctx: &Context,
+    transfer: &TransferTexture,
+    buffers: &GridBuffers,
+) -> Result<DescriptorSet> {
+    let storage = [&buffers.bins, &buffers.minmax, &buffers.pairs[0]];
+    image_and_storage_set(
+        ctx,
+        "brick visibility",
+        transfer.image(),
+        transfer.sampler(),
+        storage,
+    )
+}
+
+/// A compute set of a sampled image (binding 0) and three storage buffers (1 to 3).
+fn image_and_storage_set(
+    ctx: &Context,
+    name: &str,
+    image: &Image,
+    sampler: &Sampler,
+    storage: [&Buffer; 3],
+) -> Result<DescriptorSet> {
+    let set = DescriptorSet::new(
+        ctx,
+        &[
+            BindingKind::Sampled,
+            BindingKind::StorageBuffer,
+            BindingKind::StorageBuffer,
+            BindingKind::StorageBuffer,
+        ],
+        vk::ShaderStageFlags::COMPUTE,
+        name,
+    )?;
+    set.write_image(
+        0,
+        image.view(),
+        sampler.raw(),
+        vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+    );
+    for (binding, buffer) in (1..).zip(storage) {
+        set.write_buffer(binding, buffer);
+    }
+    Ok(set)
+}
+
+/// The distance passes' pipelines (distance.comp): `nearest`, `axis` and `combine`.
+fn distance_pipelines(ctx: &Context, set: &DescriptorSet) -> Result<[Pipeline; 3]> {
+    let distance_layouts = [set.layout()];
+    Ok([
+        Pipeline::compute(ctx, "skipping/distance.comp#nearest", &distance_layouts, 16)?,
+        Pipeline::compute(ctx, "skipping/distance.comp#axis", &distance_layouts, 16)?,
+        Pipeline::compute(ctx, "skipping/distance.comp#combine", &distance_layouts, 16)?,
+    ])
+}
+
+impl BrickGrid {
+    /// Computes the min-max grid of `volume` and the flags for `transfer`.
+    pub fn new(
+        ctx: &Context,
+        volume: &VolumeTexture,
+        transfer: &TransferTexture,
+        brick_size: u32,
+    ) -> Result<Self> {
+        let brick_size = brick_size.max(1);
+        let grid = volume.dims().map(|d| d.div_ceil(brick_size));
+        let count = grid.iter().map(|&g| u64::from(g)).product::<u64>();
+        let buffers = GridBuffers::new(ctx, count)?;
+        let distance_sets = distance_sets(ctx, &buffers)?;
+        let (minmax_set, layers_pipeline, apron_pipeline) =
+            minmax_pass(ctx, volume, brick_size, &buffers)?;
         let push: Vec<u8> = [grid[0], grid[1], grid[2], 0]
             .iter()
             .flat_map(|v| v.to_le_bytes())
             .collect();
-        let set = DescriptorSet::new(
-            ctx,
-            &[
-                BindingKind::Sampled,
-                BindingKind::StorageBuffer,
-                BindingKind::StorageBuffer,
-                BindingKind::StorageBuffer,
-            ],
-            vk::ShaderStageFlags::COMPUTE,
-            "brick visibility",
-        )?;
-        set.write_image(
-            0,
-            transfer.image().view(),
-            transfer.sampler().raw(),
-            vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
-        );
-        set.write_buffer(1, &bins);
-        set.write_buffer(2, &minmax);
-        set.write_buffer(3, &pairs[0]);
+        let set = visibility_set(ctx, transfer, &buffers)?;
         let layouts = [set.layout()];
-        let distance_layouts = [distance_sets[0].layout()];
-        let nearest_pipeline =
-            Pipeline::compute(ctx, "skipping/distance.comp#nearest", &distance_layouts, 16)?;
-        let distance_pipeline =
-            Pipeline::compute(ctx, "skipping/distance.comp#axis", &distance_layouts, 16)?;
-        let combine_pipeline =
-            Pipeline::compute(ctx, "skipping/distance.comp#combine", &distance_layouts, 16)?;
+        let [nearest_pipeline, distance_pipeline, combine_pipeline] =
+            distance_pipelines(ctx, &distance_sets[0])?;
+        let GridBuffers {
+            minmax,
+            bins,
+            flags,
+            pairs,
+            queue,
+        } = buffers;
         let grid_object = Self {
             ctx: ctx.clone(),
             grid,
@@ -207,21 +277,26 @@ impl BrickGrid {
             apron_pipeline,
             minmax_push: push,
         };
-        ctx.submit_and_wait(|cmd| {
-            // SAFETY: `cmd` is recording; the volume and table are borrowed and everything
-            // else is ours until the wait ends.
+        grid_object.compute_on_upload()?;
+        Ok(grid_object)
+    }
+
+    /// Computes the min-max grid and the flags of a new grid, and waits for them.
+    fn compute_on_upload(&self) -> Result<()> {
+        self.ctx.submit_and_wait(|cmd| {
+            // SAFETY: `cmd` is recording; the volume and table are borrowed (by `new`, the
+            // only caller) and everything else is ours until the wait ends.
             unsafe {
-                grid_object.cmd_volume_changed(cmd);
+                self.cmd_volume_changed(cmd);
                 cmd_memory_barrier(
-                    ctx.device(),
+                    self.ctx.device(),
                     cmd,
                     Access::ComputeStorageWrite,
                     Access::HostRead,
                 );
             }
             Ok(())
-        })?;
-        Ok(grid_object)
+        })
     }
 
     /// Recomputes the flags after the transfer table this grid was made with changed, and
