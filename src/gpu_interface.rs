@@ -27,8 +27,7 @@ fn interfaces() -> Vec<ShaderInterface> {
     all.extend(crate::render::raycast::interface());
     all.extend(crate::render::slicing::interface());
     all.extend(crate::headless::opaque_scene::interface());
-    #[cfg(feature = "cli")]
-    all.extend(crate::bench::fill_rate::interface());
+    all.extend(crate::headless::roofline::interface());
     all
 }
 

@@ -11,6 +11,7 @@ pub mod accuracy;
 pub mod footprint;
 pub mod offscreen;
 pub mod opaque_scene;
+pub mod roofline;
 pub mod scene_renderer;
 mod unused;
 

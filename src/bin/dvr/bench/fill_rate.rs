@@ -9,22 +9,23 @@ use ash::vk;
 use serde::Serialize;
 
 use super::stats::{median_count, Summary};
-use crate::error::{Error, Result};
-use crate::headless::offscreen::time_frame;
-use crate::model::Compositing;
-use crate::render::blend;
-use crate::render::renderer::TargetView;
-use crate::target::{RenderTarget, TargetFormat};
-use crate::transfer::texture::{table_size_for, TransferTexture};
-use crate::transfer::TransferFunction;
-use crate::volume::synthetic::{generate, Synthetic};
-use crate::volume::texture::{UploadOptions, VolumeTexture};
-use crate::volume::Volume;
-use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::interface::{gpu_block, push_bytes};
-use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
-use crate::vulkan::rendering::{cmd_begin_rendering, Load};
-use crate::vulkan::Context;
+use dvr::error::{Error, Result};
+use dvr::headless::offscreen::time_frame;
+use dvr::headless::roofline::{FillPush, FILL_BINDINGS as BINDINGS, FILL_STAGES as STAGES};
+use dvr::model::Compositing;
+use dvr::render::blend;
+use dvr::render::renderer::TargetView;
+use dvr::target::{RenderTarget, TargetFormat};
+use dvr::transfer::texture::{table_size_for, TransferTexture};
+use dvr::transfer::TransferFunction;
+use dvr::volume::synthetic::{generate, Synthetic};
+use dvr::volume::texture::{UploadOptions, VolumeTexture};
+use dvr::volume::Volume;
+use dvr::vulkan::descriptor::DescriptorSet;
+use dvr::vulkan::interface::push_bytes;
+use dvr::vulkan::pipeline::{GraphicsDesc, Pipeline};
+use dvr::vulkan::rendering::{cmd_begin_rendering, Load};
+use dvr::vulkan::Context;
 
 /// The most layers one roofline draw takes.
 pub const MAX_LAYERS: u32 = 1 << 16;
@@ -174,29 +175,6 @@ pub struct FillRate {
 }
 
 /// The roofline's bindings (the fetching variants'): the volume and the transfer table.
-const BINDINGS: [BindingKind; 2] = [BindingKind::Sampled, BindingKind::Sampled];
-const STAGES: vk::ShaderStageFlags = vk::ShaderStageFlags::from_raw(
-    vk::ShaderStageFlags::VERTEX.as_raw() | vk::ShaderStageFlags::FRAGMENT.as_raw(),
-);
-
-gpu_block! {
-    /// The push constants of `shaders/bench/fill.frag`.
-    struct FillPush {
-        /// x, y: 1 / width, 1 / height; z: 1 / layers; w: sample length over the opacity unit.
-        scale: [f32; 4],
-    }
-}
-
-/// The roofline's shaders' interfaces, for the reflection test.
-#[cfg(test)]
-pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
-    use crate::vulkan::interface::ShaderInterface;
-    let numbered = [(0, BINDINGS[0]), (1, BINDINGS[1])];
-    ["bench/layers.vert", "bench/fill.frag#"]
-        .map(|shader| ShaderInterface::new(shader, STAGES, &numbered).push::<FillPush>())
-        .to_vec()
-}
-
 /// One recorded roofline frame.
 struct FillPass<'a> {
     ctx: &'a Context,
