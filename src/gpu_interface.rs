@@ -274,4 +274,6 @@ fn a_drifted_block_is_caught() {
         joined.contains("Swapped: member steps_per_pass"),
         "{joined}"
     );
+    // Without the caster's own bindings, the textures it samples are missing from the layout.
+    assert!(joined.contains("is not in the Rust layout"), "{joined}");
 }

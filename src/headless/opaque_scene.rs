@@ -20,6 +20,7 @@ use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc};
 
 /// The quads' one binding: their corners and colours.
 const BINDINGS: [(u32, BindingKind); 1] = [(0, BindingKind::StorageBuffer)];
+const STAGES: vk::ShaderStageFlags = vk::ShaderStageFlags::VERTEX;
 
 gpu_block! {
     /// The push constants of `shaders/opaque/quad.vert`.
@@ -33,9 +34,7 @@ gpu_block! {
 pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
     use crate::vulkan::interface::ShaderInterface;
     ["opaque/quad.vert", "opaque/quad.frag"]
-        .map(|shader| {
-            ShaderInterface::new(shader, vk::ShaderStageFlags::VERTEX, &BINDINGS).push::<QuadPush>()
-        })
+        .map(|shader| ShaderInterface::new(shader, STAGES, &BINDINGS).push::<QuadPush>())
         .to_vec()
 }
 
@@ -84,12 +83,7 @@ impl OpaqueScene {
             "opaque quads",
         )?;
         buffer.write(bytes)?;
-        let set = DescriptorSet::with_bindings(
-            ctx,
-            &BINDINGS,
-            vk::ShaderStageFlags::VERTEX,
-            "opaque quads",
-        )?;
+        let set = DescriptorSet::with_bindings(ctx, &BINDINGS, STAGES, "opaque quads")?;
         set.write_buffer(0, &buffer);
         let depth = Image::new(
             ctx,

@@ -40,13 +40,14 @@ pub(crate) struct Accumulation {
 
 /// The composite's one binding: the accumulation image.
 const BINDINGS: [(u32, BindingKind); 1] = [(0, BindingKind::Sampled)];
+const STAGES: vk::ShaderStageFlags = vk::ShaderStageFlags::FRAGMENT;
 
 /// The composite's shaders' interfaces, for the reflection test.
 #[cfg(test)]
 pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
     use crate::vulkan::interface::ShaderInterface;
     ["common/fullscreen.vert", "common/composite.frag"]
-        .map(|shader| ShaderInterface::new(shader, vk::ShaderStageFlags::FRAGMENT, &BINDINGS))
+        .map(|shader| ShaderInterface::new(shader, STAGES, &BINDINGS))
         .to_vec()
 }
 
@@ -60,12 +61,8 @@ impl Accumulation {
         name: &str,
     ) -> Result<Self> {
         let image = RenderTarget::intermediate(ctx, target.extent, format)?;
-        let set = DescriptorSet::with_bindings(
-            ctx,
-            &BINDINGS,
-            vk::ShaderStageFlags::FRAGMENT,
-            &format!("{name} composite"),
-        )?;
+        let set =
+            DescriptorSet::with_bindings(ctx, &BINDINGS, STAGES, &format!("{name} composite"))?;
         let sampler = Sampler::nearest_clamp(ctx, &format!("{name} accumulation sampler"))?;
         set.write_image(
             0,

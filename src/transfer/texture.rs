@@ -158,18 +158,15 @@ impl TransferTexture {
     /// The table's texels for `tf`, as the image stores them.
     fn table_bytes(&self, tf: &TransferFunction) -> Vec<u8> {
         let table = table_entries(tf, self.size, self.image.format());
-        let is_f32 = self.image.format() == vk::Format::R32G32B32A32_SFLOAT;
-        table
-            .iter()
-            .flatten()
-            .flat_map(|&v| {
-                if is_f32 {
-                    v.to_le_bytes().to_vec()
-                } else {
-                    half::f16::from_f32(v).to_le_bytes().to_vec()
-                }
-            })
-            .collect()
+        if self.image.format() == vk::Format::R32G32B32A32_SFLOAT {
+            bytemuck::cast_slice(&table).to_vec()
+        } else {
+            let halves: Vec<[half::f16; 4]> = table
+                .iter()
+                .map(|texel| texel.map(half::f16::from_f32))
+                .collect();
+            bytemuck::cast_slice(&halves).to_vec()
+        }
     }
 
     fn write(&mut self, ctx: &Context, tf: &TransferFunction, from: Access) -> Result<()> {
