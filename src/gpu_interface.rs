@@ -210,6 +210,10 @@ fn every_shader_matches_its_rust_side() {
     }
     let (mut checks, mut blocks) = (0, 0);
     for shader in &shaders {
+        // The roofline's shaders are embedded always, their module only with `cli`.
+        if cfg!(not(feature = "cli")) && shader.starts_with("bench/") {
+            continue;
+        }
         let covering: Vec<_> = interfaces.iter().filter(|i| i.covers(shader)).collect();
         if covering.is_empty() {
             problems.push(format!("{shader}: no module lists its interface"));
