@@ -72,7 +72,7 @@ fn upload(c: &mut Criterion) {
 
 fn table(c: &mut Criterion) {
     let tf = transfer();
-    c.bench_function("transfer table 4096 entries", |b| {
+    c.bench_function("transfer table 16384 entries", |b| {
         b.iter(|| table_entries(&tf, DEFAULT_TABLE_SIZE, vk::Format::R32G32B32A32_SFLOAT))
     });
 }

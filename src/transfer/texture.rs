@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 use ash::vk;
 
-use super::{optical_depth_per_unit, TransferFunction};
+use super::TransferFunction;
 use crate::error::{Error, Result};
 use crate::vulkan::staging::{upload_rows, RowLayout, StagingRing};
 use crate::vulkan::Role;
@@ -130,14 +130,11 @@ impl TransferTexture {
         frame_index: usize,
         tf: &TransferFunction,
     ) -> Result<()> {
-        let bytes = self.table_bytes(tf);
+        let (size, format) = (self.size, self.image.format());
         // SAFETY: forwarded from the caller.
         unsafe {
             staging.cmd_upload(cmd, frame_index, &self.image, |slot| {
-                slot.get_mut(..bytes.len())
-                    .ok_or_else(|| Error::invalid("the staging slot is smaller than the table"))?
-                    .copy_from_slice(&bytes);
-                Ok(())
+                write_entries(tf, size, format, slot)
             })?;
         }
         self.replaced(tf);
@@ -156,22 +153,8 @@ impl TransferTexture {
         u64::from(self.size) * self.texel_bytes()
     }
 
-    /// The table's texels for `tf`, as the image stores them.
-    fn table_bytes(&self, tf: &TransferFunction) -> Vec<u8> {
-        let table = table_entries(tf, self.size, self.image.format());
-        if self.image.format() == vk::Format::R32G32B32A32_SFLOAT {
-            bytemuck::cast_slice(&table).to_vec()
-        } else {
-            let halves: Vec<[half::f16; 4]> = table
-                .iter()
-                .map(|texel| texel.map(half::f16::from_f32))
-                .collect();
-            bytemuck::cast_slice(&halves).to_vec()
-        }
-    }
-
     fn write(&mut self, ctx: &Context, tf: &TransferFunction, from: Access) -> Result<()> {
-        let bytes = self.table_bytes(tf);
+        let (size, format) = (self.size, self.image.format());
         let layout = RowLayout::of_image(&self.image, self.texel_bytes());
         upload_rows(
             ctx,
@@ -180,10 +163,7 @@ impl TransferTexture {
             layout.total_bytes(),
             from,
             Access::ShaderSampled,
-            |_, staging| {
-                staging.copy_from_slice(&bytes);
-                Ok(())
-            },
+            |_, staging| write_entries(tf, size, format, staging),
         )
     }
 
@@ -237,22 +217,186 @@ fn is_transparent(tf: &TransferFunction) -> bool {
 
 /// The table's entries `[r, g, b, -ln(1 - a)]` at `s = i / (size - 1)`.
 pub fn table_entries(tf: &TransferFunction, size: u32, format: vk::Format) -> Vec<[f32; 4]> {
+    let mut entries = Vec::with_capacity(size as usize);
+    for_each_entry(tf, size, format, |_, texel| entries.push(texel));
+    entries
+}
+
+/// Calls `emit(i, [r, g, b, -ln(1 - a)])` for every entry in order, `s = i / (size - 1)`: the
+/// function walked segment by segment (no search per entry, products rather than quotients),
+/// and the optical depth taken once per run of equal opacities (a constant segment, a
+/// transparent range). An update's CPU cost is this loop: it agrees with
+/// [`TransferFunction::evaluate`] and [`super::optical_depth_per_unit`] in f64 to a few units in the
+/// last place, far below the f32 (or f16) the table stores.
+fn for_each_entry(
+    tf: &TransferFunction,
+    size: u32,
+    format: vk::Format,
+    mut emit: impl FnMut(usize, [f32; 4]),
+) {
     let opaque = if format == vk::Format::R32G32B32A32_SFLOAT {
         OPAQUE_DEPTH_F32
     } else {
         OPAQUE_DEPTH_F16
     };
-    (0..size)
-        .map(|i| {
-            let s = f64::from(i) / f64::from(size - 1);
-            let [r, g, b, a] = tf.evaluate(s);
-            let depth = optical_depth_per_unit(a);
+    let points = tf.points();
+    let (first, last) = (points[0], points[points.len() - 1]);
+    let step = 1.0 / f64::from(size - 1);
+    let size = size as usize;
+    let mut previous = (f64::NAN, 0.0f32);
+    let mut texel = |[r, g, b, a]: [f64; 4]| {
+        let depth = if a == previous.0 {
+            previous.1
+        } else {
+            let depth = depth_of(a);
             let depth = if depth.is_finite() {
                 (depth as f32).min(opaque)
             } else {
                 opaque
             };
-            [r as f32, g as f32, b as f32, depth]
-        })
-        .collect()
+            previous = (a, depth);
+            depth
+        };
+        [r as f32, g as f32, b as f32, depth]
+    };
+    // As `evaluate`: `first` up to its `x`, then each segment from its start (included) to its
+    // end (excluded; a segment of no width holds no entry), then `last` from its `x` on.
+    let mut i = 0;
+    while i < size && f64::from(i as u32) * step <= first.x {
+        emit(i, texel(first.rgba));
+        i += 1;
+    }
+    for pair in points.windows(2) {
+        let (p0, p1) = (pair[0], pair[1]);
+        let inverse_width = 1.0 / (p1.x - p0.x);
+        let delta: [f64; 4] = std::array::from_fn(|c| p1.rgba[c] - p0.rgba[c]);
+        while i < size {
+            let s = f64::from(i as u32) * step;
+            if s >= p1.x || s >= last.x {
+                break;
+            }
+            let w = (s - p0.x) * inverse_width;
+            emit(i, texel(std::array::from_fn(|c| p0.rgba[c] + delta[c] * w)));
+            i += 1;
+        }
+    }
+    while i < size {
+        emit(i, texel(last.rgba));
+        i += 1;
+    }
+}
+
+/// `-ln(1 - a)` ([`super::optical_depth_per_unit`]) at a logarithm's cost (`ln_1p` costs two): its
+/// series where `a` is small, the first term left out below `a^5`, and elsewhere the logarithm
+/// of `1 - a`, which keeps all but `1e-16 / a` of `a` (relative error at most 1.1e-12, where
+/// the table stores 6e-8).
+fn depth_of(a: f64) -> f64 {
+    if a.abs() < 1e-4 {
+        a * (1.0 + a * (0.5 + a * (1.0 / 3.0 + a * 0.25)))
+    } else {
+        -(1.0 - a).ln()
+    }
+}
+
+/// Writes the table's texels for `tf` into `out` as an image of `format` stores them (RGBA32F,
+/// else RGBA16F), with no allocation: what an update puts straight into its staging slot.
+fn write_entries(
+    tf: &TransferFunction,
+    size: u32,
+    format: vk::Format,
+    out: &mut [u8],
+) -> Result<()> {
+    let f32_texels = format == vk::Format::R32G32B32A32_SFLOAT;
+    let texel = if f32_texels { 16 } else { 8 };
+    let out = out
+        .get_mut(..size as usize * texel)
+        .ok_or_else(|| Error::invalid("the staging slot is smaller than the table"))?;
+    for_each_entry(tf, size, format, |i, entry| {
+        let at = &mut out[i * texel..(i + 1) * texel];
+        if f32_texels {
+            at.copy_from_slice(bytemuck::bytes_of(&entry));
+        } else {
+            at.copy_from_slice(bytemuck::bytes_of(&entry.map(half::f16::from_f32)));
+        }
+    });
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::transfer::optical_depth_per_unit;
+
+    /// The entries as `evaluate` gives them one by one, searching the points each time.
+    fn searched(tf: &TransferFunction, size: u32, opaque: f32) -> Vec<[f32; 4]> {
+        (0..size)
+            .map(|i| {
+                let [r, g, b, a] = tf.evaluate(f64::from(i) / f64::from(size - 1));
+                let depth = optical_depth_per_unit(a);
+                let depth = if depth.is_finite() {
+                    (depth as f32).min(opaque)
+                } else {
+                    opaque
+                };
+                [r as f32, g as f32, b as f32, depth]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_walk_along_the_points_gives_what_evaluate_gives() {
+        let functions = [
+            vec![[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
+            // Points inside the range, a step (two points at one x), a = 1, flat runs.
+            vec![
+                [0.1, 0.2, 0.2, 0.2, 0.0],
+                [0.3, 1.0, 0.0, 0.0, 0.0],
+                [0.3, 0.0, 1.0, 0.0, 0.7],
+                [0.5, 0.0, 0.0, 1.0, 1.0],
+                [0.5 + 1.0 / 16383.0, 1.0, 1.0, 1.0, 0.25],
+                [0.9, 1.0, 1.0, 1.0, 0.25],
+            ],
+        ];
+        for rows in functions {
+            let tf = TransferFunction::from_rows(&rows, 1.0 / 256.0).expect("tf");
+            for (format, opaque) in [
+                (vk::Format::R32G32B32A32_SFLOAT, OPAQUE_DEPTH_F32),
+                (vk::Format::R16G16B16A16_SFLOAT, OPAQUE_DEPTH_F16),
+            ] {
+                for size in [2, 7, 16384] {
+                    let walked = table_entries(&tf, size, format);
+                    let expected = searched(&tf, size, opaque);
+                    // Within an f32 unit in the last place (relative), or 1e-12 near zero.
+                    let close = |x: f32, y: f32| (x - y).abs() <= 1.2e-7 * y.abs().max(1e-5);
+                    let same = walked
+                        .iter()
+                        .zip(&expected)
+                        .all(|(a, b)| (0..4).all(|c| close(a[c], b[c])));
+                    assert!(same && walked.len() == expected.len(), "{rows:?} at {size}");
+                }
+                let size = 64;
+                let mut bytes = vec![0u8; size * 16];
+                write_entries(&tf, size as u32, format, &mut bytes).expect("fits");
+                let texel = if format == vk::Format::R32G32B32A32_SFLOAT {
+                    16
+                } else {
+                    8
+                };
+                assert!(
+                    bytes[size * texel..].iter().all(|&b| b == 0),
+                    "nothing past the table"
+                );
+                assert!(write_entries(&tf, size as u32, format, &mut bytes[..8]).is_err());
+            }
+        }
+        for a in [0.0, 1e-12, 9.9e-5, 1e-4, 0.3, 0.999_999, 1.0] {
+            let exact = optical_depth_per_unit(a);
+            let ours = depth_of(a);
+            assert!(
+                // Far below an f32's 6e-8: `1 - a` keeps all but 1e-16 / a of `a`.
+                (ours - exact).abs() <= 1e-11 * exact.abs() || ours == exact,
+                "{a}: {ours} against {exact}"
+            );
+        }
+    }
 }

@@ -21,8 +21,6 @@ use ash::vk;
 use gpu_allocator::vulkan::{Allocation, Allocator};
 
 use super::ledger::Ledger;
-use super::Context;
-use crate::error::{Error, Result};
 
 /// One handle to destroy (or allocation to free, or ledger entry to remove) once no frame in
 /// flight can name it.
@@ -57,7 +55,7 @@ pub(crate) struct Retirement {
 
 impl Retirement {
     /// Keeps `handles` until the open slots complete; returns them when none is open.
-    fn retire(&mut self, handles: Vec<Retired>) -> Option<Vec<Retired>> {
+    pub(crate) fn retire(&mut self, handles: Vec<Retired>) -> Option<Vec<Retired>> {
         if self.open.is_empty() {
             return Some(handles);
         }
@@ -65,14 +63,14 @@ impl Retirement {
         None
     }
 
-    fn recorded(&mut self, cmd: vk::CommandBuffer, slot: usize) {
+    pub(crate) fn recorded(&mut self, cmd: vk::CommandBuffer, slot: usize) {
         if !self.own_commands.contains(&cmd) {
             self.open.insert(slot);
         }
     }
 
     /// Closes `slot`; returns what waited for it alone.
-    fn completed(&mut self, slot: usize) -> Vec<Retired> {
+    pub(crate) fn completed(&mut self, slot: usize) -> Vec<Retired> {
         self.open.remove(&slot);
         let mut free = Vec::new();
         self.waiting.retain_mut(|(slots, handles)| {
@@ -83,6 +81,20 @@ impl Retirement {
             !slots.is_empty()
         });
         free
+    }
+
+    /// How many handles wait.
+    pub(crate) fn waiting(&self) -> usize {
+        self.waiting.iter().map(|(_, handles)| handles.len()).sum()
+    }
+
+    /// `cmd` is one of the library's own one-shot command buffers until [`Self::end_own`].
+    pub(crate) fn begin_own(&mut self, cmd: vk::CommandBuffer) {
+        self.own_commands.push(cmd);
+    }
+
+    pub(crate) fn end_own(&mut self, cmd: vk::CommandBuffer) {
+        self.own_commands.retain(|&own| own != cmd);
     }
 
     /// Everything still waiting (the device being idle).
@@ -142,108 +154,6 @@ pub(crate) unsafe fn destroy(
     }
 }
 
-impl Context {
-    /// Destroys `handles` now, or once every frame slot with commands in flight has completed.
-    pub(crate) fn retire(&self, handles: Vec<Retired>) {
-        let now = match self.shared.retirement.lock() {
-            Ok(mut retirement) => retirement.retire(handles),
-            // Poisoned: leak rather than destroy what a frame may use.
-            Err(_) => None,
-        };
-        if let Some(handles) = now {
-            // SAFETY: no slot has commands in flight, so nothing pending names them; they
-            // were made on this context.
-            unsafe { self.destroy_now(handles) };
-        }
-    }
-
-    /// Notes that `cmd` records commands of frame slot `slot`: what is dropped from now on
-    /// waits for that slot to complete (unless `cmd` is one of the library's own one-shot
-    /// command buffers).
-    pub(crate) fn frame_recorded(&self, cmd: vk::CommandBuffer, slot: usize) {
-        if let Ok(mut retirement) = self.shared.retirement.lock() {
-            retirement.recorded(cmd, slot);
-        }
-    }
-
-    /// Declares frame slot `slot` complete: every command buffer recorded with it so far has
-    /// been submitted and has completed on the GPU. What was dropped while it was in flight,
-    /// and waits for no other slot, is destroyed. A renderer's `prepare` of the slot declares
-    /// it; a host that records only textures' updates in a frame declares it here.
-    ///
-    /// # Safety
-    /// Every command buffer recorded with frame slot `slot` before this call has been
-    /// submitted and its execution has completed.
-    pub unsafe fn frame_completed(&self, slot: usize) {
-        let free = match self.shared.retirement.lock() {
-            Ok(mut retirement) => retirement.completed(slot),
-            Err(_) => Vec::new(),
-        };
-        // SAFETY: the slots they waited for completed (the caller's promise).
-        unsafe { self.destroy_now(free) };
-    }
-
-    /// How many handles wait for frames in flight to complete.
-    pub fn deferred_destructions(&self) -> usize {
-        self.shared
-            .retirement
-            .lock()
-            .map_or(0, |r| r.waiting.iter().map(|(_, h)| h.len()).sum())
-    }
-
-    /// Marks `cmd` as the library's own while `record` records into it.
-    pub(crate) fn recording_own<T>(&self, cmd: vk::CommandBuffer, record: impl FnOnce() -> T) -> T {
-        if let Ok(mut retirement) = self.shared.retirement.lock() {
-            retirement.own_commands.push(cmd);
-        }
-        let value = record();
-        if let Ok(mut retirement) = self.shared.retirement.lock() {
-            retirement.own_commands.retain(|&own| own != cmd);
-        }
-        value
-    }
-
-    /// # Safety
-    /// As [`destroy`]: nothing pending or to be submitted names `handles`.
-    unsafe fn destroy_now(&self, handles: Vec<Retired>) {
-        if handles.is_empty() {
-            return;
-        }
-        let shared = &self.shared;
-        // SAFETY: forwarded from the caller; the handles were made on this context.
-        unsafe { destroy(&shared.device, shared.allocator(), &shared.ledger, handles) };
-    }
-}
-
-/// A renderer's part in the frame slots: its `prepare` of a slot declares the slot's previous
-/// frame complete, and its `cmd_draw` opens the slot.
-pub(crate) struct FrameSlots(Context);
-
-impl FrameSlots {
-    pub(crate) fn new(ctx: &Context) -> Self {
-        Self(ctx.clone())
-    }
-
-    /// Declares `slot` (below `frames_in_flight`) complete.
-    ///
-    /// # Safety
-    /// As [`Context::frame_completed`].
-    pub(crate) unsafe fn completed(&self, slot: usize, frames_in_flight: u32) -> Result<()> {
-        if slot >= frames_in_flight as usize {
-            return Err(Error::invalid(format!(
-                "frame index {slot} is not below the {frames_in_flight} frames in flight"
-            )));
-        }
-        // SAFETY: forwarded from the caller.
-        unsafe { self.0.frame_completed(slot) };
-        Ok(())
-    }
-
-    pub(crate) fn recorded(&self, cmd: vk::CommandBuffer, slot: usize) {
-        self.0.frame_recorded(cmd, slot);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -289,7 +199,7 @@ mod tests {
     fn the_librarys_own_commands_open_no_slot() {
         let mut r = Retirement::default();
         let own = vk::CommandBuffer::from_raw(7);
-        r.own_commands.push(own);
+        r.begin_own(own);
         r.recorded(own, 0);
         assert!(r.retire(vec![sampler(1)]).is_some());
     }

@@ -30,11 +30,11 @@ use crate::render::renderer::{
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
+use crate::vulkan::context::FrameSlots;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
-use crate::vulkan::retire::FrameSlots;
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 

@@ -33,10 +33,10 @@ use crate::transfer::step_table::StepTable;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
+use crate::vulkan::context::FrameSlots;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
-use crate::vulkan::retire::FrameSlots;
 use crate::vulkan::Context;
 
 /// Binding of the brick flags, when skipping.

@@ -40,10 +40,10 @@ use crate::transfer::texture::TransferTexture;
 use crate::view::View;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::context::FrameSlots;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
-use crate::vulkan::retire::FrameSlots;
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 

@@ -31,8 +31,8 @@ use crate::view::ViewRays;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::stacks::SliceStacks;
 use crate::volume::texture::VolumeTexture;
+use crate::vulkan::context::FrameSlots;
 use crate::vulkan::descriptor::BindingKind;
-use crate::vulkan::retire::FrameSlots;
 use crate::vulkan::Context;
 
 /// Binding of the frame's stack (`shaders/slicing/slice.frag`), rewritten each frame.

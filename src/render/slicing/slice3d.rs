@@ -25,7 +25,7 @@ use crate::render::renderer::{
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::retire::FrameSlots;
+use crate::vulkan::context::FrameSlots;
 use crate::vulkan::Context;
 
 /// The view-aligned slicer for one volume, transfer table, compositing mode and target.

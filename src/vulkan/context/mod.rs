@@ -9,6 +9,7 @@
 //! (choice, properties, limits and feature queries), [`super::device`] (the logical device and
 //! its required features).
 
+mod frames;
 mod from_host;
 mod queries;
 
@@ -33,6 +34,7 @@ use crate::error::{Error, Result, VkContext};
 pub use super::host::HostHandles;
 pub use super::instance::Validation;
 pub use super::physical_device::OptionalFeatures;
+pub(crate) use frames::FrameSlots;
 
 /// How the library creates its own context.
 #[derive(Clone, Debug)]
