@@ -466,7 +466,6 @@ impl Engine<'_> {
                     table
                         .cmd_update(cmd, &mut staging, index, tf)
                         .map_err(err)?;
-                    renderer.cmd_transfer_changed(cmd);
                 }
                 renderer.prepare(index, &settings).map_err(err)?;
                 let target = TargetView {

@@ -635,7 +635,6 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
                     .table
                     .cmd_update(host.cmd, &mut ring, 1, &second)
                     .expect("update");
-                renderer.cmd_transfer_changed(host.cmd);
                 renderer.prepare(1, &settings).expect("prepare");
                 renderer
                     .cmd_draw(host.cmd, 1, &target.view(), None)
@@ -734,6 +733,147 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
             ctx.frame_completed(1);
         }
         assert_eq!(ctx.deferred_destructions(), 0);
+    }
+    assert_eq!(ctx.validation_errors(), 0, "validation errors");
+}
+
+/// [`plain_inputs`] with `classify` and skipping.
+fn inputs_with<'a>(
+    setup: &'a common::Setup,
+    desc: &'a dvr::render::TargetDesc,
+    (classify, skipping): (dvr::render::Classify, bool),
+) -> dvr::render::methods::MethodInputs<'a> {
+    dvr::render::methods::MethodInputs {
+        classify,
+        empty_space_skipping: skipping,
+        ..plain_inputs(setup, desc)
+    }
+}
+
+/// One call updates the transfer function: a renderer that derives something from the table
+/// (the classified volume of pre-interpolative classification, the empty-space flags, the
+/// pre-integration table) notices the replacement by itself in its next `cmd_draw`, without
+/// `cmd_transfer_changed`, and draws what a renderer made with the new function draws.
+#[test]
+fn renderers_follow_a_replaced_transfer_table_by_themselves() {
+    use dvr::headless::offscreen::cmd_clear_target;
+    use dvr::model::{ClassifiedFormat, Method};
+    use dvr::render::Classify;
+    use dvr::vulkan::barrier::{cmd_image_barriers, image_barrier};
+    use dvr::vulkan::Access;
+
+    let ctx = common::context();
+    let first = TransferFunction::from_rows(
+        &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.5, 1.0, 0.5, 0.2, 0.0],
+            [1.0, 1.0, 0.5, 0.2, 0.3],
+        ],
+        1.0 / 256.0,
+    )
+    .expect("tf");
+    let second = TransferFunction::from_rows(
+        &[
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+            [0.3, 0.2, 0.6, 1.0, 0.5],
+            [1.0, 0.2, 0.6, 1.0, 0.5],
+        ],
+        1.0 / 256.0,
+    )
+    .expect("tf");
+    let camera = Camera {
+        eye: DVec3::new(0.3, 0.4, 2.0),
+        target: DVec3::ZERO,
+        up: DVec3::Y,
+        projection: Projection::Perspective { fov_y: 40.0 },
+        width: 24,
+        height: 24,
+    };
+    let settings = FrameSettings::new(&camera, Sampling::Step(1.0 / 64.0));
+    let target = RenderTarget::new(&ctx, 24, 24, TargetFormat::Rgba32F).expect("target");
+    let desc = target.desc();
+    let host = HostFrame::new(&ctx);
+    let cases = [
+        (
+            Method::Slice3d,
+            Classify::Pre(ClassifiedFormat::Rgba16f),
+            false,
+        ),
+        (
+            Method::Raycast,
+            Classify::Pre(ClassifiedFormat::Rgba16f),
+            false,
+        ),
+        (Method::Raycast, Classify::Post, true),
+        (
+            Method::Slice2d,
+            Classify::PreIntegrated {
+                segment: 1.0 / 64.0,
+            },
+            false,
+        ),
+    ];
+    for (method, classify, skipping) in cases {
+        let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
+        let mut setup = common::setup(&ctx, volume, &first);
+        let mut ring = setup.table.staging_ring(&ctx, 1).expect("ring");
+        let mut renderer = method
+            .row()
+            .build(&ctx, &inputs_with(&setup, &desc, (classify, skipping)))
+            .expect("renderer");
+        host.begin();
+        // SAFETY: the host's frame records outside a rendering scope for the context's
+        // queue; no frame of slot 0 is in flight.
+        unsafe {
+            let image = target.image().raw();
+            let barrier = image_barrier(image, Access::Reused, Access::ColorAttachment);
+            cmd_image_barriers(ctx.device(), host.cmd, &[barrier]);
+            cmd_clear_target(ctx.device(), host.cmd, &target.view(), [0.0; 3]);
+            setup
+                .table
+                .cmd_update(host.cmd, &mut ring, 0, &second)
+                .expect("update");
+            renderer.prepare(0, &settings).expect("prepare");
+            renderer
+                .cmd_draw(host.cmd, 0, &target.view(), None)
+                .expect("draw");
+        }
+        host.submit();
+        host.wait();
+        let followed = target
+            .read_back(&ctx, Access::ColorAttachment)
+            .expect("read back");
+        let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
+        let fresh = common::setup(&ctx, volume, &second);
+        let mut made = method
+            .row()
+            .build(&ctx, &inputs_with(&fresh, &desc, (classify, skipping)))
+            .expect("renderer");
+        // SAFETY: nothing of `made` was recorded before; the frame above was waited for.
+        unsafe { made.prepare(0, &settings).expect("prepare") };
+        let expected = RenderTarget::new(&ctx, 24, 24, TargetFormat::Rgba32F).expect("target");
+        // SAFETY: the textures and the target outlive the wait inside.
+        let expected = unsafe {
+            render_frame(&ctx, &*made, &expected, [0.0; 3])
+                .expect("render")
+                .image
+        };
+        let worst = followed
+            .pixels
+            .iter()
+            .zip(&expected.pixels)
+            .flat_map(|(a, b)| (0..4).map(move |c| (a[c] - b[c]).abs()))
+            .fold(0.0f32, f32::max);
+        assert!(
+            worst < 1e-5,
+            "{method} {classify:?}: the replaced table is followed (off by {worst})"
+        );
+        let centre = followed.get(12, 12);
+        // The first function is red, the second blue.
+        assert!(
+            centre[3] > 0.5 && centre[2] > 2.0 * centre[0],
+            "{method} {classify:?}: the new colour, {centre:?}"
+        );
     }
     assert_eq!(ctx.validation_errors(), 0, "validation errors");
 }

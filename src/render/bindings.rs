@@ -17,6 +17,10 @@
 //! a uniform buffer of its own, so preparing frame `i + 1` never overwrites what frame `i`,
 //! still on the GPU, reads.
 
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
 use ash::vk;
 
 use super::renderer::{DepthView, TargetDesc, TargetView};
@@ -88,6 +92,10 @@ pub(crate) use forward_derived_updates;
 pub(crate) struct SharedBindings {
     /// The volume and transfer table the sets name, held while the renderer lives.
     _sampled: [SharedTexture; 2],
+    /// The transfer table's replacement count, and the one what the renderer derives from the
+    /// table (classified volume, pre-integration table, empty-space flags) was last
+    /// recomputed for: a renderer follows a replaced table by itself ([`Self::table_replaced`]).
+    table_generation: (Arc<AtomicU64>, Cell<u64>),
     sets: Vec<DescriptorSet>,
     uniforms: Vec<Buffer>,
     depth_sampler: Sampler,
@@ -243,8 +251,11 @@ impl SharedBindings {
         let gradients = precomputed
             .then(|| GradientVolume::compute(ctx, volume))
             .transpose()?;
+        let generation = transfer.shared_generation();
+        let seen = Cell::new(generation.load(Ordering::Relaxed));
         let shared = Self {
             _sampled: [volume.share(), transfer.share()],
+            table_generation: (generation, seen),
             sets,
             uniforms,
             depth_sampler,
@@ -274,12 +285,25 @@ impl SharedBindings {
         }
     }
 
+    /// Whether the transfer table was replaced since what the renderer derives from it was
+    /// last recomputed: its `cmd_draw` then records the recomputation first.
+    pub(crate) fn table_replaced(&self) -> bool {
+        let (generation, seen) = &self.table_generation;
+        generation.load(Ordering::Relaxed) != seen.get()
+    }
+
+    fn table_followed(&self) {
+        let (generation, seen) = &self.table_generation;
+        seen.set(generation.load(Ordering::Relaxed));
+    }
+
     /// Records the reclassification or the pre-integration table's rebuild, where there is
     /// one.
     ///
     /// # Safety
     /// As [`ClassifiedVolume::cmd_reclassify`].
     pub(crate) unsafe fn cmd_transfer_changed(&self, cmd: vk::CommandBuffer) {
+        self.table_followed();
         // SAFETY: forwarded from the caller.
         unsafe {
             if let Some(classified) = &self.classified {
@@ -296,6 +320,7 @@ impl SharedBindings {
     /// # Safety
     /// As [`ClassifiedVolume::reclassify`].
     pub(crate) unsafe fn transfer_changed(&self) -> Result<()> {
+        self.table_followed();
         // SAFETY: forwarded from the caller.
         unsafe {
             if let Some(classified) = &self.classified {

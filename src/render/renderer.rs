@@ -224,7 +224,8 @@ pub trait Renderer: Send {
 
     /// Records that recomputation into `cmd`, a host's frame, after the table's
     /// [`crate::transfer::texture::TransferTexture::cmd_update`] and before this frame's
-    /// [`Self::cmd_draw`].
+    /// [`Self::cmd_draw`]. Not needed any more: `cmd_draw` notices a replaced table and
+    /// records it first (once, whether or not this was called).
     ///
     /// # Safety
     /// As [`Self::cmd_draw`]'s first and third points: `cmd` records outside a rendering scope

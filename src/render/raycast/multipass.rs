@@ -337,6 +337,10 @@ impl Renderer for MultipassRaycaster {
     ) -> Result<()> {
         let passes = self.pass_counts.prepared(frame_index)?;
         self.slots.recorded(cmd, frame_index);
+        if self.bindings.table_replaced() {
+            // SAFETY: as this call's: outside a rendering scope, after the table's update.
+            unsafe { Renderer::cmd_transfer_changed(self, cmd) };
+        }
         let sets = [self
             .bindings
             .enter_frame(frame_index, target_view, &self.target)?];

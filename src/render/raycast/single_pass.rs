@@ -219,6 +219,10 @@ impl Renderer for Raycaster {
     ) -> Result<()> {
         let step_per_unit = self.prepared.prepared(frame_index)?;
         self.slots.recorded(cmd, frame_index);
+        if self.bindings.table_replaced() {
+            // SAFETY: as this call's: outside a rendering scope, after the table's update.
+            unsafe { Renderer::cmd_transfer_changed(self, cmd) };
+        }
         let set = self
             .bindings
             .enter_frame(frame_index, target, &self.target)?;

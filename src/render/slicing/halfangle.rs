@@ -329,6 +329,10 @@ impl Renderer for HalfAngle {
     ) -> Result<()> {
         let plan = self.plans.prepared(frame_index)?;
         self.slots.recorded(cmd, frame_index);
+        if self.bindings.table_replaced() {
+            // SAFETY: as this call's: outside a rendering scope, after the table's update.
+            unsafe { Renderer::cmd_transfer_changed(self, cmd) };
+        }
         let sets = [self
             .bindings
             .enter_frame(frame_index, target, &self.target)?];

@@ -320,6 +320,10 @@ impl Renderer for Slice2d {
     ) -> Result<()> {
         let plan = self.plans.prepared(frame_index)?;
         self.slots.recorded(cmd, frame_index);
+        if self.core.bindings.table_replaced() {
+            // SAFETY: as this call's: outside a rendering scope, after the table's update.
+            unsafe { Renderer::cmd_transfer_changed(self, cmd) };
+        }
         let stack = self.stacks.stack(plan.axis).view();
         let sampler = self.stacks.sampler().raw();
         let bind = |bindings: &crate::render::bindings::SharedBindings| {

@@ -131,6 +131,10 @@ impl Renderer for Slice3d {
     ) -> Result<()> {
         let plan = self.plans.prepared(frame_index)?;
         self.slots.recorded(cmd, frame_index);
+        if self.core.bindings.table_replaced() {
+            // SAFETY: as this call's: outside a rendering scope, after the table's update.
+            unsafe { Renderer::cmd_transfer_changed(self, cmd) };
+        }
         // SAFETY: upheld by the caller.
         unsafe {
             self.core
