@@ -39,6 +39,10 @@ use dvr::vulkan::{required_device_features, Context, HostHandles};
 /// The engine's colour format: BGRA, as swapchains usually are.
 const COLOR_FORMAT: vk::Format = vk::Format::B8G8R8A8_UNORM;
 const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
+/// The depth is drawn into and sampled by dvr.
+const DEPTH_USAGE: vk::ImageUsageFlags = vk::ImageUsageFlags::from_raw(
+    vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT.as_raw() | vk::ImageUsageFlags::SAMPLED.as_raw(),
+);
 const FRAMES_IN_FLIGHT: usize = 2;
 
 const MESH_VERTEX: &str = r#"#version 460
@@ -415,11 +419,7 @@ impl Engine<'_> {
                     vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
                     vk::ImageAspectFlags::COLOR,
                 )?,
-                depth: self.image(
-                    DEPTH_FORMAT,
-                    vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
-                    vk::ImageAspectFlags::DEPTH,
-                )?,
+                depth: self.image(DEPTH_FORMAT, DEPTH_USAGE, vk::ImageAspectFlags::DEPTH)?,
                 cmd,
                 fence: device
                     .create_fence(
@@ -473,10 +473,11 @@ impl Engine<'_> {
                     view: slot.color.view,
                     format: COLOR_FORMAT,
                     extent: self.extent,
-                    depth: Some(dvr::render::DepthView {
-                        view: slot.depth.view,
-                        layout: vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
-                    }),
+                    depth: Some(dvr::render::DepthView::read_only(
+                        slot.depth.view,
+                        DEPTH_FORMAT,
+                        DEPTH_USAGE,
+                    )),
                 };
                 renderer.cmd_draw(cmd, index, &target, None).map_err(err)?;
                 record_us.push(recording.elapsed().as_secs_f64() * 1e6);

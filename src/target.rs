@@ -263,10 +263,32 @@ impl TargetDesc {
 /// `layout` (`DEPTH_STENCIL_READ_ONLY_OPTIMAL`, or `DEPTH_READ_ONLY_OPTIMAL`,
 /// `READ_ONLY_OPTIMAL`, `GENERAL`), its writes made visible to fragment-shader sampled reads,
 /// as the host's projection wrote it (reversed-Z and an infinite far plane included).
+///
+/// Vulkan cannot be asked what an image was created with, so the view declares its format
+/// and usage: [`TargetView::check`] refuses, in one line, a depth without `SAMPLED` usage, of
+/// another format than the description's, or in a layout the shaders cannot sample (the
+/// validation layer does not see all of that on every driver).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct DepthView {
     pub view: vk::ImageView,
     pub layout: vk::ImageLayout,
+    /// The depth image's format, as created.
+    pub format: vk::Format,
+    /// The depth image's usage, as created: it must include `SAMPLED`.
+    pub usage: vk::ImageUsageFlags,
+}
+
+impl DepthView {
+    /// A view of a depth image of `format` created with `usage`, in
+    /// `DEPTH_STENCIL_READ_ONLY_OPTIMAL` (the layout the renderers expect by default).
+    pub fn read_only(view: vk::ImageView, format: vk::Format, usage: vk::ImageUsageFlags) -> Self {
+        Self {
+            view,
+            layout: vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
+            format,
+            usage,
+        }
+    }
 }
 
 /// The colour image a frame is recorded into, and the host's depth for it. The colour image
@@ -307,10 +329,26 @@ impl TargetView {
             vk::ImageLayout::READ_ONLY_OPTIMAL,
             vk::ImageLayout::GENERAL,
         ];
-        if let Some(depth) = self.depth.filter(|d| !readable.contains(&d.layout)) {
+        let Some(depth) = self.depth else {
+            return Ok(());
+        };
+        if !readable.contains(&depth.layout) {
             return Err(Error::invalid(format!(
                 "the host's depth is in {:?}; the renderers sample it in a read-only depth layout ({readable:?})",
                 depth.layout
+            )));
+        }
+        if !depth.usage.contains(vk::ImageUsageFlags::SAMPLED) {
+            return Err(Error::invalid(format!(
+                "the host's depth image has usage {:?} without SAMPLED: the renderers sample it (create it with DEPTH_STENCIL_ATTACHMENT | SAMPLED)",
+                depth.usage
+            )));
+        }
+        if Some(depth.format) != desc.depth_format {
+            return Err(Error::invalid(format!(
+                "the host's depth is {:?}, the renderer was made for {:?}",
+                depth.format,
+                desc.depth_format.unwrap_or(vk::Format::UNDEFINED)
             )));
         }
         Ok(())

@@ -328,13 +328,50 @@ fn a_host_depth_write_without_the_contracts_barrier_is_a_reported_hazard() {
             .prepare(0, &FrameSettings::new(&camera, Sampling::Step(1.0 / 64.0)))
             .expect("prepare")
     };
+    let declared = DepthView::read_only(depth.view(), depth_format, depth.usage());
     let view = TargetView {
-        depth: Some(DepthView {
-            view: depth.view(),
-            layout: vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
-        }),
+        depth: Some(declared),
         ..target.view()
     };
+    // What the layer cannot check here is refused in one line: a depth the renderers cannot
+    // sample (no SAMPLED usage), of another format, or in a layout they cannot read.
+    for (wrong, says) in [
+        (
+            DepthView {
+                usage: vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT,
+                ..declared
+            },
+            "without SAMPLED",
+        ),
+        (
+            DepthView {
+                format: vk::Format::D16_UNORM,
+                ..declared
+            },
+            "the renderer was made for D32_SFLOAT",
+        ),
+        (
+            DepthView {
+                layout: vk::ImageLayout::DEPTH_STENCIL_ATTACHMENT_OPTIMAL,
+                ..declared
+            },
+            "read-only depth layout",
+        ),
+    ] {
+        let refused = ctx.submit_and_wait(|cmd| {
+            let wrong_view = TargetView {
+                depth: Some(wrong),
+                ..view
+            };
+            // SAFETY: refused before anything is recorded.
+            unsafe { caster.cmd_draw(cmd, 0, &wrong_view, None) }
+        });
+        let message = refused.expect_err("refused").to_string();
+        assert!(
+            message.contains(says) && !message.contains('\n'),
+            "{message}"
+        );
+    }
     let range = vk::ImageSubresourceRange::default()
         .aspect_mask(vk::ImageAspectFlags::DEPTH)
         .level_count(1)

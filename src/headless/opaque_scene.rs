@@ -188,10 +188,11 @@ impl OpaqueScene {
             );
         }
         TargetView {
-            depth: Some(DepthView {
-                view: self.depth.view(),
-                layout: vk::ImageLayout::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
-            }),
+            depth: Some(DepthView::read_only(
+                self.depth.view(),
+                DEPTH_FORMAT,
+                self.depth.usage(),
+            )),
             ..*target
         }
     }

@@ -229,6 +229,11 @@ impl Image {
         self.desc.extent
     }
 
+    /// The usage it was created with.
+    pub fn usage(&self) -> vk::ImageUsageFlags {
+        self.desc.usage
+    }
+
     pub fn format(&self) -> vk::Format {
         self.desc.format
     }
