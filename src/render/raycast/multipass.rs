@@ -336,6 +336,8 @@ impl Renderer for MultipassRaycaster {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         let passes = self.pass_counts.prepared(frame_index)?;
+        // Refused before anything is recorded.
+        target_view.check(Renderer::target(self))?;
         self.slots.recorded(cmd, frame_index);
         if self.bindings.table_replaced() {
             // SAFETY: as this call's: outside a rendering scope, after the table's update.

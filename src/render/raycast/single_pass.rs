@@ -218,6 +218,8 @@ impl Renderer for Raycaster {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         let step_per_unit = self.prepared.prepared(frame_index)?;
+        // Refused before anything is recorded.
+        target.check(Renderer::target(self))?;
         self.slots.recorded(cmd, frame_index);
         if self.bindings.table_replaced() {
             // SAFETY: as this call's: outside a rendering scope, after the table's update.

@@ -328,6 +328,8 @@ impl Renderer for HalfAngle {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         let plan = self.plans.prepared(frame_index)?;
+        // Refused before anything is recorded.
+        target.check(Renderer::target(self))?;
         self.slots.recorded(cmd, frame_index);
         if self.bindings.table_replaced() {
             // SAFETY: as this call's: outside a rendering scope, after the table's update.
