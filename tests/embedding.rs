@@ -523,6 +523,49 @@ fn plain_inputs<'a>(
     }
 }
 
+/// `method`'s image of `inputs` rendered headless by a renderer of its own, into a target of
+/// `desc`'s size.
+fn rendered_apart(
+    ctx: &Context,
+    method: dvr::model::Method,
+    inputs: &dvr::render::methods::MethodInputs<'_>,
+    settings: &FrameSettings,
+) -> dvr::output::FloatImage {
+    let mut renderer = method.row().build(ctx, inputs).expect("renderer");
+    // SAFETY: nothing of this renderer was recorded before.
+    unsafe { renderer.prepare(0, settings).expect("prepare") };
+    let extent = inputs.target.extent;
+    let target =
+        RenderTarget::new(ctx, extent.width, extent.height, TargetFormat::Rgba32F).expect("target");
+    // SAFETY: the textures and the target outlive the wait inside.
+    unsafe {
+        render_frame(ctx, &*renderer, &target, [0.0; 3])
+            .expect("render")
+            .image
+    }
+}
+
+/// A `side`-pixel perspective view of the box from slightly off its z axis.
+fn off_axis(side: u32) -> Camera {
+    Camera {
+        eye: DVec3::new(0.3, 0.4, 2.0),
+        target: DVec3::ZERO,
+        up: DVec3::Y,
+        projection: Projection::Perspective { fov_y: 40.0 },
+        width: side,
+        height: side,
+    }
+}
+
+/// The largest difference of two images, over pixels and channels.
+fn largest_difference(a: &dvr::output::FloatImage, b: &dvr::output::FloatImage) -> f32 {
+    a.pixels
+        .iter()
+        .zip(&b.pixels)
+        .flat_map(|(p, q)| (0..4).map(move |c| (p[c] - q[c]).abs()))
+        .fold(0.0f32, f32::max)
+}
+
 /// A host's frame on the library's own context: its command pool, one command buffer and a
 /// fence, submitted to the context's queue as a host submits its frames.
 struct HostFrame {
@@ -564,13 +607,24 @@ impl HostFrame {
         }
     }
 
-    fn begin(&self) {
-        // SAFETY: the buffer is not pending (each frame is waited for before the next).
+    /// Begins the frame: `target` made a colour attachment and cleared to transparent black.
+    fn begin(&self, target: &RenderTarget) {
+        use dvr::headless::offscreen::cmd_clear_target;
+        use dvr::vulkan::barrier::{cmd_image_barriers, image_barrier};
+        let device = self.ctx.device();
+        let barrier = image_barrier(
+            target.image().raw(),
+            dvr::vulkan::Access::Reused,
+            dvr::vulkan::Access::ColorAttachment,
+        );
+        // SAFETY: the buffer is not pending (each frame is waited for before the next); the
+        // target outlives the frame.
         unsafe {
-            self.ctx
-                .device()
+            device
                 .begin_command_buffer(self.cmd, &vk::CommandBufferBeginInfo::default())
                 .expect("begin");
+            cmd_image_barriers(device, self.cmd, &[barrier]);
+            cmd_clear_target(device, self.cmd, &target.view(), [0.0; 3]);
         }
     }
 
@@ -620,9 +674,7 @@ impl Drop for HostFrame {
 /// renderer lives: it holds them, and draws on.
 #[test]
 fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
-    use dvr::headless::offscreen::cmd_clear_target;
     use dvr::model::Method;
-    use dvr::vulkan::barrier::{cmd_image_barriers, image_barrier};
     use dvr::vulkan::Access;
 
     let ctx = common::context();
@@ -636,14 +688,7 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
         1.0 / 256.0,
     )
     .expect("tf");
-    let camera = Camera {
-        eye: DVec3::new(0.3, 0.4, 2.0),
-        target: DVec3::ZERO,
-        up: DVec3::Y,
-        projection: Projection::Perspective { fov_y: 40.0 },
-        width: 24,
-        height: 24,
-    };
+    let camera = off_axis(24);
     let settings = FrameSettings::new(&camera, Sampling::Step(1.0 / 64.0));
     let target = RenderTarget::new(&ctx, 24, 24, TargetFormat::Rgba32F).expect("target");
     let desc = dvr::render::TargetDesc {
@@ -660,14 +705,10 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
                 .row()
                 .build(&ctx, &plain_inputs(&setup, &desc))
                 .expect("renderer");
-            host.begin();
+            host.begin(&target);
             // SAFETY: the host's frame records outside a rendering scope for the context's
             // queue; slot 1 was never used, and the ring's slot 1 likewise.
             unsafe {
-                let image = target.image().raw();
-                let barrier = image_barrier(image, Access::Reused, Access::ColorAttachment);
-                cmd_image_barriers(ctx.device(), host.cmd, &[barrier]);
-                cmd_clear_target(ctx.device(), host.cmd, &target.view(), [0.0; 3]);
                 setup
                     .table
                     .cmd_update(host.cmd, &mut ring, 1, &second)
@@ -705,26 +746,8 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
             // The same frame from objects that stay alive, rendered headless.
             let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
             let setup = common::setup(&ctx, volume, &second);
-            let mut again = method
-                .row()
-                .build(&ctx, &plain_inputs(&setup, &desc))
-                .expect("renderer");
-            // SAFETY: nothing of `again` was recorded before.
-            unsafe { again.prepare(0, &settings).expect("prepare") };
-            let expected = dvr::target::RenderTarget::new(&ctx, 24, 24, TargetFormat::Rgba32F)
-                .expect("target");
-            // SAFETY: the textures and the target outlive the wait inside.
-            let expected = unsafe {
-                render_frame(&ctx, &*again, &expected, [0.0; 3])
-                    .expect("render")
-                    .image
-            };
-            let worst = image
-                .pixels
-                .iter()
-                .zip(&expected.pixels)
-                .flat_map(|(a, b)| (0..4).map(move |c| (a[c] - b[c]).abs()))
-                .fold(0.0f32, f32::max);
+            let expected = rendered_apart(&ctx, method, &plain_inputs(&setup, &desc), &settings);
+            let worst = largest_difference(&image, &expected);
             assert!(
                 worst < 1e-5,
                 "{method}: the frame in flight rendered what it recorded (off by {worst})"
@@ -741,13 +764,9 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
             .expect("renderer");
         drop(setup);
         for slot in [0, 1, 0] {
-            host.begin();
+            host.begin(&target);
             // SAFETY: as above; each frame was waited for before the next.
             unsafe {
-                let image = target.image().raw();
-                let barrier = image_barrier(image, Access::Reused, Access::ColorAttachment);
-                cmd_image_barriers(ctx.device(), host.cmd, &[barrier]);
-                cmd_clear_target(ctx.device(), host.cmd, &target.view(), [0.0; 3]);
                 renderer.prepare(slot, &settings).expect("prepare");
                 renderer
                     .cmd_draw(host.cmd, slot, &target.view(), None)
@@ -793,10 +812,8 @@ fn inputs_with<'a>(
 /// `cmd_transfer_changed`, and draws what a renderer made with the new function draws.
 #[test]
 fn renderers_follow_a_replaced_transfer_table_by_themselves() {
-    use dvr::headless::offscreen::cmd_clear_target;
     use dvr::model::{ClassifiedFormat, Method};
     use dvr::render::Classify;
-    use dvr::vulkan::barrier::{cmd_image_barriers, image_barrier};
     use dvr::vulkan::Access;
 
     let ctx = common::context();
@@ -818,14 +835,7 @@ fn renderers_follow_a_replaced_transfer_table_by_themselves() {
         1.0 / 256.0,
     )
     .expect("tf");
-    let camera = Camera {
-        eye: DVec3::new(0.3, 0.4, 2.0),
-        target: DVec3::ZERO,
-        up: DVec3::Y,
-        projection: Projection::Perspective { fov_y: 40.0 },
-        width: 24,
-        height: 24,
-    };
+    let camera = off_axis(24);
     let settings = FrameSettings::new(&camera, Sampling::Step(1.0 / 64.0));
     let target = RenderTarget::new(&ctx, 24, 24, TargetFormat::Rgba32F).expect("target");
     let desc = target.desc();
@@ -858,14 +868,10 @@ fn renderers_follow_a_replaced_transfer_table_by_themselves() {
             .row()
             .build(&ctx, &inputs_with(&setup, &desc, (classify, skipping)))
             .expect("renderer");
-        host.begin();
+        host.begin(&target);
         // SAFETY: the host's frame records outside a rendering scope for the context's
         // queue; no frame of slot 0 is in flight.
         unsafe {
-            let image = target.image().raw();
-            let barrier = image_barrier(image, Access::Reused, Access::ColorAttachment);
-            cmd_image_barriers(ctx.device(), host.cmd, &[barrier]);
-            cmd_clear_target(ctx.device(), host.cmd, &target.view(), [0.0; 3]);
             setup
                 .table
                 .cmd_update(host.cmd, &mut ring, 0, &second)
@@ -882,25 +888,9 @@ fn renderers_follow_a_replaced_transfer_table_by_themselves() {
             .expect("read back");
         let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
         let fresh = common::setup(&ctx, volume, &second);
-        let mut made = method
-            .row()
-            .build(&ctx, &inputs_with(&fresh, &desc, (classify, skipping)))
-            .expect("renderer");
-        // SAFETY: nothing of `made` was recorded before; the frame above was waited for.
-        unsafe { made.prepare(0, &settings).expect("prepare") };
-        let expected = RenderTarget::new(&ctx, 24, 24, TargetFormat::Rgba32F).expect("target");
-        // SAFETY: the textures and the target outlive the wait inside.
-        let expected = unsafe {
-            render_frame(&ctx, &*made, &expected, [0.0; 3])
-                .expect("render")
-                .image
-        };
-        let worst = followed
-            .pixels
-            .iter()
-            .zip(&expected.pixels)
-            .flat_map(|(a, b)| (0..4).map(move |c| (a[c] - b[c]).abs()))
-            .fold(0.0f32, f32::max);
+        let inputs = inputs_with(&fresh, &desc, (classify, skipping));
+        let expected = rendered_apart(&ctx, method, &inputs, &settings);
+        let worst = largest_difference(&followed, &expected);
         assert!(
             worst < 1e-5,
             "{method} {classify:?}: the replaced table is followed (off by {worst})"
