@@ -432,6 +432,7 @@ impl Engine<'_> {
         let mut report = Vec::new();
         let mut memory = Vec::new();
         let mut record_us = Vec::new();
+        let mut update_us = Vec::new();
         let outcome = (|| -> Fallible<()> {
             for frame in 0..options.frames {
                 let index = frame % FRAMES_IN_FLIGHT;
@@ -463,9 +464,11 @@ impl Engine<'_> {
                         None => frame > 0,
                     };
                     let tf = if later { &scene.transfer } else { &first_tf };
+                    let updating = Instant::now();
                     table
                         .cmd_update(cmd, &mut staging, index, tf)
                         .map_err(err)?;
+                    update_us.push(updating.elapsed().as_secs_f64() * 1e6);
                 }
                 renderer.prepare(index, &settings).map_err(err)?;
                 let target = TargetView {
@@ -501,12 +504,14 @@ impl Engine<'_> {
                         blocks: allocator.as_ref().map_or(0, |r| r.blocks.len()),
                     };
                     report.push(format!(
-                        "frame {}: rss {} KiB, host allocator {} KiB in {} blocks, record {:.1} us median",
+                        "frame {}: rss {} KiB, host allocator {} KiB in {} blocks, record {:.1} us median, table update {:.1} us median ({:.1} mean)",
                         sample.frame,
                         sample.resident_kib,
                         sample.allocated_bytes / 1024,
                         sample.blocks,
                         median(&mut record_us),
+                        median(&mut update_us),
+                        update_us.iter().sum::<f64>() / update_us.len().max(1) as f64,
                     ));
                     memory.push(sample);
                 }

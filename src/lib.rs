@@ -52,10 +52,10 @@ pub use error::{Error, Result};
 /// The `ash` this crate is built against. Hosts should use this one (or the same version) so
 /// the handles they lend through [`vulkan::HostHandles`] are the same types.
 pub use ash;
-/// The `gpu-allocator` this crate is built against. Hosts sharing their allocator should use
-/// this one (or the same version) so the `Allocator` they lend is the same type.
-pub use gpu_allocator;
 /// The `glam` this crate is built against: [`view::View`] takes a host's matrices as
 /// `glam::DMat4`, so a host builds them with this one (glam 0.34: `DMat4::look_at_rh`,
 /// `DMat4::perspective_infinite_reverse_rh`, ...) rather than guessing its version.
 pub use glam;
+/// The `gpu-allocator` this crate is built against. Hosts sharing their allocator should use
+/// this one (or the same version) so the `Allocator` they lend is the same type.
+pub use gpu_allocator;
