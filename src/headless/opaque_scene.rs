@@ -153,18 +153,11 @@ impl OpaqueScene {
         let push = QuadPush {
             clip_from_box: clip_from_box.as_mat4().to_cols_array(),
         };
+        let depth_barrier = |from, to| [image_barrier_aspect(depth, aspect, from, to)];
         // SAFETY: upheld by the caller; the depth image and quads are this scene's own.
         unsafe {
-            cmd_image_barriers(
-                device,
-                cmd,
-                &[image_barrier_aspect(
-                    depth,
-                    aspect,
-                    Access::Reused,
-                    Access::DepthAttachment,
-                )],
-            );
+            let reused = depth_barrier(Access::Reused, Access::DepthAttachment);
+            cmd_image_barriers(device, cmd, &reused);
             cmd_begin_rendering(
                 device,
                 cmd,
@@ -176,16 +169,8 @@ impl OpaqueScene {
             self.pipeline.push_constants(cmd, &push);
             device.cmd_draw(cmd, 6 * self.quads, 1, 0, 0);
             device.cmd_end_rendering(cmd);
-            cmd_image_barriers(
-                device,
-                cmd,
-                &[image_barrier_aspect(
-                    depth,
-                    aspect,
-                    Access::DepthAttachment,
-                    Access::DepthSampled,
-                )],
-            );
+            let written = depth_barrier(Access::DepthAttachment, Access::DepthSampled);
+            cmd_image_barriers(device, cmd, &written);
         }
         TargetView {
             depth: Some(DepthView::read_only(
