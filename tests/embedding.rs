@@ -176,6 +176,38 @@ fn a_host_lends_its_device_and_keeps_it() {
             let centre = image.get(16, 16);
             assert!(centre[3] > 0.5, "the sphere covers the centre: {centre:?}");
         }
+        // A host on another binding lends the same handles as raw values; the library loads
+        // its own function tables for them and makes its own allocator.
+        {
+            use ash::vk::Handle;
+            let raw = dvr::vulkan::RawHostHandles {
+                get_instance_proc_addr: entry.static_fn().get_instance_proc_addr,
+                instance: instance.handle().as_raw(),
+                physical_device: physical.as_raw(),
+                device: device.handle().as_raw(),
+                enabled_features: DeviceFeatures::of_vulkan13(&features13),
+                queue_family_index: family,
+                queue: queue.as_raw(),
+                debug_utils_enabled: true,
+                pipeline_cache: 0,
+            };
+            let ctx = Context::from_host(HostHandles::from_raw(raw)).expect("raw context");
+            let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
+            let tf = TransferFunction::from_rows(
+                &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
+                1.0 / 256.0,
+            )
+            .expect("tf");
+            let setup = common::setup(&ctx, volume, &tf);
+            let target = RenderTarget::new(&ctx, 24, 24, TargetFormat::Rgba32F).expect("target");
+            let image = rendered_apart(
+                &ctx,
+                dvr::model::Method::Raycast,
+                &plain_inputs(&setup, &target.desc()),
+                &FrameSettings::new(&off_axis(24), Sampling::Step(1.0 / 64.0)),
+            );
+            assert!(image.get(12, 12)[3] > 0.3, "rendered through raw handles");
+        }
         // Everything the library made is gone, everything it borrowed still works.
         let buffer = device
             .create_buffer(

@@ -33,8 +33,7 @@ pub struct HostHandles {
     pub queue_family_index: u32,
     /// A queue of that family, the one the host submits the renderers' frames to. The library
     /// submits to it itself (and waits) only from its one-shot helpers: uploads, headless
-    /// updates, read-backs, and a renderer's drop waits for it; during those the host must not
-    /// submit to it from another thread.
+    /// updates, read-backs; during those the host must not submit to it from another thread.
     pub queue: vk::Queue,
     /// The host's allocator, if it has one to share; otherwise the library makes its own.
     pub allocator: Option<Arc<Mutex<Allocator>>>,
@@ -42,6 +41,69 @@ pub struct HostHandles {
     pub debug_utils_enabled: bool,
     /// The host's pipeline cache, used for every pipeline the renderers make; null for none.
     pub pipeline_cache: vk::PipelineCache,
+}
+
+/// A host's handles as raw values, for a host built on another version of `ash` (or on no
+/// Rust binding at all): every handle as its `u64` (what `vk::Handle::as_raw` gives in any
+/// ash), and the loader's `vkGetInstanceProcAddr` as a plain function pointer, from which the
+/// library loads its own instance and device function tables. A host sharing no allocator
+/// type with the library lends none: the library makes its own on the device.
+#[derive(Clone, Copy, Debug)]
+pub struct RawHostHandles {
+    /// The loader's (or the host's) `vkGetInstanceProcAddr`.
+    pub get_instance_proc_addr: vk::PFN_vkGetInstanceProcAddr,
+    /// `VkInstance` (Vulkan 1.3).
+    pub instance: u64,
+    /// `VkPhysicalDevice`.
+    pub physical_device: u64,
+    /// `VkDevice`, created with at least [`DeviceFeatures::REQUIRED`].
+    pub device: u64,
+    pub enabled_features: DeviceFeatures,
+    pub queue_family_index: u32,
+    /// `VkQueue`, as [`HostHandles::queue`].
+    pub queue: u64,
+    pub debug_utils_enabled: bool,
+    /// `VkPipelineCache`; 0 for none.
+    pub pipeline_cache: u64,
+}
+
+impl HostHandles {
+    /// The handles of `raw`, with the library's own `ash` tables loaded for them through
+    /// `raw.get_instance_proc_addr`; no allocator (the library makes its own).
+    ///
+    /// # Safety
+    /// Every handle is valid and of the kind its field says, `device` was created on
+    /// `physical_device` of `instance` with `enabled_features`, `queue` is of
+    /// `queue_family_index` on `device`, and `get_instance_proc_addr` is the loader's (or one
+    /// that resolves `instance`'s and `device`'s functions); all of them outlive the context,
+    /// as [`super::Context::from_host`] requires of lent handles.
+    pub unsafe fn from_raw(raw: RawHostHandles) -> Self {
+        use ash::vk::Handle;
+        let static_fn = ash::StaticFn {
+            get_instance_proc_addr: raw.get_instance_proc_addr,
+        };
+        let instance_handle = vk::Instance::from_raw(raw.instance);
+        // SAFETY: upheld by the caller: the function resolves this valid instance's and
+        // device's entry points.
+        let (entry, instance, device) = unsafe {
+            let entry = ash::Entry::from_static_fn(static_fn.clone());
+            let instance = ash::Instance::load(&static_fn, instance_handle);
+            let device = ash::Device::load(instance.fp_v1_0(), vk::Device::from_raw(raw.device));
+            (entry, instance, device)
+        };
+        Self {
+            entry,
+            instance,
+            physical_device: vk::PhysicalDevice::from_raw(raw.physical_device),
+            device,
+            enabled_features: raw.enabled_features,
+            queue_family_index: raw.queue_family_index,
+            queue: vk::Queue::from_raw(raw.queue),
+            allocator: None,
+            debug_utils_enabled: raw.debug_utils_enabled,
+            pipeline_cache: vk::PipelineCache::from_raw(raw.pipeline_cache),
+        }
+    }
 }
 
 /// Before tearing a context down: waits for the whole device when the library owns it, and only

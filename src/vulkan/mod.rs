@@ -46,7 +46,7 @@ pub use barrier::Access;
 pub use buffer::{Buffer, BufferDesc};
 pub use context::{Context, ContextDesc};
 pub use device::{required_device_features, DeviceFeatures};
-pub use host::HostHandles;
+pub use host::{HostHandles, RawHostHandles};
 pub use image::{Image, ImageDesc, SharedTexture};
 pub use instance::Validation;
 pub use ledger::{ResourceEntry, ResourceKind, ResourceReport, Role};
