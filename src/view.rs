@@ -82,6 +82,20 @@ impl View {
         }
     }
 
+    /// This view for a host that draws with a negative viewport height (`y = height, height =
+    /// -height`: the common Vulkan y-flip, for a y-up projection such as OpenGL's). The
+    /// renderers set a standard viewport, and a flipped viewport is a standard one with clip
+    /// `y` negated: so the projection's `y` row is negated here, and the volume lands on the
+    /// pixels the host's geometry does, at the same depth. Without it the volume is drawn
+    /// mirrored against the host's scene: the library cannot see the host's viewport to warn.
+    pub fn for_flipped_viewport(self) -> Self {
+        let flip = DMat4::from_diagonal(DVec4::new(1.0, -1.0, 1.0, 1.0));
+        Self {
+            projection: flip * self.projection,
+            ..self
+        }
+    }
+
     /// Clip space from box space: `projection * view * model`.
     pub fn clip_from_box(&self) -> DMat4 {
         self.projection * self.view * self.model

@@ -18,7 +18,7 @@ use dvr::scene::Scene;
 use dvr::target::RenderTarget;
 use dvr::view::{DepthDirection, View};
 use dvr::vulkan::Access;
-use glam::dcamera::rh::{proj::vulkan, view::look_at_mat4};
+use glam::dcamera::rh::{proj::directx, proj::vulkan, view::look_at_mat4};
 use glam::{DMat4, DQuat, DVec3};
 use std::path::Path;
 
@@ -64,7 +64,29 @@ fn a_hosts_matrices_and_standard_depth_see_what_the_scene_camera_sees() {
         depth: DepthDirection::Standard,
     };
     let textures = common::setup(&ctx, volume.clone(), &base.transfer);
-    for method in [Method::Slice3d, Method::Raycast, Method::RaycastMultipass] {
+    // A host with a y-up projection (Direct3D's, depth in [0, 1]) draws with a negative
+    // viewport height, which puts its geometry where the Vulkan projection and a standard
+    // viewport put it (the quads below); it hands the renderers its y-up view, for a flipped
+    // viewport. Handed over as it is, the volume is drawn mirrored against the quads.
+    let y_up = View {
+        projection: directx::perspective(
+            camera_fov(&base).to_radians(),
+            camera.aspect(),
+            0.05,
+            100.0,
+        ),
+        ..view
+    };
+    let cases = [
+        (Method::Slice3d, view, true),
+        (Method::Raycast, view, true),
+        (Method::RaycastMultipass, view, true),
+        (Method::Slice3d, y_up.for_flipped_viewport(), true),
+        (Method::Raycast, y_up.for_flipped_viewport(), true),
+        (Method::RaycastMultipass, y_up.for_flipped_viewport(), true),
+        (Method::Raycast, y_up, false),
+    ];
+    for (case, (method, seen, matches)) in cases.into_iter().enumerate() {
         let mut scene = base.clone();
         scene.render.method = method;
         let target = RenderTarget::new(&ctx, camera.width, camera.height, scene.render.framebuffer)
@@ -90,7 +112,7 @@ fn a_hosts_matrices_and_standard_depth_see_what_the_scene_camera_sees() {
                 .prepare(
                     0,
                     &FrameSettings {
-                        view,
+                        view: seen,
                         ..FrameSettings::new(&camera, scene.render.sampling)
                     },
                 )
@@ -111,22 +133,34 @@ fn a_hosts_matrices_and_standard_depth_see_what_the_scene_camera_sees() {
         let mut reference = scene.clone();
         reference.render.method = Method::Reference;
         let expected = render_scene(None, &reference, &volume).expect("reference");
-        // As tests/opaque.rs: the method's error on this sphere, and a few pixels on quad
-        // edges that rasterisation may put on either side.
+        if !matches {
+            let mirrored = common::measure(&image, &expected.image, &method_bounds());
+            assert!(
+                mirrored.failing > 100,
+                "the unflipped y-up view is mirrored: {mirrored:?}"
+            );
+            continue;
+        }
         assert_images_close(
-            &format!("host-view-{method}"),
+            &format!("host-view-{method}-{case}"),
             &image,
             &expected.image,
-            &Bounds {
-                threshold: 1e-3,
-                max_failing_pixels: 6,
-                rmse: 2.5e-4,
-                alpha: true,
-            },
+            &method_bounds(),
         );
     }
     ctx.wait_idle().expect("idle");
     assert_eq!(ctx.validation_errors(), 0);
+}
+
+/// As tests/opaque.rs: the method's error on this sphere, and a few pixels on quad edges that
+/// rasterisation may put on either side; a mirrored image is measured against them too.
+fn method_bounds() -> Bounds {
+    Bounds {
+        threshold: 1e-3,
+        max_failing_pixels: 6,
+        rmse: 2.5e-4,
+        alpha: true,
+    }
 }
 
 fn camera_fov(scene: &Scene) -> f64 {
