@@ -51,7 +51,13 @@ pub(crate) struct Retirement {
     /// The library's own one-shot command buffers being recorded: what they record is
     /// complete before their recording returns, so it opens no slot.
     own_commands: Vec<vk::CommandBuffer>,
+    /// Whether [`Self::stalled_warning`] has been given.
+    warned: bool,
 }
+
+/// How many waiting handles make a debug build say that frames seem never to complete: far
+/// more than a few frames in flight drop (a renderer is a few dozen handles).
+pub(crate) const STALLED: usize = 4096;
 
 impl Retirement {
     /// Keeps `handles` until the open slots complete; returns them when none is open.
@@ -61,6 +67,22 @@ impl Retirement {
         }
         self.waiting.push((self.open.clone(), handles));
         None
+    }
+
+    /// The line a debug build prints, once, when [`STALLED`] handles wait: a host that stopped
+    /// declaring its frames complete keeps everything it drops until the context goes (a
+    /// leak, not a use after free), which the library cannot otherwise tell apart from a long
+    /// frame.
+    pub(crate) fn stalled_warning(&mut self) -> Option<String> {
+        let waiting = self.waiting();
+        if self.warned || waiting < STALLED {
+            return None;
+        }
+        self.warned = true;
+        Some(format!(
+            "[dvr] {waiting} dropped Vulkan objects wait for frame slots {:?}, which no prepare or Context::frame_completed has declared complete since: they are kept until the context goes",
+            self.open
+        ))
     }
 
     pub(crate) fn recorded(&mut self, cmd: vk::CommandBuffer, slot: usize) {
@@ -193,6 +215,19 @@ mod tests {
             "slot 0 is open again"
         );
         assert_eq!(freed(&r.drain()), [12]);
+    }
+
+    #[test]
+    fn handles_kept_for_frames_never_declared_complete_are_named_once() {
+        let mut r = Retirement::default();
+        r.recorded(vk::CommandBuffer::from_raw(1), 0);
+        for n in 0..STALLED as u64 {
+            assert!(r.stalled_warning().is_none(), "not yet at {n}");
+            assert!(r.retire(vec![sampler(n)]).is_none());
+        }
+        let line = r.stalled_warning().expect("named");
+        assert!(line.contains("4096") && line.contains("{0}") && !line.contains('\n'));
+        assert!(r.stalled_warning().is_none(), "once");
     }
 
     #[test]

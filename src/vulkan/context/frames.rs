@@ -10,11 +10,20 @@ use crate::error::{Error, Result};
 impl Context {
     /// Destroys `handles` now, or once every frame slot with commands in flight has completed.
     pub(crate) fn retire(&self, handles: Vec<Retired>) {
-        let now = match self.shared.retirement.lock() {
-            Ok(mut retirement) => retirement.retire(handles),
+        let (now, stalled) = match self.shared.retirement.lock() {
+            Ok(mut retirement) => {
+                let now = retirement.retire(handles);
+                let stalled = cfg!(debug_assertions)
+                    .then(|| retirement.stalled_warning())
+                    .flatten();
+                (now, stalled)
+            }
             // Poisoned: leak rather than destroy what a frame may use.
-            Err(_) => None,
+            Err(_) => (None, None),
         };
+        if let Some(line) = stalled {
+            eprintln!("{line}");
+        }
         if let Some(handles) = now {
             // SAFETY: no slot has commands in flight, so nothing pending names them; they
             // were made on this context.
