@@ -131,11 +131,7 @@ fn a_host_lends_its_device_and_keeps_it() {
             let ctx = Context::from_host(handles(DeviceFeatures::of_vulkan13(&features13)))
                 .expect("borrowed context");
             let volume = generate(Synthetic::Sphere, [24, 24, 24]).expect("sphere");
-            let tf = TransferFunction::from_rows(
-                &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
-                1.0 / 256.0,
-            )
-            .expect("tf");
+            let tf = warm_ramp();
             let texture =
                 VolumeTexture::upload(&ctx, &volume, UploadOptions::default()).expect("upload");
             let table = TransferTexture::new(&ctx, &tf, table_size_for(&ctx)).expect("table");
@@ -192,13 +188,7 @@ fn a_host_lends_its_device_and_keeps_it() {
                 pipeline_cache: 0,
             };
             let ctx = Context::from_host(HostHandles::from_raw(raw)).expect("raw context");
-            let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
-            let tf = TransferFunction::from_rows(
-                &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
-                1.0 / 256.0,
-            )
-            .expect("tf");
-            let setup = common::setup(&ctx, volume, &tf);
+            let setup = sphere_setup(&ctx, 16, &warm_ramp());
             let target = RenderTarget::new(&ctx, 24, 24, TargetFormat::Rgba32F).expect("target");
             let image = rendered_apart(
                 &ctx,
@@ -314,13 +304,7 @@ fn a_host_depth_write_without_the_contracts_barrier_is_a_reported_hazard() {
     use dvr::vulkan::{Image, ImageDesc};
 
     let ctx = common::context();
-    let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
-    let tf = TransferFunction::from_rows(
-        &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
-        1.0 / 256.0,
-    )
-    .expect("tf");
-    let setup = common::setup(&ctx, volume, &tf);
+    let setup = sphere_setup(&ctx, 16, &warm_ramp());
     let target = RenderTarget::new(&ctx, 16, 16, TargetFormat::Rgba16F).expect("target");
     let depth_format = vk::Format::D32_SFLOAT;
     let depth = Image::new(
@@ -480,13 +464,7 @@ fn each_method_builds_what_its_row_supports_and_refuses_the_rest() {
     use dvr::render::Classify;
 
     let ctx = common::context();
-    let volume = generate(Synthetic::Sphere, [8, 8, 8]).expect("sphere");
-    let tf = TransferFunction::from_rows(
-        &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
-        1.0 / 256.0,
-    )
-    .expect("tf");
-    let setup = common::setup(&ctx, volume, &tf);
+    let setup = sphere_setup(&ctx, 8, &warm_ramp());
     let target = RenderTarget::new(&ctx, 8, 8, TargetFormat::Rgba32F).expect("target");
     let light = ShadowLight {
         light_dir: -DVec3::Y,
@@ -535,6 +513,21 @@ fn each_method_builds_what_its_row_supports_and_refuses_the_rest() {
         }
     }
     assert_eq!(ctx.validation_errors(), 0);
+}
+
+/// A ramp from transparent black to a warm orange of opacity 0.2 per 1/256 box units.
+fn warm_ramp() -> TransferFunction {
+    TransferFunction::from_rows(
+        &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
+        1.0 / 256.0,
+    )
+    .expect("tf")
+}
+
+/// The synthetic sphere of `side`³ voxels, uploaded with `tf`'s table.
+fn sphere_setup(ctx: &Context, side: u32, tf: &TransferFunction) -> common::Setup {
+    let volume = generate(Synthetic::Sphere, [side; 3]).expect("sphere");
+    common::setup(ctx, volume, tf)
 }
 
 /// Unshaded, post-classified `under` into `desc`.
@@ -710,11 +703,7 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
     use dvr::vulkan::Access;
 
     let ctx = common::context();
-    let first = TransferFunction::from_rows(
-        &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
-        1.0 / 256.0,
-    )
-    .expect("tf");
+    let first = warm_ramp();
     let second = TransferFunction::from_rows(
         &[[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 0.2, 0.6, 1.0, 0.4]],
         1.0 / 256.0,
@@ -730,8 +719,7 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
     let host = HostFrame::new(&ctx);
     for method in [Method::Slice3d, Method::Raycast] {
         for drop_renderer_after_submit in [false, true] {
-            let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
-            let mut setup = common::setup(&ctx, volume, &first);
+            let mut setup = sphere_setup(&ctx, 16, &first);
             let mut ring = setup.table.staging_ring(&ctx, 2).expect("ring");
             let mut renderer = method
                 .row()
@@ -776,8 +764,7 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
                 "{method}: destroyed once the frame completed"
             );
             // The same frame from objects that stay alive, rendered headless.
-            let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
-            let setup = common::setup(&ctx, volume, &second);
+            let setup = sphere_setup(&ctx, 16, &second);
             let expected = rendered_apart(&ctx, method, &plain_inputs(&setup, &desc), &settings);
             let worst = largest_difference(&image, &expected);
             assert!(
@@ -788,8 +775,7 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
         }
         // The textures dropped while the renderer lives: it holds what it samples and goes on
         // drawing frames with them.
-        let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
-        let setup = common::setup(&ctx, volume, &first);
+        let setup = sphere_setup(&ctx, 16, &first);
         let mut renderer = method
             .row()
             .build(&ctx, &plain_inputs(&setup, &desc))
@@ -893,8 +879,7 @@ fn renderers_follow_a_replaced_transfer_table_by_themselves() {
         ),
     ];
     for (method, classify, skipping) in cases {
-        let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
-        let mut setup = common::setup(&ctx, volume, &first);
+        let mut setup = sphere_setup(&ctx, 16, &first);
         let mut ring = setup.table.staging_ring(&ctx, 1).expect("ring");
         let mut renderer = method
             .row()
@@ -918,8 +903,7 @@ fn renderers_follow_a_replaced_transfer_table_by_themselves() {
         let followed = target
             .read_back(&ctx, Access::ColorAttachment)
             .expect("read back");
-        let volume = generate(Synthetic::Sphere, [16, 16, 16]).expect("sphere");
-        let fresh = common::setup(&ctx, volume, &second);
+        let fresh = sphere_setup(&ctx, 16, &second);
         let inputs = inputs_with(&fresh, &desc, (classify, skipping));
         let expected = rendered_apart(&ctx, method, &inputs, &settings);
         let worst = largest_difference(&followed, &expected);
