@@ -653,6 +653,36 @@ impl HostFrame {
         }
     }
 
+    /// Records a frame of `renderer` in slot `slot` into `target`: `table` replaced by `tf`
+    /// through `ring`'s slot, then the renderer prepared and drawn.
+    ///
+    /// # Safety
+    /// The slot's previous frame has completed; the renderer was made with `table`, for
+    /// `target`.
+    unsafe fn record_updated_frame(
+        &self,
+        renderer: &mut dyn Renderer,
+        slot: usize,
+        settings: &FrameSettings,
+        (table, ring, tf): (
+            &mut TransferTexture,
+            &mut dvr::vulkan::staging::StagingRing,
+            &TransferFunction,
+        ),
+        target: &RenderTarget,
+    ) {
+        self.begin(target);
+        // SAFETY: the frame records outside a rendering scope for the context's queue; the
+        // rest is the caller's promise.
+        unsafe {
+            table.cmd_update(self.cmd, ring, slot, tf).expect("update");
+            renderer.prepare(slot, settings).expect("prepare");
+            renderer
+                .cmd_draw(self.cmd, slot, &target.view(), None)
+                .expect("draw");
+        }
+    }
+
     fn submit(&self) {
         let device = self.ctx.device();
         let buffers = [vk::CommandBufferSubmitInfo::default().command_buffer(self.cmd)];
@@ -725,19 +755,16 @@ fn what_a_frame_in_flight_uses_may_be_dropped_through_safe_calls() {
                 .row()
                 .build(&ctx, &plain_inputs(&setup, &desc))
                 .expect("renderer");
-            host.begin(&target);
-            // SAFETY: the host's frame records outside a rendering scope for the context's
-            // queue; slot 1 was never used, and the ring's slot 1 likewise.
+            // SAFETY: slot 1 was never used, and the ring's slot 1 likewise.
             unsafe {
-                setup
-                    .table
-                    .cmd_update(host.cmd, &mut ring, 1, &second)
-                    .expect("update");
-                renderer.prepare(1, &settings).expect("prepare");
-                renderer
-                    .cmd_draw(host.cmd, 1, &target.view(), None)
-                    .expect("draw");
-            }
+                host.record_updated_frame(
+                    &mut *renderer,
+                    1,
+                    &settings,
+                    (&mut setup.table, &mut ring, &second),
+                    &target,
+                )
+            };
             // Recorded, not submitted: the textures and the ring go, and may the renderer.
             drop(setup);
             drop(ring);
@@ -885,19 +912,16 @@ fn renderers_follow_a_replaced_transfer_table_by_themselves() {
             .row()
             .build(&ctx, &inputs_with(&setup, &desc, (classify, skipping)))
             .expect("renderer");
-        host.begin(&target);
-        // SAFETY: the host's frame records outside a rendering scope for the context's
-        // queue; no frame of slot 0 is in flight.
+        // SAFETY: no frame of slot 0 is in flight.
         unsafe {
-            setup
-                .table
-                .cmd_update(host.cmd, &mut ring, 0, &second)
-                .expect("update");
-            renderer.prepare(0, &settings).expect("prepare");
-            renderer
-                .cmd_draw(host.cmd, 0, &target.view(), None)
-                .expect("draw");
-        }
+            host.record_updated_frame(
+                &mut *renderer,
+                0,
+                &settings,
+                (&mut setup.table, &mut ring, &second),
+                &target,
+            )
+        };
         host.submit();
         host.wait();
         let followed = target
