@@ -305,10 +305,7 @@ impl Renderer for MultipassRaycaster {
         settings: &FrameSettings,
     ) -> Result<FramePlan> {
         // SAFETY: the caller's promise: the slot's previous submission completed.
-        unsafe {
-            self.slots
-                .completed(frame_index, self.target().frames_in_flight)?
-        };
+        unsafe { self.slots.completed(frame_index) };
         let uniforms = cast_uniforms(
             (&self.geometry, &self.target),
             &self.options,

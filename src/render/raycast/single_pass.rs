@@ -195,10 +195,7 @@ impl Renderer for Raycaster {
 
     unsafe fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
         // SAFETY: the caller's promise: the slot's previous submission completed.
-        unsafe {
-            self.slots
-                .completed(frame_index, self.target().frames_in_flight)?
-        };
+        unsafe { self.slots.completed(frame_index) };
         let bricks = self.bricks.as_ref().map(|b| (b.grid(), b.brick_size()));
         let uniforms = cast_uniforms((&self.geometry, &self.target), &self.options, frame, bricks)?;
         self.bindings.write_uniforms(frame_index, &uniforms)?;

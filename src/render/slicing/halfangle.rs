@@ -256,10 +256,7 @@ impl Renderer for HalfAngle {
     /// the eye still shadow those in front) and writes the frame's uniforms.
     unsafe fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
         // SAFETY: the caller's promise: the slot's previous submission completed.
-        unsafe {
-            self.slots
-                .completed(frame_index, self.target().frames_in_flight)?
-        };
+        unsafe { self.slots.completed(frame_index) };
         let view = SliceView::new(&frame.view, self.target.extent)?;
         let half = self.geometry.half_extent;
         let light = self.light.light_dir;

@@ -271,10 +271,7 @@ impl Renderer for Slice2d {
     /// Picks the stack, places the planes and writes the frame's uniforms.
     unsafe fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
         // SAFETY: the caller's promise: the slot's previous submission completed.
-        unsafe {
-            self.slots
-                .completed(frame_index, self.target().frames_in_flight)?
-        };
+        unsafe { self.slots.completed(frame_index) };
         let view = SliceView::new(&frame.view, self.core.target.extent)?;
         let geometry = &self.core.geometry;
         let plan = StackPlan::new(

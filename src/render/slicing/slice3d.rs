@@ -96,10 +96,7 @@ impl Renderer for Slice3d {
     /// Computes the frame's slice plan and writes its uniforms.
     unsafe fn prepare(&mut self, frame_index: usize, frame: &FrameSettings) -> Result<FramePlan> {
         // SAFETY: the caller's promise: the slot's previous submission completed.
-        unsafe {
-            self.slots
-                .completed(frame_index, self.target().frames_in_flight)?
-        };
+        unsafe { self.slots.completed(frame_index) };
         let view = SliceView::new(&frame.view, self.core.target.extent)?;
         let plan = SlicePlan::new(&view.rays, self.core.geometry.half_extent, frame.sampling)?;
         let axis = view.rays.axis();

@@ -5,7 +5,6 @@ use ash::vk;
 
 use super::super::retire::Retired;
 use super::Context;
-use crate::error::{Error, Result};
 
 impl Context {
     /// Destroys `handles` now, or once every frame slot with commands in flight has completed.
@@ -102,19 +101,14 @@ impl FrameSlots {
         Self(ctx.clone())
     }
 
-    /// Declares `slot` (below `frames_in_flight`) complete.
+    /// Declares `slot` complete. An index the renderer refuses later in `prepare` is
+    /// declared too: the promise is about the host's slot, whichever renderer recorded it.
     ///
     /// # Safety
     /// As [`Context::frame_completed`].
-    pub(crate) unsafe fn completed(&self, slot: usize, frames_in_flight: u32) -> Result<()> {
-        if slot >= frames_in_flight as usize {
-            return Err(Error::invalid(format!(
-                "frame index {slot} is not below the {frames_in_flight} frames in flight"
-            )));
-        }
+    pub(crate) unsafe fn completed(&self, slot: usize) {
         // SAFETY: forwarded from the caller.
         unsafe { self.0.frame_completed(slot) };
-        Ok(())
     }
 
     pub(crate) fn recorded(&self, cmd: vk::CommandBuffer, slot: usize) {
