@@ -142,11 +142,7 @@ impl TransferTexture {
     }
 
     fn texel_bytes(&self) -> u64 {
-        if self.image.format() == vk::Format::R32G32B32A32_SFLOAT {
-            16
-        } else {
-            8
-        }
+        texel_bytes(self.image.format())
     }
 
     fn table_bytes_len(&self) -> u64 {
@@ -298,6 +294,15 @@ fn depth_of(a: f64) -> f64 {
     }
 }
 
+/// Bytes per texel of a table stored as `format` (RGBA32F, else RGBA16F).
+fn texel_bytes(format: vk::Format) -> u64 {
+    if format == vk::Format::R32G32B32A32_SFLOAT {
+        16
+    } else {
+        8
+    }
+}
+
 /// Writes the table's texels for `tf` into `out` as an image of `format` stores them (RGBA32F,
 /// else RGBA16F), with no allocation: what an update puts straight into its staging slot.
 fn write_entries(
@@ -307,7 +312,7 @@ fn write_entries(
     out: &mut [u8],
 ) -> Result<()> {
     let f32_texels = format == vk::Format::R32G32B32A32_SFLOAT;
-    let texel = if f32_texels { 16 } else { 8 };
+    let texel = texel_bytes(format) as usize;
     let out = out
         .get_mut(..size as usize * texel)
         .ok_or_else(|| Error::invalid("the staging slot is smaller than the table"))?;
