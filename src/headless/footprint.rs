@@ -4,7 +4,7 @@
 //! [`super::load_probed_volume`] refuses a scene whose total exceeds what the
 //! device (or the context's memory budget) has left, with the parts named.
 
-use super::scene_renderer::resolve_method;
+use super::scene_renderer::rendering_method;
 use crate::model::{Classification, Gradients};
 use crate::render::methods::Derived;
 use crate::scene::Scene;
@@ -56,10 +56,7 @@ pub fn scene_footprint(
     let render = &scene.render;
     let pixels = u64::from(scene.camera.width) * u64::from(scene.camera.height);
     let target_texel = render.framebuffer.texel_bytes();
-    let shadows = scene.shadow.as_ref().and_then(|s| s.light()).is_some();
-    let method = resolve_method(render.method, shadows, render.compositing)
-        .map_or(render.method, |(method, _)| method);
-    let row = method.row();
+    let row = rendering_method(scene).row();
     let mut footprint = Footprint::default();
     footprint.add(Role::Volume, voxels * texel_bytes);
     footprint.add(Role::TransferTable, u64::from(table_texels) * 16);

@@ -279,6 +279,14 @@ pub fn resolve_method(
     Ok((resolved, warning))
 }
 
+/// The method that renders `scene` ([`resolve_method`] with its `[shadow]` light), or the one
+/// it names where that cannot render it (estimates then describe the nearest method).
+pub fn rendering_method(scene: &Scene) -> Method {
+    let render = &scene.render;
+    let lit = scene.shadow.as_ref().and_then(|s| s.light()).is_some();
+    resolve_method(render.method, lit, render.compositing).map_or(render.method, |(m, _)| m)
+}
+
 /// The frame `scene`'s settings ask for, seen through `camera` (the scene's or a host's, such
 /// as the viewer's orbiting one): its view reaching the box and the opaque quads, its
 /// sampling, early termination and jitter.

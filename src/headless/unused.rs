@@ -2,7 +2,7 @@
 //! line so none is dropped without a word (`dvr render`, `bench`, `sweep` and the viewer print
 //! them as warnings). What a method honours is its row in the method table.
 
-use super::scene_renderer::resolve_method;
+use super::scene_renderer::rendering_method;
 use crate::model::{Classification, ClassifiedFormat};
 use crate::scene::{brightest, FramebufferFormat, Scene};
 
@@ -17,9 +17,7 @@ const HALF_MAX: f64 = 65504.0;
 /// half-float format cannot hold.
 pub fn unused_settings(scene: &Scene) -> Vec<String> {
     let render = &scene.render;
-    let lit = scene.shadow.as_ref().and_then(|s| s.light()).is_some();
-    let method = resolve_method(render.method, lit, render.compositing)
-        .map_or(render.method, |(method, _)| method);
+    let method = rendering_method(scene);
     let row = method.row();
     let supports = &row.supports;
     let mut unused = Vec::new();
