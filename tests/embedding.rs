@@ -635,20 +635,22 @@ impl HostFrame {
     /// Begins the frame: `target` made a colour attachment and cleared to transparent black.
     fn begin(&self, target: &RenderTarget) {
         use dvr::headless::offscreen::cmd_clear_target;
-        use dvr::vulkan::barrier::{cmd_image_barriers, image_barrier};
+        use dvr::vulkan::barrier::cmd_image_barrier;
+        use dvr::vulkan::Access;
         let device = self.ctx.device();
-        let barrier = image_barrier(
-            target.image().raw(),
-            dvr::vulkan::Access::Reused,
-            dvr::vulkan::Access::ColorAttachment,
-        );
+        let image = target.image().raw();
         // SAFETY: the buffer is not pending (each frame is waited for before the next); the
         // target outlives the frame.
         unsafe {
             device
                 .begin_command_buffer(self.cmd, &vk::CommandBufferBeginInfo::default())
                 .expect("begin");
-            cmd_image_barriers(device, self.cmd, &[barrier]);
+            cmd_image_barrier(
+                device,
+                self.cmd,
+                image,
+                (Access::Reused, Access::ColorAttachment),
+            );
             cmd_clear_target(device, self.cmd, &target.view(), [0.0; 3]);
         }
     }

@@ -7,7 +7,7 @@ use crate::error::Result;
 use crate::output::FloatImage;
 use crate::render::renderer::{PassMarks, Renderer};
 use crate::target::{RenderTarget, TargetView};
-use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::barrier::cmd_image_barrier;
 use crate::vulkan::query::{FragmentCounter, TimestampQueries};
 use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::{Access, Context};
@@ -127,14 +127,11 @@ pub unsafe fn time_frame(
             if let Some(counter) = &fragments {
                 counter.cmd_reset(cmd);
             }
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    image,
-                    Access::Reused,
-                    Access::ColorAttachment,
-                )],
+                image,
+                (Access::Reused, Access::ColorAttachment),
             );
             timestamps.cmd_write(cmd, 0, vk::PipelineStageFlags2::TOP_OF_PIPE);
             if let Some(counter) = &fragments {

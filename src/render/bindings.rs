@@ -32,7 +32,7 @@ use crate::transfer::preintegrated::PreintegrationTable;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::barrier::cmd_image_barrier;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::interface::Block;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
@@ -441,14 +441,11 @@ fn stand_in(ctx: &Context, desc: ImageDesc, name: &str) -> Result<Image> {
         let device = ctx.device();
         // SAFETY: `cmd` is recording; the image is ours and lives past the wait.
         unsafe {
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    image.raw(),
-                    Access::Nothing,
-                    Access::TransferWrite,
-                )],
+                image.raw(),
+                (Access::Nothing, Access::TransferWrite),
             );
             device.cmd_clear_color_image(
                 cmd,
@@ -457,14 +454,11 @@ fn stand_in(ctx: &Context, desc: ImageDesc, name: &str) -> Result<Image> {
                 &vk::ClearColorValue::default(),
                 &[crate::vulkan::image::COLOR_RANGE],
             );
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    image.raw(),
-                    Access::TransferWrite,
-                    Access::ShaderSampled,
-                )],
+                image.raw(),
+                (Access::TransferWrite, Access::ShaderSampled),
             );
         }
         Ok(())

@@ -158,6 +158,20 @@ pub unsafe fn cmd_image_barriers(
     unsafe { device.cmd_pipeline_barrier2(cmd, &info) };
 }
 
+/// Records one image barrier: all of `image`'s colour from `from` to `to`.
+///
+/// # Safety
+/// As [`cmd_image_barriers`].
+pub unsafe fn cmd_image_barrier(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    image: vk::Image,
+    (from, to): (Access, Access),
+) {
+    // SAFETY: upheld by the caller.
+    unsafe { cmd_image_barriers(device, cmd, &[image_barrier(image, from, to)]) };
+}
+
 /// Records one global memory barrier.
 ///
 /// # Safety

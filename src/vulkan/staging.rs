@@ -7,7 +7,7 @@
 
 use ash::vk;
 
-use super::barrier::{cmd_image_barriers, image_barrier};
+use super::barrier::cmd_image_barrier;
 use super::image::COLOR_LAYERS;
 use super::{Access, Buffer, BufferDesc, Context, Image};
 use crate::error::{Error, Result};
@@ -119,10 +119,11 @@ pub fn upload_rows(
             };
             // SAFETY: `cmd` is recording; the image is in `before`'s layout.
             unsafe {
-                cmd_image_barriers(
+                cmd_image_barrier(
                     ctx.device(),
                     cmd,
-                    &[image_barrier(image.raw(), before, Access::TransferWrite)],
+                    image.raw(),
+                    (before, Access::TransferWrite),
                 );
                 ctx.device().cmd_copy_buffer_to_image(
                     cmd,
@@ -132,11 +133,7 @@ pub fn upload_rows(
                     &regions,
                 );
                 if is_last {
-                    cmd_image_barriers(
-                        ctx.device(),
-                        cmd,
-                        &[image_barrier(image.raw(), Access::TransferWrite, to)],
-                    );
+                    cmd_image_barrier(ctx.device(), cmd, image.raw(), (Access::TransferWrite, to));
                 }
             }
             Ok(())
@@ -180,10 +177,11 @@ pub fn download_rows(
             let before = if is_first { from } else { Access::TransferRead };
             // SAFETY: `cmd` is recording; the image is in `before`'s layout.
             unsafe {
-                cmd_image_barriers(
+                cmd_image_barrier(
                     ctx.device(),
                     cmd,
-                    &[image_barrier(image.raw(), before, Access::TransferRead)],
+                    image.raw(),
+                    (before, Access::TransferRead),
                 );
                 ctx.device().cmd_copy_image_to_buffer(
                     cmd,
@@ -199,11 +197,7 @@ pub fn download_rows(
                     Access::HostRead,
                 );
                 if is_last {
-                    cmd_image_barriers(
-                        ctx.device(),
-                        cmd,
-                        &[image_barrier(image.raw(), Access::TransferRead, to)],
-                    );
+                    cmd_image_barrier(ctx.device(), cmd, image.raw(), (Access::TransferRead, to));
                 }
             }
             Ok(())
@@ -272,14 +266,11 @@ impl StagingRing {
             .image_extent(image.extent());
         // SAFETY: upheld by the caller.
         unsafe {
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    raw,
-                    Access::ShaderSampled,
-                    Access::TransferWrite,
-                )],
+                raw,
+                (Access::ShaderSampled, Access::TransferWrite),
             );
             device.cmd_copy_buffer_to_image(
                 cmd,
@@ -288,14 +279,11 @@ impl StagingRing {
                 vk::ImageLayout::TRANSFER_DST_OPTIMAL,
                 &[region],
             );
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    raw,
-                    Access::TransferWrite,
-                    Access::ShaderSampled,
-                )],
+                raw,
+                (Access::TransferWrite, Access::ShaderSampled),
             );
         }
         Ok(())

@@ -4,7 +4,7 @@
 
 use ash::vk;
 
-use super::barrier::{cmd_image_barriers, image_barrier};
+use super::barrier::cmd_image_barrier;
 use super::descriptor::{BindingKind, DescriptorSet};
 use super::interface::{Block, ShaderInterface};
 use super::pipeline::Pipeline;
@@ -113,26 +113,20 @@ impl VoxelPass {
         let image = self.image.raw();
         // SAFETY: upheld by the caller.
         unsafe {
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    image,
-                    Access::Reused,
-                    Access::ComputeStorageWrite,
-                )],
+                image,
+                (Access::Reused, Access::ComputeStorageWrite),
             );
             self.pipeline.bind(cmd, &[self.set.raw()]);
             self.pipeline.push_constants(cmd, push);
             device.cmd_dispatch(cmd, x, y, z);
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    image,
-                    Access::ComputeStorageWrite,
-                    Access::ShaderSampled,
-                )],
+                image,
+                (Access::ComputeStorageWrite, Access::ShaderSampled),
             );
         }
     }

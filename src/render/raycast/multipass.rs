@@ -29,7 +29,9 @@ use crate::render::renderer::{
 };
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
+use crate::vulkan::barrier::{
+    cmd_image_barrier, cmd_image_barriers, image_barrier, image_barrier_aspect,
+};
 use crate::vulkan::context::FrameSlots;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::interface::{gpu_block, push_bytes};
@@ -452,14 +454,11 @@ impl MultipassRaycaster {
                 36,
                 "entry",
             );
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    self.entry.raw(),
-                    Access::ColorAttachment,
-                    Access::FragmentSampled,
-                )],
+                self.entry.raw(),
+                (Access::ColorAttachment, Access::FragmentSampled),
             );
             recorder.draw(
                 &[(self.rays.view(), clear), (self.starts.view(), clear)],

@@ -39,7 +39,7 @@ use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
 use crate::view::View;
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use crate::vulkan::barrier::{cmd_image_barrier, cmd_image_barriers, image_barrier};
 use crate::vulkan::context::FrameSlots;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
@@ -349,14 +349,11 @@ impl Renderer for HalfAngle {
         unsafe {
             cmd_enter_target(device, cmd, target);
             self.eye.cmd_begin(device, cmd);
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    light,
-                    Access::Reused,
-                    Access::ColorAttachment,
-                )],
+                light,
+                (Access::Reused, Access::ColorAttachment),
             );
             cmd_begin_rendering(
                 device,
@@ -366,14 +363,11 @@ impl Renderer for HalfAngle {
                 None,
             );
             device.cmd_end_rendering(cmd);
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    light,
-                    Access::ColorAttachment,
-                    Access::FragmentSampled,
-                )],
+                light,
+                (Access::ColorAttachment, Access::FragmentSampled),
             );
             cmd_begin_rendering(
                 device,
@@ -390,14 +384,11 @@ impl Renderer for HalfAngle {
                 device.cmd_draw(cmd, 6, 1, 0, slice);
                 device.cmd_end_rendering(cmd);
                 end_pass(marks, cmd, "eye");
-                cmd_image_barriers(
+                cmd_image_barrier(
                     device,
                     cmd,
-                    &[image_barrier(
-                        light,
-                        Access::FragmentSampled,
-                        Access::ColorAttachment,
-                    )],
+                    light,
+                    (Access::FragmentSampled, Access::ColorAttachment),
                 );
                 cmd_begin_rendering(
                     device,

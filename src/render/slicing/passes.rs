@@ -36,7 +36,7 @@ use crate::render::Classify;
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::barrier::{cmd_image_barriers, image_barrier, image_barrier_aspect};
+use crate::vulkan::barrier::{cmd_image_barrier, cmd_image_barriers, image_barrier_aspect};
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline, StencilDesc};
 use crate::vulkan::rendering::{cmd_begin_rendering, cmd_begin_rendering_with_stencil, Load};
@@ -496,24 +496,18 @@ impl SlicePasses {
                     } else {
                         [0.0; 4]
                     };
-                    cmd_image_barriers(
+                    cmd_image_barrier(
                         device,
                         cmd,
-                        &[image_barrier(
-                            image,
-                            Access::Reused,
-                            Access::ColorAttachment,
-                        )],
+                        image,
+                        (Access::Reused, Access::ColorAttachment),
                     );
                     slices(intermediate.image().view(), Load::Clear(clear));
-                    cmd_image_barriers(
+                    cmd_image_barrier(
                         device,
                         cmd,
-                        &[image_barrier(
-                            image,
-                            Access::ColorAttachment,
-                            Access::FragmentSampled,
-                        )],
+                        image,
+                        (Access::ColorAttachment, Access::FragmentSampled),
                     );
                     cmd_begin_rendering(device, cmd, extent, &[(target.view, Load::Keep)], None);
                     resolve.bind(cmd, sets);

@@ -12,7 +12,7 @@ use dvr::output::file::{FileFormat, Outputs};
 use dvr::render::{TargetDesc, TargetView};
 use dvr::scene::{Overrides, Scene};
 use dvr::target::TargetFormat;
-use dvr::vulkan::barrier::{cmd_image_barriers, image_barrier};
+use dvr::vulkan::barrier::cmd_image_barrier;
 use dvr::vulkan::{Access, Context};
 use dvr::{Error, Result};
 use winit::application::ApplicationHandler;
@@ -358,14 +358,11 @@ impl Running {
             slot.timestamps.cmd_reset(cmd);
             slot.timestamps
                 .cmd_write(cmd, 0, vk::PipelineStageFlags2::TOP_OF_PIPE);
-            cmd_image_barriers(
+            cmd_image_barrier(
                 device,
                 cmd,
-                &[image_barrier(
-                    image,
-                    Access::Acquired,
-                    Access::ColorAttachment,
-                )],
+                image,
+                (Access::Acquired, Access::ColorAttachment),
             );
             self.session
                 .cmd_record(cmd, index, &target, &self.scene.camera)?;
@@ -373,30 +370,20 @@ impl Running {
                 .cmd_write(cmd, 1, vk::PipelineStageFlags2::BOTTOM_OF_PIPE);
             match &readback {
                 Some(readback) => {
-                    cmd_image_barriers(
+                    cmd_image_barrier(
                         device,
                         cmd,
-                        &[image_barrier(
-                            image,
-                            Access::ColorAttachment,
-                            Access::TransferRead,
-                        )],
+                        image,
+                        (Access::ColorAttachment, Access::TransferRead),
                     );
                     readback.cmd_copy(device, cmd, image);
-                    cmd_image_barriers(
-                        device,
-                        cmd,
-                        &[image_barrier(image, Access::TransferRead, Access::Present)],
-                    );
+                    cmd_image_barrier(device, cmd, image, (Access::TransferRead, Access::Present));
                 }
-                None => cmd_image_barriers(
+                None => cmd_image_barrier(
                     device,
                     cmd,
-                    &[image_barrier(
-                        image,
-                        Access::ColorAttachment,
-                        Access::Present,
-                    )],
+                    image,
+                    (Access::ColorAttachment, Access::Present),
                 ),
             }
             device.end_command_buffer(cmd).vk("vkEndCommandBuffer")?;
