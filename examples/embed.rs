@@ -384,6 +384,7 @@ impl Engine<'_> {
             samples: vk::SampleCountFlags::TYPE_1,
             extent: self.extent,
             frames_in_flight: FRAMES_IN_FLIGHT as u32,
+            host_scope: None,
         };
         let (mut renderer, _) =
             dvr::headless::scene_renderer::build_renderer(ctx, scene, (&texture, &table), &desc)
@@ -476,6 +477,7 @@ impl Engine<'_> {
                     view: slot.color.view,
                     format: COLOR_FORMAT,
                     extent: self.extent,
+                    region: None,
                     depth: Some(dvr::render::DepthView::read_only(
                         slot.depth.view,
                         DEPTH_FORMAT,

@@ -119,6 +119,7 @@ impl RenderTarget {
             view: self.image.view(),
             format: self.format.vk(),
             extent: self.extent(),
+            region: None,
             depth: None,
         }
     }
@@ -169,13 +170,34 @@ pub struct TargetDesc {
     /// The format of the host's depth image, when the volume meets the host's opaque scene
     /// (docs/MODEL.md §9); `None`: no depth input. The image needs `SAMPLED` usage.
     pub depth_format: Option<vk::Format>,
-    /// Samples per pixel of the colour image: only `TYPE_1` for now.
+    /// Samples per pixel of the colour image (any count the device's
+    /// `framebufferColorSampleCounts` has). With more than one, the passes onto the target
+    /// rasterize at that count and shade once per pixel (every covered sample gets the
+    /// pixel's colour, the edges of the volume's proxy geometry are antialiased by coverage),
+    /// the renderer's own images stay single-sampled, and the host's depth it samples is a
+    /// single-sampled one of the same size (the host's depth resolved, docs/EMBEDDING.md).
     pub samples: vk::SampleCountFlags,
-    /// The images' size; a renderer's intermediate images have this size.
+    /// The size of the region the volume is drawn in ([`TargetView::region`]; the whole image
+    /// by default); a renderer's intermediate images have this size.
     pub extent: vk::Extent2D,
     /// How many frames the host records before waiting for the oldest (its frames in
     /// flight): per-frame uniforms and descriptor sets form a ring of this many.
     pub frames_in_flight: u32,
+    /// The host's rendering scope the volume's last pass is recorded in
+    /// (`Renderer::cmd_draw_in_scope`); `None`: the renderer begins and ends its own scopes
+    /// (`Renderer::cmd_draw`).
+    pub host_scope: Option<HostScope>,
+}
+
+/// A rendering scope the host begins with the target as its one colour attachment, and its
+/// depth (and stencil) attachment in a read-only layout, which dvr's pipelines onto the target
+/// must be compatible with: they neither test nor write them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct HostScope {
+    /// The scope's depth attachment format, `UNDEFINED` for none.
+    pub depth_attachment_format: vk::Format,
+    /// The scope's stencil attachment format, `UNDEFINED` for none.
+    pub stencil_attachment_format: vk::Format,
 }
 
 impl TargetDesc {
@@ -187,7 +209,26 @@ impl TargetDesc {
             samples: vk::SampleCountFlags::TYPE_1,
             extent: vk::Extent2D { width, height },
             frames_in_flight: 1,
+            host_scope: None,
         }
+    }
+
+    /// This description with the region's size `extent`, checked against the device.
+    pub fn resized(&self, ctx: &Context, extent: vk::Extent2D) -> Result<Self> {
+        let desc = Self { extent, ..*self };
+        desc.validate(ctx)?;
+        Ok(desc)
+    }
+
+    /// The depth and stencil attachment formats of the scope the passes onto the target are
+    /// drawn in: the host's, or none in dvr's own.
+    pub(crate) fn scope_attachments(&self) -> [vk::Format; 2] {
+        self.host_scope.map_or([vk::Format::UNDEFINED; 2], |scope| {
+            [
+                scope.depth_attachment_format,
+                scope.stencil_attachment_format,
+            ]
+        })
     }
 
     /// The `depth` vector of the uniform blocks: 1 if the host's depth is bound, and one over
@@ -206,7 +247,7 @@ impl TargetDesc {
     }
 
     /// Checks the description against the device: the colour format blends, the depth format
-    /// can be sampled, one sample, a size within the framebuffer limits, frames in flight.
+    /// can be sampled, a sample count the device renders, a size within the framebuffer limits, frames in flight.
     pub fn validate(&self, ctx: &Context) -> Result<()> {
         let limits = ctx.limits();
         let vk::Extent2D { width, height } = self.extent;
@@ -223,11 +264,12 @@ impl TargetDesc {
                 ),
             });
         }
-        if self.samples != vk::SampleCountFlags::TYPE_1 {
-            return Err(Error::invalid(format!(
-                "the target has {:?} samples per pixel; only one is supported",
-                self.samples
-            )));
+        let counts = limits.framebuffer_color_sample_counts;
+        if self.samples.as_raw().count_ones() != 1 || !counts.contains(self.samples) {
+            return Err(Error::DeviceLimit {
+                what: format!("a target of {:?} samples per pixel", self.samples),
+                reason: format!("the device renders colour with {counts:?}"),
+            });
         }
         if !(1..=16).contains(&self.frames_in_flight) {
             return Err(Error::invalid(format!(
@@ -299,23 +341,55 @@ pub struct TargetView {
     /// A 2-D colour view of its first mip level and layer.
     pub view: vk::ImageView,
     pub format: vk::Format,
+    /// The whole image's size.
     pub extent: vk::Extent2D,
-    /// The host's depth; required when the description has a depth format.
+    /// The rectangle of the image the volume is drawn in (a split view's pane, an editor's
+    /// viewport), of the description's extent; `None`: the whole image. Nothing outside it
+    /// is written, and the view's projection maps its clip space onto it.
+    pub region: Option<vk::Rect2D>,
+    /// The host's depth, of the whole image's size; required when the description has a
+    /// depth format.
     pub depth: Option<DepthView>,
 }
 
 impl TargetView {
+    /// The rectangle the volume is drawn in.
+    pub fn region(&self) -> vk::Rect2D {
+        self.region.unwrap_or(vk::Rect2D {
+            offset: vk::Offset2D::default(),
+            extent: self.extent,
+        })
+    }
+
+    /// The region's offset in the image, as the shaders take it: `[x, y, 0, 0]`.
+    pub(crate) fn region_uniform(&self) -> [f32; 4] {
+        let offset = self.region().offset;
+        [offset.x as f32, offset.y as f32, 0.0, 0.0]
+    }
+
     /// Refuses a target that differs from the description the renderer was made for.
     pub fn check(&self, desc: &TargetDesc) -> Result<()> {
-        if self.format != desc.color_format || self.extent != desc.extent {
+        let region = self.region();
+        if self.format != desc.color_format || region.extent != desc.extent {
             return Err(Error::invalid(format!(
                 "the target is {:?} {}x{}, the renderer was made for {:?} {}x{}",
                 self.format,
-                self.extent.width,
-                self.extent.height,
+                region.extent.width,
+                region.extent.height,
                 desc.color_format,
                 desc.extent.width,
                 desc.extent.height
+            )));
+        }
+        let (x, y) = (i64::from(region.offset.x), i64::from(region.offset.y));
+        let fits = x >= 0
+            && y >= 0
+            && x + i64::from(region.extent.width) <= i64::from(self.extent.width)
+            && y + i64::from(region.extent.height) <= i64::from(self.extent.height);
+        if !fits {
+            return Err(Error::invalid(format!(
+                "the region {}x{} at ({x}, {y}) does not lie inside the {}x{} image",
+                region.extent.width, region.extent.height, self.extent.width, self.extent.height
             )));
         }
         if self.depth.is_some() != desc.depth_format.is_some() {

@@ -13,6 +13,7 @@
 #define BINDING_DEPTH 9
 #define BINDING_CLASSIFIED 10
 #define BINDING_PREINTEGRATION 11
+#define BINDING_REGION 14
 
 layout(set = 0, binding = BINDING_VOLUME) uniform sampler3D volume;
 layout(set = 0, binding = BINDING_TRANSFER) uniform sampler1D transfer;
@@ -26,5 +27,9 @@ layout(set = 0, binding = BINDING_DEPTH) uniform sampler2D host_depth;
 layout(set = 0, binding = BINDING_CLASSIFIED) uniform sampler3D classified;
 // The pre-integration table; the depth stand-in when not pre-integrating.
 layout(set = 0, binding = BINDING_PREINTEGRATION) uniform sampler2D preintegration;
+// Where the volume is drawn in the target (TargetView::region): xy its offset in pixels.
+layout(set = 0, binding = BINDING_REGION) uniform TargetRegion {
+    vec4 offset;
+} target_region;
 
 #endif

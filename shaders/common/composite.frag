@@ -4,8 +4,10 @@
 // host's target (x-ray: multiplies into it).
 
 layout(set = 0, binding = 0) uniform sampler2D accumulated;
+layout(location = 0) in vec2 viewport_uv;
 layout(location = 0) out vec4 color;
 
 void main() {
-    color = texelFetch(accumulated, ivec2(gl_FragCoord.xy), 0);
+    // The pixel centre (x + 1/2) / width, interpolated, times the width: x and a half.
+    color = texelFetch(accumulated, ivec2(viewport_uv * vec2(textureSize(accumulated, 0))), 0);
 }

@@ -51,7 +51,7 @@ vec3 view_direction(vec3 p) {
 }
 
 void main() {
-    ivec2 pixel = ivec2(gl_FragCoord.xy);
+    ivec2 pixel = ivec2(region_pixel(gl_FragCoord.xy));
 #if defined(ENTRY)
     if (dot(normal, view_direction(world)) >= 0.0) {
         discard; // a back face
@@ -66,7 +66,7 @@ void main() {
     if (entry.w < 0.5) {
         // No front face in front of the eye: the camera is inside the box.
         vec3 dir;
-        camera_ray(gl_FragCoord.xy, start, dir);
+        camera_ray(region_pixel(gl_FragCoord.xy), start, dir);
     }
     vec3 span = world - start;
     float len = length(span);

@@ -22,7 +22,7 @@ void main() {
     vec3 origin;
     vec3 dir;
     float t_eye;
-    camera_ray_near_box(gl_FragCoord.xy, origin, dir, t_eye);
+    camera_ray_near_box(region_pixel(gl_FragCoord.xy), origin, dir, t_eye);
     vec2 range = box_range_from(origin, dir, rc.half_extent.xyz, t_eye);
     // The ray stops at the host's opaque scene.
     range.y = min(range.y, opaque_distance(gl_FragCoord.xy, origin, dir));
@@ -30,7 +30,7 @@ void main() {
         color = vec4(0.0); // nothing over the target
         return;
     }
-    float jittered = 1.0 - jitter_of(uvec2(gl_FragCoord.xy), rc.counts.y);
+    float jittered = 1.0 - jitter_of(uvec2(region_pixel(gl_FragCoord.xy)), rc.counts.y);
     float j = rc.near_box.w > 0.5 ? jittered : 1.0;
     color = resolve_pixel(origin, dir, range.x, range.y, j);
 }

@@ -9,7 +9,7 @@ layout(set = 0, binding = 3) uniform sampler2D extremum;
 layout(location = 0) out vec4 color;
 
 void main() {
-    vec4 texel = texelFetch(extremum, ivec2(gl_FragCoord.xy), 0);
+    vec4 texel = texelFetch(extremum, ivec2(region_pixel(gl_FragCoord.xy)), 0);
     bool covered = abs(texel.a - float(frame.counts.z)) < 0.5;
     if (!covered) {
         color = vec4(0.0);

@@ -9,7 +9,7 @@ use crate::render::renderer::{PassMarks, Renderer};
 use crate::target::{RenderTarget, TargetView};
 use crate::vulkan::barrier::cmd_image_barrier;
 use crate::vulkan::query::{FragmentCounter, TimestampQueries};
-use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::rendering::{cmd_begin_rendering_in, Load};
 use crate::vulkan::{Access, Context};
 use std::cell::RefCell;
 use std::time::Instant;
@@ -71,8 +71,8 @@ pub unsafe fn render_frame(
     })
 }
 
-/// Clears `target` (in `COLOR_ATTACHMENT_OPTIMAL`) to `background` with alpha 0: the host's
-/// scene where it has none but a background.
+/// Clears `target`'s region (in `COLOR_ATTACHMENT_OPTIMAL`) to `background` with alpha 0:
+/// the host's scene where it has none but a background.
 ///
 /// # Safety
 /// `cmd` is recording outside a rendering scope.
@@ -85,10 +85,10 @@ pub unsafe fn cmd_clear_target(
     let [r, g, b] = background.map(|c| c as f32);
     // SAFETY: upheld by the caller.
     unsafe {
-        cmd_begin_rendering(
+        cmd_begin_rendering_in(
             device,
             cmd,
-            target.extent,
+            target.region(),
             &[(target.view, Load::Clear([r, g, b, 0.0]))],
             None,
         );

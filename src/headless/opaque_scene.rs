@@ -14,7 +14,7 @@ use crate::vulkan::barrier::{cmd_image_barriers, image_barrier_aspect};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
-use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::rendering::{cmd_begin_rendering_in, Load};
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc};
 
@@ -54,7 +54,7 @@ pub struct OpaqueScene {
 
 impl OpaqueScene {
     /// Uploads `quads` and builds their pipeline for a colour target of `color_format` and a
-    /// depth buffer of `extent`, ordered as `direction` says.
+    /// depth buffer of `extent` (the colour image's), ordered as `direction` says.
     pub fn new(
         ctx: &Context,
         quads: &[OpaqueQuad],
@@ -128,9 +128,10 @@ impl OpaqueScene {
         })
     }
 
-    /// Clears `target` to `background` (alpha 0) and the depth buffer to far, draws the quads
-    /// seen through `clip_from_box`, and leaves the depth in `DEPTH_STENCIL_READ_ONLY_OPTIMAL`
-    /// for the volume to read. Returns the target with its depth.
+    /// Clears `target`'s region to `background` (alpha 0) and the depth buffer there to far,
+    /// draws the quads seen through `clip_from_box` onto the region, and leaves the depth in
+    /// `DEPTH_STENCIL_READ_ONLY_OPTIMAL` for the volume to read. Returns the target with its
+    /// depth.
     ///
     /// # Safety
     /// `cmd` is recording outside a rendering scope; `target` is in `COLOR_ATTACHMENT_OPTIMAL`
@@ -158,10 +159,10 @@ impl OpaqueScene {
         unsafe {
             let reused = depth_barrier(Access::Reused, Access::DepthAttachment);
             cmd_image_barriers(device, cmd, &reused);
-            cmd_begin_rendering(
+            cmd_begin_rendering_in(
                 device,
                 cmd,
-                target.extent,
+                target.region(),
                 &[(target.view, Load::Clear([r, g, b, 0.0]))],
                 Some((self.depth.view(), Some(far))),
             );

@@ -12,12 +12,13 @@
 //! | 9 | the host's depth, a `sampler2D` (a 1x1 stand-in when the host gives none) |
 //! | 10 | the classified volume of pre-interpolative classification, a `sampler3D` (a 1x1x1 stand-in under post) |
 //! | 11 | the pre-integration table, a `sampler2D` (the depth stand-in when not pre-integrating) |
+//! | 14 | where the volume is drawn in the target, a uniform block written as each frame is recorded |
 //!
 //! Bindings 3, 5 to 8, 12 and 13 are each method's own. Each frame in flight has a set of its own and
 //! a uniform buffer of its own, so preparing frame `i + 1` never overwrites what frame `i`,
 //! still on the GPU, reads.
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
@@ -33,8 +34,9 @@ use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::cmd_image_barrier;
+use crate::vulkan::context::FrameSlots;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::interface::Block;
+use crate::vulkan::interface::{gpu_block, Block};
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
 use crate::vulkan::{Role, SharedTexture};
 
@@ -45,6 +47,33 @@ pub(crate) const GRADIENTS: u32 = 4;
 pub(crate) const DEPTH: u32 = 9;
 pub(crate) const CLASSIFIED: u32 = 10;
 pub(crate) const PREINTEGRATION: u32 = 11;
+pub(crate) const REGION: u32 = 14;
+
+gpu_block! {
+    /// The uniform block `TargetRegion` of `shaders/common/bindings.glsl` (std140, 16 bytes):
+    /// the offset of the target's region in its image, `[x, y, 0, 0]` pixels.
+    pub(crate) struct RegionUniforms {
+        pub(crate) offset: [f32; 4],
+    }
+}
+
+/// Where a pass draws: onto the host's target (its region, anywhere in the image), or into an
+/// image of the renderer's own, of the region's size (`ONTO_TARGET`, shaders/common/depth.glsl).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Pass {
+    OntoTarget,
+    Intermediate,
+}
+
+/// An image binding to rewrite in one frame's set when that frame is next recorded (its set
+/// may still be in use by an earlier submission until then).
+#[derive(Clone, Copy)]
+struct PendingImage {
+    binding: u32,
+    view: vk::ImageView,
+    sampler: vk::Sampler,
+    layout: vk::ImageLayout,
+}
 
 /// The stages every renderer's set is visible to.
 const STAGES: vk::ShaderStageFlags = vk::ShaderStageFlags::from_raw(
@@ -98,6 +127,10 @@ pub(crate) struct SharedBindings {
     table_generation: (Arc<AtomicU64>, Cell<u64>),
     sets: Vec<DescriptorSet>,
     uniforms: Vec<Buffer>,
+    /// Each frame's [`RegionUniforms`], written while the frame is recorded.
+    regions: Vec<RefCell<Buffer>>,
+    /// Per frame, the image bindings to rewrite when it is next recorded ([`Self::write_image_later`]).
+    pending: RefCell<Vec<Vec<PendingImage>>>,
     depth_sampler: Sampler,
     no_depth: Image,
     /// Bound at [`CLASSIFIED`] when there is no classified volume.
@@ -109,15 +142,18 @@ pub(crate) struct SharedBindings {
 
 impl SharedBindings {
     /// The fragment shaders' specialization constants for `compositing` under these bindings,
-    /// drawing into `target`: `[mode, pre-classified, pre-integrated, host depth]`. The
-    /// `MODE` (`shaders/raycast/cast.glsl`, `shaders/slicing/slice.frag`) is 0
-    /// emission-absorption, 1 x-ray, 2 MIP, 3 MinIP: a constant, not a uniform, so a shader
-    /// is compiled for one mode (and lavapipe does not recompile it per draw).
+    /// drawing into `target`, for a pass `onto` the target or into an image of the renderer's
+    /// own: `[mode, pre-classified, pre-integrated, host depth, 0, onto target]` (index 4 is
+    /// the ray caster's `STEP_TABLE`, which it sets). The `MODE`
+    /// (`shaders/raycast/cast.glsl`, `shaders/slicing/slice.frag`) is 0 emission-absorption,
+    /// 1 x-ray, 2 MIP, 3 MinIP: a constant, not a uniform, so a shader is compiled for one
+    /// mode (and lavapipe does not recompile it per draw).
     pub(crate) fn fragment_constants(
         &self,
         compositing: Compositing,
         target: &TargetDesc,
-    ) -> [u32; 4] {
+        onto: Pass,
+    ) -> [u32; 6] {
         let mode = match compositing {
             Compositing::Under | Compositing::Over => 0,
             Compositing::XRay => 1,
@@ -129,6 +165,8 @@ impl SharedBindings {
             u32::from(self.classified.is_some()),
             u32::from(self.preintegration.is_some()),
             u32::from(target.depth_format.is_some()),
+            0,
+            u32::from(onto == Pass::OntoTarget),
         ]
     }
 
@@ -137,6 +175,7 @@ impl SharedBindings {
     fn layout_bindings(precomputed: bool, own: &[(u32, BindingKind)]) -> Vec<(u32, BindingKind)> {
         let mut bindings = vec![
             (UNIFORMS, BindingKind::Uniform),
+            (REGION, BindingKind::Uniform),
             (VOLUME, BindingKind::Sampled),
             (TRANSFER, BindingKind::Sampled),
             (DEPTH, BindingKind::Sampled),
@@ -164,6 +203,7 @@ impl SharedBindings {
             &Self::layout_bindings(true, own),
         )
         .uniform::<U>(UNIFORMS)
+        .uniform::<RegionUniforms>(REGION)
     }
 
     /// Creates `frames` sets with the shared bindings and the method's `own` (binding, kind)
@@ -216,6 +256,7 @@ impl SharedBindings {
         let sampled = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
         let mut sets = Vec::new();
         let mut uniforms = Vec::new();
+        let mut regions = Vec::new();
         for frame in 0..frames.max(1) {
             let set = DescriptorSet::with_bindings(
                 ctx,
@@ -230,6 +271,17 @@ impl SharedBindings {
                 &format!("{name} uniforms, frame {frame}"),
             )?;
             set.write_buffer(UNIFORMS, &buffer);
+            let region = Buffer::new(
+                ctx,
+                BufferDesc::upload(
+                    std::mem::size_of::<RegionUniforms>() as u64,
+                    vk::BufferUsageFlags::UNIFORM_BUFFER,
+                )
+                .role(Role::Uniforms),
+                &format!("{name} target region, frame {frame}"),
+            )?;
+            set.write_buffer(REGION, &region);
+            regions.push(RefCell::new(region));
             set.write_image(
                 VOLUME,
                 volume.image().view(),
@@ -256,8 +308,10 @@ impl SharedBindings {
         let shared = Self {
             _sampled: [volume.share(), transfer.share()],
             table_generation: (generation, seen),
+            pending: RefCell::new(vec![Vec::new(); sets.len()]),
             sets,
             uniforms,
+            regions,
             depth_sampler,
             no_depth,
             _no_classified: no_classified,
@@ -373,8 +427,29 @@ impl SharedBindings {
         }
     }
 
+    /// Points `binding` of every frame's set at `view` as each frame is next recorded, when no
+    /// submission still uses its set: how a renderer rebinds the images a resize replaced.
+    pub(crate) fn write_image_later(
+        &self,
+        binding: u32,
+        view: vk::ImageView,
+        sampler: vk::Sampler,
+        layout: vk::ImageLayout,
+    ) {
+        let write = PendingImage {
+            binding,
+            view,
+            sampler,
+            layout,
+        };
+        for frame in self.pending.borrow_mut().iter_mut() {
+            frame.retain(|w| w.binding != binding);
+            frame.push(write);
+        }
+    }
+
     /// Points `binding` of frame `frame`'s set at `view` in `layout`, under the conditions of
-    /// [`Self::enter_frame`].
+    /// [`Self::cmd_enter_frame`].
     pub(crate) fn write_frame_image(
         &self,
         frame: usize,
@@ -397,18 +472,37 @@ impl SharedBindings {
         }
     }
 
-    /// The start of every `cmd_draw`: checks `target` against the description the renderer was
-    /// made for, points frame `frame`'s depth binding at the target's depth, and returns the
+    /// The start of every frame's recording into `cmd`, outside a rendering scope: checks
+    /// `target` against the description the renderer was made for (refused before anything
+    /// is recorded), notes the frame recorded (`slots`), records what follows a replaced
+    /// table (`follow_table`), points frame `frame`'s depth binding at the target's depth,
+    /// applies the rewrites waiting for the frame, writes the target's region, and returns the
     /// frame's set.
-    pub(crate) fn enter_frame(
+    pub(crate) fn cmd_enter_frame(
         &self,
+        cmd: vk::CommandBuffer,
         frame: usize,
-        target: &TargetView,
-        desc: &TargetDesc,
+        (target, desc): (&TargetView, &TargetDesc),
+        (slots, follow_table): (&FrameSlots, impl FnOnce(vk::CommandBuffer)),
     ) -> Result<vk::DescriptorSet> {
         target.check(desc)?;
+        slots.recorded(cmd, frame);
+        if self.table_replaced() {
+            follow_table(cmd);
+        }
         self.bind_depth(frame, target.depth)?;
-        self.set(frame)
+        let set = self.set(frame)?;
+        let pending = std::mem::take(&mut self.pending.borrow_mut()[frame]);
+        for w in pending {
+            self.sets[frame].write_image(w.binding, w.view, w.sampler, w.layout);
+        }
+        let region = RegionUniforms {
+            offset: target.region_uniform(),
+        };
+        self.regions[frame]
+            .borrow_mut()
+            .write(bytemuck::bytes_of(&region))?;
+        Ok(set)
     }
 
     /// Points frame `frame`'s depth binding at the host's depth (or the stand-in). Rewritten
@@ -482,6 +576,7 @@ mod tests {
             ("DEPTH", super::DEPTH),
             ("CLASSIFIED", super::CLASSIFIED),
             ("PREINTEGRATION", super::PREINTEGRATION),
+            ("REGION", super::REGION),
         ];
         let mut theirs: Vec<(&str, u32)> = GLSL
             .lines()

@@ -16,8 +16,8 @@ use crate::model::Compositing;
 use crate::target::{RenderTarget, TargetFormat};
 use crate::vulkan::barrier::{cmd_image_barriers, image_barrier};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
-use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
-use crate::vulkan::rendering::{cmd_begin_rendering, Load};
+use crate::vulkan::pipeline::{cmd_set_viewport, GraphicsDesc, Pipeline};
+use crate::vulkan::rendering::{cmd_begin_rendering_in, Load};
 use crate::vulkan::{Access, Context, Sampler};
 
 /// The blend that composites premultiplied `(C, 1 - T)` onto a target: over, or for x-ray the
@@ -30,12 +30,57 @@ pub(crate) fn composite_blend(compositing: Compositing) -> vk::PipelineColorBlen
     }
 }
 
+/// `desc` drawing onto `target`: at its samples per pixel, compatible with the host's scope.
+pub(crate) fn onto_target<'a>(desc: GraphicsDesc<'a>, target: &TargetDesc) -> GraphicsDesc<'a> {
+    GraphicsDesc {
+        samples: target.samples,
+        scope_attachments: target.scope_attachments(),
+        ..desc
+    }
+}
+
+/// Begins a scope of dvr's own onto `target`'s region, keeping what it holds.
+///
+/// # Safety
+/// `cmd` is recording outside a rendering scope; `target.image` is in
+/// `COLOR_ATTACHMENT_OPTIMAL` and its region lies inside it.
+pub(crate) unsafe fn cmd_begin_onto_target(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    target: &TargetView,
+) {
+    // SAFETY: upheld by the caller.
+    unsafe {
+        cmd_begin_rendering_in(
+            device,
+            cmd,
+            target.region(),
+            &[(target.view, Load::Keep)],
+            None,
+        )
+    };
+}
+
+/// Points the viewport and scissor at `target`'s region, in a scope the host began on it.
+///
+/// # Safety
+/// `cmd` is recording inside a rendering scope on `target`.
+pub(crate) unsafe fn cmd_set_region(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    target: &TargetView,
+) {
+    // SAFETY: upheld by the caller.
+    unsafe { cmd_set_viewport(device, cmd, target.region()) };
+}
+
 /// An accumulation image and the pass that composites it onto the host's target.
 pub(crate) struct Accumulation {
     image: RenderTarget,
     set: DescriptorSet,
-    _sampler: Sampler,
+    sampler: Sampler,
     composite: Pipeline,
+    name: String,
 }
 
 /// The composite's one binding: the accumulation image.
@@ -60,34 +105,58 @@ impl Accumulation {
         compositing: Compositing,
         name: &str,
     ) -> Result<Self> {
-        let image = RenderTarget::intermediate(ctx, target.extent, format)?;
+        let sampler = Sampler::nearest_clamp(ctx, &format!("{name} accumulation sampler"))?;
+        let (image, set) = Self::image_and_set(ctx, (format, target.extent), &sampler, name)?;
+        let layouts = [set.layout()];
+        let formats = [target.color_format];
+        let composite = Pipeline::graphics(
+            ctx,
+            &onto_target(
+                GraphicsDesc::new(
+                    "common/fullscreen.vert",
+                    "common/composite.frag",
+                    &layouts,
+                    &formats,
+                    composite_blend(compositing),
+                ),
+                target,
+            ),
+        )?;
+        Ok(Self {
+            image,
+            set,
+            sampler,
+            composite,
+            name: name.to_owned(),
+        })
+    }
+
+    /// The accumulation image of `format` and `extent`, and a composite set that samples it.
+    fn image_and_set(
+        ctx: &Context,
+        (format, extent): (TargetFormat, vk::Extent2D),
+        sampler: &Sampler,
+        name: &str,
+    ) -> Result<(RenderTarget, DescriptorSet)> {
+        let image = RenderTarget::intermediate(ctx, extent, format)?;
         let set =
             DescriptorSet::with_bindings(ctx, &BINDINGS, STAGES, &format!("{name} composite"))?;
-        let sampler = Sampler::nearest_clamp(ctx, &format!("{name} accumulation sampler"))?;
         set.write_image(
             0,
             image.image().view(),
             sampler.raw(),
             vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
         );
-        let layouts = [set.layout()];
-        let formats = [target.color_format];
-        let composite = Pipeline::graphics(
-            ctx,
-            &GraphicsDesc::new(
-                "common/fullscreen.vert",
-                "common/composite.frag",
-                &layouts,
-                &formats,
-                composite_blend(compositing),
-            ),
-        )?;
-        Ok(Self {
-            image,
-            set,
-            _sampler: sampler,
-            composite,
-        })
+        Ok((image, set))
+    }
+
+    /// Replaces the image by one of `extent`, with a set of its own: the old image and set
+    /// are destroyed once the frames that may use them complete (`vulkan::retire`).
+    pub(crate) fn resize(&mut self, ctx: &Context, extent: vk::Extent2D) -> Result<()> {
+        let format = self.image.format();
+        (self.image, self.set) =
+            Self::image_and_set(ctx, (format, extent), &self.sampler, &self.name)?;
+        Ok(())
     }
 
     /// The accumulation image's view, to render into.
@@ -109,35 +178,37 @@ impl Accumulation {
         unsafe { cmd_image_barriers(device, cmd, &[barrier]) };
     }
 
-    /// Composites what was accumulated onto `target` (in `COLOR_ATTACHMENT_OPTIMAL`).
+    /// Makes what was accumulated readable by the composite.
     ///
     /// # Safety
     /// `cmd` is recording on this image's device, outside a rendering scope, after the passes
-    /// that accumulated; `target` matches the description this was made for.
-    pub(crate) unsafe fn cmd_composite(
-        &self,
-        device: &ash::Device,
-        cmd: vk::CommandBuffer,
-        target: &TargetView,
-    ) {
+    /// that accumulated.
+    pub(crate) unsafe fn cmd_finish(&self, device: &ash::Device, cmd: vk::CommandBuffer) {
         let barrier = image_barrier(
             self.image(),
             Access::ColorAttachment,
             Access::FragmentSampled,
         );
         // SAFETY: upheld by the caller.
+        unsafe { cmd_image_barriers(device, cmd, &[barrier]) };
+    }
+
+    /// Draws the composite onto `target`'s region, in a scope begun on it.
+    ///
+    /// # Safety
+    /// `cmd` is recording inside a rendering scope on `target`, after [`Self::cmd_finish`];
+    /// `target` matches the description this was made for.
+    pub(crate) unsafe fn cmd_draw_composite(
+        &self,
+        device: &ash::Device,
+        cmd: vk::CommandBuffer,
+        target: &TargetView,
+    ) {
+        // SAFETY: upheld by the caller.
         unsafe {
-            cmd_image_barriers(device, cmd, &[barrier]);
-            cmd_begin_rendering(
-                device,
-                cmd,
-                target.extent,
-                &[(target.view, Load::Keep)],
-                None,
-            );
+            cmd_set_region(device, cmd, target);
             self.composite.bind(cmd, &[self.set.raw()]);
             device.cmd_draw(cmd, 3, 1, 0, 0);
-            device.cmd_end_rendering(cmd);
         }
     }
 }

@@ -23,8 +23,8 @@ pub mod renderer;
 pub mod skipping;
 pub mod slicing;
 
-pub use crate::target::{DepthView, TargetDesc, TargetView};
-pub use renderer::{camera_reach, FramePlan, FrameSettings, Renderer};
+pub use crate::target::{DepthView, HostScope, TargetDesc, TargetView};
+pub use renderer::{camera_reach, FramePlan, FrameSettings, Recording, Renderer};
 
 use crate::error::{Error, Result};
 use crate::model::{ClassifiedFormat, Compositing, Gradients, ShadingModel};

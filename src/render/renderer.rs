@@ -6,7 +6,7 @@
 //! the scene renderer, the benchmarks and an embedding host drive every method alike, through
 //! a `Box<dyn Renderer>`.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 
 use ash::vk;
 
@@ -14,7 +14,8 @@ use crate::camera::{box_corners, Camera};
 use crate::error::{Error, Result};
 use crate::model::{Method, Sampling};
 // What a renderer draws into, defined with the targets; here too, where methods and hosts look.
-pub use crate::target::{DepthView, TargetDesc, TargetView};
+use crate::render::composite::cmd_begin_onto_target;
+pub use crate::target::{DepthView, HostScope, TargetDesc, TargetView};
 use crate::view::{View, ViewRays};
 use crate::vulkan::query::TimestampQueries;
 
@@ -114,10 +115,62 @@ pub fn camera_reach(camera: &Camera) -> f64 {
         .fold(0.0f64, f64::max);
     2.0 * farthest + 2.0
 }
+
+/// Which part of a frame [`Renderer::cmd_record`] records ([`Renderer::cmd_draw`],
+/// [`Renderer::cmd_draw_before_scope`], [`Renderer::cmd_draw_in_scope`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Recording {
+    /// All of it, in scopes of its own.
+    Whole,
+    /// Everything but the last pass onto the target, before the host's scope.
+    BeforeScope,
+    /// The last pass, in the host's scope.
+    InScope,
+}
+
+impl Recording {
+    /// Whether this part holds the work before the last pass.
+    pub fn before_last_pass(self) -> bool {
+        self != Self::InScope
+    }
+
+    /// Records the last pass onto `target`, `draw`, when this part holds it: in a scope of
+    /// its own over the target's region for [`Self::Whole`] (ended with the mark `name`), in
+    /// the host's for [`Self::InScope`].
+    ///
+    /// # Safety
+    /// As the [`Renderer`] method this part stands for; `draw` records draws valid there.
+    pub(crate) unsafe fn cmd_last_pass(
+        self,
+        device: &ash::Device,
+        cmd: vk::CommandBuffer,
+        target: &TargetView,
+        (marks, name): (Option<&PassMarks>, &'static str),
+        draw: impl FnOnce(),
+    ) {
+        // SAFETY: upheld by the caller.
+        unsafe {
+            match self {
+                Self::Whole => {
+                    cmd_begin_onto_target(device, cmd, target);
+                    draw();
+                    device.cmd_end_rendering(cmd);
+                    end_pass(marks, cmd, name);
+                }
+                Self::InScope => draw(),
+                Self::BeforeScope => {}
+            }
+        }
+    }
+}
+
 /// What each frame in flight's `prepare` planned, for its `cmd_draw` to find.
 pub(crate) struct FramePlans<P> {
     plans: Vec<Option<P>>,
     renderer: &'static str,
+    /// The frames whose work before the host's scope is recorded and whose last pass is not
+    /// yet (a bit per frame index).
+    staged: Cell<u32>,
 }
 
 impl<P: Copy> FramePlans<P> {
@@ -126,7 +179,64 @@ impl<P: Copy> FramePlans<P> {
         Self {
             plans: vec![None; target.frames_in_flight as usize],
             renderer,
+            staged: Cell::new(0),
         }
+    }
+
+    /// Frame `frame`'s plan for [`Renderer::cmd_draw_before_scope`], which it marks as
+    /// waiting for its last pass; refused for a target the renderer records its own scopes on.
+    pub(crate) fn stage(&self, frame: usize, target: &TargetDesc) -> Result<P> {
+        if target.host_scope.is_none() {
+            return Err(Error::invalid(format!(
+                "{} was made for scopes of its own (TargetDesc::host_scope is None): record it with cmd_draw",
+                self.renderer
+            )));
+        }
+        let plan = self.prepared(frame)?;
+        self.staged.set(self.staged.get() | 1 << frame);
+        Ok(plan)
+    }
+
+    /// Frame `frame`'s plan for [`Renderer::cmd_draw_in_scope`], once its work before the
+    /// scope is recorded.
+    pub(crate) fn unstage(&self, frame: usize) -> Result<P> {
+        let plan = self.prepared(frame)?;
+        let bit = 1 << frame;
+        if self.staged.get() & bit == 0 {
+            return Err(Error::invalid(format!(
+                "{}::cmd_draw_before_scope was not recorded for frame {frame} before cmd_draw_in_scope",
+                self.renderer
+            )));
+        }
+        self.staged.set(self.staged.get() & !bit);
+        Ok(plan)
+    }
+
+    /// Frame `frame`'s plan for `recording`'s part of it ([`Self::for_own_scopes`],
+    /// [`Self::stage`], [`Self::unstage`]).
+    pub(crate) fn for_recording(
+        &self,
+        frame: usize,
+        target: &TargetDesc,
+        recording: Recording,
+    ) -> Result<P> {
+        match recording {
+            Recording::Whole => self.for_own_scopes(frame, target),
+            Recording::BeforeScope => self.stage(frame, target),
+            Recording::InScope => self.unstage(frame),
+        }
+    }
+
+    /// Frame `frame`'s plan for [`Renderer::cmd_draw`]; refused for a target made for the
+    /// host's scope.
+    pub(crate) fn for_own_scopes(&self, frame: usize, target: &TargetDesc) -> Result<P> {
+        if target.host_scope.is_some() {
+            return Err(Error::invalid(format!(
+                "{} was made for the host's rendering scope (TargetDesc::host_scope): record it with cmd_draw_before_scope and cmd_draw_in_scope",
+                self.renderer
+            )));
+        }
+        self.prepared(frame)
     }
 
     pub(crate) fn set(&mut self, frame: usize, plan: P) -> Result<()> {
@@ -208,7 +318,75 @@ pub trait Renderer: Send {
         frame_index: usize,
         target: &TargetView,
         marks: Option<&PassMarks>,
+    ) -> Result<()> {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.cmd_record(cmd, frame_index, (target, marks), Recording::Whole) }
+    }
+
+    /// For a renderer made for the host's rendering scope ([`TargetDesc::host_scope`]):
+    /// records into `cmd`, outside any rendering scope and before the host begins the one it
+    /// records the volume in, the work Vulkan forbids inside one: the recomputation of what
+    /// follows a replaced table, the ray caster's step table, and every pass but the last into
+    /// the renderer's own images (accumulation, extremum, eye and light buffers, the
+    /// multi-pass caster's marching). The host's depth must be complete and in its read-only
+    /// layout from here to the end of its scope. Passes end with `marks`, when given.
+    ///
+    /// # Safety
+    /// As [`Self::cmd_draw`]; the host then begins a scope with `target` as its colour
+    /// attachment (and the description's scope attachments) and records
+    /// [`Self::cmd_draw_in_scope`] for the same frame into it, in the same command buffer.
+    unsafe fn cmd_draw_before_scope(
+        &self,
+        cmd: vk::CommandBuffer,
+        frame_index: usize,
+        target: &TargetView,
+        marks: Option<&PassMarks>,
+    ) -> Result<()> {
+        let recording = Recording::BeforeScope;
+        // SAFETY: forwarded from the caller.
+        unsafe { self.cmd_record(cmd, frame_index, (target, marks), recording) }
+    }
+
+    /// Records frame `frame_index`'s last pass onto `target` into the rendering scope the host
+    /// has begun in `cmd` (after [`Self::cmd_draw_before_scope`]): the volume blended onto the
+    /// target's region, or the composite of what the renderer accumulated. It sets the
+    /// viewport and scissor to the region and binds its own pipeline and descriptor set: the
+    /// host rebinds its pipeline, sets, push constants, viewport and scissor before drawing
+    /// again in the scope.
+    ///
+    /// # Safety
+    /// As [`Self::cmd_draw`], but inside a rendering scope the host began on `target`'s colour
+    /// view, compatible with the description (its samples, [`TargetDesc::host_scope`]'s
+    /// attachment formats), whose depth and stencil attachments, if any, are in read-only
+    /// layouts.
+    unsafe fn cmd_draw_in_scope(
+        &self,
+        cmd: vk::CommandBuffer,
+        frame_index: usize,
+        target: &TargetView,
+    ) -> Result<()> {
+        // SAFETY: forwarded from the caller.
+        unsafe { self.cmd_record(cmd, frame_index, (target, None), Recording::InScope) }
+    }
+
+    /// Records `recording`'s part of prepared frame `frame_index`: what the three methods
+    /// above record, the one a method implements.
+    ///
+    /// # Safety
+    /// As the method `recording` stands for.
+    unsafe fn cmd_record(
+        &self,
+        cmd: vk::CommandBuffer,
+        frame_index: usize,
+        target: (&TargetView, Option<&PassMarks>),
+        recording: Recording,
     ) -> Result<()>;
+
+    /// Makes the renderer draw into a target of `extent` from its next `prepare` on: its
+    /// intermediate images are replaced by ones of that size (the old ones destroyed once
+    /// the frames that may use them complete), its pipelines kept. Frames recorded after this
+    /// call must use the new extent.
+    fn resize(&mut self, extent: vk::Extent2D) -> Result<()>;
 
     /// Recomputes what depends on the transfer function (such as empty-space flags) after the
     /// table this renderer was made with was updated, submitting to the context's queue and

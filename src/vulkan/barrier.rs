@@ -28,7 +28,8 @@ pub enum Access {
     ColorAttachment,
     /// Depth or stencil tested and written.
     DepthAttachment,
-    /// A depth image sampled by fragment shaders (a host's depth read by the renderers).
+    /// A host's depth read by the renderers: sampled by fragment shaders, and bound read-only
+    /// as the depth attachment of the host's scope the volume is drawn in.
     DepthSampled,
     /// Read by the host after the GPU wrote it.
     HostRead,
@@ -88,8 +89,8 @@ pub fn access_info(access: Access) -> (vk::PipelineStageFlags2, vk::AccessFlags2
             L::DEPTH_STENCIL_ATTACHMENT_OPTIMAL,
         ),
         Access::DepthSampled => (
-            S::FRAGMENT_SHADER,
-            A::SHADER_SAMPLED_READ,
+            S::FRAGMENT_SHADER | S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
+            A::SHADER_SAMPLED_READ | A::DEPTH_STENCIL_ATTACHMENT_READ,
             L::DEPTH_STENCIL_READ_ONLY_OPTIMAL,
         ),
         Access::HostRead => (S::HOST, A::HOST_READ, L::GENERAL),

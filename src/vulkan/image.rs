@@ -23,6 +23,8 @@ pub struct ImageDesc {
     pub usage: vk::ImageUsageFlags,
     /// What it is for, in the resource report (default: a target).
     pub role: Role,
+    /// Samples per texel: 1 but for a multisampled attachment.
+    pub samples: vk::SampleCountFlags,
 }
 
 impl ImageDesc {
@@ -60,6 +62,7 @@ impl ImageDesc {
             array: false,
             usage: vk::ImageUsageFlags::empty(),
             role: Role::Target,
+            samples: vk::SampleCountFlags::TYPE_1,
         }
     }
 
@@ -70,6 +73,11 @@ impl ImageDesc {
 
     pub fn role(mut self, role: Role) -> Self {
         self.role = role;
+        self
+    }
+
+    pub fn samples(mut self, samples: vk::SampleCountFlags) -> Self {
+        self.samples = samples;
         self
     }
 
@@ -154,7 +162,7 @@ impl Image {
             .extent(desc.extent)
             .mip_levels(1)
             .array_layers(desc.layers)
-            .samples(vk::SampleCountFlags::TYPE_1)
+            .samples(desc.samples)
             .tiling(vk::ImageTiling::OPTIMAL)
             .usage(desc.usage)
             .sharing_mode(vk::SharingMode::EXCLUSIVE)

@@ -40,6 +40,13 @@ pub struct GraphicsDesc<'a> {
     /// branch tests: lavapipe 22.3 inlines such uniforms and recompiles the shader on every
     /// draw without freeing the old one (docs/PERFORMANCE.md, "Uniform branches").
     pub fragment_constants: &'a [u32],
+    /// Samples per pixel of the attachments (a host's multisampled target's, for a pass onto
+    /// it); the fragment shader runs once per pixel and writes every covered sample.
+    pub samples: vk::SampleCountFlags,
+    /// Depth and stencil attachment formats of a scope the pipeline draws in without testing
+    /// or writing them (a host's rendering scope, whose attachments its pipelines must match);
+    /// `UNDEFINED` for none. Ignored where `depth` or `stencil` is given.
+    pub scope_attachments: [vk::Format; 2],
 }
 
 /// A depth attachment: its format, and how fragments test and write it.
@@ -83,6 +90,8 @@ impl<'a> GraphicsDesc<'a> {
             depth: None,
             stencil: None,
             fragment_constants: &[],
+            samples: vk::SampleCountFlags::TYPE_1,
+            scope_attachments: [vk::Format::UNDEFINED; 2],
         }
     }
 }
@@ -208,8 +217,8 @@ impl Pipeline {
             .cull_mode(desc.cull_mode)
             .front_face(vk::FrontFace::COUNTER_CLOCKWISE)
             .line_width(1.0);
-        let multisample = vk::PipelineMultisampleStateCreateInfo::default()
-            .rasterization_samples(vk::SampleCountFlags::TYPE_1);
+        let multisample =
+            vk::PipelineMultisampleStateCreateInfo::default().rasterization_samples(desc.samples);
         let attachments = vec![desc.blend; desc.color_formats.len()];
         let blend = vk::PipelineColorBlendStateCreateInfo::default().attachments(&attachments);
         let mut depth_stencil =
@@ -238,8 +247,10 @@ impl Pipeline {
         let dynamic = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
         let mut rendering = vk::PipelineRenderingCreateInfo::default()
             .color_attachment_formats(desc.color_formats)
-            .depth_attachment_format(desc.depth.map_or(vk::Format::UNDEFINED, |d| d.format))
-            .stencil_attachment_format(desc.stencil.map_or(vk::Format::UNDEFINED, |s| s.format));
+            .depth_attachment_format(desc.depth.map_or(desc.scope_attachments[0], |d| d.format))
+            .stencil_attachment_format(
+                desc.stencil.map_or(desc.scope_attachments[1], |s| s.format),
+            );
         let info = [vk::GraphicsPipelineCreateInfo::default()
             .stages(&stages)
             .vertex_input_state(&vertex_input)
@@ -349,23 +360,20 @@ impl Drop for Pipeline {
     }
 }
 
-/// Viewport and scissor covering `extent`, set dynamically.
+/// Viewport and scissor covering `area`, set dynamically.
 ///
 /// # Safety
-/// `cmd` must be recording inside a rendering scope on `device`.
-pub unsafe fn cmd_set_viewport(device: &ash::Device, cmd: vk::CommandBuffer, extent: vk::Extent2D) {
+/// `cmd` must be recording on `device`.
+pub unsafe fn cmd_set_viewport(device: &ash::Device, cmd: vk::CommandBuffer, area: vk::Rect2D) {
     let viewport = vk::Viewport {
-        x: 0.0,
-        y: 0.0,
-        width: extent.width as f32,
-        height: extent.height as f32,
+        x: area.offset.x as f32,
+        y: area.offset.y as f32,
+        width: area.extent.width as f32,
+        height: area.extent.height as f32,
         min_depth: 0.0,
         max_depth: 1.0,
     };
-    let scissor = vk::Rect2D {
-        offset: vk::Offset2D::default(),
-        extent,
-    };
+    let scissor = area;
     // SAFETY: upheld by the caller.
     unsafe {
         device.cmd_set_viewport(cmd, 0, &[viewport]);

@@ -16,7 +16,7 @@ pub enum Load {
     DontCare,
 }
 
-/// Begins a rendering scope over `extent` with `colors` (in `COLOR_ATTACHMENT_OPTIMAL`) and
+/// Begins a rendering scope over `extent` (from the origin) with `colors` (in `COLOR_ATTACHMENT_OPTIMAL`) and
 /// optionally a depth view (in `DEPTH_STENCIL_ATTACHMENT_OPTIMAL`, valid without
 /// `separateDepthStencilLayouts`; `Some(clear)` clears it, `None`
 /// keeps it), and sets the viewport and scissor to the whole extent.
@@ -32,24 +32,47 @@ pub unsafe fn cmd_begin_rendering(
     depth: Option<(vk::ImageView, Option<f32>)>,
 ) {
     // SAFETY: forwarded from the caller.
-    unsafe { begin_rendering(device, cmd, extent, colors, (depth, None)) };
+    unsafe { begin_rendering(device, cmd, whole(extent), colors, (depth, None)) };
 }
 
-/// [`cmd_begin_rendering`] with colours and a stencil view (in
-/// `DEPTH_STENCIL_ATTACHMENT_OPTIMAL`) cleared to `clear`, whose contents are not kept after
-/// the scope.
+/// [`cmd_begin_rendering`] over `area` of the attachments: a pass onto a region of a host's
+/// image.
 ///
 /// # Safety
-/// As [`cmd_begin_rendering`].
+/// As [`cmd_begin_rendering`]; `area` lies inside the attachments.
+pub unsafe fn cmd_begin_rendering_in(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    area: vk::Rect2D,
+    colors: &[(vk::ImageView, Load)],
+    depth: Option<(vk::ImageView, Option<f32>)>,
+) {
+    // SAFETY: forwarded from the caller.
+    unsafe { begin_rendering(device, cmd, area, colors, (depth, None)) };
+}
+
+/// The rectangle of `extent` from the origin.
+fn whole(extent: vk::Extent2D) -> vk::Rect2D {
+    vk::Rect2D {
+        offset: vk::Offset2D::default(),
+        extent,
+    }
+}
+
+/// [`cmd_begin_rendering_in`] with a stencil view (in `DEPTH_STENCIL_ATTACHMENT_OPTIMAL`, of
+/// the area's size) cleared to `clear`, whose contents are not kept after the scope.
+///
+/// # Safety
+/// As [`cmd_begin_rendering_in`].
 pub unsafe fn cmd_begin_rendering_with_stencil(
     device: &ash::Device,
     cmd: vk::CommandBuffer,
-    extent: vk::Extent2D,
+    area: vk::Rect2D,
     colors: &[(vk::ImageView, Load)],
     (stencil, clear): (vk::ImageView, u32),
 ) {
     // SAFETY: forwarded from the caller.
-    unsafe { begin_rendering(device, cmd, extent, colors, (None, Some((stencil, clear)))) };
+    unsafe { begin_rendering(device, cmd, area, colors, (None, Some((stencil, clear)))) };
 }
 
 /// A depth view and its clear value (`None`: kept).
@@ -62,7 +85,7 @@ type StencilAttachment = Option<(vk::ImageView, u32)>;
 unsafe fn begin_rendering(
     device: &ash::Device,
     cmd: vk::CommandBuffer,
-    extent: vk::Extent2D,
+    area: vk::Rect2D,
     colors: &[(vk::ImageView, Load)],
     (depth, stencil): (DepthAttachment, StencilAttachment),
 ) {
@@ -102,10 +125,7 @@ unsafe fn begin_rendering(
             })
     });
     let mut info = vk::RenderingInfo::default()
-        .render_area(vk::Rect2D {
-            offset: vk::Offset2D::default(),
-            extent,
-        })
+        .render_area(area)
         .layer_count(1)
         .color_attachments(&attachments);
     let stencil_attachment = stencil.map(|(view, clear)| {
@@ -130,6 +150,6 @@ unsafe fn begin_rendering(
     // SAFETY: upheld by the caller.
     unsafe {
         device.cmd_begin_rendering(cmd, &info);
-        cmd_set_viewport(device, cmd, extent);
+        cmd_set_viewport(device, cmd, area);
     }
 }

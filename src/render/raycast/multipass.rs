@@ -19,14 +19,15 @@ use ash::vk;
 use super::{cast_uniforms, derived, CastOptions, CastUniforms};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method};
-use crate::render::bindings::{forward_derived_updates, SharedBindings};
+use crate::render::bindings::{forward_derived_updates, Pass, SharedBindings};
 use crate::render::blend;
-use crate::render::composite::{cmd_enter_target, composite_blend};
+use crate::render::composite::{cmd_enter_target, cmd_set_region, composite_blend, onto_target};
 use crate::render::geometry::RenderGeometry;
-use crate::render::renderer::{end_pass, PassMarks};
+use crate::render::renderer::{end_pass, PassMarks, Recording};
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
+use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{
@@ -99,12 +100,8 @@ pub struct MultipassRaycaster {
     steps_per_pass: u32,
     bindings: SharedBindings,
     passes: Passes,
-    entry: Image,
-    rays: Image,
-    starts: Image,
-    accumulated: Image,
-    depth: Image,
-    _sampler: Sampler,
+    images: Images,
+    sampler: Sampler,
     geometry: RenderGeometry,
     target: TargetDesc,
     pass_counts: FramePlans<u32>,
@@ -161,29 +158,9 @@ impl MultipassRaycaster {
             &own,
             (target.frames_in_flight, "raycast-multipass"),
         )?;
-        let size = [extent.width, extent.height];
-        let color = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED;
-        let image = |format, name| {
-            let desc = ImageDesc::new_2d(format, size).usage(color);
-            Image::new(ctx, desc.role(Role::IntermediateTarget), name)
-        };
-        let entry = image(POSITION_FORMAT, "multipass entry")?;
-        let rays = image(POSITION_FORMAT, "multipass rays")?;
-        let starts = image(POSITION_FORMAT, "multipass starts")?;
-        let accumulated = image(options.framebuffer.vk(), "multipass accumulation")?;
-        let depth = Image::new(
-            ctx,
-            ImageDesc::new_2d(DEPTH_FORMAT, size)
-                .usage(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT)
-                .role(Role::IntermediateTarget),
-            "multipass depth",
-        )?;
+        let images = Images::new(ctx, extent, options.framebuffer)?;
         let sampler = Sampler::nearest_clamp(ctx, "multipass sampler")?;
-        let read = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
-        let images = [&entry, &rays, &starts, &accumulated];
-        for ((binding, _), image) in own.iter().zip(images) {
-            bindings.write_image(*binding, image.view(), sampler.raw(), read);
-        }
+        images.bind(&bindings, &sampler, SharedBindings::write_image);
         let passes = Self::pipelines(ctx, &bindings, &options, target, gradients)?;
         Ok(Self {
             slots: FrameSlots::new(ctx),
@@ -192,12 +169,8 @@ impl MultipassRaycaster {
             steps_per_pass,
             bindings,
             passes,
-            entry,
-            rays,
-            starts,
-            accumulated,
-            depth,
-            _sampler: sampler,
+            images,
+            sampler,
             geometry: RenderGeometry::new(volume, transfer),
             target: *target,
             pass_counts: FramePlans::new(target, "MultipassRaycaster"),
@@ -215,20 +188,28 @@ impl MultipassRaycaster {
         let positions = [POSITION_FORMAT];
         let ray_outputs = [POSITION_FORMAT, POSITION_FORMAT];
         let accumulation = [options.framebuffer.vk()];
-        let constants = bindings.fragment_constants(options.compositing, target);
-        let target = [target.color_format];
+        let constants =
+            bindings.fragment_constants(options.compositing, target, Pass::Intermediate);
+        let onto_constants =
+            bindings.fragment_constants(options.compositing, target, Pass::OntoTarget);
+        let target_formats = [target.color_format];
         let frag = "raycast/multipass.frag";
         let variant = |name: &str| format!("{frag}#{name}");
+        // Every pass but the resolve draws into the caster's own images.
         let build = |vertex: &str, fragment: String, formats: &[vk::Format], blend, depth| {
-            Pipeline::graphics(
-                ctx,
-                &GraphicsDesc {
-                    push_constant_bytes: push_bytes::<MultipassPush>(),
-                    depth,
-                    fragment_constants: &constants,
-                    ..GraphicsDesc::new(vertex, &fragment, &layouts, formats, blend)
-                },
-            )
+            let onto = fragment.ends_with("#resolve");
+            let desc = GraphicsDesc {
+                push_constant_bytes: push_bytes::<MultipassPush>(),
+                depth,
+                fragment_constants: if onto { &onto_constants } else { &constants },
+                ..GraphicsDesc::new(vertex, &fragment, &layouts, formats, blend)
+            };
+            let desc = if onto {
+                onto_target(desc, target)
+            } else {
+                desc
+            };
+            Pipeline::graphics(ctx, &desc)
         };
         let depth = |test, write, compare| {
             Some(DepthDesc {
@@ -280,7 +261,7 @@ impl MultipassRaycaster {
             resolve: build(
                 "common/fullscreen.vert",
                 variant("resolve"),
-                &target,
+                &target_formats,
                 composite_blend(options.compositing),
                 None,
             )?,
@@ -327,52 +308,95 @@ impl Renderer for MultipassRaycaster {
 
     /// Entry and ray textures, marching and check passes into the accumulation, then its
     /// composite over `target`.
-    unsafe fn cmd_draw(
+    unsafe fn cmd_record(
         &self,
         cmd: vk::CommandBuffer,
         frame_index: usize,
-        target_view: &TargetView,
-        marks: Option<&PassMarks>,
+        (target, marks): (&TargetView, Option<&PassMarks>),
+        recording: Recording,
     ) -> Result<()> {
-        let passes = self.pass_counts.prepared(frame_index)?;
-        // Refused before anything is recorded.
-        target_view.check(Renderer::target(self))?;
-        self.slots.recorded(cmd, frame_index);
-        if self.bindings.table_replaced() {
-            // SAFETY: as this call's: outside a rendering scope, after the table's update.
-            unsafe { Renderer::cmd_transfer_changed(self, cmd) };
-        }
-        let sets = [self
-            .bindings
-            .enter_frame(frame_index, target_view, &self.target)?];
-        let device = self.ctx.device();
-        let recorder = PassRecorder {
-            device,
-            cmd,
-            extent: target_view.extent,
-            sets: &sets,
-            marks,
-        };
-        // SAFETY: upheld by the caller; every image but `target` is this caster's own.
+        let passes = self
+            .pass_counts
+            .for_recording(frame_index, &self.target, recording)?;
+        target.check(&self.target)?;
+        // SAFETY: upheld by the caller.
         unsafe {
-            cmd_enter_target(device, cmd, target_view);
-            // A transfer function without opacity adds nothing anywhere: no pass runs, and the
-            // target keeps what it holds (this caster's own images are rewritten whole by
-            // the next frame that draws).
-            if self.geometry.transparent() {
-                return Ok(());
+            let set = if recording.before_last_pass() {
+                self.cmd_before_resolve(cmd, (frame_index, passes), target, marks)?
+            } else {
+                self.bindings.set(frame_index)?
+            };
+            if !self.geometry.transparent() {
+                recording.cmd_last_pass(self.ctx.device(), cmd, target, (marks, "resolve"), || {
+                    self.cmd_resolve(cmd, set, target)
+                });
             }
-            self.cmd_faces(&recorder);
-            self.cmd_march(&recorder, passes);
-            recorder.draw(
-                &[(target_view.view, Load::Keep)],
-                None,
-                (&self.passes.resolve, None),
-                3,
-                "resolve",
-            );
         }
         Ok(())
+    }
+
+    /// New entry, ray, start, accumulation and depth images of `extent`; the frames' sets
+    /// are pointed at them as each is next recorded.
+    fn resize(&mut self, extent: vk::Extent2D) -> Result<()> {
+        let target = self.target.resized(&self.ctx, extent)?;
+        let images = Images::new(&self.ctx, extent, self.options.framebuffer)?;
+        images.bind(
+            &self.bindings,
+            &self.sampler,
+            SharedBindings::write_image_later,
+        );
+        self.images = images;
+        self.target = target;
+        Ok(())
+    }
+}
+
+/// The caster's images of the target's size: the rays' entries, directions and starts, the
+/// accumulation, and the depth that marks finished rays.
+struct Images {
+    entry: Image,
+    rays: Image,
+    starts: Image,
+    accumulated: Image,
+    depth: Image,
+}
+
+impl Images {
+    fn new(ctx: &Context, extent: vk::Extent2D, framebuffer: TargetFormat) -> Result<Self> {
+        let size = [extent.width, extent.height];
+        let color = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED;
+        let image = |format, name| {
+            let desc = ImageDesc::new_2d(format, size).usage(color);
+            Image::new(ctx, desc.role(Role::IntermediateTarget), name)
+        };
+        Ok(Self {
+            entry: image(POSITION_FORMAT, "multipass entry")?,
+            rays: image(POSITION_FORMAT, "multipass rays")?,
+            starts: image(POSITION_FORMAT, "multipass starts")?,
+            accumulated: image(framebuffer.vk(), "multipass accumulation")?,
+            depth: Image::new(
+                ctx,
+                ImageDesc::new_2d(DEPTH_FORMAT, size)
+                    .usage(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT)
+                    .role(Role::IntermediateTarget),
+                "multipass depth",
+            )?,
+        })
+    }
+
+    /// Points the sampled bindings ([`OWN_BINDINGS`]) at the images through `write`: at once
+    /// ([`SharedBindings::write_image`]) or as each frame is next recorded.
+    fn bind(
+        &self,
+        bindings: &SharedBindings,
+        sampler: &Sampler,
+        write: impl Fn(&SharedBindings, u32, vk::ImageView, vk::Sampler, vk::ImageLayout),
+    ) {
+        let read = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
+        let images = [&self.entry, &self.rays, &self.starts, &self.accumulated];
+        for ((binding, _), image) in OWN_BINDINGS.iter().zip(images) {
+            write(bindings, *binding, image.view(), sampler.raw(), read);
+        }
     }
 }
 
@@ -417,6 +441,69 @@ impl PassRecorder<'_, '_> {
 }
 
 impl MultipassRaycaster {
+    /// What a frame records before its resolve, outside a rendering scope: the target
+    /// checked, what follows a replaced table, the frame's bindings, the entry barrier, the
+    /// faces and the marching passes. Returns the frame's set.
+    ///
+    /// # Safety
+    /// As [`Renderer::cmd_draw`].
+    unsafe fn cmd_before_resolve(
+        &self,
+        cmd: vk::CommandBuffer,
+        (frame_index, passes): (usize, u32),
+        target: &TargetView,
+        marks: Option<&PassMarks>,
+    ) -> Result<vk::DescriptorSet> {
+        // SAFETY: as this call's: outside a rendering scope, after the table's update.
+        let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
+        let set = self.bindings.cmd_enter_frame(
+            cmd,
+            frame_index,
+            (target, &self.target),
+            (&self.slots, follow),
+        )?;
+        let device = self.ctx.device();
+        let sets = [set];
+        let recorder = PassRecorder {
+            device,
+            cmd,
+            extent: self.target.extent,
+            sets: &sets,
+            marks,
+        };
+        // SAFETY: upheld by the caller; every image but `target` is this caster's own.
+        unsafe {
+            cmd_enter_target(device, cmd, target);
+            // A transfer function without opacity adds nothing anywhere: no pass runs, and the
+            // target keeps what it holds (this caster's own images are rewritten whole by
+            // the next frame that draws).
+            if !self.geometry.transparent() {
+                self.cmd_faces(&recorder);
+                self.cmd_march(&recorder, passes);
+            }
+        }
+        Ok(set)
+    }
+
+    /// The accumulation composited onto `target`'s region, in a scope on it.
+    ///
+    /// # Safety
+    /// `cmd` records inside a scope on `target`, after [`Self::cmd_before_resolve`].
+    unsafe fn cmd_resolve(
+        &self,
+        cmd: vk::CommandBuffer,
+        set: vk::DescriptorSet,
+        target: &TargetView,
+    ) {
+        let device = self.ctx.device();
+        // SAFETY: upheld by the caller.
+        unsafe {
+            cmd_set_region(device, cmd, target);
+            self.passes.resolve.bind(cmd, &[set]);
+            device.cmd_draw(cmd, 3, 1, 0, 0);
+        }
+    }
+
     /// The box's faces into the entry texture, then the rays' directions and starts from it,
     /// each left for the marching passes to sample.
     ///
@@ -431,16 +518,28 @@ impl MultipassRaycaster {
                 device,
                 cmd,
                 &[
-                    image_barrier(self.entry.raw(), Access::Reused, Access::ColorAttachment),
-                    image_barrier(self.rays.raw(), Access::Reused, Access::ColorAttachment),
-                    image_barrier(self.starts.raw(), Access::Reused, Access::ColorAttachment),
                     image_barrier(
-                        self.accumulated.raw(),
+                        self.images.entry.raw(),
+                        Access::Reused,
+                        Access::ColorAttachment,
+                    ),
+                    image_barrier(
+                        self.images.rays.raw(),
+                        Access::Reused,
+                        Access::ColorAttachment,
+                    ),
+                    image_barrier(
+                        self.images.starts.raw(),
+                        Access::Reused,
+                        Access::ColorAttachment,
+                    ),
+                    image_barrier(
+                        self.images.accumulated.raw(),
                         Access::Reused,
                         Access::ColorAttachment,
                     ),
                     image_barrier_aspect(
-                        self.depth.raw(),
+                        self.images.depth.raw(),
                         vk::ImageAspectFlags::DEPTH,
                         Access::Reused,
                         Access::DepthAttachment,
@@ -448,7 +547,7 @@ impl MultipassRaycaster {
                 ],
             );
             recorder.draw(
-                &[(self.entry.view(), clear)],
+                &[(self.images.entry.view(), clear)],
                 None,
                 (&self.passes.entry, None),
                 36,
@@ -457,11 +556,14 @@ impl MultipassRaycaster {
             cmd_image_barrier(
                 device,
                 cmd,
-                self.entry.raw(),
+                self.images.entry.raw(),
                 (Access::ColorAttachment, Access::FragmentSampled),
             );
             recorder.draw(
-                &[(self.rays.view(), clear), (self.starts.view(), clear)],
+                &[
+                    (self.images.rays.view(), clear),
+                    (self.images.starts.view(), clear),
+                ],
                 None,
                 (&self.passes.rays, None),
                 36,
@@ -472,12 +574,12 @@ impl MultipassRaycaster {
                 cmd,
                 &[
                     image_barrier(
-                        self.rays.raw(),
+                        self.images.rays.raw(),
                         Access::ColorAttachment,
                         Access::FragmentSampled,
                     ),
                     image_barrier(
-                        self.starts.raw(),
+                        self.images.starts.raw(),
                         Access::ColorAttachment,
                         Access::FragmentSampled,
                     ),
@@ -497,9 +599,9 @@ impl MultipassRaycaster {
         // Between marching and check passes: the accumulation changes hands, depth stays.
         let between_passes = |from, to| {
             [
-                image_barrier(self.accumulated.raw(), from, to),
+                image_barrier(self.images.accumulated.raw(), from, to),
                 image_barrier_aspect(
-                    self.depth.raw(),
+                    self.images.depth.raw(),
                     vk::ImageAspectFlags::DEPTH,
                     Access::DepthAttachment,
                     Access::DepthAttachment,
@@ -520,8 +622,8 @@ impl MultipassRaycaster {
                     Load::Keep
                 };
                 recorder.draw(
-                    &[(self.accumulated.view(), load)],
-                    Some((self.depth.view(), first.then_some(1.0))),
+                    &[(self.images.accumulated.view(), load)],
+                    Some((self.images.depth.view(), first.then_some(1.0))),
                     (&self.passes.march, Some(&push)),
                     3,
                     "march",
@@ -536,7 +638,7 @@ impl MultipassRaycaster {
                 }
                 recorder.draw(
                     &[],
-                    Some((self.depth.view(), None)),
+                    Some((self.images.depth.view(), None)),
                     (&self.passes.check, Some(&push)),
                     3,
                     "check",

@@ -20,13 +20,13 @@ use ash::vk;
 use super::{cast_uniforms, derived, CastOptions, CastUniforms};
 use crate::error::Result;
 use crate::model::{Compositing, Gradients, Method};
-use crate::render::bindings::SharedBindings;
-use crate::render::composite::{cmd_enter_target, composite_blend};
+use crate::render::bindings::{Pass, SharedBindings};
+use crate::render::composite::{cmd_enter_target, cmd_set_region, composite_blend, onto_target};
 use crate::render::geometry::RenderGeometry;
-use crate::render::renderer::{end_pass, PassMarks};
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
+use crate::render::renderer::{PassMarks, Recording};
 use crate::render::skipping::{BrickGrid, DEFAULT_BRICK_SIZE};
 use crate::render::Classify;
 use crate::transfer::step_table::StepTable;
@@ -36,7 +36,6 @@ use crate::volume::texture::VolumeTexture;
 use crate::vulkan::context::FrameSlots;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline};
-use crate::vulkan::rendering::{cmd_begin_rendering, Load};
 use crate::vulkan::Context;
 
 /// Binding of the brick flags, when skipping.
@@ -138,22 +137,24 @@ impl Raycaster {
         let layouts = [bindings.layout()];
         let formats = [target.color_format];
         // One fragment per pixel: its blend is the composite onto the target.
-        let mut constants = bindings
-            .fragment_constants(options.compositing, target)
-            .to_vec();
-        constants.push(u32::from(step_table.is_some()));
+        let mut constants =
+            bindings.fragment_constants(options.compositing, target, Pass::OntoTarget);
+        constants[4] = u32::from(step_table.is_some());
         let pipeline = Pipeline::graphics(
             ctx,
-            &GraphicsDesc {
-                fragment_constants: &constants,
-                ..GraphicsDesc::new(
-                    "common/fullscreen.vert",
-                    &fragment,
-                    &layouts,
-                    &formats,
-                    composite_blend(options.compositing),
-                )
-            },
+            &onto_target(
+                GraphicsDesc {
+                    fragment_constants: &constants,
+                    ..GraphicsDesc::new(
+                        "common/fullscreen.vert",
+                        &fragment,
+                        &layouts,
+                        &formats,
+                        composite_blend(options.compositing),
+                    )
+                },
+                target,
+            ),
         )?;
         Ok(Self {
             slots: FrameSlots::new(ctx),
@@ -182,6 +183,56 @@ impl Raycaster {
     pub fn options(&self) -> &CastOptions {
         &self.options
     }
+
+    /// What a frame records before its rays, outside a rendering scope: the target checked,
+    /// what follows a replaced table, the frame's bindings, the step table, the entry barrier.
+    /// Returns the frame's set.
+    ///
+    /// # Safety
+    /// As [`Renderer::cmd_draw`].
+    unsafe fn cmd_before_rays(
+        &self,
+        cmd: vk::CommandBuffer,
+        (frame_index, step_per_unit): (usize, f32),
+        target: &TargetView,
+    ) -> Result<vk::DescriptorSet> {
+        // SAFETY: as this call's: outside a rendering scope, after the table's update.
+        let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
+        let set = self.bindings.cmd_enter_frame(
+            cmd,
+            frame_index,
+            (target, &self.target),
+            (&self.slots, follow),
+        )?;
+        // SAFETY: upheld by the caller.
+        unsafe {
+            if let Some(table) = &self.step_table {
+                table.cmd_update(cmd, step_per_unit);
+            }
+            cmd_enter_target(self.ctx.device(), cmd, target);
+        }
+        Ok(set)
+    }
+
+    /// The rays, in a rendering scope on `target`.
+    ///
+    /// # Safety
+    /// `cmd` records inside a scope on `target`, after [`Self::cmd_before_rays`] of this frame.
+    unsafe fn cmd_rays(&self, cmd: vk::CommandBuffer, set: vk::DescriptorSet, target: &TargetView) {
+        // A transfer function without opacity adds nothing anywhere: no ray is cast (the
+        // all-zero table still cost 0.40x of a full one with skipping, each ray walking the
+        // brick distances).
+        if self.geometry.transparent() {
+            return;
+        }
+        let device = self.ctx.device();
+        // SAFETY: upheld by the caller.
+        unsafe {
+            cmd_set_region(device, cmd, target);
+            self.pipeline.bind(cmd, &[set]);
+            device.cmd_draw(cmd, 3, 1, 0, 0);
+        }
+    }
 }
 
 impl Renderer for Raycaster {
@@ -207,48 +258,35 @@ impl Renderer for Raycaster {
     }
 
     /// Blends every pixel's ray, premultiplied, over `target`.
-    unsafe fn cmd_draw(
+    unsafe fn cmd_record(
         &self,
         cmd: vk::CommandBuffer,
         frame_index: usize,
-        target: &TargetView,
-        marks: Option<&PassMarks>,
+        (target, marks): (&TargetView, Option<&PassMarks>),
+        recording: Recording,
     ) -> Result<()> {
-        let step_per_unit = self.prepared.prepared(frame_index)?;
-        // Refused before anything is recorded.
-        target.check(Renderer::target(self))?;
-        self.slots.recorded(cmd, frame_index);
-        if self.bindings.table_replaced() {
-            // SAFETY: as this call's: outside a rendering scope, after the table's update.
-            unsafe { Renderer::cmd_transfer_changed(self, cmd) };
-        }
-        let set = self
-            .bindings
-            .enter_frame(frame_index, target, &self.target)?;
-        let device = self.ctx.device();
+        let step_per_unit = self
+            .prepared
+            .for_recording(frame_index, &self.target, recording)?;
+        target.check(&self.target)?;
         // SAFETY: upheld by the caller.
         unsafe {
-            if let Some(table) = &self.step_table {
-                table.cmd_update(cmd, step_per_unit);
-            }
-            cmd_enter_target(device, cmd, target);
-            cmd_begin_rendering(
-                device,
-                cmd,
-                target.extent,
-                &[(target.view, Load::Keep)],
-                None,
-            );
-            // A transfer function without opacity adds nothing anywhere: no ray is cast
-            // (the all-zero table still cost 0.40x of a full one with skipping, each ray
-            // walking the brick distances).
-            if !self.geometry.transparent() {
-                self.pipeline.bind(cmd, &[set]);
-                device.cmd_draw(cmd, 3, 1, 0, 0);
-            }
-            device.cmd_end_rendering(cmd);
-            end_pass(marks, cmd, "raycast");
+            let set = if recording.before_last_pass() {
+                self.cmd_before_rays(cmd, (frame_index, step_per_unit), target)?
+            } else {
+                self.bindings.set(frame_index)?
+            };
+            recording.cmd_last_pass(self.ctx.device(), cmd, target, (marks, "raycast"), || {
+                self.cmd_rays(cmd, set, target)
+            });
         }
+        Ok(())
+    }
+
+    /// Nothing of the caster's own has the target's size: the rays follow the new extent
+    /// from the next `prepare`.
+    fn resize(&mut self, extent: vk::Extent2D) -> Result<()> {
+        self.target = self.target.resized(&self.ctx, extent)?;
         Ok(())
     }
 

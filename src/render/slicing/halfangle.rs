@@ -26,14 +26,14 @@ use super::{
 use crate::camera::{Camera, Projection};
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, Method, ShadingModel, ShadowLight};
-use crate::render::bindings::{forward_derived_updates, Derived, SharedBindings};
+use crate::render::bindings::{forward_derived_updates, Derived, Pass, SharedBindings};
 use crate::render::blend;
 use crate::render::composite::{cmd_enter_target, Accumulation};
 use crate::render::geometry::RenderGeometry;
 use crate::render::renderer::{
     camera_reach, FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
-use crate::render::renderer::{end_pass, PassMarks};
+use crate::render::renderer::{end_pass, PassMarks, Recording};
 use crate::render::Classify;
 use crate::target::TargetFormat;
 use crate::transfer::texture::TransferTexture;
@@ -188,7 +188,7 @@ impl HalfAngle {
         let layouts = [bindings.layout()];
         let eye_formats = [framebuffer.vk()];
         let light_formats = [LIGHT_FORMAT];
-        let constants = bindings.fragment_constants(Compositing::Over, target);
+        let constants = bindings.fragment_constants(Compositing::Over, target, Pass::Intermediate);
         let fan = |vertex, fragment, formats, blend| {
             Pipeline::graphics(
                 ctx,
@@ -317,26 +317,64 @@ impl Renderer for HalfAngle {
 
     /// Slice by slice, draws the eye pass into the eye buffer and the light pass into the light
     /// buffer, then composites the eye buffer over `target`.
-    unsafe fn cmd_draw(
+    unsafe fn cmd_record(
         &self,
         cmd: vk::CommandBuffer,
         frame_index: usize,
+        (target, marks): (&TargetView, Option<&PassMarks>),
+        recording: Recording,
+    ) -> Result<()> {
+        let plan = self
+            .plans
+            .for_recording(frame_index, &self.target, recording)?;
+        target.check(&self.target)?;
+        let device = self.ctx.device();
+        // SAFETY: upheld by the caller.
+        unsafe {
+            if recording.before_last_pass() {
+                self.cmd_slices(cmd, (frame_index, plan), target, marks)?;
+                self.eye.cmd_finish(device, cmd);
+            }
+            recording.cmd_last_pass(device, cmd, target, (marks, "composite"), || {
+                self.eye.cmd_draw_composite(device, cmd, target)
+            });
+        }
+        Ok(())
+    }
+
+    /// A new eye buffer of `extent`; the light buffer keeps its own size.
+    fn resize(&mut self, extent: vk::Extent2D) -> Result<()> {
+        let target = self.target.resized(&self.ctx, extent)?;
+        self.eye.resize(&self.ctx, extent)?;
+        self.target = target;
+        Ok(())
+    }
+}
+
+impl HalfAngle {
+    /// Everything but the composite: the target checked, what follows a replaced table, the
+    /// frame's bindings, then slice by slice the eye pass into the eye buffer and the light
+    /// pass into the light buffer.
+    ///
+    /// # Safety
+    /// As [`Renderer::cmd_draw`].
+    unsafe fn cmd_slices(
+        &self,
+        cmd: vk::CommandBuffer,
+        (frame_index, plan): (usize, HalfAnglePlan),
         target: &TargetView,
         marks: Option<&PassMarks>,
     ) -> Result<()> {
-        let plan = self.plans.prepared(frame_index)?;
-        // Refused before anything is recorded.
-        target.check(Renderer::target(self))?;
-        self.slots.recorded(cmd, frame_index);
-        if self.bindings.table_replaced() {
-            // SAFETY: as this call's: outside a rendering scope, after the table's update.
-            unsafe { Renderer::cmd_transfer_changed(self, cmd) };
-        }
-        let sets = [self
-            .bindings
-            .enter_frame(frame_index, target, &self.target)?];
+        // SAFETY: as this call's: outside a rendering scope, after the table's update.
+        let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
+        let sets = [self.bindings.cmd_enter_frame(
+            cmd,
+            frame_index,
+            (target, &self.target),
+            (&self.slots, follow),
+        )?];
         let device = self.ctx.device();
-        let extent = target.extent;
+        let extent = self.target.extent;
         let (eye_image, eye_view) = (self.eye.image(), self.eye.view());
         let light = self.light_buffer.raw();
         let c = self.light.color;
@@ -413,8 +451,6 @@ impl Renderer for HalfAngle {
             if plan.slices.count == 0 {
                 device.cmd_end_rendering(cmd);
             }
-            self.eye.cmd_composite(device, cmd, target);
-            end_pass(marks, cmd, "composite");
         }
         Ok(())
     }

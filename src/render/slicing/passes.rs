@@ -26,20 +26,25 @@ use ash::vk;
 use super::{FrameUniforms, SliceOptions, SlicePlan, SliceView};
 use crate::error::Result;
 use crate::model::{Compositing, Gradients, ShadingModel};
-use crate::render::bindings::{Derived, SharedBindings};
+use std::cell::RefCell;
+
+use crate::render::bindings::{Derived, Pass, SharedBindings};
 use crate::render::blend;
-use crate::render::composite::{cmd_enter_target, Accumulation};
+use crate::render::composite::{
+    cmd_begin_onto_target, cmd_enter_target, cmd_set_region, onto_target, Accumulation,
+};
 use crate::render::geometry::RenderGeometry;
 use crate::render::renderer::{end_pass, PassMarks};
-use crate::render::renderer::{FramePlan, FramePlans, TargetDesc, TargetView};
+use crate::render::renderer::{FramePlan, FramePlans, Recording, TargetDesc, TargetView};
 use crate::render::Classify;
 use crate::target::{RenderTarget, TargetFormat};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::{cmd_image_barrier, cmd_image_barriers, image_barrier_aspect};
+use crate::vulkan::context::FrameSlots;
 use crate::vulkan::descriptor::BindingKind;
 use crate::vulkan::pipeline::{GraphicsDesc, Pipeline, StencilDesc};
-use crate::vulkan::rendering::{cmd_begin_rendering, cmd_begin_rendering_with_stencil, Load};
+use crate::vulkan::rendering::{cmd_begin_rendering_in, cmd_begin_rendering_with_stencil, Load};
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
 
@@ -55,7 +60,7 @@ enum Blending {
     /// The extremum of `s` into an intermediate, then resolved over the target.
     Extremum {
         intermediate: RenderTarget,
-        _sampler: Sampler,
+        sampler: Sampler,
         resolve: Pipeline,
     },
 }
@@ -191,23 +196,23 @@ impl SlicerCore {
         })
     }
 
-    /// Records frame `frame_index`'s `count` planes onto `target`; `bind` first points the
-    /// frame's set at what the slicer chose for it.
+    /// Records `recording`'s part of frame `frame_index`'s `count` planes onto `target`.
+    /// Before the last pass it checks the target, notes the frame's slot in `slots`, calls
+    /// `follow_table` where the transfer table was replaced (the renderer's
+    /// `cmd_transfer_changed`), and `bind` points the frame's set at what the slicer chose
+    /// for it.
     ///
     /// # Safety
-    /// As [`crate::render::Renderer::cmd_draw`].
-    pub(crate) unsafe fn cmd_draw(
+    /// As [`crate::render::Renderer::cmd_draw`] for [`Recording::Whole`], and as
+    /// `cmd_draw_before_scope` and `cmd_draw_in_scope` for the others.
+    pub(crate) unsafe fn cmd_record(
         &self,
         cmd: vk::CommandBuffer,
-        (frame_index, count): (usize, u32),
-        target: &TargetView,
-        marks: Option<&PassMarks>,
+        (frame_index, count, recording): (usize, u32, Recording),
+        (target, marks): (&TargetView, Option<&PassMarks>),
+        (slots, follow_table): (&FrameSlots, impl FnOnce(vk::CommandBuffer)),
         bind: impl FnOnce(&SharedBindings) -> Result<()>,
     ) -> Result<()> {
-        let sets = [self
-            .bindings
-            .enter_frame(frame_index, target, &self.target)?];
-        bind(&self.bindings)?;
         // A transfer function without opacity adds nothing anywhere: no plane is drawn (the
         // accumulation or extremum image is still cleared and composited, adding nothing).
         let count = if self.geometry.transparent() {
@@ -215,8 +220,41 @@ impl SlicerCore {
         } else {
             count
         };
+        if recording == Recording::InScope {
+            target.check(&self.target)?;
+            let sets = [self.bindings.set(frame_index)?];
+            // SAFETY: upheld by the caller.
+            unsafe { self.passes.cmd_in_scope(cmd, &sets, target, count) };
+            return Ok(());
+        }
+        // Refused before anything is recorded.
+        target.check(&self.target)?;
+        self.passes.fit(target)?;
+        let sets = [self.bindings.cmd_enter_frame(
+            cmd,
+            frame_index,
+            (target, &self.target),
+            (slots, follow_table),
+        )?];
+        bind(&self.bindings)?;
         // SAFETY: upheld by the caller.
-        unsafe { self.passes.cmd_draw(cmd, &sets, target, marks, count) };
+        unsafe {
+            if recording == Recording::Whole {
+                self.passes.cmd_draw(cmd, &sets, target, marks, count);
+            } else {
+                self.passes
+                    .cmd_before_scope(cmd, &sets, target, marks, count);
+            }
+        }
+        Ok(())
+    }
+
+    /// Makes the slicer draw into a target of `extent` (`Renderer::resize`).
+    pub(crate) fn resize(&mut self, extent: vk::Extent2D) -> Result<()> {
+        let ctx = self.passes.ctx.clone();
+        let target = self.target.resized(&ctx, extent)?;
+        self.passes.resize(&ctx, &self.bindings, extent)?;
+        self.target = target;
         Ok(())
     }
 }
@@ -233,7 +271,47 @@ pub(crate) struct SlicePasses {
 /// The planes' interiors' pipeline and the stencil image that marks their pixels.
 struct Interiors {
     pipeline: Pipeline,
-    stencil: Image,
+    /// At least as large as the area the planes are drawn in (a region of the host's image
+    /// for slices drawn straight onto it: it grows to the region's far corner).
+    stencil: RefCell<Image>,
+    /// The stencil's format and samples (the slices' colour attachment's).
+    format: vk::Format,
+    samples: vk::SampleCountFlags,
+    name: String,
+}
+
+impl Interiors {
+    fn stencil(
+        ctx: &Context,
+        (format, samples): (vk::Format, vk::SampleCountFlags),
+        [width, height]: [u32; 2],
+        name: &str,
+    ) -> Result<Image> {
+        Image::new(
+            ctx,
+            ImageDesc::new_2d(format, [width, height])
+                .usage(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT)
+                .samples(samples)
+                .role(Role::IntermediateTarget),
+            &format!("{name} interior stencil"),
+        )
+    }
+
+    /// Replaces the stencil by one covering `[width, height]` from the origin, unless it does.
+    fn cover(&self, ctx: &Context, [width, height]: [u32; 2], shrink: bool) -> Result<()> {
+        let extent = self.stencil.borrow().extent();
+        let covers = extent.width >= width && extent.height >= height;
+        if !covers || (shrink && (extent.width, extent.height) != (width, height)) {
+            let size = if shrink {
+                [width, height]
+            } else {
+                [extent.width.max(width), extent.height.max(height)]
+            };
+            *self.stencil.borrow_mut() =
+                Self::stencil(ctx, (self.format, self.samples), size, &self.name)?;
+        }
+        Ok(())
+    }
 }
 
 /// The stencil formats the interiors' marks can use, smallest first.
@@ -317,8 +395,19 @@ impl SlicePasses {
         } = *desc;
         let is_extremum = compositing.is_extremum();
         let layouts = [bindings.layout()];
-        let constants = bindings.fragment_constants(compositing, target);
         let stencil_format = interior_stencil_format(ctx, target);
+        // In the host's scope there is no stencil of the slicer's own: planes with interiors
+        // are drawn into an accumulation image instead.
+        let direct = matches!(compositing, Compositing::Over | Compositing::XRay)
+            && framebuffer.vk() == target.color_format
+            && !(target.host_scope.is_some() && stencil_format.is_some());
+        let slice_pass = if direct {
+            Pass::OntoTarget
+        } else {
+            Pass::Intermediate
+        };
+        let constants = bindings.fragment_constants(compositing, target, slice_pass);
+        let onto_constants = bindings.fragment_constants(compositing, target, Pass::OntoTarget);
         let stencil_test = |compare, pass, write_mask| {
             stencil_format.map(|format| StencilDesc {
                 format,
@@ -328,23 +417,27 @@ impl SlicePasses {
             })
         };
         let graphics = |(vertex_shader, fragment_shader): (&str, &str),
-                        topology,
+                        (topology, onto),
                         format,
                         blend,
                         stencil| {
             let formats = [format];
-            Pipeline::graphics(
-                ctx,
-                &GraphicsDesc {
-                    topology,
-                    fragment_constants: &constants,
-                    stencil,
-                    ..GraphicsDesc::new(vertex_shader, fragment_shader, &layouts, &formats, blend)
+            let desc = GraphicsDesc {
+                topology,
+                fragment_constants: if onto == Pass::OntoTarget {
+                    &onto_constants
+                } else {
+                    &constants
                 },
-            )
+                stencil,
+                ..GraphicsDesc::new(vertex_shader, fragment_shader, &layouts, &formats, blend)
+            };
+            let desc = match onto {
+                Pass::OntoTarget => onto_target(desc, target),
+                Pass::Intermediate => desc,
+            };
+            Pipeline::graphics(ctx, &desc)
         };
-        let direct = matches!(compositing, Compositing::Over | Compositing::XRay)
-            && framebuffer.vk() == target.color_format;
         let blending = if is_extremum {
             let intermediate = RenderTarget::intermediate(ctx, target.extent, framebuffer)?;
             let sampler = Sampler::nearest_clamp(ctx, &format!("{name} extremum sampler"))?;
@@ -356,14 +449,14 @@ impl SlicePasses {
             );
             let resolve = graphics(
                 ("common/fullscreen.vert", "slicing/resolve_extremum.frag"),
-                vk::PrimitiveTopology::TRIANGLE_LIST,
+                (vk::PrimitiveTopology::TRIANGLE_LIST, Pass::OntoTarget),
                 target.color_format,
                 blend::over(),
                 None,
             )?;
             Blending::Extremum {
                 intermediate,
-                _sampler: sampler,
+                sampler,
                 resolve,
             }
         } else if direct {
@@ -392,7 +485,7 @@ impl SlicePasses {
         };
         let slices = graphics(
             (&vertex, &fragment),
-            fan,
+            (fan, slice_pass),
             slice_format,
             slice_blend,
             stencil_test(vk::CompareOp::NOT_EQUAL, vk::StencilOp::REPLACE, u32::MAX),
@@ -403,19 +496,24 @@ impl SlicePasses {
                 let fragment = format!("slicing/slice.frag#{prefix}interior_{variant}");
                 let pipeline = graphics(
                     (&vertex, &fragment),
-                    fan,
+                    (fan, slice_pass),
                     slice_format,
                     slice_blend,
                     stencil_test(vk::CompareOp::ALWAYS, vk::StencilOp::REPLACE, u32::MAX),
                 )?;
-                let stencil = Image::new(
-                    ctx,
-                    ImageDesc::new_2d(format, [target.extent.width, target.extent.height])
-                        .usage(vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT)
-                        .role(Role::IntermediateTarget),
-                    &format!("{name} interior stencil"),
-                )?;
-                Some(Interiors { pipeline, stencil })
+                let samples = match slice_pass {
+                    Pass::OntoTarget => target.samples,
+                    Pass::Intermediate => vk::SampleCountFlags::TYPE_1,
+                };
+                let size = [target.extent.width, target.extent.height];
+                let stencil = Interiors::stencil(ctx, (format, samples), size, name)?;
+                Some(Interiors {
+                    pipeline,
+                    stencil: RefCell::new(stencil),
+                    format,
+                    samples,
+                    name: name.to_owned(),
+                })
             }
             None => None,
         };
@@ -441,7 +539,7 @@ impl SlicePasses {
     }
 
     /// Records `count` planes (6-vertex fans, one instance each) blended onto `target`, with
-    /// the frame's descriptor `sets`.
+    /// the frame's descriptor `sets`, in scopes of its own.
     ///
     /// # Safety
     /// As [`crate::render::Renderer::cmd_draw`]; `sets` are the frame's, prepared.
@@ -454,42 +552,78 @@ impl SlicePasses {
         count: u32,
     ) {
         let device = self.ctx.device();
-        let extent = target.extent;
+        // SAFETY: upheld by the caller; the intermediate images are this slicer's own.
+        unsafe {
+            if let Blending::Direct = self.blending {
+                cmd_enter_target(device, cmd, target);
+                let area = target.region();
+                self.cmd_slices(cmd, sets, (target.view, Load::Keep, area), marks, count);
+                return;
+            }
+            self.cmd_before_scope(cmd, sets, target, marks, count);
+            cmd_begin_onto_target(device, cmd, target);
+            self.cmd_in_scope(cmd, sets, target, count);
+            device.cmd_end_rendering(cmd);
+            end_pass(marks, cmd, self.last_pass());
+        }
+    }
+
+    /// Makes the interiors' stencil cover `target`'s region where the planes are drawn
+    /// straight onto it: a stencil of the region's far corner is made the first time a region
+    /// reaches past the one there is.
+    pub(crate) fn fit(&self, target: &TargetView) -> Result<()> {
+        match (&self.blending, &self.interiors) {
+            (Blending::Direct, Some(interiors)) => {
+                let area = target.region();
+                let corner = [
+                    area.offset.x as u32 + area.extent.width,
+                    area.offset.y as u32 + area.extent.height,
+                ];
+                interiors.cover(&self.ctx, corner, false)
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// The name of the last pass onto the target, for the marks.
+    fn last_pass(&self) -> &'static str {
+        match self.blending {
+            Blending::Direct => "slices",
+            Blending::Accumulated(_) => "composite",
+            Blending::Extremum { .. } => "resolve",
+        }
+    }
+
+    /// Everything but the last pass onto the target, outside a rendering scope: the entry
+    /// barrier and, where the planes are drawn into an image of the slicer's own, the planes.
+    ///
+    /// # Safety
+    /// As [`Self::cmd_draw`].
+    pub(crate) unsafe fn cmd_before_scope(
+        &self,
+        cmd: vk::CommandBuffer,
+        sets: &[vk::DescriptorSet],
+        target: &TargetView,
+        marks: Option<&PassMarks>,
+        count: u32,
+    ) {
+        let device = self.ctx.device();
+        let whole = vk::Rect2D {
+            offset: vk::Offset2D::default(),
+            extent: target.region().extent,
+        };
         // SAFETY: upheld by the caller; the intermediate images are this slicer's own.
         unsafe {
             cmd_enter_target(device, cmd, target);
-            let slices = |view: vk::ImageView, load: Load| {
-                match &self.interiors {
-                    Some(interiors) => self.cmd_draw_with_interiors(
-                        cmd,
-                        sets,
-                        (view, load),
-                        extent,
-                        interiors,
-                        count,
-                    ),
-                    None => {
-                        cmd_begin_rendering(device, cmd, extent, &[(view, load)], None);
-                        self.slices.bind(cmd, sets);
-                        device.cmd_draw(cmd, 6, count, 0, 0);
-                    }
-                }
-                device.cmd_end_rendering(cmd);
-                end_pass(marks, cmd, "slices");
-            };
             match &self.blending {
-                Blending::Direct => slices(target.view, Load::Keep),
+                Blending::Direct => {}
                 Blending::Accumulated(accumulation) => {
                     accumulation.cmd_begin(device, cmd);
-                    slices(accumulation.view(), Load::Clear([0.0; 4]));
-                    accumulation.cmd_composite(device, cmd, target);
-                    end_pass(marks, cmd, "composite");
+                    let colour = (accumulation.view(), Load::Clear([0.0; 4]), whole);
+                    self.cmd_slices(cmd, sets, colour, marks, count);
+                    accumulation.cmd_finish(device, cmd);
                 }
-                Blending::Extremum {
-                    intermediate,
-                    resolve,
-                    ..
-                } => {
+                Blending::Extremum { intermediate, .. } => {
                     let image = intermediate.image().raw();
                     let clear = if self.compositing == Compositing::MinIp {
                         [1.0; 4]
@@ -502,27 +636,119 @@ impl SlicePasses {
                         image,
                         (Access::Reused, Access::ColorAttachment),
                     );
-                    slices(intermediate.image().view(), Load::Clear(clear));
+                    let colour = (intermediate.image().view(), Load::Clear(clear), whole);
+                    self.cmd_slices(cmd, sets, colour, marks, count);
                     cmd_image_barrier(
                         device,
                         cmd,
                         image,
                         (Access::ColorAttachment, Access::FragmentSampled),
                     );
-                    cmd_begin_rendering(device, cmd, extent, &[(target.view, Load::Keep)], None);
-                    resolve.bind(cmd, sets);
-                    device.cmd_draw(cmd, 3, 1, 0, 0);
-                    device.cmd_end_rendering(cmd);
-                    end_pass(marks, cmd, "resolve");
                 }
             }
         }
     }
 
-    /// Begins rendering into `colour` with the interiors' stencil and records each of the
-    /// `count` planes in two draws: its interior, then its ring, both marking the pixels
-    /// they draw, the ring's passing by those marked already. Leaves the rendering scope
-    /// open.
+    /// The last pass onto `target`, in a scope begun on it: the planes themselves (straight
+    /// onto it, with no interiors of their own), the composite, or the extremum's resolve.
+    ///
+    /// # Safety
+    /// As [`Self::cmd_draw`], inside a scope on `target` after [`Self::cmd_before_scope`].
+    pub(crate) unsafe fn cmd_in_scope(
+        &self,
+        cmd: vk::CommandBuffer,
+        sets: &[vk::DescriptorSet],
+        target: &TargetView,
+        count: u32,
+    ) {
+        let device = self.ctx.device();
+        // SAFETY: upheld by the caller.
+        unsafe {
+            match &self.blending {
+                Blending::Direct => {
+                    cmd_set_region(device, cmd, target);
+                    self.slices.bind(cmd, sets);
+                    device.cmd_draw(cmd, 6, count, 0, 0);
+                }
+                Blending::Accumulated(accumulation) => {
+                    accumulation.cmd_draw_composite(device, cmd, target);
+                }
+                Blending::Extremum { resolve, .. } => {
+                    cmd_set_region(device, cmd, target);
+                    resolve.bind(cmd, sets);
+                    device.cmd_draw(cmd, 3, 1, 0, 0);
+                }
+            }
+        }
+    }
+
+    /// The planes blended into `colour` over `area`, in a scope of their own (with the
+    /// interiors' stencil where they have one), marked as "slices".
+    ///
+    /// # Safety
+    /// As [`Self::cmd_draw`]; `colour`'s view is in `COLOR_ATTACHMENT_OPTIMAL`.
+    unsafe fn cmd_slices(
+        &self,
+        cmd: vk::CommandBuffer,
+        sets: &[vk::DescriptorSet],
+        (view, load, area): (vk::ImageView, Load, vk::Rect2D),
+        marks: Option<&PassMarks>,
+        count: u32,
+    ) {
+        let device = self.ctx.device();
+        // SAFETY: upheld by the caller.
+        unsafe {
+            match &self.interiors {
+                Some(interiors) => {
+                    self.cmd_draw_with_interiors(cmd, sets, (view, load), area, interiors, count);
+                }
+                None => {
+                    cmd_begin_rendering_in(device, cmd, area, &[(view, load)], None);
+                    self.slices.bind(cmd, sets);
+                    device.cmd_draw(cmd, 6, count, 0, 0);
+                }
+            }
+            device.cmd_end_rendering(cmd);
+            end_pass(marks, cmd, "slices");
+        }
+    }
+
+    /// Replaces the images of the target's size by ones of `extent`; the frames' sets are
+    /// pointed at a new extremum image as each is next recorded.
+    pub(crate) fn resize(
+        &mut self,
+        ctx: &Context,
+        bindings: &SharedBindings,
+        extent: vk::Extent2D,
+    ) -> Result<()> {
+        match &mut self.blending {
+            Blending::Direct => {}
+            Blending::Accumulated(accumulation) => accumulation.resize(ctx, extent)?,
+            Blending::Extremum {
+                intermediate,
+                sampler,
+                ..
+            } => {
+                let format = intermediate.format();
+                *intermediate = RenderTarget::intermediate(ctx, extent, format)?;
+                bindings.write_image_later(
+                    EXTREMUM_BINDING,
+                    intermediate.image().view(),
+                    sampler.raw(),
+                    vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
+                );
+            }
+        }
+        if let Some(interiors) = &self.interiors {
+            interiors.cover(ctx, [extent.width, extent.height], true)?;
+        }
+        Ok(())
+    }
+
+    /// Begins rendering into `colour` over `area` with the interiors' stencil and records each
+    /// of the `count` planes in two draws: its interior, then its ring, both marking the
+    /// pixels they draw, the ring's passing by those marked already. Leaves the rendering
+    /// scope open.
     ///
     /// # Safety
     /// As [`Self::cmd_draw`].
@@ -531,12 +757,12 @@ impl SlicePasses {
         cmd: vk::CommandBuffer,
         sets: &[vk::DescriptorSet],
         colour: (vk::ImageView, Load),
-        extent: vk::Extent2D,
+        area: vk::Rect2D,
         interiors: &Interiors,
         count: u32,
     ) {
         let device = self.ctx.device();
-        let stencil = &interiors.stencil;
+        let stencil = interiors.stencil.borrow();
         // SAFETY: upheld by the caller; the stencil image is this slicer's own, and an earlier
         // frame's use of it is waited for.
         unsafe {
@@ -553,7 +779,7 @@ impl SlicePasses {
             cmd_begin_rendering_with_stencil(
                 device,
                 cmd,
-                extent,
+                area,
                 &[colour],
                 (stencil.view(), NO_PLANE),
             );

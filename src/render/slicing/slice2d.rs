@@ -22,10 +22,10 @@ use super::{
 };
 use crate::error::{Error, Result};
 use crate::model::{Compositing, Method, Sampling};
-use crate::render::renderer::PassMarks;
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
+use crate::render::renderer::{PassMarks, Recording};
 use crate::transfer::texture::TransferTexture;
 use crate::view::ViewRays;
 use crate::volume::gradient::GradientVolume;
@@ -308,21 +308,18 @@ impl Renderer for Slice2d {
         )
     }
 
-    unsafe fn cmd_draw(
+    /// Records `recording`'s part of prepared frame `frame_index`, from the stack its plan
+    /// chose.
+    unsafe fn cmd_record(
         &self,
         cmd: vk::CommandBuffer,
         frame_index: usize,
-        target: &TargetView,
-        marks: Option<&PassMarks>,
+        (target, marks): (&TargetView, Option<&PassMarks>),
+        recording: Recording,
     ) -> Result<()> {
-        let plan = self.plans.prepared(frame_index)?;
-        // Refused before anything is recorded.
-        target.check(Renderer::target(self))?;
-        self.slots.recorded(cmd, frame_index);
-        if self.core.bindings.table_replaced() {
-            // SAFETY: as this call's: outside a rendering scope, after the table's update.
-            unsafe { Renderer::cmd_transfer_changed(self, cmd) };
-        }
+        let plan = self
+            .plans
+            .for_recording(frame_index, &self.core.target, recording)?;
         let stack = self.stacks.stack(plan.axis).view();
         let sampler = self.stacks.sampler().raw();
         let bind = |bindings: &crate::render::bindings::SharedBindings| {
@@ -333,11 +330,22 @@ impl Renderer for Slice2d {
                 vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
             )
         };
+        // SAFETY: as this call's: outside a rendering scope, after the table's update.
+        let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
         // SAFETY: upheld by the caller.
         unsafe {
-            self.core
-                .cmd_draw(cmd, (frame_index, plan.slices.count), target, marks, bind)
+            self.core.cmd_record(
+                cmd,
+                (frame_index, plan.slices.count, recording),
+                (target, marks),
+                (&self.slots, follow),
+                bind,
+            )
         }
+    }
+
+    fn resize(&mut self, extent: vk::Extent2D) -> Result<()> {
+        self.core.resize(extent)
     }
 
     /// Recomputes the gradients and the classified volume, where there are, then refills the

@@ -18,10 +18,10 @@ use super::{
 use crate::error::Result;
 use crate::model::{Compositing, Method};
 use crate::render::bindings::forward_derived_updates;
-use crate::render::renderer::PassMarks;
 use crate::render::renderer::{
     FramePlan, FramePlans, FrameSettings, Renderer, TargetDesc, TargetView,
 };
+use crate::render::renderer::{PassMarks, Recording};
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::texture::VolumeTexture;
@@ -119,25 +119,31 @@ impl Renderer for Slice3d {
             .commit_frame((&mut self.plans, plan), frame_index, &uniforms, plan.count)
     }
 
-    unsafe fn cmd_draw(
+    fn resize(&mut self, extent: vk::Extent2D) -> Result<()> {
+        self.core.resize(extent)
+    }
+
+    unsafe fn cmd_record(
         &self,
         cmd: vk::CommandBuffer,
         frame_index: usize,
-        target: &TargetView,
-        marks: Option<&PassMarks>,
+        (target, marks): (&TargetView, Option<&PassMarks>),
+        recording: Recording,
     ) -> Result<()> {
-        let plan = self.plans.prepared(frame_index)?;
-        // Refused before anything is recorded.
-        target.check(Renderer::target(self))?;
-        self.slots.recorded(cmd, frame_index);
-        if self.core.bindings.table_replaced() {
-            // SAFETY: as this call's: outside a rendering scope, after the table's update.
-            unsafe { Renderer::cmd_transfer_changed(self, cmd) };
-        }
+        let plan = self
+            .plans
+            .for_recording(frame_index, &self.core.target, recording)?;
+        // SAFETY: as this call's: outside a rendering scope, after the table's update.
+        let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
         // SAFETY: upheld by the caller.
         unsafe {
-            self.core
-                .cmd_draw(cmd, (frame_index, plan.count), target, marks, |_| Ok(()))
+            self.core.cmd_record(
+                cmd,
+                (frame_index, plan.count, recording),
+                (target, marks),
+                (&self.slots, follow),
+                |_| Ok(()),
+            )
         }
     }
 }

@@ -340,6 +340,7 @@ impl Running {
             view: self.swapchain.views[image_index as usize],
             format: self.swapchain.format,
             extent: self.swapchain.extent,
+            region: None,
             depth: None,
         };
         let cmd = slot.cmd;
@@ -770,6 +771,7 @@ fn target_desc(swapchain: &Swapchain, frames_in_flight: u32) -> TargetDesc {
         samples: vk::SampleCountFlags::TYPE_1,
         extent: swapchain.extent,
         frames_in_flight,
+        host_scope: None,
     }
 }
 
