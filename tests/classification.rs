@@ -242,9 +242,9 @@ fn pre_with_an_extremum_and_rgba8_with_bright_colours_are_refused() {
     assert!(error.to_string().contains("rgb565"), "{error}");
 }
 
-#[path = "../examples/embed.rs"]
+#[path = "../examples/host.rs"]
 #[allow(dead_code)]
-mod embed;
+mod host;
 
 /// The example host changes the transfer function half-way, recorded into its frame: under
 /// pre that must reclassify (and under pre-integration rebuild the table), so its last frame
@@ -272,11 +272,12 @@ fn a_transfer_change_in_a_hosts_frame_reclassifies() {
         assert!(text.contains(&format!("classification = \"{classification}\"")));
         let path = dir.join(format!("{classification}-{method}.toml"));
         std::fs::write(&path, &text).expect("scene");
-        let output = embed::run(
+        let output = host::run(
             &path,
-            &embed::RunOptions {
+            &host::RunOptions {
                 frames: 6,
                 tf_every: None,
+                ..Default::default()
             },
         )
         .expect("the example host renders");

@@ -223,25 +223,17 @@ fn a_host_lends_its_device_and_keeps_it() {
 }
 
 // The example host engine, compiled into this test so the test drives the code users copy.
-#[path = "../examples/embed.rs"]
+#[path = "../examples/host.rs"]
 #[allow(dead_code)]
-mod embed;
+mod host;
 
-/// examples/embed.rs, a host with its own device, images, meshes, two frames in flight and a
-/// transfer-function change recorded mid-way, renders what `dvr render` renders: within
-/// 1/255 RMSE of its PNG (both round to 8 bits once), and close to the CPU reference.
+/// examples/host.rs, a host with its own device, images, meshes, 2 or 3 frames in flight and
+/// a transfer-function update every 10 frames for 30 frames, renders what `dvr render`
+/// renders in each of its colour formats, and close to the CPU reference.
 #[test]
 fn the_example_host_matches_dvr_render_and_the_reference() {
+    use host::HostFormat;
     let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenes/embed.toml");
-    let output = embed::run(
-        &path,
-        &embed::RunOptions {
-            frames: 6,
-            tf_every: None,
-        },
-    )
-    .expect("the example host renders");
-    assert_eq!(output.validation_errors, 0, "validation errors in the host");
     let scene = dvr::scene::Scene::load(&path).expect("scene");
     let volume = scene.load_volume().expect("volume");
     let ctx = common::context();
@@ -250,7 +242,6 @@ fn the_example_host_matches_dvr_render_and_the_reference() {
     reference_scene.render.method = dvr::model::Method::Reference;
     let reference =
         dvr::headless::render_scene(None, &reference_scene, &volume).expect("reference");
-    let host = output.image();
     let eight_bit = |image: &dvr::output::FloatImage| dvr::output::FloatImage {
         pixels: image
             .pixels
@@ -262,33 +253,66 @@ fn the_example_host_matches_dvr_render_and_the_reference() {
             .collect(),
         ..image.clone()
     };
-    // The host's 8-bit target rounds its clear colour and meshes, then the blend over them
-    // (lavapipe blends UNORM8 in 8 bits), the PNG rounds the float image once: a pixel may
-    // differ by two steps, the image by at most one step RMSE.
-    common::assert_images_close(
-        "embed-vs-dvr-render",
-        &host,
-        &eight_bit(&rendered.image),
-        &common::Bounds {
-            threshold: 2.5 / 255.0,
-            max_failing_pixels: 0,
-            rmse: 1.0 / 255.0,
-            alpha: false,
-        },
-    );
-    // Against the reference: slicing's error on this scene (about 1e-4) and the host's 8-bit
-    // roundings as above; a few pixels on mesh edges may fall either side.
-    common::assert_images_close(
-        "embed-vs-reference",
-        &host,
-        &reference.image,
-        &common::Bounds {
-            threshold: 3.0 / 255.0,
-            max_failing_pixels: 6,
-            rmse: 1.0 / 255.0,
-            alpha: false,
-        },
-    );
+    // What each target's storage rounds: the host's clear colour and meshes, then the blend
+    // over them (read, blended, stored again).
+    // - UNORM8: a step of 1/255 each time (lavapipe blends in 8 bits), and the PNG's rounding
+    //   of dvr's float image once: a pixel may differ by two steps, the image by one RMSE.
+    // - SFLOAT16: half a unit in the last place each time, at most 2.4e-4 below 1 (2^-12):
+    //   two of them, with margin, 1e-3 on a pixel and 5e-4 RMSE.
+    // - sRGB8: a code step is at most 2.27/255 in linear (at 1, where the curve is steepest),
+    //   so two roundings by half a step each and the PNG's half step: 2.5 of them at most.
+    let bounds = |threshold: f64, rmse: f64| common::Bounds {
+        threshold,
+        max_failing_pixels: 0,
+        rmse,
+        alpha: false,
+    };
+    let formats = [
+        (HostFormat::Bgra8, 2, bounds(2.5 / 255.0, 1.0 / 255.0)),
+        (HostFormat::Rgba16f, 3, bounds(1e-3, 5e-4)),
+        (
+            HostFormat::Srgb8,
+            3,
+            bounds(2.5 * 2.27 / 255.0, 1.0 / 255.0),
+        ),
+    ];
+    for (format, frames_in_flight, bound) in formats {
+        let name = format!("{format:?}").to_lowercase();
+        let output = host::run(
+            &path,
+            &host::RunOptions {
+                frames: 30,
+                tf_every: Some(10),
+                format,
+                frames_in_flight,
+            },
+        )
+        .expect("the example host renders");
+        assert_eq!(output.validation_errors, 0, "{name}: validation errors");
+        let image = output.image();
+        let expected = match format {
+            HostFormat::Rgba16f => rendered.image.clone(),
+            _ => eight_bit(&rendered.image),
+        };
+        common::assert_images_close(
+            &format!("host-{name}-vs-dvr-render"),
+            &image,
+            &expected,
+            &bound,
+        );
+        // Against the reference: slicing's error on this scene (about 1e-4) and the host's
+        // roundings as above; a few pixels on mesh edges may fall either side.
+        common::assert_images_close(
+            &format!("host-{name}-vs-reference"),
+            &image,
+            &reference.image,
+            &common::Bounds {
+                threshold: bound.threshold + 0.5 / 255.0,
+                max_failing_pixels: 6,
+                ..bound
+            },
+        );
+    }
     ctx.wait_idle().expect("idle");
     assert_eq!(ctx.validation_errors(), 0);
 }
@@ -943,6 +967,101 @@ fn renderers_follow_a_replaced_transfer_table_by_themselves() {
             centre[3] > 0.5 && centre[2] > 2.0 * centre[0],
             "{method} {classify:?}: the new colour, {centre:?}"
         );
+    }
+    assert_eq!(ctx.validation_errors(), 0, "validation errors");
+}
+
+/// A host's update builds the table on the GPU from the function's pieces: every entry equals
+/// the CPU's (what `TransferTexture::new` uploads) within what the pass's f32 arithmetic
+/// keeps (docs/MODEL.md §2, "Updating the table": values sums of non-negative products, a
+/// few units in the last place, 2e-6 relative with margin), or for a half-float table one
+/// unit in its last place (2^-10 relative at most: the GPU's rounding to half may differ); a
+/// function of more pieces than the slot has room for is
+/// built on the CPU, and equals it exactly.
+#[test]
+fn a_table_update_built_on_the_gpu_matches_the_cpu_table() {
+    let ctx = common::context();
+    let mut rng = common::Rng::new(27);
+    let mut many: Vec<[f64; 5]> = (0..5000)
+        .map(|_| {
+            let opacity = rng.unit().powi(3);
+            [rng.unit(), rng.unit(), rng.unit(), rng.unit(), opacity]
+        })
+        .collect();
+    many.sort_by(|a, b| a[0].total_cmp(&b[0]));
+    let functions: [(&str, Vec<[f64; 5]>); 5] = [
+        (
+            "ramp",
+            vec![[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
+        ),
+        (
+            "steps, a = 1 and flat runs",
+            vec![
+                [0.1, 0.2, 0.2, 0.2, 0.0],
+                [0.3, 1.0, 0.0, 0.0, 0.0],
+                [0.3, 0.0, 1.0, 0.0, 0.7],
+                [0.5, 0.0, 0.0, 1.0, 1.0],
+                [0.5 + 1.0 / 16383.0, 1.0, 1.0, 1.0, 0.25],
+                [0.9, 1.0, 1.0, 1.0, 0.25],
+            ],
+        ),
+        (
+            "tiny and nearly opaque",
+            vec![
+                [0.0, 0.3, 0.3, 0.3, 1e-9],
+                [0.2, 0.5, 0.1, 0.9, 1e-4],
+                [0.6, 2.5, 0.0, 0.1, 0.999_999],
+                [0.61, 1.0, 1.0, 1.0, 0.29],
+                [1.0, 1.0, 1.0, 1.0, 0.3],
+            ],
+        ),
+        ("one point", vec![[0.4, 0.1, 0.8, 0.3, 0.05]]),
+        ("5000 points: built on the CPU", many),
+    ];
+    let blank = TransferFunction::from_rows(&[[0.0; 5]], 1.0 / 256.0).expect("tf");
+    for (format, relative) in [
+        (vk::Format::R32G32B32A32_SFLOAT, 2e-6f32),
+        (vk::Format::R16G16B16A16_SFLOAT, 1.0 / 1024.0),
+    ] {
+        for size in [7, table_size_for(&ctx)] {
+            for (name, rows) in &functions {
+                let tf = TransferFunction::from_rows(rows, 1.0 / 256.0).expect("tf");
+                let Ok(uploaded) = TransferTexture::with_format(&ctx, &tf, size, format) else {
+                    println!("{format:?} is not filtered here: nothing to check");
+                    continue;
+                };
+                let expected = uploaded.read_back(&ctx).expect("read back");
+                let mut table =
+                    TransferTexture::with_format(&ctx, &blank, size, format).expect("table");
+                let mut ring = table.staging_ring(&ctx, 2).expect("ring");
+                ctx.submit_and_wait(|cmd| {
+                    // SAFETY: slot 1 has no frame in flight; the table and ring outlive the wait.
+                    unsafe { table.cmd_update(cmd, &mut ring, 1, &tf) }
+                })
+                .expect("update");
+                // SAFETY: the update was waited for.
+                unsafe { ctx.frame_completed(1) };
+                let built = table.read_back(&ctx).expect("read back");
+                let bound = if rows.len() >= 4096 { 0.0 } else { relative };
+                let worst = built
+                    .iter()
+                    .zip(&expected)
+                    .enumerate()
+                    .flat_map(|(i, (b, e))| (0..4).map(move |c| (i, c, b[c], e[c])))
+                    .map(|(i, c, b, e)| ((b - e).abs() / e.abs().max(1e-30), i, c, b, e))
+                    .max_by(|x, y| x.0.total_cmp(&y.0))
+                    .expect("entries");
+                println!("{format:?} {size} {name}: worst relative difference {worst:?}");
+                assert!(
+                    worst.0 <= bound,
+                    "{format:?} {size} {name}: entry {} channel {} is {} on the GPU, {} on the CPU",
+                    worst.1,
+                    worst.2,
+                    worst.3,
+                    worst.4
+                );
+            }
+        }
     }
     assert_eq!(ctx.validation_errors(), 0, "validation errors");
 }

@@ -3,7 +3,7 @@
 //!
 //! - In process, 300 frames of every method and compositing mode, through the library's
 //!   scene renderer (orbiting as `dvr bench --orbit 1` does) and through a host engine's
-//!   frames in flight (examples/embed.rs): the allocator holds exactly the same allocations
+//!   frames in flight (examples/host.rs): the allocator holds exactly the same allocations
 //!   after the last frame as after the first.
 //! - Spawned `dvr bench` with the validation layer off (it keeps its own bookkeeping, and the
 //!   tests share one process): the peak resident set (`VmHWM`) after 300 frames is within
@@ -149,9 +149,9 @@ fn three_hundred_frames_of_every_method_leave_the_allocator_as_the_first() {
     });
 }
 
-#[path = "../examples/embed.rs"]
+#[path = "../examples/host.rs"]
 #[allow(dead_code)]
-mod embed;
+mod host;
 
 #[test]
 fn a_host_engines_frames_in_flight_leave_its_allocator_as_the_first() {
@@ -172,11 +172,12 @@ fn a_host_engines_frames_in_flight_leave_its_allocator_as_the_first() {
         classified(case("slice3d", "under", &opaque), "preintegrated"),
         classified(case("slice2d", "under", &opaque), "pre"),
     ] {
-        let output = embed::run(
+        let output = host::run(
             &write_scene(&dir, &case),
-            &embed::RunOptions {
+            &host::RunOptions {
                 frames: FRAMES as usize,
                 tf_every: Some(50),
+                ..Default::default()
             },
         )
         .unwrap_or_else(|e| panic!("{}: the example host renders: {e}", case.0));

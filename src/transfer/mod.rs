@@ -4,7 +4,10 @@
 pub mod classified;
 pub mod preintegrated;
 pub mod step_table;
+mod table_build;
 pub mod texture;
+
+use std::ops::Range;
 
 use crate::error::{Error, Result};
 use crate::vulkan::interface::gpu_block;
@@ -25,11 +28,19 @@ pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
         VoxelPass::interface::<ParamsPush>(classified::SHADER, 2),
         VoxelPass::interface::<ParamsPush>(preintegrated::SHADER, 1),
         VoxelPass::interface::<ParamsPush>(step_table::SHADER, 1),
+        table_build::interface(),
     ]
 }
 
 /// docs/MODEL.md §2's default opacity unit, in box units.
 pub const DEFAULT_OPACITY_UNIT: f64 = 1.0 / 256.0;
+
+/// What a run of entries holds: one point's value, or a segment's interpolation.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum Span {
+    Constant([f64; 4]),
+    Linear(ControlPoint, ControlPoint),
+}
 
 /// One control point `(x, r, g, b, a)`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -191,6 +202,33 @@ impl TransferFunction {
             .map(|p| p.rgba[3])
             .chain([self.evaluate(lo)[3], self.evaluate(hi)[3]])
             .fold(0.0, f64::max)
+    }
+
+    /// Calls `span(entries, what)` for the runs of entries of a table of `size`, in order, that
+    /// hold the first point, each segment, the last point (some runs empty), as
+    /// [`Self::evaluate`] gives them at `s = i / (size - 1)`: the first point up to its `x`,
+    /// then each segment from its start (included) to its end (excluded; a segment of no width
+    /// holds no entry), then the last point from its `x` on. Both table builders cut the
+    /// function here (`texture`, `table_build`).
+    pub(crate) fn for_each_span(&self, size: u32, mut span: impl FnMut(Range<usize>, Span)) {
+        let points = self.points();
+        let (first, last) = (points[0], points[points.len() - 1]);
+        let step = 1.0 / f64::from(size - 1);
+        let size = size as usize;
+        let at = |i: usize| f64::from(i as u32) * step;
+        let mut i = 0;
+        while i < size && at(i) <= first.x {
+            i += 1;
+        }
+        span(0..i, Span::Constant(first.rgba));
+        for pair in points.windows(2) {
+            let start = i;
+            while i < size && at(i) < pair[1].x && at(i) < last.x {
+                i += 1;
+            }
+            span(start..i, Span::Linear(pair[0], pair[1]));
+        }
+        span(i..size, Span::Constant(last.rgba));
     }
 }
 

@@ -8,13 +8,14 @@
 //! at texel centres.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use ash::vk;
 
-use super::TransferFunction;
+use super::table_build::{self, TableBuild};
+use super::{Span, TransferFunction};
 use crate::error::{Error, Result};
-use crate::vulkan::staging::{upload_rows, RowLayout, StagingRing};
+use crate::vulkan::staging::{read_back_sampled, upload_rows, RowLayout, StagingRing};
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler, SharedTexture};
 
@@ -49,18 +50,15 @@ pub struct TransferTexture {
     // Whether every opacity in the table is 0, shared as the opacity unit is: a renderer then
     // has nothing to draw.
     transparent: Arc<AtomicBool>,
+    // The pass that builds the table on the GPU for `cmd_update`, made with the first staging
+    // ring (a host's init), so that no update pays for a pipeline.
+    build: OnceLock<TableBuild>,
 }
 
 impl TransferTexture {
     /// A table of `size` entries (at least 2) holding `tf`. RGBA32F where it can be linearly
     /// filtered, else RGBA16F.
     pub fn new(ctx: &Context, tf: &TransferFunction, size: u32) -> Result<Self> {
-        if size < 2 || size > ctx.limits().max_image_dimension1_d {
-            return Err(Error::invalid(format!(
-                "transfer table size {size} must lie in [2, {}]",
-                ctx.limits().max_image_dimension1_d
-            )));
-        }
         let needed = vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR
             | vk::FormatFeatureFlags::TRANSFER_DST;
         let format = [
@@ -73,8 +71,41 @@ impl TransferTexture {
             format: vk::Format::R16G16B16A16_SFLOAT,
             feature: "linear filtering of a transfer table",
         })?;
+        Self::with_format(ctx, tf, size, format)
+    }
+
+    /// [`Self::new`] stored as `format`: `R32G32B32A32_SFLOAT`, or `R16G16B16A16_SFLOAT` (half
+    /// the memory, optical depths to 2^-11 relative), where the device filters it linearly.
+    pub fn with_format(
+        ctx: &Context,
+        tf: &TransferFunction,
+        size: u32,
+        format: vk::Format,
+    ) -> Result<Self> {
+        if size < 2 || size > ctx.limits().max_image_dimension1_d {
+            return Err(Error::invalid(format!(
+                "transfer table size {size} must lie in [2, {}]",
+                ctx.limits().max_image_dimension1_d
+            )));
+        }
+        let needed = vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR
+            | vk::FormatFeatureFlags::TRANSFER_DST;
+        let formats = [
+            vk::Format::R32G32B32A32_SFLOAT,
+            vk::Format::R16G16B16A16_SFLOAT,
+        ];
+        if !formats.contains(&format) || !ctx.format_features(format).contains(needed) {
+            return Err(Error::FormatUnsupported {
+                format,
+                feature: "linear filtering of a transfer table",
+            });
+        }
         let desc = ImageDesc::new_1d(format, size)
-            .usage(vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST)
+            .usage(
+                vk::ImageUsageFlags::SAMPLED
+                    | vk::ImageUsageFlags::TRANSFER_DST
+                    | vk::ImageUsageFlags::TRANSFER_SRC,
+            )
             .role(Role::TransferTable);
         let mut texture = Self {
             image: Arc::new(Image::new(ctx, desc, "transfer function")?),
@@ -83,6 +114,7 @@ impl TransferTexture {
             opacity_unit: Arc::new(AtomicU64::new(tf.opacity_unit().to_bits())),
             generation: Arc::new(AtomicU64::new(0)),
             transparent: Arc::new(AtomicBool::new(is_transparent(tf))),
+            build: OnceLock::new(),
         };
         texture.write(ctx, tf, Access::Nothing)?;
         Ok(texture)
@@ -107,10 +139,16 @@ impl TransferTexture {
         self.generation.fetch_add(1, Ordering::Relaxed);
     }
 
-    /// Staging for [`Self::cmd_update`]: a slot the table's size per frame in flight.
+    /// Staging for [`Self::cmd_update`]: a slot per frame in flight, of the table's size and
+    /// room for the function's pieces. The first ring also makes the pass that builds the
+    /// table on the GPU.
     pub fn staging_ring(&self, ctx: &Context, frames_in_flight: u32) -> Result<StagingRing> {
-        let bytes = self.table_bytes_len();
-        StagingRing::new(ctx, bytes, frames_in_flight, "transfer table")
+        if self.build.get().is_none() {
+            let _ = self.build.set(TableBuild::new(ctx, frames_in_flight)?);
+        }
+        let bytes = table_build::slot_bytes(self.table_bytes_len());
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        StagingRing::with_usage(ctx, bytes, frames_in_flight, (usage, "transfer table"))
     }
 
     /// Records the replacement of the table's contents by `tf` into `cmd`, a host's frame,
@@ -118,6 +156,11 @@ impl TransferTexture {
     /// for earlier frames' reads of the table, and later reads (this frame's renderers) wait
     /// for the copy. Renderers made with this table use `tf`'s opacity unit from their next
     /// `prepare` on: update, then prepare, then draw.
+    ///
+    /// The CPU writes the function's pieces into the slot (a few bytes per control point) and
+    /// a compute pass builds the entries from them (docs/MODEL.md §2, "Updating the table");
+    /// with a ring from elsewhere, or more control points than the slot has room for, the CPU
+    /// builds the entries itself.
     ///
     /// # Safety
     /// `cmd` is recording outside a rendering scope on the
@@ -131,11 +174,28 @@ impl TransferTexture {
         tf: &TransferFunction,
     ) -> Result<()> {
         let (size, format) = (self.size, self.image.format());
+        let table_bytes = self.table_bytes_len() as usize;
+        let slot = staging.slot_mut(frame_index)?;
+        let pieces = match self.build.get() {
+            Some(_) if slot.usage().contains(vk::BufferUsageFlags::STORAGE_BUFFER) => {
+                TableBuild::write_pieces(slot.mapped_mut()?, tf, size, table_bytes)
+            }
+            _ => None,
+        };
         // SAFETY: forwarded from the caller.
         unsafe {
-            staging.cmd_upload(cmd, frame_index, &self.image, |slot| {
-                write_entries(tf, size, format, slot)
-            })?;
+            match (pieces, self.build.get_mut()) {
+                (Some(pieces), Some(build)) => {
+                    let half = format != vk::Format::R32G32B32A32_SFLOAT;
+                    let opaque = opaque_depth(format);
+                    let shape = (size, pieces, table_bytes);
+                    build.cmd_build(cmd, (frame_index, slot), shape, (half, opaque))?;
+                    staging.cmd_copy(cmd, frame_index, &self.image)?;
+                }
+                _ => staging.cmd_upload(cmd, frame_index, &self.image, |slot| {
+                    write_entries(tf, size, format, slot)
+                })?,
+            }
         }
         self.replaced(tf);
         Ok(())
@@ -161,6 +221,19 @@ impl TransferTexture {
             Access::ShaderSampled,
             |_, staging| write_entries(tf, size, format, staging),
         )
+    }
+
+    /// The table's entries `[r, g, b, -ln(1 - a)]` as the GPU holds them (for tests and
+    /// checks), submitting to the context's queue and waiting.
+    pub fn read_back(&self, ctx: &Context) -> Result<Vec<[f32; 4]>> {
+        let bytes = read_back_sampled(ctx, &self.image, self.texel_bytes(), u64::MAX)?;
+        let entries = if self.image.format() == vk::Format::R32G32B32A32_SFLOAT {
+            bytemuck::pod_collect_to_vec(&bytes)
+        } else {
+            let halves: Vec<[half::f16; 4]> = bytemuck::pod_collect_to_vec(&bytes);
+            halves.iter().map(|h| h.map(half::f16::to_f32)).collect()
+        };
+        Ok(entries)
     }
 
     pub fn image(&self) -> &Image {
@@ -230,15 +303,8 @@ fn for_each_entry(
     format: vk::Format,
     mut emit: impl FnMut(usize, [f32; 4]),
 ) {
-    let opaque = if format == vk::Format::R32G32B32A32_SFLOAT {
-        OPAQUE_DEPTH_F32
-    } else {
-        OPAQUE_DEPTH_F16
-    };
-    let points = tf.points();
-    let (first, last) = (points[0], points[points.len() - 1]);
+    let opaque = opaque_depth(format);
     let step = 1.0 / f64::from(size - 1);
-    let size = size as usize;
     let mut previous = (f64::NAN, 0.0f32);
     let mut texel = |[r, g, b, a]: [f64; 4]| {
         let depth = if a == previous.0 {
@@ -255,31 +321,17 @@ fn for_each_entry(
         };
         [r as f32, g as f32, b as f32, depth]
     };
-    // As `evaluate`: `first` up to its `x`, then each segment from its start (included) to its
-    // end (excluded; a segment of no width holds no entry), then `last` from its `x` on.
-    let mut i = 0;
-    while i < size && f64::from(i as u32) * step <= first.x {
-        emit(i, texel(first.rgba));
-        i += 1;
-    }
-    for pair in points.windows(2) {
-        let (p0, p1) = (pair[0], pair[1]);
-        let inverse_width = 1.0 / (p1.x - p0.x);
-        let delta: [f64; 4] = std::array::from_fn(|c| p1.rgba[c] - p0.rgba[c]);
-        while i < size {
-            let s = f64::from(i as u32) * step;
-            if s >= p1.x || s >= last.x {
-                break;
+    tf.for_each_span(size, |entries, span| match span {
+        Span::Constant(rgba) => entries.for_each(|i| emit(i, texel(rgba))),
+        Span::Linear(p0, p1) => {
+            let inverse_width = 1.0 / (p1.x - p0.x);
+            let delta: [f64; 4] = std::array::from_fn(|c| p1.rgba[c] - p0.rgba[c]);
+            for i in entries {
+                let w = (f64::from(i as u32) * step - p0.x) * inverse_width;
+                emit(i, texel(std::array::from_fn(|c| p0.rgba[c] + delta[c] * w)));
             }
-            let w = (s - p0.x) * inverse_width;
-            emit(i, texel(std::array::from_fn(|c| p0.rgba[c] + delta[c] * w)));
-            i += 1;
         }
-    }
-    while i < size {
-        emit(i, texel(last.rgba));
-        i += 1;
-    }
+    });
 }
 
 /// `-ln(1 - a)` ([`super::optical_depth_per_unit`]) at a logarithm's cost (`ln_1p` costs two): its
@@ -291,6 +343,15 @@ fn depth_of(a: f64) -> f64 {
         a * (1.0 + a * (0.5 + a * (1.0 / 3.0 + a * 0.25)))
     } else {
         -(1.0 - a).ln()
+    }
+}
+
+/// The optical depth a table of `format` stores for `a = 1`.
+fn opaque_depth(format: vk::Format) -> f32 {
+    if format == vk::Format::R32G32B32A32_SFLOAT {
+        OPAQUE_DEPTH_F32
+    } else {
+        OPAQUE_DEPTH_F16
     }
 }
 

@@ -14,7 +14,7 @@ use glam::DVec3;
 use super::{Volume, VoxelData};
 use crate::error::{Error, Result};
 use crate::vulkan::staging::{
-    download_rows, upload_rows, RowLayout, StagingRing, DEFAULT_STAGING_BUDGET,
+    read_back_sampled, upload_rows, RowLayout, StagingRing, DEFAULT_STAGING_BUDGET,
 };
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler, SharedTexture};
@@ -261,19 +261,11 @@ impl VolumeTexture {
 
     /// Reads the voxels back, in the type they were uploaded from (for tests and checks).
     pub fn read_back(&self, ctx: &Context, options: UploadOptions) -> Result<VoxelData> {
-        let layout = RowLayout::of_image(&self.image, self.encoding.bytes);
-        let mut bytes = Vec::with_capacity(layout.total_bytes() as usize);
-        download_rows(
+        let mut bytes = read_back_sampled(
             ctx,
             &self.image,
-            layout,
+            self.encoding.bytes,
             options.staging_budget,
-            Access::ShaderSampled,
-            Access::ShaderSampled,
-            |_, rows| {
-                bytes.extend_from_slice(rows);
-                Ok(())
-            },
         )?;
         let data = match self.voxel_type {
             "u8" => VoxelData::U8(bytes),

@@ -120,6 +120,10 @@ impl Buffer {
         self.raw
     }
 
+    pub fn usage(&self) -> vk::BufferUsageFlags {
+        self.desc.usage
+    }
+
     pub fn size(&self) -> u64 {
         self.desc.size
     }

@@ -209,6 +209,31 @@ pub fn download_rows(
     Ok(())
 }
 
+/// The bytes of a sampled image (in [`Access::ShaderSampled`], and left so), `texel_bytes` a
+/// texel, read back through slabs of at most `budget` bytes: for tests and checks.
+pub fn read_back_sampled(
+    ctx: &Context,
+    image: &Image,
+    texel_bytes: u64,
+    budget: u64,
+) -> Result<Vec<u8>> {
+    let layout = RowLayout::of_image(image, texel_bytes);
+    let mut bytes = Vec::with_capacity(layout.total_bytes() as usize);
+    download_rows(
+        ctx,
+        image,
+        layout,
+        budget,
+        Access::ShaderSampled,
+        Access::ShaderSampled,
+        |_, rows| {
+            bytes.extend_from_slice(rows);
+            Ok(())
+        },
+    )?;
+    Ok(bytes)
+}
+
 /// Host-visible staging for uploads recorded into a host's frames: one slot per frame in
 /// flight, so an upload never overwrites what a pending frame's copy still reads.
 pub struct StagingRing {
@@ -219,11 +244,28 @@ pub struct StagingRing {
 impl StagingRing {
     /// `frames_in_flight` slots of `slot_bytes` each.
     pub fn new(ctx: &Context, slot_bytes: u64, frames_in_flight: u32, name: &str) -> Result<Self> {
+        Self::with_usage(
+            ctx,
+            slot_bytes,
+            frames_in_flight,
+            (vk::BufferUsageFlags::empty(), name),
+        )
+    }
+
+    /// [`Self::new`] with slots usable as `usage` too (a compute pass that writes what the copy
+    /// reads).
+    pub(crate) fn with_usage(
+        ctx: &Context,
+        slot_bytes: u64,
+        frames_in_flight: u32,
+        (usage, name): (vk::BufferUsageFlags, &str),
+    ) -> Result<Self> {
+        let usage = usage | vk::BufferUsageFlags::TRANSFER_SRC;
         let slots = (0..frames_in_flight.max(1))
             .map(|frame| {
                 Buffer::new(
                     ctx,
-                    BufferDesc::upload(slot_bytes, vk::BufferUsageFlags::TRANSFER_SRC),
+                    BufferDesc::upload(slot_bytes, usage),
                     &format!("{name} staging, frame {frame}"),
                 )
             })
@@ -251,13 +293,33 @@ impl StagingRing {
         image: &Image,
         fill: impl FnOnce(&mut [u8]) -> Result<()>,
     ) -> Result<()> {
+        fill(self.slot_mut(frame)?.mapped_mut()?)?;
+        // SAFETY: forwarded from the caller.
+        unsafe { self.cmd_copy(cmd, frame, image) }
+    }
+
+    /// Slot `frame`, for the CPU to fill.
+    pub(crate) fn slot_mut(&mut self, frame: usize) -> Result<&mut Buffer> {
         let slots = self.slots.len();
-        let slot = self.slots.get_mut(frame).ok_or_else(|| {
+        self.slots.get_mut(frame).ok_or_else(|| {
             Error::invalid(format!(
                 "frame index {frame} is not below the staging ring's {slots} slots"
             ))
-        })?;
-        fill(slot.mapped_mut()?)?;
+        })
+    }
+
+    /// Records the copy of slot `frame` (filled, and its writes by the GPU made visible to
+    /// transfer reads) into the whole of `image`, as [`Self::cmd_upload`] does after filling it.
+    ///
+    /// # Safety
+    /// As [`Self::cmd_upload`].
+    pub(crate) unsafe fn cmd_copy(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        frame: usize,
+        image: &Image,
+    ) -> Result<()> {
+        let slot = self.slot_mut(frame)?.raw();
         self.ctx.frame_recorded(cmd, frame);
         let device = self.ctx.device();
         let raw = image.raw();
@@ -274,7 +336,7 @@ impl StagingRing {
             );
             device.cmd_copy_buffer_to_image(
                 cmd,
-                slot.raw(),
+                slot,
                 raw,
                 vk::ImageLayout::TRANSFER_DST_OPTIMAL,
                 &[region],

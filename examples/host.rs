@@ -1,20 +1,24 @@
 //! A complete minimal host engine with dvr inside its frame (docs/EMBEDDING.md).
 //!
 //! The engine owns everything a real one would: its instance (with the validation layer where
-//! installed), device, queue and gpu-allocator; per frame in flight a colour image, a depth
-//! image, a command buffer and a fence; and its own mesh pipeline (shaders compiled here with
-//! shaderc, vertex buffers, depth test). Each frame it draws its meshes, the `[[opaque]]` quads
-//! of `examples/scenes/embed.toml`, then records the volume through dvr's public API, which
-//! composites over the engine's colour and stops at its depth. Two frames are in flight, and
-//! half-way the transfer function changes, recorded into the frame like everything else.
+//! installed), device, queue and gpu-allocator; per frame in flight a colour image, a
+//! reversed-Z depth image, a command buffer and a fence; and its own mesh pipeline (shaders
+//! compiled here with shaderc, vertex buffers, depth test). Each frame it draws its meshes,
+//! the `[[opaque]]` quads of `examples/scenes/embed.toml`, then records the volume through
+//! dvr's public API, which composites over the engine's colour and stops at its depth. Every
+//! `--tf-every` frames the transfer function changes (alternating between a recoloured one
+//! and the scene's, the scene's last), recorded into the frame like everything else.
 //!
-//!     cargo run --release --example embed -- OUT.png [--frames N] [--tf-every K] [--scene S]
+//!     cargo run --release --example host -- OUT.png [--frames N] [--tf-every K]
+//!         [--format bgra8|rgba16f|srgb8] [--frames-in-flight F] [--scene S]
 //!
-//! writes the last frame (after the change) to OUT.png; it matches `dvr render` of the scene.
-//! With `--tf-every K` the function alternates every K frames and a line per 100 frames
-//! reports resident memory, the allocator's bytes and the CPU time of recording the volume
-//! (tests/resources.rs holds the allocator flat). `--scene` renders another scene file (any
-//! method) in the same engine.
+//! writes the last frame to OUT.png (linear 8-bit, as `dvr render` writes PNGs); it matches
+//! `dvr render` of the scene (tests/embedding.rs runs 30 frames of each format). Defaults: 30
+//! frames, an update every 10, `bgra8` (B8G8R8A8_UNORM, as swapchains usually are; `rgba16f`
+//! is R16G16B16A16_SFLOAT, `srgb8` R8G8B8A8_SRGB), 2 frames in flight. A line per 100 frames
+//! reports resident memory, the allocator's bytes and the CPU time of recording the volume and
+//! of the table updates (tests/resources.rs holds the allocator flat). `--scene` renders
+//! another scene file (any method) in the same engine.
 
 use std::ffi::{c_void, CStr};
 use std::path::Path;
@@ -36,14 +40,57 @@ use dvr::view::View;
 use dvr::volume::texture::{UploadOptions, VolumeTexture};
 use dvr::vulkan::{required_device_features, Context, HostHandles};
 
-/// The engine's colour format: BGRA, as swapchains usually are.
-const COLOR_FORMAT: vk::Format = vk::Format::B8G8R8A8_UNORM;
 const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
 /// The depth is drawn into and sampled by dvr.
 const DEPTH_USAGE: vk::ImageUsageFlags = vk::ImageUsageFlags::from_raw(
     vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT.as_raw() | vk::ImageUsageFlags::SAMPLED.as_raw(),
 );
-const FRAMES_IN_FLIGHT: usize = 2;
+
+/// The engine's colour formats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HostFormat {
+    /// B8G8R8A8_UNORM, as swapchains usually are.
+    Bgra8,
+    /// R16G16B16A16_SFLOAT, an HDR engine's.
+    Rgba16f,
+    /// R8G8B8A8_SRGB: blending in linear, stored sRGB-encoded.
+    Srgb8,
+}
+
+impl HostFormat {
+    pub fn vk(self) -> vk::Format {
+        match self {
+            Self::Bgra8 => vk::Format::B8G8R8A8_UNORM,
+            Self::Rgba16f => vk::Format::R16G16B16A16_SFLOAT,
+            Self::Srgb8 => vk::Format::R8G8B8A8_SRGB,
+        }
+    }
+
+    fn texel_bytes(self) -> usize {
+        match self {
+            Self::Rgba16f => 8,
+            _ => 4,
+        }
+    }
+
+    /// A texel's linear RGB.
+    fn decode(self, texel: &[u8]) -> [f32; 3] {
+        match self {
+            Self::Bgra8 => [texel[2], texel[1], texel[0]].map(|c| f32::from(c) / 255.0),
+            Self::Srgb8 => [texel[0], texel[1], texel[2]].map(|c| {
+                let x = f32::from(c) / 255.0;
+                if x <= 0.04045 {
+                    x / 12.92
+                } else {
+                    ((x + 0.055) / 1.055).powf(2.4)
+                }
+            }),
+            Self::Rgba16f => std::array::from_fn(|c| {
+                half::f16::from_le_bytes([texel[2 * c], texel[2 * c + 1]]).to_f32()
+            }),
+        }
+    }
+}
 
 const MESH_VERTEX: &str = r#"#version 460
 layout(location = 0) in vec3 position;
@@ -66,8 +113,8 @@ void main() { color = vec4(frag_colour, 1.0); }
 pub struct Output {
     pub width: u32,
     pub height: u32,
-    /// The last frame, 8-bit RGB (from the BGRA target).
-    pub rgb: Vec<u8>,
+    /// The last frame's linear RGB, decoded from the target's format.
+    pub linear: Vec<[f32; 3]>,
     /// Errors the validation layer reported (when it is installed).
     pub validation_errors: u64,
     /// One line per 100 frames with `--tf-every`.
@@ -77,18 +124,25 @@ pub struct Output {
 }
 
 impl Output {
-    /// The last frame as a float image (opaque, as fractions of 1).
+    /// The last frame as a float image (opaque).
     pub fn image(&self) -> dvr::output::FloatImage {
         dvr::output::FloatImage {
             width: self.width,
             height: self.height,
             pixels: self
-                .rgb
-                .chunks_exact(3)
-                .map(|p| [p[0], p[1], p[2]].map(|c| f32::from(c) / 255.0))
-                .map(|[r, g, b]| [r, g, b, 1.0])
+                .linear
+                .iter()
+                .map(|&[r, g, b]| [r, g, b, 1.0])
                 .collect(),
         }
+    }
+
+    /// The last frame as the PNG stores it: linear, 8 bits.
+    pub fn rgb8(&self) -> Vec<u8> {
+        self.linear
+            .iter()
+            .flat_map(|p| p.map(dvr::output::encode_unorm8))
+            .collect()
     }
 }
 
@@ -106,9 +160,22 @@ pub struct MemorySample {
 #[derive(Clone, Copy, Debug)]
 pub struct RunOptions {
     pub frames: usize,
-    /// Alternate the transfer function every this many frames; `None`: change it once,
-    /// half-way.
+    /// Change the transfer function every this many frames (alternating, the scene's last);
+    /// `None`: once, half-way.
     pub tf_every: Option<usize>,
+    pub format: HostFormat,
+    pub frames_in_flight: usize,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            frames: 30,
+            tf_every: Some(10),
+            format: HostFormat::Bgra8,
+            frames_in_flight: 2,
+        }
+    }
 }
 
 static VALIDATION_ERRORS: AtomicU64 = AtomicU64::new(0);
@@ -123,22 +190,19 @@ unsafe extern "system" fn on_message(
         VALIDATION_ERRORS.fetch_add(1, Ordering::Relaxed);
         // SAFETY: the loader passes valid callback data.
         let message = unsafe { CStr::from_ptr((*data).p_message) };
-        eprintln!("embed: validation error: {}", message.to_string_lossy());
+        eprintln!("host: validation error: {}", message.to_string_lossy());
     }
     vk::FALSE
 }
 
 fn main() -> ExitCode {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "usage: embed OUT.png [--frames N] [--tf-every K] [--scene S]";
+    let usage = "usage: host OUT.png [--frames N] [--tf-every K] [--format bgra8|rgba16f|srgb8] [--frames-in-flight F] [--scene S]";
     let Some(out) = args.first().filter(|a| !a.starts_with("--")) else {
         eprintln!("{usage}");
         return ExitCode::from(2);
     };
-    let mut options = RunOptions {
-        frames: 8,
-        tf_every: None,
-    };
+    let mut options = RunOptions::default();
     let mut scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenes/embed.toml");
     let mut rest = args[1..].iter();
     while let Some(flag) = rest.next() {
@@ -150,6 +214,12 @@ fn main() -> ExitCode {
         match (flag.as_str(), count) {
             ("--frames", Some(n)) if n >= 2 => options.frames = n,
             ("--tf-every", Some(k)) if k >= 1 => options.tf_every = Some(k),
+            ("--frames-in-flight", Some(f)) if (1..=16).contains(&f) => {
+                options.frames_in_flight = f
+            }
+            ("--format", _) if value == "bgra8" => options.format = HostFormat::Bgra8,
+            ("--format", _) if value == "rgba16f" => options.format = HostFormat::Rgba16f,
+            ("--format", _) if value == "srgb8" => options.format = HostFormat::Srgb8,
             ("--scene", _) => scene = value.into(),
             _ => {
                 eprintln!("{usage}");
@@ -162,27 +232,27 @@ fn main() -> ExitCode {
             for line in &output.report {
                 println!("{line}");
             }
-            let image = image::RgbImage::from_raw(output.width, output.height, output.rgb);
+            let image = image::RgbImage::from_raw(output.width, output.height, output.rgb8());
             let written = image
                 .ok_or_else(|| "the frame has the wrong size".to_owned())
                 .and_then(|i| i.save(out).map_err(|e| e.to_string()));
             match written {
                 Ok(()) if output.validation_errors == 0 => {
-                    println!("embed: wrote {out}");
+                    println!("host: wrote {out}");
                     ExitCode::SUCCESS
                 }
                 Ok(()) => {
-                    eprintln!("embed: {} validation errors", output.validation_errors);
+                    eprintln!("host: {} validation errors", output.validation_errors);
                     ExitCode::FAILURE
                 }
                 Err(e) => {
-                    eprintln!("embed: {out}: {e}");
+                    eprintln!("host: {out}: {e}");
                     ExitCode::from(2)
                 }
             }
         }
         Err(e) => {
-            eprintln!("embed: {e}");
+            eprintln!("host: {e}");
             ExitCode::from(2)
         }
     }
@@ -231,7 +301,7 @@ pub fn run(scene_path: &Path, options: &RunOptions) -> Fallible<Output> {
         };
         let extensions = [dvr::ash::ext::debug_utils::NAME.as_ptr()];
         let app = vk::ApplicationInfo::default()
-            .application_name(c"embed")
+            .application_name(c"dvr example host")
             .api_version(vk::API_VERSION_1_3);
         let instance = entry
             .create_instance(
@@ -329,6 +399,7 @@ pub fn run(scene_path: &Path, options: &RunOptions) -> Fallible<Output> {
                 device: &device,
                 allocator: &allocator,
                 extent: vk::Extent2D { width, height },
+                format: options.format,
             };
             let output = engine.render(&ctx, pool, queue, (&scene, &volume), options);
             device
@@ -338,7 +409,7 @@ pub fn run(scene_path: &Path, options: &RunOptions) -> Fallible<Output> {
         })();
         device.destroy_command_pool(pool, None);
         if Arc::strong_count(&allocator) != 1 {
-            eprintln!("embed: the library kept a reference to the host's allocator");
+            eprintln!("host: the library kept a reference to the host's allocator");
         }
         drop(allocator);
         device.destroy_device(None);
@@ -355,6 +426,7 @@ struct Engine<'a> {
     device: &'a dvr::ash::Device,
     allocator: &'a Arc<Mutex<Allocator>>,
     extent: vk::Extent2D,
+    format: HostFormat,
 }
 
 impl Engine<'_> {
@@ -371,19 +443,21 @@ impl Engine<'_> {
         let device = self.device;
         let err = |e: dvr::Error| e.to_string();
         // The volume, its transfer function (a first one, then the scene's), and a renderer
-        // built for the engine's target: BGRA colour, its depth, two frames in flight.
+        // built for the engine's target: its colour format, its depth, its frames in flight.
+        let frames_in_flight = options.frames_in_flight;
+        let color_format = self.format.vk();
         let texture = VolumeTexture::upload(ctx, volume, UploadOptions::default()).map_err(err)?;
         let first_tf = recoloured(&scene.transfer).map_err(err)?;
         let mut table = TransferTexture::new(ctx, &first_tf, table_size_for(ctx)).map_err(err)?;
         let mut staging = table
-            .staging_ring(ctx, FRAMES_IN_FLIGHT as u32)
+            .staging_ring(ctx, frames_in_flight as u32)
             .map_err(err)?;
         let desc = TargetDesc {
-            color_format: COLOR_FORMAT,
+            color_format,
             depth_format: Some(DEPTH_FORMAT),
             samples: vk::SampleCountFlags::TYPE_1,
             extent: self.extent,
-            frames_in_flight: FRAMES_IN_FLIGHT as u32,
+            frames_in_flight: frames_in_flight as u32,
             host_scope: None,
         };
         let (mut renderer, _) =
@@ -401,12 +475,14 @@ impl Engine<'_> {
         };
         let meshes = MeshPipeline::new(self, &scene.opaque)?;
         let readback = self.buffer(
-            u64::from(self.extent.width) * u64::from(self.extent.height) * 4,
+            u64::from(self.extent.width)
+                * u64::from(self.extent.height)
+                * self.format.texel_bytes() as u64,
             vk::BufferUsageFlags::TRANSFER_DST,
             MemoryLocation::GpuToCpu,
         )?;
         let mut slots = Vec::new();
-        for _ in 0..FRAMES_IN_FLIGHT {
+        for _ in 0..frames_in_flight {
             let cmd = device
                 .allocate_command_buffers(
                     &vk::CommandBufferAllocateInfo::default()
@@ -416,7 +492,7 @@ impl Engine<'_> {
                 .map_err(vk_err("vkAllocateCommandBuffers"))?[0];
             slots.push(FrameSlot {
                 color: self.image(
-                    COLOR_FORMAT,
+                    color_format,
                     vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::TRANSFER_SRC,
                     vk::ImageAspectFlags::COLOR,
                 )?,
@@ -436,7 +512,7 @@ impl Engine<'_> {
         let mut update_us = Vec::new();
         let outcome = (|| -> Fallible<()> {
             for frame in 0..options.frames {
-                let index = frame % FRAMES_IN_FLIGHT;
+                let index = frame % frames_in_flight;
                 let slot = &slots[index];
                 device
                     .wait_for_fences(&[slot.fence], true, u64::MAX)
@@ -460,8 +536,9 @@ impl Engine<'_> {
                 };
                 let recording = Instant::now();
                 if change {
+                    // Alternating so that the last update is the scene's function.
                     let later = match options.tf_every {
-                        Some(k) => (frame / k) % 2 == 1,
+                        Some(k) => ((options.frames - 1) / k - frame / k) % 2 == 0,
                         None => frame > 0,
                     };
                     let tf = if later { &scene.transfer } else { &first_tf };
@@ -475,7 +552,7 @@ impl Engine<'_> {
                 let target = TargetView {
                     image: slot.color.image,
                     view: slot.color.view,
-                    format: COLOR_FORMAT,
+                    format: color_format,
                     extent: self.extent,
                     region: None,
                     depth: Some(dvr::render::DepthView::read_only(
@@ -524,14 +601,14 @@ impl Engine<'_> {
             .device_wait_idle()
             .map_err(vk_err("vkDeviceWaitIdle"))?;
         outcome?;
-        let bgra = readback
+        let texels = readback
             .1
             .as_ref()
             .and_then(|a| a.mapped_slice())
             .ok_or("the readback buffer is not mapped")?;
-        let rgb = bgra
-            .chunks_exact(4)
-            .flat_map(|p| [p[2], p[1], p[0]])
+        let linear = texels
+            .chunks_exact(self.format.texel_bytes())
+            .map(|texel| self.format.decode(texel))
             .collect();
         drop(renderer);
         for slot in slots {
@@ -544,7 +621,7 @@ impl Engine<'_> {
         Ok(Output {
             width: self.extent.width,
             height: self.extent.height,
-            rgb,
+            linear,
             validation_errors: 0,
             report,
             memory,
@@ -809,7 +886,7 @@ impl MeshPipeline {
             vk::PipelineColorBlendStateCreateInfo::default().attachments(&blend_attachments);
         let dynamic_states = [vk::DynamicState::VIEWPORT, vk::DynamicState::SCISSOR];
         let dynamic = vk::PipelineDynamicStateCreateInfo::default().dynamic_states(&dynamic_states);
-        let formats = [COLOR_FORMAT];
+        let formats = [engine.format.vk()];
         let mut rendering = vk::PipelineRenderingCreateInfo::default()
             .color_attachment_formats(&formats)
             .depth_attachment_format(DEPTH_FORMAT);
