@@ -79,9 +79,26 @@ impl Session {
             warnings: Vec::new(),
             ..s.clone()
         };
-        if built_for(scene) == built_for(&self.scene) && desc == self.desc {
-            self.scene = scene.clone();
-            return Ok(());
+        if built_for(scene) == built_for(&self.scene) {
+            if desc == self.desc {
+                self.scene = scene.clone();
+                return Ok(());
+            }
+            // A new size alone: the renderer replaces its target-sized images, the quads get
+            // a depth buffer of the size (no rebuild, docs/EMBEDDING.md "Targets").
+            if desc
+                == (TargetDesc {
+                    extent: desc.extent,
+                    ..self.desc
+                })
+            {
+                let opaque = opaque_quads(&self.ctx, scene, &desc)?;
+                self.renderer.resize(desc.extent)?;
+                self.opaque = opaque;
+                self.desc = desc;
+                self.scene = scene.clone();
+                return Ok(());
+            }
         }
         let texture = volume_changed
             .then(|| upload_volume(&self.ctx, scene))
@@ -191,7 +208,14 @@ fn build(
     desc: TargetDesc,
 ) -> Result<Built> {
     let desc = with_depth(scene, desc);
-    let opaque = (!scene.opaque.is_empty())
+    let opaque = opaque_quads(ctx, scene, &desc)?;
+    let (renderer, warning) = build_renderer(ctx, scene, textures, &desc)?;
+    Ok((renderer, opaque, desc, warning))
+}
+
+/// The scene's quads and a depth buffer of the target's size, when it has any.
+fn opaque_quads(ctx: &Context, scene: &Scene, desc: &TargetDesc) -> Result<Option<OpaqueScene>> {
+    (!scene.opaque.is_empty())
         .then(|| {
             OpaqueScene::new(
                 ctx,
@@ -201,7 +225,5 @@ fn build(
                 DepthDirection::Reversed,
             )
         })
-        .transpose()?;
-    let (renderer, warning) = build_renderer(ctx, scene, textures, &desc)?;
-    Ok((renderer, opaque, desc, warning))
+        .transpose()
 }
