@@ -1,6 +1,7 @@
 //! Volume data on the CPU: voxels at their stored precision, spacing, and the window that maps
 //! raw values to the normalised scalar `s` of docs/MODEL.md §1. The GPU side lives in [`texture`].
 
+pub mod bricks;
 pub mod gradient;
 pub mod nifti;
 pub mod nrrd;
