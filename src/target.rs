@@ -264,8 +264,14 @@ impl TargetDesc {
                 ),
             });
         }
+        if self.samples.as_raw().count_ones() != 1 {
+            return Err(Error::invalid(format!(
+                "a target's samples per pixel is one count, got {:?}",
+                self.samples
+            )));
+        }
         let counts = limits.framebuffer_color_sample_counts;
-        if self.samples.as_raw().count_ones() != 1 || !counts.contains(self.samples) {
+        if !counts.contains(self.samples) {
             return Err(Error::DeviceLimit {
                 what: format!("a target of {:?} samples per pixel", self.samples),
                 reason: format!("the device renders colour with {counts:?}"),
@@ -372,7 +378,7 @@ impl TargetView {
         let region = self.region();
         if self.format != desc.color_format || region.extent != desc.extent {
             return Err(Error::invalid(format!(
-                "the target is {:?} {}x{}, the renderer was made for {:?} {}x{}",
+                "the target is {:?} with a {}x{} region, the renderer was made for {:?} {}x{}",
                 self.format,
                 region.extent.width,
                 region.extent.height,

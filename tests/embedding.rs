@@ -989,7 +989,7 @@ fn a_table_update_built_on_the_gpu_matches_the_cpu_table() {
         })
         .collect();
     many.sort_by(|a, b| a[0].total_cmp(&b[0]));
-    let functions: [(&str, Vec<[f64; 5]>); 5] = [
+    let functions: [(&str, Vec<[f64; 5]>); 6] = [
         (
             "ramp",
             vec![[0.0, 0.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.5, 0.2, 0.2]],
@@ -1016,6 +1016,15 @@ fn a_table_update_built_on_the_gpu_matches_the_cpu_table() {
             ],
         ),
         ("one point", vec![[0.4, 0.1, 0.8, 0.3, 0.05]]),
+        (
+            "segments narrower than an entry, around entries 3 of 7 and 8192 of 16384",
+            vec![
+                [0.5 - 1e-13, 0.0, 1.0, 0.0, 0.1],
+                [0.5 + 1e-13, 1.0, 0.0, 0.5, 0.6],
+                [8192.0 / 16383.0 - 1e-13, 0.2, 0.2, 0.2, 0.0],
+                [8192.0 / 16383.0 + 1e-13, 1.0, 1.0, 1.0, 0.8],
+            ],
+        ),
         ("5000 points: built on the CPU", many),
     ];
     let blank = TransferFunction::from_rows(&[[0.0; 5]], 1.0 / 256.0).expect("tf");

@@ -305,6 +305,18 @@ fn a_resized_renderer_draws_what_one_built_at_the_new_size_does() {
             let before = host.render(&first_target, None);
 
             host.renderer.resize(extent(second)).expect("resize");
+            // Frames prepared before the resize are for the old extent: prepared again.
+            let new = second_target.view();
+            // SAFETY: refused before anything is recorded.
+            let stale = unsafe {
+                host.renderer
+                    .cmd_draw(vk::CommandBuffer::null(), 0, &new, None)
+            };
+            let message = stale.expect_err("a frame prepared before").to_string();
+            assert!(
+                message.contains("prepare was not called"),
+                "{name}: {message}"
+            );
             host.resize_image(second);
             let resized = host.render(&second_target, None);
             let mut fresh = Host::new(ctx, scene(case, true), second, desc(second));
@@ -528,6 +540,27 @@ fn the_last_pass_recorded_in_the_hosts_scope_draws_what_cmd_draw_does() {
                 Ok(())
             });
             assert_images_close(&name, &actual, &expected, &SAME);
+
+            // The last pass for another region than the work before the scope: refused.
+            host.render_with(&big, Some(region), |host, cmd, target| {
+                let moved = TargetView {
+                    region: Some(vk::Rect2D {
+                        offset: vk::Offset2D { x: 8, y: 11 },
+                        ..region
+                    }),
+                    ..*target
+                };
+                // SAFETY: the work before the scope is recorded; the last pass is refused
+                // before anything is recorded.
+                let refused = unsafe {
+                    host.renderer.cmd_draw_before_scope(cmd, 0, target, None)?;
+                    host.renderer
+                        .cmd_draw_in_scope(vk::CommandBuffer::null(), 0, &moved)
+                };
+                let message = refused.expect_err("another region").to_string();
+                assert!(message.contains("is for the region"), "{name}: {message}");
+                Ok(())
+            });
         }
     });
 }

@@ -5,11 +5,13 @@
 // wrote the pieces into the same slot, after the table's texels.
 //
 // A piece is 16 words: its RGBA at its start and end (`from`, `to`), its transparency 1 - a
-// at both (computed in f64: no cancellation for a near 1), the fractions of its start and end
-// in entries and its inverse width in entries (0 for a constant piece), then its first entry
-// and the whole entries of its start and end. The weights of both ends come from integers
-// (i - whole) and a fraction, each from its own end, and values are sums of non-negative
-// terms, so no step here cancels: each keeps a few units in the last place.
+// at both (computed in f64: no cancellation for a near 1), how far its first entry lies past
+// its start and its last entry short of its end (in entries, measured in f64 as the CPU's
+// table measures them), and its inverse width in entries (0 for a constant piece), then its
+// first entry (twice: the search's key and the weight's origin) and its last. The weights of
+// both ends come from an integer (entries from that end) and that distance, each from its own
+// end, and values are sums of non-negative terms, so no step here cancels: each keeps a few
+// units in the last place.
 
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
 
@@ -51,7 +53,7 @@ uint piece_of(uint entry) {
     return lo;
 }
 
-// 2 atanh(u) / (2 u) for |u| <= 0.1716: the series to u^10 / 11 leaves 6e-12 relative.
+// 2 atanh(u) / (2 u) for |u| <= 0.1716: the series to u^10 / 11 leaves 5e-11 relative.
 float atanh_series(float u) {
     float v = u * u;
     return 1.0 + v * (1.0 / 3.0 + v * (1.0 / 5.0 + v * (1.0 / 7.0 + v * (1.0 / 9.0 + v / 11.0))));
@@ -97,13 +99,15 @@ void main() {
     if (place.w > 0.0) {
         uint start = piece_uint(piece, 13);
         uint end = piece_uint(piece, 14);
-        w = clamp((float(int(entry) - int(start)) - place.y) * place.w, 0.0, 1.0);
+        w = clamp((float(int(entry) - int(start)) + place.y) * place.w, 0.0, 1.0);
         keep = clamp((float(int(end) - int(entry)) + place.z) * place.w, 0.0, 1.0);
     }
     vec4 rgba = from * keep + to * w;
     float transparency = place.x * keep + piece_float(piece, 15) * w;
     vec4 texel = vec4(rgba.rgb, optical_depth(rgba.a, transparency));
     if (push.shape.w == 1) {
+        // Colours past the largest half float are held there, as the CPU's table holds them.
+        texel.rgb = min(texel.rgb, vec3(65504.0));
         slot.words[2 * entry] = packHalf2x16(texel.rg);
         slot.words[2 * entry + 1] = packHalf2x16(texel.ba);
     } else {

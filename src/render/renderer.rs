@@ -6,7 +6,7 @@
 //! the scene renderer, the benchmarks and an embedding host drive every method alike, through
 //! a `Box<dyn Renderer>`.
 
-use std::cell::{Cell, RefCell};
+use std::cell::RefCell;
 
 use ash::vk;
 
@@ -168,75 +168,81 @@ impl Recording {
 pub(crate) struct FramePlans<P> {
     plans: Vec<Option<P>>,
     renderer: &'static str,
-    /// The frames whose work before the host's scope is recorded and whose last pass is not
-    /// yet (a bit per frame index).
-    staged: Cell<u32>,
+    /// Per frame index, the region whose work before the host's scope is recorded and whose
+    /// last pass is not yet: the last pass must be recorded for the same region.
+    staged: RefCell<Vec<Option<vk::Rect2D>>>,
 }
 
 impl<P: Copy> FramePlans<P> {
     /// One empty slot per frame in flight of `target`, for the renderer named `renderer`.
     pub(crate) fn new(target: &TargetDesc, renderer: &'static str) -> Self {
+        let frames = target.frames_in_flight as usize;
         Self {
-            plans: vec![None; target.frames_in_flight as usize],
+            plans: vec![None; frames],
             renderer,
-            staged: Cell::new(0),
+            staged: RefCell::new(vec![None; frames]),
         }
     }
 
-    /// Frame `frame`'s plan for [`Renderer::cmd_draw_before_scope`], which it marks as
-    /// waiting for its last pass; refused for a target the renderer records its own scopes on.
-    pub(crate) fn stage(&self, frame: usize, target: &TargetDesc) -> Result<P> {
-        if target.host_scope.is_none() {
-            return Err(Error::invalid(format!(
-                "{} was made for scopes of its own (TargetDesc::host_scope is None): record it with cmd_draw",
-                self.renderer
-            )));
-        }
-        let plan = self.prepared(frame)?;
-        self.staged.set(self.staged.get() | 1 << frame);
-        Ok(plan)
-    }
-
-    /// Frame `frame`'s plan for [`Renderer::cmd_draw_in_scope`], once its work before the
-    /// scope is recorded.
-    pub(crate) fn unstage(&self, frame: usize) -> Result<P> {
-        let plan = self.prepared(frame)?;
-        let bit = 1 << frame;
-        if self.staged.get() & bit == 0 {
-            return Err(Error::invalid(format!(
-                "{}::cmd_draw_before_scope was not recorded for frame {frame} before cmd_draw_in_scope",
-                self.renderer
-            )));
-        }
-        self.staged.set(self.staged.get() & !bit);
-        Ok(plan)
-    }
-
-    /// Frame `frame`'s plan for `recording`'s part of it ([`Self::for_own_scopes`],
-    /// [`Self::stage`], [`Self::unstage`]).
+    /// Frame `frame`'s plan for `recording`'s part of it into `target`, refused before anything
+    /// is recorded: a target unlike the description `desc`, a frame not prepared, `cmd_draw`
+    /// for a renderer made for the host's scope or the scope's parts for one that is not, and
+    /// a last pass without the work before the scope for that frame and region.
     pub(crate) fn for_recording(
         &self,
         frame: usize,
-        target: &TargetDesc,
+        (desc, target): (&TargetDesc, &TargetView),
         recording: Recording,
     ) -> Result<P> {
-        match recording {
-            Recording::Whole => self.for_own_scopes(frame, target),
-            Recording::BeforeScope => self.stage(frame, target),
-            Recording::InScope => self.unstage(frame),
+        let for_host_scope = desc.host_scope.is_some();
+        if for_host_scope == (recording == Recording::Whole) {
+            return Err(Error::invalid(if for_host_scope {
+                format!(
+                    "{} was made for the host's rendering scope (TargetDesc::host_scope): record it with cmd_draw_before_scope and cmd_draw_in_scope",
+                    self.renderer
+                )
+            } else {
+                format!(
+                    "{} was made for scopes of its own (TargetDesc::host_scope is None): record it with cmd_draw",
+                    self.renderer
+                )
+            }));
         }
+        let plan = self.prepared(frame)?;
+        let mut staged = self.staged.borrow_mut();
+        let region = target.region();
+        if recording == Recording::InScope {
+            match staged[frame] {
+                Some(before) if before == region => {}
+                Some(before) => {
+                    return Err(Error::invalid(format!(
+                        "{}::cmd_draw_in_scope for frame {frame} is for the region {region:?}, cmd_draw_before_scope was for {before:?}",
+                        self.renderer
+                    )))
+                }
+                None => {
+                    return Err(Error::invalid(format!(
+                        "{}::cmd_draw_before_scope was not recorded for frame {frame} before cmd_draw_in_scope",
+                        self.renderer
+                    )))
+                }
+            }
+        }
+        target.check(desc)?;
+        staged[frame] = match recording {
+            Recording::BeforeScope => Some(region),
+            Recording::Whole | Recording::InScope => None,
+        };
+        Ok(plan)
     }
 
-    /// Frame `frame`'s plan for [`Renderer::cmd_draw`]; refused for a target made for the
-    /// host's scope.
-    pub(crate) fn for_own_scopes(&self, frame: usize, target: &TargetDesc) -> Result<P> {
-        if target.host_scope.is_some() {
-            return Err(Error::invalid(format!(
-                "{} was made for the host's rendering scope (TargetDesc::host_scope): record it with cmd_draw_before_scope and cmd_draw_in_scope",
-                self.renderer
-            )));
-        }
-        self.prepared(frame)
+    /// Forgets every frame's plan (a resize: frames are prepared again for the new extent).
+    pub(crate) fn clear(&mut self) {
+        self.plans.iter_mut().for_each(|plan| *plan = None);
+        self.staged
+            .get_mut()
+            .iter_mut()
+            .for_each(|region| *region = None);
     }
 
     pub(crate) fn set(&mut self, frame: usize, plan: P) -> Result<()> {
@@ -247,6 +253,7 @@ impl<P: Copy> FramePlans<P> {
             ))
         })?;
         *slot = Some(plan);
+        self.staged.get_mut()[frame] = None;
         Ok(())
     }
 

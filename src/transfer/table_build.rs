@@ -20,7 +20,7 @@ use crate::vulkan::{Access, Buffer, Context};
 pub(super) const SHADER: &str = "classify/transfer_table.comp";
 /// Words per piece in the slot (`shaders/classify/transfer_table.comp`'s layout).
 const PIECE_WORDS: usize = 16;
-/// Pieces the staging slots hold room for beyond the table (64 KiB): a function of more
+/// Pieces the staging slots hold room for beyond the table (256 KiB): a function of more
 /// control points is built on the CPU instead.
 pub(super) const MAX_PIECES: usize = 4096;
 /// The shader's workgroup size.
@@ -45,29 +45,33 @@ pub(crate) fn interface() -> crate::vulkan::interface::ShaderInterface {
         .push::<TablePush>()
 }
 
+/// The build's descriptor set for frame slot `frame`.
+fn build_set(ctx: &Context, frame: usize) -> Result<DescriptorSet> {
+    let name = format!("transfer table build, frame {frame}");
+    DescriptorSet::with_bindings(ctx, &BINDINGS, vk::ShaderStageFlags::COMPUTE, &name)
+}
+
 /// The bytes a staging slot needs for a table of `table_bytes` and its pieces.
 pub(super) fn slot_bytes(table_bytes: u64) -> u64 {
     table_bytes + (MAX_PIECES * PIECE_WORDS * 4) as u64
 }
 
-/// The pipeline and a descriptor set per frame slot (pointed at that frame's staging slot as
-/// each update is recorded).
+/// The pipeline and a descriptor set per frame slot, pointed at the staging slot the frame's
+/// last update used (rewritten only for another buffer: a set bound in a command buffer
+/// still recording must not change).
 pub(super) struct TableBuild {
     ctx: Context,
     pipeline: Pipeline,
-    sets: Vec<DescriptorSet>,
+    sets: Vec<(DescriptorSet, vk::Buffer)>,
 }
 
 impl TableBuild {
     pub(super) fn new(ctx: &Context, frames_in_flight: u32) -> Result<Self> {
-        let sets = (0..frames_in_flight.max(1))
-            .map(|frame| {
-                let name = format!("transfer table build, frame {frame}");
-                DescriptorSet::with_bindings(ctx, &BINDINGS, vk::ShaderStageFlags::COMPUTE, &name)
-            })
+        let sets = (0..frames_in_flight.max(1) as usize)
+            .map(|frame| Ok((build_set(ctx, frame)?, vk::Buffer::null())))
             .collect::<Result<Vec<_>>>()?;
-        let pipeline =
-            Pipeline::compute(ctx, SHADER, &[sets[0].layout()], push_bytes::<TablePush>())?;
+        let layouts = [sets[0].0.layout()];
+        let pipeline = Pipeline::compute(ctx, SHADER, &layouts, push_bytes::<TablePush>())?;
         Ok(Self {
             ctx: ctx.clone(),
             pipeline,
@@ -89,22 +93,31 @@ impl TableBuild {
         }
         let words: &mut [u32] = bytemuck::try_cast_slice_mut(&mut slot[table_bytes..]).ok()?;
         let last_entry = f64::from(entries - 1);
+        // As `TransferFunction::for_each_span` places entry `i`, at `s = i step`.
+        let step = 1.0 / last_entry;
         let mut count = 0;
         tf.for_each_span(entries, |range: Range<usize>, span| {
             if range.is_empty() {
                 return;
             }
-            // Start and end in entries, and the inverse width (0: a constant piece).
-            let (from, to, [start, end], inverse_width) = match span {
+            // The piece's first and last entries, how far (in entries) the first lies past
+            // the segment's start and the last short of its end, measured in `s` as the CPU's
+            // walk measures `s - x` (so each keeps its relative precision, however close an
+            // entry lies to a point), and the inverse width in entries (0: a constant piece).
+            let (first, last) = (range.start, range.end - 1);
+            let at = |i: usize| f64::from(i as u32) * step;
+            let (from, to, [past_start, short_of_end], inverse_width) = match span {
                 Span::Constant(rgba) => (rgba, rgba, [0.0; 2], 0.0),
                 Span::Linear(p0, p1) => (
                     p0.rgba,
                     p1.rgba,
-                    [p0.x * last_entry, p1.x * last_entry],
+                    [
+                        (at(first) - p0.x) * last_entry,
+                        (p1.x - at(last)) * last_entry,
+                    ],
                     1.0 / ((p1.x - p0.x) * last_entry),
                 ),
             };
-            let (start_whole, end_whole) = (start.floor(), end.floor());
             let floats = [
                 from[0],
                 from[1],
@@ -115,17 +128,17 @@ impl TableBuild {
                 to[2],
                 to[3],
                 1.0 - from[3],
-                start - start_whole,
-                end - end_whole,
+                past_start,
+                short_of_end,
                 inverse_width,
             ];
             let piece = &mut words[count * PIECE_WORDS..(count + 1) * PIECE_WORDS];
             for (word, value) in piece.iter_mut().zip(floats) {
                 *word = (value as f32).to_bits();
             }
-            piece[12] = range.start as u32;
-            piece[13] = start_whole as u32;
-            piece[14] = end_whole as u32;
+            piece[12] = first as u32;
+            piece[13] = first as u32;
+            piece[14] = last as u32;
             piece[15] = ((1.0 - to[3]) as f32).to_bits();
             count += 1;
         });
@@ -147,17 +160,14 @@ impl TableBuild {
         (half, opaque): (bool, f32),
     ) -> Result<()> {
         while self.sets.len() <= frame {
-            let name = format!("transfer table build, frame {}", self.sets.len());
-            let set = DescriptorSet::with_bindings(
-                &self.ctx,
-                &BINDINGS,
-                vk::ShaderStageFlags::COMPUTE,
-                &name,
-            )?;
-            self.sets.push(set);
+            let set = build_set(&self.ctx, self.sets.len())?;
+            self.sets.push((set, vk::Buffer::null()));
         }
-        let set = &self.sets[frame];
-        set.write_buffer(0, slot);
+        let (set, bound) = &mut self.sets[frame];
+        if *bound != slot.raw() {
+            set.write_buffer(0, slot);
+            *bound = slot.raw();
+        }
         let push = TablePush {
             shape: [entries, pieces, (table_bytes / 4) as u32, u32::from(half)],
             opaque: [opaque, 0.0, 0.0, 0.0],

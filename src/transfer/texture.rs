@@ -382,7 +382,9 @@ fn write_entries(
         if f32_texels {
             at.copy_from_slice(bytemuck::bytes_of(&entry));
         } else {
-            at.copy_from_slice(bytemuck::bytes_of(&entry.map(half::f16::from_f32)));
+            // Colours past the largest half float are held there (the GPU build does too).
+            let halves = entry.map(|c| half::f16::from_f32(c.min(65504.0)));
+            at.copy_from_slice(bytemuck::bytes_of(&halves));
         }
     });
     Ok(())

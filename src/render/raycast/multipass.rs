@@ -315,10 +315,9 @@ impl Renderer for MultipassRaycaster {
         (target, marks): (&TargetView, Option<&PassMarks>),
         recording: Recording,
     ) -> Result<()> {
-        let passes = self
-            .pass_counts
-            .for_recording(frame_index, &self.target, recording)?;
-        target.check(&self.target)?;
+        let passes =
+            self.pass_counts
+                .for_recording(frame_index, (&self.target, target), recording)?;
         // SAFETY: upheld by the caller.
         unsafe {
             let set = if recording.before_last_pass() {
@@ -347,6 +346,7 @@ impl Renderer for MultipassRaycaster {
         );
         self.images = images;
         self.target = target;
+        self.pass_counts.clear();
         Ok(())
     }
 }

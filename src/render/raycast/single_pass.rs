@@ -265,10 +265,9 @@ impl Renderer for Raycaster {
         (target, marks): (&TargetView, Option<&PassMarks>),
         recording: Recording,
     ) -> Result<()> {
-        let step_per_unit = self
-            .prepared
-            .for_recording(frame_index, &self.target, recording)?;
-        target.check(&self.target)?;
+        let step_per_unit =
+            self.prepared
+                .for_recording(frame_index, (&self.target, target), recording)?;
         // SAFETY: upheld by the caller.
         unsafe {
             let set = if recording.before_last_pass() {
@@ -287,6 +286,7 @@ impl Renderer for Raycaster {
     /// from the next `prepare`.
     fn resize(&mut self, extent: vk::Extent2D) -> Result<()> {
         self.target = self.target.resized(&self.ctx, extent)?;
+        self.prepared.clear();
         Ok(())
     }
 

@@ -326,8 +326,7 @@ impl Renderer for HalfAngle {
     ) -> Result<()> {
         let plan = self
             .plans
-            .for_recording(frame_index, &self.target, recording)?;
-        target.check(&self.target)?;
+            .for_recording(frame_index, (&self.target, target), recording)?;
         let device = self.ctx.device();
         // SAFETY: upheld by the caller.
         unsafe {
@@ -347,6 +346,7 @@ impl Renderer for HalfAngle {
         let target = self.target.resized(&self.ctx, extent)?;
         self.eye.resize(&self.ctx, extent)?;
         self.target = target;
+        self.plans.clear();
         Ok(())
     }
 }

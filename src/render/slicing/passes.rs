@@ -24,7 +24,7 @@
 use ash::vk;
 
 use super::{FrameUniforms, SliceOptions, SlicePlan, SliceView};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::model::{Compositing, Gradients, ShadingModel};
 use std::cell::RefCell;
 
@@ -298,15 +298,10 @@ impl Interiors {
     }
 
     /// Replaces the stencil by one covering `[width, height]` from the origin, unless it does.
-    fn cover(&self, ctx: &Context, [width, height]: [u32; 2], shrink: bool) -> Result<()> {
+    fn cover(&self, ctx: &Context, [width, height]: [u32; 2]) -> Result<()> {
         let extent = self.stencil.borrow().extent();
-        let covers = extent.width >= width && extent.height >= height;
-        if !covers || (shrink && (extent.width, extent.height) != (width, height)) {
-            let size = if shrink {
-                [width, height]
-            } else {
-                [extent.width.max(width), extent.height.max(height)]
-            };
+        if extent.width < width || extent.height < height {
+            let size = [extent.width.max(width), extent.height.max(height)];
             *self.stencil.borrow_mut() =
                 Self::stencil(ctx, (self.format, self.samples), size, &self.name)?;
         }
@@ -505,6 +500,13 @@ impl SlicePasses {
                     Pass::OntoTarget => target.samples,
                     Pass::Intermediate => vk::SampleCountFlags::TYPE_1,
                 };
+                let counts = ctx.limits().framebuffer_stencil_sample_counts;
+                if !counts.contains(samples) {
+                    return Err(Error::DeviceLimit {
+                        what: format!("{name}: planes' interiors marked at {samples:?} samples"),
+                        reason: format!("the device renders stencil with {counts:?}"),
+                    });
+                }
                 let size = [target.extent.width, target.extent.height];
                 let stencil = Interiors::stencil(ctx, (format, samples), size, name)?;
                 Some(Interiors {
@@ -579,7 +581,7 @@ impl SlicePasses {
                     area.offset.x as u32 + area.extent.width,
                     area.offset.y as u32 + area.extent.height,
                 ];
-                interiors.cover(&self.ctx, corner, false)
+                interiors.cover(&self.ctx, corner)
             }
             _ => Ok(()),
         }
@@ -721,6 +723,17 @@ impl SlicePasses {
         bindings: &SharedBindings,
         extent: vk::Extent2D,
     ) -> Result<()> {
+        // Everything that can fail first, so that a failed resize leaves the slicer as it was.
+        let size = [extent.width, extent.height];
+        let stencil = match &self.interiors {
+            Some(i) => Some(Interiors::stencil(
+                ctx,
+                (i.format, i.samples),
+                size,
+                &i.name,
+            )?),
+            None => None,
+        };
         match &mut self.blending {
             Blending::Direct => {}
             Blending::Accumulated(accumulation) => accumulation.resize(ctx, extent)?,
@@ -729,8 +742,8 @@ impl SlicePasses {
                 sampler,
                 ..
             } => {
-                let format = intermediate.format();
-                *intermediate = RenderTarget::intermediate(ctx, extent, format)?;
+                let resized = RenderTarget::intermediate(ctx, extent, intermediate.format())?;
+                *intermediate = resized;
                 bindings.write_image_later(
                     EXTREMUM_BINDING,
                     intermediate.image().view(),
@@ -739,8 +752,8 @@ impl SlicePasses {
                 );
             }
         }
-        if let Some(interiors) = &self.interiors {
-            interiors.cover(ctx, [extent.width, extent.height], true)?;
+        if let (Some(interiors), Some(stencil)) = (&self.interiors, stencil) {
+            *interiors.stencil.borrow_mut() = stencil;
         }
         Ok(())
     }

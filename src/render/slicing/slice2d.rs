@@ -319,7 +319,7 @@ impl Renderer for Slice2d {
     ) -> Result<()> {
         let plan = self
             .plans
-            .for_recording(frame_index, &self.core.target, recording)?;
+            .for_recording(frame_index, (&self.core.target, target), recording)?;
         let stack = self.stacks.stack(plan.axis).view();
         let sampler = self.stacks.sampler().raw();
         let bind = |bindings: &crate::render::bindings::SharedBindings| {
@@ -345,7 +345,9 @@ impl Renderer for Slice2d {
     }
 
     fn resize(&mut self, extent: vk::Extent2D) -> Result<()> {
-        self.core.resize(extent)
+        self.core.resize(extent)?;
+        self.plans.clear();
+        Ok(())
     }
 
     /// Recomputes the gradients and the classified volume, where there are, then refills the

@@ -120,7 +120,9 @@ impl Renderer for Slice3d {
     }
 
     fn resize(&mut self, extent: vk::Extent2D) -> Result<()> {
-        self.core.resize(extent)
+        self.core.resize(extent)?;
+        self.plans.clear();
+        Ok(())
     }
 
     unsafe fn cmd_record(
@@ -132,7 +134,7 @@ impl Renderer for Slice3d {
     ) -> Result<()> {
         let plan = self
             .plans
-            .for_recording(frame_index, &self.core.target, recording)?;
+            .for_recording(frame_index, (&self.core.target, target), recording)?;
         // SAFETY: as this call's: outside a rendering scope, after the table's update.
         let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
         // SAFETY: upheld by the caller.
