@@ -152,3 +152,76 @@ fn recorded_updates_replace_the_voxels() {
         }
     });
 }
+
+/// A bricked volume's pool, sampled through its page table at the single image's texture
+/// coordinates, gives what the single image gives: the same texels at the same fractional
+/// position, so the filter weighs them alike, for every voxel type, brick sizes 8 to 64 on a
+/// volume no axis of which is a multiple of them, at random points, on and beside every brick
+/// face, at the volume's edges and past them (clamped), and one voxel either side of each
+/// (where central differences sample). What may differ is the rounding of the coordinate:
+/// a few units in the last place of an f32 position, which a device with `b` sub-texel bits
+/// can turn into one step of its weights, `2^-b` of the difference between neighbours
+/// (at most the whole range, 1), and an 8-bit volume filtered in 8 bits one unit more.
+#[test]
+fn a_bricked_pool_samples_what_the_single_image_does() {
+    use dvr::probe::{sample_bricked, sample_volume};
+    use dvr::volume::bricks::BrickSize;
+    use dvr::volume::pool::BrickPool;
+    with_context(|ctx| {
+        let dims = [37u32, 20, 11];
+        let count = dims.iter().map(|&d| d as usize).product();
+        let bits = ctx.limits().sub_texel_precision_bits;
+        let mut rng = Rng::new(28);
+        // Points: random, then along each axis every brick face of 8 and its neighbours, the
+        // edges and past them, each also one voxel either side.
+        let mut points: Vec<[f32; 3]> = (0..2000)
+            .map(|_| [rng.unit(), rng.unit(), rng.unit()].map(|c| (c * 1.1 - 0.05) as f32))
+            .collect();
+        for axis in 0..3 {
+            let n = dims[axis] as f64;
+            let faces = (0..=dims[axis] / 8).map(|b| f64::from(b * 8));
+            for face in faces {
+                for offset in [-1.0, -0.5, -1e-3, 0.0, 1e-3, 0.5, 1.0] {
+                    for shift in [-1.0, 0.0, 1.0] {
+                        let mut t = [rng.unit(), rng.unit(), rng.unit()];
+                        t[axis] = (face + offset + shift + 0.5) / n;
+                        points.push(t.map(|c| c as f32));
+                    }
+                }
+            }
+        }
+        for kind in ["u8", "u16", "i16", "f32"] {
+            let data = random_data(kind, count, &mut rng);
+            let volume = Volume::new(dims, [1.0, 0.7, 1.3], data).expect("volume");
+            let texture = VolumeTexture::upload(ctx, &volume, UploadOptions::default())
+                .expect("single image");
+            let single = sample_volume(ctx, &texture, &points).expect("probe");
+            // The texel values' range, to scale the bound for types not normalised to [0, 1].
+            let range = single.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1.0);
+            let eight_bit = if kind == "u8" { 1.0 / 255.0 } else { 0.0 };
+            let bound = range * (0.5f32.powi(bits as i32) + 1e-4) + eight_bit;
+            for size in [8, 16, 64] {
+                let pool = BrickPool::upload(ctx, &volume, BrickSize::new(size).expect("size"))
+                    .expect("pool");
+                let bricked = sample_bricked(ctx, &pool, &points).expect("probe");
+                let (worst, at) = single
+                    .iter()
+                    .zip(&bricked)
+                    .enumerate()
+                    .map(|(i, (s, b))| ((s - b.expect("every brick resident")).abs(), i))
+                    .fold((0.0f32, 0), |w, d| if d.0 > w.0 { d } else { w });
+                println!(
+                    "{kind} bricks of {size}: worst difference {worst:e} at {:?}",
+                    points[at]
+                );
+                assert!(
+                    worst <= bound,
+                    "{kind} bricks of {size}: {} through the pool, {} from the single image at {:?} (bound {bound})",
+                    bricked[at].unwrap_or(f32::NAN),
+                    single[at],
+                    points[at]
+                );
+            }
+        }
+    });
+}

@@ -3,6 +3,7 @@
 // can compare the GPU's reconstruction with the CPU's.
 //! variant volume PROBE_VOLUME
 //! variant table PROBE_TABLE
+//! variant bricked PROBE_VOLUME PROBE_BRICKED
 
 layout(local_size_x = 64) in;
 
@@ -15,12 +16,28 @@ layout(set = 0, binding = 1, std430) readonly buffer Coordinates { vec4 coordina
 layout(set = 0, binding = 2, std430) writeonly buffer Results { vec4 results[]; };
 layout(push_constant) uniform Push { uint count; } push;
 
+#ifdef PROBE_BRICKED
+// `probed` is the pool; coordinates are the single image's.
+layout(set = 0, binding = 3) uniform usampler3D page_table;
+layout(set = 0, binding = 4, std140) uniform BrickPool {
+    uvec4 dims;
+    uvec4 bricks;
+    uvec4 brick;
+    uvec4 slots;
+} pool;
+#include "../common/bricks.glsl"
+#endif
+
 void main() {
     uint i = gl_GlobalInvocationID.x;
     if (i >= push.count) {
         return;
     }
-#ifdef PROBE_VOLUME
+#if defined(PROBE_BRICKED)
+    bool resident;
+    vec3 t = pool_coordinate(coordinates[i].xyz, resident);
+    results[i] = resident ? textureLod(probed, t, 0.0) : vec4(-1.0);
+#elif defined(PROBE_VOLUME)
     results[i] = textureLod(probed, coordinates[i].xyz, 0.0);
 #else
     results[i] = textureLod(probed, coordinates[i].x, 0.0);

@@ -5,6 +5,7 @@ pub mod bricks;
 pub mod gradient;
 pub mod nifti;
 pub mod nrrd;
+pub mod pool;
 pub mod raw;
 pub mod samples;
 pub mod stacks;

@@ -96,7 +96,7 @@ impl TexelEncoding {
     }
 
     /// Turns little-endian f32 voxels into texels, in place.
-    fn encode_f32(&self, bytes: &mut [u8]) {
+    pub(super) fn encode_f32(&self, bytes: &mut [u8]) {
         if self.recentred() {
             let shift = self.stored_shift();
             for word in bytes.chunks_exact_mut(4) {
@@ -351,7 +351,7 @@ fn volume_bytes(dims: [u32; 3], encoding: &TexelEncoding) -> u64 {
 }
 
 /// i16 two's complement <-> u16 biased by 32768: flip the sign bit of each little-endian word.
-fn flip_sign_bits(bytes: &mut [u8]) {
+pub(super) fn flip_sign_bits(bytes: &mut [u8]) {
     for high in bytes.iter_mut().skip(1).step_by(2) {
         *high ^= 0x80;
     }

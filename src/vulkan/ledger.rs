@@ -42,6 +42,10 @@ pub enum Role {
     Target,
     /// The headless host's `[[opaque]]` quads.
     OpaqueGeometry,
+    /// A bricked volume's pool of bricks (a 3D atlas of slots).
+    BrickPool,
+    /// A bricked volume's page tables: each brick's slot in the pool.
+    PageTable,
     /// The device-precision probe's buffers.
     Probe,
     /// One-texel images bound where a binding has nothing to bind (no host depth, no
@@ -50,7 +54,7 @@ pub enum Role {
 }
 
 impl Role {
-    pub const ALL: [Role; 16] = [
+    pub const ALL: [Role; 18] = [
         Self::Volume,
         Self::TransferTable,
         Self::StepTable,
@@ -65,6 +69,8 @@ impl Role {
         Self::Uniforms,
         Self::Target,
         Self::OpaqueGeometry,
+        Self::BrickPool,
+        Self::PageTable,
         Self::Probe,
         Self::Placeholder,
     ];
@@ -86,6 +92,8 @@ impl Role {
             Self::Uniforms => "uniforms",
             Self::Target => "target",
             Self::OpaqueGeometry => "opaque_geometry",
+            Self::BrickPool => "brick_pool",
+            Self::PageTable => "page_table",
             Self::Probe => "probe",
             Self::Placeholder => "placeholder",
         }

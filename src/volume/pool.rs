@@ -1,0 +1,216 @@
+//! A bricked volume on the GPU (docs/MODEL.md, "Bricks and levels"): a pool, one 3D image of
+//! slots each holding one stored brick (its owned voxels and the halo, in the volume's texel
+//! encoding), and a page table per level, a 3D `R32_UINT` image with one entry per brick: its
+//! slot plus one, 0 for a brick not resident. Shaders find a sample's voxels through
+//! `shaders/common/bricks.glsl`'s `pool_coordinate`, which gives the texture coordinate in
+//! the pool where the single 3D image would have been sampled: the same texels, at the same
+//! fractional position, so filtering weighs them alike.
+//!
+//! This first pool keeps every brick of level 0 resident (a slot each); the renderers do not
+//! read it yet (issue 28).
+
+use std::sync::Arc;
+
+use ash::vk;
+
+use super::bricks::{brick_ranges, BrickLayout, BrickSize, LevelGrid, HALO};
+use super::texture::{flip_sign_bits, TexelEncoding};
+use super::{Volume, VoxelData};
+use crate::error::{Error, Result};
+use crate::vulkan::interface::gpu_block;
+use crate::vulkan::staging::{upload_rows, RowLayout, DEFAULT_STAGING_BUDGET};
+use crate::vulkan::Role;
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
+
+gpu_block! {
+    /// The uniform block `BrickPool` of `shaders/common/bricks.glsl` (std140, 64 bytes).
+    pub(crate) struct PoolUniforms {
+        /// The level's voxels per axis, then 0.
+        pub(crate) dims: [u32; 4],
+        /// Its bricks per axis, then 0.
+        pub(crate) bricks: [u32; 4],
+        /// Voxels a brick owns per side, voxels a stored brick has, the halo, then 0.
+        pub(crate) brick: [u32; 4],
+        /// Slots per axis of the pool, then 0.
+        pub(crate) slots: [u32; 4],
+    }
+}
+
+/// Every brick of a volume's level 0 in a pool, and its page table.
+pub struct BrickPool {
+    pool: Arc<Image>,
+    page_table: Arc<Image>,
+    sampler: Arc<Sampler>,
+    table_sampler: Arc<Sampler>,
+    layout: BrickLayout,
+    slots: [u32; 3],
+    ranges: Vec<[f32; 2]>,
+}
+
+impl BrickPool {
+    /// Cuts `volume` into bricks of `size` and uploads every brick of level 0, each to a
+    /// slot of its own (the pool is as large as the volume with its halos).
+    pub fn upload(ctx: &Context, volume: &Volume, size: BrickSize) -> Result<Self> {
+        let layout = BrickLayout::new(volume.dims(), size);
+        let grid = layout.levels()[0];
+        let encoding = TexelEncoding::of_volume(volume);
+        let slots = slot_grid(ctx, grid.count(), size)?;
+        let stored = size.stored();
+        let pool_dims = slots.map(|n| n * stored);
+        let texel = encoding.bytes as usize;
+        let contents = gather(volume, &grid, size, slots, texel);
+        let mut contents = contents;
+        if let VoxelData::I16(_) = volume.data() {
+            flip_sign_bits(&mut contents);
+        }
+        encoding.encode_f32(&mut contents);
+        let usage = vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST;
+        let pool = Image::new(
+            ctx,
+            ImageDesc::new_3d(encoding.format, pool_dims)
+                .usage(usage)
+                .role(Role::BrickPool),
+            "brick pool",
+        )?;
+        upload_image(ctx, &pool, encoding.bytes, &contents)?;
+        let entries: Vec<u32> = (1..=grid.count() as u32).collect();
+        let page_table = Image::new(
+            ctx,
+            ImageDesc::new_3d(vk::Format::R32_UINT, grid.bricks)
+                .usage(usage)
+                .role(Role::PageTable),
+            "page table, level 0",
+        )?;
+        upload_image(ctx, &page_table, 4, bytemuck::cast_slice(&entries))?;
+        Ok(Self {
+            pool: Arc::new(pool),
+            page_table: Arc::new(page_table),
+            sampler: Arc::new(Sampler::linear_clamp(ctx, "brick pool sampler")?),
+            table_sampler: Arc::new(Sampler::nearest_clamp(ctx, "page table sampler")?),
+            ranges: brick_ranges(volume, &grid, size),
+            layout,
+            slots,
+        })
+    }
+
+    /// The pool image (in `ShaderSampled`) and its linear, clamping sampler.
+    pub fn pool(&self) -> (&Image, &Sampler) {
+        (&self.pool, &self.sampler)
+    }
+
+    /// Level 0's page table (in `ShaderSampled`) and a nearest sampler for `texelFetch`.
+    pub fn page_table(&self) -> (&Image, &Sampler) {
+        (&self.page_table, &self.table_sampler)
+    }
+
+    pub fn layout(&self) -> &BrickLayout {
+        &self.layout
+    }
+
+    /// Each brick's range of the normalised scalar over what its samples read.
+    pub fn ranges(&self) -> &[[f32; 2]] {
+        &self.ranges
+    }
+
+    /// What `shaders/common/bricks.glsl` needs to find a brick's slot.
+    pub(crate) fn uniforms(&self) -> PoolUniforms {
+        let grid = self.layout.levels()[0];
+        let size = self.layout.size();
+        let pad = |[x, y, z]: [u32; 3]| [x, y, z, 0];
+        PoolUniforms {
+            dims: pad(grid.dims),
+            bricks: pad(grid.bricks),
+            brick: [size.voxels(), size.stored(), HALO, 0],
+            slots: pad(self.slots),
+        }
+    }
+}
+
+/// Slots per axis for `count` stored bricks within the device's largest 3D image.
+fn slot_grid(ctx: &Context, count: u64, size: BrickSize) -> Result<[u32; 3]> {
+    let max = ctx.limits().max_image_dimension3_d;
+    let per_axis = u64::from((max / size.stored()).max(1));
+    let x = count.min(per_axis);
+    let y = count.div_ceil(x).min(per_axis);
+    let z = count.div_ceil(x * y);
+    if z > per_axis {
+        return Err(Error::DeviceLimit {
+            what: format!("{count} bricks of {} voxels", size.stored()),
+            reason: format!(
+                "a pool holds at most {} of them in a 3D image (maxImageDimension3D {max})",
+                per_axis.pow(3)
+            ),
+        });
+    }
+    Ok([x as u32, y as u32, z as u32])
+}
+
+/// The pool's texels: brick `b` (in index order) in slot `b`, each stored voxel the volume's
+/// voxel it stands for, clamped to the volume's edge, as little-endian bytes of the voxel type.
+fn gather(
+    volume: &Volume,
+    grid: &LevelGrid,
+    size: BrickSize,
+    slots: [u32; 3],
+    texel: usize,
+) -> Vec<u8> {
+    let stored = size.stored() as usize;
+    let pool_dims = slots.map(|n| n as usize * stored);
+    let [nx, ny, _] = grid.dims.map(|n| n as usize);
+    let source = volume.data().as_bytes();
+    let mut contents = vec![0u8; pool_dims.iter().product::<usize>() * texel];
+    let [bx, by, bz] = grid.bricks;
+    let mut slot = 0usize;
+    for k in 0..bz {
+        for j in 0..by {
+            for i in 0..bx {
+                let base = [
+                    slot % slots[0] as usize,
+                    slot / slots[0] as usize % slots[1] as usize,
+                    slot / (slots[0] * slots[1]) as usize,
+                ]
+                .map(|s| s * stored);
+                let origin = [i, j, k].map(|b| i64::from(b * size.voxels()) - i64::from(HALO));
+                for z in 0..stored {
+                    for y in 0..stored {
+                        for x in 0..stored {
+                            let voxel: [usize; 3] = std::array::from_fn(|axis| {
+                                let at = origin[axis] + [x, y, z][axis] as i64;
+                                at.clamp(0, i64::from(grid.dims[axis]) - 1) as usize
+                            });
+                            let from = ((voxel[2] * ny + voxel[1]) * nx + voxel[0]) * texel;
+                            let to = (((base[2] + z) * pool_dims[1] + base[1] + y) * pool_dims[0]
+                                + base[0]
+                                + x)
+                                * texel;
+                            contents[to..to + texel].copy_from_slice(&source[from..from + texel]);
+                        }
+                    }
+                }
+                slot += 1;
+            }
+        }
+    }
+    contents
+}
+
+/// Uploads `contents`, tightly packed texels of `texel_bytes`, into the whole of `image`.
+fn upload_image(ctx: &Context, image: &Image, texel_bytes: u64, contents: &[u8]) -> Result<()> {
+    let layout = RowLayout::of_image(image, texel_bytes);
+    upload_rows(
+        ctx,
+        image,
+        layout,
+        DEFAULT_STAGING_BUDGET,
+        Access::Nothing,
+        Access::ShaderSampled,
+        |first_row, staging| {
+            let start = (first_row * layout.row_bytes) as usize;
+            let chunk = contents
+                .get(start..start + staging.len())
+                .ok_or_else(|| Error::invalid("brick pool contents shorter than the image"))?;
+            staging.copy_from_slice(chunk);
+            Ok(())
+        },
+    )
+}
