@@ -118,12 +118,14 @@ impl Host {
 
     /// The host's quads and depth buffer for an image of `image` pixels.
     fn resize_image(&mut self, image: [u32; 2]) {
+        let target = (FORMAT.vk(), self.renderer.target().samples);
         self.quads = (!self.scene.opaque.is_empty()).then(|| {
-            OpaqueScene::new(
+            let size = extent(image);
+            OpaqueScene::for_target(
                 &self.ctx,
                 &self.scene.opaque,
-                FORMAT.vk(),
-                extent(image),
+                target,
+                size,
                 DepthDirection::Reversed,
             )
             .expect("quads")
@@ -353,10 +355,11 @@ fn a_resized_renderer_draws_what_one_built_at_the_new_size_does() {
     });
 }
 
-/// Drawn into a 4x multisampled image (no host depth: a host resolves its own before the
-/// volume samples it) and resolved, every method gives its single-sampled image except where
-/// a proxy polygon's edge crosses a pixel: there coverage is partial and the resolve averages
-/// the polygon's contribution with what lies under it.
+/// Drawn into a 4x multisampled image over the host's quads (drawn at 4x with a depth buffer
+/// of 4 samples, resolved to sample 0 for the volume to read, as docs/EMBEDDING.md asks of a
+/// host) and resolved, every method gives its single-sampled image except where an edge
+/// crosses a pixel: a quad's, or a proxy polygon's, where coverage is partial and the resolve
+/// averages what covers the pixel's samples.
 #[test]
 fn a_multisampled_target_resolves_to_the_single_sampled_image_inside_the_proxy() {
     with_context(|ctx| {
@@ -386,7 +389,7 @@ fn a_multisampled_target_resolves_to_the_single_sampled_image_inside_the_proxy()
                 samples,
                 ..TargetDesc::offscreen(FORMAT.vk(), size[0], size[1])
             };
-            let mut host = Host::new(ctx, scene(case, false), size, desc);
+            let mut host = Host::new(ctx, scene(case, true), size, desc);
             host.prepare();
             let view = TargetView {
                 image: multi.raw(),
@@ -406,14 +409,8 @@ fn a_multisampled_target_resolves_to_the_single_sampled_image_inside_the_proxy()
                         ),
                     ];
                     dvr::vulkan::barrier::cmd_image_barriers(device, cmd, &barriers);
-                    cmd_clear_target(device, cmd, &view, host.scene.render.background);
-                    cmd_image_barrier(
-                        device,
-                        cmd,
-                        multi.raw(),
-                        (Access::ColorAttachment, Access::ColorAttachment),
-                    );
-                    host.renderer.cmd_draw(cmd, 0, &view, None)?;
+                    let with_depth = host.cmd_host_scene(cmd, &view);
+                    host.renderer.cmd_draw(cmd, 0, &with_depth, None)?;
                     cmd_image_barrier(
                         device,
                         cmd,
@@ -430,14 +427,13 @@ fn a_multisampled_target_resolves_to_the_single_sampled_image_inside_the_proxy()
                 .expect("read");
             let mut alone = Host::new(
                 ctx,
-                scene(case, false),
+                scene(case, true),
                 size,
                 TargetDesc::offscreen(FORMAT.vk(), size[0], size[1]),
             );
             let expected = alone.render(&single, None);
-            // A proxy edge crosses at most the pixels along the box's outline and, for the
-            // slicers, along the outlines of the faces the slices end on: a partly covered
-            // pixel differs by at most the one polygon's contribution there.
+            // Edges cross at most the pixels along the quads' and the box's outlines and, for
+            // the slicers, the outlines of the faces the slices end on: a quarter of the image.
             let edges = Bounds {
                 threshold: SAME.threshold,
                 max_failing_pixels: (size[0] * size[1] / 4) as usize,

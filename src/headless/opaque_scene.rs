@@ -14,7 +14,7 @@ use crate::vulkan::barrier::{cmd_image_barriers, image_barrier_aspect};
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::interface::{gpu_block, push_bytes};
 use crate::vulkan::pipeline::{DepthDesc, GraphicsDesc, Pipeline};
-use crate::vulkan::rendering::{cmd_begin_rendering_in, Load};
+use crate::vulkan::rendering::{cmd_begin_rendering_in, cmd_begin_rendering_resolving_depth, Load};
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc};
 
@@ -49,6 +49,9 @@ pub struct OpaqueScene {
     set: DescriptorSet,
     pipeline: Pipeline,
     depth: Image,
+    /// For a multisampled target: the depth resolved to one sample (sample 0), which the
+    /// volume samples, as a host with multisampled depth resolves it.
+    resolved: Option<Image>,
     direction: DepthDirection,
 }
 
@@ -59,6 +62,19 @@ impl OpaqueScene {
         ctx: &Context,
         quads: &[OpaqueQuad],
         color_format: vk::Format,
+        extent: vk::Extent2D,
+        direction: DepthDirection,
+    ) -> Result<Self> {
+        let target = (color_format, vk::SampleCountFlags::TYPE_1);
+        Self::for_target(ctx, quads, target, extent, direction)
+    }
+
+    /// [`Self::new`] for a colour target of `samples` per pixel: the quads are drawn with a
+    /// depth buffer of as many, resolved (sample 0) into the one-sample depth the volume reads.
+    pub fn for_target(
+        ctx: &Context,
+        quads: &[OpaqueQuad],
+        (color_format, samples): (vk::Format, vk::SampleCountFlags),
         extent: vk::Extent2D,
         direction: DepthDirection,
     ) -> Result<Self> {
@@ -85,13 +101,21 @@ impl OpaqueScene {
         buffer.write(bytes)?;
         let set = DescriptorSet::with_bindings(ctx, &BINDINGS, STAGES, "opaque quads")?;
         set.write_buffer(0, &buffer);
+        let size = [extent.width, extent.height];
+        let usage = vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT | vk::ImageUsageFlags::SAMPLED;
         let depth = Image::new(
             ctx,
-            ImageDesc::new_2d(DEPTH_FORMAT, [extent.width, extent.height]).usage(
-                vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT | vk::ImageUsageFlags::SAMPLED,
-            ),
+            ImageDesc::new_2d(DEPTH_FORMAT, size)
+                .usage(usage)
+                .samples(samples),
             "host depth",
         )?;
+        let resolved = (samples != vk::SampleCountFlags::TYPE_1)
+            .then(|| {
+                let desc = ImageDesc::new_2d(DEPTH_FORMAT, size).usage(usage);
+                Image::new(ctx, desc, "host depth, resolved")
+            })
+            .transpose()?;
         let layouts = [set.layout()];
         let formats = [color_format];
         let compare = match direction {
@@ -108,6 +132,7 @@ impl OpaqueScene {
                     write: true,
                     compare,
                 }),
+                samples,
                 ..GraphicsDesc::new(
                     "opaque/quad.vert",
                     "opaque/quad.frag",
@@ -124,6 +149,7 @@ impl OpaqueScene {
             set,
             pipeline,
             depth,
+            resolved,
             direction,
         })
     }
@@ -144,7 +170,6 @@ impl OpaqueScene {
         clip_from_box: DMat4,
     ) -> TargetView {
         let device = self.ctx.device();
-        let depth = self.depth.raw();
         let aspect = vk::ImageAspectFlags::DEPTH;
         let far = match self.direction {
             DepthDirection::Standard => 1.0,
@@ -154,30 +179,56 @@ impl OpaqueScene {
         let push = QuadPush {
             clip_from_box: clip_from_box.as_mat4().to_cols_array(),
         };
-        let depth_barrier = |from, to| [image_barrier_aspect(depth, aspect, from, to)];
-        // SAFETY: upheld by the caller; the depth image and quads are this scene's own.
+        let barrier = |image: &Image, from, to| image_barrier_aspect(image.raw(), aspect, from, to);
+        // The depth the volume reads: the quads' own, or its resolve.
+        let read = self.resolved.as_ref().unwrap_or(&self.depth);
+        // SAFETY: upheld by the caller; the depth images and quads are this scene's own.
         unsafe {
-            let reused = depth_barrier(Access::Reused, Access::DepthAttachment);
+            let reused: Vec<_> = std::iter::once(barrier(
+                &self.depth,
+                Access::Reused,
+                Access::DepthAttachment,
+            ))
+            .chain(
+                self.resolved
+                    .iter()
+                    .map(|image| barrier(image, Access::Reused, Access::DepthResolve)),
+            )
+            .collect();
             cmd_image_barriers(device, cmd, &reused);
-            cmd_begin_rendering_in(
-                device,
-                cmd,
-                target.region(),
-                &[(target.view, Load::Clear([r, g, b, 0.0]))],
-                Some((self.depth.view(), Some(far))),
-            );
+            let colour = [(target.view, Load::Clear([r, g, b, 0.0]))];
+            match &self.resolved {
+                None => cmd_begin_rendering_in(
+                    device,
+                    cmd,
+                    target.region(),
+                    &colour,
+                    Some((self.depth.view(), Some(far))),
+                ),
+                Some(resolved) => cmd_begin_rendering_resolving_depth(
+                    device,
+                    cmd,
+                    target.region(),
+                    &colour,
+                    ((self.depth.view(), far), resolved.view()),
+                ),
+            }
             self.pipeline.bind(cmd, &[self.set.raw()]);
             self.pipeline.push_constants(cmd, &push);
             device.cmd_draw(cmd, 6 * self.quads, 1, 0, 0);
             device.cmd_end_rendering(cmd);
-            let written = depth_barrier(Access::DepthAttachment, Access::DepthSampled);
+            let written_by = match self.resolved {
+                Some(_) => Access::DepthResolve,
+                None => Access::DepthAttachment,
+            };
+            let written = [barrier(read, written_by, Access::DepthSampled)];
             cmd_image_barriers(device, cmd, &written);
         }
         TargetView {
             depth: Some(DepthView::read_only(
-                self.depth.view(),
+                read.view(),
                 DEPTH_FORMAT,
-                self.depth.usage(),
+                read.usage(),
             )),
             ..*target
         }

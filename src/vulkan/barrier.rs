@@ -28,6 +28,9 @@ pub enum Access {
     ColorAttachment,
     /// Depth or stencil tested and written.
     DepthAttachment,
+    /// A one-sample depth image written by the resolve of a multisampled one, which runs at
+    /// colour attachment output with colour accesses.
+    DepthResolve,
     /// A host's depth read by the renderers: sampled by fragment shaders, and bound read-only
     /// as the depth attachment of the host's scope the volume is drawn in.
     DepthSampled,
@@ -86,6 +89,11 @@ pub fn access_info(access: Access) -> (vk::PipelineStageFlags2, vk::AccessFlags2
         Access::DepthAttachment => (
             S::EARLY_FRAGMENT_TESTS | S::LATE_FRAGMENT_TESTS,
             A::DEPTH_STENCIL_ATTACHMENT_READ | A::DEPTH_STENCIL_ATTACHMENT_WRITE,
+            L::DEPTH_STENCIL_ATTACHMENT_OPTIMAL,
+        ),
+        Access::DepthResolve => (
+            S::COLOR_ATTACHMENT_OUTPUT | S::LATE_FRAGMENT_TESTS,
+            A::COLOR_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_WRITE,
             L::DEPTH_STENCIL_ATTACHMENT_OPTIMAL,
         ),
         Access::DepthSampled => (

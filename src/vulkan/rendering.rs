@@ -51,6 +51,47 @@ pub unsafe fn cmd_begin_rendering_in(
     unsafe { begin_rendering(device, cmd, area, colors, (depth, None)) };
 }
 
+/// [`cmd_begin_rendering_in`] with a multisampled depth view cleared to `clear`, resolved at
+/// the scope's end (sample 0) into `resolved`, a one-sample depth view: both in
+/// `DEPTH_STENCIL_ATTACHMENT_OPTIMAL`; the multisampled depth is not kept.
+///
+/// # Safety
+/// As [`cmd_begin_rendering_in`].
+pub unsafe fn cmd_begin_rendering_resolving_depth(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    area: vk::Rect2D,
+    colors: &[(vk::ImageView, Load)],
+    ((depth, clear), resolved): ((vk::ImageView, f32), vk::ImageView),
+) {
+    let attachments = color_attachments(colors);
+    let layout = vk::ImageLayout::DEPTH_STENCIL_ATTACHMENT_OPTIMAL;
+    let depth_attachment = vk::RenderingAttachmentInfo::default()
+        .image_view(depth)
+        .image_layout(layout)
+        .load_op(vk::AttachmentLoadOp::CLEAR)
+        .store_op(vk::AttachmentStoreOp::DONT_CARE)
+        .clear_value(vk::ClearValue {
+            depth_stencil: vk::ClearDepthStencilValue {
+                depth: clear,
+                stencil: 0,
+            },
+        })
+        .resolve_mode(vk::ResolveModeFlags::SAMPLE_ZERO)
+        .resolve_image_view(resolved)
+        .resolve_image_layout(layout);
+    let info = vk::RenderingInfo::default()
+        .render_area(area)
+        .layer_count(1)
+        .color_attachments(&attachments)
+        .depth_attachment(&depth_attachment);
+    // SAFETY: upheld by the caller.
+    unsafe {
+        device.cmd_begin_rendering(cmd, &info);
+        cmd_set_viewport(device, cmd, area);
+    }
+}
+
 /// The rectangle of `extent` from the origin.
 fn whole(extent: vk::Extent2D) -> vk::Rect2D {
     vk::Rect2D {
@@ -75,21 +116,11 @@ pub unsafe fn cmd_begin_rendering_with_stencil(
     unsafe { begin_rendering(device, cmd, area, colors, (None, Some((stencil, clear)))) };
 }
 
-/// A depth view and its clear value (`None`: kept).
-type DepthAttachment = Option<(vk::ImageView, Option<f32>)>;
-/// A stencil view and its clear value.
-type StencilAttachment = Option<(vk::ImageView, u32)>;
-
-/// # Safety
-/// As [`cmd_begin_rendering`].
-unsafe fn begin_rendering(
-    device: &ash::Device,
-    cmd: vk::CommandBuffer,
-    area: vk::Rect2D,
+/// The colour attachments of `colors`, in `COLOR_ATTACHMENT_OPTIMAL`, stored.
+fn color_attachments(
     colors: &[(vk::ImageView, Load)],
-    (depth, stencil): (DepthAttachment, StencilAttachment),
-) {
-    let attachments: Vec<_> = colors
+) -> Vec<vk::RenderingAttachmentInfo<'static>> {
+    colors
         .iter()
         .map(|&(view, load)| {
             let (op, clear) = match load {
@@ -106,7 +137,24 @@ unsafe fn begin_rendering(
                     color: vk::ClearColorValue { float32: clear },
                 })
         })
-        .collect();
+        .collect()
+}
+
+/// A depth view and its clear value (`None`: kept).
+type DepthAttachment = Option<(vk::ImageView, Option<f32>)>;
+/// A stencil view and its clear value.
+type StencilAttachment = Option<(vk::ImageView, u32)>;
+
+/// # Safety
+/// As [`cmd_begin_rendering`].
+unsafe fn begin_rendering(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    area: vk::Rect2D,
+    colors: &[(vk::ImageView, Load)],
+    (depth, stencil): (DepthAttachment, StencilAttachment),
+) {
+    let attachments = color_attachments(colors);
     let depth_attachment = depth.map(|(view, clear)| {
         vk::RenderingAttachmentInfo::default()
             .image_view(view)
