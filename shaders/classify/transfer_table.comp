@@ -5,13 +5,13 @@
 // wrote the pieces into the same slot, after the table's texels.
 //
 // A piece is 16 words: its RGBA at its start and end (`from`, `to`), its transparency 1 - a
-// at both (computed in f64: no cancellation for a near 1), how far its first entry lies past
-// its start and its last entry short of its end (in entries, measured in f64 as the CPU's
-// table measures them), and its inverse width in entries (0 for a constant piece), then its
-// first entry (twice: the search's key and the weight's origin) and its last. The weights of
-// both ends come from an integer (entries from that end) and that distance, each from its own
-// end, and values are sums of non-negative terms, so no step here cancels: each keeps a few
-// units in the last place.
+// at its start (computed in f64: no cancellation for a near 1), how far its first entry lies
+// past its start and its last entry short of its end (in entries, measured in f64 as the
+// CPU's table measures them), its inverse width in entries (0 for a constant piece), then its
+// first entry (the search's key and the weight's origin), its last entry, its transparency
+// at its end, and one word unused. The weights of both ends come from an integer (entries
+// from that end) and that distance, each from its own end, and values are sums of
+// non-negative terms, so no step here cancels: each keeps a few units in the last place.
 
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
 
@@ -97,13 +97,13 @@ void main() {
     float w = 0.0;
     float keep = 1.0;
     if (place.w > 0.0) {
-        uint start = piece_uint(piece, 13);
-        uint end = piece_uint(piece, 14);
+        uint start = piece_uint(piece, 12);
+        uint end = piece_uint(piece, 13);
         w = clamp((float(int(entry) - int(start)) + place.y) * place.w, 0.0, 1.0);
         keep = clamp((float(int(end) - int(entry)) + place.z) * place.w, 0.0, 1.0);
     }
     vec4 rgba = from * keep + to * w;
-    float transparency = place.x * keep + piece_float(piece, 15) * w;
+    float transparency = place.x * keep + piece_float(piece, 14) * w;
     vec4 texel = vec4(rgba.rgb, optical_depth(rgba.a, transparency));
     if (push.shape.w == 1) {
         // Colours past the largest half float are held there, as the CPU's table holds them.

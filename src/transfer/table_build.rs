@@ -137,9 +137,9 @@ impl TableBuild {
                 *word = (value as f32).to_bits();
             }
             piece[12] = first as u32;
-            piece[13] = first as u32;
-            piece[14] = last as u32;
-            piece[15] = ((1.0 - to[3]) as f32).to_bits();
+            piece[13] = last as u32;
+            piece[14] = ((1.0 - to[3]) as f32).to_bits();
+            piece[15] = 0;
             count += 1;
         });
         Some(count as u32)
