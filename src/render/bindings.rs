@@ -28,6 +28,7 @@ use super::renderer::{DepthView, TargetDesc, TargetView};
 use super::Classify;
 use crate::error::{Error, Result};
 use crate::model::{ClassifiedFormat, Compositing, Gradients};
+use crate::render::Renderer;
 use crate::transfer::classified::ClassifiedVolume;
 use crate::transfer::preintegrated::PreintegrationTable;
 use crate::transfer::texture::TransferTexture;
@@ -475,20 +476,25 @@ impl SharedBindings {
     /// The start of every frame's recording into `cmd`, outside a rendering scope: checks
     /// `target` against the description the renderer was made for (refused before anything
     /// is recorded), notes the frame recorded (`slots`), records what follows a replaced
-    /// table (`follow_table`), points frame `frame`'s depth binding at the target's depth,
-    /// applies the rewrites waiting for the frame, writes the target's region, and returns the
-    /// frame's set.
-    pub(crate) fn cmd_enter_frame(
+    /// table (`renderer`'s `cmd_transfer_changed`), points frame `frame`'s depth binding at
+    /// the target's depth, applies the rewrites waiting for the frame, writes the target's
+    /// region, and returns the frame's set.
+    ///
+    /// # Safety
+    /// As [`Renderer::cmd_transfer_changed`]: `cmd` is recording outside a rendering scope,
+    /// after the table's latest update; `renderer` owns these bindings.
+    pub(crate) unsafe fn cmd_enter_frame(
         &self,
         cmd: vk::CommandBuffer,
         frame: usize,
         (target, desc): (&TargetView, &TargetDesc),
-        (slots, follow_table): (&FrameSlots, impl FnOnce(vk::CommandBuffer)),
+        (slots, renderer): (&FrameSlots, &dyn Renderer),
     ) -> Result<vk::DescriptorSet> {
         target.check(desc)?;
         slots.recorded(cmd, frame);
         if self.table_replaced() {
-            follow_table(cmd);
+            // SAFETY: upheld by the caller.
+            unsafe { renderer.cmd_transfer_changed(cmd) };
         }
         self.bind_depth(frame, target.depth)?;
         let set = self.set(frame)?;

@@ -455,13 +455,14 @@ impl MultipassRaycaster {
         marks: Option<&PassMarks>,
     ) -> Result<vk::DescriptorSet> {
         // SAFETY: as this call's: outside a rendering scope, after the table's update.
-        let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
-        let set = self.bindings.cmd_enter_frame(
-            cmd,
-            frame_index,
-            (target, &self.target),
-            (&self.slots, follow),
-        )?;
+        let set = unsafe {
+            self.bindings.cmd_enter_frame(
+                cmd,
+                frame_index,
+                (target, &self.target),
+                (&self.slots, self),
+            )
+        }?;
         let device = self.ctx.device();
         let sets = [set];
         let recorder = PassRecorder {

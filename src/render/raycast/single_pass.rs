@@ -197,13 +197,14 @@ impl Raycaster {
         target: &TargetView,
     ) -> Result<vk::DescriptorSet> {
         // SAFETY: as this call's: outside a rendering scope, after the table's update.
-        let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
-        let set = self.bindings.cmd_enter_frame(
-            cmd,
-            frame_index,
-            (target, &self.target),
-            (&self.slots, follow),
-        )?;
+        let set = unsafe {
+            self.bindings.cmd_enter_frame(
+                cmd,
+                frame_index,
+                (target, &self.target),
+                (&self.slots, self),
+            )
+        }?;
         // SAFETY: upheld by the caller.
         unsafe {
             if let Some(table) = &self.step_table {

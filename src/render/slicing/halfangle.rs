@@ -366,13 +366,14 @@ impl HalfAngle {
         marks: Option<&PassMarks>,
     ) -> Result<()> {
         // SAFETY: as this call's: outside a rendering scope, after the table's update.
-        let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
-        let sets = [self.bindings.cmd_enter_frame(
-            cmd,
-            frame_index,
-            (target, &self.target),
-            (&self.slots, follow),
-        )?];
+        let sets = [unsafe {
+            self.bindings.cmd_enter_frame(
+                cmd,
+                frame_index,
+                (target, &self.target),
+                (&self.slots, self),
+            )
+        }?];
         let device = self.ctx.device();
         let extent = self.target.extent;
         let (eye_image, eye_view) = (self.eye.image(), self.eye.view());

@@ -197,10 +197,9 @@ impl SlicerCore {
     }
 
     /// Records `recording`'s part of frame `frame_index`'s `count` planes onto `target`.
-    /// Before the last pass it checks the target, notes the frame's slot in `slots`, calls
-    /// `follow_table` where the transfer table was replaced (the renderer's
-    /// `cmd_transfer_changed`), and `bind` points the frame's set at what the slicer chose
-    /// for it.
+    /// Before the last pass it checks the target, notes the frame's slot in `slots`, records
+    /// `renderer`'s `cmd_transfer_changed` where the transfer table was replaced, and `bind`
+    /// points the frame's set at what the slicer chose for it.
     ///
     /// # Safety
     /// As [`crate::render::Renderer::cmd_draw`] for [`Recording::Whole`], and as
@@ -210,7 +209,7 @@ impl SlicerCore {
         cmd: vk::CommandBuffer,
         (frame_index, count, recording): (usize, u32, Recording),
         (target, marks): (&TargetView, Option<&PassMarks>),
-        (slots, follow_table): (&FrameSlots, impl FnOnce(vk::CommandBuffer)),
+        (slots, renderer): (&FrameSlots, &dyn crate::render::Renderer),
         bind: impl FnOnce(&SharedBindings) -> Result<()>,
     ) -> Result<()> {
         // A transfer function without opacity adds nothing anywhere: no plane is drawn (the
@@ -230,12 +229,16 @@ impl SlicerCore {
         // Refused before anything is recorded.
         target.check(&self.target)?;
         self.passes.fit(target)?;
-        let sets = [self.bindings.cmd_enter_frame(
-            cmd,
-            frame_index,
-            (target, &self.target),
-            (slots, follow_table),
-        )?];
+        // SAFETY: upheld by the caller (outside a rendering scope, after the table's update).
+        let set = unsafe {
+            self.bindings.cmd_enter_frame(
+                cmd,
+                frame_index,
+                (target, &self.target),
+                (slots, renderer),
+            )
+        }?;
+        let sets = [set];
         bind(&self.bindings)?;
         // SAFETY: upheld by the caller.
         unsafe {

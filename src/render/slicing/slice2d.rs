@@ -330,15 +330,13 @@ impl Renderer for Slice2d {
                 vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL,
             )
         };
-        // SAFETY: as this call's: outside a rendering scope, after the table's update.
-        let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
         // SAFETY: upheld by the caller.
         unsafe {
             self.core.cmd_record(
                 cmd,
                 (frame_index, plan.slices.count, recording),
                 (target, marks),
-                (&self.slots, follow),
+                (&self.slots, self),
                 bind,
             )
         }

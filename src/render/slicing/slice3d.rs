@@ -135,15 +135,13 @@ impl Renderer for Slice3d {
         let plan = self
             .plans
             .for_recording(frame_index, (&self.core.target, target), recording)?;
-        // SAFETY: as this call's: outside a rendering scope, after the table's update.
-        let follow = |cmd| unsafe { Renderer::cmd_transfer_changed(self, cmd) };
         // SAFETY: upheld by the caller.
         unsafe {
             self.core.cmd_record(
                 cmd,
                 (frame_index, plan.count, recording),
                 (target, marks),
-                (&self.slots, follow),
+                (&self.slots, self),
                 |_| Ok(()),
             )
         }
