@@ -473,12 +473,12 @@ impl SharedBindings {
         }
     }
 
-    /// The start of every frame's recording into `cmd`, outside a rendering scope: checks
-    /// `target` against the description the renderer was made for (refused before anything
-    /// is recorded), notes the frame recorded (`slots`), records what follows a replaced
-    /// table (`renderer`'s `cmd_transfer_changed`), points frame `frame`'s depth binding at
-    /// the target's depth, applies the rewrites waiting for the frame, writes the target's
-    /// region, and returns the frame's set.
+    /// The start of every frame's recording into `cmd`, outside a rendering scope, for a
+    /// `target` already checked against the renderer's description
+    /// (`FramePlans::for_recording`): notes the frame recorded (`slots`), records what follows
+    /// a replaced table (`renderer`'s `cmd_transfer_changed`), points frame `frame`'s depth
+    /// binding at the target's depth, applies the rewrites waiting for the frame, writes the
+    /// target's region, and returns the frame's set.
     ///
     /// # Safety
     /// As [`Renderer::cmd_transfer_changed`]: `cmd` is recording outside a rendering scope,
@@ -487,10 +487,9 @@ impl SharedBindings {
         &self,
         cmd: vk::CommandBuffer,
         frame: usize,
-        (target, desc): (&TargetView, &TargetDesc),
+        target: &TargetView,
         (slots, renderer): (&FrameSlots, &dyn Renderer),
     ) -> Result<vk::DescriptorSet> {
-        target.check(desc)?;
         slots.recorded(cmd, frame);
         if self.table_replaced() {
             // SAFETY: upheld by the caller.

@@ -441,8 +441,8 @@ impl PassRecorder<'_, '_> {
 }
 
 impl MultipassRaycaster {
-    /// What a frame records before its resolve, outside a rendering scope: the target
-    /// checked, what follows a replaced table, the frame's bindings, the entry barrier, the
+    /// What a frame records before its resolve, outside a rendering scope: what follows a
+    /// replaced table, the frame's bindings, the entry barrier, the
     /// faces and the marching passes. Returns the frame's set.
     ///
     /// # Safety
@@ -456,12 +456,8 @@ impl MultipassRaycaster {
     ) -> Result<vk::DescriptorSet> {
         // SAFETY: as this call's: outside a rendering scope, after the table's update.
         let set = unsafe {
-            self.bindings.cmd_enter_frame(
-                cmd,
-                frame_index,
-                (target, &self.target),
-                (&self.slots, self),
-            )
+            self.bindings
+                .cmd_enter_frame(cmd, frame_index, target, (&self.slots, self))
         }?;
         let device = self.ctx.device();
         let sets = [set];

@@ -184,9 +184,9 @@ impl Raycaster {
         &self.options
     }
 
-    /// What a frame records before its rays, outside a rendering scope: the target checked,
-    /// what follows a replaced table, the frame's bindings, the step table, the entry barrier.
-    /// Returns the frame's set.
+    /// What a frame records before its rays, outside a rendering scope: what follows a
+    /// replaced table, the frame's bindings, the step table, the entry barrier. Returns the
+    /// frame's set.
     ///
     /// # Safety
     /// As [`Renderer::cmd_draw`].
@@ -198,12 +198,8 @@ impl Raycaster {
     ) -> Result<vk::DescriptorSet> {
         // SAFETY: as this call's: outside a rendering scope, after the table's update.
         let set = unsafe {
-            self.bindings.cmd_enter_frame(
-                cmd,
-                frame_index,
-                (target, &self.target),
-                (&self.slots, self),
-            )
+            self.bindings
+                .cmd_enter_frame(cmd, frame_index, target, (&self.slots, self))
         }?;
         // SAFETY: upheld by the caller.
         unsafe {

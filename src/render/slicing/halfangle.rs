@@ -352,7 +352,7 @@ impl Renderer for HalfAngle {
 }
 
 impl HalfAngle {
-    /// Everything but the composite: the target checked, what follows a replaced table, the
+    /// Everything but the composite: what follows a replaced table, the
     /// frame's bindings, then slice by slice the eye pass into the eye buffer and the light
     /// pass into the light buffer.
     ///
@@ -367,12 +367,8 @@ impl HalfAngle {
     ) -> Result<()> {
         // SAFETY: as this call's: outside a rendering scope, after the table's update.
         let sets = [unsafe {
-            self.bindings.cmd_enter_frame(
-                cmd,
-                frame_index,
-                (target, &self.target),
-                (&self.slots, self),
-            )
+            self.bindings
+                .cmd_enter_frame(cmd, frame_index, target, (&self.slots, self))
         }?];
         let device = self.ctx.device();
         let extent = self.target.extent;

@@ -196,8 +196,9 @@ impl SlicerCore {
         })
     }
 
-    /// Records `recording`'s part of frame `frame_index`'s `count` planes onto `target`.
-    /// Before the last pass it checks the target, notes the frame's slot in `slots`, records
+    /// Records `recording`'s part of frame `frame_index`'s `count` planes onto `target`
+    /// (checked by the slicer's `FramePlans::for_recording`). Before the last pass it notes
+    /// the frame's slot in `slots`, records
     /// `renderer`'s `cmd_transfer_changed` where the transfer table was replaced, and `bind`
     /// points the frame's set at what the slicer chose for it.
     ///
@@ -220,23 +221,16 @@ impl SlicerCore {
             count
         };
         if recording == Recording::InScope {
-            target.check(&self.target)?;
             let sets = [self.bindings.set(frame_index)?];
             // SAFETY: upheld by the caller.
             unsafe { self.passes.cmd_in_scope(cmd, &sets, target, count) };
             return Ok(());
         }
-        // Refused before anything is recorded.
-        target.check(&self.target)?;
         self.passes.fit(target)?;
         // SAFETY: upheld by the caller (outside a rendering scope, after the table's update).
         let set = unsafe {
-            self.bindings.cmd_enter_frame(
-                cmd,
-                frame_index,
-                (target, &self.target),
-                (slots, renderer),
-            )
+            self.bindings
+                .cmd_enter_frame(cmd, frame_index, target, (slots, renderer))
         }?;
         let sets = [set];
         bind(&self.bindings)?;
