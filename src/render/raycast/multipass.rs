@@ -442,8 +442,8 @@ impl PassRecorder<'_, '_> {
 
 impl MultipassRaycaster {
     /// What a frame records before its resolve, outside a rendering scope: what follows a
-    /// replaced table, the frame's bindings, the entry barrier, the
-    /// faces and the marching passes. Returns the frame's set.
+    /// replaced table, the frame's bindings, the entry barrier, the faces and the marching
+    /// passes. Returns the frame's set.
     ///
     /// # Safety
     /// As [`Renderer::cmd_draw`].
