@@ -115,6 +115,30 @@ impl Classification {
 
 named_enum!(Classification, "classification");
 
+/// Whether a volume is kept as bricks in a pool (`volume.bricks`; docs/MODEL.md, "Bricks and
+/// levels").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Bricking {
+    /// Bricked only where one 3D image of the device cannot hold the volume.
+    #[default]
+    Auto,
+    /// Always bricked.
+    Always,
+    /// Never bricked: a volume the device cannot hold in one image is refused.
+    Never,
+}
+
+impl Bricking {
+    /// The scene file's value: `"auto"`, `true` or `false`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Always => "true",
+            Self::Never => "false",
+        }
+    }
+}
+
 /// The format pre-interpolative classification stores its classified voxels in
 /// (`transfer.classified_format`): premultiplied RGBA per voxel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]

@@ -51,12 +51,17 @@ pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
     ]
 }
 
-/// The filtered texel (`.r`, not windowed) of `volume` at each texture coordinate.
+/// The filtered texel (`.r`, not windowed) of `volume` at each texture coordinate; through
+/// the page table for a bricked volume (NaN where a brick is not resident).
 pub fn sample_volume(
     ctx: &Context,
     volume: &VolumeTexture,
     coordinates: &[[f32; 3]],
 ) -> Result<Vec<f32>> {
+    if let Some(pool) = volume.bricks() {
+        let sampled = sample_bricked(ctx, pool, coordinates)?;
+        return Ok(sampled.into_iter().map(|s| s.unwrap_or(f32::NAN)).collect());
+    }
     let padded: Vec<[f32; 4]> = coordinates
         .iter()
         .map(|&[x, y, z]| [x, y, z, 0.0])

@@ -219,8 +219,9 @@ fn a_png_to_standard_output_is_the_file_and_a_full_stdout_is_an_error() {
 #[test]
 fn a_volume_the_device_cannot_hold_is_refused_from_its_header_unread() {
     let dir = setup("too-big");
-    // 30000^3 u8 voxels (27 TB) beyond any device's maxImageDimension3D, and no data: a
-    // reader would fail on the missing data, the header check refuses first.
+    // 30000^3 u8 voxels (27 TB) beyond any device's maxImageDimension3D, so kept as bricks,
+    // whose pool no device's memory holds, and no data: a reader would fail on the missing
+    // data, the header check refuses first.
     let header_only = volume_files::Nifti::new(&[30000, 30000, 30000], SampleType::U8).header();
     std::fs::write(dir.join("huge.nii"), header_only).expect("volume");
     scene_reading(&dir, "huge.nii");
@@ -229,11 +230,7 @@ fn a_volume_the_device_cannot_hold_is_refused_from_its_header_unread() {
         &["bench", "scene.toml", "--frames", "1"],
     ] {
         let output = run_dvr(command, &dir);
-        assert_refused(
-            &output,
-            command[0],
-            "huge.nii: the device cannot hold a 30000x30000x30000 volume",
-        );
+        assert_refused(&output, command[0], "the scene (brick_pool ");
     }
     assert!(!Path::new(&dir.join("out.png")).exists());
 }

@@ -84,7 +84,7 @@ fn assert_roles(name: &str, report: &ResourceReport, extra: &[Role]) {
 /// small buffers it leaves out (uniforms, placeholders) and the devices' padding of small
 /// images (lavapipe's 24³ R32F image takes 72 KiB for 54 KiB of texels).
 fn assert_estimate(ctx: &dvr::vulkan::Context, name: &str, scene: &Scene, report: &ResourceReport) {
-    let estimate = scene_footprint(scene, [SIDE; 3], 4, table_size_for(ctx)).total();
+    let estimate = scene_footprint(scene, ([SIDE; 3], None), 4, table_size_for(ctx)).total();
     let built = report.total_bytes();
     assert!(
         estimate.abs_diff(built) <= built / 10 + 131072,
@@ -238,7 +238,7 @@ fn a_memory_budget_refuses_what_does_not_fit() {
             "method = \"slice3d\"",
             "[shading]\ngradients = \"precomputed\"",
         );
-        let estimate = scene_footprint(&scene, [SIDE; 3], 4, table_size_for(ctx));
+        let estimate = scene_footprint(&scene, ([SIDE; 3], None), 4, table_size_for(ctx));
         ctx.set_memory_budget(Some(estimate.total() / 2));
         match dvr::headless::load_volume_for(&scene, Some(ctx)) {
             Err(Error::OutOfMemoryBudget {

@@ -40,6 +40,7 @@ fn round_trip(ctx: &dvr::vulkan::Context, dims: [u32; 3], kind: &str, budget: u6
     let volume = Volume::new(dims, [1.0; 3], data.clone()).expect("valid volume");
     let options = UploadOptions {
         staging_budget: budget,
+        ..UploadOptions::default()
     };
     let texture = VolumeTexture::upload(ctx, &volume, options).expect("upload");
     let back = texture.read_back(ctx, options).expect("read back");

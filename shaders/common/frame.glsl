@@ -57,8 +57,21 @@ float near_distance(vec3 origin, vec3 dir) {
 }
 
 // docs/MODEL.md §1's texture coordinate (p + h) / 2h of box-space point p.
-vec3 to_texture(vec3 p) {
+vec3 box_texture(vec3 p) {
     return p / (2.0 * frame.half_extent.xyz) + 0.5;
+}
+
+// Where box-space point p is sampled: `box_texture`, or for a bricked volume the pool's
+// coordinate that samples the same voxels.
+vec3 to_texture(vec3 p) {
+    vec3 t = box_texture(p);
+    bool resident;
+    return BRICKED ? pool_coordinate(t, resident) : t;
+}
+
+// One voxel in the coordinates `to_texture` gives: the central differences' step.
+vec3 texture_voxel() {
+    return BRICKED ? pool_texel() : frame.voxel.xyz;
 }
 
 // The normalised scalar s at texture coordinate t.

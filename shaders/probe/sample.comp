@@ -18,13 +18,8 @@ layout(push_constant) uniform Push { uint count; } push;
 
 #ifdef PROBE_BRICKED
 // `probed` is the pool; coordinates are the single image's.
-layout(set = 0, binding = 3) uniform usampler3D page_table;
-layout(set = 0, binding = 4, std140) uniform BrickPool {
-    uvec4 dims;
-    uvec4 bricks;
-    uvec4 brick;
-    uvec4 slots;
-} pool;
+#define BINDING_PAGE_TABLE 3
+#define BINDING_POOL 4
 #include "../common/bricks.glsl"
 #endif
 

@@ -44,8 +44,17 @@ float scalar_at_texture(vec3 t) {
     return clamp((textureLod(volume, t, 0.0).r - rc.params.x) * rc.params.y, 0.0, 1.0);
 }
 
+// Where box-space point p is sampled: docs/MODEL.md §1's texture coordinate (p + h) / 2h, or
+// for a bricked volume the pool's coordinate that samples the same voxels.
 vec3 to_texture(vec3 p) {
-    return p / (2.0 * rc.half_extent.xyz) + 0.5;
+    vec3 t = p / (2.0 * rc.half_extent.xyz) + 0.5;
+    bool resident;
+    return BRICKED ? pool_coordinate(t, resident) : t;
+}
+
+// One voxel in the coordinates `to_texture` gives: the central differences' step.
+vec3 texture_voxel() {
+    return BRICKED ? pool_texel() : rc.voxel.xyz;
 }
 
 vec4 classify(float s) {

@@ -10,7 +10,7 @@ vec3 shade(vec3 c, vec3 t, vec3 towards_eye) {
 #ifdef GRADIENT_VOLUME
     vec3 g = textureLod(gradients, t, 0.0).xyz;
 #else
-    vec3 g = central_gradient(t, rc.voxel.xyz, rc.spacing.xyz);
+    vec3 g = central_gradient(t, texture_voxel(), rc.spacing.xyz);
 #endif
     vec3 light = rc.light.xyz;
     vec3 l = rc.light.w > 0.5 ? light : towards_eye;

@@ -84,7 +84,7 @@ vec2 stack_uv(vec3 t) {
 
 // The stack's texel at box-space point p.
 vec4 stack_at(vec3 p) {
-    vec3 t = to_texture(p);
+    vec3 t = box_texture(p);
     float l = dot(t, abs(frame.forward.xyz)) * frame.stack_u.w - 0.5;
     return stack_texel(l, stack_uv(t));
 }
@@ -108,7 +108,7 @@ vec3 gradient_at(vec3 t) {
 #ifdef GRADIENT_VOLUME
     return textureLod(gradients, t, 0.0).xyz;
 #else
-    return central_gradient(t, frame.voxel.xyz, frame.spacing.xyz);
+    return central_gradient(t, texture_voxel(), frame.spacing.xyz);
 #endif
 }
 
@@ -197,7 +197,7 @@ vec4 sample_output(float s, vec4 texel, vec3 at, vec3 dir, Stretch stretch) {
 #ifdef INTERIOR
 void main() {
 #ifdef STACKS
-    vec4 texel = stack_texel(layer, stack_uv(to_texture(world)));
+    vec4 texel = stack_texel(layer, stack_uv(box_texture(world)));
     float s = stack_scalar(texel);
 #else
     vec4 texel = vec4(0.0);
@@ -223,7 +223,7 @@ void main() {
 #ifdef STACKS
     // This plane's layer coordinate is exact (flat): whole where it is one of the volume's
     // slices.
-    vec4 texel = stack_texel(layer, stack_uv(to_texture(world)));
+    vec4 texel = stack_texel(layer, stack_uv(box_texture(world)));
     float s = stack_scalar(texel);
 #else
     float s = scalar_at(world);

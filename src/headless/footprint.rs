@@ -8,6 +8,7 @@ use super::scene_renderer::rendering_method;
 use crate::model::{Classification, Gradients};
 use crate::render::methods::Derived;
 use crate::scene::Scene;
+use crate::volume::bricks::{BrickLayout, BrickSize};
 use crate::vulkan::Role;
 
 /// Bytes per role.
@@ -42,23 +43,40 @@ impl Footprint {
 }
 
 /// What rendering `scene` headless builds for a volume of `dims` stored in `texel_bytes` per
-/// voxel, with a transfer table of `table_texels`: the volume and the tables, the target (and
-/// the host depth where the scene has opaque quads), and what the method derives from them.
+/// voxel (in one 3D image, or as `bricks` of that size), with a transfer table of
+/// `table_texels`: the volume (or its brick pool and page table) and the tables, the target
+/// (and the host depth where the scene has opaque quads), and what the method derives from
+/// them (over the pool's texels for a bricked volume). A pool is sized as one slot per brick:
+/// exact while the slots fit one row of the device's largest 3D image, a little under the
+/// rounded-up grid beyond.
 /// What the method derives is its row's `builds` (the method table). A scene its method
 /// cannot render estimates as its nearest method does.
 pub fn scene_footprint(
     scene: &Scene,
-    dims: [u32; 3],
+    (dims, bricks): ([u32; 3], Option<BrickSize>),
     texel_bytes: u64,
     table_texels: u32,
 ) -> Footprint {
-    let voxels: u64 = dims.iter().map(|&n| u64::from(n)).product();
+    let layout = bricks.map(|size| BrickLayout::new(dims, size));
+    let level0 = layout.as_ref().map(|l| (l.levels()[0].count(), l.size()));
+    // The texels of the image the volume is sampled from, which what it derives per texel
+    // (gradients, classified voxels) matches.
+    let voxels: u64 = match level0 {
+        Some((count, size)) => count * u64::from(size.stored()).pow(3),
+        None => dims.iter().map(|&n| u64::from(n)).product(),
+    };
     let render = &scene.render;
     let pixels = u64::from(scene.camera.width) * u64::from(scene.camera.height);
     let target_texel = render.framebuffer.texel_bytes();
     let row = rendering_method(scene).row();
     let mut footprint = Footprint::default();
-    footprint.add(Role::Volume, voxels * texel_bytes);
+    match level0 {
+        Some((count, _)) => {
+            footprint.add(Role::BrickPool, voxels * texel_bytes);
+            footprint.add(Role::PageTable, count * 4);
+        }
+        None => footprint.add(Role::Volume, voxels * texel_bytes),
+    }
     footprint.add(Role::TransferTable, u64::from(table_texels) * 16);
     footprint.add(Role::Target, pixels * target_texel);
     if !scene.opaque.is_empty() {
@@ -94,10 +112,14 @@ pub fn scene_footprint(
                 },
             ),
             Derived::BrickGrid => {
+                // A bricked volume skips by its own bricks.
                 let brick = u64::from(crate::render::skipping::DEFAULT_BRICK_SIZE);
-                let bricks: u64 = dims.iter().map(|&n| u64::from(n).div_ceil(brick)).product();
+                let cells = match level0 {
+                    Some((count, _)) => count,
+                    None => dims.iter().map(|&n| u64::from(n).div_ceil(brick)).product(),
+                };
                 let skips = render.empty_space_skipping;
-                (Role::BrickGrid, if skips { bricks * 32 } else { 0 })
+                (Role::BrickGrid, if skips { cells * 32 } else { 0 })
             }
             Derived::SliceStacks => {
                 let stacked = if pre { classified_texel } else { texel_bytes };

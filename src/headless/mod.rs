@@ -18,10 +18,12 @@ mod unused;
 pub use unused::unused_settings;
 
 use crate::error::{Error, Result};
-use crate::model::{Classification, Method, ShadingModel};
+use crate::model::{Bricking, Classification, Method, ShadingModel};
 use crate::output::FloatImage;
 use crate::reference::{render_reference, ReferenceOptions};
 use crate::scene::{Scene, Shadow, VolumeSource};
+use crate::volume::bricks::BrickSize;
+use crate::volume::texture::UploadOptions;
 use crate::volume::{Probe, Volume};
 use crate::vulkan::Context;
 use scene_renderer::SceneRenderer;
@@ -115,6 +117,28 @@ pub fn load_volume_for(scene: &Scene, ctx: Option<&Context>) -> Result<(Volume, 
     }
 }
 
+/// The brick size a volume of `dims` is kept in on `ctx`'s device, `None` for one 3D image:
+/// `volume.bricks = true` always, `false` never, `"auto"` where an axis exceeds
+/// `maxImageDimension3D` (docs/MODEL.md, "Bricks and levels").
+pub fn bricks_for(scene: &Scene, ctx: &Context, dims: [u32; 3]) -> Option<BrickSize> {
+    let largest = ctx.limits().max_image_dimension3_d;
+    let bricked = match scene.bricks {
+        Bricking::Always => true,
+        Bricking::Never => false,
+        Bricking::Auto => dims.iter().any(|&n| n > largest),
+    };
+    bricked.then_some(scene.brick_size)
+}
+
+/// How the scene's `volume` is uploaded to `ctx`'s device: as bricks where [`bricks_for`]
+/// says so.
+pub fn upload_options(scene: &Scene, ctx: &Context, volume: &Volume) -> UploadOptions {
+    UploadOptions {
+        bricks: bricks_for(scene, ctx, volume.dims()),
+        ..UploadOptions::default()
+    }
+}
+
 /// [`load_volume_for`] with the scene's [`Scene::probe_volume`] already read (a
 /// command that also needs its files reads the header once).
 pub fn load_probed_volume(
@@ -128,11 +152,14 @@ pub fn load_probed_volume(
             VolumeSource::File(path) => Error::file(path, e),
             VolumeSource::Synthetic { .. } => e,
         };
-        crate::volume::texture::check_device_can_hold(ctx, probe.dims, &encoding)
-            .map_err(name_file)?;
+        let bricks = bricks_for(scene, ctx, probe.dims);
+        if bricks.is_none() {
+            crate::volume::texture::check_device_can_hold(ctx, probe.dims, &encoding)
+                .map_err(name_file)?;
+        }
         let footprint = footprint::scene_footprint(
             scene,
-            probe.dims,
+            (probe.dims, bricks),
             encoding.bytes,
             crate::transfer::texture::table_size_for(ctx),
         );

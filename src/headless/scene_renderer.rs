@@ -19,7 +19,7 @@ use crate::target::RenderTarget;
 use crate::target::TargetDesc;
 use crate::transfer::texture::{table_size_for, TransferTexture};
 use crate::view::{DepthDirection, View};
-use crate::volume::texture::{UploadOptions, VolumeTexture};
+use crate::volume::texture::VolumeTexture;
 use crate::volume::Volume;
 use crate::vulkan::{Access, Context};
 
@@ -57,7 +57,8 @@ impl SceneRenderer {
                 "the reference renders on the CPU (headless::render_scene)",
             ));
         }
-        let texture = VolumeTexture::upload(ctx, volume, UploadOptions::default())?;
+        let options = super::upload_options(scene, ctx, volume);
+        let texture = VolumeTexture::upload(ctx, volume, options)?;
         let table = TransferTexture::new(ctx, &scene.transfer, table_size_for(ctx))?;
         let camera = scene.camera;
         let format = scene.render.framebuffer;

@@ -13,6 +13,12 @@
 //! | 10 | the classified volume of pre-interpolative classification, a `sampler3D` (a 1x1x1 stand-in under post) |
 //! | 11 | the pre-integration table, a `sampler2D` (the depth stand-in when not pre-integrating) |
 //! | 14 | where the volume is drawn in the target, a uniform block written as each frame is recorded |
+//! | 15 | a bricked volume's page table, a `usampler3D` (a 1x1x1 stand-in for a single image) |
+//! | 16 | a bricked volume's pool uniforms (`PoolUniforms`; zeros for a single image) |
+//!
+//! A bricked volume ([`VolumeTexture::bricks`]) binds its pool at 1, and the pipelines are
+//! built with the constant `BRICKED` ([`SharedBindings::fragment_constants`]), which samples
+//! every volume-shaped binding (1, 4, 10) through the page table.
 //!
 //! Bindings 3, 5 to 8, 12 and 13 are each method's own. Each frame in flight has a set of its own and
 //! a uniform buffer of its own, so preparing frame `i + 1` never overwrites what frame `i`,
@@ -33,6 +39,7 @@ use crate::transfer::classified::ClassifiedVolume;
 use crate::transfer::preintegrated::PreintegrationTable;
 use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
+use crate::volume::pool::{BrickPool, PoolUniforms};
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::cmd_image_barrier;
 use crate::vulkan::context::FrameSlots;
@@ -49,6 +56,8 @@ pub(crate) const DEPTH: u32 = 9;
 pub(crate) const CLASSIFIED: u32 = 10;
 pub(crate) const PREINTEGRATION: u32 = 11;
 pub(crate) const REGION: u32 = 14;
+pub(crate) const PAGE_TABLE: u32 = 15;
+pub(crate) const POOL: u32 = 16;
 
 gpu_block! {
     /// The uniform block `TargetRegion` of `shaders/common/bindings.glsl` (std140, 16 bytes):
@@ -120,8 +129,14 @@ pub(crate) use forward_derived_updates;
 /// A renderer's descriptor sets (one per frame in flight) with the shared bindings written,
 /// their uniform buffers, and the gradient volume when shading asks for precomputed gradients.
 pub(crate) struct SharedBindings {
-    /// The volume and transfer table the sets name, held while the renderer lives.
-    _sampled: [SharedTexture; 2],
+    /// The volume and transfer table the sets name, and a bricked volume's page table, held
+    /// while the renderer lives.
+    _sampled: Vec<SharedTexture>,
+    /// Whether the volume is bricked (the constant `BRICKED`).
+    bricked: bool,
+    /// What the sets bind at [`PAGE_TABLE`] and [`POOL`]: a bricked volume's pool uniforms,
+    /// or the stand-ins of a single image.
+    _pool: (Buffer, Option<Image>),
     /// The transfer table's replacement count, and the one what the renderer derives from the
     /// table (classified volume, pre-integration table, empty-space flags) was last
     /// recomputed for: a renderer follows a replaced table by itself ([`Self::table_replaced`]).
@@ -144,8 +159,8 @@ pub(crate) struct SharedBindings {
 impl SharedBindings {
     /// The fragment shaders' specialization constants for `compositing` under these bindings,
     /// drawing into `target`, for a pass `onto` the target or into an image of the renderer's
-    /// own: `[mode, pre-classified, pre-integrated, host depth, 0, onto target]` (index 4 is
-    /// the ray caster's `STEP_TABLE`, which it sets). The `MODE`
+    /// own: `[mode, pre-classified, pre-integrated, host depth, 0, onto target, bricked]`
+    /// (index 4 is the ray caster's `STEP_TABLE`, which it sets). The `MODE`
     /// (`shaders/raycast/cast.glsl`, `shaders/slicing/slice.frag`) is 0 emission-absorption,
     /// 1 x-ray, 2 MIP, 3 MinIP: a constant, not a uniform, so a shader is compiled for one
     /// mode (and lavapipe does not recompile it per draw).
@@ -154,7 +169,7 @@ impl SharedBindings {
         compositing: Compositing,
         target: &TargetDesc,
         onto: Pass,
-    ) -> [u32; 6] {
+    ) -> [u32; 7] {
         let mode = match compositing {
             Compositing::Under | Compositing::Over => 0,
             Compositing::XRay => 1,
@@ -168,6 +183,7 @@ impl SharedBindings {
             u32::from(target.depth_format.is_some()),
             0,
             u32::from(onto == Pass::OntoTarget),
+            u32::from(self.bricked),
         ]
     }
 
@@ -182,6 +198,8 @@ impl SharedBindings {
             (DEPTH, BindingKind::Sampled),
             (CLASSIFIED, BindingKind::Sampled),
             (PREINTEGRATION, BindingKind::Sampled),
+            (PAGE_TABLE, BindingKind::Sampled),
+            (POOL, BindingKind::Uniform),
         ];
         if precomputed {
             bindings.push((GRADIENTS, BindingKind::Sampled));
@@ -205,6 +223,7 @@ impl SharedBindings {
         )
         .uniform::<U>(UNIFORMS)
         .uniform::<RegionUniforms>(REGION)
+        .uniform::<PoolUniforms>(POOL)
     }
 
     /// Creates `frames` sets with the shared bindings and the method's `own` (binding, kind)
@@ -255,6 +274,8 @@ impl SharedBindings {
                 (t.image().view(), t.sampler().raw())
             });
         let sampled = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
+        let (pool_uniforms, page_table, (page_view, page_sampler)) =
+            pool_bindings(ctx, volume, &depth_sampler)?;
         let mut sets = Vec::new();
         let mut uniforms = Vec::new();
         let mut regions = Vec::new();
@@ -298,6 +319,8 @@ impl SharedBindings {
             set.write_image(DEPTH, no_depth.view(), depth_sampler.raw(), sampled);
             set.write_image(CLASSIFIED, classified_view, classified_sampler, sampled);
             set.write_image(PREINTEGRATION, table_view, table_sampler, sampled);
+            set.write_image(PAGE_TABLE, page_view, page_sampler, sampled);
+            set.write_buffer(POOL, &pool_uniforms);
             sets.push(set);
             uniforms.push(buffer);
         }
@@ -306,8 +329,12 @@ impl SharedBindings {
             .transpose()?;
         let generation = transfer.shared_generation();
         let seen = Cell::new(generation.load(Ordering::Relaxed));
+        let mut held = vec![volume.share(), transfer.share()];
+        held.extend(volume.bricks().map(BrickPool::share_page_table));
         let shared = Self {
-            _sampled: [volume.share(), transfer.share()],
+            _sampled: held,
+            bricked: volume.bricks().is_some(),
+            _pool: (pool_uniforms, page_table),
             table_generation: (generation, seen),
             pending: RefCell::new(vec![Vec::new(); sets.len()]),
             sets,
@@ -526,6 +553,40 @@ impl SharedBindings {
     }
 }
 
+/// The buffer bound at [`POOL`] (the pool's uniforms, or zeros), the stand-in bound at
+/// [`PAGE_TABLE`] for a single image, and what that binding names (the page table, or the
+/// stand-in with the `nearest` sampler).
+fn pool_bindings(
+    ctx: &Context,
+    volume: &VolumeTexture,
+    nearest: &Sampler,
+) -> Result<(Buffer, Option<Image>, (vk::ImageView, vk::Sampler))> {
+    let mut buffer = Buffer::new(
+        ctx,
+        BufferDesc::upload(
+            std::mem::size_of::<PoolUniforms>() as u64,
+            vk::BufferUsageFlags::UNIFORM_BUFFER,
+        )
+        .role(Role::Uniforms),
+        "brick pool uniforms",
+    )?;
+    let uniforms = volume
+        .bricks()
+        .map_or_else(PoolUniforms::default, BrickPool::uniforms);
+    buffer.write(bytemuck::bytes_of(&uniforms))?;
+    if let Some(bricks) = volume.bricks() {
+        let (table, table_sampler) = bricks.page_table();
+        return Ok((buffer, None, (table.view(), table_sampler.raw())));
+    }
+    let image = stand_in(
+        ctx,
+        ImageDesc::new_3d(vk::Format::R32_UINT, [1, 1, 1]),
+        "no page table",
+    )?;
+    let binding = (image.view(), nearest.raw());
+    Ok((buffer, Some(image), binding))
+}
+
 /// A cleared image of `desc` in `SHADER_READ_ONLY_OPTIMAL` for a binding with nothing to bind
 /// (no host depth, no classified volume): the shaders never read it then, but every binding
 /// must hold a valid image.
@@ -582,6 +643,8 @@ mod tests {
             ("CLASSIFIED", super::CLASSIFIED),
             ("PREINTEGRATION", super::PREINTEGRATION),
             ("REGION", super::REGION),
+            ("PAGE_TABLE", super::PAGE_TABLE),
+            ("POOL", super::POOL),
         ];
         let mut theirs: Vec<(&str, u32)> = GLSL
             .lines()

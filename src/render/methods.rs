@@ -8,7 +8,7 @@
 use ash::vk;
 
 use super::raycast::{CastOptions, MultipassRaycaster, Raycaster, DEFAULT_STEPS_PER_PASS};
-use super::slicing::{HalfAngle, Slice2d, Slice3d, SliceOptions};
+use super::slicing::{HalfAngle, Slice2d, Slice3d, SliceOptions, SLICE2D_REFUSES_BRICKS};
 use super::{Classify, Renderer, TargetDesc};
 use crate::error::{Error, Result};
 use crate::model::{
@@ -62,8 +62,17 @@ pub struct Supports {
     pub opaque_geometry: bool,
     /// A host's depth buffer bounding the rays ([`crate::target::DepthView`]).
     pub host_depth: bool,
-    /// Volumes kept as bricks at several levels of detail (not built yet by any method).
-    pub bricked_volumes: bool,
+    /// Volumes kept as bricks in a pool, sampled through the page table.
+    pub bricked_volumes: BrickedVolumes,
+}
+
+/// Whether a method renders a bricked volume ([`crate::volume::texture::VolumeTexture::bricks`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BrickedVolumes {
+    /// Its samples go through the page table, equal to the single image's.
+    Renders,
+    /// It cannot, for the reason given (one line).
+    Refuses(&'static str),
 }
 
 /// Every compositing mode.
@@ -189,6 +198,14 @@ impl MethodRow {
                 inputs.compositing.name()
             )));
         }
+        if let (Some(_), BrickedVolumes::Refuses(why)) =
+            (inputs.textures.0.bricks(), self.supports.bricked_volumes)
+        {
+            return Err(Error::invalid(format!(
+                "{} cannot render a bricked volume: {why}",
+                self.method
+            )));
+        }
         build(ctx, inputs)
     }
 }
@@ -223,7 +240,7 @@ const SLICING: Supports = Supports {
     stack_correction: false,
     opaque_geometry: true,
     host_depth: true,
-    bricked_volumes: false,
+    bricked_volumes: BrickedVolumes::Renders,
 };
 
 /// What every ray caster supports; each differs in a field or two.
@@ -270,6 +287,7 @@ static SLICE2D: MethodRow = MethodRow {
     kind: Kind::Slicer(Planes::ObjectAligned),
     supports: Supports {
         stack_correction: true,
+        bricked_volumes: BrickedVolumes::Refuses(SLICE2D_REFUSES_BRICKS),
         ..SLICING
     },
     shadows: SHADOWED_BY_HALF_ANGLE,

@@ -113,10 +113,18 @@ pub struct BrickGrid {
     combine_pipeline: Pipeline,
     bins_pipeline: Pipeline,
     bricks_pipeline: Pipeline,
-    minmax_set: DescriptorSet,
-    layers_pipeline: Pipeline,
-    apron_pipeline: Pipeline,
-    minmax_push: MinMaxPush,
+    /// The min-max passes over a single image; `None` for a bricked volume, whose bricks'
+    /// ranges the pool gives.
+    minmax_pass: Option<MinMaxPass>,
+}
+
+/// The min-max passes over a volume's image (minmax.comp): their set, the `layers` and
+/// `apron` pipelines, and their push constants.
+struct MinMaxPass {
+    set: DescriptorSet,
+    layers: Pipeline,
+    apron: Pipeline,
+    push: MinMaxPush,
 }
 
 /// The grid's buffers, for `count` bricks (their roles: [`BrickGrid`]'s fields).
@@ -129,7 +137,9 @@ struct GridBuffers {
 }
 
 impl GridBuffers {
-    fn new(ctx: &Context, count: u64) -> Result<Self> {
+    /// The buffers; the min-max grid in host-visible memory where it is `written` from the
+    /// host (a bricked volume's ranges), on the device where minmax.comp computes it.
+    fn new(ctx: &Context, count: u64, written: bool) -> Result<Self> {
         let storage = vk::BufferUsageFlags::STORAGE_BUFFER;
         let device_buffer = |size: u64, name: &str| {
             let location = gpu_allocator::MemoryLocation::GpuOnly;
@@ -145,7 +155,15 @@ impl GridBuffers {
                 name,
             )
         };
-        let minmax = device_buffer(count * 8, "brick min-max")?;
+        let minmax = match written {
+            true => Buffer::new(
+                ctx,
+                BufferDesc::upload(count * 8, storage | vk::BufferUsageFlags::TRANSFER_SRC)
+                    .role(Role::BrickGrid),
+                "brick min-max",
+            )?,
+            false => device_buffer(count * 8, "brick min-max")?,
+        };
         let bins = device_buffer(BINS * 4, "opacity bins")?;
         let flags = Buffer::new(
             ctx,
@@ -189,14 +207,13 @@ fn distance_sets(ctx: &Context, buffers: &GridBuffers) -> Result<[DescriptorSet;
     ])
 }
 
-/// The min-max passes over `volume` (minmax.comp): their set, and the `layers` and `apron`
-/// pipelines for bricks of `brick_size`.
+/// The min-max passes over `volume` (minmax.comp) for a `grid` of bricks of `brick_size`.
 fn minmax_pass(
     ctx: &Context,
     volume: &VolumeTexture,
-    brick_size: u32,
+    (grid, brick_size): ([u32; 3], u32),
     buffers: &GridBuffers,
-) -> Result<(DescriptorSet, Pipeline, Pipeline)> {
+) -> Result<MinMaxPass> {
     let storage = [&buffers.minmax, &buffers.pairs[0], &buffers.pairs[1]];
     let minmax_set = image_and_storage_set(
         ctx,
@@ -212,9 +229,14 @@ fn minmax_pass(
         let bytes = push_bytes::<MinMaxPush>();
         Pipeline::compute_specialized(ctx, &shader, &minmax_layouts, bytes, &constants)
     };
-    let layers_pipeline = minmax_pipeline("layers")?;
-    let apron_pipeline = minmax_pipeline("apron")?;
-    Ok((minmax_set, layers_pipeline, apron_pipeline))
+    Ok(MinMaxPass {
+        layers: minmax_pipeline("layers")?,
+        apron: minmax_pipeline("apron")?,
+        set: minmax_set,
+        push: MinMaxPush {
+            bricks: [grid[0], grid[1], grid[2], 0],
+        },
+    })
 }
 
 /// The visibility passes' set (visibility.comp): the transfer table, the opacity bins, the
@@ -280,22 +302,31 @@ fn distance_pipelines(ctx: &Context, set: &DescriptorSet) -> Result<[Pipeline; 3
 }
 
 impl BrickGrid {
-    /// Computes the min-max grid of `volume` and the flags for `transfer`.
+    /// Computes the min-max grid of `volume` over bricks of `brick_size` and the flags for
+    /// `transfer`. A bricked volume skips by its own bricks (whatever `brick_size`), their
+    /// ranges the pool's: no grid of its own beside the page table.
     pub fn new(
         ctx: &Context,
         volume: &VolumeTexture,
         transfer: &TransferTexture,
         brick_size: u32,
     ) -> Result<Self> {
-        let brick_size = brick_size.max(1);
+        let pool = volume.bricks();
+        let brick_size = pool.map_or(brick_size.max(1), |p| p.layout().size().voxels());
         let grid = volume.dims().map(|d| d.div_ceil(brick_size));
         let count = grid.iter().map(|&g| u64::from(g)).product::<u64>();
-        let buffers = GridBuffers::new(ctx, count)?;
+        let mut buffers = GridBuffers::new(ctx, count, pool.is_some())?;
         let distance_sets = distance_sets(ctx, &buffers)?;
-        let (minmax_set, layers_pipeline, apron_pipeline) =
-            minmax_pass(ctx, volume, brick_size, &buffers)?;
-        let push = MinMaxPush {
-            bricks: [grid[0], grid[1], grid[2], 0],
+        let (minmax_pass, scalar_mapping) = match pool {
+            Some(pool) => {
+                // The ranges are of the normalised scalar already.
+                buffers.minmax.write(bytemuck::cast_slice(pool.ranges()))?;
+                (None, [0.0, 1.0])
+            }
+            None => (
+                Some(minmax_pass(ctx, volume, (grid, brick_size), &buffers)?),
+                volume.scalar_mapping(),
+            ),
         };
         let set = visibility_set(ctx, transfer, &buffers)?;
         let layouts = [set.layout()];
@@ -316,7 +347,7 @@ impl BrickGrid {
             ctx: ctx.clone(),
             grid,
             brick_size,
-            scalar_mapping: volume.scalar_mapping(),
+            scalar_mapping,
             bins_pipeline: visibility_pipeline("bins")?,
             bricks_pipeline: visibility_pipeline("bricks")?,
             minmax,
@@ -329,10 +360,7 @@ impl BrickGrid {
             nearest_pipeline,
             distance_pipeline,
             combine_pipeline,
-            minmax_set,
-            layers_pipeline,
-            apron_pipeline,
-            minmax_push: push,
+            minmax_pass,
         };
         grid_object.compute_on_upload()?;
         Ok(grid_object)
@@ -399,12 +427,15 @@ impl BrickGrid {
             // One invocation per run of bricks along z, then one per brick.
             let [x, y, z] = self.grid.map(u64::from);
             let runs = z.div_ceil(u64::from(MINMAX_RUN));
-            for (pipeline, invocations) in [
-                (&self.layers_pipeline, x * y * runs),
-                (&self.apron_pipeline, self.brick_count()),
-            ] {
-                pipeline.bind(cmd, &[self.minmax_set.raw()]);
-                pipeline.push_constants(cmd, &self.minmax_push);
+            let passes = self.minmax_pass.iter().flat_map(|pass| {
+                [
+                    (pass, &pass.layers, x * y * runs),
+                    (pass, &pass.apron, self.brick_count()),
+                ]
+            });
+            for (pass, pipeline, invocations) in passes {
+                pipeline.bind(cmd, &[pass.set.raw()]);
+                pipeline.push_constants(cmd, &pass.push);
                 let (gx, gy) = groups_for(&self.ctx, invocations);
                 device.cmd_dispatch(cmd, gx, gy, 1);
                 cmd_memory_barrier(

@@ -27,11 +27,12 @@ use glam::DVec3;
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::model::{
-    named_enum, Classification, ClassifiedFormat, Compositing, Gradients, Method, Sampling,
-    ShadingModel, ShadowLight,
+    named_enum, Bricking, Classification, ClassifiedFormat, Compositing, Gradients, Method,
+    Sampling, ShadingModel, ShadowLight,
 };
 use crate::opaque::OpaqueQuad;
 use crate::transfer::TransferFunction;
+use crate::volume::bricks::BrickSize;
 use crate::volume::synthetic::Synthetic;
 use crate::volume::{Probe, Volume};
 pub use demo::DEMO_SCENE;
@@ -41,8 +42,10 @@ use validate::build;
 
 /// The largest image side a scene or flag may ask for.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
-/// The largest synthetic volume side.
-pub const MAX_SYNTHETIC_SIDE: u32 = 4096;
+/// The largest synthetic volume side (docs/MODEL.md, "Bricks and levels": a side past the
+/// device's largest 3D image renders as bricks; the voxel count stays bounded by
+/// `volume::synthetic::MAX_VOXELS` while volumes are generated whole).
+pub const MAX_SYNTHETIC_SIDE: u32 = 1 << 20;
 /// The smallest sampling distance, in box units: below it a ray needs hundreds of thousands of
 /// samples, which is a typo rather than a setting.
 pub const MIN_STEP: f64 = 1e-5;
@@ -217,6 +220,10 @@ pub struct Scene {
     pub volume: VolumeSource,
     /// `volume.window`: the raw range mapped to `[0, 1]`; `None` means the data's min and max.
     pub window: Option<[f64; 2]>,
+    /// `volume.bricks`: whether the volume is kept as bricks.
+    pub bricks: Bricking,
+    /// `volume.brick_size`: the voxels a brick owns per side.
+    pub brick_size: BrickSize,
     pub transfer: TransferFunction,
     pub classification: Classification,
     /// `transfer.classified_format`: where pre-interpolative classification stores voxels.

@@ -26,6 +26,16 @@ pub(super) struct RawVolume {
     pub(super) synthetic: Option<String>,
     pub(super) size: Option<Vec<i64>>,
     pub(super) window: Option<Vec<f64>>,
+    pub(super) bricks: Option<RawBricks>,
+    pub(super) brick_size: Option<i64>,
+}
+
+/// `volume.bricks`: `"auto"`, or a boolean.
+#[derive(Deserialize)]
+#[serde(untagged)]
+pub(super) enum RawBricks {
+    Flag(bool),
+    Word(String),
 }
 
 #[derive(Deserialize)]

@@ -19,6 +19,8 @@ pub(super) type Check<T> = std::result::Result<T, String>;
 const MAX_SHININESS: f64 = 1e6;
 
 pub(super) fn build(raw: RawScene, base_dir: &Path, warnings: &mut Vec<String>) -> Check<Scene> {
+    let bricking = raw.volume.as_ref().map(build_bricking).transpose()?;
+    let (bricks, brick_size) = bricking.unwrap_or((Bricking::Auto, BrickSize::DEFAULT));
     let (volume, window) = build_volume(raw.volume, base_dir, warnings)?;
     let (transfer, classification, classified_format) = build_transfer(raw.transfer)?;
     let camera = build_camera(raw.camera, warnings)?;
@@ -42,6 +44,8 @@ pub(super) fn build(raw: RawScene, base_dir: &Path, warnings: &mut Vec<String>) 
     Ok(Scene {
         volume,
         window,
+        bricks,
+        brick_size,
         transfer,
         classification,
         classified_format,
@@ -124,6 +128,26 @@ fn build_volume(
         window = None;
     }
     Ok((source, window))
+}
+
+/// `volume.bricks` and `volume.brick_size`.
+fn build_bricking(raw: &RawVolume) -> Check<(Bricking, BrickSize)> {
+    let bricks = match &raw.bricks {
+        None => Bricking::Auto,
+        Some(RawBricks::Flag(true)) => Bricking::Always,
+        Some(RawBricks::Flag(false)) => Bricking::Never,
+        Some(RawBricks::Word(word)) if word == "auto" => Bricking::Auto,
+        Some(RawBricks::Word(word)) => {
+            return Err(format!(
+                "volume.bricks `{word}` must be \"auto\", true or false"
+            ))
+        }
+    };
+    let size = match raw.brick_size {
+        None => BrickSize::DEFAULT,
+        Some(n) => BrickSize::from_i64(n).map_err(|e| e.to_string())?,
+    };
+    Ok((bricks, size))
 }
 
 fn check_size(size: &[i64]) -> Check<[u32; 3]> {

@@ -9,7 +9,7 @@ use toml::{Table, Value};
 
 use super::{Scene, VolumeSource};
 use crate::camera::Projection;
-use crate::model::Sampling;
+use crate::model::{Bricking, Sampling};
 
 impl Scene {
     /// The scene as scene-file text (docs/MODEL.md §8), relative paths made absolute.
@@ -86,6 +86,16 @@ impl Scene {
         if let Some(window) = &self.window {
             table.insert("window".into(), floats(window));
         }
+        let bricks = match self.bricks {
+            Bricking::Auto => Value::String("auto".into()),
+            Bricking::Always => Value::Boolean(true),
+            Bricking::Never => Value::Boolean(false),
+        };
+        table.insert("bricks".into(), bricks);
+        table.insert(
+            "brick_size".into(),
+            Value::Integer(i64::from(self.brick_size.voxels())),
+        );
         table
     }
 

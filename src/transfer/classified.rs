@@ -47,7 +47,9 @@ impl ClassifiedVolume {
         (volume, transfer): (&VolumeTexture, &TransferTexture),
         format: ClassifiedFormat,
     ) -> Result<Self> {
-        let dims = volume.dims();
+        // Per texel of the image: a bricked volume's pool classifies brick by brick, halos
+        // included, and is sampled through the same page table.
+        let dims = volume.image_dims();
         let [t0, k] = volume.scalar_mapping();
         let push = ParamsPush {
             params: [t0, k, transfer.size() as f32, 0.0],

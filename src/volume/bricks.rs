@@ -26,12 +26,16 @@ impl BrickSize {
     pub const DEFAULT: Self = Self(32);
 
     pub fn new(voxels: u32) -> Result<Self> {
-        if voxels.is_power_of_two() && (8..=256).contains(&voxels) {
-            Ok(Self(voxels))
-        } else {
-            Err(Error::invalid(format!(
+        Self::from_i64(i64::from(voxels))
+    }
+
+    /// [`Self::new`] of any integer (a scene file's).
+    pub fn from_i64(voxels: i64) -> Result<Self> {
+        match u32::try_from(voxels) {
+            Ok(n) if n.is_power_of_two() && (8..=256).contains(&n) => Ok(Self(n)),
+            _ => Err(Error::invalid(format!(
                 "volume.brick_size {voxels} must be a power of two from 8 to 256"
-            )))
+            ))),
         }
     }
 

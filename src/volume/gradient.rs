@@ -60,7 +60,7 @@ impl GradientVolume {
                 shader: SHADER,
                 local_size: [4, 4, 4],
                 inputs: &[(volume.image().view(), volume.sampler().raw())],
-                output: ImageDesc::new_3d(FORMAT, volume.dims()).role(Role::GradientVolume),
+                output: ImageDesc::new_3d(FORMAT, volume.image_dims()).role(Role::GradientVolume),
                 push_bytes: push_bytes::<GradientPush>(),
                 name: "gradient volume",
             },

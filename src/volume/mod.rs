@@ -2,6 +2,8 @@
 //! raw values to the normalised scalar `s` of docs/MODEL.md §1. The GPU side lives in [`texture`].
 
 pub mod bricks;
+mod capacity;
+pub mod encoding;
 pub mod gradient;
 pub mod nifti;
 pub mod nrrd;

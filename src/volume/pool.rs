@@ -6,21 +6,24 @@
 //! the pool where the single 3D image would have been sampled: the same texels, at the same
 //! fractional position, so filtering weighs them alike.
 //!
-//! This first pool keeps every brick of level 0 resident (a slot each); the renderers do not
-//! read it yet (issue 28).
+//! This first pool keeps every brick of level 0 resident (a slot each). A volume uploaded
+//! with bricks ([`super::texture::UploadOptions::bricks`]) is a `VolumeTexture` whose image
+//! is the pool: renderers bind it where they bind a single image, and the page table and
+//! pool uniforms beside it (`render::bindings`).
 
 use std::sync::Arc;
 
 use ash::vk;
 
 use super::bricks::{brick_ranges, BrickLayout, BrickSize, LevelGrid, HALO};
-use super::texture::{flip_sign_bits, TexelEncoding};
+use super::capacity::check_device_can_hold;
+use super::encoding::{flip_sign_bits, TexelEncoding};
 use super::{Volume, VoxelData};
 use crate::error::{Error, Result};
 use crate::vulkan::interface::gpu_block;
 use crate::vulkan::staging::{upload_rows, RowLayout, DEFAULT_STAGING_BUDGET};
 use crate::vulkan::Role;
-use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler, SharedTexture};
 
 gpu_block! {
     /// The uniform block `BrickPool` of `shaders/common/bricks.glsl` (std140, 64 bytes).
@@ -44,6 +47,7 @@ pub struct BrickPool {
     table_sampler: Arc<Sampler>,
     layout: BrickLayout,
     slots: [u32; 3],
+    texel_bytes: u64,
     ranges: Vec<[f32; 2]>,
 }
 
@@ -57,6 +61,7 @@ impl BrickPool {
         let slots = slot_grid(ctx, grid.count(), size)?;
         let stored = size.stored();
         let pool_dims = slots.map(|n| n * stored);
+        check_device_can_hold(ctx, pool_dims, &encoding)?;
         let texel = encoding.bytes as usize;
         let contents = gather(volume, &grid, size, slots, texel);
         let mut contents = contents;
@@ -90,12 +95,39 @@ impl BrickPool {
             ranges: brick_ranges(volume, &grid, size),
             layout,
             slots,
+            texel_bytes: encoding.bytes,
         })
     }
 
     /// The pool image (in `ShaderSampled`) and its linear, clamping sampler.
     pub fn pool(&self) -> (&Image, &Sampler) {
         (&self.pool, &self.sampler)
+    }
+
+    /// The pool image and its sampler, shared: what the volume texture holds as its image.
+    pub(super) fn shared_pool(&self) -> (Arc<Image>, Arc<Sampler>) {
+        (Arc::clone(&self.pool), Arc::clone(&self.sampler))
+    }
+
+    /// The page table and its sampler, shared: what a renderer holds while it samples them.
+    pub(crate) fn share_page_table(&self) -> SharedTexture {
+        SharedTexture {
+            _image: Arc::clone(&self.page_table),
+            _sampler: Arc::clone(&self.table_sampler),
+        }
+    }
+
+    /// Bytes of device memory the pool and the page table take.
+    pub fn gpu_bytes(&self) -> u64 {
+        let bytes = |image: &Image, texel: u64| {
+            let e = image.extent();
+            [e.width, e.height, e.depth]
+                .map(u64::from)
+                .iter()
+                .product::<u64>()
+                * texel
+        };
+        bytes(&self.pool, self.texel_bytes) + bytes(&self.page_table, 4)
     }
 
     /// Level 0's page table (in `ShaderSampled`) and a nearest sampler for `texelFetch`.

@@ -11,6 +11,12 @@ use std::sync::Arc;
 use ash::vk;
 use glam::DVec3;
 
+use super::bricks::BrickSize;
+pub use super::capacity::check_device_can_hold;
+use super::capacity::volume_bytes;
+use super::encoding::flip_sign_bits;
+pub use super::encoding::{TexelEncoding, STEP_MARGIN};
+use super::pool::BrickPool;
 use super::{Volume, VoxelData};
 use crate::error::{Error, Result};
 use crate::vulkan::staging::{
@@ -19,132 +25,34 @@ use crate::vulkan::staging::{
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler, SharedTexture};
 
-/// How far above the low end's texel value (relative to it, or absolute below 1) the step of a
-/// `lo = hi` window sits: far above f32 rounding and UNORM conversion error (about 2^-24),
-/// below a 16-bit texel's quantum (2^-16).
-pub const STEP_MARGIN: f64 = 1.0 / (1u64 << 20) as f64;
-
-/// How a voxel type is stored on the GPU: `raw = texel * raw_scale + raw_offset`, where
-/// `texel` is what the sampler returns (UNORM in `[0,1]`, float as is).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TexelEncoding {
-    pub format: vk::Format,
-    pub bytes: u64,
-    pub raw_scale: f64,
-    pub raw_offset: f64,
-    /// The volume's origin (raw = stored + origin; [`Volume`]): f32 texels are
-    /// `(stored - (raw_offset - stored_origin)) / raw_scale`.
-    pub stored_origin: f64,
-}
-
-impl TexelEncoding {
-    /// The encoding of a voxel type.
-    pub fn of(data: &VoxelData) -> Self {
-        let (format, bytes, raw_scale, raw_offset) = match data {
-            VoxelData::U8(_) => (vk::Format::R8_UNORM, 1, 255.0, 0.0),
-            VoxelData::U16(_) => (vk::Format::R16_UNORM, 2, 65535.0, 0.0),
-            VoxelData::I16(_) => (vk::Format::R16_UNORM, 2, 65535.0, -32768.0),
-            VoxelData::F32(_) => (vk::Format::R32_SFLOAT, 4, 1.0, 0.0),
-        };
-        Self {
-            format,
-            bytes,
-            raw_scale,
-            raw_offset,
-            stored_origin: 0.0,
-        }
-    }
-}
-
-impl TexelEncoding {
-    /// How `volume` is stored: as [`Self::of`] its voxel type, except f32 voxels far from
-    /// their window, which are re-centred and scaled to it in f64 first (`texel = (v - lo) /
-    /// (hi - lo)`, or `v - lo` for a `lo = hi` window), so that filtering and the window's
-    /// map keep the window's precision in f32: an offset large against the window's width
-    /// (1e6 + [0, 1] loses 0.06 of the width otherwise), or a width f32 cannot work in
-    /// (1e-38, 1e38). Elsewhere the texels are the voxels, bit for bit.
-    ///
-    /// Voxels stored relative to an origin ([`Volume`]) are measured from it: their texels
-    /// are the stored values where the window is near the origin, and the window's map takes
-    /// the origin in (`raw_offset`).
-    pub fn of_volume(volume: &Volume) -> Self {
-        let mut encoding = Self::of(volume.data());
-        if let VoxelData::F32(_) = volume.data() {
-            let origin = volume.origin();
-            encoding.stored_origin = origin;
-            encoding.raw_offset = origin;
-            let [lo, hi] = volume.window();
-            let width = hi - lo;
-            let far = (lo - origin).abs().max((hi - origin).abs()) > RECENTRE_OFFSET * width;
-            if width.is_finite() && (far || !(1e-30..=1e30).contains(&width)) {
-                encoding.raw_offset = lo;
-                encoding.raw_scale = if width > 0.0 { width } else { 1.0 };
-            }
-        }
-        encoding
-    }
-
-    /// What is subtracted from a stored f32 voxel before the scale: `raw_offset` measured
-    /// from the origin.
-    fn stored_shift(&self) -> f64 {
-        self.raw_offset - self.stored_origin
-    }
-
-    /// Whether f32 texels are re-centred voxels ([`Self::of_volume`]).
-    fn recentred(&self) -> bool {
-        self.format == vk::Format::R32_SFLOAT && (self.stored_shift(), self.raw_scale) != (0.0, 1.0)
-    }
-
-    /// Turns little-endian f32 voxels into texels, in place.
-    pub(super) fn encode_f32(&self, bytes: &mut [u8]) {
-        if self.recentred() {
-            let shift = self.stored_shift();
-            for word in bytes.chunks_exact_mut(4) {
-                let v = f64::from(f32::from_le_bytes([word[0], word[1], word[2], word[3]]));
-                let texel = ((v - shift) / self.raw_scale) as f32;
-                word.copy_from_slice(&texel.to_le_bytes());
-            }
-        }
-    }
-
-    /// The inverse of [`Self::encode_f32`] (for read-back): stored values.
-    fn decode_f32(&self, texels: Vec<f32>) -> Vec<f32> {
-        if !self.recentred() {
-            return texels;
-        }
-        let shift = self.stored_shift();
-        texels
-            .into_iter()
-            .map(|t| (f64::from(t) * self.raw_scale + shift) as f32)
-            .collect()
-    }
-}
-
-/// How many window widths an f32 volume's window may lie from 0 before its voxels are
-/// re-centred on upload: at 1024 widths, f32 filtering keeps the window to 2^-14.
-const RECENTRE_OFFSET: f64 = 1024.0;
-
 /// Options of the upload.
 #[derive(Clone, Copy, Debug)]
 pub struct UploadOptions {
     /// The most bytes of staging memory the upload uses at once.
     pub staging_budget: u64,
+    /// Keep the volume as bricks of this size in a pool ([`BrickPool`]) rather than one 3D
+    /// image: renderers sample it through the page table, and the volume's axes may exceed
+    /// `maxImageDimension3D`.
+    pub bricks: Option<BrickSize>,
 }
 
 impl Default for UploadOptions {
     fn default() -> Self {
         Self {
             staging_budget: DEFAULT_STAGING_BUDGET,
+            bricks: None,
         }
     }
 }
 
-/// A volume on the GPU.
+/// A volume on the GPU: one 3D image, or bricks in a pool ([`Self::bricks`]).
 pub struct VolumeTexture {
     // Shared with the renderers that sample them, so that dropping the texture while they
-    // live leaves them sampling (docs/EMBEDDING.md, lifetimes).
+    // live leaves them sampling (docs/EMBEDDING.md, lifetimes). For a bricked volume, the
+    // pool's.
     image: Arc<Image>,
     sampler: Arc<Sampler>,
+    bricks: Option<BrickPool>,
     encoding: TexelEncoding,
     voxel_type: &'static str,
     window: [f64; 2],
@@ -158,6 +66,11 @@ impl VolumeTexture {
     pub fn upload(ctx: &Context, volume: &Volume, options: UploadOptions) -> Result<Self> {
         let dims = volume.dims();
         let encoding = TexelEncoding::of_volume(volume);
+        if let Some(size) = options.bricks {
+            let pool = BrickPool::upload(ctx, volume, size)?;
+            let storage = pool.shared_pool();
+            return Ok(Self::holding(volume, encoding, storage, Some(pool)));
+        }
         check_device_can_hold(ctx, dims, &encoding)?;
         let desc = ImageDesc::new_3d(encoding.format, dims)
             .usage(
@@ -190,16 +103,52 @@ impl VolumeTexture {
                 Ok(())
             },
         )?;
-        Ok(Self {
-            image: Arc::new(image),
-            sampler: Arc::new(Sampler::linear_clamp(ctx, "volume sampler")?),
+        let sampler = Sampler::linear_clamp(ctx, "volume sampler")?;
+        let storage = (Arc::new(image), Arc::new(sampler));
+        Ok(Self::holding(volume, encoding, storage, None))
+    }
+
+    /// The texture of `volume`, its texels in `encoding` held by `image` (sampled with
+    /// `sampler`): the volume itself, or the pool of `bricks`.
+    fn holding(
+        volume: &Volume,
+        encoding: TexelEncoding,
+        (image, sampler): (Arc<Image>, Arc<Sampler>),
+        bricks: Option<BrickPool>,
+    ) -> Self {
+        Self {
+            image,
+            sampler,
+            bricks,
             encoding,
             voxel_type: volume.data().type_name(),
             window: volume.window(),
-            dims,
+            dims: volume.dims(),
             spacing: volume.spacing(),
             half_extent: volume.half_extent(),
-        })
+        }
+    }
+
+    /// The bricks and page table, for a volume uploaded as bricks ([`UploadOptions::bricks`]):
+    /// [`Self::image`] is then their pool, sampled through the page table.
+    pub fn bricks(&self) -> Option<&BrickPool> {
+        self.bricks.as_ref()
+    }
+
+    /// The extent of [`Self::image`]: the volume's dims, or the pool's for a bricked volume.
+    pub fn image_dims(&self) -> [u32; 3] {
+        let e = self.image.extent();
+        [e.width, e.height, e.depth]
+    }
+
+    /// Refuses what only a single 3D image can do (`what`) for a bricked volume.
+    fn single_image(&self, what: &str) -> Result<()> {
+        match self.bricks {
+            Some(_) => Err(Error::invalid(format!(
+                "{what} needs the volume in one 3D image, and this one is bricked (upload it with bricks: None)"
+            ))),
+            None => Ok(()),
+        }
     }
 
     /// Records the replacement of the voxels by `volume`'s into `cmd`, a host's frame, through
@@ -219,6 +168,7 @@ impl VolumeTexture {
         frame_index: usize,
         volume: &Volume,
     ) -> Result<()> {
+        self.single_image("replacing the voxels")?;
         let same = volume.dims() == self.dims
             && volume.data().type_name() == self.voxel_type
             && volume.window() == self.window
@@ -261,6 +211,7 @@ impl VolumeTexture {
 
     /// Reads the voxels back, in the type they were uploaded from (for tests and checks).
     pub fn read_back(&self, ctx: &Context, options: UploadOptions) -> Result<VoxelData> {
+        self.single_image("reading the voxels back")?;
         let mut bytes = read_back_sampled(
             ctx,
             &self.image,
@@ -340,20 +291,12 @@ impl VolumeTexture {
         [t0 as f32, (e.raw_scale / (hi - lo)) as f32]
     }
 
-    /// Bytes of device memory the voxels take.
+    /// Bytes of device memory the voxels take (a bricked volume's pool and page table).
     pub fn gpu_bytes(&self) -> u64 {
-        volume_bytes(self.dims, &self.encoding)
-    }
-}
-
-fn volume_bytes(dims: [u32; 3], encoding: &TexelEncoding) -> u64 {
-    dims.iter().map(|&d| u64::from(d)).product::<u64>() * encoding.bytes
-}
-
-/// i16 two's complement <-> u16 biased by 32768: flip the sign bit of each little-endian word.
-pub(super) fn flip_sign_bits(bytes: &mut [u8]) {
-    for high in bytes.iter_mut().skip(1).step_by(2) {
-        *high ^= 0x80;
+        match &self.bricks {
+            Some(pool) => pool.gpu_bytes(),
+            None => volume_bytes(self.dims, &self.encoding),
+        }
     }
 }
 
@@ -366,76 +309,4 @@ fn from_le_words<T, const N: usize>(bytes: &[u8], convert: fn([u8; N]) -> T) -> 
             convert(word)
         })
         .collect()
-}
-
-/// The dimension limit, the format's support (sampled, linear filter, transfer) and the memory
-/// of the device, checked before anything is allocated.
-pub fn check_device_can_hold(
-    ctx: &Context,
-    dims: [u32; 3],
-    encoding: &TexelEncoding,
-) -> Result<()> {
-    let what = || format!("a {}x{}x{} volume", dims[0], dims[1], dims[2]);
-    let max = ctx.limits().max_image_dimension3_d;
-    if dims.iter().any(|&d| d > max) {
-        return Err(Error::DeviceLimit {
-            what: what(),
-            reason: format!("maxImageDimension3D is {max} (bricking is not implemented yet)"),
-        });
-    }
-    let features = ctx.format_features(encoding.format);
-    let needed = [
-        (vk::FormatFeatureFlags::SAMPLED_IMAGE, "sampling"),
-        (
-            vk::FormatFeatureFlags::SAMPLED_IMAGE_FILTER_LINEAR,
-            "linear filtering",
-        ),
-        (vk::FormatFeatureFlags::TRANSFER_DST, "transfer"),
-    ];
-    if let Some((_, feature)) = needed.iter().find(|(flag, _)| !features.contains(*flag)) {
-        return Err(Error::FormatUnsupported {
-            format: encoding.format,
-            feature,
-        });
-    }
-    let bytes = volume_bytes(dims, encoding);
-    // SAFETY: valid physical device; the query has no other preconditions.
-    let properties = unsafe {
-        ctx.instance().get_physical_device_image_format_properties(
-            ctx.physical_device(),
-            encoding.format,
-            vk::ImageType::TYPE_3D,
-            vk::ImageTiling::OPTIMAL,
-            vk::ImageUsageFlags::SAMPLED
-                | vk::ImageUsageFlags::TRANSFER_DST
-                | vk::ImageUsageFlags::TRANSFER_SRC,
-            vk::ImageCreateFlags::empty(),
-        )
-    }
-    .map_err(|result| Error::DeviceLimit {
-        what: what(),
-        reason: format!("the format's image properties are unavailable ({result})"),
-    })?;
-    if bytes > properties.max_resource_size {
-        return Err(Error::DeviceLimit {
-            what: what(),
-            reason: format!(
-                "it needs {} MiB, the largest 3D image is {} MiB",
-                bytes >> 20,
-                properties.max_resource_size >> 20
-            ),
-        });
-    }
-    let memory = ctx.device_local_bytes();
-    if bytes > memory {
-        return Err(Error::DeviceLimit {
-            what: what(),
-            reason: format!(
-                "it needs {} MiB, the device has {} MiB",
-                bytes >> 20,
-                memory >> 20
-            ),
-        });
-    }
-    Ok(())
 }

@@ -14,7 +14,7 @@ mod slice2d;
 mod slice3d;
 
 pub use halfangle::{half_angle, light_camera, EyeOrder, HalfAngle, HalfAnglePlan};
-pub use slice2d::{stack_axis, Slice2d, StackPlan};
+pub use slice2d::{stack_axis, Slice2d, StackPlan, SLICE2D_REFUSES_BRICKS};
 pub use slice3d::Slice3d;
 
 use ash::vk;

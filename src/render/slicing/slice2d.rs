@@ -182,6 +182,9 @@ pub struct Slice2d {
     plans: FramePlans<StackPlan>,
 }
 
+/// Why object-aligned slicing refuses a bricked volume.
+pub const SLICE2D_REFUSES_BRICKS: &str = "its stacks are three copies of the volume, one 2D array per axis, each in one image (set volume.bricks = false, or use slice3d)";
+
 impl Slice2d {
     /// Builds the three stacks (of the scalars, or under [`crate::render::Classify::Pre`] of the classified
     /// voxels) and what `compositing` needs, as [`super::Slice3d::new`]. Opacity is corrected
@@ -192,6 +195,11 @@ impl Slice2d {
         options: SliceOptions,
         target: &TargetDesc,
     ) -> Result<Self> {
+        if volume.bricks().is_some() {
+            return Err(Error::invalid(format!(
+                "slice2d cannot render a bricked volume: {SLICE2D_REFUSES_BRICKS}"
+            )));
+        }
         let shaders = SliceShaders {
             vertex: "slicing/slice.vert#stack",
             fragment_prefix: "stack_",

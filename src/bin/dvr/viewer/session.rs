@@ -17,7 +17,7 @@ use dvr::render::{FramePlan, Renderer, TargetDesc, TargetView};
 use dvr::scene::Scene;
 use dvr::transfer::texture::{table_size_for, TransferTexture};
 use dvr::view::DepthDirection;
-use dvr::volume::texture::{UploadOptions, VolumeTexture};
+use dvr::volume::texture::VolumeTexture;
 use dvr::vulkan::Context;
 use dvr::Result;
 
@@ -183,7 +183,8 @@ fn upload_volume(ctx: &Context, scene: &Scene) -> Result<VolumeTexture> {
     for warning in warnings {
         eprintln!("dvr: warning: {warning}");
     }
-    VolumeTexture::upload(ctx, &volume, UploadOptions::default())
+    let options = dvr::headless::upload_options(scene, ctx, &volume);
+    VolumeTexture::upload(ctx, &volume, options)
 }
 
 /// `desc` with the depth of `scene`'s opaque quads, when it has any.
