@@ -139,6 +139,22 @@ impl Bricking {
     }
 }
 
+impl FromStr for Bricking {
+    type Err = Error;
+
+    /// `"auto"`, `"true"` or `"false"` (the command line's `--bricks`).
+    fn from_str(word: &str) -> Result<Self> {
+        match word {
+            "auto" => Ok(Self::Auto),
+            "true" => Ok(Self::Always),
+            "false" => Ok(Self::Never),
+            _ => Err(Error::invalid(format!(
+                "volume.bricks `{word}` must be \"auto\", true or false"
+            ))),
+        }
+    }
+}
+
 /// The format pre-interpolative classification stores its classified voxels in
 /// (`transfer.classified_format`): premultiplied RGBA per voxel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]

@@ -5,7 +5,7 @@ use ash::vk;
 
 use crate::error::{Error, Result};
 use crate::transfer::texture::TransferTexture;
-use crate::volume::pool::BrickPool;
+use crate::volume::pool::{BrickPool, PoolUniforms};
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::cmd_memory_barrier;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
@@ -39,7 +39,6 @@ gpu_block! {
 /// The probe's interface (both variants), for the reflection test.
 #[cfg(test)]
 pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
-    use crate::volume::pool::PoolUniforms;
     use crate::vulkan::interface::ShaderInterface;
     let texture = &BINDINGS[..TEXTURE_BINDINGS];
     vec![
@@ -99,7 +98,11 @@ pub fn sample_bricked(
             set.write_image(3, table.view(), nearest.raw(), layout);
             let mut uniforms = Buffer::new(
                 ctx,
-                BufferDesc::upload(64, vk::BufferUsageFlags::UNIFORM_BUFFER).role(Role::Probe),
+                BufferDesc::upload(
+                    std::mem::size_of::<PoolUniforms>() as u64,
+                    vk::BufferUsageFlags::UNIFORM_BUFFER,
+                )
+                .role(Role::Probe),
                 "probe pool uniforms",
             )?;
             uniforms.write(bytemuck::bytes_of(&pool.uniforms()))?;

@@ -246,14 +246,14 @@ fn classification_and_extrema_match_through_the_pool() {
 }
 
 #[test]
-fn skipping_goes_by_the_pools_bricks() {
+fn skipping_goes_by_cells_of_8_inside_the_bricks() {
     with_context(|ctx| {
         let render = "method = \"raycast\"\nempty_space_skipping = true";
         let text = scene_text([41, 37, 29], OUTSIDE, render, "");
         let grids = assert_bricks_match(ctx, "skipping", &text, &[8, 16]);
-        // 6x5x4 and 3x3x2 bricks, 32 bytes each with the opacity bins' 1 KiB: no grid of
-        // 4-voxel cells (11x10x8 of them) beside the pool.
-        assert_eq!(grids, [120 * 32 + 1024, 18 * 32 + 1024], "brick grid bytes");
+        // Cells of 8 whatever the brick size, 6x5x4 of them, 32 bytes each with the opacity
+        // bins' 1 KiB: an eighth of the single image's grid of 4-voxel cells (11x10x8).
+        assert_eq!(grids, [120 * 32 + 1024; 2], "brick grid bytes");
     });
 }
 

@@ -8,7 +8,8 @@ use super::scene_renderer::rendering_method;
 use crate::model::{Classification, Gradients};
 use crate::render::methods::Derived;
 use crate::scene::Scene;
-use crate::volume::bricks::{BrickLayout, BrickSize};
+use crate::volume::bricks::{pool_slots, BrickLayout, BrickSize, SKIP_CELL};
+use crate::volume::pool::PAGE_ENTRY_BYTES;
 use crate::vulkan::Role;
 
 /// Bytes per role.
@@ -46,23 +47,27 @@ impl Footprint {
 /// voxel (in one 3D image, or as `bricks` of that size), with a transfer table of
 /// `table_texels`: the volume (or its brick pool and page table) and the tables, the target
 /// (and the host depth where the scene has opaque quads), and what the method derives from
-/// them (over the pool's texels for a bricked volume). A pool is sized as one slot per brick:
-/// exact while the slots fit one row of the device's largest 3D image, a little under the
-/// rounded-up grid beyond.
+/// them (over the pool's texels for a bricked volume). `bricks` gives the brick size and the
+/// device's `maxImageDimension3D`, which the pool's slot grid is packed within.
 /// What the method derives is its row's `builds` (the method table). A scene its method
 /// cannot render estimates as its nearest method does.
 pub fn scene_footprint(
     scene: &Scene,
-    (dims, bricks): ([u32; 3], Option<BrickSize>),
+    (dims, bricks): ([u32; 3], Option<(BrickSize, u32)>),
     texel_bytes: u64,
     table_texels: u32,
 ) -> Footprint {
-    let layout = bricks.map(|size| BrickLayout::new(dims, size));
-    let level0 = layout.as_ref().map(|l| (l.levels()[0].count(), l.size()));
+    let level0 = bricks.map(|(size, largest)| {
+        let count = BrickLayout::new(dims, size).levels()[0].count();
+        // A pool no image holds is refused when it is made; estimated as one slot a brick.
+        let slots = pool_slots(count, size, largest)
+            .map_or(count, |s| s.iter().map(|&n| u64::from(n)).product());
+        (count, slots * u64::from(size.stored()).pow(3))
+    });
     // The texels of the image the volume is sampled from, which what it derives per texel
     // (gradients, classified voxels) matches.
     let voxels: u64 = match level0 {
-        Some((count, size)) => count * u64::from(size.stored()).pow(3),
+        Some((_, texels)) => texels,
         None => dims.iter().map(|&n| u64::from(n)).product(),
     };
     let render = &scene.render;
@@ -73,7 +78,7 @@ pub fn scene_footprint(
     match level0 {
         Some((count, _)) => {
             footprint.add(Role::BrickPool, voxels * texel_bytes);
-            footprint.add(Role::PageTable, count * 4);
+            footprint.add(Role::PageTable, count * PAGE_ENTRY_BYTES);
         }
         None => footprint.add(Role::Volume, voxels * texel_bytes),
     }
@@ -112,12 +117,12 @@ pub fn scene_footprint(
                 },
             ),
             Derived::BrickGrid => {
-                // A bricked volume skips by its own bricks.
-                let brick = u64::from(crate::render::skipping::DEFAULT_BRICK_SIZE);
-                let cells = match level0 {
-                    Some((count, _)) => count,
-                    None => dims.iter().map(|&n| u64::from(n).div_ceil(brick)).product(),
+                // A bricked volume skips by cells of its own size.
+                let cell = match level0 {
+                    Some(_) => SKIP_CELL,
+                    None => crate::render::skipping::DEFAULT_BRICK_SIZE,
                 };
+                let cells: u64 = dims.iter().map(|&n| u64::from(n.div_ceil(cell))).product();
                 let skips = render.empty_space_skipping;
                 (Role::BrickGrid, if skips { cells * 32 } else { 0 })
             }

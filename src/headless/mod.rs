@@ -159,7 +159,10 @@ pub fn load_probed_volume(
         }
         let footprint = footprint::scene_footprint(
             scene,
-            (probe.dims, bricks),
+            (
+                probe.dims,
+                bricks.map(|size| (size, ctx.limits().max_image_dimension3_d)),
+            ),
             encoding.bytes,
             crate::transfer::texture::table_size_for(ctx),
         );

@@ -13,7 +13,7 @@
 //! | 10 | the classified volume of pre-interpolative classification, a `sampler3D` (a 1x1x1 stand-in under post) |
 //! | 11 | the pre-integration table, a `sampler2D` (the depth stand-in when not pre-integrating) |
 //! | 14 | where the volume is drawn in the target, a uniform block written as each frame is recorded |
-//! | 15 | a bricked volume's page table, a `usampler3D` (a 1x1x1 stand-in for a single image) |
+//! | 15 | a bricked volume's page table, an `isampler3D` (a 1x1x1 stand-in for a single image) |
 //! | 16 | a bricked volume's pool uniforms (`PoolUniforms`; zeros for a single image) |
 //!
 //! A bricked volume ([`VolumeTexture::bricks`]) binds its pool at 1, and the pipelines are
@@ -580,7 +580,7 @@ fn pool_bindings(
     }
     let image = stand_in(
         ctx,
-        ImageDesc::new_3d(vk::Format::R32_UINT, [1, 1, 1]),
+        ImageDesc::new_3d(vk::Format::R32G32B32A32_SINT, [1, 1, 1]),
         "no page table",
     )?;
     let binding = (image.view(), nearest.raw());

@@ -303,8 +303,8 @@ fn distance_pipelines(ctx: &Context, set: &DescriptorSet) -> Result<[Pipeline; 3
 
 impl BrickGrid {
     /// Computes the min-max grid of `volume` over bricks of `brick_size` and the flags for
-    /// `transfer`. A bricked volume skips by its own bricks (whatever `brick_size`), their
-    /// ranges the pool's: no grid of its own beside the page table.
+    /// `transfer`. A bricked volume skips by the cells its pool's ranges were computed for
+    /// as it was bricked (`BrickPool::skip_cells`, whatever `brick_size`).
     pub fn new(
         ctx: &Context,
         volume: &VolumeTexture,
@@ -312,7 +312,7 @@ impl BrickGrid {
         brick_size: u32,
     ) -> Result<Self> {
         let pool = volume.bricks();
-        let brick_size = pool.map_or(brick_size.max(1), |p| p.layout().size().voxels());
+        let brick_size = pool.map_or(brick_size.max(1), |p| p.skip_cells().0);
         let grid = volume.dims().map(|d| d.div_ceil(brick_size));
         let count = grid.iter().map(|&g| u64::from(g)).product::<u64>();
         let mut buffers = GridBuffers::new(ctx, count, pool.is_some())?;
@@ -320,7 +320,9 @@ impl BrickGrid {
         let (minmax_pass, scalar_mapping) = match pool {
             Some(pool) => {
                 // The ranges are of the normalised scalar already.
-                buffers.minmax.write(bytemuck::cast_slice(pool.ranges()))?;
+                buffers
+                    .minmax
+                    .write(bytemuck::cast_slice(pool.skip_cells().1))?;
                 (None, [0.0, 1.0])
             }
             None => (

@@ -5,6 +5,7 @@ use super::validate::{check_count, check_step, check_termination, check_toleranc
 use super::{Scene, MAX_IMAGE_SIDE, MAX_SLICES};
 use crate::error::{Error, Result};
 use crate::model::{Method, Sampling};
+use crate::volume::bricks::BrickSize;
 
 /// Command-line flags that replace the scene's keys of the same name.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -26,6 +27,10 @@ pub struct Overrides {
     pub slice2d_correction: Option<bool>,
     /// `render.tolerance`.
     pub tolerance: Option<f64>,
+    /// `volume.bricks`: `auto`, `true` or `false`.
+    pub bricks: Option<String>,
+    /// `volume.brick_size`.
+    pub brick_size: Option<u32>,
 }
 
 /// One key the command line may override: its name (`--vary NAME=..`, the scene key's last
@@ -58,7 +63,7 @@ fn parsed<T: std::str::FromStr>(name: &str, value: &str) -> Result<T> {
 
 /// Every key the command line overrides, in the order `--help` lists them. Which methods use
 /// which is docs/MODEL.md §8's table; `headless::unused_settings` warns where one does not.
-pub const OVERRIDE_KEYS: [OverrideKey; 14] = [
+pub const OVERRIDE_KEYS: [OverrideKey; 16] = [
     OverrideKey {
         name: "method",
         flag: "--method",
@@ -127,6 +132,26 @@ pub const OVERRIDE_KEYS: [OverrideKey; 14] = [
             Ok(())
         },
         given: |o| o.empty_space_skipping.is_some(),
+        scene_only: true,
+    },
+    OverrideKey {
+        name: "bricks",
+        flag: "--bricks",
+        set: |o, v| {
+            o.bricks = Some(v.to_owned());
+            Ok(())
+        },
+        given: |o| o.bricks.is_some(),
+        scene_only: true,
+    },
+    OverrideKey {
+        name: "brick_size",
+        flag: "--brick-size",
+        set: |o, v| {
+            o.brick_size = Some(parsed("brick_size", v)?);
+            Ok(())
+        },
+        given: |o| o.brick_size.is_some(),
         scene_only: true,
     },
     OverrideKey {
@@ -220,6 +245,14 @@ impl Scene {
         // it was.
         let mut next = self.render.clone();
         let mut camera = self.camera;
+        let bricks = match &o.bricks {
+            Some(word) => word.parse()?,
+            None => self.bricks,
+        };
+        let brick_size = match o.brick_size {
+            Some(n) => BrickSize::new(n)?,
+            None => self.brick_size,
+        };
         let classification = match &o.classification {
             Some(name) => parse_named("--classification", name).map_err(Error::Invalid)?,
             None => self.classification,
@@ -289,6 +322,8 @@ impl Scene {
         self.render = next;
         self.camera = camera;
         self.classification = classification;
+        self.bricks = bricks;
+        self.brick_size = brick_size;
         Ok(())
     }
 }

@@ -136,12 +136,7 @@ fn build_bricking(raw: &RawVolume) -> Check<(Bricking, BrickSize)> {
         None => Bricking::Auto,
         Some(RawBricks::Flag(true)) => Bricking::Always,
         Some(RawBricks::Flag(false)) => Bricking::Never,
-        Some(RawBricks::Word(word)) if word == "auto" => Bricking::Auto,
-        Some(RawBricks::Word(word)) => {
-            return Err(format!(
-                "volume.bricks `{word}` must be \"auto\", true or false"
-            ))
-        }
+        Some(RawBricks::Word(word)) => word.parse().map_err(|e: Error| e.to_string())?,
     };
     let size = match raw.brick_size {
         None => BrickSize::DEFAULT,

@@ -132,6 +132,19 @@ impl BrickLayout {
     }
 }
 
+/// Slots per axis of a pool of `count` bricks of `size` in a 3D image of at most `largest`
+/// texels a side, `None` where they do not fit: as near a cube as the count allows, so that a
+/// trilinear fetch's rows and slices lie close (the Colin27 head's 252 bricks of 32 in a row
+/// of 113x3x1 slots took 1.19x the time of 7x6x6 on lavapipe).
+pub fn pool_slots(count: u64, size: BrickSize, largest: u32) -> Option<[u32; 3]> {
+    let per_axis = u64::from((largest / size.stored()).max(1));
+    let count = count.max(1);
+    let x = ((count as f64).cbrt().ceil() as u64).clamp(1, per_axis);
+    let y = (((count.div_ceil(x)) as f64).sqrt().ceil() as u64).clamp(1, per_axis);
+    let z = count.div_ceil(x * y);
+    (z <= per_axis).then_some([x as u32, y as u32, z as u32])
+}
+
 /// The next level of `volume`: each axis halved, rounding up; voxel `(i, j, k)` the mean of the
 /// voxels `(2i..2i+2, 2j..2j+2, 2k..2k+2)` that lie inside `volume` (8, or fewer at an odd
 /// axis's end), rounded to the nearest value of an integer voxel type; the spacing stretched
@@ -191,6 +204,46 @@ pub fn brick_ranges(volume: &Volume, grid: &LevelGrid, size: BrickSize) -> Vec<[
                     }
                 }
                 ranges.push([lo as f32, hi as f32]);
+            }
+        }
+    }
+    ranges
+}
+
+/// Voxels per side of the cells empty-space skipping goes by inside a bricked volume's bricks
+/// (a brick of 8 or more holds whole cells): an eighth of the bytes of the single image's
+/// 4-voxel cells, and on lavapipe within 8 % of their speed (docs/PERFORMANCE.md).
+pub const SKIP_CELL: u32 = 8;
+
+/// Each `cell`-voxel cell's `[min, max]` of the normalised scalar over its voxels and a
+/// one-voxel apron (inside the volume), x fastest: what the skipping grid's min-max pass
+/// computes on the GPU for a single image, here on the host as the volume is bricked.
+pub fn cell_ranges(volume: &Volume, cell: u32) -> Vec<[f32; 2]> {
+    let dims = volume.dims();
+    let cells = dims.map(|n| n.div_ceil(cell) as usize);
+    let mut ranges = vec![[f32::INFINITY, f32::NEG_INFINITY]; cells.iter().product()];
+    // The cells a voxel at `v` along an axis of `count` cells is in, the apron included.
+    let cells_of = |v: u32, count: usize| {
+        let own = (v / cell) as usize;
+        let before = (v % cell == 0 && own > 0).then(|| own - 1);
+        let after = (v % cell == cell - 1 && own + 1 < count).then_some(own + 1);
+        [Some(own), before, after].into_iter().flatten()
+    };
+    let mut index = 0;
+    for z in 0..dims[2] {
+        for y in 0..dims[1] {
+            for x in 0..dims[0] {
+                let s = volume.scalar_at(index) as f32;
+                index += 1;
+                for cz in cells_of(z, cells[2]) {
+                    for cy in cells_of(y, cells[1]) {
+                        for cx in cells_of(x, cells[0]) {
+                            let r = &mut ranges[(cz * cells[1] + cy) * cells[0] + cx];
+                            r[0] = r[0].min(s);
+                            r[1] = r[1].max(s);
+                        }
+                    }
+                }
             }
         }
     }
@@ -288,5 +341,65 @@ mod tests {
         // x = 9 is owned by brick 1 and in brick 0's halo (0..10); z = 17 by brick 2 and in
         // brick 1's halo (6..18): four bricks see it.
         assert_eq!(ranges.iter().filter(|r| r[1] == 1.0).count(), 4);
+    }
+
+    #[test]
+    fn skipping_cells_cover_their_voxels_and_a_one_voxel_apron() {
+        let dims = [19u32, 9, 13];
+        let count = dims.iter().product::<u32>() as usize;
+        // A hash of the index: every cell's range is its own.
+        let data = (0..count as u32)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 20) as u16)
+            .collect();
+        let volume = Volume::new(dims, [1.0; 3], VoxelData::U16(data)).expect("volume");
+        for cell in [4u32, 8] {
+            let ranges = cell_ranges(&volume, cell);
+            let cells = dims.map(|n| n.div_ceil(cell));
+            assert_eq!(ranges.len(), cells.iter().product::<u32>() as usize);
+            for (index, range) in ranges.iter().enumerate() {
+                let index = index as u32;
+                let at = [
+                    index % cells[0],
+                    index / cells[0] % cells[1],
+                    index / (cells[0] * cells[1]),
+                ];
+                let span = |a: usize| {
+                    (at[a] * cell).saturating_sub(1)..((at[a] + 1) * cell + 1).min(dims[a])
+                };
+                let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+                for z in span(2) {
+                    for y in span(1) {
+                        for x in span(0) {
+                            let s = volume.scalar(x, y, z) as f32;
+                            lo = lo.min(s);
+                            hi = hi.max(s);
+                        }
+                    }
+                }
+                assert_eq!(*range, [lo, hi], "cell {at:?} of {cell}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_pools_slots_are_near_a_cube_within_the_largest_image() {
+        let size = BrickSize::DEFAULT;
+        assert_eq!(pool_slots(252, size, 4096), Some([7, 6, 6]));
+        assert_eq!(pool_slots(1, size, 4096), Some([1, 1, 1]));
+        for count in [2u64, 7, 64, 65, 1000, 32768] {
+            let slots = pool_slots(count, size, 2048).expect("fits");
+            let total: u64 = slots.iter().map(|&n| u64::from(n)).product();
+            assert!(
+                total >= count && slots.iter().all(|&n| n * 36 <= 2048),
+                "{count}: {slots:?}"
+            );
+            assert!(
+                total < count + u64::from(slots[0] * slots[1]),
+                "{count}: {slots:?}"
+            );
+        }
+        // 56 slots of 36 per axis in 2048.
+        assert_eq!(pool_slots(56 * 56 * 56, size, 2048), Some([56, 56, 56]));
+        assert_eq!(pool_slots(56 * 56 * 56 + 1, size, 2048), None);
     }
 }

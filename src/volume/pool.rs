@@ -1,7 +1,8 @@
 //! A bricked volume on the GPU (docs/MODEL.md, "Bricks and levels"): a pool, one 3D image of
 //! slots each holding one stored brick (its owned voxels and the halo, in the volume's texel
-//! encoding), and a page table per level, a 3D `R32_UINT` image with one entry per brick: its
-//! slot plus one, 0 for a brick not resident. Shaders find a sample's voxels through
+//! encoding), and a page table per level, a 3D `R32G32B32A32_SINT` image with one entry per
+//! brick: where its voxels lie in the pool (the pool texel of voxel 0, so that a sample's
+//! position in the pool is its voxel position plus the entry), and 1 if it is resident. Shaders find a sample's voxels through
 //! `shaders/common/bricks.glsl`'s `pool_coordinate`, which gives the texture coordinate in
 //! the pool where the single 3D image would have been sampled: the same texels, at the same
 //! fractional position, so filtering weighs them alike.
@@ -15,7 +16,9 @@ use std::sync::Arc;
 
 use ash::vk;
 
-use super::bricks::{brick_ranges, BrickLayout, BrickSize, LevelGrid, HALO};
+use super::bricks::{
+    brick_ranges, cell_ranges, pool_slots, BrickLayout, BrickSize, LevelGrid, HALO, SKIP_CELL,
+};
 use super::capacity::check_device_can_hold;
 use super::encoding::{flip_sign_bits, TexelEncoding};
 use super::{Volume, VoxelData};
@@ -26,17 +29,41 @@ use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler, SharedTexture};
 
 gpu_block! {
-    /// The uniform block `BrickPool` of `shaders/common/bricks.glsl` (std140, 64 bytes).
+    /// The uniform block `BrickPool` of `shaders/common/bricks.glsl` (std140, 80 bytes).
     pub(crate) struct PoolUniforms {
         /// The level's voxels per axis, then 0.
         pub(crate) dims: [u32; 4],
         /// Its bricks per axis, then 0.
         pub(crate) bricks: [u32; 4],
-        /// Voxels a brick owns per side, voxels a stored brick has, the halo, then 0.
+        /// Voxels a brick owns per side, voxels a stored brick has, the halo, and the log2 of
+        /// the first (a voxel's brick is a shift).
         pub(crate) brick: [u32; 4],
         /// Slots per axis of the pool, then 0.
         pub(crate) slots: [u32; 4],
+        /// One pool texel in its texture coordinates (1 / the pool's texels per axis), then 0.
+        pub(crate) texel: [f32; 4],
     }
+}
+
+/// The page table's format: a brick's pool offset (xyz) and whether it is resident (w).
+const PAGE_FORMAT: vk::Format = vk::Format::R32G32B32A32_SINT;
+/// Bytes of one page-table entry.
+pub const PAGE_ENTRY_BYTES: u64 = 16;
+
+/// The page-table entry of `brick` held in slot `slot` (x fastest in a pool of `slots`), or
+/// not resident: the pool texel of the level's voxel 0 as the slot would place it, and 1.
+fn page_entry(brick: [u32; 3], slot: Option<u64>, slots: [u32; 3], size: BrickSize) -> [i32; 4] {
+    let Some(slot) = slot else {
+        return [0; 4];
+    };
+    let [sx, sy, _] = slots.map(u64::from);
+    let index = [slot % sx, slot / sx % sy, slot / (sx * sy)];
+    let offset: [i32; 3] = std::array::from_fn(|axis| {
+        let corner = index[axis] as i64 * i64::from(size.stored());
+        let origin = i64::from(brick[axis] * size.voxels()) - i64::from(HALO);
+        (corner - origin) as i32
+    });
+    [offset[0], offset[1], offset[2], 1]
 }
 
 /// Every brick of a volume's level 0 in a pool, and its page table.
@@ -49,6 +76,8 @@ pub struct BrickPool {
     slots: [u32; 3],
     texel_bytes: u64,
     ranges: Vec<[f32; 2]>,
+    /// The skipping cells' ranges ([`SKIP_CELL`]).
+    cells: Vec<[f32; 2]>,
 }
 
 impl BrickPool {
@@ -78,21 +107,31 @@ impl BrickPool {
             "brick pool",
         )?;
         upload_image(ctx, &pool, encoding.bytes, &contents)?;
-        let entries: Vec<u32> = (1..=grid.count() as u32).collect();
+        let [bx, by, bz] = grid.bricks;
+        let entries: Vec<[i32; 4]> = (0..bz)
+            .flat_map(|k| (0..by).flat_map(move |j| (0..bx).map(move |i| [i, j, k])))
+            .map(|brick| page_entry(brick, Some(grid.index(brick)), slots, size))
+            .collect();
         let page_table = Image::new(
             ctx,
-            ImageDesc::new_3d(vk::Format::R32_UINT, grid.bricks)
+            ImageDesc::new_3d(PAGE_FORMAT, grid.bricks)
                 .usage(usage)
                 .role(Role::PageTable),
             "page table, level 0",
         )?;
-        upload_image(ctx, &page_table, 4, bytemuck::cast_slice(&entries))?;
+        upload_image(
+            ctx,
+            &page_table,
+            PAGE_ENTRY_BYTES,
+            bytemuck::cast_slice(&entries),
+        )?;
         Ok(Self {
             pool: Arc::new(pool),
             page_table: Arc::new(page_table),
             sampler: Arc::new(Sampler::linear_clamp(ctx, "brick pool sampler")?),
             table_sampler: Arc::new(Sampler::nearest_clamp(ctx, "page table sampler")?),
             ranges: brick_ranges(volume, &grid, size),
+            cells: cell_ranges(volume, SKIP_CELL),
             layout,
             slots,
             texel_bytes: encoding.bytes,
@@ -127,7 +166,7 @@ impl BrickPool {
                 .product::<u64>()
                 * texel
         };
-        bytes(&self.pool, self.texel_bytes) + bytes(&self.page_table, 4)
+        bytes(&self.pool, self.texel_bytes) + bytes(&self.page_table, PAGE_ENTRY_BYTES)
     }
 
     /// Level 0's page table (in `ShaderSampled`) and a nearest sampler for `texelFetch`.
@@ -144,16 +183,24 @@ impl BrickPool {
         &self.ranges
     }
 
+    /// The cells empty-space skipping goes by ([`SKIP_CELL`] voxels a side) and each one's
+    /// range of the normalised scalar over its voxels and a one-voxel apron, x fastest.
+    pub fn skip_cells(&self) -> (u32, &[[f32; 2]]) {
+        (SKIP_CELL, &self.cells)
+    }
+
     /// What `shaders/common/bricks.glsl` needs to find a brick's slot.
     pub(crate) fn uniforms(&self) -> PoolUniforms {
         let grid = self.layout.levels()[0];
         let size = self.layout.size();
         let pad = |[x, y, z]: [u32; 3]| [x, y, z, 0];
+        let texel = self.slots.map(|n| 1.0 / (n * size.stored()) as f32);
         PoolUniforms {
             dims: pad(grid.dims),
             bricks: pad(grid.bricks),
-            brick: [size.voxels(), size.stored(), HALO, 0],
+            brick: [size.voxels(), size.stored(), HALO, size.voxels().ilog2()],
             slots: pad(self.slots),
+            texel: [texel[0], texel[1], texel[2], 0.0],
         }
     }
 }
@@ -161,20 +208,13 @@ impl BrickPool {
 /// Slots per axis for `count` stored bricks within the device's largest 3D image.
 fn slot_grid(ctx: &Context, count: u64, size: BrickSize) -> Result<[u32; 3]> {
     let max = ctx.limits().max_image_dimension3_d;
-    let per_axis = u64::from((max / size.stored()).max(1));
-    let x = count.min(per_axis);
-    let y = count.div_ceil(x).min(per_axis);
-    let z = count.div_ceil(x * y);
-    if z > per_axis {
-        return Err(Error::DeviceLimit {
-            what: format!("{count} bricks of {} voxels", size.stored()),
-            reason: format!(
-                "a pool holds at most {} of them in a 3D image (maxImageDimension3D {max})",
-                per_axis.pow(3)
-            ),
-        });
-    }
-    Ok([x as u32, y as u32, z as u32])
+    pool_slots(count, size, max).ok_or_else(|| Error::DeviceLimit {
+        what: format!("{count} bricks of {} voxels", size.stored()),
+        reason: format!(
+            "a pool holds at most {} of them in a 3D image (maxImageDimension3D {max})",
+            u64::from((max / size.stored()).max(1)).pow(3)
+        ),
+    })
 }
 
 /// The pool's texels: brick `b` (in index order) in slot `b`, each stored voxel the volume's

@@ -59,6 +59,13 @@ pub struct RenderFlags {
     /// step, early termination, skipping and framebuffer not given are chosen to keep it.
     #[arg(long)]
     pub tolerance: Option<f64>,
+    /// Keep the volume as bricks: auto (where an axis exceeds the device's largest 3D image)
+    /// | true | false (volume.bricks).
+    #[arg(long)]
+    pub bricks: Option<String>,
+    /// Voxels a brick owns per side: a power of two from 8 to 256 (volume.brick_size).
+    #[arg(long)]
+    pub brick_size: Option<u32>,
     /// Also write what was rendered and chosen (method, settings, a tolerance's choice, GPU
     /// time) as JSON.
     #[arg(long)]
@@ -82,6 +89,8 @@ impl RenderFlags {
             azimuth: self.azimuth,
             slice2d_correction: self.slice2d_correction,
             tolerance: self.tolerance,
+            bricks: self.bricks.clone(),
+            brick_size: self.brick_size,
         }
     }
 }
