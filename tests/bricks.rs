@@ -103,38 +103,43 @@ fn assert_bricks_match(ctx: &Context, name: &str, text: &str, sizes: &[u32]) -> 
             "{name}: a bricked render also uploaded the single image"
         );
         let case = format!("bricks-{name}-{size}");
-        let bounds = CompareBounds {
-            threshold: [FRAMEBUFFER_ROUNDING; 4],
-            failing: FailBudget::Fraction(FLIPPED_PIXELS),
-            rmse: None,
-            alpha: true,
-        };
-        let flip = flip_bound(ctx);
-        let anywhere = CompareBounds {
-            threshold: [flip; 4],
-            failing: FailBudget::Count(0),
-            ..bounds
-        };
-        for (check, bounds, allowance) in [
-            ("", &bounds, Some(&allowance)),
-            ("-anywhere", &anywhere, None),
-        ] {
-            let case = format!("{case}{check}");
-            match check_images_within(
-                &case,
-                &bricked.image,
-                &single.image,
-                bounds,
-                allowance,
-                &output_dir(),
-            ) {
-                Ok(comparison) => println!("{case}: {comparison:?}"),
-                Err(error) => panic!("{error}"),
-            }
-        }
+        assert_same_samples(ctx, &case, (&bricked.image, &single.image), &allowance, 0.0);
         grids.push(bytes_of(&bricked, Role::BrickGrid));
     }
     grids
+}
+
+/// Holds `actual` to `expected`, two renders of the same samples: within the framebuffer's
+/// rounding (and `more`) beyond `allowance` on all but [`FLIPPED_PIXELS`], and within
+/// [`flip_bound`] (and `more`) everywhere.
+fn assert_same_samples(
+    ctx: &Context,
+    case: &str,
+    (actual, expected): (&FloatImage, &FloatImage),
+    allowance: &FloatImage,
+    more: f64,
+) {
+    let bounds = CompareBounds {
+        threshold: [FRAMEBUFFER_ROUNDING + more; 4],
+        failing: FailBudget::Fraction(FLIPPED_PIXELS),
+        rmse: None,
+        alpha: true,
+    };
+    let anywhere = CompareBounds {
+        threshold: [flip_bound(ctx) + more; 4],
+        failing: FailBudget::Count(0),
+        ..bounds
+    };
+    for (check, bounds, allowance) in [
+        ("", &bounds, Some(allowance)),
+        ("-anywhere", &anywhere, None),
+    ] {
+        let case = format!("{case}{check}");
+        match check_images_within(&case, actual, expected, bounds, allowance, &output_dir()) {
+            Ok(comparison) => println!("{case}: {comparison:?}"),
+            Err(error) => panic!("{error}"),
+        }
+    }
 }
 
 /// Twice the device's allowance for the scene's method of sampling (docs: the module's bound).
@@ -377,5 +382,194 @@ fn a_volume_past_the_largest_3d_image_renders_as_bricks() {
                 alpha: true,
             },
         );
+    });
+}
+
+/// `scene` with a memory budget on `ctx` that leaves its bricked pool about a third of the
+/// bricks (and their staging) beside the rest of the scene.
+fn budget_for_a_third(ctx: &Context, scene: &Scene, volume: &dvr::volume::Volume) -> u64 {
+    use dvr::headless::footprint::scene_footprint;
+    use dvr::transfer::texture::table_size_for;
+    let size = scene.brick_size;
+    let largest = ctx.limits().max_image_dimension3_d;
+    let dims = volume.dims();
+    let count = dvr::volume::bricks::BrickLayout::new(dims, size).levels()[0].count();
+    let texel = dvr::volume::texture::TexelEncoding::of_volume(volume).bytes;
+    let third = count / 3;
+    let footprint = scene_footprint(
+        scene,
+        (dims, Some((size, largest, Some(third)))),
+        texel,
+        table_size_for(ctx),
+    );
+    footprint.total() + footprint.part(Role::BrickPool) + dvr::headless::POOL_RESERVE
+}
+
+/// Renders `text` bricked under a budget that holds a third of the bricks, and holds it to
+/// the single image as [`assert_bricks_match`] does (or, `against_the_pool`, to the same
+/// bricks all resident), the framebuffer's rounding once per pass.
+fn assert_passes_match(
+    ctx: &Context,
+    name: &str,
+    text: &str,
+    against_the_pool: bool,
+) -> dvr::headless::Rendered {
+    // RGBA32F: `under` accumulated in RGBA16F rounds the front group's opacity, which then
+    // scales the whole back group's composite rather than each of its samples (0.038 on
+    // slice3d here; docs/MODEL.md, "Bricks and levels"). The ray casters in RGBA16F: below.
+    let text = match name.ends_with("-rgba16f") {
+        true => text.to_owned(),
+        false => text.replace("framebuffer = \"rgba16f\"", "framebuffer = \"rgba32f\""),
+    };
+    let mut single_scene = parse(&text);
+    single_scene.bricks = match against_the_pool {
+        true => dvr::model::Bricking::Always,
+        false => dvr::model::Bricking::Never,
+    };
+    let volume = single_scene.load_volume().expect("volume");
+    let single = render_scene(Some(ctx), &single_scene, &volume).expect("one pass");
+    let allowance = allowance(ctx, &single_scene, &volume);
+    let mut scene = single_scene.clone();
+    scene.bricks = dvr::model::Bricking::Always;
+    ctx.set_memory_budget(Some(budget_for_a_third(ctx, &scene, &volume)));
+    let bricked = render_scene(Some(ctx), &scene, &volume);
+    ctx.set_memory_budget(None);
+    let bricked = bricked.expect("bricked in passes");
+    let passes = bricked.bricks.expect("passes over groups of bricks");
+    assert!(
+        passes.passes > 1 && passes.slots < passes.bricks,
+        "{name}: {passes:?}"
+    );
+    println!("{name}: {passes:?}");
+    // Early termination stops a ray within 1/510 of its end in the pass of the front bricks;
+    // the back bricks' pass, drawn first, knows nothing of it and adds what the single image
+    // drops (at most that 1/510).
+    let more = FRAMEBUFFER_ROUNDING * f64::from(passes.passes - 1) + 1.0 / 510.0;
+    let case = format!("passes-{name}");
+    assert_same_samples(
+        ctx,
+        &case,
+        (&bricked.image, &single.image),
+        &allowance,
+        more,
+    );
+    bricked
+}
+
+#[test]
+fn a_volume_larger_than_the_pool_renders_in_passes_back_to_front() {
+    with_context(|ctx| {
+        let dims = [48, 40, 36];
+        let inside = {
+            let [x, y, z] = box_point([20.3, 17.6, 15.2], dims, [1.0, 40.0 / 48.0, 36.0 / 48.0]);
+            format!("eye = [{x}, {y}, {z}]\ntarget = [0.9, 0.2, -0.6]\nfov_y = 70.0")
+        };
+        let ortho = "eye = [1.5, 1.1, 2.0]\nprojection = \"orthographic\"\northo_height = 2.2";
+        let shading = "[shading]\nambient = 0.2\ndiffuse = 0.7\nspecular = 0.3\nshininess = 20.0";
+        let precomputed = format!("{shading}\ngradients = \"precomputed\"");
+        for (label, camera, render, extra) in [
+            ("raycast", OUTSIDE, "method = \"raycast\"", ""),
+            ("raycast-rgba16f", OUTSIDE, "method = \"raycast\"", ""),
+            (
+                "raycast-inside-shaded",
+                inside.as_str(),
+                "method = \"raycast\"",
+                shading,
+            ),
+            ("raycast-ortho", ortho, "method = \"raycast\"", ""),
+            (
+                "raycast-xray",
+                OUTSIDE,
+                "method = \"raycast\"\ncompositing = \"xray\"",
+                "",
+            ),
+            ("multipass", OUTSIDE, "method = \"raycast-multipass\"", ""),
+            ("slice3d-under", OUTSIDE, "method = \"slice3d\"", ""),
+            (
+                "slice3d-over",
+                ortho,
+                "method = \"slice3d\"\ncompositing = \"over\"",
+                "",
+            ),
+        ] {
+            let text = scene_text(dims, camera, render, extra)
+                .replace("[volume]", "[volume]\nbrick_size = 8");
+            assert_passes_match(ctx, label, &text, false);
+        }
+        // Precomputed gradients against the pool holding every brick: from one 3D image they
+        // differ from gradients on the fly by up to 0.24 on this volume, from the pool by 3e-4
+        // (where trilinear filtering makes the two equal), a difference of the single image's
+        // to be found (docs/MODEL.md, "Bricks and levels").
+        let text = scene_text(dims, ortho, "method = \"raycast\"", &precomputed)
+            .replace("[volume]", "[volume]\nbrick_size = 8");
+        assert_passes_match(ctx, "raycast-ortho-precomputed", &text, true);
+        let pre = scene_text(dims, OUTSIDE, "method = \"raycast\"", "")
+            .replace("[volume]", "[volume]\nbrick_size = 8")
+            .replace("[camera]", "classification = \"pre\"\n[camera]");
+        assert_passes_match(ctx, "raycast-pre", &pre, false);
+    });
+}
+
+#[test]
+fn what_passes_cannot_draw_yet_and_a_budget_below_a_few_bricks_are_one_line() {
+    with_context(|ctx| {
+        let dims = [48, 40, 36];
+        for (render, extra, says) in [
+            (
+                "method = \"raycast\"\ncompositing = \"mip\"",
+                "",
+                "compositing = \"mip\"",
+            ),
+            (
+                "method = \"raycast\"",
+                "classification = \"preintegrated\"",
+                "preintegrated",
+            ),
+            (
+                "method = \"halfangle\"",
+                "[shadow]\nlight_dir = [-0.3, -1.0, -0.2]",
+                "halfangle's shadows",
+            ),
+        ] {
+            let mut text = scene_text(dims, OUTSIDE, render, "")
+                .replace("[volume]", "[volume]\nbrick_size = 8\nbricks = true");
+            if extra.starts_with("classification") {
+                text = text.replace("[camera]", &format!("{extra}\n[camera]"));
+            } else {
+                text.push_str(extra);
+            }
+            let scene = parse(&text);
+            let volume = scene.load_volume().expect("volume");
+            ctx.set_memory_budget(Some(budget_for_a_third(ctx, &scene, &volume)));
+            let result = render_scene(Some(ctx), &scene, &volume);
+            ctx.set_memory_budget(None);
+            let Err(error) = result else {
+                panic!("{says}: rendered in passes");
+            };
+            let error = error.to_string();
+            assert!(
+                error.contains(says)
+                    && error.contains("DVR_MEMORY_BUDGET")
+                    && !error.contains('\n'),
+                "{error}"
+            );
+        }
+        let text = scene_text(dims, OUTSIDE, "method = \"raycast\"", "")
+            .replace("[volume]", "[volume]\nbrick_size = 8\nbricks = true");
+        let scene = parse(&text);
+        let volume = scene.load_volume().expect("volume");
+        // A budget that leaves a couple of slots.
+        let tight = budget_for_a_third(ctx, &scene, &volume) / 2;
+        ctx.set_memory_budget(Some(tight / 20));
+        let result = dvr::headless::load_volume_for(&scene, Some(ctx));
+        let rendered = render_scene(Some(ctx), &scene, &volume);
+        ctx.set_memory_budget(None);
+        for outcome in [result.map(|_| ()), rendered.map(|_| ())] {
+            let error = outcome.expect_err("refused").to_string();
+            assert!(
+                error.contains("memory budget") && !error.contains('\n'),
+                "{error}"
+            );
+        }
     });
 }

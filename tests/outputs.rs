@@ -220,8 +220,8 @@ fn a_png_to_standard_output_is_the_file_and_a_full_stdout_is_an_error() {
 fn a_volume_the_device_cannot_hold_is_refused_from_its_header_unread() {
     let dir = setup("too-big");
     // 30000^3 u8 voxels (27 TB) beyond any device's maxImageDimension3D, so kept as bricks,
-    // whose pool no device's memory holds, and no data: a reader would fail on the missing
-    // data, the header check refuses first.
+    // whose page table alone (938³ bricks) no device's memory holds beside a pool of a few,
+    // and no data: a reader would fail on the missing data, the header check refuses first.
     let header_only = volume_files::Nifti::new(&[30000, 30000, 30000], SampleType::U8).header();
     std::fs::write(dir.join("huge.nii"), header_only).expect("volume");
     scene_reading(&dir, "huge.nii");
@@ -230,7 +230,11 @@ fn a_volume_the_device_cannot_hold_is_refused_from_its_header_unread() {
         &["bench", "scene.toml", "--frames", "1"],
     ] {
         let output = run_dvr(command, &dir);
-        assert_refused(&output, command[0], "the scene (brick_pool ");
+        assert_refused(
+            &output,
+            command[0],
+            "a pool of 8 bricks of 36³ voxels beside the scene (page_table ",
+        );
     }
     assert!(!Path::new(&dir.join("out.png")).exists());
 }

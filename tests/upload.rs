@@ -226,3 +226,86 @@ fn a_bricked_pool_samples_what_the_single_image_does() {
         }
     });
 }
+
+/// A pool holding a few bricks in scrambled slots derives the same gradients inside each slot
+/// (its owned voxels and one voxel of halo either side, what samples read) as the single
+/// image does at those voxels.
+#[test]
+fn gradients_over_a_partly_loaded_pool_are_the_single_images() {
+    use dvr::volume::bricks::BrickSize;
+    use dvr::volume::gradient::GradientVolume;
+    use dvr::vulkan::staging::read_back_sampled;
+    with_context(|ctx| {
+        let dims = [24u32, 20, 17];
+        let count = dims.iter().product::<u32>() as usize;
+        let data = (0..count as u32)
+            .map(|i| ((i.wrapping_mul(2_654_435_761) >> 24) as f32) / 255.0)
+            .collect();
+        let volume = Volume::new(dims, [1.0; 3], VoxelData::F32(data)).expect("volume");
+        let single = VolumeTexture::upload(ctx, &volume, UploadOptions::default()).expect("up");
+        let size = BrickSize::new(8).expect("size");
+        let options = UploadOptions {
+            bricks: Some(size),
+            pool_slots: Some(8),
+            ..UploadOptions::default()
+        };
+        let mut bricked = VolumeTexture::upload(ctx, &volume, options).expect("pool");
+        let loaded = [17u64, 0, 5, 26, 11, 9, 2, 23];
+        let pool = bricked.bricks_mut().expect("bricked");
+        pool.load(ctx, &volume, &loaded).expect("load");
+        let read = |texture: &VolumeTexture| {
+            let g = GradientVolume::compute(ctx, texture).expect("gradients");
+            let bytes = read_back_sampled(ctx, g.image(), 8, 1 << 20).expect("read back");
+            let e = g.image().extent();
+            let halves: Vec<half::f16> = bytemuck::cast_slice(&bytes).to_vec();
+            (halves, [e.width, e.height, e.depth])
+        };
+        let (expected, _) = read(&single);
+        let (actual, pool_dims) = read(&bricked);
+        let pool = bricked.bricks().expect("bricked");
+        let grid = pool.layout().levels()[0];
+        let slots = pool_dims.map(|n| n / size.stored());
+        for (slot, &brick) in pool.resident().iter().enumerate() {
+            let slot = slot as u32;
+            let corner = [
+                slot % slots[0],
+                slot / slots[0] % slots[1],
+                slot / (slots[0] * slots[1]),
+            ]
+            .map(|s| s * size.stored());
+            let b = grid.brick_at(brick);
+            for z in 1..size.stored() - 1 {
+                for y in 1..size.stored() - 1 {
+                    for x in 1..size.stored() - 1 {
+                        let voxel: [i64; 3] = std::array::from_fn(|a| {
+                            i64::from(b[a] * 8) - 2 + i64::from([x, y, z][a])
+                        });
+                        if (0..3).any(|a| voxel[a] < 0 || voxel[a] >= i64::from(dims[a])) {
+                            continue;
+                        }
+                        let v = voxel.map(|n| n as usize);
+                        let at = |i: usize| {
+                            let from = ((v[2] * dims[1] as usize + v[1]) * dims[0] as usize + v[0])
+                                * 4
+                                + i;
+                            expected[from].to_f32()
+                        };
+                        let p = [corner[0] + x, corner[1] + y, corner[2] + z].map(|n| n as usize);
+                        let to = ((p[2] * pool_dims[1] as usize + p[1]) * pool_dims[0] as usize
+                            + p[0])
+                            * 4;
+                        for i in 0..4 {
+                            let got = actual[to + i].to_f32();
+                            assert!(
+                                (got - at(i)).abs() <= 1e-3 * at(i).abs().max(1.0),
+                                "brick {b:?} slot {slot} stored {:?} channel {i}: {got} against {}",
+                                [x, y, z],
+                                at(i)
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    });
+}

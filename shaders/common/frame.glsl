@@ -69,6 +69,16 @@ vec3 to_texture(vec3 p) {
     return BRICKED ? pool_coordinate(t, resident) : t;
 }
 
+// Whether box-space point p's brick is in the pool (always, for a single image): a sample
+// elsewhere is another pass's, when the bricks are drawn in several passes.
+bool resident_at(vec3 p) {
+    bool resident = true;
+    if (BRICKED) {
+        pool_coordinate(box_texture(p), resident);
+    }
+    return resident;
+}
+
 // One voxel in the coordinates `to_texture` gives: the central differences' step.
 vec3 texture_voxel() {
     return BRICKED ? pool_texel() : frame.voxel.xyz;

@@ -45,11 +45,17 @@ float scalar_at_texture(vec3 t) {
 }
 
 // Where box-space point p is sampled: docs/MODEL.md §1's texture coordinate (p + h) / 2h, or
-// for a bricked volume the pool's coordinate that samples the same voxels.
-vec3 to_texture(vec3 p) {
+// for a bricked volume the pool's coordinate that samples the same voxels; `resident` false
+// where p's brick is not in the pool (its samples are another pass's).
+vec3 to_texture_resident(vec3 p, out bool resident) {
     vec3 t = p / (2.0 * rc.half_extent.xyz) + 0.5;
-    bool resident;
+    resident = true;
     return BRICKED ? pool_coordinate(t, resident) : t;
+}
+
+vec3 to_texture(vec3 p) {
+    bool resident;
+    return to_texture_resident(p, resident);
 }
 
 // One voxel in the coordinates `to_texture` gives: the central differences' step.

@@ -116,7 +116,11 @@ void composite_segment(inout Gathered g, vec3 origin, vec3 dir, vec2 segment, bo
                        bool xray) {
     float start = segment.x;
     float end = segment.y;
-    vec3 t = to_texture(origin + 0.5 * (start + end) * dir);
+    bool resident;
+    vec3 t = to_texture_resident(origin + 0.5 * (start + end) * dir, resident);
+    if (!resident) {
+        return; // another pass's brick (several passes over groups of bricks)
+    }
     vec3 c;
     float alpha;
     if (PREINTEGRATED) {

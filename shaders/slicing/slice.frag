@@ -216,7 +216,7 @@ void main() {
 #endif
     Stretch stretch = Stretch(stretch_length, s, world + stride, stretch_length,
                               world + 0.5 * stride, world + 0.5 * stride);
-    color = sample_output(s, texel, world, dir, stretch);
+    color = resident_at(world) ? sample_output(s, texel, world, dir, stretch) : vec4(0.0);
 }
 #else
 void main() {
@@ -328,6 +328,8 @@ void main() {
 #ifndef STACKS
     vec4 texel = vec4(0.0);
 #endif
-    color = sample_output(s, texel, at, dir, stretch);
+    // A sample in another pass's brick (several passes over groups of bricks) adds nothing,
+    // and still marks the plane's pixel for the stencil test.
+    color = resident_at(at) ? sample_output(s, texel, at, dir, stretch) : vec4(0.0);
 }
 #endif

@@ -35,6 +35,15 @@ impl Footprint {
             .join(", ")
     }
 
+    /// The bytes of `role`.
+    pub fn part(&self, role: Role) -> u64 {
+        self.parts
+            .iter()
+            .filter(|(r, _)| *r == role)
+            .map(|(_, b)| b)
+            .sum()
+    }
+
     fn add(&mut self, role: Role, bytes: u64) {
         match self.parts.iter_mut().find(|(r, _)| *r == role) {
             Some((_, total)) => *total += bytes,
@@ -43,25 +52,31 @@ impl Footprint {
     }
 }
 
+/// A bricked volume's pool for [`scene_footprint`]: the brick size, the device's
+/// `maxImageDimension3D`, and the slots (`None`: one for every brick).
+pub type PoolShape = (BrickSize, u32, Option<u64>);
+
 /// What rendering `scene` headless builds for a volume of `dims` stored in `texel_bytes` per
 /// voxel (in one 3D image, or as `bricks` of that size), with a transfer table of
 /// `table_texels`: the volume (or its brick pool and page table) and the tables, the target
 /// (and the host depth where the scene has opaque quads), and what the method derives from
-/// them (over the pool's texels for a bricked volume). `bricks` gives the brick size and the
-/// device's `maxImageDimension3D`, which the pool's slot grid is packed within.
+/// them (over the pool's texels for a bricked volume). `bricks` gives the brick size, the
+/// device's `maxImageDimension3D` (which the pool's slot grid is packed within) and the
+/// pool's slots (at most the bricks; `None`: one for every brick).
 /// What the method derives is its row's `builds` (the method table). A scene its method
 /// cannot render estimates as its nearest method does.
 pub fn scene_footprint(
     scene: &Scene,
-    (dims, bricks): ([u32; 3], Option<(BrickSize, u32)>),
+    (dims, bricks): ([u32; 3], Option<PoolShape>),
     texel_bytes: u64,
     table_texels: u32,
 ) -> Footprint {
-    let level0 = bricks.map(|(size, largest)| {
+    let level0 = bricks.map(|(size, largest, capacity)| {
         let count = BrickLayout::new(dims, size).levels()[0].count();
+        let wanted = capacity.map_or(count, |c| c.clamp(1, count));
         // A pool no image holds is refused when it is made; estimated as one slot a brick.
-        let slots = pool_slots(count, size, largest)
-            .map_or(count, |s| s.iter().map(|&n| u64::from(n)).product());
+        let slots = pool_slots(wanted, size, largest)
+            .map_or(wanted, |s| s.iter().map(|&n| u64::from(n)).product());
         (count, slots * u64::from(size.stored()).pow(3))
     });
     // The texels of the image the volume is sampled from, which what it derives per texel

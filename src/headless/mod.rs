@@ -25,7 +25,7 @@ use crate::scene::{Scene, Shadow, VolumeSource};
 use crate::volume::bricks::BrickSize;
 use crate::volume::texture::UploadOptions;
 use crate::volume::{Probe, Volume};
-use crate::vulkan::Context;
+use crate::vulkan::{Context, Role};
 use scene_renderer::SceneRenderer;
 
 /// An image rendered headless, with what it cost.
@@ -42,6 +42,8 @@ pub struct Rendered {
     pub warnings: Vec<String>,
     /// What the GPU method built on the device while it rendered; `None` on the CPU.
     pub resources: Option<crate::vulkan::ResourceReport>,
+    /// For a volume larger than its brick pool, the passes over groups of bricks it took.
+    pub bricks: Option<scene_renderer::BrickPasses>,
 }
 
 /// The reference's segment length for a scene: its step, but no longer than a quarter voxel of
@@ -92,6 +94,7 @@ pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Re
             method: Method::Reference,
             warnings: Vec::new(),
             resources: None,
+            bricks: None,
         });
     }
     let ctx = ctx.ok_or_else(|| Error::invalid(format!("method {method} needs a GPU context")))?;
@@ -104,6 +107,7 @@ pub fn render_scene(ctx: Option<&Context>, scene: &Scene, volume: &Volume) -> Re
         method: renderer.method(),
         warnings: renderer.warnings().to_vec(),
         resources: Some(ctx.resources()),
+        bricks: report.bricks,
     })
 }
 
@@ -130,13 +134,86 @@ pub fn bricks_for(scene: &Scene, ctx: &Context, dims: [u32; 3]) -> Option<BrickS
     bricked.then_some(scene.brick_size)
 }
 
-/// How the scene's `volume` is uploaded to `ctx`'s device: as bricks where [`bricks_for`]
-/// says so.
-pub fn upload_options(scene: &Scene, ctx: &Context, volume: &Volume) -> UploadOptions {
-    UploadOptions {
-        bricks: bricks_for(scene, ctx, volume.dims()),
-        ..UploadOptions::default()
+/// The fewest slots a pool smaller than its volume may have: a budget that leaves fewer
+/// beside the rest of the scene is refused.
+pub const MIN_POOL_SLOTS: u64 = 8;
+
+/// What a pool smaller than its volume leaves of the budget for what the footprint does not
+/// list: uniform buffers, stand-ins, the allocator's rounding.
+pub const POOL_RESERVE: u64 = 1 << 20;
+
+/// How a volume of `dims` stored in `texel_bytes` a voxel is kept on `ctx`'s device: `None`
+/// for one 3D image; bricks of a size with every brick in the pool (`None` slots) where the
+/// memory budget holds them beside the rest of the scene; else the slots it leaves, the
+/// volume then drawn in several passes over groups of bricks. Fewer than
+/// [`MIN_POOL_SLOTS`] is [`Error::OutOfMemoryBudget`], naming the budget.
+pub fn pool_plan(
+    scene: &Scene,
+    ctx: &Context,
+    (dims, texel_bytes): ([u32; 3], u64),
+) -> Result<Option<(BrickSize, Option<u64>)>> {
+    let Some(size) = bricks_for(scene, ctx, dims) else {
+        return Ok(None);
+    };
+    let largest = ctx.limits().max_image_dimension3_d;
+    let table = crate::transfer::texture::table_size_for(ctx);
+    let footprint = |slots| {
+        footprint::scene_footprint(
+            scene,
+            (dims, Some((size, largest, slots))),
+            texel_bytes,
+            table,
+        )
+    };
+    let available = ctx.available_bytes();
+    if footprint(None).total() + POOL_RESERVE <= available {
+        return Ok(Some((size, None)));
     }
+    // One slot's bytes: its texels, what is derived per texel, and as much staging to load it.
+    let one = footprint(Some(1));
+    let slot_bytes = one.parts.iter().filter(|(role, _)| {
+        matches!(
+            role,
+            Role::BrickPool | Role::GradientVolume | Role::ClassifiedVolume
+        )
+    });
+    let slot_bytes: u64 = slot_bytes.map(|(_, b)| b).sum::<u64>() + one.part(Role::BrickPool);
+    let rest = one.total()
+        - one.part(Role::BrickPool)
+        - one.part(Role::GradientVolume)
+        - one.part(Role::ClassifiedVolume);
+    let fits = available.saturating_sub(rest + POOL_RESERVE) / slot_bytes.max(1);
+    // The slot grid rounds a count up to a near cube: the largest count whose grid fits.
+    let count = crate::volume::bricks::BrickLayout::new(dims, size).levels()[0].count();
+    let slots = (1..=fits.min(count)).rev().find(|&c| {
+        crate::volume::bricks::pool_slots(c, size, largest)
+            .is_some_and(|g| g.iter().map(|&n| u64::from(n)).product::<u64>() <= fits)
+    });
+    match slots {
+        Some(slots) if slots >= MIN_POOL_SLOTS => Ok(Some((size, Some(slots)))),
+        _ => Err(Error::OutOfMemoryBudget {
+            what: format!(
+                "a pool of {MIN_POOL_SLOTS} bricks of {}³ voxels beside the scene ({})",
+                size.stored(),
+                one.describe()
+            ),
+            needed: rest + POOL_RESERVE + MIN_POOL_SLOTS * slot_bytes,
+            available,
+            cap: ctx.memory_budget(),
+        }),
+    }
+}
+
+/// How the scene's `volume` is uploaded to `ctx`'s device: as bricks where [`bricks_for`]
+/// says so, in a pool of the slots [`pool_plan`] gives.
+pub fn upload_options(scene: &Scene, ctx: &Context, volume: &Volume) -> Result<UploadOptions> {
+    let texel_bytes = crate::volume::texture::TexelEncoding::of_volume(volume).bytes;
+    let plan = pool_plan(scene, ctx, (volume.dims(), texel_bytes))?;
+    Ok(UploadOptions {
+        bricks: plan.map(|(size, _)| size),
+        pool_slots: plan.and_then(|(_, slots)| slots),
+        ..UploadOptions::default()
+    })
 }
 
 /// [`load_volume_for`] with the scene's [`Scene::probe_volume`] already read (a
@@ -152,17 +229,15 @@ pub fn load_probed_volume(
             VolumeSource::File(path) => Error::file(path, e),
             VolumeSource::Synthetic { .. } => e,
         };
-        let bricks = bricks_for(scene, ctx, probe.dims);
-        if bricks.is_none() {
+        let plan = pool_plan(scene, ctx, (probe.dims, encoding.bytes))?;
+        if plan.is_none() {
             crate::volume::texture::check_device_can_hold(ctx, probe.dims, &encoding)
                 .map_err(name_file)?;
         }
+        let largest = ctx.limits().max_image_dimension3_d;
         let footprint = footprint::scene_footprint(
             scene,
-            (
-                probe.dims,
-                bricks.map(|size| (size, ctx.limits().max_image_dimension3_d)),
-            ),
+            (probe.dims, plan.map(|(size, slots)| (size, largest, slots))),
             encoding.bytes,
             crate::transfer::texture::table_size_for(ctx),
         );

@@ -224,6 +224,13 @@ impl OpaqueScene {
             let written = [barrier(read, written_by, Access::DepthSampled)];
             cmd_image_barriers(device, cmd, &written);
         }
+        self.view_of(target)
+    }
+
+    /// `target` with the depth [`Self::cmd_draw`] drew, for a later draw of the same frame
+    /// over what is there (a later pass over another group of bricks).
+    pub fn view_of(&self, target: &TargetView) -> TargetView {
+        let read = self.resolved.as_ref().unwrap_or(&self.depth);
         TargetView {
             depth: Some(DepthView::read_only(
                 read.view(),

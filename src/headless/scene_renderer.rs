@@ -19,6 +19,7 @@ use crate::target::RenderTarget;
 use crate::target::TargetDesc;
 use crate::transfer::texture::{table_size_for, TransferTexture};
 use crate::view::{DepthDirection, View};
+use crate::volume::bricks::{back_to_front, Viewpoint};
 use crate::volume::texture::VolumeTexture;
 use crate::volume::Volume;
 use crate::vulkan::{Access, Context};
@@ -32,6 +33,21 @@ pub struct FrameReport {
     /// Volume samples taken: slice fragments for slicing (the fragment count), or the sum over
     /// pixels of the segments along each ray for ray casting (before termination or skipping).
     pub samples: Option<u64>,
+    /// For a volume larger than its brick pool, the passes over groups of bricks it took.
+    pub bricks: Option<BrickPasses>,
+}
+
+/// How a frame of a volume larger than its brick pool was drawn: passes over groups of
+/// bricks, back to front, each blended over the ones before (docs/MODEL.md, "Bricks and
+/// levels").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct BrickPasses {
+    pub passes: u32,
+    /// Bricks loaded into the pool over the frame (the visible ones, each once).
+    pub loaded: u64,
+    /// The volume's bricks and the pool's slots.
+    pub bricks: u64,
+    pub slots: u64,
 }
 
 /// A GPU method ready to render frames of one scene.
@@ -46,7 +62,10 @@ pub struct SceneRenderer {
     warnings: Vec<String>,
     target: RenderTarget,
     _table: TransferTexture,
-    _texture: VolumeTexture,
+    texture: VolumeTexture,
+    /// For a pool smaller than the volume: the volume its groups of bricks are loaded from,
+    /// and the bricks the transfer function can see (the rest stay out of every pass).
+    groups_from: Option<(Volume, Vec<u64>)>,
 }
 
 impl SceneRenderer {
@@ -57,7 +76,7 @@ impl SceneRenderer {
                 "the reference renders on the CPU (headless::render_scene)",
             ));
         }
-        let options = super::upload_options(scene, ctx, volume);
+        let options = super::upload_options(scene, ctx, volume)?;
         let texture = VolumeTexture::upload(ctx, volume, options)?;
         let table = TransferTexture::new(ctx, &scene.transfer, table_size_for(ctx))?;
         let camera = scene.camera;
@@ -79,6 +98,13 @@ impl SceneRenderer {
             ..target.desc()
         };
         let (renderer, warning) = build_renderer(ctx, scene, (&texture, &table), &desc)?;
+        let groups_from = match texture.bricks() {
+            Some(pool) if !pool.holds_every_brick() => {
+                refuse_passes(scene, renderer.method(), pool)?;
+                Some((volume.clone(), visible_bricks(scene, pool, table.size())))
+            }
+            _ => None,
+        };
         Ok(Self {
             ctx: ctx.clone(),
             scene: scene.clone(),
@@ -88,7 +114,8 @@ impl SceneRenderer {
             warnings: warning.into_iter().collect(),
             target,
             _table: table,
-            _texture: texture,
+            texture,
+            groups_from,
         })
     }
 
@@ -100,27 +127,105 @@ impl SceneRenderer {
                 "a SceneRenderer renders at the scene's image size",
             ));
         }
-        let render = &self.scene.render;
         let settings = frame_settings(&self.scene, camera);
+        let Some(groups) = self.brick_groups(&settings)? else {
+            return self.render_pass((camera, &settings), true);
+        };
+        let mut passes = BrickPasses {
+            passes: groups.len() as u32,
+            loaded: groups.iter().map(|g| g.len() as u64).sum(),
+            ..BrickPasses::default()
+        };
+        let mut report = FrameReport::default();
+        for (index, group) in groups.iter().enumerate() {
+            let (volume, _) = self
+                .groups_from
+                .as_ref()
+                .ok_or_else(|| Error::invalid("brick groups without the volume they come from"))?;
+            let pool = self
+                .texture
+                .bricks_mut()
+                .ok_or_else(|| Error::invalid("brick groups without a pool"))?;
+            pool.load(&self.ctx, volume, group)?;
+            (passes.bricks, passes.slots) = (pool.layout().levels()[0].count(), pool.capacity());
+            let pass = self.render_pass((camera, &settings), index == 0)?;
+            report.timing.gpu_ms += pass.timing.gpu_ms;
+            report.timing.wall_ms += pass.timing.wall_ms;
+            report.timing.cpu_record_us += pass.timing.cpu_record_us;
+            report.timing.fragments = match (report.timing.fragments, pass.timing.fragments) {
+                (Some(a), Some(b)) => Some(a + b),
+                (a, b) => a.or(b),
+            };
+            report.slices = pass.slices;
+            report.samples = pass.samples;
+        }
+        report.bricks = Some(passes);
+        Ok(report)
+    }
+
+    /// Bricks in groups of the pool's size, back to front from the view of `settings`, for a
+    /// volume larger than its pool (`None` otherwise); one group, perhaps empty, at least.
+    fn brick_groups(&self, settings: &FrameSettings) -> Result<Option<Vec<Vec<u64>>>> {
+        let (Some((_, visible)), Some(pool)) = (&self.groups_from, self.texture.bricks()) else {
+            return Ok(None);
+        };
+        let extent = self.target.extent();
+        let rays = settings.rays(extent)?;
+        let grid = pool.layout().levels()[0];
+        let h = self.half_extent;
+        // Box space to the level's voxel-centre coordinates, p = t n - 1/2.
+        let voxel = |x: glam::DVec3| -> [f64; 3] {
+            std::array::from_fn(|a| (x[a] / (2.0 * h[a]) + 0.5) * f64::from(grid.dims[a]) - 0.5)
+        };
+        let viewpoint = match rays.perspective {
+            true => Viewpoint::Eye(voxel(rays.eye)),
+            false => Viewpoint::Direction(rays.forward.to_array()),
+        };
+        let order = back_to_front(&grid, pool.layout().size(), viewpoint, visible);
+        let per_pass = pool.capacity().max(1) as usize;
+        let mut groups: Vec<Vec<u64>> = order.chunks(per_pass).map(<[u64]>::to_vec).collect();
+        if groups.is_empty() {
+            groups.push(Vec::new());
+        }
+        Ok(Some(groups))
+    }
+
+    /// One pass of the frame `settings` over the target, measured: the first clears it (and
+    /// draws the opaque quads), the later ones blend over what is there.
+    fn render_pass(
+        &mut self,
+        (camera, settings): (&Camera, &FrameSettings),
+        first: bool,
+    ) -> Result<FrameReport> {
+        let render = &self.scene.render;
         let view = settings.view;
         // SAFETY: every earlier frame of this renderer was submitted and waited for
         // (`time_frame`).
-        let plan = unsafe { self.renderer.prepare(0, &settings)? };
+        let plan = unsafe { self.renderer.prepare(0, settings)? };
         let renderer = &*self.renderer;
         let opaque = self.opaque.as_ref();
         let background = render.background;
         let device = self.ctx.device();
+        let reloaded = self.groups_from.is_some();
         // SAFETY: this renderer owns the textures its method samples, the opaque scene and
         // the target it was made for.
         let timing = unsafe {
             time_frame(&self.ctx, &self.target, |cmd, target, marks| {
-                let target = match opaque {
-                    Some(scene) => scene.cmd_draw(cmd, target, background, view.clip_from_box()),
-                    None => {
+                let target = match (first, opaque) {
+                    (true, Some(scene)) => {
+                        scene.cmd_draw(cmd, target, background, view.clip_from_box())
+                    }
+                    (true, None) => {
                         cmd_clear_target(device, cmd, target, background);
                         *target
                     }
+                    (false, Some(scene)) => scene.view_of(target),
+                    (false, None) => *target,
                 };
+                if reloaded {
+                    // The pool's bricks changed: what is derived per texel follows.
+                    renderer.cmd_volume_changed(cmd);
+                }
                 renderer.cmd_draw(cmd, 0, &target, marks)
             })?
         };
@@ -135,6 +240,7 @@ impl SceneRenderer {
             timing,
             slices: plan.slices,
             samples,
+            bricks: None,
         })
     }
 
@@ -166,6 +272,59 @@ impl SceneRenderer {
     pub fn extent(&self) -> vk::Extent2D {
         self.target.extent()
     }
+}
+
+/// Refuses what several passes over groups of bricks cannot draw yet, in one line naming the
+/// pool and the budget: an extremum (a pass's maximum classified is not the classified
+/// maximum), pre-integration (a segment's ends may lie in another pass's bricks) and
+/// half-angle slicing (the light crosses every pass's bricks).
+fn refuse_passes(
+    scene: &Scene,
+    method: Method,
+    pool: &crate::volume::pool::BrickPool,
+) -> Result<()> {
+    let why = if scene.render.compositing.is_extremum() {
+        Some(format!(
+            "compositing = \"{}\"",
+            scene.render.compositing.name()
+        ))
+    } else if scene.classification == Classification::PreIntegrated {
+        Some("classification = \"preintegrated\"".to_owned())
+    } else if method == Method::HalfAngle {
+        Some("halfangle's shadows".to_owned())
+    } else {
+        None
+    };
+    match why {
+        Some(why) => Err(Error::invalid(format!(
+            "{why} cannot render a volume of {} bricks in passes over a pool of {} (the memory budget's): raise DVR_MEMORY_BUDGET",
+            pool.layout().levels()[0].count(),
+            pool.capacity()
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// The bricks of `pool` whose range the scene's transfer function gives any opacity (with
+/// the table's interpolation, one entry of a table of `table_size` either side): the others
+/// hold nothing a ray can see and are never loaded.
+fn visible_bricks(
+    scene: &Scene,
+    pool: &crate::volume::pool::BrickPool,
+    table_size: u32,
+) -> Vec<u64> {
+    let widen = 1.0 / f64::from(table_size.max(2) - 1);
+    pool.ranges()
+        .iter()
+        .enumerate()
+        .filter(|(_, [lo, hi])| {
+            let (lo, hi) = (f64::from(*lo) - widen, f64::from(*hi) + widen);
+            // A brick of NaNs alone (an empty range) is kept: nothing says it is transparent.
+            let ordered = lo.is_finite() && hi.is_finite() && lo <= hi;
+            !ordered || scene.transfer.max_opacity(lo.max(0.0), hi.min(1.0)) > 0.0
+        })
+        .map(|(index, _)| index as u64)
+        .collect()
 }
 
 /// The renderer of `scene`'s method (see [`resolve_method`]) for `textures` (its volume and

@@ -41,11 +41,11 @@ use crate::transfer::texture::TransferTexture;
 use crate::volume::gradient::GradientVolume;
 use crate::volume::pool::{BrickPool, PoolUniforms};
 use crate::volume::texture::VolumeTexture;
-use crate::vulkan::barrier::cmd_image_barrier;
 use crate::vulkan::context::FrameSlots;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
 use crate::vulkan::interface::{gpu_block, Block};
-use crate::vulkan::{Access, Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
+use crate::vulkan::staging::clear_to_sampled;
+use crate::vulkan::{Buffer, BufferDesc, Context, Image, ImageDesc, Sampler};
 use crate::vulkan::{Role, SharedTexture};
 
 pub(crate) const UNIFORMS: u32 = 0;
@@ -597,32 +597,7 @@ fn stand_in(ctx: &Context, desc: ImageDesc, name: &str) -> Result<Image> {
             .role(Role::Placeholder),
         name,
     )?;
-    ctx.submit_and_wait(|cmd| {
-        let device = ctx.device();
-        // SAFETY: `cmd` is recording; the image is ours and lives past the wait.
-        unsafe {
-            cmd_image_barrier(
-                device,
-                cmd,
-                image.raw(),
-                (Access::Nothing, Access::TransferWrite),
-            );
-            device.cmd_clear_color_image(
-                cmd,
-                image.raw(),
-                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
-                &vk::ClearColorValue::default(),
-                &[crate::vulkan::image::COLOR_RANGE],
-            );
-            cmd_image_barrier(
-                device,
-                cmd,
-                image.raw(),
-                (Access::TransferWrite, Access::ShaderSampled),
-            );
-        }
-        Ok(())
-    })?;
+    clear_to_sampled(ctx, &image)?;
     Ok(image)
 }
 

@@ -98,6 +98,12 @@ impl LevelGrid {
         })
     }
 
+    /// The brick of index `index` (x fastest): [`Self::index`]'s inverse.
+    pub fn brick_at(&self, index: u64) -> [u32; 3] {
+        let [bx, by, _] = self.bricks.map(u64::from);
+        [index % bx, index / bx % by, index / (bx * by)].map(|n| n as u32)
+    }
+
     /// Brick `(i, j, k)`'s index, x fastest.
     pub fn index(&self, [i, j, k]: [u32; 3]) -> u64 {
         let [bx, by, _] = self.bricks.map(u64::from);
@@ -208,6 +214,48 @@ pub fn brick_ranges(volume: &Volume, grid: &LevelGrid, size: BrickSize) -> Vec<[
         }
     }
     ranges
+}
+
+/// Where a view's rays come from, in a level's voxel-centre coordinates (`p = t n - 1/2`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Viewpoint {
+    /// A perspective eye: rays leave this point.
+    Eye([f64; 3]),
+    /// Orthographic rays, all in this direction.
+    Direction([f64; 3]),
+}
+
+/// `bricks` of `grid` sorted back to front as seen from `viewpoint`: where one brick hides
+/// another along any ray, the hidden one comes first, so that passes over consecutive runs
+/// composite over each other (each ray's samples in a run are consecutive along it).
+///
+/// A ray moves monotonically along each axis, so the index of the brick it is in (the bricks
+/// past the level's edges extended outwards, as the samples' brick is found) moves away from
+/// the eye's brick on every axis at once: the sum of those distances (Manhattan, in bricks)
+/// grows strictly along the ray, and sorting by it, largest first, is back to front.
+/// Orthographic rays share one direction: the sum of the indices signed by it grows instead.
+pub fn back_to_front(
+    grid: &LevelGrid,
+    size: BrickSize,
+    viewpoint: Viewpoint,
+    bricks: &[u64],
+) -> Vec<u64> {
+    let last = grid.bricks.map(|n| i64::from(n) - 1);
+    let key = |brick: u64| -> i64 {
+        let b = grid.brick_at(brick).map(i64::from);
+        match viewpoint {
+            Viewpoint::Eye(eye) => (0..3)
+                .map(|a| {
+                    let e = ((eye[a] / f64::from(size.voxels())).floor() as i64).clamp(0, last[a]);
+                    (b[a] - e).abs()
+                })
+                .sum(),
+            Viewpoint::Direction(d) => (0..3).map(|a| b[a] * d[a].signum() as i64).sum(),
+        }
+    };
+    let mut sorted = bricks.to_vec();
+    sorted.sort_by_key(|&b| std::cmp::Reverse((key(b), b)));
+    sorted
 }
 
 /// Voxels per side of the cells empty-space skipping goes by inside a bricked volume's bricks
@@ -401,5 +449,61 @@ mod tests {
         // 56 slots of 36 per axis in 2048.
         assert_eq!(pool_slots(56 * 56 * 56, size, 2048), Some([56, 56, 56]));
         assert_eq!(pool_slots(56 * 56 * 56 + 1, size, 2048), None);
+    }
+
+    #[test]
+    fn back_to_front_puts_every_hidden_brick_before_what_hides_it() {
+        let size = BrickSize::new(8).expect("size");
+        let grid = LevelGrid::new([40, 24, 33], 0, size);
+        let every: Vec<u64> = (0..grid.count()).collect();
+        // March rays from each viewpoint through the grid's voxel space; along each, the
+        // bricks met (front to back) must appear in the order reversed.
+        let brick_of = |p: [f64; 3]| -> u64 {
+            let b: [u32; 3] = std::array::from_fn(|a| {
+                let v = p[a].floor().clamp(0.0, f64::from(grid.dims[a] - 1)) as u32;
+                (v / size.voxels()).min(grid.bricks[a] - 1)
+            });
+            grid.index(b)
+        };
+        let mut rng = 12345u64;
+        let mut unit = || {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for viewpoint in [
+            Viewpoint::Eye([17.3, 9.1, 20.6]),
+            Viewpoint::Eye([-30.0, 50.0, 16.0]),
+            Viewpoint::Eye([39.5, -0.5, 70.0]),
+            Viewpoint::Direction([0.3, -0.8, 0.52]),
+            Viewpoint::Direction([0.0, 0.0, -1.0]),
+        ] {
+            let order = back_to_front(&grid, size, viewpoint, &every);
+            let position: std::collections::HashMap<u64, usize> =
+                order.iter().enumerate().map(|(i, &b)| (b, i)).collect();
+            for _ in 0..200 {
+                let target = [unit() * 40.0, unit() * 24.0, unit() * 33.0];
+                let (origin, dir) = match viewpoint {
+                    Viewpoint::Eye(e) => (e, std::array::from_fn(|a| target[a] - e[a])),
+                    Viewpoint::Direction(d) => {
+                        (std::array::from_fn(|a| target[a] - 100.0 * d[a]), d)
+                    }
+                };
+                let mut last: Option<usize> = None;
+                for step in 0..4000 {
+                    let f = f64::from(step) / 2000.0;
+                    let p: [f64; 3] = std::array::from_fn(|a| origin[a] + f * dir[a] * 2.0);
+                    let at = position[&brick_of(p)];
+                    if let Some(before) = last {
+                        assert!(
+                            at <= before,
+                            "{viewpoint:?}: a brick further along a ray sorts later"
+                        );
+                    }
+                    last = Some(at);
+                }
+            }
+        }
     }
 }

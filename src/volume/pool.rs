@@ -24,7 +24,7 @@ use super::encoding::{flip_sign_bits, TexelEncoding};
 use super::{Volume, VoxelData};
 use crate::error::{Error, Result};
 use crate::vulkan::interface::gpu_block;
-use crate::vulkan::staging::{upload_rows, RowLayout, DEFAULT_STAGING_BUDGET};
+use crate::vulkan::staging::{clear_to_sampled, upload_rows, RowLayout, DEFAULT_STAGING_BUDGET};
 use crate::vulkan::Role;
 use crate::vulkan::{Access, Context, Image, ImageDesc, Sampler, SharedTexture};
 
@@ -66,7 +66,9 @@ fn page_entry(brick: [u32; 3], slot: Option<u64>, slots: [u32; 3], size: BrickSi
     [offset[0], offset[1], offset[2], 1]
 }
 
-/// Every brick of a volume's level 0 in a pool, and its page table.
+/// A volume's level-0 bricks in a pool of slots, and its page table: every brick resident
+/// ([`Self::upload`]), or a pool of fewer slots whose bricks are replaced group by group
+/// ([`Self::with_capacity`], [`Self::load`]) for a volume larger than the pool.
 pub struct BrickPool {
     pool: Arc<Image>,
     page_table: Arc<Image>,
@@ -74,7 +76,11 @@ pub struct BrickPool {
     table_sampler: Arc<Sampler>,
     layout: BrickLayout,
     slots: [u32; 3],
-    texel_bytes: u64,
+    encoding: TexelEncoding,
+    /// The volume's dims and voxel type, which [`Self::load`] takes its bricks from.
+    source: ([u32; 3], &'static str),
+    /// The bricks in the pool, in slot order (brick indices, x fastest).
+    resident: Vec<u64>,
     ranges: Vec<[f32; 2]>,
     /// The skipping cells' ranges ([`SKIP_CELL`]).
     cells: Vec<[f32; 2]>,
@@ -84,20 +90,28 @@ impl BrickPool {
     /// Cuts `volume` into bricks of `size` and uploads every brick of level 0, each to a
     /// slot of its own (the pool is as large as the volume with its halos).
     pub fn upload(ctx: &Context, volume: &Volume, size: BrickSize) -> Result<Self> {
+        let count = BrickLayout::new(volume.dims(), size).levels()[0].count();
+        let mut pool = Self::with_capacity(ctx, volume, size, count)?;
+        let every: Vec<u64> = (0..count).collect();
+        pool.load(ctx, volume, &every)?;
+        Ok(pool)
+    }
+
+    /// A pool of `capacity` slots (at most the volume's bricks) for `volume` cut into bricks
+    /// of `size`, none of them resident yet: the bricks' and skipping cells' ranges are
+    /// computed, the pool holds zeros and the page table says every brick is elsewhere.
+    pub fn with_capacity(
+        ctx: &Context,
+        volume: &Volume,
+        size: BrickSize,
+        capacity: u64,
+    ) -> Result<Self> {
         let layout = BrickLayout::new(volume.dims(), size);
         let grid = layout.levels()[0];
         let encoding = TexelEncoding::of_volume(volume);
-        let slots = slot_grid(ctx, grid.count(), size)?;
-        let stored = size.stored();
-        let pool_dims = slots.map(|n| n * stored);
+        let slots = slot_grid(ctx, capacity.clamp(1, grid.count()), size)?;
+        let pool_dims = slots.map(|n| n * size.stored());
         check_device_can_hold(ctx, pool_dims, &encoding)?;
-        let texel = encoding.bytes as usize;
-        let contents = gather(volume, &grid, size, slots, texel);
-        let mut contents = contents;
-        if let VoxelData::I16(_) = volume.data() {
-            flip_sign_bits(&mut contents);
-        }
-        encoding.encode_f32(&mut contents);
         let usage = vk::ImageUsageFlags::SAMPLED | vk::ImageUsageFlags::TRANSFER_DST;
         let pool = Image::new(
             ctx,
@@ -106,12 +120,7 @@ impl BrickPool {
                 .role(Role::BrickPool),
             "brick pool",
         )?;
-        upload_image(ctx, &pool, encoding.bytes, &contents)?;
-        let [bx, by, bz] = grid.bricks;
-        let entries: Vec<[i32; 4]> = (0..bz)
-            .flat_map(|k| (0..by).flat_map(move |j| (0..bx).map(move |i| [i, j, k])))
-            .map(|brick| page_entry(brick, Some(grid.index(brick)), slots, size))
-            .collect();
+        clear_to_sampled(ctx, &pool)?;
         let page_table = Image::new(
             ctx,
             ImageDesc::new_3d(PAGE_FORMAT, grid.bricks)
@@ -119,13 +128,7 @@ impl BrickPool {
                 .role(Role::PageTable),
             "page table, level 0",
         )?;
-        upload_image(
-            ctx,
-            &page_table,
-            PAGE_ENTRY_BYTES,
-            bytemuck::cast_slice(&entries),
-        )?;
-        Ok(Self {
+        let pool = Self {
             pool: Arc::new(pool),
             page_table: Arc::new(page_table),
             sampler: Arc::new(Sampler::linear_clamp(ctx, "brick pool sampler")?),
@@ -134,8 +137,81 @@ impl BrickPool {
             cells: cell_ranges(volume, SKIP_CELL),
             layout,
             slots,
-            texel_bytes: encoding.bytes,
-        })
+            encoding,
+            source: (volume.dims(), volume.data().type_name()),
+            resident: Vec::new(),
+        };
+        pool.write_page_table(ctx)?;
+        Ok(pool)
+    }
+
+    /// Replaces the pool's bricks by `bricks` (level-0 brick indices, x fastest; at most
+    /// [`Self::capacity`] of them) of `volume`, the volume the pool was made for, and
+    /// rewrites the page table: those bricks resident, every other elsewhere. Submits and
+    /// waits; no frame that samples the pool may be in flight.
+    pub fn load(&mut self, ctx: &Context, volume: &Volume, bricks: &[u64]) -> Result<()> {
+        let grid = self.layout.levels()[0];
+        if (volume.dims(), volume.data().type_name()) != self.source
+            || TexelEncoding::of_volume(volume) != self.encoding
+        {
+            return Err(Error::invalid(
+                "a brick pool loads bricks of the volume it was made for only",
+            ));
+        }
+        if bricks.len() as u64 > self.capacity() || bricks.iter().any(|&b| b >= grid.count()) {
+            return Err(Error::invalid(format!(
+                "{} bricks do not fit a pool of {} slots for {} bricks",
+                bricks.len(),
+                self.capacity(),
+                grid.count()
+            )));
+        }
+        let size = self.layout.size();
+        let texel = self.encoding.bytes as usize;
+        let mut contents = gather(volume, (&grid, size), self.slots, texel, bricks);
+        if let VoxelData::I16(_) = volume.data() {
+            flip_sign_bits(&mut contents);
+        }
+        self.encoding.encode_f32(&mut contents);
+        upload_image(ctx, &self.pool, self.encoding.bytes, &contents)?;
+        self.resident = bricks.to_vec();
+        self.write_page_table(ctx)
+    }
+
+    /// Writes the page table for the resident bricks.
+    fn write_page_table(&self, ctx: &Context) -> Result<()> {
+        let grid = self.layout.levels()[0];
+        let size = self.layout.size();
+        let mut entries = vec![[0i32; 4]; grid.count() as usize];
+        for (slot, &brick) in self.resident.iter().enumerate() {
+            entries[brick as usize] =
+                page_entry(grid.brick_at(brick), Some(slot as u64), self.slots, size);
+        }
+        upload_image(
+            ctx,
+            &self.page_table,
+            PAGE_ENTRY_BYTES,
+            bytemuck::cast_slice(&entries),
+        )
+    }
+
+    /// The slots the pool has.
+    pub fn capacity(&self) -> u64 {
+        self.slots
+            .iter()
+            .map(|&n| u64::from(n))
+            .product::<u64>()
+            .min(self.layout.levels()[0].count())
+    }
+
+    /// The bricks in the pool, in slot order.
+    pub fn resident(&self) -> &[u64] {
+        &self.resident
+    }
+
+    /// Whether every brick of level 0 is in the pool.
+    pub fn holds_every_brick(&self) -> bool {
+        self.resident.len() as u64 == self.layout.levels()[0].count()
     }
 
     /// The pool image (in `ShaderSampled`) and its linear, clamping sampler.
@@ -166,7 +242,7 @@ impl BrickPool {
                 .product::<u64>()
                 * texel
         };
-        bytes(&self.pool, self.texel_bytes) + bytes(&self.page_table, PAGE_ENTRY_BYTES)
+        bytes(&self.pool, self.encoding.bytes) + bytes(&self.page_table, PAGE_ENTRY_BYTES)
     }
 
     /// Level 0's page table (in `ShaderSampled`) and a nearest sampler for `texelFetch`.
@@ -217,49 +293,43 @@ fn slot_grid(ctx: &Context, count: u64, size: BrickSize) -> Result<[u32; 3]> {
     })
 }
 
-/// The pool's texels: brick `b` (in index order) in slot `b`, each stored voxel the volume's
-/// voxel it stands for, clamped to the volume's edge, as little-endian bytes of the voxel type.
+/// The pool's texels: brick `bricks[s]` in slot `s` (the other slots zero), each stored voxel
+/// the volume's voxel it stands for, clamped to the volume's edge, as little-endian bytes of
+/// the voxel type.
 fn gather(
     volume: &Volume,
-    grid: &LevelGrid,
-    size: BrickSize,
+    (grid, size): (&LevelGrid, BrickSize),
     slots: [u32; 3],
     texel: usize,
+    bricks: &[u64],
 ) -> Vec<u8> {
     let stored = size.stored() as usize;
     let pool_dims = slots.map(|n| n as usize * stored);
     let [nx, ny, _] = grid.dims.map(|n| n as usize);
     let source = volume.data().as_bytes();
     let mut contents = vec![0u8; pool_dims.iter().product::<usize>() * texel];
-    let [bx, by, bz] = grid.bricks;
-    let mut slot = 0usize;
-    for k in 0..bz {
-        for j in 0..by {
-            for i in 0..bx {
-                let base = [
-                    slot % slots[0] as usize,
-                    slot / slots[0] as usize % slots[1] as usize,
-                    slot / (slots[0] * slots[1]) as usize,
-                ]
-                .map(|s| s * stored);
-                let origin = [i, j, k].map(|b| i64::from(b * size.voxels()) - i64::from(HALO));
-                for z in 0..stored {
-                    for y in 0..stored {
-                        for x in 0..stored {
-                            let voxel: [usize; 3] = std::array::from_fn(|axis| {
-                                let at = origin[axis] + [x, y, z][axis] as i64;
-                                at.clamp(0, i64::from(grid.dims[axis]) - 1) as usize
-                            });
-                            let from = ((voxel[2] * ny + voxel[1]) * nx + voxel[0]) * texel;
-                            let to = (((base[2] + z) * pool_dims[1] + base[1] + y) * pool_dims[0]
-                                + base[0]
-                                + x)
-                                * texel;
-                            contents[to..to + texel].copy_from_slice(&source[from..from + texel]);
-                        }
-                    }
+    for (slot, &brick) in bricks.iter().enumerate() {
+        let [i, j, k] = grid.brick_at(brick);
+        let base = [
+            slot % slots[0] as usize,
+            slot / slots[0] as usize % slots[1] as usize,
+            slot / (slots[0] * slots[1]) as usize,
+        ]
+        .map(|s| s * stored);
+        let origin = [i, j, k].map(|b| i64::from(b * size.voxels()) - i64::from(HALO));
+        for z in 0..stored {
+            for y in 0..stored {
+                for x in 0..stored {
+                    let voxel: [usize; 3] = std::array::from_fn(|axis| {
+                        let at = origin[axis] + [x, y, z][axis] as i64;
+                        at.clamp(0, i64::from(grid.dims[axis]) - 1) as usize
+                    });
+                    let from = ((voxel[2] * ny + voxel[1]) * nx + voxel[0]) * texel;
+                    let to =
+                        (((base[2] + z) * pool_dims[1] + base[1] + y) * pool_dims[0] + base[0] + x)
+                            * texel;
+                    contents[to..to + texel].copy_from_slice(&source[from..from + texel]);
                 }
-                slot += 1;
             }
         }
     }

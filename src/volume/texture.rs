@@ -34,6 +34,10 @@ pub struct UploadOptions {
     /// image: renderers sample it through the page table, and the volume's axes may exceed
     /// `maxImageDimension3D`.
     pub bricks: Option<BrickSize>,
+    /// With `bricks`, the most slots the pool has: fewer than the volume's bricks makes a
+    /// pool with none resident, which the caller fills group by group
+    /// ([`BrickPool::load`] through [`VolumeTexture::bricks_mut`]); `None`: every brick.
+    pub pool_slots: Option<u64>,
 }
 
 impl Default for UploadOptions {
@@ -41,6 +45,7 @@ impl Default for UploadOptions {
         Self {
             staging_budget: DEFAULT_STAGING_BUDGET,
             bricks: None,
+            pool_slots: None,
         }
     }
 }
@@ -67,7 +72,11 @@ impl VolumeTexture {
         let dims = volume.dims();
         let encoding = TexelEncoding::of_volume(volume);
         if let Some(size) = options.bricks {
-            let pool = BrickPool::upload(ctx, volume, size)?;
+            let count = super::bricks::BrickLayout::new(dims, size).levels()[0].count();
+            let pool = match options.pool_slots {
+                Some(slots) if slots < count => BrickPool::with_capacity(ctx, volume, size, slots)?,
+                _ => BrickPool::upload(ctx, volume, size)?,
+            };
             let storage = pool.shared_pool();
             return Ok(Self::holding(volume, encoding, storage, Some(pool)));
         }
@@ -133,6 +142,11 @@ impl VolumeTexture {
     /// [`Self::image`] is then their pool, sampled through the page table.
     pub fn bricks(&self) -> Option<&BrickPool> {
         self.bricks.as_ref()
+    }
+
+    /// [`Self::bricks`], to load another group of bricks into a pool smaller than the volume.
+    pub fn bricks_mut(&mut self) -> Option<&mut BrickPool> {
+        self.bricks.as_mut()
     }
 
     /// The extent of [`Self::image`]: the volume's dims, or the pool's for a bricked volume.

@@ -351,3 +351,34 @@ impl StagingRing {
         Ok(())
     }
 }
+
+/// Clears the whole of colour image `image` to zero and leaves it in `ShaderSampled`,
+/// submitting and waiting: for an image sampled before anything is written into it.
+pub fn clear_to_sampled(ctx: &Context, image: &Image) -> Result<()> {
+    ctx.submit_and_wait(|cmd| {
+        let device = ctx.device();
+        // SAFETY: `cmd` is recording; the image outlives the wait.
+        unsafe {
+            cmd_image_barrier(
+                device,
+                cmd,
+                image.raw(),
+                (Access::Nothing, Access::TransferWrite),
+            );
+            device.cmd_clear_color_image(
+                cmd,
+                image.raw(),
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &vk::ClearColorValue::default(),
+                &[super::image::COLOR_RANGE],
+            );
+            cmd_image_barrier(
+                device,
+                cmd,
+                image.raw(),
+                (Access::TransferWrite, Access::ShaderSampled),
+            );
+        }
+        Ok(())
+    })
+}

@@ -50,7 +50,12 @@ impl VoxelPass {
         let image = Image::new(
             ctx,
             desc.output
-                .usage(vk::ImageUsageFlags::STORAGE | vk::ImageUsageFlags::SAMPLED),
+                // Copied out by checks that read what the pass derived.
+                .usage(
+                    vk::ImageUsageFlags::STORAGE
+                        | vk::ImageUsageFlags::SAMPLED
+                        | vk::ImageUsageFlags::TRANSFER_SRC,
+                ),
             desc.name,
         )?;
         let kinds = Self::bindings(desc.inputs.len());

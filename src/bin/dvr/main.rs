@@ -473,6 +473,12 @@ fn report(
     if let Some(gpu_ms) = rendered.gpu_ms {
         line.push_str(&format!(", GPU {gpu_ms:.2} ms"));
     }
+    if let Some(b) = rendered.bricks {
+        line.push_str(&format!(
+            ", {} passes over {} of {} bricks in a pool of {}",
+            b.passes, b.loaded, b.bricks, b.slots
+        ));
+    }
     line.push_str(&format!(", total {wall_ms:.0} ms -> {destination}"));
     eprintln!("{line}");
 }

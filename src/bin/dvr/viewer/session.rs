@@ -183,8 +183,16 @@ fn upload_volume(ctx: &Context, scene: &Scene) -> Result<VolumeTexture> {
     for warning in warnings {
         eprintln!("dvr: warning: {warning}");
     }
-    let options = dvr::headless::upload_options(scene, ctx, &volume);
-    VolumeTexture::upload(ctx, &volume, options)
+    let options = dvr::headless::upload_options(scene, ctx, &volume)?;
+    let texture = VolumeTexture::upload(ctx, &volume, options)?;
+    match texture.bricks() {
+        Some(pool) if !pool.holds_every_brick() => Err(dvr::error::Error::invalid(format!(
+            "the volume's {} bricks do not fit the memory budget (a pool of {}): dvr view draws a volume the budget holds whole until bricks stream; dvr render draws it in passes",
+            pool.layout().levels()[0].count(),
+            pool.capacity()
+        ))),
+        _ => Ok(texture),
+    }
 }
 
 /// `desc` with the depth of `scene`'s opaque quads, when it has any.
