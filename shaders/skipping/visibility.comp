@@ -44,6 +44,11 @@ void main() {
     if (index >= push.count) {
         return;
     }
+    // A minimum above the maximum: a cell with nothing to sample (a brick not in the pool).
+    if (minmax[index].x > minmax[index].y) {
+        flags[index] = uvec2(FAR, 0u);
+        return;
+    }
     vec2 range = (minmax[index] - push.mapping.x) * push.mapping.y;
     float lo = clamp(min(range.x, range.y), 0.0, 1.0);
     float hi = clamp(max(range.x, range.y), 0.0, 1.0);

@@ -7,10 +7,14 @@
 //! a visible one: a ray crosses the cube of `2d - 1` bricks of one kind around it on one look
 //! at the grid, jumping it when empty, sampling through it when visible.
 
+use std::cell::RefCell;
+use std::sync::{Arc, Mutex};
+
 use ash::vk;
 
 use crate::error::Result;
 use crate::transfer::texture::TransferTexture;
+use crate::volume::pool::BrickPool;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::cmd_memory_barrier;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
@@ -96,7 +100,7 @@ pub struct BrickGrid {
     grid: [u32; 3],
     brick_size: u32,
     scalar_mapping: [f32; 2],
-    minmax: Buffer,
+    minmax: RefCell<Buffer>,
     bins: Buffer,
     flags: Buffer,
     /// The bricks pass's pairs (distance to a visible brick, to an empty one) and the distance
@@ -113,9 +117,12 @@ pub struct BrickGrid {
     combine_pipeline: Pipeline,
     bins_pipeline: Pipeline,
     bricks_pipeline: Pipeline,
-    /// The min-max passes over a single image; `None` for a bricked volume, whose bricks'
+    /// The min-max passes over a single image; `None` for a bricked volume, whose cells'
     /// ranges the pool gives.
     minmax_pass: Option<MinMaxPass>,
+    /// A bricked volume's cells' ranges for the bricks in its pool (`BrickPool::load`),
+    /// written into the min-max grid whenever the volume changes.
+    resident_cells: Option<Arc<Mutex<Vec<[f32; 2]>>>>,
 }
 
 /// The min-max passes over a volume's image (minmax.comp): their set, the `layers` and
@@ -352,7 +359,7 @@ impl BrickGrid {
             scalar_mapping,
             bins_pipeline: visibility_pipeline("bins")?,
             bricks_pipeline: visibility_pipeline("bricks")?,
-            minmax,
+            minmax: RefCell::new(minmax),
             bins,
             flags,
             pairs,
@@ -362,6 +369,7 @@ impl BrickGrid {
             nearest_pipeline,
             distance_pipeline,
             combine_pipeline,
+            resident_cells: pool.map(BrickPool::resident_cells),
             minmax_pass,
         };
         grid_object.compute_on_upload()?;
@@ -416,6 +424,18 @@ impl BrickGrid {
     /// As [`Self::cmd_update_visibility`], after the volume's update instead of the table's.
     pub unsafe fn cmd_volume_changed(&self, cmd: vk::CommandBuffer) {
         let device = self.ctx.device();
+        if let Some(cells) = &self.resident_cells {
+            // The pool's loads wait for every frame that samples it, so no frame reads the
+            // grid while it is rewritten.
+            let ranges = cells.lock().unwrap_or_else(|e| e.into_inner());
+            if let Err(error) = self
+                .minmax
+                .borrow_mut()
+                .write(bytemuck::cast_slice(&ranges))
+            {
+                log::error!("the skipping grid keeps its ranges: {error}");
+            }
+        }
         // SAFETY: upheld by the caller.
         unsafe {
             // The last visibility and distance passes read the min-max grid and used the pairs:
@@ -557,7 +577,7 @@ impl BrickGrid {
     /// Each brick's min and max texel over its voxels and their one-voxel apron, as the GPU
     /// computed them (for tests; after the grid's recorded passes, if any, have completed).
     pub fn min_max(&self) -> Result<Vec<[f32; 2]>> {
-        let size = self.minmax.size();
+        let size = self.minmax.borrow().size();
         let readback = Buffer::new(
             &self.ctx,
             BufferDesc::readback(size, vk::BufferUsageFlags::TRANSFER_DST),
@@ -568,9 +588,12 @@ impl BrickGrid {
             // SAFETY: `cmd` is recording; both buffers live until the wait ends, and the
             // grid's passes were waited for when they were submitted.
             unsafe {
-                self.ctx
-                    .device()
-                    .cmd_copy_buffer(cmd, self.minmax.raw(), readback.raw(), &region);
+                self.ctx.device().cmd_copy_buffer(
+                    cmd,
+                    self.minmax.borrow().raw(),
+                    readback.raw(),
+                    &region,
+                );
                 cmd_memory_barrier(
                     self.ctx.device(),
                     cmd,
@@ -602,6 +625,10 @@ impl BrickGrid {
     /// Bytes of device memory the grid takes.
     pub fn gpu_bytes(&self) -> u64 {
         let pairs: u64 = self.pairs.iter().map(Buffer::size).sum();
-        self.minmax.size() + self.bins.size() + self.flags.size() + pairs + self.queue.size()
+        self.minmax.borrow().size()
+            + self.bins.size()
+            + self.flags.size()
+            + pairs
+            + self.queue.size()
     }
 }

@@ -12,7 +12,7 @@
 //! is the pool: renderers bind it where they bind a single image, and the page table and
 //! pool uniforms beside it (`render::bindings`).
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use ash::vk;
 
@@ -84,7 +84,14 @@ pub struct BrickPool {
     ranges: Vec<[f32; 2]>,
     /// The skipping cells' ranges ([`SKIP_CELL`]).
     cells: Vec<[f32; 2]>,
+    /// The same, [`ABSENT`] in the cells of bricks not resident, rewritten by each load:
+    /// shared with the skipping grids of the renderers that sample the pool.
+    resident_cells: Arc<Mutex<Vec<[f32; 2]>>>,
 }
+
+/// A skipping cell's range that says it holds nothing to sample (its brick is elsewhere):
+/// no scalar has a minimum above its maximum (`shaders/skipping/visibility.comp`).
+pub const ABSENT: [f32; 2] = [f32::INFINITY, f32::NEG_INFINITY];
 
 impl BrickPool {
     /// Cuts `volume` into bricks of `size` and uploads every brick of level 0, each to a
@@ -134,6 +141,7 @@ impl BrickPool {
             sampler: Arc::new(Sampler::linear_clamp(ctx, "brick pool sampler")?),
             table_sampler: Arc::new(Sampler::nearest_clamp(ctx, "page table sampler")?),
             ranges: brick_ranges(volume, &grid, size),
+            resident_cells: Arc::new(Mutex::new(Vec::new())),
             cells: cell_ranges(volume, SKIP_CELL),
             layout,
             slots,
@@ -175,7 +183,53 @@ impl BrickPool {
         self.encoding.encode_f32(&mut contents);
         upload_image(ctx, &self.pool, self.encoding.bytes, &contents)?;
         self.resident = bricks.to_vec();
+        self.write_resident_cells();
         self.write_page_table(ctx)
+    }
+
+    /// The skipping cells' ranges for the resident bricks ([`ABSENT`] where none of the
+    /// bricks the cell's samples may fall in is resident). A cell covers its voxels' texture
+    /// coordinates, `[8 i, 8 i + 8) / n`, whose samples lie at voxel-centre positions
+    /// `[8 i - 1/2, 8 i + 15/2)` and so in the bricks of voxels `8 i - 1` to `8 i + 7`.
+    fn write_resident_cells(&self) {
+        let grid = self.layout.levels()[0];
+        let size = self.layout.size().voxels();
+        let cells = grid.dims.map(|n| n.div_ceil(SKIP_CELL));
+        let mut resident = vec![false; grid.count() as usize];
+        for &brick in &self.resident {
+            resident[brick as usize] = true;
+        }
+        // Per axis, the bricks a cell's samples may fall in.
+        let bricks_of = |cell: u32, axis: usize| {
+            let first = (cell * SKIP_CELL)
+                .saturating_sub(1)
+                .min(grid.dims[axis] - 1);
+            let last = (cell * SKIP_CELL + SKIP_CELL - 1).min(grid.dims[axis] - 1);
+            first / size..=last / size
+        };
+        let ranges = self.cells.iter().enumerate().map(|(index, &range)| {
+            let index = index as u32;
+            let cell = [
+                index % cells[0],
+                index / cells[0] % cells[1],
+                index / (cells[0] * cells[1]),
+            ];
+            let any = bricks_of(cell[2], 2).any(|k| {
+                bricks_of(cell[1], 1).any(|j| {
+                    bricks_of(cell[0], 0).any(|i| resident[grid.index([i, j, k]) as usize])
+                })
+            });
+            if any {
+                range
+            } else {
+                ABSENT
+            }
+        });
+        let mut shared = self
+            .resident_cells
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        *shared = ranges.collect();
     }
 
     /// Writes the page table for the resident bricks.
@@ -184,8 +238,8 @@ impl BrickPool {
         let size = self.layout.size();
         let mut entries = vec![[0i32; 4]; grid.count() as usize];
         for (slot, &brick) in self.resident.iter().enumerate() {
-            entries[brick as usize] =
-                page_entry(grid.brick_at(brick), Some(slot as u64), self.slots, size);
+            let entry = page_entry(grid.brick_at(brick), Some(slot as u64), self.slots, size);
+            entries[brick as usize] = entry;
         }
         upload_image(
             ctx,
@@ -263,6 +317,12 @@ impl BrickPool {
     /// range of the normalised scalar over its voxels and a one-voxel apron, x fastest.
     pub fn skip_cells(&self) -> (u32, &[[f32; 2]]) {
         (SKIP_CELL, &self.cells)
+    }
+
+    /// [`Self::skip_cells`]' ranges with [`ABSENT`] in the cells of bricks not resident, as
+    /// the last load left them, shared: a skipping grid reads them when the pool changes.
+    pub(crate) fn resident_cells(&self) -> Arc<Mutex<Vec<[f32; 2]>>> {
+        Arc::clone(&self.resident_cells)
     }
 
     /// What `shaders/common/bricks.glsl` needs to find a brick's slot.
