@@ -155,6 +155,17 @@ impl FromStr for Bricking {
     }
 }
 
+/// Which level of detail samples read (`render.lod`; docs/MODEL.md, "Bricks and levels").
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]
+pub enum Lod {
+    /// Each sample's level from its distance to the eye (`render.lod_scale`): for now level
+    /// 0 everywhere, as for a volume in one 3D image.
+    #[default]
+    Auto,
+    /// This level everywhere: 0 is the volume, each next one halves every axis.
+    Level(u32),
+}
+
 /// The format pre-interpolative classification stores its classified voxels in
 /// (`transfer.classified_format`): premultiplied RGBA per voxel.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default)]

@@ -573,3 +573,82 @@ fn what_passes_cannot_draw_yet_and_a_budget_below_a_few_bricks_are_one_line() {
         }
     });
 }
+
+#[test]
+fn a_fixed_level_of_detail_renders_that_level_of_the_pyramid() {
+    for (value, says) in [
+        (
+            "lod = -1",
+            "render.lod -1 must be \"auto\" or a level from 0",
+        ),
+        (
+            "lod = \"coarse\"",
+            "render.lod `coarse` must be \"auto\" or a level from 0",
+        ),
+        (
+            "lod_scale = 0.0",
+            "render.lod_scale 0 must be a positive number of pixels",
+        ),
+    ] {
+        let text = scene_text([24, 24, 24], OUTSIDE, value, "");
+        let here = std::path::Path::new(".");
+        let error = Scene::parse(&text, here, &here.join("bricks.toml"))
+            .expect_err("refused")
+            .to_string();
+        assert!(error.contains(says), "{value}: {error}");
+    }
+    with_context(|ctx| {
+        let text = scene_text([41, 37, 29], OUTSIDE, "method = \"raycast\"\nlod = 2", "");
+        let scene = parse(&text);
+        assert_eq!(scene.render.lod, dvr::model::Lod::Level(2));
+        let volume = scene.load_volume().expect("volume");
+        let level = dvr::volume::bricks::downsample(
+            &dvr::volume::bricks::downsample(&volume).expect("level 1"),
+        )
+        .expect("level 2");
+        assert_eq!(level.dims(), [11, 10, 8]);
+        let mut whole = scene.clone();
+        whole.render.lod = dvr::model::Lod::Auto;
+        let expected = render_scene(Some(ctx), &whole, &level).expect("level 2 given");
+        let rendered = render_scene(Some(ctx), &scene, &volume).expect("render.lod = 2");
+        assert_eq!(
+            rendered.image.pixels, expected.image.pixels,
+            "the same samples"
+        );
+        // Each level further from the full-resolution integral than the one before.
+        let mut reference = whole.clone();
+        reference.render.method = Method::Reference;
+        let exact = render_scene(None, &reference, &volume)
+            .expect("reference")
+            .image;
+        let errors: Vec<f64> = (0..3)
+            .map(|l| {
+                let mut at = whole.clone();
+                at.render.lod = dvr::model::Lod::Level(l);
+                let image = render_scene(Some(ctx), &at, &volume).expect("level").image;
+                let bounds = CompareBounds {
+                    threshold: [1.0; 4],
+                    failing: FailBudget::Count(0),
+                    rmse: None,
+                    alpha: true,
+                };
+                dvr::testing::compare(&image, &exact, &bounds)
+                    .expect("sizes")
+                    .rmse
+            })
+            .collect();
+        println!("lod rmse against the reference: {errors:?}");
+        assert!(errors[0] < errors[1] && errors[1] < errors[2], "{errors:?}");
+        let mut past = whole.clone();
+        past.render.lod = dvr::model::Lod::Level(9);
+        let Err(error) = render_scene(Some(ctx), &past, &volume) else {
+            panic!("a level past the last rendered");
+        };
+        assert!(
+            error
+                .to_string()
+                .contains("render.lod 9: this volume's levels are 0 to 6"),
+            "{error}"
+        );
+    });
+}

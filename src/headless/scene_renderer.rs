@@ -8,7 +8,7 @@ use super::offscreen::{cmd_clear_target, time_frame, FrameTiming};
 use super::opaque_scene::{OpaqueScene, DEPTH_FORMAT as OPAQUE_DEPTH_FORMAT};
 use crate::camera::{intersect_box, Camera};
 use crate::error::{Error, Result};
-use crate::model::{Classification, Compositing, Method};
+use crate::model::{Classification, Compositing, Lod, Method};
 use crate::output::FloatImage;
 use crate::render::methods::{self, MethodInputs, MethodRow, Shadows};
 use crate::render::renderer::{camera_reach, FrameSettings, Renderer};
@@ -19,7 +19,7 @@ use crate::target::RenderTarget;
 use crate::target::TargetDesc;
 use crate::transfer::texture::{table_size_for, TransferTexture};
 use crate::view::{DepthDirection, View};
-use crate::volume::bricks::{back_to_front, Viewpoint};
+use crate::volume::bricks::{back_to_front, downsample, Viewpoint};
 use crate::volume::texture::VolumeTexture;
 use crate::volume::Volume;
 use crate::vulkan::{Access, Context};
@@ -76,6 +76,8 @@ impl SceneRenderer {
                 "the reference renders on the CPU (headless::render_scene)",
             ));
         }
+        let level = level_of_detail(scene, volume)?;
+        let volume = level.as_ref().unwrap_or(volume);
         let options = super::upload_options(scene, ctx, volume)?;
         let texture = VolumeTexture::upload(ctx, volume, options)?;
         let table = TransferTexture::new(ctx, &scene.transfer, table_size_for(ctx))?;
@@ -272,6 +274,29 @@ impl SceneRenderer {
     pub fn extent(&self) -> vk::Extent2D {
         self.target.extent()
     }
+}
+
+/// The level `render.lod` names, where it names one above 0 (docs/MODEL.md, "Bricks and
+/// levels": each level halves every axis of the one before, each voxel the mean of those it
+/// covers, in the same box): `None` for level 0 and for `"auto"`, which renders level 0 until
+/// samples choose their levels. A level past the last (the first of one voxel) is refused in
+/// one line.
+pub fn level_of_detail(scene: &Scene, volume: &Volume) -> Result<Option<Volume>> {
+    let Lod::Level(level) = scene.render.lod else {
+        return Ok(None);
+    };
+    let largest = volume.dims().into_iter().max().unwrap_or(1);
+    let last = largest.next_power_of_two().ilog2();
+    if level > last {
+        return Err(Error::invalid(format!(
+            "render.lod {level}: this volume's levels are 0 to {last} (the last of one voxel)"
+        )));
+    }
+    let mut coarser: Option<Volume> = None;
+    for _ in 0..level {
+        coarser = Some(downsample(coarser.as_ref().unwrap_or(volume))?);
+    }
+    Ok(coarser)
 }
 
 /// Refuses what several passes over groups of bricks cannot draw yet, in one line naming the

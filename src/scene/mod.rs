@@ -27,7 +27,7 @@ use glam::DVec3;
 use crate::camera::Camera;
 use crate::error::{Error, Result};
 use crate::model::{
-    named_enum, Bricking, Classification, ClassifiedFormat, Compositing, Gradients, Method,
+    named_enum, Bricking, Classification, ClassifiedFormat, Compositing, Gradients, Lod, Method,
     Sampling, ShadingModel, ShadowLight,
 };
 use crate::opaque::OpaqueQuad;
@@ -123,6 +123,11 @@ pub struct RenderSettings {
     /// `render.tolerance` (docs/MODEL.md §8): the error accepted on every channel of 99.9 % of the
     /// pixels; `headless::accuracy::tolerance` chooses the speed settings the scene does not give.
     pub tolerance: Option<f64>,
+    /// `render.lod`: the level of detail samples read.
+    pub lod: Lod,
+    /// `render.lod_scale`: with `lod = "auto"`, the most pixels a voxel of the level a sample
+    /// reads may cover.
+    pub lod_scale: f64,
     /// The keys the file or the command line gave among those defaults fill in
     /// (`early_termination`, `empty_space_skipping`, `slice2d_correction`, `step` for step or
     /// slices, `framebuffer`): [`crate::headless::unused_settings`] names them on a method that does not
@@ -144,6 +149,8 @@ impl Default for RenderSettings {
             jitter_seed: 0,
             slice2d_correction: true,
             tolerance: None,
+            lod: Lod::Auto,
+            lod_scale: 1.0,
             given: Vec::new(),
         }
     }

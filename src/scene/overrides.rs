@@ -1,7 +1,10 @@
 //! The command-line overrides of a scene's keys, and the one table of them ([`OVERRIDE_KEYS`])
 //! that `dvr sweep --vary` and `dvr bench` read instead of each listing the keys again.
 
-use super::validate::{check_count, check_step, check_termination, check_tolerance, parse_named};
+use super::validate::{
+    check_count, check_lod, check_lod_scale, check_step, check_termination, check_tolerance,
+    parse_named,
+};
 use super::{Scene, MAX_IMAGE_SIDE, MAX_SLICES};
 use crate::error::{Error, Result};
 use crate::model::{Method, Sampling};
@@ -31,6 +34,10 @@ pub struct Overrides {
     pub bricks: Option<String>,
     /// `volume.brick_size`.
     pub brick_size: Option<u32>,
+    /// `render.lod`: `auto` or a level.
+    pub lod: Option<String>,
+    /// `render.lod_scale`.
+    pub lod_scale: Option<f64>,
 }
 
 /// One key the command line may override: its name (`--vary NAME=..`, the scene key's last
@@ -63,7 +70,7 @@ fn parsed<T: std::str::FromStr>(name: &str, value: &str) -> Result<T> {
 
 /// Every key the command line overrides, in the order `--help` lists them. Which methods use
 /// which is docs/MODEL.md §8's table; `headless::unused_settings` warns where one does not.
-pub const OVERRIDE_KEYS: [OverrideKey; 16] = [
+pub const OVERRIDE_KEYS: [OverrideKey; 18] = [
     OverrideKey {
         name: "method",
         flag: "--method",
@@ -152,6 +159,26 @@ pub const OVERRIDE_KEYS: [OverrideKey; 16] = [
             Ok(())
         },
         given: |o| o.brick_size.is_some(),
+        scene_only: true,
+    },
+    OverrideKey {
+        name: "lod",
+        flag: "--lod",
+        set: |o, v| {
+            o.lod = Some(v.to_owned());
+            Ok(())
+        },
+        given: |o| o.lod.is_some(),
+        scene_only: true,
+    },
+    OverrideKey {
+        name: "lod_scale",
+        flag: "--lod-scale",
+        set: |o, v| {
+            o.lod_scale = Some(parsed("lod_scale", v)?);
+            Ok(())
+        },
+        given: |o| o.lod_scale.is_some(),
         scene_only: true,
     },
     OverrideKey {
@@ -301,6 +328,12 @@ impl Scene {
         }
         if let Some(on) = o.jitter {
             next.jitter = on;
+        }
+        if let Some(word) = &o.lod {
+            next.lod = check_lod("--lod", word).map_err(Error::Invalid)?;
+        }
+        if let Some(scale) = o.lod_scale {
+            next.lod_scale = check_lod_scale("--lod-scale", scale).map_err(Error::Invalid)?;
         }
         if let Some(width) = o.width {
             camera.width =

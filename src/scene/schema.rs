@@ -30,6 +30,14 @@ pub(super) struct RawVolume {
     pub(super) brick_size: Option<i64>,
 }
 
+/// `render.lod`: `"auto"`, or a level.
+#[derive(Deserialize)]
+#[serde(untagged)]
+pub(super) enum RawLod {
+    Level(i64),
+    Word(String),
+}
+
 /// `volume.bricks`: `"auto"`, or a boolean.
 #[derive(Deserialize)]
 #[serde(untagged)]
@@ -68,6 +76,8 @@ pub(super) struct RawRender {
     pub(super) framebuffer: Option<String>,
     pub(super) early_termination: Option<f64>,
     pub(super) empty_space_skipping: Option<bool>,
+    pub(super) lod: Option<RawLod>,
+    pub(super) lod_scale: Option<f64>,
     pub(super) jitter: Option<bool>,
     pub(super) jitter_seed: Option<i64>,
     pub(super) slice2d_correction: Option<bool>,

@@ -356,6 +356,29 @@ fn build_render(raw: Option<RawRender>) -> Check<RenderSettings> {
             .tolerance
             .map(|t| check_tolerance("render.tolerance", t))
             .transpose()?,
+        lod: match raw.lod {
+            None => defaults.lod,
+            Some(RawLod::Word(word)) if word == "auto" => Lod::Auto,
+            Some(RawLod::Level(level)) => {
+                Lod::Level(u32::try_from(level).map_err(|_| {
+                    format!("render.lod {level} must be \"auto\" or a level from 0")
+                })?)
+            }
+            Some(RawLod::Word(word)) => {
+                return Err(format!(
+                    "render.lod `{word}` must be \"auto\" or a level from 0"
+                ))
+            }
+        },
+        lod_scale: match raw.lod_scale {
+            Some(scale) if scale.is_finite() && scale > 0.0 => scale,
+            Some(scale) => {
+                return Err(format!(
+                    "render.lod_scale {scale} must be a positive number of pixels"
+                ))
+            }
+            None => defaults.lod_scale,
+        },
         jitter: raw.jitter.unwrap_or(defaults.jitter),
         slice2d_correction: raw
             .slice2d_correction
@@ -552,6 +575,27 @@ pub(super) fn check_tolerance(key: &str, value: f64) -> Check<f64> {
 }
 
 /// Parses a name-keyed enum, prefixing its error with the key.
+/// `key`'s level of detail: `auto` (or `` `auto` ``, as a scene file's string is quoted), or
+/// a level from 0.
+pub(super) fn check_lod(key: &str, value: &str) -> Check<Lod> {
+    if value.trim_matches('`') == "auto" {
+        return Ok(Lod::Auto);
+    }
+    value
+        .parse()
+        .map(Lod::Level)
+        .map_err(|_| format!("{key} {value} must be \"auto\" or a level from 0"))
+}
+
+/// `key`'s pixels a voxel may cover: positive and finite.
+pub(super) fn check_lod_scale(key: &str, scale: f64) -> Check<f64> {
+    if scale.is_finite() && scale > 0.0 {
+        Ok(scale)
+    } else {
+        Err(format!("{key} {scale} must be a positive number of pixels"))
+    }
+}
+
 pub(super) fn parse_named<T: FromStr<Err = Error>>(key: &str, name: &str) -> Check<T> {
     name.parse().map_err(|e: Error| format!("{key}: {e}"))
 }

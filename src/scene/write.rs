@@ -9,7 +9,7 @@ use toml::{Table, Value};
 
 use super::{Scene, VolumeSource};
 use crate::camera::Projection;
-use crate::model::{Bricking, Sampling};
+use crate::model::{Bricking, Lod, Sampling};
 
 impl Scene {
     /// The scene as scene-file text (docs/MODEL.md §8), relative paths made absolute.
@@ -175,6 +175,12 @@ impl Scene {
         }
         table.insert("jitter".into(), render.jitter.into());
         table.insert("jitter_seed".into(), i64::from(render.jitter_seed).into());
+        let lod = match render.lod {
+            Lod::Auto => Value::String("auto".into()),
+            Lod::Level(level) => Value::Integer(i64::from(level)),
+        };
+        table.insert("lod".into(), lod);
+        table.insert("lod_scale".into(), Value::Float(render.lod_scale));
         if let Some(tolerance) = render.tolerance {
             table.insert("tolerance".into(), Value::Float(tolerance));
         }

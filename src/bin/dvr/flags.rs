@@ -66,6 +66,14 @@ pub struct RenderFlags {
     /// Voxels a brick owns per side: a power of two from 8 to 256 (volume.brick_size).
     #[arg(long)]
     pub brick_size: Option<u32>,
+    /// Level of detail: auto | a level (0 the volume, each next halving every axis;
+    /// render.lod).
+    #[arg(long)]
+    pub lod: Option<String>,
+    /// With --lod auto, the most pixels a voxel of the level a sample reads may cover
+    /// (render.lod_scale).
+    #[arg(long)]
+    pub lod_scale: Option<f64>,
     /// Also write what was rendered and chosen (method, settings, a tolerance's choice, GPU
     /// time) as JSON.
     #[arg(long)]
@@ -91,6 +99,8 @@ impl RenderFlags {
             tolerance: self.tolerance,
             bricks: self.bricks.clone(),
             brick_size: self.brick_size,
+            lod: self.lod.clone(),
+            lod_scale: self.lod_scale,
         }
     }
 }
