@@ -2,15 +2,17 @@
 //! slots each holding one stored brick (its owned voxels and the halo, in the volume's texel
 //! encoding), and a page table per level, a 3D `R32G32B32A32_SINT` image with one entry per
 //! brick: where its voxels lie in the pool (the pool texel of voxel 0, so that a sample's
-//! position in the pool is its voxel position plus the entry), and 1 if it is resident. Shaders find a sample's voxels through
-//! `shaders/common/bricks.glsl`'s `pool_coordinate`, which gives the texture coordinate in
-//! the pool where the single 3D image would have been sampled: the same texels, at the same
-//! fractional position, so filtering weighs them alike.
+//! position in the pool is its voxel position plus the entry), and 1 if it is resident.
+//! Shaders find a sample's voxels through `shaders/common/bricks.glsl`'s `pool_coordinate`,
+//! which gives the texture coordinate in the pool where the single 3D image would have been
+//! sampled: the same texels, at the same fractional position, so filtering weighs them alike.
 //!
-//! This first pool keeps every brick of level 0 resident (a slot each). A volume uploaded
-//! with bricks ([`super::texture::UploadOptions::bricks`]) is a `VolumeTexture` whose image
-//! is the pool: renderers bind it where they bind a single image, and the page table and
-//! pool uniforms beside it (`render::bindings`).
+//! The pool holds level 0: every brick in a slot of its own, or, for a volume larger than the
+//! memory budget's pool, the group of bricks last loaded (a frame is then drawn in passes,
+//! `headless::scene_renderer`). A volume uploaded with bricks
+//! ([`super::texture::UploadOptions::bricks`]) is a `VolumeTexture` whose image is the pool:
+//! renderers bind it where they bind a single image, and the page table and pool uniforms
+//! beside it (`render::bindings`).
 
 use std::sync::{Arc, Mutex};
 
@@ -50,12 +52,10 @@ const PAGE_FORMAT: vk::Format = vk::Format::R32G32B32A32_SINT;
 /// Bytes of one page-table entry.
 pub const PAGE_ENTRY_BYTES: u64 = 16;
 
-/// The page-table entry of `brick` held in slot `slot` (x fastest in a pool of `slots`), or
-/// not resident: the pool texel of the level's voxel 0 as the slot would place it, and 1.
-fn page_entry(brick: [u32; 3], slot: Option<u64>, slots: [u32; 3], size: BrickSize) -> [i32; 4] {
-    let Some(slot) = slot else {
-        return [0; 4];
-    };
+/// The page-table entry of `brick` held in slot `slot` (x fastest in a pool of `slots`): the
+/// pool texel of the level's voxel 0 as the slot places it, and 1 (resident). A brick not
+/// resident has the entry 0.
+fn page_entry(brick: [u32; 3], slot: u64, slots: [u32; 3], size: BrickSize) -> [i32; 4] {
     let [sx, sy, _] = slots.map(u64::from);
     let index = [slot % sx, slot / sx % sy, slot / (sx * sy)];
     let offset: [i32; 3] = std::array::from_fn(|axis| {
@@ -238,7 +238,7 @@ impl BrickPool {
         let size = self.layout.size();
         let mut entries = vec![[0i32; 4]; grid.count() as usize];
         for (slot, &brick) in self.resident.iter().enumerate() {
-            let entry = page_entry(grid.brick_at(brick), Some(slot as u64), self.slots, size);
+            let entry = page_entry(grid.brick_at(brick), slot as u64, self.slots, size);
             entries[brick as usize] = entry;
         }
         upload_image(
