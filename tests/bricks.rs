@@ -201,9 +201,17 @@ fn shaded_rays_match_from_inside_a_brick_and_at_its_corner() {
     with_context(|ctx| {
         let dims = [32, 32, 32];
         let half = [1.0; 3];
-        for (label, at) in [("inside", [11.3, 13.6, 9.2]), ("corner", [8.0, 16.0, 8.0])] {
+        let inside = |at| {
             let [x, y, z] = box_point(at, dims, half);
-            let camera = format!("eye = [{x}, {y}, {z}]\ntarget = [0.9, 0.2, -0.6]\nfov_y = 70.0");
+            format!("eye = [{x}, {y}, {z}]\ntarget = [0.9, 0.2, -0.6]\nfov_y = 70.0")
+        };
+        // From outside too: samples within half a voxel of the faces, where the single image's
+        // gradient volume is held at its edge voxels' gradients.
+        for (label, camera) in [
+            ("inside", inside([11.3, 13.6, 9.2])),
+            ("corner", inside([8.0, 16.0, 8.0])),
+            ("outside", OUTSIDE.to_owned()),
+        ] {
             for (gradients, sizes) in [("on-the-fly", &[8u32, 16][..]), ("precomputed", &[8][..])] {
                 let shading = format!(
                     "[shading]\nambient = 0.2\ndiffuse = 0.7\nspecular = 0.3\nshininess = 20.0\ngradients = \"{gradients}\""
@@ -496,13 +504,9 @@ fn a_volume_larger_than_the_pool_renders_in_passes_back_to_front() {
                 .replace("[volume]", "[volume]\nbrick_size = 8");
             assert_passes_match(ctx, label, &text, false);
         }
-        // Precomputed gradients against the pool holding every brick: from one 3D image they
-        // differ from gradients on the fly by up to 0.24 on this volume, from the pool by 3e-4
-        // (where trilinear filtering makes the two equal), a difference of the single image's
-        // to be found (docs/MODEL.md, "Bricks and levels").
         let text = scene_text(dims, ortho, "method = \"raycast\"", &precomputed)
             .replace("[volume]", "[volume]\nbrick_size = 8");
-        assert_passes_match(ctx, "raycast-ortho-precomputed", &text, true);
+        assert_passes_match(ctx, "raycast-ortho-precomputed", &text, false);
         let pre = scene_text(dims, OUTSIDE, "method = \"raycast\"", "")
             .replace("[volume]", "[volume]\nbrick_size = 8")
             .replace("[camera]", "classification = \"pre\"\n[camera]");

@@ -58,6 +58,16 @@ vec3 to_texture(vec3 p) {
     return to_texture_resident(p, resident);
 }
 
+// Where a precomputed gradient at box-space point p is sampled: `to_texture`, with a bricked
+// volume's position held to the edge voxels' centres, where the single image's clamp-to-edge
+// holds its gradient volume (a pool's halo holds the gradients of the voxels past the edge).
+vec3 to_gradient_texture(vec3 p) {
+    vec3 t = p / (2.0 * rc.half_extent.xyz) + 0.5;
+    vec3 half_voxel = 0.5 * rc.voxel.xyz;
+    bool resident;
+    return BRICKED ? pool_coordinate(clamp(t, half_voxel, 1.0 - half_voxel), resident) : t;
+}
+
 // One voxel in the coordinates `to_texture` gives: the central differences' step.
 vec3 texture_voxel() {
     return BRICKED ? pool_texel() : rc.voxel.xyz;

@@ -117,10 +117,16 @@ void composite_segment(inout Gathered g, vec3 origin, vec3 dir, vec2 segment, bo
     float start = segment.x;
     float end = segment.y;
     bool resident;
-    vec3 t = to_texture_resident(origin + 0.5 * (start + end) * dir, resident);
+    vec3 middle = origin + 0.5 * (start + end) * dir;
+    vec3 t = to_texture_resident(middle, resident);
     if (!resident) {
         return; // another pass's brick (several passes over groups of bricks)
     }
+#ifdef GRADIENT_VOLUME
+    vec3 gradient_t = to_gradient_texture(middle);
+#else
+    vec3 gradient_t = t;
+#endif
     vec3 c;
     float alpha;
     if (PREINTEGRATED) {
@@ -145,7 +151,7 @@ void composite_segment(inout Gathered g, vec3 origin, vec3 dir, vec2 segment, bo
     }
     if (alpha > 0.0) {
         if (!xray) {
-            g.colour += (1.0 - g.opacity) * shade_segment(c, alpha, t, -dir);
+            g.colour += (1.0 - g.opacity) * shade_segment(c, alpha, gradient_t, -dir);
         }
         g.opacity += (1.0 - g.opacity) * alpha;
         g.opaque = g.opacity >= rc.half_extent.w;

@@ -131,7 +131,11 @@ vec3 light_arriving(vec3 p, float depth_per_unit) {
 // The sample's colour: shaded (docs/MODEL.md §5) and lit through the light buffer (docs/MODEL.md §6) as the
 // scene asks; `depth_per_unit` is the transfer function's optical depth at the sample.
 vec3 shade(vec3 c, vec3 p, vec3 towards_eye, float depth_per_unit) {
+#ifdef GRADIENT_VOLUME
+    vec3 t = to_gradient_texture(p);
+#else
     vec3 t = to_texture(p);
+#endif
 #if defined(SHADOWS)
     vec3 li = light_arriving(p, depth_per_unit);
 #if defined(SHADING)
