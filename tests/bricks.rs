@@ -414,14 +414,8 @@ fn budget_for_a_third(ctx: &Context, scene: &Scene, volume: &dvr::volume::Volume
 }
 
 /// Renders `text` bricked under a budget that holds a third of the bricks, and holds it to
-/// the single image as [`assert_bricks_match`] does (or, `against_the_pool`, to the same
-/// bricks all resident), the framebuffer's rounding once per pass.
-fn assert_passes_match(
-    ctx: &Context,
-    name: &str,
-    text: &str,
-    against_the_pool: bool,
-) -> dvr::headless::Rendered {
+/// the single image as [`assert_bricks_match`] does, the framebuffer's rounding once per pass.
+fn assert_passes_match(ctx: &Context, name: &str, text: &str) -> dvr::headless::Rendered {
     // RGBA32F: `under` accumulated in RGBA16F rounds the front group's opacity, which then
     // scales the whole back group's composite rather than each of its samples (0.038 on
     // slice3d here; docs/MODEL.md, "Bricks and levels"). The ray casters in RGBA16F: below.
@@ -430,10 +424,7 @@ fn assert_passes_match(
         false => text.replace("framebuffer = \"rgba16f\"", "framebuffer = \"rgba32f\""),
     };
     let mut single_scene = parse(&text);
-    single_scene.bricks = match against_the_pool {
-        true => dvr::model::Bricking::Always,
-        false => dvr::model::Bricking::Never,
-    };
+    single_scene.bricks = dvr::model::Bricking::Never;
     let volume = single_scene.load_volume().expect("volume");
     let single = render_scene(Some(ctx), &single_scene, &volume).expect("one pass");
     let allowance = allowance(ctx, &single_scene, &volume);
@@ -502,15 +493,15 @@ fn a_volume_larger_than_the_pool_renders_in_passes_back_to_front() {
         ] {
             let text = scene_text(dims, camera, render, extra)
                 .replace("[volume]", "[volume]\nbrick_size = 8");
-            assert_passes_match(ctx, label, &text, false);
+            assert_passes_match(ctx, label, &text);
         }
         let text = scene_text(dims, ortho, "method = \"raycast\"", &precomputed)
             .replace("[volume]", "[volume]\nbrick_size = 8");
-        assert_passes_match(ctx, "raycast-ortho-precomputed", &text, false);
+        assert_passes_match(ctx, "raycast-ortho-precomputed", &text);
         let pre = scene_text(dims, OUTSIDE, "method = \"raycast\"", "")
             .replace("[volume]", "[volume]\nbrick_size = 8")
             .replace("[camera]", "classification = \"pre\"\n[camera]");
-        assert_passes_match(ctx, "raycast-pre", &pre, false);
+        assert_passes_match(ctx, "raycast-pre", &pre);
     });
 }
 
