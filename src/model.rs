@@ -128,13 +128,17 @@ pub enum Bricking {
     Never,
 }
 
-impl Bricking {
-    /// The scene file's value: `"auto"`, `true` or `false`.
-    pub fn name(self) -> &'static str {
+/// The scene file's value, `"auto"`, `true` or `false`, wherever it is written (the scene
+/// written back, a report).
+impl serde::Serialize for Bricking {
+    fn serialize<S: serde::Serializer>(
+        &self,
+        serializer: S,
+    ) -> std::result::Result<S::Ok, S::Error> {
         match self {
-            Self::Auto => "auto",
-            Self::Always => "true",
-            Self::Never => "false",
+            Self::Auto => serializer.serialize_str("auto"),
+            Self::Always => serializer.serialize_bool(true),
+            Self::Never => serializer.serialize_bool(false),
         }
     }
 }
@@ -164,6 +168,19 @@ pub enum Lod {
     Auto,
     /// This level everywhere: 0 is the volume, each next one halves every axis.
     Level(u32),
+}
+
+/// The scene file's value, `"auto"` or the level, wherever it is written.
+impl serde::Serialize for Lod {
+    fn serialize<S: serde::Serializer>(
+        &self,
+        serializer: S,
+    ) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            Self::Auto => serializer.serialize_str("auto"),
+            Self::Level(level) => serializer.serialize_u32(*level),
+        }
+    }
 }
 
 /// The format pre-interpolative classification stores its classified voxels in

@@ -5,7 +5,7 @@ use ash::vk;
 
 use crate::error::{Error, Result};
 use crate::transfer::texture::TransferTexture;
-use crate::volume::pool::{BrickPool, PoolUniforms};
+use crate::volume::pool::BrickPool;
 use crate::volume::texture::VolumeTexture;
 use crate::vulkan::barrier::cmd_memory_barrier;
 use crate::vulkan::descriptor::{BindingKind, DescriptorSet};
@@ -39,6 +39,7 @@ gpu_block! {
 /// The probe's interface (both variants), for the reflection test.
 #[cfg(test)]
 pub(crate) fn interface() -> Vec<crate::vulkan::interface::ShaderInterface> {
+    use crate::volume::pool::PoolUniforms;
     use crate::vulkan::interface::ShaderInterface;
     let texture = &BINDINGS[..TEXTURE_BINDINGS];
     vec![
@@ -96,16 +97,11 @@ pub fn sample_bricked(
             let (table, nearest) = pool.page_table();
             let layout = vk::ImageLayout::SHADER_READ_ONLY_OPTIMAL;
             set.write_image(3, table.view(), nearest.raw(), layout);
-            let mut uniforms = Buffer::new(
+            let uniforms = Buffer::uniform_holding(
                 ctx,
-                BufferDesc::upload(
-                    std::mem::size_of::<PoolUniforms>() as u64,
-                    vk::BufferUsageFlags::UNIFORM_BUFFER,
-                )
-                .role(Role::Probe),
-                "probe pool uniforms",
+                &pool.uniforms(),
+                (Role::Probe, "probe pool uniforms"),
             )?;
-            uniforms.write(bytemuck::bytes_of(&pool.uniforms()))?;
             set.write_buffer(4, &uniforms);
             Ok(Some(uniforms))
         },

@@ -130,13 +130,8 @@ impl SceneRenderer {
             ));
         }
         let settings = frame_settings(&self.scene, camera);
-        let Some(groups) = self.brick_groups(&settings)? else {
+        let Some((groups, passes)) = self.brick_groups(&settings)? else {
             return self.render_pass((camera, &settings), true);
-        };
-        let mut passes = BrickPasses {
-            passes: groups.len() as u32,
-            loaded: groups.iter().map(|g| g.len() as u64).sum(),
-            ..BrickPasses::default()
         };
         let mut report = FrameReport::default();
         for (index, group) in groups.iter().enumerate() {
@@ -149,7 +144,6 @@ impl SceneRenderer {
                 .bricks_mut()
                 .ok_or_else(|| Error::invalid("brick groups without a pool"))?;
             pool.load(&self.ctx, volume, group)?;
-            (passes.bricks, passes.slots) = (pool.layout().levels()[0].count(), pool.capacity());
             let pass = self.render_pass((camera, &settings), index == 0)?;
             report.timing.gpu_ms += pass.timing.gpu_ms;
             report.timing.wall_ms += pass.timing.wall_ms;
@@ -166,8 +160,12 @@ impl SceneRenderer {
     }
 
     /// Bricks in groups of the pool's size, back to front from the view of `settings`, for a
-    /// volume larger than its pool (`None` otherwise); one group, perhaps empty, at least.
-    fn brick_groups(&self, settings: &FrameSettings) -> Result<Option<Vec<Vec<u64>>>> {
+    /// volume larger than its pool (`None` otherwise); one group, perhaps empty, at least;
+    /// and what the passes over them will report.
+    fn brick_groups(
+        &self,
+        settings: &FrameSettings,
+    ) -> Result<Option<(Vec<Vec<u64>>, BrickPasses)>> {
         let (Some((_, visible)), Some(pool)) = (&self.groups_from, self.texture.bricks()) else {
             return Ok(None);
         };
@@ -189,7 +187,13 @@ impl SceneRenderer {
         if groups.is_empty() {
             groups.push(Vec::new());
         }
-        Ok(Some(groups))
+        let passes = BrickPasses {
+            passes: groups.len() as u32,
+            loaded: visible.len() as u64,
+            bricks: grid.count(),
+            slots: pool.capacity(),
+        };
+        Ok(Some((groups, passes)))
     }
 
     /// One pass of the frame `settings` over the target, measured: the first clears it (and

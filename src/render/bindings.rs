@@ -561,19 +561,10 @@ fn pool_bindings(
     volume: &VolumeTexture,
     nearest: &Sampler,
 ) -> Result<(Buffer, Option<Image>, (vk::ImageView, vk::Sampler))> {
-    let mut buffer = Buffer::new(
-        ctx,
-        BufferDesc::upload(
-            std::mem::size_of::<PoolUniforms>() as u64,
-            vk::BufferUsageFlags::UNIFORM_BUFFER,
-        )
-        .role(Role::Uniforms),
-        "brick pool uniforms",
-    )?;
     let uniforms = volume
         .bricks()
         .map_or_else(PoolUniforms::default, BrickPool::uniforms);
-    buffer.write(bytemuck::bytes_of(&uniforms))?;
+    let buffer = Buffer::uniform_holding(ctx, &uniforms, (Role::Uniforms, "brick pool uniforms"))?;
     if let Some(bricks) = volume.bricks() {
         let (table, table_sampler) = bricks.page_table();
         return Ok((buffer, None, (table.view(), table_sampler.raw())));

@@ -9,7 +9,7 @@ use toml::{Table, Value};
 
 use super::{Scene, VolumeSource};
 use crate::camera::Projection;
-use crate::model::{Bricking, Lod, Sampling};
+use crate::model::Sampling;
 
 impl Scene {
     /// The scene as scene-file text (docs/MODEL.md §8), relative paths made absolute.
@@ -86,12 +86,7 @@ impl Scene {
         if let Some(window) = &self.window {
             table.insert("window".into(), floats(window));
         }
-        let bricks = match self.bricks {
-            Bricking::Auto => Value::String("auto".into()),
-            Bricking::Always => Value::Boolean(true),
-            Bricking::Never => Value::Boolean(false),
-        };
-        table.insert("bricks".into(), bricks);
+        table.insert("bricks".into(), keyword(&self.bricks));
         table.insert(
             "brick_size".into(),
             Value::Integer(i64::from(self.brick_size.voxels())),
@@ -175,11 +170,7 @@ impl Scene {
         }
         table.insert("jitter".into(), render.jitter.into());
         table.insert("jitter_seed".into(), i64::from(render.jitter_seed).into());
-        let lod = match render.lod {
-            Lod::Auto => Value::String("auto".into()),
-            Lod::Level(level) => Value::Integer(i64::from(level)),
-        };
-        table.insert("lod".into(), lod);
+        table.insert("lod".into(), keyword(&render.lod));
         table.insert("lod_scale".into(), Value::Float(render.lod_scale));
         if let Some(tolerance) = render.tolerance {
             table.insert("tolerance".into(), Value::Float(tolerance));
@@ -190,4 +181,10 @@ impl Scene {
 
 fn floats(values: &[f64]) -> Value {
     Value::Array(values.iter().map(|&v| Value::Float(v)).collect())
+}
+
+/// A key's value that is a word or a number or a boolean (`"auto"`, or the setting).
+fn keyword(value: &impl serde::Serialize) -> Value {
+    // A plain string, integer or boolean always serialises.
+    Value::try_from(value).unwrap_or_else(|_| Value::String("auto".into()))
 }

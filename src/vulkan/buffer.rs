@@ -147,6 +147,20 @@ impl Buffer {
             .ok_or_else(|| Error::invalid("buffer is not host-visible"))
     }
 
+    /// A host-visible uniform buffer of `role` holding `block` (a uniform block that does not
+    /// change per frame).
+    pub fn uniform_holding<T: bytemuck::Pod>(
+        ctx: &Context,
+        block: &T,
+        (role, name): (Role, &str),
+    ) -> Result<Self> {
+        let size = std::mem::size_of::<T>() as u64;
+        let desc = BufferDesc::upload(size, vk::BufferUsageFlags::UNIFORM_BUFFER).role(role);
+        let mut buffer = Self::new(ctx, desc, name)?;
+        buffer.write(bytemuck::bytes_of(block))?;
+        Ok(buffer)
+    }
+
     /// Copies `bytes` to the start of a host-visible buffer.
     pub fn write(&mut self, bytes: &[u8]) -> Result<()> {
         let mapped = self.mapped_mut()?;

@@ -444,16 +444,9 @@ fn report_json(
         "early_termination": r.early_termination,
         "empty_space_skipping": r.empty_space_skipping,
         "gpu_ms": rendered.gpu_ms,
-        "bricks": match scene.bricks {
-            dvr::model::Bricking::Auto => serde_json::json!("auto"),
-            dvr::model::Bricking::Always => serde_json::json!(true),
-            dvr::model::Bricking::Never => serde_json::json!(false),
-        },
+        "bricks": scene.bricks,
         "brick_size": scene.brick_size.voxels(),
-        "lod": match r.lod {
-            dvr::model::Lod::Auto => serde_json::json!("auto"),
-            dvr::model::Lod::Level(level) => serde_json::json!(level),
-        },
+        "lod": r.lod,
         "passes": rendered.bricks.map(|b| serde_json::json!({
             "passes": b.passes,
             "bricks_loaded": b.loaded,
